@@ -1,0 +1,23 @@
+"""solcasadi: Structured Online Learning (Farsi & Liu, IFAC 2020) with CasADi.
+
+Write a plant and a few bases; get an online-learning optimal controller, the
+LQR comparison, plots and C code.  Start from :class:`SOLProblem` and
+:class:`SOLController`, or from a benchmark in :mod:`solcasadi.systems`.
+"""
+
+from . import bases
+from .bases import Bases
+from .controller import SOLController, SOLSettings
+from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
+                         SolcasadiError, UnknownSystemError)
+from .problem import SOLProblem
+from .simulate import Plant, Trajectory, regulation, simulate
+from .systems import get_system
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "bases", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
+    "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
+    "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
+]

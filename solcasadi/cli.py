@@ -1,0 +1,191 @@
+"""The ``solcasadi`` command line (contract in DESIGN.md).
+
+User errors (unknown system, malformed --x0, bad values) print one line
+``solcasadi: error: ...`` and exit with status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+from .exceptions import SolcasadiError
+from .systems import SYSTEMS
+
+__all__ = ["main"]
+
+
+def _finite_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{s!r} is not a finite number")
+    return v
+
+
+def _positive_float(s: str) -> float:
+    v = _finite_float(s)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{s!r} must be > 0")
+    return v
+
+
+def _positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{s!r} must be >= 1")
+    return v
+
+
+def _seed(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{s!r} must be >= 0")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="solcasadi", description="Structured Online Learning control with CasADi.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="online learning on a benchmark")
+    r.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    r.add_argument("--x0", type=_finite_float, nargs="+", metavar="X", help="initial state (default: drawn with --seed)")
+    r.add_argument("--seed", type=_seed, default=0, help="seed of x0 and of the exploration (default 0)")
+    r.add_argument("--episodes", type=_positive_int, help="learning episodes (default: the system's)")
+    r.add_argument("--duration", type=_positive_float, help="seconds per episode (default: the system's)")
+    r.add_argument("--exact-derivative", action="store_true", help="identify from the exact ẋ, not differences")
+    r.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+
+    c = sub.add_parser("compare-lqr", help="SOL and LQR from the same x0 (the paper's Fig. pend/pend1)")
+    c.add_argument("system", choices=["pendulum"], metavar="SYSTEM", help="pendulum")
+    c.add_argument("--x0", type=_finite_float, nargs="+", required=True, metavar="X")
+    c.add_argument("--seed", type=_seed, default=0)
+    c.add_argument("--duration", type=_positive_float)
+    c.add_argument("--plot", metavar="DIR")
+    c.add_argument("--json", action="store_true")
+
+    s = sub.add_parser("sweep", help="success rate over seeded starts")
+    s.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    s.add_argument("--seeds", type=_positive_int, default=20, help="number of seeds (default 20)")
+    s.add_argument("--first-seed", type=_seed, default=0, help="first seed (default 0)")
+    s.add_argument("--episodes", type=_positive_int)
+    s.add_argument("--duration", type=_positive_float)
+    s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
+    s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
+    s.add_argument("--json", action="store_true")
+    return p
+
+
+def _print_run(res: dict) -> None:
+    print(f"{res['system']} from x0 = {res['x0']} (seed {res['seed']}, ẋ: {res['derivative']})")
+    reg = f"regulated at t = {res['time_to_regulate']:.2f} s" if res["regulated"] else f"NOT regulated (stop: {res['stop']})"
+    print(f"  {reg}; cost J = {res['cost']:.4f}; episodes used {res['episodes_used']}; "
+          f"wall {res['wall_time']:.2f} s for {res['steps']} samples")
+    print("  identified model:")
+    for eq in res["identified"]:
+        print(f"    {eq}")
+    print(f"  {res['value_function']}")
+
+
+def _cmd_run(a) -> int:
+    from .runner import run_learning
+    res, ctrl, traj = run_learning(a.system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
+                                   progress=not a.json)
+    if a.plot:
+        from .plots import plot_learning, plot_states_control
+        res["plots"] = [
+            plot_states_control(traj, os.path.join(a.plot, f"{a.system}_states.png"), f"{a.system}: SOL (last episode)"),
+            plot_learning(traj, os.path.join(a.plot, f"{a.system}_vpe.png"), f"{a.system}: V, P, prediction error"),
+        ]
+    if a.json:
+        print(json.dumps(res))
+    else:
+        _print_run(res)
+        for f in res.get("plots", []):
+            print(f"  wrote {f}")
+    return 0
+
+
+def _cmd_compare(a) -> int:
+    from .runner import compare_lqr
+    res, trajs = compare_lqr(a.system, a.x0, a.seed, a.duration, progress=not a.json)
+    if a.plot:
+        from .plots import plot_comparison, plot_learning
+        tag = "_".join(f"{v:g}" for v in res["x0"])
+        costs = {"LQR": res["lqr"]["cost"], "SOL (learned)": res["sol"]["cost"],
+                 "SOL (online trial)": res["sol_online"]["cost"]}
+        res["plots"] = [
+            plot_comparison({"LQR": trajs["lqr"], "SOL (learned)": trajs["sol"]},
+                            os.path.join(a.plot, f"compare_lqr_{tag}.png"), f"x0 = {res['x0']}", costs),
+            plot_comparison({"SOL (online trial)": trajs["sol_online"]},
+                            os.path.join(a.plot, f"online_trial_{tag}.png"), f"x0 = {res['x0']}", costs),
+            plot_learning(trajs["sol_online"], os.path.join(a.plot, f"online_trial_vpe_{tag}.png"),
+                          "online trial: V, P, prediction error"),
+        ]
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print(f"{res['system']} from x0 = {res['x0']}, γ = {res['gamma']}")
+    for key, label in (("lqr", "LQR"), ("sol", "SOL (learned)"), ("sol_online", "SOL (online trial)")):
+        r = res[key]
+        t = f"{r['time_to_regulate']:.2f} s" if r["regulated"] else "not regulated"
+        print(f"  {label:<19} J = {r['cost']:8.4f}   {t}")
+    print("  identified model:")
+    for eq in res["identified"]:
+        print(f"    {eq}")
+    print(f"  {res['value_function']}")
+    for f in res.get("plots", []):
+        print(f"  wrote {f}")
+    return 0
+
+
+def _cmd_sweep(a) -> int:
+    from .runner import sweep
+    res = sweep(a.system, a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
+                with_lqr=not a.no_lqr, progress=not a.json)
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print(f"{res['system']}: {res['regulated']}/{res['seeds']} regulated "
+          f"({100 * res['success_rate']:.0f}%), seeds {a.first_seed}..{a.first_seed + a.seeds - 1}")
+    if res["median_time_to_regulate"] is not None:
+        print(f"  median time to regulate {res['median_time_to_regulate']:.2f} s")
+    if res["median_cost_ratio_vs_lqr"] is not None:
+        print(f"  median cost J_SOL/J_LQR {res['median_cost_ratio_vs_lqr']:.3f} "
+              f"(LQR regulated {100 * res['lqr_success_rate']:.0f}%)")
+    print(f"  peak |u| {res['peak_abs_u']:.3g}; median episodes used {res['median_episodes_used']:g}; "
+          f"wall {res['wall_time']:.1f} s on {res['workers']} workers")
+    if res["failed_seeds"]:
+        print(f"  not regulated: seeds {res['failed_seeds']}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``solcasadi`` console script."""
+    parser = _parser()
+    a = parser.parse_args(argv)
+    try:
+        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep}[a.command](a)
+    except SolcasadiError as e:
+        print(f"solcasadi: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("solcasadi: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

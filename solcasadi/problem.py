@@ -1,0 +1,244 @@
+"""The SOL problem: bases + cost → symbolic P-ODE, control law and value.
+
+This module is the one place where the paper's equations live:
+
+* value (eq. ``value``):      V(x) = Φ(x)' P Φ(x)
+* control (eq. ``control``):  u_j = −r_j⁻¹ Φ' P (∂Φ/∂x) W_j Φ
+* P-ODE (eq. ``P_ode``), integrated forward along the measured trajectory::
+
+      Ṗ = Q̄ + P (∂Φ/∂x) W + W' (∂Φ/∂x)' P − γ P
+          − P (∂Φ/∂x) (Σ_j W_j Φ r_j⁻¹ Φ' W_j') (∂Φ/∂x)' P
+
+  The paper writes the left side as −Ṗ for the backward (finite-horizon) solve;
+  forward from P₀ = 0 we integrate the right side with a plus sign, which for a
+  linear system with Φ = x is the Riccati differential equation whose forward
+  solution converges to the stabilising ARE solution of (A − γ/2 I, B, Q, R).
+
+All functions work in the shifted state x := x − x_ref (the paper's Section 4).
+The model coefficients are passed as one matrix ``Xi = [W, W_1, ..., W_m]`` of
+shape n × p(1+m), matching the regressor Θ(x,u) = [Φ; Φu_1; ...; Φu_m].
+"""
+
+from __future__ import annotations
+
+from numbers import Integral, Real
+
+import casadi as ca
+import numpy as np
+
+from .bases import Bases
+from .exceptions import ArgumentError, DimensionError, ParameterError
+
+__all__ = ["SOLProblem"]
+
+
+def _as_matrix(name, value, shape):
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+    if a.ndim == 0 and shape[0] == shape[1] == 1:
+        a = a.reshape(1, 1)
+    if a.shape != shape:
+        raise DimensionError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be finite, got {a}")
+    return a
+
+
+def _as_vector(name, value, n):
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{name} must be a numeric vector of length {n}, got {value!r}") from None
+    if a.shape not in ((n,), (n, 1)):
+        raise DimensionError(f"{name} must have {n} entries, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be finite, got {a.ravel()}")
+    return a.reshape(n)
+
+
+class SOLProblem:
+    """Bases, cost and reference of a SOL control problem, with its symbolic functions.
+
+    Parameters
+    ----------
+    bases : Bases
+        The basis set Φ; it must contain every linear term x_1..x_n (anywhere).
+    m : int
+        Number of inputs.
+    Q : array_like, shape (n, n)
+        State weight, symmetric positive semi-definite.
+    R : float or array_like
+        Input weight: a positive scalar (m = 1), a length-m vector of positive
+        diagonal entries, or a diagonal m×m matrix.
+    gamma : float, optional
+        Discount rate γ ≥ 0 (default 0).
+    x_ref : array_like, shape (n,), optional
+        Reference state (default 0); all functions work in x − x_ref.
+    u_min, u_max : array_like, shape (m,), optional
+        Input bounds, applied by saturating the control law (default unbounded).
+
+    Attributes
+    ----------
+    n, m, p, K : int
+        State, input, basis and regressor (p(1+m)) dimensions.
+    Qbar : ndarray, shape (p, p)
+        Q placed on the rows/columns of the linear bases.
+    phi, dphi, theta, model, rhs, control, value, rk4 : casadi.Function
+        See :meth:`functions` for their signatures.
+    """
+
+    def __init__(self, bases: Bases, m: int, Q, R, gamma: float = 0.0, x_ref=None,
+                 u_min=None, u_max=None):
+        if not isinstance(bases, Bases):
+            raise ArgumentError(f"bases must be a solcasadi Bases, got {type(bases).__name__}")
+        if isinstance(m, bool) or not isinstance(m, Integral) or m < 1:
+            raise ParameterError(f"m (number of inputs) must be an int >= 1, got {m!r}")
+        self.bases = bases
+        self.n, self.m, self.p = bases.n, int(m), bases.p
+        self.K = self.p * (1 + self.m)
+        n, p = self.n, self.p
+
+        self.Q = _as_matrix("Q", Q, (n, n))
+        if not np.allclose(self.Q, self.Q.T, rtol=1e-10, atol=1e-12):
+            raise ParameterError(f"Q must be symmetric, got {self.Q}")
+        eig = np.linalg.eigvalsh(self.Q)
+        if eig.min() < -1e-12 * max(1.0, abs(eig).max()):
+            raise ParameterError(f"Q must be positive semi-definite; its smallest eigenvalue is {eig.min():.3g}")
+        self.r = self._check_R(R)
+        self.R = np.diag(self.r)
+        if isinstance(gamma, bool) or not isinstance(gamma, Real) or not np.isfinite(gamma) or gamma < 0:
+            raise ParameterError(f"gamma (discount rate) must be a finite number >= 0, got {gamma!r}")
+        self.gamma = float(gamma)
+        self.x_ref = np.zeros(n) if x_ref is None else _as_vector("x_ref", x_ref, n)
+        self.u_min = self._check_bound("u_min", u_min, -np.inf)
+        self.u_max = self._check_bound("u_max", u_max, np.inf)
+        if np.any(self.u_min >= self.u_max):
+            raise ParameterError(f"u_min must be below u_max, got u_min={self.u_min}, u_max={self.u_max}")
+
+        self.linear_indices = bases.linear_indices()
+        self.Qbar = np.zeros((p, p))
+        li = np.array(self.linear_indices)
+        self.Qbar[np.ix_(li, li)] = self.Q
+        self._build()
+
+    # --- validation ---------------------------------------------------------
+    def _check_R(self, R):
+        m = self.m
+        try:
+            a = np.array(R, dtype=float)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"R must be a number or numeric array, got {R!r}") from None
+        if a.ndim == 0:
+            if m != 1:
+                raise DimensionError(f"R is a scalar but there are m={m} inputs; give {m} diagonal entries")
+            r = a.reshape(1)
+        elif a.ndim == 1:
+            if a.shape != (m,):
+                raise DimensionError(f"R must have {m} diagonal entries, got shape {a.shape}")
+            r = a
+        elif a.ndim == 2:
+            if a.shape != (m, m):
+                raise DimensionError(f"R must have shape ({m}, {m}), got {a.shape}")
+            if np.any(a - np.diag(np.diag(a))):
+                raise ParameterError("R must be diagonal (the control law is per input), got off-diagonal entries")
+            r = np.diag(a).copy()
+        else:
+            raise DimensionError(f"R must be a scalar, vector or matrix, got {a.ndim} dimensions")
+        if not np.all(np.isfinite(r)) or np.any(r <= 0):
+            raise ParameterError(f"R must be positive (every diagonal entry > 0), got {r}")
+        return r
+
+    def _check_bound(self, name, value, default):
+        if value is None:
+            return np.full(self.m, default)
+        a = np.array(value, dtype=float).reshape(-1)
+        if a.size == 1:
+            a = np.full(self.m, a[0])
+        if a.shape != (self.m,):
+            raise DimensionError(f"{name} must have {self.m} entries, got {a.shape}")
+        if np.any(np.isnan(a)):
+            raise ParameterError(f"{name} must not be NaN")
+        return a
+
+    # --- symbolic construction ---------------------------------------------
+    def _build(self):
+        n, m, p, K = self.n, self.m, self.p, self.K
+        x = self.bases.x
+        phi = self.bases.phi
+        G = self.bases.jacobian                    # ∂Φ/∂x, p×n
+        u = ca.SX.sym("u", m)
+        P = ca.SX.sym("P", p, p)
+        Xi = ca.SX.sym("Xi", n, K)
+        W = Xi[:, :p]
+        Wj = [Xi[:, p * (j + 1):p * (j + 2)] for j in range(m)]
+
+        theta = ca.vertcat(phi, *[phi * u[j] for j in range(m)])
+        GW = ca.mtimes(G, W)                                     # p×p
+        PGb = [ca.mtimes(P, ca.mtimes(G, ca.mtimes(Wj[j], phi))) for j in range(m)]  # P G W_j Φ, p×1
+        quad = sum((PGb[j] @ PGb[j].T) / self.r[j] for j in range(m))
+        Pdot = (ca.DM(self.Qbar) + ca.mtimes(P, GW) + ca.mtimes(GW.T, P)
+                - self.gamma * P - quad)
+        ctrl = ca.vertcat(*[-ca.dot(phi, PGb[j]) / self.r[j] for j in range(m)])
+        value = ca.dot(phi, ca.mtimes(P, phi))
+
+        self.phi = ca.Function("phi", [x], [phi], ["x"], ["phi"])
+        self.dphi = ca.Function("dphi", [x], [G], ["x"], ["dphi"])
+        self.theta = ca.Function("theta", [x, u], [theta], ["x", "u"], ["theta"])
+        self.model = ca.Function("model", [x, u, Xi], [ca.mtimes(Xi, theta)], ["x", "u", "Xi"], ["xdot"])
+        self.rhs = ca.Function("p_rhs", [x, P, Xi], [Pdot], ["x", "P", "Xi"], ["Pdot"])
+        self.control = ca.Function("control", [x, P, Xi], [ctrl], ["x", "P", "Xi"], ["u"])
+        self.value = ca.Function("value", [x, P], [value], ["x", "P"], ["V"])
+
+        # RK4 of P with x and Xi held over the step (the sampled loop of Section 3).
+        # Built in MX around the SX right-hand side so the expression does not
+        # expand four-fold (keeps generated C small).
+        xm, Pm, Xim = ca.MX.sym("x", n), ca.MX.sym("P", p, p), ca.MX.sym("Xi", n, K)
+        dt = ca.MX.sym("dt")
+        k1 = self.rhs(xm, Pm, Xim)
+        k2 = self.rhs(xm, Pm + dt / 2 * k1, Xim)
+        k3 = self.rhs(xm, Pm + dt / 2 * k2, Xim)
+        k4 = self.rhs(xm, Pm + dt * k3, Xim)
+        Pn = Pm + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        Pn = 0.5 * (Pn + Pn.T)
+        self.rk4 = ca.Function("p_rk4", [xm, Pm, Xim, dt], [Pn], ["x", "P", "Xi", "dt"], ["P_next"])
+        self._steppers: dict[int, ca.Function] = {}
+        self.update = self.stepper(1)
+
+    def stepper(self, substeps: int) -> ca.Function:
+        """One control update as a single compiled call: ``substeps`` RK4 steps of P over dt, then u and V.
+
+        ``sol_update(x, P, Xi, dt) -> (P_next, u, V)``, u unsaturated and computed from P_next.
+        """
+        if substeps not in self._steppers:
+            xm = ca.MX.sym("x", self.n)
+            Pm = ca.MX.sym("P", self.p, self.p)
+            Xim = ca.MX.sym("Xi", self.n, self.K)
+            dt = ca.MX.sym("dt")
+            Pn = Pm
+            for _ in range(substeps):
+                Pn = self.rk4(xm, Pn, Xim, dt / substeps)
+            self._steppers[substeps] = ca.Function(
+                "sol_update", [xm, Pm, Xim, dt],
+                [Pn, self.control(xm, Pn, Xim), self.value(xm, Pn)],
+                ["x", "P", "Xi", "dt"], ["P_next", "u", "V"])
+        return self._steppers[substeps]
+
+    def functions(self) -> dict[str, ca.Function]:
+        """All symbolic functions, by name.
+
+        ``phi(x)->Φ``, ``dphi(x)->∂Φ/∂x``, ``theta(x,u)->Θ``, ``model(x,u,Xi)->ẋ``,
+        ``p_rhs(x,P,Xi)->Ṗ``, ``control(x,P,Xi)->u`` (unsaturated), ``value(x,P)->V``,
+        ``p_rk4(x,P,Xi,dt)->P⁺`` and ``sol_update(x,P,Xi,dt)->(P⁺,u,V)``.
+        """
+        return {f.name(): f for f in (self.phi, self.dphi, self.theta, self.model, self.rhs,
+                                      self.control, self.value, self.rk4, self.update)}
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """Clip u to [u_min, u_max]."""
+        return np.minimum(np.maximum(u, self.u_min), self.u_max)
+
+    def __repr__(self) -> str:
+        return (f"SOLProblem(n={self.n}, m={self.m}, p={self.p}, bases=[{', '.join(self.bases.names)}], "
+                f"gamma={self.gamma})")

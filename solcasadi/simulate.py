@@ -1,0 +1,187 @@
+"""The sampled closed loop: RK4 plant, zero-order hold, stop rules, trajectory and cost.
+
+The plant is integrated by fixed-step RK4 over each sample period h with the
+input held (the paper's Section 3).  The cost J = ∫ e^{−γt}(x̃'Qx̃ + u'Ru) dt is
+integrated by the same RK4 as an extra state, so SOL and LQR are charged the
+same way, exactly for the input actually applied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import DimensionError, ParameterError
+
+__all__ = ["Plant", "Trajectory", "simulate", "regulation"]
+
+
+class Plant:
+    """A continuous-time plant ẋ = f(x, u) with the run's cost, integrated by RK4.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        (x, u) -> ẋ.
+    Q, R : ndarray
+        Cost weights (R as an m×m matrix).
+    gamma : float
+        Discount rate.
+    x_ref : ndarray
+        Reference state.
+    substeps : int
+        RK4 steps per sample period.
+    """
+
+    def __init__(self, f: ca.Function, Q, R, gamma=0.0, x_ref=None, substeps: int = 1):
+        self.f = f
+        self.n = f.size1_in(0)
+        self.m = f.size1_in(1)
+        n, m = self.n, self.m
+        self.Q = np.asarray(Q, float)
+        self.R = np.atleast_2d(np.asarray(R, float))
+        self.gamma = float(gamma)
+        self.x_ref = np.zeros(n) if x_ref is None else np.asarray(x_ref, float).reshape(n)
+        x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
+        t, h = ca.SX.sym("t"), ca.SX.sym("h")
+
+        def aug(xx, tt):
+            ee = xx - self.x_ref
+            return ca.vertcat(f(xx, u), ca.exp(-self.gamma * tt) * (ee.T @ self.Q @ ee + u.T @ self.R @ u))
+
+        xa, ta, dt = x, t, h / substeps
+        J = ca.SX(0)
+        for _ in range(substeps):
+            k1 = aug(xa, ta)
+            k2 = aug(xa + dt / 2 * k1[:n], ta + dt / 2)
+            k3 = aug(xa + dt / 2 * k2[:n], ta + dt / 2)
+            k4 = aug(xa + dt * k3[:n], ta + dt)
+            inc = dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            xa = xa + inc[:n]
+            J = J + inc[n]
+            ta = ta + dt
+        self.step = ca.Function("plant_rk4", [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"])
+
+    def xdot(self, x, u) -> np.ndarray:
+        """ẋ = f(x, u)."""
+        return np.asarray(self.f(x, u)).ravel()
+
+
+@dataclass
+class Trajectory:
+    """The record of one closed-loop run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+    x : ndarray, shape (N+1, n)
+    u : ndarray, shape (N, m)   (u[k] is held on [t_k, t_{k+1}))
+    J : ndarray, shape (N+1,)   running cost
+    V : ndarray, shape (N+1,) or None
+    P : ndarray, shape (N+1, p, p) or None
+    pred_error : ndarray, shape (N+1,) or None   ‖ẋ − ΞΘ‖ of each sample
+    stop : str   'timeout', 'domain' (left D) or 'diverged'
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    J: np.ndarray
+    V: np.ndarray | None = None
+    P: np.ndarray | None = None
+    pred_error: np.ndarray | None = None
+    stop: str = "timeout"
+    info: dict = field(default_factory=dict)
+
+    @property
+    def cost(self) -> float:
+        """J on the run."""
+        return float(self.J[-1])
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+def regulation(traj: Trajectory, x_ref, tol: float, hold: float = 1.0) -> tuple[bool, float | None]:
+    """(regulated, time_to_regulate) per DESIGN.md.
+
+    Regulated: the run did not leave D, and ‖x − x_ref‖ < tol from some time on
+    until the end, for at least ``hold`` seconds. time_to_regulate: the first
+    time it enters for good (None if it never does).
+    """
+    err = np.linalg.norm(traj.x - np.asarray(x_ref).reshape(1, -1), axis=1)
+    inside = err < tol
+    if not inside[-1]:
+        return False, None
+    out = np.flatnonzero(~inside)
+    k = 0 if out.size == 0 else out[-1] + 1
+    t_in = float(traj.t[k])
+    ok = traj.stop == "timeout" and traj.t[-1] - t_in >= hold - 1e-9
+    return bool(ok), t_in
+
+
+def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
+             domain: tuple[np.ndarray, np.ndarray] | None = None, exact_derivative: bool = False,
+             record: bool = True, progress=None) -> Trajectory:
+    """Run ``controller`` on ``plant`` from x0 for ``duration`` seconds, sampled every h.
+
+    Parameters
+    ----------
+    controller : object with ``step(x[, xdot]) -> u``
+        Called once per sample; its u is held (ZOH) until the next sample.
+    domain : (lower, upper), optional
+        The box D; the run stops when x leaves it.
+    exact_derivative : bool
+        Pass the true ẋ (under the previous input) to ``controller.step``.
+    record : bool
+        Record P, V and prediction errors when the controller has them.
+    progress : callable, optional
+        Called with the number of samples done (for progress bars).
+    """
+    n, m = plant.n, plant.m
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    if x.shape != (n,):
+        raise DimensionError(f"x0 must have {n} entries, got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ParameterError(f"x0 must be finite, got {x}")
+    if not duration > 0:
+        raise ParameterError(f"duration must be > 0, got {duration}")
+    N = int(round(duration / h))
+    ts = np.arange(N + 1) * h
+    X = np.zeros((N + 1, n)); U = np.zeros((N, m)); J = np.zeros(N + 1)
+    has_P = record and hasattr(controller, "P")
+    Ps = np.zeros((N + 1,) + np.shape(controller.P)) if has_P else None
+    Vs = np.zeros(N + 1) if has_P else None
+    E = np.full(N + 1, np.nan) if has_P else None
+    X[0] = x
+    u_prev = np.zeros(m)
+    stop, k_end = "timeout", N
+    for k in range(N):
+        xd = plant.xdot(x, u_prev) if exact_derivative else None
+        u = controller.step(x, xd) if exact_derivative else controller.step(x)
+        u = np.asarray(u, float).reshape(m)
+        U[k] = u
+        if has_P:
+            Ps[k], Vs[k], E[k] = controller.P, controller.V, controller.last_error
+        xn, dJ = plant.step(x, u, ts[k], h)
+        x = xn.full().ravel()
+        J[k + 1] = J[k] + float(dJ)
+        X[k + 1] = x
+        u_prev = u
+        if progress is not None:
+            progress(k + 1)
+        if not np.all(np.isfinite(x)):
+            stop, k_end = "diverged", k + 1
+            break
+        if domain is not None and (np.any(x < domain[0]) or np.any(x > domain[1])):
+            stop, k_end = "domain", k + 1
+            break
+    if has_P:
+        Ps[k_end], Vs[k_end], E[k_end] = controller.P, controller.V, controller.last_error
+    sl = slice(0, k_end + 1)
+    return Trajectory(t=ts[sl], x=X[sl], u=U[:k_end], J=J[sl],
+                      V=Vs[sl] if has_P else None, P=Ps[sl] if has_P else None,
+                      pred_error=E[sl] if has_P else None, stop=stop)

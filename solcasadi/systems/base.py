@@ -1,0 +1,119 @@
+"""The interface of a benchmark system: plant, bases, cost, sets and settings.
+
+A :class:`System` bundles what the paper's Section 4 fixes for one example
+(the plant equations, Φ, Q, R) with what a run needs and the paper leaves
+implicit, each documented per system: the discount γ, the initial set the
+seeded x₀ is drawn from, the domain D, the regulation tolerance, the run length,
+the number of episodes and the tuning of the online loop (:class:`SOLSettings`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..bases import Bases
+from ..controller import SOLController, SOLSettings
+from ..lqr import LQRController, linearize, lqr_gain
+from ..problem import SOLProblem
+from ..simulate import Plant
+
+__all__ = ["System"]
+
+
+@dataclass
+class System:
+    """One benchmark.
+
+    Attributes
+    ----------
+    name : str
+    n, m : int
+    dynamics : callable (x: SX, u: SX) -> SX
+        The true plant ẋ = f(x, u), written in CasADi.
+    make_bases : callable () -> Bases
+        The paper's Φ.
+    Q : ndarray, shape (n, n)
+    R : ndarray, shape (m,)
+        Diagonal of the input weight.
+    gamma : float
+    x_ref : ndarray
+    initial_low, initial_high : ndarray
+        The box x₀ is drawn from (uniformly, with the seed).
+    domain_low, domain_high : ndarray
+        The box D; a run stops when it leaves D.
+    tolerance : float
+        ‖x − x_ref‖ below this counts as at the reference.
+    duration : float
+        Run length in seconds.
+    episodes : int
+        Default number of learning episodes.
+    settings : SOLSettings
+    u_min, u_max : ndarray or None
+        Input bounds (None: unbounded).
+    reset_P : bool
+        Whether later episodes restart P from P₀ (True) or keep it.
+    notes : str
+        Documentation of the choices above.
+    """
+
+    name: str
+    n: int
+    m: int
+    dynamics: Callable[[ca.SX, ca.SX], ca.SX]
+    make_bases: Callable[[], Bases]
+    Q: np.ndarray
+    R: np.ndarray
+    gamma: float
+    x_ref: np.ndarray
+    initial_low: np.ndarray
+    initial_high: np.ndarray
+    domain_low: np.ndarray
+    domain_high: np.ndarray
+    tolerance: float
+    duration: float
+    episodes: int = 1
+    settings: SOLSettings = field(default_factory=SOLSettings)
+    u_min: np.ndarray | None = None
+    u_max: np.ndarray | None = None
+    reset_P: bool = True
+    notes: str = ""
+    paper_x0: list = field(default_factory=list)
+
+    def f(self) -> ca.Function:
+        """The true plant as a casadi.Function (x, u) -> ẋ."""
+        x, u = ca.SX.sym("x", self.n), ca.SX.sym("u", self.m)
+        return ca.Function(f"{self.name}_f", [x, u], [self.dynamics(x, u)], ["x", "u"], ["xdot"])
+
+    def problem(self) -> SOLProblem:
+        """The SOL problem with the paper's bases, Q, R and this system's γ, x_ref and bounds."""
+        return SOLProblem(self.make_bases(), self.m, self.Q, self.R, self.gamma, self.x_ref,
+                          self.u_min, self.u_max)
+
+    def plant(self) -> Plant:
+        """The true plant with this system's cost, for simulation."""
+        return Plant(self.f(), self.Q, np.diag(self.R), self.gamma, self.x_ref)
+
+    def controller(self, seed: int = 0, settings: SOLSettings | None = None,
+                   problem: SOLProblem | None = None) -> SOLController:
+        """A fresh SOL controller with this system's settings and the given exploration seed."""
+        s = (settings or self.settings).with_(seed=seed)
+        return SOLController(problem or self.problem(), s)
+
+    def lqr(self) -> LQRController:
+        """The LQR baseline on the true linearisation at x_ref (python-control)."""
+        A, B = linearize(self.f(), self.x_ref)
+        K = lqr_gain(A, B, self.Q, np.diag(self.R), self.gamma)
+        return LQRController(K, self.x_ref, self.u_min, self.u_max)
+
+    def sample_x0(self, seed: int) -> np.ndarray:
+        """x₀ drawn uniformly from the initial set with the seed."""
+        rng = np.random.default_rng(seed)
+        return rng.uniform(self.initial_low, self.initial_high)
+
+    @property
+    def domain(self) -> tuple[np.ndarray, np.ndarray]:
+        return (self.domain_low, self.domain_high)
