@@ -10,6 +10,7 @@ from .bases import Bases
 from .controller import SOLController, SOLSettings
 from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
                          SolcasadiError, UnknownSystemError)
+from . import readable
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
 from .systems import get_system

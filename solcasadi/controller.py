@@ -43,11 +43,13 @@ class SOLSettings:
     ridge : float
         Ridge weight of the regression (normalised columns).
     p_substeps : int
-        RK4 steps of P per control update.
+        RK4 steps of P per control update (at least; more when the P-ODE is stiff).
     p_speed : float
         P-ODE time per real second (1: the paper; >1 integrates P faster than real time).
     p_limit : float
-        An update that makes max|P| exceed this (or non-finite) is rejected as stiff.
+        An update that makes max|P| exceed this, or that is non-finite or has a
+        negative diagonal entry (P must stay ⪰ 0), is rejected as stiff and redone
+        with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀.
     explore_amplitude : float
         Peak of the multisine exploration added to u.
     explore_time : float
@@ -114,10 +116,28 @@ class ControllerStats:
 
     samples: int = 0
     control_updates: int = 0
-    stiff_retries: int = 0          # P updates redone with smaller steps
+    stiff_updates: int = 0          # P updates that needed more RK4 substeps than p_substeps
+    stiff_retries: int = 0          # P updates redone with smaller steps after an implausible result
     p_resets: int = 0               # P updates that failed even then: P reset to P0
     nonfinite_u: int = 0            # control values replaced by 0 because not finite
     extra: dict = field(default_factory=dict)
+
+
+_RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
+_MAX_SUBSTEPS = 4096
+
+
+def _plausible(P: np.ndarray, limit: float) -> bool:
+    """Whether an RK4 result of the P-ODE can be trusted.
+
+    From P₀ ⪰ 0 the forward P-ODE (a Riccati equation with Q̄ ⪰ 0) keeps P ⪰ 0,
+    so a negative diagonal entry means RK4 overshot on a stiff step even when
+    the result is finite and bounded (seen: 0 → 8000 → −1293 around P* = 2000).
+    """
+    if not np.all(np.isfinite(P)):
+        return False
+    big = np.abs(P).max(initial=0.0)
+    return big <= limit and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
 
 
 class SOLController:
@@ -163,6 +183,7 @@ class SOLController:
         self.adapt_P = True         # P-ODE on; False freezes P
         self.stats = ControllerStats()
         self.P = self.P0.copy()
+        self._rho = None            # stiffness bound of the P-ODE from the last update
         self._t_total = 0.0
         self.reset_episode()
 
@@ -208,21 +229,20 @@ class SOLController:
             theta = np.asarray(pr.theta(xs, self._u)).ravel()
             _, self.last_error = self.identifier.observe(theta, yd)
         if self._k % s.control_every == 0:
-            if self.learning:
-                self.identifier.fit()
-            self._control_update(xt)
+            changed = self.learning and self.identifier.fit()
+            self._control_update(xt, changed)
         self._prev_x = xt
         self._k += 1
         self._t_total += s.h
         self.stats.samples += 1
         return self._u.copy()
 
-    def _control_update(self, xt: np.ndarray) -> None:
+    def _control_update(self, xt: np.ndarray, model_changed: bool) -> None:
         pr, s = self.problem, self.settings
         dt = s.control_every * s.h * s.p_speed
         Xi = self.identifier.Xi
         if self.adapt_P:
-            P, u, V = self._advance_P(xt, Xi, dt)
+            P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P
             u = np.asarray(pr.control(xt, P, Xi)).ravel()
@@ -235,18 +255,36 @@ class SOLController:
         self._u = u
         self.stats.control_updates += 1
 
-    def _advance_P(self, xt, Xi, dt):
-        """RK4 of the P-ODE over dt; if the step overflows (stiff early model), retry finer, else reset P."""
+    def _advance_P(self, xt, Xi, dt, model_changed):
+        """RK4 of the P-ODE over dt with enough substeps for stability; if still implausible, retry finer, else reset P.
+
+        The substeps come from the stiffness bound rho (``SOLProblem.stiffness``):
+        RK4 is stable for dt/n · rho ≤ 2.5.  rho is returned by each update for the
+        next one and recomputed when the model changes (an early model from few
+        samples can make the P-ODE very stiff).  Without this, RK4 at 10 ms can
+        overflow, or settle on a spurious fixed point of the RK4 map.
+        """
         pr, s = self.problem, self.settings
+        if model_changed or self._rho is None:
+            self._rho = float(pr.stiffness(xt, self.P, Xi))
+        n = s.p_substeps
+        need = dt * self._rho / _RK4_STABLE if np.isfinite(self._rho) else np.inf
+        while n < need and n < _MAX_SUBSTEPS:
+            n *= 2
+        if n > s.p_substeps:
+            self.stats.stiff_updates += 1
         for attempt in range(4):
-            f = self._update if attempt == 0 else pr.stepper(s.p_substeps * 4 ** attempt)
-            Pn, u, V = f(xt, self.P, Xi, dt)
+            m = min(n * 4 ** attempt, _MAX_SUBSTEPS * 4)
+            f = self._update if m == s.p_substeps else pr.stepper(m)
+            Pn, u, V, rho = f(xt, self.P, Xi, dt)
             Pn = Pn.full()
-            if np.all(np.isfinite(Pn)) and np.abs(Pn).max(initial=0.0) <= s.p_limit:
+            if _plausible(Pn, s.p_limit):
+                self._rho = float(rho)
                 return Pn, u.full().ravel(), float(V)
             self.stats.stiff_retries += 1
         self.stats.p_resets += 1
         P = self.P0.copy()
+        self._rho = None
         return P, np.asarray(pr.control(xt, P, Xi)).ravel(), float(pr.value(xt, P))
 
     def _check_vector(self, name, v):
@@ -278,5 +316,5 @@ class SOLController:
             "samples": st.samples, "control_updates": st.control_updates,
             "fits": self.identifier.fits, "rejected_fits": self.identifier.rejected_fits,
             "database_size": self.identifier.db.size, "samples_admitted": self.identifier.db.total_added,
-            "stiff_retries": st.stiff_retries, "p_resets": st.p_resets, "nonfinite_u": st.nonfinite_u,
+            "stiff_updates": st.stiff_updates, "stiff_retries": st.stiff_retries, "p_resets": st.p_resets, "nonfinite_u": st.nonfinite_u,
         }

@@ -190,6 +190,14 @@ class SOLProblem:
         self.rhs = ca.Function("p_rhs", [x, P, Xi], [Pdot], ["x", "P", "Xi"], ["Pdot"])
         self.control = ca.Function("control", [x, P, Xi], [ctrl], ["x", "P", "Xi"], ["u"])
         self.value = ca.Function("value", [x, P], [value], ["x", "P"], ["V"])
+        # Stiffness bound of the P-ODE at (x, P): its Jacobian is X ↦ X A_c + A_c' X with
+        # A_c = GW − N P − γ/2 I, N = Σ_j (G W_j Φ)(G W_j Φ)'/r_j, whose eigenvalues are
+        # bounded by 2‖A_c‖_∞.  RK4 is stable for dt · bound ≲ 2.5 (see controller).
+        N = sum((ca.mtimes(G, ca.mtimes(Wj[j], phi)) @ ca.mtimes(G, ca.mtimes(Wj[j], phi)).T) / self.r[j]
+                for j in range(m))
+        Ac = GW - ca.mtimes(N, P) - self.gamma / 2 * ca.SX.eye(p)
+        rho = 2 * ca.mmax(ca.sum2(ca.fabs(Ac)))
+        self.stiffness = ca.Function("p_stiffness", [x, P, Xi], [rho], ["x", "P", "Xi"], ["rho"])
 
         # RK4 of P with x and Xi held over the step (the sampled loop of Section 3).
         # Built in MX around the SX right-hand side so the expression does not
@@ -209,7 +217,9 @@ class SOLProblem:
     def stepper(self, substeps: int) -> ca.Function:
         """One control update as a single compiled call: ``substeps`` RK4 steps of P over dt, then u and V.
 
-        ``sol_update(x, P, Xi, dt) -> (P_next, u, V)``, u unsaturated and computed from P_next.
+        ``sol_update(x, P, Xi, dt) -> (P_next, u, V, rho)``: u unsaturated and computed
+        from P_next; rho the stiffness bound at (x, P_next), used to choose the next
+        update's number of substeps.
         """
         if substeps not in self._steppers:
             xm = ca.MX.sym("x", self.n)
@@ -221,8 +231,8 @@ class SOLProblem:
                 Pn = self.rk4(xm, Pn, Xim, dt / substeps)
             self._steppers[substeps] = ca.Function(
                 "sol_update", [xm, Pm, Xim, dt],
-                [Pn, self.control(xm, Pn, Xim), self.value(xm, Pn)],
-                ["x", "P", "Xi", "dt"], ["P_next", "u", "V"])
+                [Pn, self.control(xm, Pn, Xim), self.value(xm, Pn), self.stiffness(xm, Pn, Xim)],
+                ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
         return self._steppers[substeps]
 
     def functions(self) -> dict[str, ca.Function]:
@@ -230,10 +240,11 @@ class SOLProblem:
 
         ``phi(x)->Φ``, ``dphi(x)->∂Φ/∂x``, ``theta(x,u)->Θ``, ``model(x,u,Xi)->ẋ``,
         ``p_rhs(x,P,Xi)->Ṗ``, ``control(x,P,Xi)->u`` (unsaturated), ``value(x,P)->V``,
-        ``p_rk4(x,P,Xi,dt)->P⁺`` and ``sol_update(x,P,Xi,dt)->(P⁺,u,V)``.
+        ``p_stiffness(x,P,Xi)->rho``, ``p_rk4(x,P,Xi,dt)->P⁺`` and
+        ``sol_update(x,P,Xi,dt)->(P⁺,u,V,rho)``.
         """
         return {f.name(): f for f in (self.phi, self.dphi, self.theta, self.model, self.rhs,
-                                      self.control, self.value, self.rk4, self.update)}
+                                      self.control, self.value, self.stiffness, self.rk4, self.update)}
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
         """Clip u to [u_min, u_max]."""

@@ -9,8 +9,14 @@ Choices the paper leaves open, documented here:
 * γ = 0.1 (a small discount; the LQR baseline uses A − γ/2 I).
 * initial set [−π, π] × [−4, 4]; domain D = |x₁| ≤ 4π, |x₂| ≤ 30.
 * tolerance ‖x‖ < 0.05, held for the last second; runs of 10 s; one episode.
-* exploration: a multisine of peak 0.2 for 1 s (40 rad/s² per unit input),
-  first fit after 20 samples, N_d = 200, λ = 0.05, midpoint-paired differences.
+* exploration: a multisine of peak 0.5 for 1 s (the input gain is 40 rad/s² per
+  unit), first fit after 20 samples, N_d = 200, λ = 0.05, midpoint-paired differences.
+  Measured (x₀ = [−0.51, −1.18], seeds 0–19): with peak 0.2 the first fit, from
+  0.1 s of data near upright, cannot tell x₂ from sin x₂ and keeps a spurious
+  cancelling pair (≈ ∓0.45) in ẋ₁ on 2/20 seeds; peak 0.5 or 50 samples before
+  the first fit remove it (0/20). Peak 0.5 costs less (median online J 0.44
+  against 0.63 for 50 samples). A ridge is harmful here: ridge 1e-4 on the
+  normalised columns gave spurious terms on 12/12 seeds and a learned cost of 8500.
 """
 
 from __future__ import annotations
@@ -43,6 +49,6 @@ def system() -> System:
         domain_low=np.array([-4 * np.pi, -30.0]), domain_high=np.array([4 * np.pi, 30.0]),
         tolerance=0.05, duration=10.0, episodes=1,
         settings=SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
-                             derivative="midpoint", explore_amplitude=0.2, explore_time=1.0),
+                             derivative="midpoint", explore_amplitude=0.5, explore_time=1.0),
         notes=__doc__, paper_x0=[[-0.51, -1.18], [3.27, 1.92]],
     )

@@ -1,0 +1,56 @@
+"""The command line: the JSON contract and user errors without tracebacks."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from solcasadi.cli import main
+
+CONTRACT = {"system", "x0", "seed", "regulated", "time_to_regulate", "cost", "duration", "steps",
+            "wall_time", "episodes_used", "identified", "value_function", "final_state"}
+
+
+def test_run_json_contract(capsys, tmp_path):
+    assert main(["run", "pendulum", "--seed", "3", "--duration", "4", "--json", "--plot", str(tmp_path)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert CONTRACT <= set(res)
+    assert res["system"] == "pendulum" and res["seed"] == 3 and len(res["x0"]) == 2
+    assert res["steps"] == 800 and res["duration"] == pytest.approx(4.0)
+    assert res["identified"][0].startswith("ẋ1 = ") and res["value_function"].startswith("V(x) = ")
+    assert all((tmp_path / f).stat().st_size > 0 for f in ("pendulum_states.png", "pendulum_vpe.png"))
+
+
+def test_run_default_x0_drawn_from_seed(capsys):
+    main(["run", "pendulum", "--seed", "11", "--duration", "1", "--json"])
+    a = json.loads(capsys.readouterr().out)
+    main(["run", "pendulum", "--seed", "11", "--duration", "1", "--json"])
+    b = json.loads(capsys.readouterr().out)
+    assert a["x0"] == b["x0"] and abs(a["x0"][0]) <= 3.1416 and abs(a["x0"][1]) <= 4
+
+
+def test_compare_lqr_json(capsys, tmp_path):
+    assert main(["compare-lqr", "pendulum", "--x0", "3.27", "1.92", "--json", "--plot", str(tmp_path)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for key in ("lqr", "sol", "sol_online"):
+        assert {"cost", "regulated", "time_to_regulate"} <= set(res[key])
+    assert (tmp_path / "compare_lqr_3.27_1.92.png").exists()
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["run", "nosuch"], "invalid choice: 'nosuch'"),
+    (["run", "pendulum", "--x0", "1", "abc"], "'abc' is not a number"),
+    (["run", "pendulum", "--x0", "1", "nan"], "not a finite number"),
+    (["run", "pendulum", "--x0", "1", "2", "3"], "x0 for pendulum must have 2 entries, got 3"),
+    (["run", "pendulum", "--seed", "-1"], "must be >= 0"),
+    (["run", "pendulum", "--duration", "0"], "must be > 0"),
+    (["compare-lqr", "pendulum"], "--x0"),
+    (["sweep", "pendulum", "--seeds", "0"], "must be >= 1"),
+])
+def test_user_errors_one_line_no_traceback(argv, fragment):
+    p = subprocess.run([sys.executable, "-m", "solcasadi.cli", *argv], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert fragment in p.stderr
+    assert "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("solcasadi")

@@ -1,0 +1,43 @@
+"""The paper's Example 1: regulation, the LQR comparison, a success rate."""
+
+import numpy as np
+import pytest
+
+import solcasadi as sc
+from solcasadi.runner import compare_lqr, sweep
+
+
+@pytest.mark.parametrize("x0", [[-0.51, -1.18], [3.27, 1.92]])
+def test_paper_comparison(x0):
+    res, trajs = compare_lqr("pendulum", x0, seed=0)
+    for key in ("lqr", "sol", "sol_online"):
+        assert res[key]["regulated"], key
+        assert np.linalg.norm(res[key]["final_state"]) < 0.05
+    if x0 == [3.27, 1.92]:
+        # the paper's claim: away from the equilibrium the learned SOL controller costs less than LQR
+        assert res["sol"]["cost"] < res["lqr"]["cost"]
+    # same plant, same cost: LQR cost recomputed by trapezoid on its samples agrees with the RK4 quadrature
+    tr = trajs["lqr"]
+    e = np.exp(-0.1 * tr.t[:-1]) * (np.sum(tr.x[:-1] ** 2, axis=1) + 2.0 * tr.u[:, 0] ** 2)
+    assert np.sum(e) * 0.005 == pytest.approx(res["lqr"]["cost"], rel=2e-2)
+
+
+def test_lqr_gain_is_python_control_on_casadi_linearisation():
+    import control
+    system = sc.get_system("pendulum")
+    A = np.array([[0.0, -1.0], [-19.6, -1.0]])
+    B = np.array([[0.0], [40.0]])
+    K, _, _ = control.lqr(A - 0.05 * np.eye(2), B, np.eye(2), np.array([[2.0]]))
+    np.testing.assert_allclose(system.lqr().K, K, rtol=1e-10)
+
+
+def test_success_rate_on_seeded_starts():
+    res = sweep("pendulum", seeds=10, first_seed=200, workers=1, with_lqr=False)
+    assert res["success_rate"] == 1.0, res["failed_seeds"]
+
+
+def test_sweep_parallel_equals_serial():
+    a = sweep("pendulum", seeds=2, first_seed=7, workers=1, with_lqr=True, duration=3.0)
+    b = sweep("pendulum", seeds=2, first_seed=7, workers=2, with_lqr=True, duration=3.0)
+    strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
+    assert strip(a) == strip(b)
