@@ -185,6 +185,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("solcasadi: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:         # output piped into head & co.: stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":
