@@ -13,7 +13,8 @@ import numpy as np
 
 from .exceptions import DimensionError, ParameterError
 from .exploration import Multisine
-from .identify import DERIVATIVES, OnlineIdentifier, derivative_sample
+from .fastcall import FastFunction
+from .identify import DERIVATIVES, OnlineIdentifier, derivative_sample, sample_function
 from .problem import SOLProblem
 from .readable import equations, value_function
 
@@ -134,7 +135,7 @@ def _plausible(P: np.ndarray, limit: float) -> bool:
     so a negative diagonal entry means RK4 overshot on a stiff step even when
     the result is finite and bounded (seen: 0 → 8000 → −1293 around P* = 2000).
     """
-    if not np.all(np.isfinite(P)):
+    if not np.isfinite(P).all():
         return False
     big = np.abs(P).max(initial=0.0)
     return big <= limit and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
@@ -151,6 +152,10 @@ class SOLController:
         Tuning of the loop.
     P0 : array_like, shape (p, p), optional
         Initial P (default zeros, the paper's choice).
+    native : bool, optional
+        Compile the per-sample and per-update functions to native code (needs a C
+        compiler; cached on disk, see :mod:`solcasadi.fastcall`).  Same results,
+        several times faster; default False.
 
     Examples
     --------
@@ -160,7 +165,8 @@ class SOLController:
     ...     x = plant(x, u)           # anything: simulator or hardware
     """
 
-    def __init__(self, problem: SOLProblem, settings: SOLSettings | None = None, P0=None):
+    def __init__(self, problem: SOLProblem, settings: SOLSettings | None = None, P0=None,
+                 native: bool = False):
         if not isinstance(problem, SOLProblem):
             raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
         self.problem = problem
@@ -178,7 +184,14 @@ class SOLController:
         self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
                                            s.admit_tol, s.admit_floor, s.ridge)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
-        self._update = problem.stepper(s.p_substeps)
+        # One compiled call per sample (derivative pairing, Θ, prediction error) and one
+        # per control update (all RK4 substeps of P, u, V and the stiffness bound).
+        self.native = native
+        self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
+        self._update = FastFunction(problem.stepper(s.p_substeps), native)
+        self._finer: dict[int, FastFunction] = {}      # rare stiff updates: not worth compiling
+        self._stiffness = FastFunction(problem.stiffness, native)
+        self._xdot_zero = np.zeros(problem.n)
         self.learning = True        # identification on; False freezes the model
         self.adapt_P = True         # P-ODE on; False freezes P
         self.stats = ControllerStats()
@@ -225,9 +238,11 @@ class SOLController:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
         if self._prev_x is not None and self.learning:
-            xs, yd = derivative_sample(s.derivative, self._prev_x, xt, s.h, xdot)
-            theta = np.asarray(pr.theta(xs, self._u)).ravel()
-            _, self.last_error = self.identifier.observe(theta, yd)
+            if xdot is None and s.derivative == "exact":
+                derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
+            theta, yd, err = self._sample(self._prev_x, xt, self._u,
+                                          self._xdot_zero if xdot is None else xdot, self.identifier.Xi)
+            _, self.last_error = self.identifier.observe(theta.ravel(), yd.ravel(), float(err[0, 0]))
         if self._k % s.control_every == 0:
             changed = self.learning and self.identifier.fit()
             self._control_update(xt, changed)
@@ -249,7 +264,7 @@ class SOLController:
             V = float(pr.value(xt, P))
         self.P, self.V = P, V
         u = pr.saturate(u + self.explore(self._t_total))
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             self.stats.nonfinite_u += 1
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
@@ -266,7 +281,7 @@ class SOLController:
         """
         pr, s = self.problem, self.settings
         if model_changed or self._rho is None:
-            self._rho = float(pr.stiffness(xt, self.P, Xi))
+            self._rho = float(self._stiffness(xt, self.P, Xi)[0][0, 0])
         n = s.p_substeps
         need = dt * self._rho / _RK4_STABLE if np.isfinite(self._rho) else np.inf
         while n < need and n < _MAX_SUBSTEPS:
@@ -275,12 +290,16 @@ class SOLController:
             self.stats.stiff_updates += 1
         for attempt in range(4):
             m = min(n * 4 ** attempt, _MAX_SUBSTEPS * 4)
-            f = self._update if m == s.p_substeps else pr.stepper(m)
+            if m == s.p_substeps:
+                f = self._update
+            else:
+                if m not in self._finer:
+                    self._finer[m] = FastFunction(pr.stepper(m))
+                f = self._finer[m]
             Pn, u, V, rho = f(xt, self.P, Xi, dt)
-            Pn = Pn.full()
             if _plausible(Pn, s.p_limit):
-                self._rho = float(rho)
-                return Pn, u.full().ravel(), float(V)
+                self._rho = float(rho[0, 0])
+                return Pn.copy(), u.ravel().copy(), float(V[0, 0])
             self.stats.stiff_retries += 1
         self.stats.p_resets += 1
         P = self.P0.copy()
@@ -296,7 +315,7 @@ class SOLController:
         if a.shape not in ((n,), (n, 1)):
             raise DimensionError(f"{name} must have shape ({n},), got {a.shape}")
         a = a.reshape(n)
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ParameterError(f"{name} must be finite, got {a} (a sensor fault?); the controller state is unchanged")
         return a
 

@@ -17,12 +17,13 @@ The model is ẋ = Ξ Θ(x,u), Θ = [Φ; Φu_1; ...; Φu_m], Ξ = [W, W_1, ..., 
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
 from .exceptions import ParameterError
 
-__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "DERIVATIVES"]
+__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function", "DERIVATIVES"]
 
 DERIVATIVES = ("midpoint", "backward", "exact")
 
@@ -49,6 +50,30 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
     raise ParameterError(f"derivative must be one of {DERIVATIVES}, got {method!r}")
 
 
+def sample_function(problem, method: str, h: float) -> ca.Function:
+    """One sample's regression row as a casadi.Function (the hot path of the online loop).
+
+    ``id_sample(x_prev, x_now, u, xdot, Xi) -> (theta, y, err)``: the pairing of
+    :func:`derivative_sample` (``xdot`` is used only by 'exact'), Θ at the paired
+    state with the held input u, and the prediction error ‖y − ΞΘ‖.
+    """
+    if method not in DERIVATIVES:
+        raise ParameterError(f"derivative must be one of {DERIVATIVES}, got {method!r}")
+    n, m, K = problem.n, problem.m, problem.K
+    xp, xn, xd = ca.SX.sym("x_prev", n), ca.SX.sym("x_now", n), ca.SX.sym("xdot", n)
+    u, Xi = ca.SX.sym("u", m), ca.SX.sym("Xi", n, K)
+    if method == "midpoint":
+        xs, y = 0.5 * (xp + xn), (xn - xp) / h
+    elif method == "backward":
+        xs, y = xp, (xn - xp) / h
+    else:
+        xs, y = xn, xd
+    theta = problem.theta(xs, u)
+    err = ca.norm_2(y - ca.mtimes(Xi, theta))
+    return ca.Function("id_sample", [xp, xn, u, xd, Xi], [theta, y, err],
+                       ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err"])
+
+
 class Database:
     """A FIFO database of at most ``capacity`` regression samples (Θ row, ẋ row).
 
@@ -65,6 +90,8 @@ class Database:
         self.xdot = np.zeros((self.capacity, n))
         self.G = np.zeros((K, K))
         self.B = np.zeros((K, n))
+        self._tG = np.empty((K, K))
+        self._tB = np.empty((K, n))
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -75,14 +102,14 @@ class Database:
         i = self._head
         if self.size == self.capacity:
             old_t, old_y = self.theta[i], self.xdot[i]
-            self.G -= np.outer(old_t, old_t)
-            self.B -= np.outer(old_t, old_y)
+            self.G -= np.multiply.outer(old_t, old_t, out=self._tG)
+            self.B -= np.multiply.outer(old_t, old_y, out=self._tB)
         else:
             self.size += 1
         self.theta[i] = theta
         self.xdot[i] = xdot
-        self.G += np.outer(theta, theta)
-        self.B += np.outer(theta, xdot)
+        self.G += np.multiply.outer(self.theta[i], self.theta[i], out=self._tG)
+        self.B += np.multiply.outer(self.theta[i], self.xdot[i], out=self._tB)
         self._head = (i + 1) % self.capacity
         self.total_added += 1
         self._updates += 1
@@ -208,9 +235,13 @@ class OnlineIdentifier:
         """True once a first fit was accepted."""
         return self.fits > 0
 
-    def observe(self, theta: np.ndarray, xdot: np.ndarray) -> tuple[bool, float]:
-        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖)."""
-        err = float(np.linalg.norm(xdot - self.Xi @ theta))
+    def observe(self, theta: np.ndarray, xdot: np.ndarray, err: float | None = None) -> tuple[bool, float]:
+        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
+
+        ``err`` may be passed when already computed (the compiled sample function does).
+        """
+        if err is None:
+            err = float(np.linalg.norm(xdot - self.Xi @ theta))
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:

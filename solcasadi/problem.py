@@ -173,46 +173,65 @@ class SOLProblem:
         Xi = ca.SX.sym("Xi", n, K)
         W = Xi[:, :p]
         Wj = [Xi[:, p * (j + 1):p * (j + 2)] for j in range(m)]
-
         theta = ca.vertcat(phi, *[phi * u[j] for j in range(m)])
-        GW = ca.mtimes(G, W)                                     # p×p
-        PGb = [ca.mtimes(P, ca.mtimes(G, ca.mtimes(Wj[j], phi))) for j in range(m)]  # P G W_j Φ, p×1
-        quad = sum((PGb[j] @ PGb[j].T) / self.r[j] for j in range(m))
-        Pdot = (ca.DM(self.Qbar) + ca.mtimes(P, GW) + ca.mtimes(GW.T, P)
-                - self.gamma * P - quad)
-        ctrl = ca.vertcat(*[-ca.dot(phi, PGb[j]) / self.r[j] for j in range(m)])
-        value = ca.dot(phi, ca.mtimes(P, phi))
 
         self.phi = ca.Function("phi", [x], [phi], ["x"], ["phi"])
         self.dphi = ca.Function("dphi", [x], [G], ["x"], ["dphi"])
         self.theta = ca.Function("theta", [x, u], [theta], ["x", "u"], ["theta"])
         self.model = ca.Function("model", [x, u, Xi], [ca.mtimes(Xi, theta)], ["x", "u", "Xi"], ["xdot"])
-        self.rhs = ca.Function("p_rhs", [x, P, Xi], [Pdot], ["x", "P", "Xi"], ["Pdot"])
-        self.control = ca.Function("control", [x, P, Xi], [ctrl], ["x", "P", "Xi"], ["u"])
-        self.value = ca.Function("value", [x, P], [value], ["x", "P"], ["V"])
-        # Stiffness bound of the P-ODE at (x, P): its Jacobian is X ↦ X A_c + A_c' X with
-        # A_c = GW − N P − γ/2 I, N = Σ_j (G W_j Φ)(G W_j Φ)'/r_j, whose eigenvalues are
-        # bounded by 2‖A_c‖_∞.  RK4 is stable for dt · bound ≲ 2.5 (see controller).
-        N = sum((ca.mtimes(G, ca.mtimes(Wj[j], phi)) @ ca.mtimes(G, ca.mtimes(Wj[j], phi)).T) / self.r[j]
-                for j in range(m))
-        Ac = GW - ca.mtimes(N, P) - self.gamma / 2 * ca.SX.eye(p)
-        rho = 2 * ca.mmax(ca.sum2(ca.fabs(Ac)))
-        self.stiffness = ca.Function("p_stiffness", [x, P, Xi], [rho], ["x", "P", "Xi"], ["rho"])
+        self.value = ca.Function("value", [x, P], [ca.dot(phi, ca.mtimes(P, phi))], ["x", "P"], ["V"])
 
-        # RK4 of P with x and Xi held over the step (the sampled loop of Section 3).
-        # Built in MX around the SX right-hand side so the expression does not
-        # expand four-fold (keeps generated C small).
-        xm, Pm, Xim = ca.MX.sym("x", n), ca.MX.sym("P", p, p), ca.MX.sym("Xi", n, K)
+        # Over one control update x and Ξ are held, so the state-dependent parts of the
+        # P-ODE are computed once (in SX, where ∂Φ/∂x is sparse and symbolic):
+        #   M = (∂Φ/∂x) W,  g_j = (∂Φ/∂x) W_j Φ   (so the paper's middle factor is N = Σ_j g_j g_j'/r_j)
+        # and the RK4 stages only need, for symmetric P,
+        #   Ṗ = Q̄ + X + X' − γP − (Pg) R⁻¹ (Pg)',   X = P M
+        # one p³ product per stage (X' = M'P exactly, N has rank m) as dense MX
+        # products: compact loops in generated C instead of a p³-term expansion.
+        g = ca.horzcat(*[ca.mtimes(G, ca.mtimes(Wj[j], phi)) for j in range(m)])   # p×m
+        Mx = ca.mtimes(G, W)
+        self.terms = ca.Function("p_terms", [x, Xi], [Mx, g, phi], ["x", "Xi"], ["M", "g", "phi"])
+
+        Pm, Mm, gm = ca.MX.sym("P", p, p), ca.MX.sym("M", p, p), ca.MX.sym("g", p, m)
+        Xm = ca.mtimes(Pm, Mm)
+        Pg = ca.mtimes(Pm, gm)
+        Pdot = (ca.DM(self.Qbar) + Xm + Xm.T - self.gamma * Pm
+                - ca.mtimes(Pg, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), Pg.T)))
+        self.rhs_terms = ca.Function("p_rhs_terms", [Pm, Mm, gm], [Pdot], ["P", "M", "g"], ["Pdot"])
+
+        xm, Xim = ca.MX.sym("x", n), ca.MX.sym("Xi", n, K)
+        M_, g_, phi_ = self.terms(xm, Xim)
+        self.rhs = ca.Function("p_rhs", [xm, Pm, Xim], [self.rhs_terms(Pm, M_, g_)], ["x", "P", "Xi"], ["Pdot"])
+        self.control = ca.Function("control", [xm, Pm, Xim], [self._control(Pm, g_, phi_)],
+                                   ["x", "P", "Xi"], ["u"])
+        # Stiffness bound of the P-ODE at (x, P): its Jacobian is X ↦ X A_c + A_c' X with
+        # A_c = M − N P − γ/2 I, whose eigenvalues are bounded by 2‖A_c‖_∞.  RK4 is stable
+        # for dt · bound ≲ 2.5 (see controller).
+        self.stiffness = ca.Function("p_stiffness", [xm, Pm, Xim], [self._rho(Pm, M_, g_)],
+                                     ["x", "P", "Xi"], ["rho"])
         dt = ca.MX.sym("dt")
-        k1 = self.rhs(xm, Pm, Xim)
-        k2 = self.rhs(xm, Pm + dt / 2 * k1, Xim)
-        k3 = self.rhs(xm, Pm + dt / 2 * k2, Xim)
-        k4 = self.rhs(xm, Pm + dt * k3, Xim)
-        Pn = Pm + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        Pn = 0.5 * (Pn + Pn.T)
-        self.rk4 = ca.Function("p_rk4", [xm, Pm, Xim, dt], [Pn], ["x", "P", "Xi", "dt"], ["P_next"])
+        self.rk4 = ca.Function("p_rk4", [xm, Pm, Xim, dt], [self._rk4(Pm, M_, g_, dt)],
+                               ["x", "P", "Xi", "dt"], ["P_next"])
         self._steppers: dict[int, ca.Function] = {}
         self.update = self.stepper(1)
+
+    def _control(self, P, g, phi):
+        # u_j = −r_j⁻¹ Φ' P (∂Φ/∂x) W_j Φ = −r_j⁻¹ g_j' P Φ  (P symmetric)
+        return -ca.mtimes(g.T, ca.mtimes(P, phi)) / ca.DM(self.r)
+
+    def _rho(self, P, M, g):
+        # N P = g R⁻¹ (P g)'
+        Ac = M - ca.mtimes(g, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), ca.mtimes(P, g).T)) \
+            - self.gamma / 2 * ca.MX.eye(self.p)
+        return 2 * ca.mmax(ca.sum2(ca.fabs(Ac)))
+
+    def _rk4(self, P, M, g, dt):
+        k1 = self.rhs_terms(P, M, g)
+        k2 = self.rhs_terms(P + dt / 2 * k1, M, g)
+        k3 = self.rhs_terms(P + dt / 2 * k2, M, g)
+        k4 = self.rhs_terms(P + dt * k3, M, g)
+        Pn = P + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return 0.5 * (Pn + Pn.T)
 
     def stepper(self, substeps: int) -> ca.Function:
         """One control update as a single compiled call: ``substeps`` RK4 steps of P over dt, then u and V.
@@ -226,12 +245,14 @@ class SOLProblem:
             Pm = ca.MX.sym("P", self.p, self.p)
             Xim = ca.MX.sym("Xi", self.n, self.K)
             dt = ca.MX.sym("dt")
+            M, g, phi = self.terms(xm, Xim)
             Pn = Pm
             for _ in range(substeps):
-                Pn = self.rk4(xm, Pn, Xim, dt / substeps)
+                Pn = self._rk4(Pn, M, g, dt / substeps)
+            V = ca.dot(phi, ca.mtimes(Pn, phi))
             self._steppers[substeps] = ca.Function(
                 "sol_update", [xm, Pm, Xim, dt],
-                [Pn, self.control(xm, Pn, Xim), self.value(xm, Pn), self.stiffness(xm, Pn, Xim)],
+                [Pn, self._control(Pn, g, phi), V, self._rho(Pn, M, g)],
                 ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
         return self._steppers[substeps]
 
@@ -240,11 +261,14 @@ class SOLProblem:
 
         ``phi(x)->Φ``, ``dphi(x)->∂Φ/∂x``, ``theta(x,u)->Θ``, ``model(x,u,Xi)->ẋ``,
         ``p_rhs(x,P,Xi)->Ṗ``, ``control(x,P,Xi)->u`` (unsaturated), ``value(x,P)->V``,
-        ``p_stiffness(x,P,Xi)->rho``, ``p_rk4(x,P,Xi,dt)->P⁺`` and
-        ``sol_update(x,P,Xi,dt)->(P⁺,u,V,rho)``.
+        ``p_stiffness(x,P,Xi)->rho``, ``p_rk4(x,P,Xi,dt)->P⁺``,
+        ``sol_update(x,P,Xi,dt)->(P⁺,u,V,rho)``, and the pieces the last ones are
+        built from: ``p_terms(x,Xi)->(M,g,Φ)`` and ``p_rhs_terms(P,M,g)->Ṗ``.
+        P must be symmetric (the P-ODE keeps it so).
         """
         return {f.name(): f for f in (self.phi, self.dphi, self.theta, self.model, self.rhs,
-                                      self.control, self.value, self.stiffness, self.rk4, self.update)}
+                                      self.control, self.value, self.stiffness, self.rk4, self.update,
+                                      self.terms, self.rhs_terms)}
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
         """Clip u to [u_min, u_max]."""

@@ -86,7 +86,7 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
     s = (settings or system.settings).with_(seed=seed)
     if exact_derivative:
         s = s.with_(derivative="exact")
-    ctrl = SOLController(system.problem(), s)
+    ctrl = system.controller(seed, s)
     t0 = time.perf_counter()
     for ep in range(1, K + 1):
         if ep > 1:

@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 from .exceptions import DimensionError, ParameterError
+from .fastcall import FastFunction
 
 __all__ = ["Plant", "Trajectory", "simulate", "regulation"]
 
@@ -33,9 +34,12 @@ class Plant:
         Reference state.
     substeps : int
         RK4 steps per sample period.
+    native : bool
+        Compile the RK4 step to native code (see :mod:`solcasadi.fastcall`).
     """
 
-    def __init__(self, f: ca.Function, Q, R, gamma=0.0, x_ref=None, substeps: int = 1):
+    def __init__(self, f: ca.Function, Q, R, gamma=0.0, x_ref=None, substeps: int = 1,
+                 native: bool = False):
         self.f = f
         self.n = f.size1_in(0)
         self.m = f.size1_in(1)
@@ -63,10 +67,17 @@ class Plant:
             J = J + inc[n]
             ta = ta + dt
         self.step = ca.Function("plant_rk4", [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"])
+        self._fast = FastFunction(self.step, native)
+        self._fast_f = FastFunction(f)
+
+    def advance(self, x, u, t: float, h: float) -> tuple[np.ndarray, float]:
+        """One RK4 sample period with u held: (x_next, cost increment)."""
+        xn, dJ = self._fast(x, u, t, h)
+        return xn.ravel().copy(), float(dJ[0, 0])
 
     def xdot(self, x, u) -> np.ndarray:
         """ẋ = f(x, u)."""
-        return np.asarray(self.f(x, u)).ravel()
+        return self._fast_f(x, u)[0].ravel().copy()
 
 
 @dataclass
@@ -145,7 +156,7 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.shape != (n,):
         raise DimensionError(f"x0 must have {n} entries, got {x.shape}")
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         raise ParameterError(f"x0 must be finite, got {x}")
     if not duration > 0:
         raise ParameterError(f"duration must be > 0, got {duration}")
@@ -166,17 +177,16 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
         U[k] = u
         if has_P:
             Ps[k], Vs[k], E[k] = controller.P, controller.V, controller.last_error
-        xn, dJ = plant.step(x, u, ts[k], h)
-        x = xn.full().ravel()
-        J[k + 1] = J[k] + float(dJ)
+        x, dJ = plant.advance(x, u, ts[k], h)
+        J[k + 1] = J[k] + dJ
         X[k + 1] = x
         u_prev = u
         if progress is not None:
             progress(k + 1)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             stop, k_end = "diverged", k + 1
             break
-        if domain is not None and (np.any(x < domain[0]) or np.any(x > domain[1])):
+        if domain is not None and ((x < domain[0]).any() or (x > domain[1]).any()):
             stop, k_end = "domain", k + 1
             break
     if has_P:

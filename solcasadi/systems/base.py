@@ -17,6 +17,7 @@ import numpy as np
 
 from ..bases import Bases
 from ..controller import SOLController, SOLSettings
+from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
 from ..problem import SOLProblem
 from ..simulate import Plant
@@ -93,15 +94,20 @@ class System:
         return SOLProblem(self.make_bases(), self.m, self.Q, self.R, self.gamma, self.x_ref,
                           self.u_min, self.u_max)
 
-    def plant(self) -> Plant:
-        """The true plant with this system's cost, for simulation."""
-        return Plant(self.f(), self.Q, np.diag(self.R), self.gamma, self.x_ref)
+    def plant(self, native: bool | None = None) -> Plant:
+        """The true plant with this system's cost, for simulation (native code if a compiler is there)."""
+        return Plant(self.f(), self.Q, np.diag(self.R), self.gamma, self.x_ref,
+                     native=native_available() if native is None else native)
 
     def controller(self, seed: int = 0, settings: SOLSettings | None = None,
-                   problem: SOLProblem | None = None) -> SOLController:
-        """A fresh SOL controller with this system's settings and the given exploration seed."""
+                   problem: SOLProblem | None = None, native: bool | None = None) -> SOLController:
+        """A fresh SOL controller with this system's settings and the given exploration seed.
+
+        ``native`` (default: whether a C compiler is there) compiles its hot functions.
+        """
         s = (settings or self.settings).with_(seed=seed)
-        return SOLController(problem or self.problem(), s)
+        return SOLController(problem or self.problem(), s,
+                             native=native_available() if native is None else native)
 
     def lqr(self) -> LQRController:
         """The LQR baseline on the true linearisation at x_ref (python-control)."""
