@@ -86,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
     s.add_argument("--json", action="store_true")
+
+    b = sub.add_parser("bench", help="speed of the online loop, as ratios against plain numpy")
+    b.add_argument("--systems", nargs="+", choices=SYSTEMS, metavar="SYSTEM", help="default: all")
+    b.add_argument("--repeat", type=_positive_int, default=30, help="timing batches per median (default 30)")
+    b.add_argument("--scaling", action="store_true", help="also the P-update cost against p, beside RLS")
+    b.add_argument("--sweep", action="store_true", help="also a 20-seed pendulum sweep, 2 workers against serial")
+    b.add_argument("--plot", metavar="DIR", help="write the scaling plot into DIR")
+    b.add_argument("--json", action="store_true")
     return p
 
 
@@ -173,12 +181,58 @@ def _cmd_sweep(a) -> int:
     return 0
 
 
+def _cmd_bench(a) -> int:
+    from .bench import bench_all, scaling_study, sweep_speedup
+    res = bench_all(a.systems, a.repeat, progress=not a.json)
+    if a.scaling or a.plot:
+        plot = os.path.join(a.plot, "scaling.png") if a.plot else None
+        if plot:
+            os.makedirs(a.plot, exist_ok=True)
+        res["scaling"] = scaling_study(plot=plot)
+    if a.sweep:
+        res["sweep"] = sweep_speedup()
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print("medians; ratios are numpy baseline time / ours, measured in the same run")
+    for name, r in res["systems"].items():
+        print(f"{name} (p = {r['p']}, K = {r['K']}, native = {r['native']}):")
+        print(f"  (a) control update, compiled from Python  {r['control_update_us']:9.1f} µs   "
+              f"×{r['control_update_ratio_vs_numpy']:.1f} vs numpy")
+        print(f"  (b) control update, numpy                 {r['numpy_control_update_us']:9.1f} µs")
+        if r["c_step_us"] is not None:
+            print(f"  (c) generated C step in a C loop          {r['c_step_us']:9.3f} µs   "
+                  f"×{r['c_step_ratio_vs_numpy']:.0f} vs numpy")
+        for N, d in r["identification"].items():
+            print(f"  (d) N_d = {N:>4}: add {d['add_sample_us']:6.1f} µs, refit {d['refit_us']:7.1f} µs; "
+                  f"numpy full refit {d['numpy_full_refit_us']:8.1f} µs (×{d['refit_speedup']:.1f})")
+        print(f"  (e) learning run: {r['learning_run_simulated_s']:.1f} s simulated in "
+              f"{r['learning_run_wall_s']:.2f} s wall = {r['real_time_factor']:.0f}× real time")
+        print(f"  online control update with identification: ×{r['speedup_vs_numpy']:.1f} vs numpy "
+              f"(N_d = {r['identification_database_size']})")
+    if "scaling" in res:
+        sc = res["scaling"]
+        print(f"scaling: SOL P update ~ p^{sc['sol_exponent_in_p']:.2f} = L^{sc['sol_exponent_in_L']:.2f}; "
+              f"RLS update ~ L^{sc['rls_exponent_in_L']:.2f}")
+        for row in sc["rows"]:
+            print(f"  p = {row['p']:3d}  L = {row['L']:5d}  SOL {row['sol_p_update_us']:9.1f} µs   "
+                  f"RLS {row['rls_update_us']:9.1f} µs")
+        if sc.get("plot"):
+            print(f"  wrote {sc['plot']}")
+    if "sweep" in res:
+        sw = res["sweep"]
+        print(f"sweep of {sw['seeds']} pendulum seeds: {sw['workers']} workers {sw['parallel_s']:.1f} s vs serial "
+              f"{sw['serial_s']:.1f} s (×{sw['ratio']:.2f}); identical results: {sw['identical']}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
     parser = _parser()
     a = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep}[a.command](a)
+        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
+                "bench": _cmd_bench}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {e}", file=sys.stderr)
         return 2

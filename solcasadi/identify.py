@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from .exceptions import ParameterError
 
@@ -165,29 +164,46 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     ds = np.where(usable, d, 1.0)
     Gs = G / np.outer(ds, ds)
     Bs = B / ds[:, None]
+    if ridge > 0:
+        Gs = Gs + ridge * np.eye(K)
     Xi = np.zeros((n, K))
-    for i in range(n):
-        active = usable.copy()
-        for _ in range(max_iter):
-            c = np.zeros(K)
-            if active.any():
-                c[active] = _solve(Gs[np.ix_(active, active)], Bs[active, i], ridge)
-            coef = c / ds
-            new_active = active & (np.abs(coef) >= threshold)
-            if np.array_equal(new_active, active):
-                break
-            active = new_active
-        Xi[i] = np.where(active, coef, 0.0)
+    # Each output iterates its own active set; outputs that share one are solved
+    # together (all start on the usable columns, so the first pass is one solve).
+    groups = [(usable, list(range(n)))]
+    for _ in range(max_iter):
+        if not groups:
+            break
+        regroup: dict[bytes, tuple[np.ndarray, list[int]]] = {}
+        for active, outs in groups:
+            idx = np.flatnonzero(active)
+            if idx.size == 0:
+                continue                                  # nothing left: those outputs stay zero
+            C = _solve(Gs[idx[:, None], idx], Bs[idx[:, None], outs]) / ds[idx, None]
+            keep = np.abs(C) >= threshold
+            for col, i in enumerate(outs):
+                if keep[:, col].all():
+                    Xi[i, idx] = C[:, col]                # converged for this output
+                    continue
+                new_active = np.zeros(K, bool)
+                new_active[idx[keep[:, col]]] = True
+                regroup.setdefault(new_active.tobytes(), (new_active, []))[1].append(i)
+        groups = list(regroup.values())
+    for active, outs in groups:                           # not converged within max_iter
+        idx = np.flatnonzero(active)
+        if idx.size:
+            C = _solve(Gs[idx[:, None], idx], Bs[idx[:, None], outs]) / ds[idx, None]
+            Xi[np.ix_(outs, idx)] = np.where(np.abs(C) >= threshold, C, 0.0).T
     return Xi
 
 
-def _solve(A: np.ndarray, b: np.ndarray, ridge: float) -> np.ndarray:
-    if ridge > 0:
-        A = A + ridge * np.eye(len(A))
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     try:
-        return sla.cho_solve(sla.cho_factor(A, check_finite=False), b, check_finite=False)
-    except (np.linalg.LinAlgError, ValueError):
-        return np.linalg.lstsq(A, b, rcond=None)[0]   # rank-deficient: minimum-norm solution
+        x = np.linalg.solve(A, b)
+        if np.isfinite(x).all():
+            return x
+    except np.linalg.LinAlgError:
+        pass
+    return np.linalg.lstsq(A, b, rcond=None)[0]       # rank-deficient: minimum-norm solution
 
 
 class OnlineIdentifier:

@@ -1,0 +1,267 @@
+"""``solcasadi bench``: where the time of the online loop goes, as ratios against plain numpy.
+
+For each benchmark system it measures medians of
+
+(a) one control update through our compiled path, called from Python
+    (all RK4 substeps of P, the control law, V): ``FastFunction(sol_update)``;
+(b) the baseline a user would write: the paper's formulas in numpy
+    (Φ and ∂Φ/∂x from a CasADi call, the P-ODE stages as numpy matrix products);
+(c) the generated C step in a C loop, when the code generator is available;
+(d) identification per admitted sample and per refit, at N_d = 100, 300, 1000:
+    ours (normal equations updated in O(K²), STLSQ on the K×K system) against a
+    numpy refit of the whole database (least squares on N_d×K rows per STLSQ pass);
+(e) a whole learning run's real-time factor (simulated s per wall s).
+
+Each is printed as a ratio against the numpy baseline of the same run: absolute
+times are noisy on shared machines.  ``speedup_vs_numpy`` compares one online
+control update, identification included: ours (one sample added + refit on the
+normal equations + compiled P step) against numpy (full refit + numpy P step).
+
+The numpy baseline lives here, not in the library.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .fastcall import FastFunction, native_available
+from .identify import Database, stlsq
+from .systems import SYSTEMS, get_system
+
+__all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup"]
+
+
+def _median_time(fn, repeat: int, inner: int = 1) -> float:
+    """Median seconds per call over ``repeat`` batches of ``inner`` calls."""
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        ts.append((time.perf_counter() - t0) / inner)
+    return float(np.median(ts))
+
+
+# --- the numpy baseline ---------------------------------------------------------------
+class NumpyBaseline:
+    """The paper's formulas in numpy: what a user would write without solcasadi's symbolic path."""
+
+    def __init__(self, problem):
+        self.pr = problem
+        self.phi_G = ca.Function("phi_G", [problem.bases.x], [problem.bases.phi, problem.bases.jacobian])
+
+    def update(self, x, P, Xi, dt, substeps):
+        pr = self.pr
+        phi, G = (np.asarray(a) for a in self.phi_G(x))
+        phi = phi.ravel()
+        p, m = pr.p, pr.m
+        W = Xi[:, :p]
+        S = sum(np.outer(Xi[:, p * (j + 1):p * (j + 2)] @ phi, Xi[:, p * (j + 1):p * (j + 2)] @ phi) / pr.r[j]
+                for j in range(m))
+
+        def rhs(P):
+            return pr.Qbar + P @ G @ W + W.T @ G.T @ P - pr.gamma * P - P @ G @ S @ G.T @ P
+
+        h = dt / substeps
+        for _ in range(substeps):
+            k1 = rhs(P); k2 = rhs(P + h / 2 * k1); k3 = rhs(P + h / 2 * k2); k4 = rhs(P + h * k3)
+            P = P + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            P = 0.5 * (P + P.T)
+        u = np.array([-phi @ P @ G @ Xi[:, p * (j + 1):p * (j + 2)] @ phi / pr.r[j] for j in range(m)])
+        return P, u, phi @ P @ phi
+
+    @staticmethod
+    def refit(T, Y, lam, max_iter=20):
+        """STLSQ by least squares on the whole database (numpy lstsq per pass and output)."""
+        n, K = Y.shape[1], T.shape[1]
+        Xi = np.zeros((n, K))
+        for i in range(n):
+            active = np.ones(K, bool)
+            for _ in range(max_iter):
+                c = np.zeros(K)
+                c[active] = np.linalg.lstsq(T[:, active], Y[:, i], rcond=None)[0]
+                new = active & (np.abs(c) >= lam)
+                if np.array_equal(new, active):
+                    break
+                active = new
+            Xi[i] = np.where(active, c, 0.0)
+        return Xi
+
+
+def _c_step_time(system_name: str) -> float | None:
+    """Median seconds of the generated C step in a C loop, if the code generator provides it."""
+    try:
+        from . import codegen  # noqa: F401
+    except ImportError:
+        return None
+    fn = getattr(codegen, "bench_c_step", None)
+    if fn is None:
+        return None
+    try:
+        return fn(system_name)
+    except Exception:  # noqa: BLE001 - a missing compiler must not stop the Python bench
+        return None
+
+
+def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), seed: int = 0) -> dict:
+    """All medians (in µs) and ratios for one benchmark system."""
+    system = get_system(name)
+    pr = system.problem()
+    s = system.settings
+    rng = np.random.default_rng(seed)
+    native = native_available()
+    x0 = system.sample_x0(seed) - pr.x_ref
+    # a realistic model and P: the end of a short learning run
+    from .runner import run_learning
+    _, ctrl, _ = run_learning(system, x0 + pr.x_ref, seed, episodes=1, duration=min(2.0, system.duration))
+    Xi, P = ctrl.Xi.copy(), ctrl.P.copy()
+    if not np.any(Xi):
+        Xi = rng.normal(size=Xi.shape) * 0.1
+    x = x0 * 0.1
+    dt = s.control_every * s.h * s.p_speed
+
+    fast = FastFunction(pr.stepper(s.p_substeps), native)
+    base = NumpyBaseline(pr)
+    ours_P, ours_u = (np.array(a) for a in fast(x, P, Xi, dt)[:2])
+    np_P, np_u, _ = base.update(x, P, Xi, dt, s.p_substeps)
+    agree = float(np.abs(ours_P - np_P).max() / max(1.0, np.abs(np_P).max()))
+
+    t_a = _median_time(lambda: fast(x, P, Xi, dt), repeat, 20)
+    t_b = _median_time(lambda: base.update(x, P, Xi, dt, s.p_substeps), repeat, 5)
+    t_c = _c_step_time(name)
+
+    # identification on synthetic rows of the right width (cost depends on sizes only)
+    ident = {}
+    K, n = pr.K, pr.n
+    for N in database_sizes:
+        T = rng.normal(size=(N, K))
+        Y = T @ rng.normal(size=(K, n)) + 1e-3 * rng.normal(size=(N, n))
+        db = Database(K, n, N)
+        for t, y in zip(T, Y):
+            db.add(t, y)
+        row_t, row_y = rng.normal(size=K), rng.normal(size=n)
+        add = _median_time(lambda: db.add(row_t, row_y), repeat, 50)
+        refit = _median_time(lambda: stlsq(db.G, db.B, s.threshold, s.ridge), repeat, 3)
+        full = _median_time(lambda: NumpyBaseline.refit(T, Y, s.threshold), max(5, repeat // 3), 1)
+        ident[str(N)] = {"add_sample_us": add * 1e6, "refit_us": refit * 1e6, "numpy_full_refit_us": full * 1e6,
+                         "refit_speedup": full / (add + refit)}
+
+    # (e) real-time factor of a whole learning run
+    t0 = time.perf_counter()
+    res, _, _ = run_learning(system, None, seed, episodes=1)
+    wall = time.perf_counter() - t0
+    rtf = res["duration"] / wall
+
+    Nd = str(min(database_sizes, key=lambda v: abs(v - s.capacity)))
+    ours_update = t_a + (ident[Nd]["add_sample_us"] + ident[Nd]["refit_us"]) * 1e-6
+    numpy_update = t_b + ident[Nd]["numpy_full_refit_us"] * 1e-6
+    out = {
+        "p": pr.p, "K": pr.K, "native": native, "substeps": s.p_substeps,
+        "control_update_us": t_a * 1e6,
+        "numpy_control_update_us": t_b * 1e6,
+        "control_update_ratio_vs_numpy": t_b / t_a,
+        "c_step_us": None if t_c is None else t_c * 1e6,
+        "c_step_ratio_vs_numpy": None if t_c is None else t_b / t_c,
+        "max_rel_diff_vs_numpy": agree,
+        "identification": ident,
+        "identification_database_size": int(Nd),
+        "online_update_us": ours_update * 1e6,
+        "numpy_online_update_us": numpy_update * 1e6,
+        "speedup_vs_numpy": numpy_update / ours_update,
+        "learning_run_wall_s": wall,
+        "learning_run_simulated_s": res["duration"],
+        "real_time_factor": rtf,
+    }
+    return out
+
+
+def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | None = None) -> dict:
+    """P-update cost against p, beside one recursive-least-squares update on the same L = p(p+1)/2 parameters.
+
+    Returns the times and the fitted log-log exponents (in p and in L).
+    """
+    from . import bases as B
+    from .problem import SOLProblem
+    native = native_available()
+    rng = np.random.default_rng(0)
+    rows = []
+    for p in ps:
+        x = B.state(2)
+        extra = [ca.sin((k + 1) * x[0]) * ca.cos((k // 2 + 1) * x[1]) for k in range(p - 3)]
+        bases = B.constant(2) + B.linear(2) + B.custom(extra, names=[f"b{k}" for k in range(p - 3)])
+        pr = SOLProblem(bases, 1, np.eye(2), 1.0, gamma=0.1)
+        f = FastFunction(pr.stepper(1), native)
+        xv = rng.normal(size=2) * 0.1
+        Xi = rng.normal(size=(2, pr.K)) * 0.1
+        A = rng.normal(size=(p, p)) * 0.01
+        P = A @ A.T
+        t_sol = _median_time(lambda: f(xv, P, Xi, 0.01), repeat, 10)
+        L = p * (p + 1) // 2
+        Pc = np.eye(L)
+        th = np.zeros(L)
+        phi = rng.normal(size=L)
+
+        def rls():
+            # one RLS update of L parameters: gain, estimate, covariance (the L² outer product dominates)
+            nonlocal Pc, th
+            Pphi = Pc @ phi
+            k = Pphi / (1.0 + phi @ Pphi)
+            th = th + k * (1.0 - phi @ th)
+            Pc = Pc - np.outer(k, Pphi)
+
+        t_rls = _median_time(rls, repeat, 3)
+        rows.append({"p": p, "L": L, "sol_p_update_us": t_sol * 1e6, "rls_update_us": t_rls * 1e6})
+    lp = np.log([r["p"] for r in rows]); lL = np.log([r["L"] for r in rows])
+    ls = np.log([r["sol_p_update_us"] for r in rows]); lr = np.log([r["rls_update_us"] for r in rows])
+    # fit on the upper half, where arithmetic (not call overhead) dominates
+    half = slice(len(rows) // 2, None)
+    out = {
+        "rows": rows, "native": native,
+        "sol_exponent_in_p": float(np.polyfit(lp[half], ls[half], 1)[0]),
+        "sol_exponent_in_L": float(np.polyfit(lL[half], ls[half], 1)[0]),
+        "rls_exponent_in_L": float(np.polyfit(lL[half], lr[half], 1)[0]),
+    }
+    if plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        Ls = [r["L"] for r in rows]
+        ax.loglog(Ls, [r["sol_p_update_us"] for r in rows], "o-",
+                  label=f"SOL P update (fitted L^{out['sol_exponent_in_L']:.2f})")
+        ax.loglog(Ls, [r["rls_update_us"] for r in rows], "s-",
+                  label=f"RLS update, numpy (fitted L^{out['rls_exponent_in_L']:.2f})")
+        ax.set_xlabel("L = p(p+1)/2 value parameters")
+        ax.set_ylabel("time per update [µs]")
+        ax.set_title("Cost of one update against the number of value parameters")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(plot, dpi=110)
+        plt.close(fig)
+        out["plot"] = plot
+    return out
+
+
+def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2) -> dict:
+    """Wall time of a sweep on ``workers`` processes against the serial run, and that the results agree."""
+    from .runner import sweep
+    a = sweep(system, seeds, 0, workers=1, with_lqr=False)
+    b = sweep(system, seeds, 0, workers=workers, with_lqr=False)
+    strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
+    return {"system": system, "seeds": seeds, "workers": workers, "serial_s": a["wall_time"],
+            "parallel_s": b["wall_time"], "ratio": b["wall_time"] / a["wall_time"],
+            "identical": strip(a) == strip(b)}
+
+
+def bench_all(systems=None, repeat: int = 30, progress: bool = False) -> dict:
+    """``{"systems": {NAME: {...}}}`` for every registered benchmark (or the ones named)."""
+    names = list(systems or SYSTEMS)
+    it = names
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(names, desc="bench", unit="system", disable=None)
+    return {"systems": {n: bench_system(n, repeat) for n in it}}
