@@ -86,6 +86,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
     s.add_argument("--json", action="store_true")
+
+    g = sub.add_parser("codegen", help="embedded C of the whole online SOL step, plant and example")
+    g.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    g.add_argument("--out", metavar="DIR", help="output folder (default generated/SYSTEM)")
+    g.add_argument("--seed", type=_seed, default=0, help="seed of the exploration baked into the C (default 0)")
     return p
 
 
@@ -173,12 +178,21 @@ def _cmd_sweep(a) -> int:
     return 0
 
 
+def _cmd_codegen(a) -> int:
+    from .codegen import generate_system
+    out = a.out or os.path.join("generated", a.system)
+    for path in generate_system(a.system, out, seed=a.seed):
+        print(f"wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
     parser = _parser()
     a = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep}[a.command](a)
+        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
+                "codegen": _cmd_codegen}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {e}", file=sys.stderr)
         return 2

@@ -59,16 +59,50 @@ def _renamed_sx(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, xin, f.call(xin), f.name_in(), f.name_out())
 
 
-def controller_functions(problem: SOLProblem, substeps: int, prefix: str) -> dict[str, ca.Function]:
+def _symmetric_rhs(problem: SOLProblem, name: str) -> ca.Function:
+    """``problem.rhs`` for a symmetric P: reads P's upper triangle and writes Ṗ's upper triangle mirrored.
+
+    Feeding one symbol per pair P_ij = P_ji lets CasADi's common-subexpression
+    elimination merge P(∂Φ/∂x)W with its transpose term, and the mirrored output
+    drops the lower triangle: about 35-40 % fewer operations, with values equal to
+    ``problem.rhs`` on symmetric P (P stays symmetric along the RK4 stages).
+    """
+    p = problem.p
+    x = problem.bases.x
+    P = ca.SX.sym("P", p, p)
+    Xi = ca.SX.sym("Xi", problem.n, problem.K)
+    Ps = ca.SX(p, p)
+    for i in range(p):
+        for j in range(i, p):
+            Ps[i, j] = P[i, j]
+            Ps[j, i] = P[i, j]
+    E = problem.rhs(x, Ps, Xi)
+    out = ca.SX(p, p)
+    for i in range(p):
+        for j in range(i, p):
+            out[i, j] = E[i, j]
+            out[j, i] = E[i, j]
+    return ca.Function(name, [x, P, Xi], [out], ["x", "P", "Xi"], ["Pdot"])
+
+
+#: p_rk4 is expanded to SX (faster, 4x the right-hand side's code) up to this many bases.
+EXPAND_RK4_MAX_P = 8
+
+
+def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
+                         expand_rk4: bool | None = None) -> dict[str, ca.Function]:
     """The controller's CasADi functions named ``prefix_<name>``, keyed by the short name.
 
-    ``p_rk4`` and ``sol_update`` are rebuilt in MX around the renamed SX right-hand
-    side with the same operations as :class:`SOLProblem` (so they call one shared
-    ``p_rhs`` in C instead of carrying a second copy).
+    ``p_rhs`` is :func:`_symmetric_rhs` (P is symmetric on the controller's path).
+    ``p_rk4`` and ``sol_update`` are rebuilt in MX around it with the same
+    operations as :class:`SOLProblem` (so they call one shared ``p_rhs`` in C);
+    ``expand_rk4`` (default: p <= :data:`EXPAND_RK4_MAX_P`) expands the RK4 step to
+    SX, which removes the call overhead for small p at 4x the code of one RHS.
     """
     fs = {k: _renamed_sx(getattr(problem, attr), f"{prefix}_{k}") for k, attr in
           (("phi", "phi"), ("dphi", "dphi"), ("theta", "theta"), ("model", "model"),
-           ("p_rhs", "rhs"), ("control", "control"), ("value", "value"))}
+           ("control", "control"), ("value", "value"))}
+    fs["p_rhs"] = _symmetric_rhs(problem, f"{prefix}_p_rhs")
     n, p, K = problem.n, problem.p, problem.K
     xm, Pm, Xim, dt = ca.MX.sym("x", n), ca.MX.sym("P", p, p), ca.MX.sym("Xi", n, K), ca.MX.sym("dt")
     rhs = fs["p_rhs"]
@@ -79,6 +113,10 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str) -> dic
     Pn = Pm + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     Pn = 0.5 * (Pn + Pn.T)
     fs["p_rk4"] = ca.Function(f"{prefix}_p_rk4", [xm, Pm, Xim, dt], [Pn], ["x", "P", "Xi", "dt"], ["P_next"])
+    if expand_rk4 is None:
+        expand_rk4 = p <= EXPAND_RK4_MAX_P
+    if expand_rk4:
+        fs["p_rk4"] = fs["p_rk4"].expand(f"{prefix}_p_rk4")
     Pn = Pm
     for _ in range(substeps):
         Pn = fs["p_rk4"](xm, Pn, Xim, dt / substeps)
@@ -1006,7 +1044,8 @@ def _check_prefix(prefix):
 
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
-           x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False) -> dict[str, str]:
+           x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False,
+           expand_rk4: bool | None = None) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
     Parameters
@@ -1032,6 +1071,8 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         Initial P (default zeros, as :class:`~solcasadi.controller.SOLController`).
     avoid_stack : bool
         CasADi's ``avoid_stack`` option (work in the caller's arrays, not on the stack).
+    expand_rk4 : bool, optional
+        Expand the RK4 step of P to SX (default: when p <= :data:`EXPAND_RK4_MAX_P`).
 
     Returns
     -------
@@ -1053,7 +1094,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"duration must be a number > 0, got {duration!r}")
     up = prefix.upper()
 
-    fs = controller_functions(problem, s.p_substeps, prefix)
+    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4)
     files = _codegen(f"{prefix}_funcs", [fs[k] for k in FUNCTIONS], avoid_stack)
     wk = _work([fs[k] for k in ("theta", "control", "value", "p_rk4", "sol_update")])
 

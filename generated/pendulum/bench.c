@@ -1,0 +1,111 @@
+/* bench.c: time the generated controller 'pendulum' (make bench).
+ * 1. full pendulum_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples;
+ * 2. the P step + control law (pendulum_sol_update: p_substeps RK4 steps of P, then u and V)
+ *    on the learned x, P, Xi, in 200 batches of 100 calls.
+ * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <math.h>
+
+#include "pendulum_sol.h"
+#include "pendulum_funcs.h"
+#include "pendulum_plant.h"
+
+#define NX PENDULUM_NX
+#define NU PENDULUM_NU
+#define NSTEP 20000
+#define NBATCH 200
+#define NREP 100
+
+static const double X0_DEFAULT[NX] = {
+  -0.51, -1.18};
+static const double H = 0.005;
+
+static double now_us(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec * 1e6 + (double)ts.tv_nsec * 1e-3;
+}
+
+static int cmp(const void* a, const void* b) {
+  double x = *(const double*)a, y = *(const double*)b;
+  return (x > y) - (x < y);
+}
+
+static double median(double* v, int n) {
+  qsort(v, (size_t)n, sizeof(double), cmp);
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+static void plant_step(const pendulum_real* x, const pendulum_real* u, pendulum_real t, pendulum_real h, pendulum_real* xn, pendulum_real* dJ) {
+  const pendulum_real* arg[4];
+  pendulum_real* res[2];
+  casadi_int iw[1];
+  pendulum_real w[17];
+  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
+  res[0] = xn; res[1] = dJ;
+  pendulum_plant_rk4(arg, res, iw, w, 0);
+}
+
+int main(void) {
+  static pendulum_sol_state ctrl; /* static here only to keep large states off the stack of the bench */
+  pendulum_real x[NX], xn[NX], u[NU], dJ, dt = (pendulum_real)0.01, Pn[PENDULUM_NP * PENDULUM_NP], uu[NU], V;
+  double* all = malloc(sizeof(double) * NSTEP);
+  double* ctl = malloc(sizeof(double) * NSTEP);
+  double* idf = malloc(sizeof(double) * NSTEP);
+  double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
+  int i, nc = 0, ni = 0, restarts = 0;
+  long k;
+  const pendulum_real* arg[PENDULUM_SZ_ARG];
+  pendulum_real* res[PENDULUM_SZ_RES];
+  if (!all || !ctl || !idf) return 1;
+  pendulum_sol_init(&ctrl);
+  for (i = 0; i < NX; ++i) x[i] = (pendulum_real)X0_DEFAULT[i];
+  for (k = 0; k < NSTEP; ++k) {
+    int phase = ctrl.phase;
+    t0 = now_us();
+    pendulum_sol_step(&ctrl, x, u);
+    t1 = now_us();
+    all[k] = t1 - t0;
+    if (phase == 0) ctl[nc++] = t1 - t0; else idf[ni++] = t1 - t0;
+    tsum += t1 - t0;
+    if (t1 - t0 > tmax) tmax = t1 - t0;
+    plant_step(x, u, (pendulum_real)((double)k * H), (pendulum_real)H, xn, &dJ);
+    memcpy(x, xn, sizeof(x));
+    for (i = 0; i < NX; ++i) {
+      if (!isfinite(x[i])) { /* restart the plant, keep learning */
+        for (i = 0; i < NX; ++i) x[i] = (pendulum_real)X0_DEFAULT[i];
+        pendulum_sol_reset_episode(&ctrl, 1);
+        restarts += 1;
+        break;
+      }
+    }
+  }
+  for (i = 0; i < NBATCH; ++i) {
+    int r;
+    t0 = now_us();
+    for (r = 0; r < NREP; ++r) {
+      arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
+      res[0] = Pn; res[1] = uu; res[2] = &V;
+      pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+      sink += (double)uu[0];
+    }
+    t1 = now_us();
+    batch[i] = (t1 - t0) / NREP;
+  }
+  printf("system pendulum (%s)\n", sizeof(pendulum_real) == sizeof(float) ? "float" : "double");
+  printf("sizeof(pendulum_sol_state) = %lu bytes\n", (unsigned long)sizeof(pendulum_sol_state));
+  printf("P step + control law (pendulum_sol_update), median of %d x %d calls: %.3f us\n", NBATCH, NREP,
+         median(batch, NBATCH));
+  printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
+         median(all, NSTEP), tsum / NSTEP, tmax);
+  printf("  control-update samples (%d): median %.3f us; identification-only samples (%d): median %.3f us\n",
+         nc, median(ctl, nc), ni, median(idf, ni));
+  printf("  fits %ld, database %d, plant restarts %d (checksum %g)\n", ctrl.fits, ctrl.db_size, restarts, sink);
+  free(all); free(ctl); free(idf);
+  return 0;
+}
