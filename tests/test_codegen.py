@@ -1,0 +1,399 @@
+"""Embedded C (solcasadi.codegen): strict C99 builds, function equality, closed loop against Python,
+identification in C, no heap, no mutable globals, and generated/ up to date."""
+
+from __future__ import annotations
+
+import ctypes
+import io
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from solcasadi import SOLController, SOLProblem
+from solcasadi.codegen import FUNCTIONS, generate, render, render_system
+from solcasadi.exceptions import ArgumentError, ParameterError, UnknownSystemError
+from solcasadi.identify import OnlineIdentifier, stlsq
+from solcasadi.simulate import regulation, simulate
+from solcasadi.systems import SYSTEMS, get_system
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
+                                reason="gcc and make are needed to build the generated C")
+
+
+def _make(d, *targets, real="double", opt="-O1"):
+    """Build with the strict flags (-O1 keeps the tests quick; the strict-build test uses -O2)."""
+    subprocess.run(["make", "-s", "-C", str(d), "CC=gcc", f"REAL={real}",
+                    "CFLAGS=" + " ".join(STRICT + [opt]), *targets],
+                   check=True, capture_output=True, text=True)
+
+
+def _shared_lib(d, prefix, extra_c=""):
+    """Build the controller (and plant, if any) plus a small shim as a shared library for ctypes."""
+    shim = d / "shim.c"
+    shim.write_text(f'#include <stddef.h>\n#include "{prefix}_sol.h"\n'
+                    f"size_t shim_size(void) {{ return sizeof({prefix}_sol_state); }}\n"
+                    f"double* shim_xi({prefix}_sol_state* s) {{ return s->Xi; }}\n"
+                    f"long shim_fits({prefix}_sol_state* s) {{ return s->fits; }}\n"
+                    f"int shim_db_size({prefix}_sol_state* s) {{ return s->db_size; }}\n" + extra_c)
+    srcs = [str(d / f) for f in sorted(os.listdir(d)) if f.endswith(".c") and f not in ("main.c", "bench.c")]
+    lib = d / "lib.so"
+    subprocess.run(["gcc", *STRICT, "-O1", "-fPIC", "-shared", *srcs, "-o", str(lib), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return ctypes.CDLL(str(lib))
+
+
+@pytest.fixture(scope="module")
+def pendulum_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pendulum")
+    generate_files(render_system("pendulum"), d)
+    _make(d, "pendulum_example")
+    return d
+
+
+@pytest.fixture(scope="module")
+def pendulum_lib(pendulum_dir):
+    lib = _shared_lib(pendulum_dir, "pendulum")
+    lib.shim_size.restype = ctypes.c_size_t
+    return lib
+
+
+def generate_files(files, d):
+    for name, text in files.items():
+        (d / name).write_text(text)
+
+
+def _run_example(exe, x0, duration=10.0, quiet=False):
+    args = [str(exe)] + (["-q"] if quiet else []) + [repr(float(duration))] + [repr(float(v)) for v in x0]
+    r = subprocess.run(args, check=True, capture_output=True, text=True)
+    if quiet:
+        return r.stderr
+    return np.genfromtxt(io.StringIO(r.stdout), delimiter=",", names=True)
+
+
+def _summary(line):
+    return {k: v for k, v in re.findall(r"(\w+)=(\S+)", line)}
+
+
+def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
+    d = _run_example(exe, x0)
+    ctrl = SOLController(problem, settings)
+    tr = simulate(system.plant(), ctrl, x0, 10.0, h=settings.h, domain=system.domain)
+    X = np.column_stack([d[f"x{i + 1}"] for i in range(system.n)])
+    U = np.column_stack([d[f"u{j + 1}"] for j in range(system.m)])[:-1]
+    assert X.shape == tr.x.shape, "C and Python stopped at different samples"
+    dx = np.abs(X - tr.x).max()
+    assert dx <= tol, f"C closed loop differs from Python by {dx:.3g} in the states"
+    assert np.abs(U - tr.u).max() <= tol
+    assert abs(d["J"][-1] - tr.J[-1]) <= tol * max(1.0, tr.J[-1])
+    s = _summary(_run_example(exe, x0, quiet=True))
+    py = ctrl.summary()
+    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("stiff_retries", "stiff_retries"),
+                  ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates")):
+        assert int(s[ck]) == py[k], f"{k}: C {s[ck]}, Python {py[k]}"
+    return tr, ctrl, dx
+
+
+# --- builds ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_strict_c99_build_and_documented_sizes(tmp_path, real):
+    generate_files(render_system("pendulum"), tmp_path)
+    _make(tmp_path, "pendulum_example", "pendulum_bench", real=real, opt="-O2")
+    header = (tmp_path / "pendulum_sol.h").read_text()
+    m = re.search(r"sizeof\(pendulum_sol_state\) = (\d+) bytes with double.*?\n.*?(\d+) with float", header)
+    (tmp_path / "sz.c").write_text('#include <stdio.h>\n#include "pendulum_sol.h"\n'
+                                   'int main(void) { printf("%lu\\n", (unsigned long)sizeof(pendulum_sol_state)); return 0; }\n')
+    subprocess.run(["gcc", *STRICT, f"-Dcasadi_real={real}", "-I", str(tmp_path), str(tmp_path / "sz.c"),
+                    "-o", str(tmp_path / "sz")], check=True)
+    size = int(subprocess.run([str(tmp_path / "sz")], capture_output=True, text=True, check=True).stdout)
+    assert size == int(m.group(1) if real == "double" else m.group(2))
+
+
+def test_float_build_regulates_pendulum(tmp_path):
+    generate_files(render_system("pendulum"), tmp_path)
+    _make(tmp_path, "pendulum_example", real="float")
+    sy = get_system("pendulum")
+    s = _summary(_run_example(tmp_path / "pendulum_example", sy.paper_x0[0], quiet=True))
+    x = np.array([float(v) for v in s["x"].split(",")])
+    assert s["stop"] == "timeout" and np.linalg.norm(x) < sy.tolerance
+
+
+def test_no_mutable_globals(pendulum_dir):
+    for obj in ("pendulum_funcs.o", "pendulum_sol.o"):
+        out = subprocess.run(["nm", str(pendulum_dir / obj)], capture_output=True, text=True, check=True).stdout
+        writable = [line for line in out.splitlines() if re.match(r"^\S*\s+[BbDdCGSs]\s", line)]
+        assert not writable, f"{obj} has writable data: {writable}"
+
+
+# --- every generated function equals its CasADi counterpart -------------------------------------
+def _sparsity(lib, name, i):
+    fn = getattr(lib, f"{name}_sparsity_out")
+    fn.restype = ctypes.POINTER(ctypes.c_int)
+    sp = fn(i)
+    nrow, ncol = sp[0], sp[1]
+    if sp[2] == 1:                       # CasADi's compact form of a dense pattern
+        return nrow, ncol, [nrow * c for c in range(ncol + 1)], [r for _ in range(ncol) for r in range(nrow)]
+    colind = [sp[2 + c] for c in range(ncol + 1)]
+    rows = [sp[3 + ncol + k] for k in range(colind[-1])]
+    return nrow, ncol, colind, rows
+
+
+def _call(lib, name, inputs, n_out):
+    """Call a generated CasADi function through ctypes; outputs densified (column-major)."""
+    sz = [ctypes.c_int() for _ in range(4)]
+    getattr(lib, f"{name}_work")(*[ctypes.byref(v) for v in sz])
+    sz_arg, sz_res, sz_iw, sz_w = (max(1, v.value) for v in sz)
+    ins = [np.asfortranarray(np.atleast_1d(np.asarray(v, float))).ravel(order="F").copy() for v in inputs]
+    sps = [_sparsity(lib, name, i) for i in range(n_out)]
+    outs = [np.zeros(max(1, sp[2][-1])) for sp in sps]
+    arg = (ctypes.c_void_p * sz_arg)(*[v.ctypes.data for v in ins])
+    res = (ctypes.c_void_p * sz_res)(*[v.ctypes.data for v in outs])
+    iw = (ctypes.c_int * sz_iw)()
+    w = (ctypes.c_double * sz_w)()
+    assert getattr(lib, name)(arg, res, iw, w, 0) == 0
+    dense = []
+    for (nrow, ncol, colind, rows), nz in zip(sps, outs):
+        D = np.zeros((nrow, ncol))
+        for c in range(ncol):
+            for k in range(colind[c], colind[c + 1]):
+                D[rows[k], c] = nz[k]
+        dense.append(D.ravel(order="F"))
+    return dense
+
+
+def test_functions_equal_casadi(pendulum_lib):
+    lib = pendulum_lib
+    sy = get_system("pendulum")
+    pr, s = sy.problem(), sy.settings
+    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
+            "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
+    assert set(refs) == set(FUNCTIONS)
+    plant = sy.plant()
+    rng = np.random.default_rng(0)
+    for trial in range(5):
+        A = rng.normal(size=(pr.p, pr.p))
+        vals = {"x": rng.normal(size=pr.n), "u": rng.normal(size=pr.m), "P": A + A.T,   # P is symmetric
+                "Xi": rng.normal(size=(pr.n, pr.K)), "dt": 0.01, "t": 0.3, "h": 0.005}
+        for name, f in list(refs.items()) + [("plant_rk4", plant.step)]:
+            inputs = [vals[f.name_in(i)] for i in range(f.n_in())]
+            ref = [np.asarray(r.full()).ravel(order="F") for r in f.call(inputs)]
+            got = _call(lib, f"pendulum_{name}", inputs, len(ref))
+            for r, g in zip(ref, got):
+                scale = max(np.abs(r).max(initial=0.0), 1e-300)
+                assert np.abs(g - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial})"
+
+
+# --- the closed loop reproduces Python ---------------------------------------------------------
+def test_closed_loop_matches_python(pendulum_dir):
+    sy = get_system("pendulum")
+    for x0 in (sy.paper_x0[0], sy.sample_x0(0)):
+        tr, ctrl, dx = _compare_closed_loop(pendulum_dir / "pendulum_example", sy, sy.problem(), sy.settings, x0)
+        assert regulation(tr, sy.x_ref, sy.tolerance)[0]
+
+
+@pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated"])
+def test_closed_loop_variants_match_python(tmp_path, variant):
+    """Paths the default run does not take: P retries and resets to P0, and active input bounds."""
+    sy = get_system("pendulum")
+    if variant == "stiff_retries_and_resets":
+        pr, st = sy.problem(), sy.settings.with_(p_limit=1.0)
+    else:
+        pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.2, u_max=0.2)
+        st = sy.settings
+    generate(pr, str(tmp_path), st, prefix="pv", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    _make(tmp_path, "pv_example")
+    tr, ctrl, _ = _compare_closed_loop(tmp_path / "pv_example", sy, pr, st, sy.paper_x0[0])
+    if variant == "stiff_retries_and_resets":
+        assert ctrl.stats.stiff_retries > 0 and ctrl.stats.p_resets > 0
+    else:
+        assert np.abs(tr.u).max() == pytest.approx(0.2)
+
+
+def test_closed_loop_with_numerically_singular_first_fit(pendulum_dir, pendulum_lib):
+    """From the paper's second x0 the first fit (20 samples near x1 = 3.27) has cond(Θ'Θ) ~ 1e15.
+
+    There the regression's answer is fixed by rounding: C's STLSQ and Python's (LAPACK) end with
+    different active sets, two models that fit the data equally (their difference is invisible to
+    the data, 1e-6 relative), and the closed loops part by up to ~1e-2 mid-run.  What must hold:
+    both models are least-squares answers of the same data, and both runs regulate.
+    """
+    import solcasadi.identify as idf
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    x0 = sy.paper_x0[1]
+    fits = []
+    orig = idf.stlsq
+
+    def spy(G, B, *a, **k):
+        Xi = orig(G, B, *a, **k)
+        fits.append((G.copy(), B.copy(), Xi))
+        return Xi
+
+    idf.stlsq = spy
+    try:
+        tr = simulate(sy.plant(), sy.controller(0), x0, 10.0, h=sy.settings.h, domain=sy.domain)
+    finally:
+        idf.stlsq = orig
+    G, B, Xi_py = fits[0]
+    ds = np.sqrt(np.diag(G))
+    assert np.linalg.cond(G / np.outer(ds, ds)) > 1e14
+    state = ctypes.create_string_buffer(pendulum_lib.shim_size() + 64)
+    pendulum_lib.pendulum_sol_init(state)
+    Xi_c = np.zeros(pr.n * pr.K)
+    pendulum_lib.pendulum_sol_stlsq(state, np.asfortranarray(G).ctypes.data_as(ctypes.c_void_p),
+                                    np.asfortranarray(B).ctypes.data_as(ctypes.c_void_p),
+                                    Xi_c.ctypes.data_as(ctypes.c_void_p))
+    Xi_c = Xi_c.reshape(pr.n, pr.K, order="F")
+    D = Xi_c - Xi_py
+    visible = np.sqrt(np.diag(D @ G @ D.T)) / np.sqrt(np.diag(Xi_py @ G @ Xi_py.T))
+    assert visible.max() < 1e-5
+    cost = lambda X: np.diag(X @ G @ X.T - 2 * X @ B)      # least-squares objective minus const
+    np.testing.assert_allclose(cost(Xi_c), cost(Xi_py), rtol=1e-9)
+    d = _run_example(pendulum_dir / "pendulum_example", x0)
+    assert regulation(tr, sy.x_ref, sy.tolerance)[0] and _reg_csv(d, sy)[0]
+
+
+def _reg_csv(d, sy):
+    from solcasadi.simulate import Trajectory
+    X = np.column_stack([d[f"x{i + 1}"] for i in range(sy.n)])
+    tr = Trajectory(t=d["t"], x=X, u=np.zeros((len(X) - 1, sy.m)), J=d["J"])
+    return regulation(tr, sy.x_ref, sy.tolerance)
+
+
+# --- identification in C -----------------------------------------------------------------------
+def test_online_identification_matches_python(tmp_path):
+    """Admission, FIFO forgetting, normal-equation refresh and STLSQ, sample by sample."""
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    st = sy.settings.with_(capacity=30, min_samples=12, admit_tol=0.02, threshold=0.05)
+    generate_files(render(pr, st, prefix="idt"), tmp_path)
+    lib = _shared_lib(tmp_path, "idt")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_xi.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_fits.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.idt_sol_init(state)
+    ident = OnlineIdentifier(pr.n, pr.K, st.capacity, st.threshold, st.min_samples, st.admit_tol,
+                             st.admit_floor, st.ridge)
+    rng = np.random.default_rng(3)
+    Xi_true = np.zeros((pr.n, pr.K))
+    Xi_true[0, 2] = -1.0
+    Xi_true[1, [2, 3, 5]] = [-1.0, -19.6, 40.0]
+    err = ctypes.c_double()
+    admitted_c = []
+    for k in range(400):
+        x = rng.uniform([-3, -6], [3, 6])
+        u = rng.uniform(-1, 1, size=1)
+        theta = np.asarray(pr.theta(x, u)).ravel()
+        drift = 3.0 * np.sin(0.03 * k) * np.array([0.0, 1.0])        # a slowly changing model
+        xdot = Xi_true @ theta + drift + 1e-3 * rng.normal(size=pr.n)
+        a_py, e_py = ident.observe(theta, xdot)
+        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p),
+                                  xdot.ctypes.data_as(ctypes.c_void_p), ctypes.byref(err))
+        assert bool(a_c) == a_py and err.value == pytest.approx(e_py, rel=1e-9, abs=1e-12)
+        admitted_c.append(a_c)
+        if k % 2 == 0:
+            ident.fit()
+            lib.idt_sol_fit(state)
+            Xi_c = np.ctypeslib.as_array(lib.shim_xi(state), shape=(pr.n * pr.K,)).reshape(pr.n, pr.K, order="F")
+            np.testing.assert_allclose(Xi_c, ident.Xi, rtol=1e-9, atol=1e-9)
+    assert lib.shim_fits(state) == ident.fits > 20
+    assert ident.db.total_added > 2 * st.capacity           # FIFO forgetting and refreshes happened
+    assert 0 < sum(admitted_c) < 400                         # the admission rule rejected some samples
+
+
+def test_stlsq_fallback_minimum_norm(tmp_path):
+    """An indefinite, numerically singular G: Cholesky fails in both, both take the minimum-norm solve."""
+    import scipy.linalg as sla
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    generate_files(render(pr, sy.settings, prefix="idt"), tmp_path)
+    lib = _shared_lib(tmp_path, "idt")
+    lib.shim_size.restype = ctypes.c_size_t
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.idt_sol_init(state)
+    rng = np.random.default_rng(1)
+    V, _ = np.linalg.qr(rng.normal(size=(pr.K, pr.K)))
+    lam = np.array([4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, -0.3, 1e-20])
+    G = V @ np.diag(lam) @ V.T
+    G = 0.5 * (G + G.T)
+    assert np.all(np.diag(G) > 0)
+    B = rng.normal(size=(pr.K, pr.n))
+    d = np.sqrt(np.diag(G))
+    with pytest.raises(np.linalg.LinAlgError):                # Python takes its lstsq fallback too
+        sla.cho_factor(G / np.outer(d, d))
+    ref = stlsq(G, B, 0.05)
+    Gf, Bf, Xi = np.asfortranarray(G), np.asfortranarray(B), np.zeros(pr.n * pr.K)
+    lib.idt_sol_stlsq(state, Gf.ctypes.data_as(ctypes.c_void_p), Bf.ctypes.data_as(ctypes.c_void_p),
+                      Xi.ctypes.data_as(ctypes.c_void_p))
+    np.testing.assert_allclose(Xi.reshape(pr.n, pr.K, order="F"), ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
+
+
+# --- valgrind: no errors, no heap -------------------------------------------------------------
+def test_valgrind_no_errors_no_heap(pendulum_dir):
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind is not installed, so memory errors and heap use cannot be checked")
+    exe = str(pendulum_dir / "pendulum_example")
+    r = subprocess.run(["valgrind", "--error-exitcode=1", "--leak-check=full", exe, "2.0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "ERROR SUMMARY: 0 errors" in r.stderr
+    # quiet mode: the whole run (init + 2000 sol_step + plant) without stdio buffers
+    r = subprocess.run(["valgrind", "--error-exitcode=1", exe, "-q", "10"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert re.search(r"total heap usage: 0 allocs, 0 frees, 0 bytes allocated", r.stderr), r.stderr[-1000:]
+    assert "samples=2000" in r.stderr
+
+
+# --- generated/ is what `solcasadi codegen` writes ---------------------------------------------
+def test_generated_folders_up_to_date():
+    folders = [name for name in SYSTEMS if os.path.isdir(os.path.join(ROOT, "generated", name))]
+    assert "pendulum" in folders
+    for name in folders:
+        d = os.path.join(ROOT, "generated", name)
+        files = render_system(name)
+        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
+        assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
+        for fname, text in files.items():
+            with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
+                assert fh.read() == text, f"generated/{name}/{fname} is out of date; rerun `solcasadi codegen {name}`"
+
+
+def test_cli_codegen_writes_the_same_files(tmp_path, capsys):
+    from solcasadi.cli import main
+    assert main(["codegen", "pendulum", "--out", str(tmp_path)]) == 0
+    files = render_system("pendulum")
+    assert sorted(os.listdir(tmp_path)) == sorted(files)
+    for fname, text in files.items():
+        assert (tmp_path / fname).read_text() == text
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_reproducible_and_path_free():
+    a, b = render_system("pendulum"), render_system("pendulum")
+    assert a == b
+    text = "".join(a.values())
+    assert ROOT not in text and "/tmp" not in text
+
+
+def test_errors():
+    sy = get_system("pendulum")
+    with pytest.raises(ArgumentError, match="prefix"):
+        render(sy.problem(), prefix="9bad")
+    with pytest.raises(ArgumentError, match="SOLProblem"):
+        render("not a problem")
+    with pytest.raises(UnknownSystemError):
+        render_system("nosuch")
+    with pytest.raises(ParameterError, match="P0"):
+        render(sy.problem(), P0=np.zeros((2, 2)))
+    other = get_system("pendulum").plant()
+    from solcasadi import bases as B
+    pr3 = SOLProblem(B.linear(3), 1, np.eye(3), 1.0)
+    with pytest.raises(ParameterError, match="plant"):
+        render(pr3, plant=other)
