@@ -863,9 +863,10 @@ int main(int argc, char** argv) {
 """
 
 _BENCH_C = r"""/* bench.c: time the generated controller '@P@' (make bench).
- * 1. full @P@_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples;
+ * 1. full @P@_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples
+ *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
  * 2. the P step + control law (@P@_sol_update: p_substeps RK4 steps of P, then u and V)
- *    on the learned x, P, Xi, in 200 batches of 100 calls.
+ *    on the learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each).
  * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -887,7 +888,7 @@ _BENCH_C = r"""/* bench.c: time the generated controller '@P@' (make bench).
 
 static const double X0_DEFAULT[NX] = @X0@;
 static const double H = @H@;
-
+@DOMAIN@
 static double now_us(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -921,7 +922,7 @@ int main(void) {
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
   double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
-  int i, nc = 0, ni = 0, restarts = 0;
+  int i, nc = 0, ni = 0, restarts = 0, nrep;
   long k;
   const @P@_real* arg[@UP@_SZ_ARG];
   @P@_real* res[@UP@_SZ_RES];
@@ -940,7 +941,7 @@ int main(void) {
     plant_step(x, u, (@P@_real)((double)k * H), (@P@_real)H, xn, &dJ);
     memcpy(x, xn, sizeof(x));
     for (i = 0; i < NX; ++i) {
-      if (!isfinite(x[i])) { /* restart the plant, keep learning */
+      if (!isfinite(x[i])@BENCH_DOMAIN@) { /* left D: restart the plant, keep learning */
         for (i = 0; i < NX; ++i) x[i] = (@P@_real)X0_DEFAULT[i];
         @P@_sol_reset_episode(&ctrl, 1);
         restarts += 1;
@@ -948,21 +949,31 @@ int main(void) {
       }
     }
   }
+  for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
+    t0 = now_us();
+    arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
+    res[0] = Pn; res[1] = uu; res[2] = &V;
+    @P@_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+    batch[i] = now_us() - t0;
+  }
+  nrep = (int)(50.0 / median(batch, 21));
+  if (nrep < 1) nrep = 1;
+  if (nrep > NREP) nrep = NREP;
   for (i = 0; i < NBATCH; ++i) {
     int r;
     t0 = now_us();
-    for (r = 0; r < NREP; ++r) {
+    for (r = 0; r < nrep; ++r) {
       arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
       res[0] = Pn; res[1] = uu; res[2] = &V;
       @P@_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
       sink += (double)uu[0];
     }
     t1 = now_us();
-    batch[i] = (t1 - t0) / NREP;
+    batch[i] = (t1 - t0) / nrep;
   }
   printf("system @P@ (%s)\n", sizeof(@P@_real) == sizeof(float) ? "float" : "double");
   printf("sizeof(@P@_sol_state) = %lu bytes\n", (unsigned long)sizeof(@P@_sol_state));
-  printf("P step + control law (@P@_sol_update), median of %d x %d calls: %.3f us\n", NBATCH, NREP,
+  printf("P step + control law (@P@_sol_update), median of %d batches of %d calls: %.3f us\n", NBATCH, nrep,
          median(batch, NBATCH));
   printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
          median(all, NSTEP), tsum / NSTEP, tmax);
@@ -1155,6 +1166,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         else:
             dom, dom_check = "", ""
         pv = dict(vals, X0=_array(x0), DURATION=_lit(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
+                  BENCH_DOMAIN=" || x[i] < D_LOW[i] || x[i] > D_HIGH[i]" if domain is not None else "",
                   PL_ARG=max(1, pstep.sz_arg()), PL_RES=max(1, pstep.sz_res()),
                   PL_IW=max(1, pstep.sz_iw()), PL_W=max(1, pstep.sz_w()))
         files["main.c"] = _fill(_MAIN_C, pv)

@@ -1,7 +1,8 @@
 /* bench.c: time the generated controller 'pendulum' (make bench).
- * 1. full pendulum_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples;
+ * 1. full pendulum_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples
+ *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
  * 2. the P step + control law (pendulum_sol_update: p_substeps RK4 steps of P, then u and V)
- *    on the learned x, P, Xi, in 200 batches of 100 calls.
+ *    on the learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each).
  * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -24,6 +25,10 @@
 static const double X0_DEFAULT[NX] = {
   -0.51, -1.18};
 static const double H = 0.005;
+static const double D_LOW[NX] = {
+  -12.566370614359172, -30.0};
+static const double D_HIGH[NX] = {
+  12.566370614359172, 30.0};
 
 static double now_us(void) {
   struct timespec ts;
@@ -58,7 +63,7 @@ int main(void) {
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
   double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
-  int i, nc = 0, ni = 0, restarts = 0;
+  int i, nc = 0, ni = 0, restarts = 0, nrep;
   long k;
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
@@ -77,7 +82,7 @@ int main(void) {
     plant_step(x, u, (pendulum_real)((double)k * H), (pendulum_real)H, xn, &dJ);
     memcpy(x, xn, sizeof(x));
     for (i = 0; i < NX; ++i) {
-      if (!isfinite(x[i])) { /* restart the plant, keep learning */
+      if (!isfinite(x[i]) || x[i] < D_LOW[i] || x[i] > D_HIGH[i]) { /* left D: restart the plant, keep learning */
         for (i = 0; i < NX; ++i) x[i] = (pendulum_real)X0_DEFAULT[i];
         pendulum_sol_reset_episode(&ctrl, 1);
         restarts += 1;
@@ -85,21 +90,31 @@ int main(void) {
       }
     }
   }
+  for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
+    t0 = now_us();
+    arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
+    res[0] = Pn; res[1] = uu; res[2] = &V;
+    pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+    batch[i] = now_us() - t0;
+  }
+  nrep = (int)(50.0 / median(batch, 21));
+  if (nrep < 1) nrep = 1;
+  if (nrep > NREP) nrep = NREP;
   for (i = 0; i < NBATCH; ++i) {
     int r;
     t0 = now_us();
-    for (r = 0; r < NREP; ++r) {
+    for (r = 0; r < nrep; ++r) {
       arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
       res[0] = Pn; res[1] = uu; res[2] = &V;
       pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
       sink += (double)uu[0];
     }
     t1 = now_us();
-    batch[i] = (t1 - t0) / NREP;
+    batch[i] = (t1 - t0) / nrep;
   }
   printf("system pendulum (%s)\n", sizeof(pendulum_real) == sizeof(float) ? "float" : "double");
   printf("sizeof(pendulum_sol_state) = %lu bytes\n", (unsigned long)sizeof(pendulum_sol_state));
-  printf("P step + control law (pendulum_sol_update), median of %d x %d calls: %.3f us\n", NBATCH, NREP,
+  printf("P step + control law (pendulum_sol_update), median of %d batches of %d calls: %.3f us\n", NBATCH, nrep,
          median(batch, NBATCH));
   printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
          median(all, NSTEP), tsum / NSTEP, tmax);
