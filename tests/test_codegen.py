@@ -167,9 +167,15 @@ def _call(lib, name, inputs, n_out):
     return dense
 
 
-def test_functions_equal_casadi(pendulum_lib):
-    lib = pendulum_lib
+@pytest.mark.parametrize("expand_rk4", [None, False])
+def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
+    """Default (RK4 expanded to SX at p = 5) and the MX RK4 that calls the RHS (used for p > 8)."""
     sy = get_system("pendulum")
+    if expand_rk4 is None:
+        lib = pendulum_lib
+    else:
+        generate(sy.problem(), str(tmp_path), sy.settings, prefix="pendulum", plant=sy.plant(), expand_rk4=False)
+        lib = _shared_lib(tmp_path, "pendulum")
     pr, s = sy.problem(), sy.settings
     refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
             "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
@@ -183,7 +189,10 @@ def test_functions_equal_casadi(pendulum_lib):
         for name, f in list(refs.items()) + [("plant_rk4", plant.step)]:
             inputs = [vals[f.name_in(i)] for i in range(f.n_in())]
             ref = [np.asarray(r.full()).ravel(order="F") for r in f.call(inputs)]
-            got = _call(lib, f"pendulum_{name}", inputs, len(ref))
+            n_out = getattr(lib, f"pendulum_{name}_n_out")()
+            assert n_out <= len(ref)
+            ref = ref[:n_out]
+            got = _call(lib, f"pendulum_{name}", inputs, n_out)
             for r, g in zip(ref, got):
                 scale = max(np.abs(r).max(initial=0.0), 1e-300)
                 assert np.abs(g - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial})"
@@ -264,6 +273,34 @@ def _reg_csv(d, sy):
     X = np.column_stack([d[f"x{i + 1}"] for i in range(sy.n)])
     tr = Trajectory(t=d["t"], x=X, u=np.zeros((len(X) - 1, sy.m)), J=d["J"])
     return regulation(tr, sy.x_ref, sy.tolerance)
+
+
+def test_user_problem_closed_loop_matches_python(tmp_path):
+    """Any problem, not only the benchmarks: n = 3, m = 2, a custom basis, x_ref != 0, one bounded
+    input, backward differences, ridge, control every 3 samples, 3 RK4 substeps."""
+    import casadi as ca
+    from solcasadi import Plant, SOLSettings
+    from solcasadi import bases as B
+    x = B.state(3)
+    phi = B.constant(3) + B.linear(3) + B.custom([x[0] * ca.cos(x[1])], ["x1*cos(x2)"]) + B.power(3, 2, which=[2])
+    pr = SOLProblem(phi, m=2, Q=np.diag([1.0, 2.0, 0.5]), R=[1.0, 3.0], gamma=0.2, x_ref=[0.1, 0.0, -0.2],
+                    u_min=[-2.0, -np.inf], u_max=[2.0, np.inf])
+    st = SOLSettings(h=0.01, control_every=3, threshold=0.02, capacity=80, min_samples=40, derivative="backward",
+                     admit_tol=0.05, ridge=1e-6, p_substeps=3, explore_amplitude=0.5, explore_time=2.0, seed=7)
+    xs, us = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -2 * ca.sin(xs[0]) - 0.3 * xs[1] + us[0],
+                                               -xs[2] + 0.5 * us[1] + 0.2 * xs[0])])
+    plant = Plant(f, pr.Q, pr.R, pr.gamma, pr.x_ref)
+    x0 = [0.5, 0.0, 0.3]
+    generate(pr, str(tmp_path), st, prefix="myctrl", plant=plant, x0=x0, duration=5.0)
+    _make(tmp_path, "myctrl_example")
+    d = _run_example(tmp_path / "myctrl_example", x0, duration=5.0)
+    ctrl = SOLController(pr, st)
+    tr = simulate(plant, ctrl, x0, 5.0, h=st.h)
+    X = np.column_stack([d[f"x{i + 1}"] for i in range(3)])
+    U = np.column_stack([d[f"u{j + 1}"] for j in range(2)])[:-1]
+    assert ctrl.summary()["fits"] > 3
+    assert np.abs(X - tr.x).max() <= 1e-6 and np.abs(U - tr.u).max() <= 1e-6
 
 
 # --- identification in C -----------------------------------------------------------------------
