@@ -19,10 +19,13 @@ strings, written by :func:`generate`):
     non-finite u).  Everything lives in one fixed-size struct: no malloc, no
     mutable globals, the real type is ``casadi_real`` (double by default,
     ``-Dcasadi_real=float`` for single precision).
-``PREFIX_plant.c/.h``, ``main.c``, ``bench.c``, ``Makefile``
+``Makefile``
+    Builds the objects with ``-std=c99 -O2 -Wall -Wextra -Werror -pedantic``;
+    ``make REAL=float`` for single precision.
+``PREFIX_plant.c/.h``, ``main.c``, ``bench.c``
     When a plant is given: the plant's RK4 step (same ZOH as
     :func:`solcasadi.simulate.simulate`), an example closed loop printing the
-    trajectory as CSV, and a timing program (``make bench``).
+    trajectory as CSV (``make run``), and a timing program (``make bench``).
 
 The output depends only on its inputs (no time stamps, no paths), so
 ``generated/SYSTEM`` can be checked byte for byte against :func:`render_system`.
@@ -1132,7 +1135,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     deriv_id = {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative]
     vals = {
         "P": prefix, "UP": up, "VERSION": _VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
-        "BASES": ", ".join(problem.bases.names),
+        "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
         "SZ_ARG": wk["arg"], "SZ_RES": wk["res"], "SZ_IW": wk["iw"], "SZ_W": wk["w"],
         "NREAL": counts["nreal"], "NPTR": counts["nptr"], "NLONG": counts["nlong"], "NINT": counts["nint"],
         "NCHAR": counts["nchar"], "BYTES_D": _state_bytes(real_size=8, **counts),
