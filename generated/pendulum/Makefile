@@ -1,6 +1,6 @@
 # Makefile for the generated SOL controller 'pendulum' (solcasadi 0.1.0).
 #   make              library objects + the example closed loop (pendulum_example)
-#   make REAL=float   the same in single precision
+#   make REAL=float   the same in single precision (make clean first when switching)
 #   make run          the example: CSV of t, x, u, J on stdout
 #   make bench        timing of sol_step and of the P step + control law
 CC ?= cc

@@ -6,11 +6,11 @@
  * Real type: casadi_real (double unless compiled with -Dcasadi_real=float).
  *
  * Sizes
- *   PENDULUM_NX  = 2    state dimension n
- *   PENDULUM_NU  = 1    inputs m
- *   PENDULUM_NP  = 5    bases p: 1, x1, x2, sin(x1), sin(x2)
+ *   PENDULUM_NX  = 2     state dimension n
+ *   PENDULUM_NU  = 1     inputs m
+ *   PENDULUM_NP  = 5     bases p: 1, x1, x2, sin(x1), sin(x2)
  *   PENDULUM_NK  = 10    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
- *   PENDULUM_ND  = 200    database capacity N_d (samples kept, FIFO)
+ *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
  *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 4, 1, 195
  *                  work of the CasADi functions (max over the ones the driver calls)
  *   state memory: 3214 reals, 12 pointers, 8 longs, 19 ints, 30 bytes;
