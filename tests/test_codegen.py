@@ -167,6 +167,27 @@ def _call(lib, name, inputs, n_out):
     return dense
 
 
+def _check_functions(lib, prefix, pr, s, plant, trials=5):
+    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
+            "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
+    assert set(refs) == set(FUNCTIONS)
+    rng = np.random.default_rng(0)
+    for trial in range(trials):
+        A = rng.normal(size=(pr.p, pr.p))
+        vals = {"x": rng.normal(size=pr.n), "u": rng.normal(size=pr.m), "P": A + A.T,   # P is symmetric
+                "Xi": rng.normal(size=(pr.n, pr.K)), "dt": 0.01, "t": 0.3, "h": 0.005}
+        for name, f in list(refs.items()) + [("plant_rk4", plant.step)]:
+            inputs = [vals[f.name_in(i)] for i in range(f.n_in())]
+            ref = [np.asarray(r.full()).ravel(order="F") for r in f.call(inputs)]
+            n_out = getattr(lib, f"{prefix}_{name}_n_out")()
+            assert n_out <= len(ref)
+            ref = ref[:n_out]
+            got = _call(lib, f"{prefix}_{name}", inputs, n_out)
+            for r, g in zip(ref, got):
+                scale = max(np.abs(r).max(initial=0.0), 1e-300)
+                assert np.abs(g - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial})"
+
+
 @pytest.mark.parametrize("expand_rk4", [None, False])
 def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
     """Default (RK4 expanded to SX at p = 5) and the MX RK4 that calls the RHS (used for p > 8)."""
@@ -176,26 +197,7 @@ def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
     else:
         generate(sy.problem(), str(tmp_path), sy.settings, prefix="pendulum", plant=sy.plant(), expand_rk4=False)
         lib = _shared_lib(tmp_path, "pendulum")
-    pr, s = sy.problem(), sy.settings
-    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
-            "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
-    assert set(refs) == set(FUNCTIONS)
-    plant = sy.plant()
-    rng = np.random.default_rng(0)
-    for trial in range(5):
-        A = rng.normal(size=(pr.p, pr.p))
-        vals = {"x": rng.normal(size=pr.n), "u": rng.normal(size=pr.m), "P": A + A.T,   # P is symmetric
-                "Xi": rng.normal(size=(pr.n, pr.K)), "dt": 0.01, "t": 0.3, "h": 0.005}
-        for name, f in list(refs.items()) + [("plant_rk4", plant.step)]:
-            inputs = [vals[f.name_in(i)] for i in range(f.n_in())]
-            ref = [np.asarray(r.full()).ravel(order="F") for r in f.call(inputs)]
-            n_out = getattr(lib, f"pendulum_{name}_n_out")()
-            assert n_out <= len(ref)
-            ref = ref[:n_out]
-            got = _call(lib, f"pendulum_{name}", inputs, n_out)
-            for r, g in zip(ref, got):
-                scale = max(np.abs(r).max(initial=0.0), 1e-300)
-                assert np.abs(g - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial})"
+    _check_functions(lib, "pendulum", sy.problem(), sy.settings, sy.plant())
 
 
 # --- the closed loop reproduces Python ---------------------------------------------------------
@@ -277,7 +279,23 @@ def _reg_csv(d, sy):
 
 def test_user_problem_closed_loop_matches_python(tmp_path):
     """Any problem, not only the benchmarks: n = 3, m = 2, a custom basis, x_ref != 0, one bounded
-    input, backward differences, ridge, control every 3 samples, 3 RK4 substeps."""
+    input, backward differences, ridge, control every 3 samples, 3 RK4 substeps: its functions
+    equal CasADi's and its closed loop equals Python's."""
+    pr, st, plant = _user_problem()
+    x0 = [0.5, 0.0, 0.3]
+    generate(pr, str(tmp_path), st, prefix="myctrl", plant=plant, x0=x0, duration=5.0)
+    _make(tmp_path, "myctrl_example")
+    _check_functions(_shared_lib(tmp_path, "myctrl"), "myctrl", pr, st, plant, trials=2)
+    d = _run_example(tmp_path / "myctrl_example", x0, duration=5.0)
+    ctrl = SOLController(pr, st)
+    tr = simulate(plant, ctrl, x0, 5.0, h=st.h)
+    X = np.column_stack([d[f"x{i + 1}"] for i in range(3)])
+    U = np.column_stack([d[f"u{j + 1}"] for j in range(2)])[:-1]
+    assert ctrl.summary()["fits"] > 3
+    assert np.abs(X - tr.x).max() <= 1e-6 and np.abs(U - tr.u).max() <= 1e-6
+
+
+def _user_problem():
     import casadi as ca
     from solcasadi import Plant, SOLSettings
     from solcasadi import bases as B
@@ -290,17 +308,7 @@ def test_user_problem_closed_loop_matches_python(tmp_path):
     xs, us = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -2 * ca.sin(xs[0]) - 0.3 * xs[1] + us[0],
                                                -xs[2] + 0.5 * us[1] + 0.2 * xs[0])])
-    plant = Plant(f, pr.Q, pr.R, pr.gamma, pr.x_ref)
-    x0 = [0.5, 0.0, 0.3]
-    generate(pr, str(tmp_path), st, prefix="myctrl", plant=plant, x0=x0, duration=5.0)
-    _make(tmp_path, "myctrl_example")
-    d = _run_example(tmp_path / "myctrl_example", x0, duration=5.0)
-    ctrl = SOLController(pr, st)
-    tr = simulate(plant, ctrl, x0, 5.0, h=st.h)
-    X = np.column_stack([d[f"x{i + 1}"] for i in range(3)])
-    U = np.column_stack([d[f"u{j + 1}"] for j in range(2)])[:-1]
-    assert ctrl.summary()["fits"] > 3
-    assert np.abs(X - tr.x).max() <= 1e-6 and np.abs(U - tr.u).max() <= 1e-6
+    return pr, st, Plant(f, pr.Q, pr.R, pr.gamma, pr.x_ref)
 
 
 # --- identification in C -----------------------------------------------------------------------
