@@ -813,10 +813,10 @@ static void plant_step(const @P@_real* x, const @P@_real* u, @P@_real t, @P@_rea
   res[0] = xn; res[1] = dJ;
   @P@_plant_rk4(arg, res, iw, w, 0);
 }
-
+@PLANT_XDOT@
 int main(int argc, char** argv) {
   @P@_sol_state ctrl;
-  @P@_real x[NX], xn[NX], u[NU], dJ, J = 0;
+  @P@_real x[NX], xn[NX], u[NU], dJ, J = 0;@XD_DECL@
   double duration = DURATION_DEFAULT;
   int quiet = 0, a = 1, i, rc;
   long k, N, k_end;
@@ -835,7 +835,7 @@ int main(int argc, char** argv) {
   }
   for (k = 0; k < N; ++k) {
     @P@_real t = (@P@_real)((double)k * H);
-    rc = @P@_sol_step(&ctrl, x, u);
+    rc = @STEP_CALL@;@U_PREV@
     if (rc != @UP@_SOL_OK) { fprintf(stderr, "sol_step failed with %d at k=%ld\n", rc, k); return 1; }
     if (!quiet) {
       printf("%.17g", (double)t);
@@ -917,10 +917,10 @@ static void plant_step(const @P@_real* x, const @P@_real* u, @P@_real t, @P@_rea
   res[0] = xn; res[1] = dJ;
   @P@_plant_rk4(arg, res, iw, w, 0);
 }
-
+@PLANT_XDOT@
 int main(void) {
   static @P@_sol_state ctrl; /* static here only to keep large states off the stack of the bench */
-  @P@_real x[NX], xn[NX], u[NU], dJ, dt = (@P@_real)@DT@, Pn[@UP@_NP * @UP@_NP], uu[NU], V;
+  @P@_real x[NX], xn[NX], u[NU], dJ, dt = (@P@_real)@DT@, Pn[@UP@_NP * @UP@_NP], uu[NU], V;@XD_DECL@
   double* all = malloc(sizeof(double) * NSTEP);
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
@@ -935,7 +935,7 @@ int main(void) {
   for (k = 0; k < NSTEP; ++k) {
     int phase = ctrl.phase;
     t0 = now_us();
-    @P@_sol_step(&ctrl, x, u);
+    @STEP_CALL@;@U_PREV@
     t1 = now_us();
     all[k] = t1 - t0;
     if (phase == 0) ctl[nc++] = t1 - t0; else idf[ni++] = t1 - t0;
@@ -985,6 +985,18 @@ int main(void) {
   printf("  fits %ld, database %d, plant restarts %d (checksum %g)\n", ctrl.fits, ctrl.db_size, restarts, sink);
   free(all); free(ctl); free(idf);
   return 0;
+}
+"""
+
+_PLANT_XDOT = r"""
+/* the measured derivative under the input held over the last sample (derivative 'exact') */
+static void plant_xdot(const @P@_real* x, const @P@_real* u, @P@_real* xd) {
+  const @P@_real* arg[@PF_ARG@];
+  @P@_real* res[@PF_RES@];
+  casadi_int iw[@PF_IW@];
+  @P@_real w[@PF_W@];
+  arg[0] = x; arg[1] = u; res[0] = xd;
+  @P@_plant_f(arg, res, iw, w, 0);
 }
 """
 
@@ -1159,7 +1171,11 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         if pstep.size1_in(0) != n or pstep.size1_in(1) != m:
             raise ParameterError(f"the plant has {pstep.size1_in(0)} states and {pstep.size1_in(1)} inputs; "
                                  f"the problem has n={n}, m={m}")
-        files.update(_codegen(f"{prefix}_plant", [pstep], avoid_stack))
+        exact = s.derivative == "exact"
+        plant_fs = [pstep]
+        if exact:   # the example measures ẋ = f(x, u_prev) as simulate(..., exact_derivative=True)
+            plant_fs.append(_renamed_sx(plant.f, f"{prefix}_plant_f"))
+        files.update(_codegen(f"{prefix}_plant", plant_fs, avoid_stack))
         x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
         if domain is not None:
             lo, hi = (np.asarray(d, float).reshape(n) for d in domain)
@@ -1171,6 +1187,15 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
             dom, dom_check = "", ""
         pv = dict(vals, X0=_array(x0), DURATION=_lit(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
                   BENCH_DOMAIN=" || x[i] < D_LOW[i] || x[i] > D_HIGH[i]" if domain is not None else "",
+                  PLANT_XDOT=_fill(_PLANT_XDOT, dict(vals, PF_ARG=max(1, plant_fs[-1].sz_arg()),
+                                                     PF_RES=max(1, plant_fs[-1].sz_res()),
+                                                     PF_IW=max(1, plant_fs[-1].sz_iw()),
+                                                     PF_W=max(1, plant_fs[-1].sz_w()))) if exact else "",
+                  XD_DECL=(f"\n  {prefix}_real xd[NX], u_prev[NU] = {{0}}; /* u_prev: the input held over the last sample */"
+                           if exact else ""),
+                  STEP_CALL=(f"(plant_xdot(x, u_prev, xd), {prefix}_sol_step_xdot(&ctrl, x, xd, u))" if exact
+                             else f"{prefix}_sol_step(&ctrl, x, u)"),
+                  U_PREV="\n    memcpy(u_prev, u, sizeof(u));" if exact else "",
                   PL_ARG=max(1, pstep.sz_arg()), PL_RES=max(1, pstep.sz_res()),
                   PL_IW=max(1, pstep.sz_iw()), PL_W=max(1, pstep.sz_w()))
         files["main.c"] = _fill(_MAIN_C, pv)

@@ -84,7 +84,8 @@ def _summary(line):
 def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
     d = _run_example(exe, x0)
     ctrl = SOLController(problem, settings)
-    tr = simulate(system.plant(), ctrl, x0, 10.0, h=settings.h, domain=system.domain)
+    tr = simulate(system.plant(), ctrl, x0, 10.0, h=settings.h, domain=system.domain,
+                  exact_derivative=settings.derivative == "exact")
     X = np.column_stack([d[f"x{i + 1}"] for i in range(system.n)])
     U = np.column_stack([d[f"u{j + 1}"] for j in range(system.m)])[:-1]
     assert X.shape == tr.x.shape, "C and Python stopped at different samples"
@@ -208,12 +209,15 @@ def test_closed_loop_matches_python(pendulum_dir):
         assert regulation(tr, sy.x_ref, sy.tolerance)[0]
 
 
-@pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated"])
+@pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative"])
 def test_closed_loop_variants_match_python(tmp_path, variant):
-    """Paths the default run does not take: P retries and resets to P0, and active input bounds."""
+    """Paths the default run does not take: P retries and resets to P0, active input bounds, and the
+    measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does)."""
     sy = get_system("pendulum")
     if variant == "stiff_retries_and_resets":
         pr, st = sy.problem(), sy.settings.with_(p_limit=1.0)
+    elif variant == "exact_derivative":
+        pr, st = sy.problem(), sy.settings.with_(derivative="exact")
     else:
         pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.2, u_max=0.2)
         st = sy.settings
@@ -222,7 +226,7 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
     tr, ctrl, _ = _compare_closed_loop(tmp_path / "pv_example", sy, pr, st, sy.paper_x0[0])
     if variant == "stiff_retries_and_resets":
         assert ctrl.stats.stiff_retries > 0 and ctrl.stats.p_resets > 0
-    else:
+    elif variant == "saturated":
         assert np.abs(tr.u).max() == pytest.approx(0.2)
 
 
