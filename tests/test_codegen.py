@@ -53,7 +53,7 @@ def _shared_lib(d, prefix, extra_c=""):
 def pendulum_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("pendulum")
     generate_files(render_system("pendulum"), d)
-    _make(d, "pendulum_example")
+    _make(d, "pendulum_example", opt="-O2")
     return d
 
 
@@ -102,23 +102,29 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
 
 
 # --- builds ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("real", ["double", "float"])
-def test_strict_c99_build_and_documented_sizes(tmp_path, real):
-    generate_files(render_system("pendulum"), tmp_path)
-    _make(tmp_path, "pendulum_example", "pendulum_bench", real=real, opt="-O2")
-    header = (tmp_path / "pendulum_sol.h").read_text()
+def _documented_size(d, real):
+    header = (d / "pendulum_sol.h").read_text()
     m = re.search(r"sizeof\(pendulum_sol_state\) = (\d+) bytes with double.*?\n.*?(\d+) with float", header)
-    (tmp_path / "sz.c").write_text('#include <stdio.h>\n#include "pendulum_sol.h"\n'
-                                   'int main(void) { printf("%lu\\n", (unsigned long)sizeof(pendulum_sol_state)); return 0; }\n')
-    subprocess.run(["gcc", *STRICT, f"-Dcasadi_real={real}", "-I", str(tmp_path), str(tmp_path / "sz.c"),
-                    "-o", str(tmp_path / "sz")], check=True)
-    size = int(subprocess.run([str(tmp_path / "sz")], capture_output=True, text=True, check=True).stdout)
-    assert size == int(m.group(1) if real == "double" else m.group(2))
+    (d / "sz.c").write_text('#include <stdio.h>\n#include "pendulum_sol.h"\n'
+                            'int main(void) { printf("%lu\\n", (unsigned long)sizeof(pendulum_sol_state)); return 0; }\n')
+    subprocess.run(["gcc", *STRICT, f"-Dcasadi_real={real}", "-I", str(d), str(d / "sz.c"), "-o", str(d / "sz")],
+                   check=True)
+    size = int(subprocess.run([str(d / "sz")], capture_output=True, text=True, check=True).stdout)
+    return size, int(m.group(1) if real == "double" else m.group(2))
 
 
-def test_float_build_regulates_pendulum(tmp_path):
+def test_strict_c99_double_build_and_documented_size(pendulum_dir):
+    """pendulum_dir is built by the Makefile with -std=c99 -O2 -Wall -Wextra -Werror -pedantic."""
+    _make(pendulum_dir, "pendulum_bench", opt="-O2")
+    size, documented = _documented_size(pendulum_dir, "double")
+    assert size == documented
+
+
+def test_strict_c99_float_build_size_and_regulation(tmp_path):
     generate_files(render_system("pendulum"), tmp_path)
-    _make(tmp_path, "pendulum_example", real="float")
+    _make(tmp_path, "pendulum_example", "pendulum_bench", real="float", opt="-O2")
+    size, documented = _documented_size(tmp_path, "float")
+    assert size == documented
     sy = get_system("pendulum")
     s = _summary(_run_example(tmp_path / "pendulum_example", sy.paper_x0[0], quiet=True))
     x = np.array([float(v) for v in s["x"].split(",")])
