@@ -94,6 +94,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--sweep", action="store_true", help="also a 20-seed pendulum sweep, 2 workers against serial")
     b.add_argument("--plot", metavar="DIR", help="write the scaling plot into DIR")
     b.add_argument("--json", action="store_true")
+
+    g = sub.add_parser("codegen", help="embedded C of the whole online SOL step, plant and example")
+    g.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    g.add_argument("--out", metavar="DIR", help="output folder (default generated/SYSTEM)")
+    g.add_argument("--seed", type=_seed, default=0, help="seed of the exploration baked into the C (default 0)")
     return p
 
 
@@ -226,13 +231,21 @@ def _cmd_bench(a) -> int:
     return 0
 
 
+def _cmd_codegen(a) -> int:
+    from .codegen import generate_system
+    out = a.out or os.path.join("generated", a.system)
+    for path in generate_system(a.system, out, seed=a.seed):
+        print(f"wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
     parser = _parser()
     a = parser.parse_args(argv)
     try:
         return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
-                "bench": _cmd_bench}[a.command](a)
+                "bench": _cmd_bench, "codegen": _cmd_codegen}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {e}", file=sys.stderr)
         return 2

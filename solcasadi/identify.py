@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 
 from .exceptions import ParameterError
 
@@ -197,13 +198,12 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
 
 
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # Cholesky, as the generated C does: it also detects a Gram matrix that is not
+    # numerically positive definite, where LU would return huge coefficients.
     try:
-        x = np.linalg.solve(A, b)
-        if np.isfinite(x).all():
-            return x
-    except np.linalg.LinAlgError:
-        pass
-    return np.linalg.lstsq(A, b, rcond=None)[0]       # rank-deficient: minimum-norm solution
+        return sla.cho_solve(sla.cho_factor(A, check_finite=False), b, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.linalg.lstsq(A, b, rcond=None)[0]   # rank-deficient: minimum-norm solution
 
 
 class OnlineIdentifier:
