@@ -13,11 +13,13 @@ import numpy as np
 
 from .exceptions import DimensionError, ParameterError
 from .exploration import Multisine
-from .identify import DERIVATIVES, OnlineIdentifier, derivative_sample
+from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivative_sample
 from .problem import SOLProblem
 from .readable import equations, value_function
 
-__all__ = ["SOLSettings", "SOLController"]
+__all__ = ["SOLSettings", "SOLController", "SATURATIONS"]
+
+SATURATIONS = ("clip", "tanh")
 
 
 @dataclass(frozen=True)
@@ -36,8 +38,12 @@ class SOLSettings:
         N_d, the database size.
     min_samples : int
         Samples needed before the first fit.
-    derivative : {'midpoint', 'backward', 'exact'}
-        How ẋ is obtained (see :func:`solcasadi.identify.derivative_sample`).
+    derivative : {'midpoint', 'backward', 'exact', 'smoothed'}
+        How ẋ is obtained (see :func:`solcasadi.identify.derivative_sample`);
+        ``smoothed`` is the least-squares slope over ``smooth_window`` intervals
+        (:class:`solcasadi.identify.SmoothedDifference`), for noisy measurements.
+    smooth_window : int
+        Intervals of the ``smoothed`` derivative (ignored by the other methods).
     admit_tol, admit_floor : float
         Admission rule of :class:`solcasadi.identify.OnlineIdentifier`.
     ridge : float
@@ -54,6 +60,17 @@ class SOLSettings:
         Seconds of exploration from the controller's first step.
     seed : int
         Seed of the exploration signal.
+    saturation : {'clip', 'tanh'}
+        How the law meets the problem's input bounds: ``clip`` cuts u at the
+        bounds (exactly the unbounded law inside them); ``tanh`` maps it through
+        c + r·tanh((u − c)/r), c and r the centre and half-width of the bounds
+        (smooth, slope 1 at the centre, never reaches the bounds).  Either way
+        the model is identified from the input actually applied.
+    forget_tol, forget_after : float, int
+        Forgetting on large error (see :class:`solcasadi.identify.OnlineIdentifier`;
+        ``forget_tol=0`` is off, the paper's FIFO only).
+    forget_explore : float
+        Seconds of exploration restarted after each forgetting (0: none).
     """
 
     h: float = 0.005
@@ -71,6 +88,11 @@ class SOLSettings:
     explore_amplitude: float = 0.0
     explore_time: float = 0.0
     seed: int = 0
+    smooth_window: int = 8
+    saturation: str = "clip"
+    forget_tol: float = 0.0
+    forget_after: int = 20
+    forget_explore: float = 0.0
 
     def __post_init__(self):
         checks = {
@@ -87,12 +109,17 @@ class SOLSettings:
             "p_limit": self.p_limit > 0,
             "explore_amplitude": self.explore_amplitude >= 0,
             "explore_time": self.explore_time >= 0,
+            "smooth_window": isinstance(self.smooth_window, int) and self.smooth_window >= 1,
+            "saturation": self.saturation in SATURATIONS,
+            "forget_tol": self.forget_tol >= 0,
+            "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
+            "forget_explore": self.forget_explore >= 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ParameterError(
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
-                + f" (derivative must be one of {DERIVATIVES}; integers >= 1 for counts; "
+                + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; integers >= 1 for counts; "
                   "min_samples <= capacity; others >= 0)")
 
     def with_(self, **changes) -> "SOLSettings":
@@ -156,7 +183,11 @@ class SOLController:
             if not np.all(np.isfinite(self.P0)):
                 raise ParameterError("P0 must be finite")
         self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
-                                           s.admit_tol, s.admit_floor, s.ridge)
+                                           s.admit_tol, s.admit_floor, s.ridge,
+                                           forget_tol=s.forget_tol, forget_after=s.forget_after)
+        self._smoother = SmoothedDifference(s.smooth_window) if s.derivative == "smoothed" else None
+        self._explore_from = None   # time of the last forgetting (restarts exploration)
+        self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
         self._update = problem.stepper(s.p_substeps)
         self.learning = True        # identification on; False freezes the model
@@ -181,6 +212,8 @@ class SOLController:
         self._u = np.zeros(self.problem.m)
         self.V = 0.0
         self.last_error = float("nan")
+        if getattr(self, "_smoother", None) is not None:
+            self._smoother.reset()
 
     def step(self, x, xdot=None) -> np.ndarray:
         """One sample: take the measured state, learn, and return the input to hold until the next sample.
@@ -206,7 +239,14 @@ class SOLController:
         if self._prev_x is not None and self.learning:
             xs, yd = derivative_sample(s.derivative, self._prev_x, xt, s.h, xdot)
             theta = np.asarray(pr.theta(xs, self._u)).ravel()
-            _, self.last_error = self.identifier.observe(theta, yd)
+            if self._smoother is not None:
+                pair = self._smoother.push(theta, yd)
+                theta, yd = pair if pair is not None else (None, None)
+            if theta is not None:
+                forgets = self.identifier.forgets
+                _, self.last_error = self.identifier.observe(theta, yd)
+                if self.identifier.forgets > forgets and s.forget_explore > 0:
+                    self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
             if self.learning:
                 self.identifier.fit()
@@ -228,12 +268,19 @@ class SOLController:
             u = np.asarray(pr.control(xt, P, Xi)).ravel()
             V = float(pr.value(xt, P))
         self.P, self.V = P, V
-        u = pr.saturate(u + self.explore(self._t_total))
+        u = u + self._exploration()
+        u = pr.saturate_tanh(u) if s.saturation == "tanh" else pr.saturate(u)
         if not np.all(np.isfinite(u)):
             self.stats.nonfinite_u += 1
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
         self.stats.control_updates += 1
+
+    def _exploration(self) -> np.ndarray:
+        e = self.explore(self._t_total)
+        if self._explore_from is not None:
+            e = e + self._reexplore(self._t_total - self._explore_from)
+        return e
 
     def _advance_P(self, xt, Xi, dt):
         """RK4 of the P-ODE over dt; if the step overflows (stiff early model), retry finer, else reset P."""
@@ -279,4 +326,5 @@ class SOLController:
             "fits": self.identifier.fits, "rejected_fits": self.identifier.rejected_fits,
             "database_size": self.identifier.db.size, "samples_admitted": self.identifier.db.total_added,
             "stiff_retries": st.stiff_retries, "p_resets": st.p_resets, "nonfinite_u": st.nonfinite_u,
+            "forgets": self.identifier.forgets,
         }

@@ -22,9 +22,10 @@ import scipy.linalg as sla
 
 from .exceptions import ParameterError
 
-__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "DERIVATIVES"]
+__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "SmoothedDifference",
+           "slope_weights", "DERIVATIVES"]
 
-DERIVATIVES = ("midpoint", "backward", "exact")
+DERIVATIVES = ("midpoint", "backward", "exact", "smoothed")
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -36,9 +37,11 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
     method : {'midpoint', 'backward', 'exact'}
         ``midpoint``: ((x_{k−1}+x_k)/2, (x_k−x_{k−1})/h), second-order accurate;
         ``backward``: (x_{k−1}, (x_k−x_{k−1})/h), the paper's first-order pairing;
-        ``exact``: (x_k, xdot), with xdot measured at t_k⁻ (under u_{k−1}).
+        ``exact``: (x_k, xdot), with xdot measured at t_k⁻ (under u_{k−1});
+        ``smoothed``: the midpoint pair, which :class:`SmoothedDifference` then
+        averages over a window (for noisy measurements).
     """
-    if method == "midpoint":
+    if method in ("midpoint", "smoothed"):
         return 0.5 * (x_prev + x_now), (x_now - x_prev) / h
     if method == "backward":
         return x_prev, (x_now - x_prev) / h
@@ -47,6 +50,59 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
             raise ParameterError("derivative='exact' needs the measured xdot passed to step(x, xdot=...)")
         return x_now, xdot
     raise ParameterError(f"derivative must be one of {DERIVATIVES}, got {method!r}")
+
+
+def slope_weights(window: int) -> np.ndarray:
+    """Weights c_1..c_w of the least-squares slope over w+1 equally spaced samples, per interval.
+
+    The least-squares line through x_0..x_w (a first- or second-order
+    Savitzky–Golay derivative at the window centre, which coincide) has slope
+    Σ_i c_i (x_i − x_{i−1})/h with c_i ≥ 0, Σ c_i = 1: a weighted mean of the
+    one-step differences, heaviest in the middle.
+    """
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+        raise ParameterError(f"smoothing window must be an int >= 1 (intervals), got {window!r}")
+    k = np.arange(window + 1, dtype=float)
+    a = (k - k.mean()) / np.sum((k - k.mean()) ** 2)     # slope = Σ a_k x_k (per sample step)
+    return -np.cumsum(a)[:-1]                            # c_i = −Σ_{k<i} a_k, i = 1..w
+
+
+class SmoothedDifference:
+    """A noise-robust derivative sample: the least-squares slope over the last ``window`` intervals.
+
+    Each interval [t_{i−1}, t_i] gives the midpoint pair (Θ_i, Δx_i/h) with
+    Θ_i = Θ((x_{i−1}+x_i)/2, u_{i−1}).  Because the model ẋ = ΞΘ is linear in
+    Ξ, the weighted mean Σ c_i Δx_i/h of the differences is matched by the same
+    weighted mean Σ c_i Θ_i of the regressors (weights :func:`slope_weights`),
+    so the pair stays consistent even though u changes inside the window, and
+    the noise of the difference drops from √2 σ/h to about √(12/w³) σ/h.
+
+    Parameters
+    ----------
+    window : int
+        Number of intervals w (w+1 samples).  ``window=1`` is the midpoint difference.
+    """
+
+    def __init__(self, window: int):
+        self.c = slope_weights(window)
+        self.window = int(window)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the buffered intervals (a new episode)."""
+        self._theta: list[np.ndarray] = []
+        self._xdot: list[np.ndarray] = []
+
+    def push(self, theta: np.ndarray, xdot: np.ndarray):
+        """Add one interval's midpoint pair; returns the smoothed (Θ, ẋ) once the window is full, else None."""
+        self._theta.append(np.asarray(theta, float))
+        self._xdot.append(np.asarray(xdot, float))
+        if len(self._theta) > self.window:
+            self._theta.pop(0)
+            self._xdot.pop(0)
+        if len(self._theta) < self.window:
+            return None
+        return self.c @ np.array(self._theta), self.c @ np.array(self._xdot)
 
 
 class Database:
@@ -182,11 +238,19 @@ class OnlineIdentifier:
     admit_floor : float
         Absolute scale below which errors count as small (avoids admitting noise at rest).
     ridge, normalize : see :func:`stlsq`.
+    forget_tol : float
+        Forgetting on large error (0: off, the paper's FIFO only).  When the
+        relative error ‖ẋ − ΞΘ‖ / max(‖ẋ‖, admit_floor) of ``forget_after``
+        consecutive samples exceeds ``forget_tol``, the plant is taken to have
+        changed: the database is cleared (Ξ is kept until the next fit) and
+        refills from the new samples.
+    forget_after : int
+        Consecutive large errors that trigger forgetting.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
-                 normalize: bool = True):
+                 normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -202,6 +266,11 @@ class OnlineIdentifier:
         self.fits = 0
         self.rejected_fits = 0
         self._dirty = False
+        if not forget_tol >= 0 or forget_after < 1:
+            raise ParameterError(f"need forget_tol >= 0 and forget_after >= 1, got {forget_tol}, {forget_after}")
+        self.forget_tol, self.forget_after = float(forget_tol), int(forget_after)
+        self.forgets = 0
+        self._bad = 0
 
     @property
     def has_model(self) -> bool:
@@ -211,6 +280,13 @@ class OnlineIdentifier:
     def observe(self, theta: np.ndarray, xdot: np.ndarray) -> tuple[bool, float]:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖)."""
         err = float(np.linalg.norm(xdot - self.Xi @ theta))
+        if self.forget_tol > 0 and self.has_model:
+            rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
+            self._bad = self._bad + 1 if rel > self.forget_tol else 0
+            if self._bad >= self.forget_after:
+                self.db.clear()
+                self.forgets += 1
+                self._bad = 0
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:

@@ -236,8 +236,21 @@ class SOLProblem:
                                       self.control, self.value, self.rk4, self.update)}
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
-        """Clip u to [u_min, u_max]."""
+        """Clip u to [u_min, u_max] (the ``saturation='clip'`` law)."""
         return np.minimum(np.maximum(u, self.u_min), self.u_max)
+
+    def saturate_tanh(self, u: np.ndarray) -> np.ndarray:
+        """The smooth ``saturation='tanh'`` law: c + r·tanh((u − c)/r) per input with two finite bounds.
+
+        c = (u_min + u_max)/2, r = (u_max − u_min)/2; inputs with an infinite
+        bound are clipped instead (a one-sided bound has no centre).
+        """
+        u = np.asarray(u, dtype=float)
+        lo, hi = self.u_min, self.u_max
+        fin = np.isfinite(lo) & np.isfinite(hi)
+        c = np.where(fin, 0.5 * (lo + hi), 0.0)
+        r = np.where(fin, 0.5 * (hi - lo), 1.0)
+        return np.where(fin, c + r * np.tanh((u - c) / r), self.saturate(u))
 
     def __repr__(self) -> str:
         return (f"SOLProblem(n={self.n}, m={self.m}, p={self.p}, bases=[{', '.join(self.bases.names)}], "

@@ -125,7 +125,8 @@ def regulation(traj: Trajectory, x_ref, tol: float, hold: float = 1.0) -> tuple[
 
 def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
              domain: tuple[np.ndarray, np.ndarray] | None = None, exact_derivative: bool = False,
-             record: bool = True, progress=None) -> Trajectory:
+             record: bool = True, progress=None, noise=None, noise_seed: int = 0,
+             events=None) -> Trajectory:
     """Run ``controller`` on ``plant`` from x0 for ``duration`` seconds, sampled every h.
 
     Parameters
@@ -140,6 +141,17 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
         Record P, V and prediction errors when the controller has them.
     progress : callable, optional
         Called with the number of samples done (for progress bars).
+    noise : float or array_like, shape (n,), optional
+        Standard deviation of white Gaussian measurement noise per state (in
+        the state's units; see :func:`solcasadi.robustness.state_scale` for the
+        per-system scale).  The controller gets x + noise; the plant, the
+        cost, the domain check and the recorded ``x`` use the true state (the
+        measured states are in ``info['x_measured']``).
+    noise_seed : int
+        Seed of the noise.
+    events : sequence of (t, Plant), optional
+        Plant switches (faults): from the first sample at or after t the plant
+        is the given one (same n, m).  Recorded in ``info['events']``.
     """
     n, m = plant.n, plant.m
     x = np.asarray(x0, dtype=float).reshape(-1)
@@ -152,6 +164,28 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
     N = int(round(duration / h))
     ts = np.arange(N + 1) * h
     X = np.zeros((N + 1, n)); U = np.zeros((N, m)); J = np.zeros(N + 1)
+    sigma = None
+    if noise is not None:
+        sigma = np.broadcast_to(np.asarray(noise, dtype=float), (n,)).copy() if np.ndim(noise) == 0 \
+            else np.asarray(noise, dtype=float).reshape(-1)
+        if sigma.shape != (n,):
+            raise DimensionError(f"noise must be a number or {n} standard deviations, got shape {sigma.shape}")
+        if not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+            raise ParameterError(f"noise standard deviations must be finite and >= 0, got {sigma}")
+    rng = np.random.default_rng(noise_seed)
+    switches = []
+    for ev in events or ():
+        try:
+            t_ev, new_plant = ev
+        except (TypeError, ValueError):
+            raise ParameterError(f"events must be (time, Plant) pairs, got {ev!r}") from None
+        if not isinstance(new_plant, Plant) or (new_plant.n, new_plant.m) != (n, m):
+            raise ParameterError(f"event plant must be a Plant with n={n}, m={m}, got {new_plant!r}")
+        if not np.isfinite(t_ev):
+            raise ParameterError(f"event time must be finite, got {t_ev!r}")
+        switches.append((float(t_ev), new_plant))
+    switches.sort(key=lambda e: e[0])
+    Xm = np.zeros((N + 1, n)) if sigma is not None else None
     has_P = record and hasattr(controller, "P")
     Ps = np.zeros((N + 1,) + np.shape(controller.P)) if has_P else None
     Vs = np.zeros(N + 1) if has_P else None
@@ -159,9 +193,17 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
     X[0] = x
     u_prev = np.zeros(m)
     stop, k_end = "timeout", N
+    done_events = []
     for k in range(N):
+        while switches and ts[k] >= switches[0][0] - 1e-12:
+            t_ev, plant = switches.pop(0)
+            done_events.append((float(ts[k]), t_ev))
         xd = plant.xdot(x, u_prev) if exact_derivative else None
-        u = controller.step(x, xd) if exact_derivative else controller.step(x)
+        xm = x
+        if sigma is not None:
+            xm = x + sigma * rng.standard_normal(n)
+            Xm[k] = xm
+        u = controller.step(xm, xd) if exact_derivative else controller.step(xm)
         u = np.asarray(u, float).reshape(m)
         U[k] = u
         if has_P:
@@ -182,6 +224,12 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
     if has_P:
         Ps[k_end], Vs[k_end], E[k_end] = controller.P, controller.V, controller.last_error
     sl = slice(0, k_end + 1)
+    info = {}
+    if sigma is not None:
+        Xm[k_end] = X[k_end] + sigma * rng.standard_normal(n)
+        info["x_measured"] = Xm[sl]
+    if events:
+        info["events"] = done_events
     return Trajectory(t=ts[sl], x=X[sl], u=U[:k_end], J=J[sl],
                       V=Vs[sl] if has_P else None, P=Ps[sl] if has_P else None,
-                      pred_error=E[sl] if has_P else None, stop=stop)
+                      pred_error=E[sl] if has_P else None, stop=stop, info=info)

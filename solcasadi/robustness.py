@@ -1,0 +1,404 @@
+"""Robustness measurements: measurement noise, a plant fault mid-run, actuator limits.
+
+Each measurement takes a benchmark *name* (any of :data:`solcasadi.systems.SYSTEMS`)
+and returns a plain dict (JSON-ready), so it runs unchanged on every system
+that is registered.  Run them from the shell::
+
+    python -m solcasadi.robustness noise pendulum --seeds 20 --plot docs/figures
+    python -m solcasadi.robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
+    python -m solcasadi.robustness limits pendulum --bound 1.0 --seeds 20
+
+Definitions (also in docs/robustness.md):
+
+* **State scale** of a system (:func:`state_scale`): half the width of its
+  initial set, per state (pendulum: [π, 4]).  Noise σ is a fraction of it.
+* **Success**: the run regulates by the system's own rule
+  (:func:`solcasadi.simulate.regulation` on the *true* state: ‖x − x_ref‖ below
+  the system's tolerance for the last second, never leaving D).
+* Noise runs use the noise settings of :func:`noise_settings`; the noise seed
+  is the run's seed, so every row is reproducible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import casadi as ca
+import numpy as np
+
+from .controller import SOLController, SOLSettings
+from .exceptions import ParameterError, SolcasadiError
+from .simulate import Plant, regulation, simulate
+from .systems import SYSTEMS, System, get_system
+
+__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "run_noisy", "noise_sweep",
+           "faulted_plant", "run_fault", "fault_sweep", "run_limited", "limits_sweep", "main"]
+
+NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
+
+#: The documented noise default: the least-squares-slope derivative over 20
+#: intervals (100 ms at h = 5 ms), a first fit only after 200 samples (1 s; an
+#: early fit on 20 noisy samples throws the pendulum out of D) and a database of
+#: 1000.  Chosen on the pendulum (6 seeds, σ = 0.1 % and 1 %); see docs/robustness.md.
+NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000}
+
+
+def _system(system) -> System:
+    return get_system(system) if isinstance(system, str) else system
+
+
+def state_scale(system) -> np.ndarray:
+    """Per-state scale for noise: half the width of the initial set (the tolerance where it has none)."""
+    s = _system(system)
+    w = 0.5 * (np.asarray(s.initial_high, float) - np.asarray(s.initial_low, float))
+    return np.where(w > 0, w, s.tolerance)
+
+
+def noise_settings(system, **overrides) -> SOLSettings:
+    """The system's settings with :data:`NOISE_DEFAULTS` (and any overrides) applied."""
+    s = _system(system)
+    return s.settings.with_(**{**NOISE_DEFAULTS, **overrides})
+
+
+def _summary(system: System, traj, ctrl=None) -> dict:
+    reg, t_reg = regulation(traj, system.x_ref, system.tolerance)
+    out = {"regulated": reg, "time_to_regulate": t_reg if reg else None, "cost": traj.cost,
+           "stop": traj.stop, "duration": traj.duration,
+           "final_error": float(np.linalg.norm(traj.x[-1] - system.x_ref)),
+           "last_second_max_error": float(np.linalg.norm(
+               traj.x[traj.t >= traj.t[-1] - 1.0] - system.x_ref, axis=1).max()),
+           "peak_abs_u": float(np.abs(traj.u).max(initial=0.0))}
+    if ctrl is not None:
+        out["controller"] = ctrl.summary()
+    return out
+
+
+def _bar(total, desc, progress):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, unit="run", leave=False, disable=None)
+
+
+# --- 1. measurement noise ---------------------------------------------------------
+def run_noisy(system, sigma: float, seed: int = 0, settings: SOLSettings | None = None,
+              duration: float | None = None):
+    """One learning run with measurement noise σ (fraction of :func:`state_scale`).
+
+    Returns (summary dict, controller, trajectory).
+    """
+    s = _system(system)
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ParameterError(f"sigma must be a finite fraction >= 0, got {sigma!r}")
+    st = (settings or noise_settings(s)).with_(seed=seed)
+    ctrl = SOLController(s.problem(), st)
+    x0 = s.sample_x0(seed)
+    traj = simulate(s.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain,
+                    noise=sigma * state_scale(s), noise_seed=seed)
+    out = {"system": s.name, "seed": seed, "sigma": sigma, "x0": x0.tolist(), **_summary(s, traj, ctrl)}
+    return out, ctrl, traj
+
+
+def _run_lqr_noisy(s: System, sigma: float, seed: int, duration=None) -> dict:
+    """Reference ceiling: LQR on the TRUE linearisation under the same noise (not a SOL run)."""
+    x0 = s.sample_x0(seed)
+    traj = simulate(s.plant(), s.lqr(), x0, duration or s.duration, h=s.settings.h, domain=s.domain,
+                    noise=sigma * state_scale(s), noise_seed=seed)
+    return {"seed": seed, "sigma": sigma, **_summary(s, traj)}
+
+
+def _rate(rows):
+    return sum(r["regulated"] for r in rows) / len(rows)
+
+
+def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
+                derivatives=("midpoint", "smoothed", "lqr"), duration: float | None = None, progress=False) -> dict:
+    """Success rate against noise level, for each derivative method.
+
+    ``smoothed`` uses :data:`NOISE_DEFAULTS`; ``midpoint`` is the system's own settings;
+    ``lqr`` is not SOL but the reference ceiling: python-control's LQR on the
+    true linearisation, fed the same noisy measurements.
+    """
+    s = _system(system)
+    table = []
+    bar = _bar(len(sigmas) * seeds * len(derivatives), f"noise {s.name}", progress)
+    t0 = time.perf_counter()
+    for der in derivatives:
+        st = noise_settings(s) if der == "smoothed" else (s.settings if der == "lqr" else s.settings.with_(derivative=der))
+        for sg in sigmas:
+            rows = []
+            for seed in range(first_seed, first_seed + seeds):
+                r = _run_lqr_noisy(s, sg, seed, duration) if der == "lqr" else run_noisy(s, sg, seed, st, duration)[0]
+                rows.append(r)
+                if bar:
+                    bar.update(1)
+            ok = [r for r in rows if r["regulated"]]
+            table.append({"derivative": der, "smooth_window": st.smooth_window if der == "smoothed" else None,
+                          "sigma": sg, "seeds": seeds,
+                          "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])), "success_rate": _rate(rows),
+                          "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
+                          "median_final_error": float(np.median([r["final_error"] for r in rows])),
+                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
+    if bar:
+        bar.close()
+    return {"system": s.name, "state_scale": state_scale(s).tolist(), "tolerance": s.tolerance,
+            "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+
+
+# --- 2. a fault mid-run -------------------------------------------------------------
+def faulted_plant(system, fault: str = "gain") -> Plant:
+    """The system's plant after a fault, with the same cost.
+
+    ``gain``: the input gain halves, f(x, u/2) (any system).
+    ``mass``: the pendulum's mass doubles (damping k/m and input gain 1/(m l²) halve).
+    """
+    s = _system(system)
+    x, u = ca.SX.sym("x", s.n), ca.SX.sym("u", s.m)
+    if fault == "gain":
+        f = s.dynamics(x, 0.5 * u)
+    elif fault == "mass":
+        if s.name != "pendulum":
+            raise ParameterError(f"fault 'mass' is defined for the pendulum only, got {s.name!r}; use 'gain'")
+        from .systems import pendulum as pd
+        m2 = 2 * pd.M
+        f = ca.vertcat(-x[1], -pd.G / pd.L * ca.sin(x[0]) - pd.KF / m2 * x[1] + u[0] / (m2 * pd.L ** 2))
+    else:
+        raise ParameterError(f"fault must be 'gain' or 'mass', got {fault!r}")
+    fun = ca.Function(f"{s.name}_{fault}_fault", [x, u], [f], ["x", "u"], ["xdot"])
+    return Plant(fun, s.Q, np.diag(s.R), s.gamma, s.x_ref)
+
+
+def run_fault(system, fault: str = "gain", seed: int = 0, t_fault: float = 5.0, duration: float = 15.0,
+              settings: SOLSettings | None = None):
+    """One learning run in which the plant switches to :func:`faulted_plant` at ``t_fault``.
+
+    Success is regulation at the end of the run (after the fault).  The summary
+    also gives the identified input coefficients before the fault and at the end,
+    next to the faulted plant's true ∂f/∂u at x_ref.
+    """
+    s = _system(system)
+    st = (settings or s.settings).with_(seed=seed)
+    ctrl = SOLController(s.problem(), st)
+    x0 = s.sample_x0(seed)
+    fp = faulted_plant(s, fault)
+    snap = {}
+
+    class _Spy:           # records Ξ at the fault without touching the controller
+        P = property(lambda self: ctrl.P)
+        V = property(lambda self: ctrl.V)
+        last_error = property(lambda self: ctrl.last_error)
+
+        def step(self, xm, xd=None):
+            if "Xi" not in snap and ctrl._t_total >= t_fault - 1e-12:
+                snap["Xi"] = ctrl.Xi.copy()
+            return ctrl.step(xm, xd)
+
+    traj = simulate(s.plant(), _Spy(), x0, duration, h=st.h, domain=s.domain, events=[(t_fault, fp)])
+    from .lqr import linearize
+    _, B_true = linearize(fp.f, s.x_ref)
+    _, B_before = linearize(s.f(), s.x_ref)
+    B_id = _model_B(ctrl, ctrl.Xi)
+    out = {"system": s.name, "fault": fault, "seed": seed, "t_fault": t_fault, "x0": x0.tolist(),
+           **_summary(s, traj, ctrl),
+           "B_true_before": B_before.ravel().tolist(), "B_true_after": B_true.ravel().tolist(),
+           "B_identified_before": _model_B(ctrl, snap["Xi"]).ravel().tolist() if "Xi" in snap else None,
+           "B_identified_end": B_id.ravel().tolist(),
+           "B_error_end": float(np.linalg.norm(B_id - B_true) / max(np.linalg.norm(B_true), 1e-12))}
+    return out, ctrl, traj
+
+
+def _model_B(ctrl: SOLController, Xi) -> np.ndarray:
+    """∂(ΞΘ)/∂u at x̃ = 0 of the identified model."""
+    pr = ctrl.problem
+    x, u = ca.SX.sym("x", pr.n), ca.SX.sym("u", pr.m)
+    J = ca.Function("jb", [x, u], [ca.jacobian(pr.model(x, u, ca.DM(Xi)), u)])
+    return J(np.zeros(pr.n), np.zeros(pr.m)).full()
+
+
+def fault_sweep(system, fault: str = "gain", seeds: int = 20, first_seed: int = 0, t_fault: float = 5.0,
+                duration: float = 15.0, forgetting=(False, True), progress=False) -> dict:
+    """Success rate over seeds with a fault at ``t_fault``: FIFO only, and with forgetting on large error.
+
+    Forgetting uses :data:`FORGET_DEFAULTS`.
+    """
+    s = _system(system)
+    table = []
+    bar = _bar(seeds * len(forgetting), f"fault {s.name}", progress)
+    t0 = time.perf_counter()
+    for forget in forgetting:
+        st = s.settings.with_(**FORGET_DEFAULTS) if forget else s.settings
+        rows = []
+        for seed in range(first_seed, first_seed + seeds):
+            r, _, _ = run_fault(s, fault, seed, t_fault, duration, st)
+            rows.append(r)
+            if bar:
+                bar.update(1)
+        table.append({"forgetting": forget, "seeds": seeds, "success_rate": _rate(rows),
+                      "median_B_error_end": float(np.median([r["B_error_end"] for r in rows])),
+                      "median_forgets": float(np.median([r["controller"]["forgets"] for r in rows])),
+                      "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
+    if bar:
+        bar.close()
+    return {"system": s.name, "fault": fault, "t_fault": t_fault, "duration": duration,
+            "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+
+
+#: Forgetting on large error used by :func:`fault_sweep`: clear the database when
+#: 20 consecutive samples (0.1 s) have a relative prediction error above 20 %,
+#: then explore again for 1 s.
+FORGET_DEFAULTS = {"forget_tol": 0.2, "forget_after": 20, "forget_explore": 1.0}
+
+
+# --- 3. actuator limits --------------------------------------------------------------
+def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None):
+    """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law."""
+    s = _system(system)
+    b = np.broadcast_to(np.asarray(bound, float), (s.m,))
+    if not np.all(np.isfinite(b)) or np.any(b <= 0):
+        raise ParameterError(f"bound must be finite and > 0, got {bound!r}")
+    from dataclasses import replace
+    sl = replace(s, u_min=-b.copy(), u_max=b.copy())
+    st = s.settings.with_(seed=seed, saturation=saturation)
+    ctrl = SOLController(sl.problem(), st)
+    x0 = s.sample_x0(seed)
+    traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
+    out = {"system": s.name, "seed": seed, "bound": b.tolist(), "saturation": saturation, "x0": x0.tolist(),
+           **_summary(s, traj, ctrl)}
+    return out, ctrl, traj
+
+
+def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturations=("clip", "tanh"),
+                 duration: float | None = None, progress=False) -> dict:
+    """Success rate against the input bound, for each saturated law."""
+    s = _system(system)
+    table = []
+    bar = _bar(len(bounds) * seeds * len(saturations), f"limits {s.name}", progress)
+    t0 = time.perf_counter()
+    for sat in saturations:
+        for b in bounds:
+            rows = []
+            for seed in range(first_seed, first_seed + seeds):
+                r, _, _ = run_limited(s, b, seed, sat, duration)
+                rows.append(r)
+                if bar:
+                    bar.update(1)
+            ok = [r for r in rows if r["regulated"]]
+            table.append({"saturation": sat, "bound": b, "seeds": seeds, "success_rate": _rate(rows),
+                          "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
+                          "median_cost": float(np.median([r["cost"] for r in ok])) if ok else None,
+                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
+    if bar:
+        bar.close()
+    return {"system": s.name, "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+
+
+# --- plots ---------------------------------------------------------------------------
+def plot_noise(result: dict, path: str) -> str:
+    """Success rate against σ, one line per derivative method."""
+    from .plots import _save, plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for der in dict.fromkeys(r["derivative"] for r in result["table"]):
+        rows = [r for r in result["table"] if r["derivative"] == der]
+        x = [max(r["sigma"], 1e-4) * 100 for r in rows]
+        ax.plot(x, [100 * r["success_rate"] for r in rows], "o-", label=der)
+    ax.set_xscale("log")
+    ax.set_xlabel("noise σ [% of state scale] (σ = 0 drawn at 0.01 %)")
+    ax.set_ylabel("success rate [%]")
+    ax.set_ylim(-5, 105)
+    ax.set_title(f"{result['system']}: success vs measurement noise ({result['table'][0]['seeds']} seeds)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_fault(traj, result: dict, path: str) -> str:
+    """States, input and prediction error of one fault run, the fault time marked."""
+    from .plots import _save, plt
+    fig, (a, b, c) = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for i in range(traj.x.shape[1]):
+        a.plot(traj.t, traj.x[:, i], label=f"x{i + 1}")
+    a.set_ylabel("state")
+    a.legend(loc="upper right", fontsize=8)
+    for j in range(traj.u.shape[1]):
+        b.step(traj.t[:-1], traj.u[:, j], where="post")
+    b.set_ylabel("u")
+    if traj.pred_error is not None:
+        c.semilogy(traj.t, traj.pred_error)
+    c.set_ylabel("‖ẋ − ΞΘ‖")
+    c.set_xlabel("t [s]")
+    for ax in (a, b, c):
+        ax.axvline(result["t_fault"], color="r", ls="--", lw=1)
+        ax.grid(True, alpha=0.3)
+    a.set_title(f"{result['system']}: {result['fault']} fault at t = {result['t_fault']} s (seed {result['seed']}), "
+                f"{'regulated' if result['regulated'] else 'NOT regulated'}")
+    return _save(fig, path)
+
+
+# --- command line ----------------------------------------------------------------------
+def _parser():
+    p = argparse.ArgumentParser(prog="python -m solcasadi.robustness",
+                                description="Robustness measurements (noise, fault, actuator limits).")
+    sub = p.add_subparsers(dest="command", required=True)
+    for name in ("noise", "fault", "limits"):
+        q = sub.add_parser(name)
+        q.add_argument("system", choices=SYSTEMS)
+        q.add_argument("--seeds", type=int, default=20)
+        q.add_argument("--first-seed", type=int, default=0)
+        q.add_argument("--json", action="store_true")
+        q.add_argument("--plot", metavar="DIR")
+        if name == "noise":
+            q.add_argument("--sigmas", type=float, nargs="+", default=list(NOISE_LEVELS))
+        if name == "fault":
+            q.add_argument("--fault", choices=("gain", "mass"), default="gain")
+            q.add_argument("--t-fault", type=float, default=5.0)
+            q.add_argument("--duration", type=float, default=15.0)
+        if name == "limits":
+            q.add_argument("--bound", type=float, nargs="+", required=True)
+    return p
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(argv)
+    if a.seeds < 1 or a.first_seed < 0:
+        print("solcasadi.robustness: error: --seeds must be >= 1 and --first-seed >= 0", file=sys.stderr)
+        return 2
+    try:
+        if a.command == "noise":
+            res = noise_sweep(a.system, a.sigmas, a.seeds, a.first_seed, progress=not a.json)
+            if a.plot:
+                res["plots"] = [plot_noise(res, os.path.join(a.plot, f"noise_{a.system}.png"))]
+            lines = [f"{r['derivative']:<9} σ = {100 * r['sigma']:5.2f} %: {100 * r['success_rate']:5.1f} % regulated"
+                     f" (median final ‖x−x_ref‖ {r['median_final_error']:.3g})" for r in res["table"]]
+        elif a.command == "fault":
+            res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
+            if a.plot:
+                st = a.system and get_system(a.system).settings.with_(**FORGET_DEFAULTS)
+                r0, _, tr = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration, st)
+                r1, _, tr1 = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration)
+                res["plots"] = [plot_fault(tr, r0, os.path.join(a.plot, f"fault_{a.fault}_{a.system}_forget.png")),
+                                plot_fault(tr1, r1, os.path.join(a.plot, f"fault_{a.fault}_{a.system}_fifo.png"))]
+            lines = [f"forgetting={r['forgetting']!s:<5}: {100 * r['success_rate']:5.1f} % regulated after the fault; "
+                     f"median |B error| at end {r['median_B_error_end']:.3g}; median forgets {r['median_forgets']:g}"
+                     for r in res["table"]]
+        else:
+            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, progress=not a.json)
+            lines = [f"{r['saturation']:<5} |u| <= {r['bound']:g}: {100 * r['success_rate']:5.1f} % regulated"
+                     for r in res["table"]]
+    except SolcasadiError as e:
+        print(f"solcasadi.robustness: error: {e}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps(res))
+    else:
+        print(f"{res['system']} ({a.seeds} seeds from {a.first_seed}, wall {res['wall_time']:.0f} s)")
+        for line in lines + [f"wrote {f}" for f in res.get("plots", [])]:
+            print("  " + line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
