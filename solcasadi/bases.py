@@ -226,11 +226,15 @@ def _same(a: ca.SX, b: ca.SX) -> bool:
 def _indices(n: int, which: Iterable[int] | None) -> list[int]:
     if which is None:
         return list(range(n))
+    if isinstance(which, (str, bytes)) or not isinstance(which, Iterable):
+        raise BasisError(f"which must be a sequence of state indices 0..{n - 1}, got {which!r}")
     out = []
     for i in which:
         if isinstance(i, bool) or not isinstance(i, Integral) or not 0 <= i < n:
             raise BasisError(f"state index {i!r} out of range for n={n} (use 0..{n - 1})")
         out.append(int(i))
+    if not out:
+        raise BasisError(f"which selects no state; give at least one index in 0..{n - 1} (or None for all)")
     return out
 
 

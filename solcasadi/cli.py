@@ -55,8 +55,15 @@ def _seed(s: str) -> int:
     return v
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: one line on stderr, exit status 2 (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="solcasadi", description="Structured Online Learning control with CasADi.")
+    p = _Parser(prog="solcasadi", description="Structured Online Learning control with CasADi.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     r = sub.add_parser("run", help="online learning on a benchmark")
@@ -180,7 +187,7 @@ def main(argv=None) -> int:
     try:
         return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep}[a.command](a)
     except SolcasadiError as e:
-        print(f"solcasadi: error: {e}", file=sys.stderr)
+        print(f"solcasadi: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("solcasadi: interrupted", file=sys.stderr)

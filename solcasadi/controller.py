@@ -215,6 +215,13 @@ class SOLController:
         if getattr(self, "_smoother", None) is not None:
             self._smoother.reset()
 
+    def break_derivative(self) -> None:
+        """Form no derivative sample across the next step: call it when the measurement jumps
+        (an angle wrapping at ±π, a sensor reset); the model, P and u are untouched."""
+        self._prev_x = None
+        if self._smoother is not None:
+            self._smoother.reset()
+
     def step(self, x, xdot=None) -> np.ndarray:
         """One sample: take the measured state, learn, and return the input to hold until the next sample.
 
@@ -324,6 +331,7 @@ class SOLController:
         return {
             "samples": st.samples, "control_updates": st.control_updates,
             "fits": self.identifier.fits, "rejected_fits": self.identifier.rejected_fits,
+            "rejected_samples": self.identifier.rejected_samples,
             "database_size": self.identifier.db.size, "samples_admitted": self.identifier.db.total_added,
             "stiff_retries": st.stiff_retries, "p_resets": st.p_resets, "nonfinite_u": st.nonfinite_u,
             "forgets": self.identifier.forgets,

@@ -20,12 +20,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from .exceptions import ParameterError
+from .exceptions import DimensionError, NumericalError, ParameterError
 
 __all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "SmoothedDifference",
            "slope_weights", "DERIVATIVES"]
 
 DERIVATIVES = ("midpoint", "backward", "exact", "smoothed")
+_SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -186,6 +187,13 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     ndarray, shape (n, K)
         Ξ, so that ẋ ≈ Ξ Θ.
     """
+    G, B = np.asarray(G, dtype=float), np.asarray(B, dtype=float)
+    if G.ndim != 2 or G.shape[0] != G.shape[1] or B.ndim != 2 or B.shape[0] != G.shape[0]:
+        raise DimensionError(f"stlsq needs G of shape (K, K) and B of shape (K, n), got {G.shape} and {B.shape}")
+    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(B))):
+        raise NumericalError("stlsq got non-finite normal equations (ΘᵀΘ or ΘᵀẊ); a sample was inf or NaN")
+    if not (np.isfinite(threshold) and threshold >= 0):
+        raise ParameterError(f"threshold must be finite and >= 0, got {threshold!r}")
     K, n = B.shape
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
@@ -271,6 +279,7 @@ class OnlineIdentifier:
         self.forget_tol, self.forget_after = float(forget_tol), int(forget_after)
         self.forgets = 0
         self._bad = 0
+        self.rejected_samples = 0
 
     @property
     def has_model(self) -> bool:
@@ -278,8 +287,17 @@ class OnlineIdentifier:
         return self.fits > 0
 
     def observe(self, theta: np.ndarray, xdot: np.ndarray) -> tuple[bool, float]:
-        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖)."""
-        err = float(np.linalg.norm(xdot - self.Xi @ theta))
+        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
+
+        A sample whose Θ or ẋ is not finite or has an entry beyond 1e150 (its
+        square would overflow ΘᵀΘ) is never stored: it returns (False, inf) and
+        counts in ``rejected_samples``, so the database stays finite.
+        """
+        if not (np.all(np.abs(theta) < _SAMPLE_LIMIT) and np.all(np.abs(xdot) < _SAMPLE_LIMIT)):
+            self.rejected_samples += 1
+            return False, float("inf")
+        with np.errstate(over="ignore", invalid="ignore"):
+            err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
         if self.forget_tol > 0 and self.has_model:
             rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
             self._bad = self._bad + 1 if rel > self.forget_tol else 0
@@ -299,8 +317,11 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
-        Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
-        if not np.all(np.isfinite(Xi)):
+        try:
+            Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
+        except NumericalError:
+            Xi = None
+        if Xi is None or not np.all(np.isfinite(Xi)):
             self.rejected_fits += 1
             return False
         self.Xi = Xi

@@ -36,7 +36,7 @@ from .simulate import Plant, regulation, simulate
 from .systems import SYSTEMS, System, get_system
 
 __all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "run_noisy", "noise_sweep",
-           "faulted_plant", "run_fault", "fault_sweep", "run_limited", "limits_sweep", "main"]
+           "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
 
@@ -116,10 +116,11 @@ def _rate(rows):
 
 
 def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
-                derivatives=("midpoint", "smoothed", "lqr"), duration: float | None = None, progress=False) -> dict:
+                derivatives=("midpoint", "smoothed", "smoothed+ridge", "lqr"), duration: float | None = None, progress=False) -> dict:
     """Success rate against noise level, for each derivative method.
 
-    ``smoothed`` uses :data:`NOISE_DEFAULTS`; ``midpoint`` is the system's own settings;
+    ``smoothed`` uses :data:`NOISE_DEFAULTS`; ``smoothed+ridge`` adds ridge = 1e-2 (normalised
+    columns); ``midpoint`` is the system's own settings;
     ``lqr`` is not SOL but the reference ceiling: python-control's LQR on the
     true linearisation, fed the same noisy measurements.
     """
@@ -128,7 +129,8 @@ def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 
     bar = _bar(len(sigmas) * seeds * len(derivatives), f"noise {s.name}", progress)
     t0 = time.perf_counter()
     for der in derivatives:
-        st = noise_settings(s) if der == "smoothed" else (s.settings if der == "lqr" else s.settings.with_(derivative=der))
+        st = (noise_settings(s) if der == "smoothed" else noise_settings(s, ridge=1e-2) if der == "smoothed+ridge"
+              else s.settings if der == "lqr" else s.settings.with_(derivative=der))
         for sg in sigmas:
             rows = []
             for seed in range(first_seed, first_seed + seeds):
@@ -137,7 +139,7 @@ def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 
                 if bar:
                     bar.update(1)
             ok = [r for r in rows if r["regulated"]]
-            table.append({"derivative": der, "smooth_window": st.smooth_window if der == "smoothed" else None,
+            table.append({"derivative": der, "smooth_window": st.smooth_window if der.startswith("smoothed") else None,
                           "sigma": sg, "seeds": seeds,
                           "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])), "success_rate": _rate(rows),
                           "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
