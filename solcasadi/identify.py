@@ -280,6 +280,7 @@ class OnlineIdentifier:
         self.forgets = 0
         self._bad = 0
         self.rejected_samples = 0
+        self._refilling = False
 
     @property
     def has_model(self) -> bool:
@@ -298,13 +299,14 @@ class OnlineIdentifier:
             return False, float("inf")
         with np.errstate(over="ignore", invalid="ignore"):
             err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
-        if self.forget_tol > 0 and self.has_model:
+        if self.forget_tol > 0 and self.has_model and not self._refilling:
             rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
             self._bad = self._bad + 1 if rel > self.forget_tol else 0
             if self._bad >= self.forget_after:
                 self.db.clear()
                 self.forgets += 1
                 self._bad = 0
+                self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:
@@ -326,4 +328,5 @@ class OnlineIdentifier:
             return False
         self.Xi = Xi
         self.fits += 1
+        self._refilling = False
         return True

@@ -7,6 +7,9 @@
   controller saturates), :func:`value_function_casadi` — x -> V(x).
 * :func:`model_iosys` — the identified model as a python-control
   ``NonlinearIOSystem`` (inputs u, states = outputs = x).
+* :func:`latex` — identified equations and V(x) as one LaTeX ``aligned``
+  block in the paper's number format (3 decimals, ``-19.600\\sin(x_{1})``,
+  ``\\sin^{2}(x_{1})``), from :mod:`solcasadi.readable` with ``latex=True``.
 * :func:`closed_loop_iosys` — the closed loop ẋ = f(x, k(x) + v) with the
   frozen law k, as a ``NonlinearIOSystem`` with input v (an additive input
   disturbance, 0 for the autonomous loop) and outputs [x; u].  f is the
@@ -23,7 +26,8 @@ import numpy as np
 from .controller import SOLController
 from .exceptions import ArgumentError, DimensionError
 
-__all__ = ["model_function", "control_function", "value_function_casadi", "model_iosys", "closed_loop_iosys"]
+__all__ = ["model_function", "control_function", "value_function_casadi", "model_iosys", "closed_loop_iosys",
+           "latex"]
 
 
 def _check(ctrl):
@@ -116,3 +120,11 @@ def closed_loop_iosys(ctrl: SOLController, plant: ca.Function | None = None, nam
 
     return control.nlsys(upd, out, inputs=_names("v", pr.m), states=_names("x", pr.n),
                          outputs=_names("x", pr.n) + _names("u", pr.m), name=name)
+
+
+def latex(ctrl: SOLController, precision: int = 3) -> str:
+    """The identified model and V(x) as a LaTeX ``aligned`` block (paste inside ``\\begin{equation}``)."""
+    _check(ctrl)
+    eqs = [e.replace(" = ", " &= ", 1) for e in ctrl.equations(precision, latex=True)]
+    v = ctrl.value_function(precision, latex=True).replace("V(x) = ", "V(x) &= ", 1)
+    return "\\begin{aligned}\n" + " \\\\\n".join(eqs + [v]) + "\n\\end{aligned}"

@@ -15,11 +15,15 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     fields), ``stats`` (controller counters), ``t_total`` (seconds the
     controller has run, which positions the exploration signal), ``learning``
     and ``adapt_P`` flags, ``identifier`` (``fits``, ``rejected_fits``,
-    ``forgets``), ``database`` (``size``, ``head``, ``total_added``).
+    ``forgets``, ``rejected_samples``), ``database`` (``size``, ``head``,
+    ``total_added``, ``updates``).
 ``Q`` (n×n), ``R`` (m, the diagonal), ``x_ref`` (n), ``u_min``, ``u_max`` (m; ±inf when unbounded)
 ``Xi`` (n × p(1+m)), ``P`` (p×p), ``P0`` (p×p)
 ``db_theta`` (N_d × p(1+m)), ``db_xdot`` (N_d × n)
     The database ring buffer as stored (rows beyond ``size`` are zero).
+``db_G``, ``db_B``
+    Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
+    bit-identical to an uninterrupted one).
 
 :func:`load` rebuilds the :class:`SOLProblem` and :class:`SOLController` and
 restores Ξ, P and the database exactly, so learning resumes where it stopped
@@ -81,8 +85,10 @@ def save(ctrl: SOLController, path: str) -> str:
         "gamma": pr.gamma, "settings": ctrl.settings.as_dict(),
         "stats": {f.name: getattr(ctrl.stats, f.name) for f in fields(ctrl.stats) if f.name != "extra"},
         "t_total": ctrl._t_total, "learning": bool(ctrl.learning), "adapt_P": bool(ctrl.adapt_P),
-        "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets},
-        "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added},
+        "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets,
+                       "rejected_samples": idf.rejected_samples},
+        "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
+                     "updates": idf.db._updates},
     }
     path = os.fspath(path)
     if not path.endswith(".npz"):
@@ -90,7 +96,7 @@ def save(ctrl: SOLController, path: str) -> str:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     np.savez(path, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
              u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
-             db_theta=idf.db.theta, db_xdot=idf.db.xdot)
+             db_theta=idf.db.theta, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B)
     return path
 
 
@@ -136,11 +142,13 @@ def load(path: str, frozen: bool = False) -> SOLController:
     idf.fits = int(header["identifier"]["fits"])
     idf.rejected_fits = int(header["identifier"]["rejected_fits"])
     idf.forgets = int(header["identifier"].get("forgets", 0))
+    idf.rejected_samples = int(header["identifier"].get("rejected_samples", 0))
     db.theta[:] = z["db_theta"]
     db.xdot[:] = z["db_xdot"]
     db.size, db._head = int(header["database"]["size"]), int(header["database"]["head"])
     db.total_added = int(header["database"]["total_added"])
-    db.refresh()
+    db.G, db.B = np.array(z["db_G"], dtype=float), np.array(z["db_B"], dtype=float)   # as accumulated: exact resume
+    db._updates = int(header["database"]["updates"])
     ctrl.P = np.array(z["P"], dtype=float)
     ctrl._t_total = float(header["t_total"])
     for k, v in header["stats"].items():

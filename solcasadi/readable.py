@@ -102,4 +102,6 @@ def _latex_name(name: str) -> str:
     s = re.sub(r"u(\d+)", r"u_{\1}", s)
     s = re.sub(r"\b(sin|cos|tan|exp|tanh)\(", r"\\\1(", s)
     s = re.sub(r"\^(\d+)", r"^{\1}", s)
+    # the paper's \sin^2(x_1), not \sin(x_1)^2
+    s = re.sub(r"\\(sin|cos|tan|exp|tanh)(\(x_\{\d+\}\))\^\{(\d+)\}", r"\\\1^{\3}\2", s)
     return s.replace("*", "")

@@ -1,0 +1,151 @@
+"""Noise, plant-switch events, the smoothed derivative, forgetting and saturation."""
+
+import numpy as np
+import pytest
+
+from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import bases as B
+from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
+from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
+from solcasadi.simulate import simulate
+from solcasadi.systems import get_system
+
+PEND = get_system("pendulum")
+
+
+def test_slope_weights_give_the_least_squares_slope():
+    rng = np.random.default_rng(1)
+    for w in (1, 2, 5, 20):
+        x = rng.normal(size=w + 1)
+        k = np.arange(w + 1)
+        slope = np.polyfit(k, x, 1)[0]
+        c = slope_weights(w)
+        assert c.sum() == pytest.approx(1.0) and np.all(c > 0)
+        assert c @ np.diff(x) == pytest.approx(slope, rel=1e-12, abs=1e-12)
+    with pytest.raises(SolcasadiError, match="window"):
+        slope_weights(0)
+
+
+def test_smoothed_difference_is_exact_for_a_model_linear_in_theta():
+    """Averaging Θ with the same weights keeps (Θ̄, ẋ̄) on the model even when u changes in the window."""
+    pr = SOLProblem(B.constant(2) + B.linear(2) + B.sin(2), 1, np.eye(2), 2.0)
+    rng = np.random.default_rng(0)
+    Xi = rng.normal(size=(2, pr.K))
+    sm = SmoothedDifference(6)
+    out = None
+    for i in range(8):
+        xm, u = rng.normal(size=2), rng.normal(size=1)
+        th = np.asarray(pr.theta(xm, u)).ravel()
+        out = sm.push(th, Xi @ th)
+        assert (out is None) == (i < 5)
+    th_bar, xd_bar = out
+    np.testing.assert_allclose(Xi @ th_bar, xd_bar, rtol=1e-12, atol=1e-12)
+
+
+def test_smoothed_derivative_cuts_the_noise_of_differences():
+    h, sigma, w = 0.005, 0.01, 20
+    rng = np.random.default_rng(3)
+    t = np.arange(4000) * h
+    x = np.sin(2 * t) + sigma * rng.standard_normal(t.size)
+    mid = np.diff(x) / h
+    true_mid = 2 * np.cos(2 * (t[:-1] + h / 2))
+    c = slope_weights(w)
+    sm = np.array([c @ mid[i:i + w] for i in range(mid.size - w)])
+    true_sm = np.array([c @ true_mid[i:i + w] for i in range(mid.size - w)])
+    e_mid, e_sm = np.std(mid - true_mid), np.std(sm - true_sm)
+    assert e_mid == pytest.approx(np.sqrt(2) * sigma / h, rel=0.05)
+    assert e_sm == pytest.approx(np.sqrt(12 / (w * (w + 1) * (w + 2))) * sigma / h, rel=0.1)
+    assert e_sm < e_mid / 20
+
+
+def test_noise_reaches_only_the_controller_and_is_seeded():
+    seen = []
+
+    class Rec:
+        def step(self, x):
+            seen.append(np.array(x))
+            return np.zeros(1)
+
+    scale = state_scale(PEND)
+    np.testing.assert_allclose(scale, [np.pi, 4.0])
+    kw = dict(duration=0.5, h=0.005, noise=0.01 * scale, noise_seed=7)
+    tr = simulate(PEND.plant(), Rec(), [0.1, 0.0], **kw)
+    clean = simulate(PEND.plant(), Rec(), [0.1, 0.0], duration=0.5, h=0.005)
+    np.testing.assert_allclose(tr.x, clean.x)                     # u = 0: the true path is unchanged
+    meas = np.array(seen[:100])
+    np.testing.assert_allclose(tr.info["x_measured"][:100], meas)
+    resid = meas - tr.x[:100]
+    assert np.std(resid[:, 0]) == pytest.approx(0.01 * np.pi, rel=0.25)
+    assert np.std(resid[:, 1]) == pytest.approx(0.04, rel=0.25)
+    seen.clear()
+    tr2 = simulate(PEND.plant(), Rec(), [0.1, 0.0], **kw)
+    np.testing.assert_array_equal(tr.info["x_measured"], tr2.info["x_measured"])
+    with pytest.raises(SolcasadiError, match="noise"):
+        simulate(PEND.plant(), Rec(), [0.1, 0.0], duration=0.1, noise=[-1.0, 0.0])
+
+
+def test_noise_free_run_is_unchanged_by_the_new_options():
+    r0, _, t0 = run_noisy(PEND, 0.0, seed=0, settings=PEND.settings)
+    from solcasadi.runner import run_learning
+    r1, _, t1 = run_learning(PEND, seed=0)
+    assert r0["cost"] == pytest.approx(r1["cost"], rel=1e-12)
+
+
+def test_noisy_run_at_0p1_percent_regulates_with_the_noise_default():
+    r, ctrl, tr = run_noisy(PEND, 0.001, seed=0)
+    assert r["regulated"], r
+    assert ctrl.settings.derivative == "smoothed"
+
+
+def test_events_switch_the_plant():
+    fp = faulted_plant(PEND, "gain")
+
+    class Const:
+        def step(self, x):
+            return np.array([0.1])
+
+    tr = simulate(PEND.plant(), Const(), [0.0, 0.0], duration=0.2, h=0.005, events=[(0.1, fp)])
+    ref = simulate(PEND.plant(), Const(), [0.0, 0.0], duration=0.1, h=0.005)
+    np.testing.assert_allclose(tr.x[:21], ref.x)
+    assert tr.info["events"][0][0] == pytest.approx(0.1)
+    # after the switch ẋ2 follows 20u instead of 40u
+    xd_after = (tr.x[-1] - tr.x[-2]) / 0.005
+    assert xd_after[1] < 40 * 0.1 * 0.75
+    with pytest.raises(SolcasadiError, match="event"):
+        simulate(PEND.plant(), Const(), [0.0, 0.0], duration=0.1, events=[(0.05, "plant")])
+
+
+def test_mass_fault_is_reidentified_and_regulated():
+    r, ctrl, tr = run_fault(PEND, "mass", seed=0)
+    assert r["regulated"], r
+    assert r["B_identified_before"][1] == pytest.approx(40.0, rel=0.01)
+    assert r["B_identified_end"][1] == pytest.approx(20.0, rel=0.02)
+
+
+def test_forgetting_clears_the_database_on_a_persistent_error():
+    rng = np.random.default_rng(0)
+    idf = OnlineIdentifier(1, 2, capacity=50, threshold=0.0, min_samples=10, forget_tol=0.2, forget_after=5)
+    for _ in range(30):
+        th = rng.normal(size=2)
+        idf.observe(th, np.array([2.0 * th[0] + th[1]]))
+        idf.fit()
+    np.testing.assert_allclose(idf.Xi, [[2.0, 1.0]], atol=1e-9)
+    for _ in range(40):
+        th = rng.normal(size=2)
+        idf.observe(th, np.array([-3.0 * th[0] + th[1]]))
+        idf.fit()
+    assert idf.forgets >= 1
+    np.testing.assert_allclose(idf.Xi, [[-3.0, 1.0]], atol=1e-9)
+
+
+def test_input_bounds_hold_for_both_saturated_laws():
+    for sat in ("clip", "tanh"):
+        r, ctrl, tr = run_limited(PEND, 1.0, seed=0, saturation=sat, duration=3.0)
+        assert np.abs(tr.u).max() <= 1.0 + 1e-12
+    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0, u_min=-2.0, u_max=2.0)
+    u = np.array([-100.0, -1e-3, 0.0, 1e-3, 1.9, 100.0])
+    t = np.array([pr.saturate_tanh(np.array([v]))[0] for v in u])
+    assert np.all(np.abs(t) <= 2.0) and np.all(np.diff(t) > 0)
+    assert t[3] == pytest.approx(1e-3, rel=1e-6)           # slope 1 at the centre
+    with pytest.raises(SolcasadiError, match="saturation"):
+        SOLSettings(saturation="soft")
