@@ -52,10 +52,17 @@ def _system(system) -> System:
 
 
 def state_scale(system) -> np.ndarray:
-    """Per-state scale for noise: half the width of the initial set (the tolerance where it has none)."""
+    """Per-state scale for noise: half the width of the system's initial set.
+
+    A state whose initial interval is a point (e.g. a run that starts at an
+    equilibrium) gets max(‖x_ref − c‖/√n, tolerance) instead, c the centre of
+    the initial set: the size of the move the controller has to make.
+    """
     s = _system(system)
-    w = 0.5 * (np.asarray(s.initial_high, float) - np.asarray(s.initial_low, float))
-    return np.where(w > 0, w, s.tolerance)
+    lo, hi = np.asarray(s.initial_low, float), np.asarray(s.initial_high, float)
+    w = 0.5 * (hi - lo)
+    move = np.linalg.norm(np.asarray(s.x_ref, float) - 0.5 * (lo + hi)) / np.sqrt(s.n)
+    return np.where(w > 0, w, max(move, s.tolerance))
 
 
 def noise_settings(system, **overrides) -> SOLSettings:
@@ -306,7 +313,8 @@ def plot_noise(result: dict, path: str) -> str:
     for der in dict.fromkeys(r["derivative"] for r in result["table"]):
         rows = [r for r in result["table"] if r["derivative"] == der]
         x = [max(r["sigma"], 1e-4) * 100 for r in rows]
-        ax.plot(x, [100 * r["success_rate"] for r in rows], "o-", label=der)
+        label = "LQR on the true model (reference, not SOL)" if der == "lqr" else f"SOL, {der}"
+        ax.plot(x, [100 * r["success_rate"] for r in rows], "o--" if der == "lqr" else "o-", label=label)
     ax.set_xscale("log")
     ax.set_xlabel("noise σ [% of state scale] (σ = 0 drawn at 0.01 %)")
     ax.set_ylabel("success rate [%]")
