@@ -349,8 +349,13 @@ def plot_fault(traj, result: dict, path: str) -> str:
 
 
 # --- command line ----------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
+        self.exit(2, f"solcasadi.robustness: error: {' '.join(str(message).split())}\n")
+
+
 def _parser():
-    p = argparse.ArgumentParser(prog="python -m solcasadi.robustness",
+    p = _Parser(prog="python -m solcasadi.robustness",
                                 description="Robustness measurements (noise, fault, actuator limits).")
     sub = p.add_subparsers(dest="command", required=True)
     for name in ("noise", "fault", "limits"):
@@ -386,7 +391,7 @@ def main(argv=None) -> int:
         elif a.command == "fault":
             res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
             if a.plot:
-                st = a.system and get_system(a.system).settings.with_(**FORGET_DEFAULTS)
+                st = get_system(a.system).settings.with_(**FORGET_DEFAULTS)
                 r0, _, tr = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration, st)
                 r1, _, tr1 = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration)
                 res["plots"] = [plot_fault(tr, r0, os.path.join(a.plot, f"fault_{a.fault}_{a.system}_forget.png")),

@@ -149,3 +149,43 @@ def test_input_bounds_hold_for_both_saturated_laws():
     assert t[3] == pytest.approx(1e-3, rel=1e-6)           # slope 1 at the centre
     with pytest.raises(SolcasadiError, match="saturation"):
         SOLSettings(saturation="soft")
+
+
+def _toy_system():
+    """A 3-state system built inline (not registered), to check the measurements are generic in n."""
+    import casadi as ca
+    from dataclasses import replace
+    from solcasadi.systems.base import System
+
+    def dyn(x, u):
+        return ca.vertcat(-x[0] + x[1], -x[1] + 0.5 * ca.sin(x[0]) + u[0], -2 * x[2] + x[0] * x[1])
+
+    return System(name="toy3", n=3, m=1, dynamics=dyn,
+                  make_bases=lambda: B.constant(3) + B.linear(3) + B.sin(3) + B.cross(3),
+                  Q=np.eye(3), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(3),
+                  initial_low=np.array([-1.0, -1.0, 0.0]), initial_high=np.array([1.0, 1.0, 0.0]),
+                  domain_low=-20 * np.ones(3), domain_high=20 * np.ones(3), tolerance=0.05, duration=2.0,
+                  settings=PEND.settings.with_(explore_amplitude=0.5))
+
+
+def test_measurements_are_generic_in_the_system():
+    s = _toy_system()
+    np.testing.assert_allclose(state_scale(s), [1.0, 1.0, 0.05])    # a point interval falls back
+    r, _, tr = run_noisy(s, 0.01, seed=0, duration=1.0)
+    assert tr.x.shape[1] == 3 and tr.info["x_measured"].shape == tr.x.shape
+    r, _, _ = run_fault(s, "gain", seed=0, t_fault=0.5, duration=1.0)
+    assert r["B_true_after"] == pytest.approx([0.0, 0.5, 0.0])
+    r, _, tr = run_limited(s, 0.3, seed=0, duration=1.0)
+    assert np.abs(tr.u).max() <= 0.3 + 1e-12
+    with pytest.raises(SolcasadiError, match="pendulum only"):
+        faulted_plant(s, "mass")
+
+
+def test_robustness_cli_errors_are_one_line(capsys):
+    from solcasadi.robustness import main
+    with pytest.raises(SystemExit) as e:
+        main(["noise", "nosuchsystem"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("solcasadi.robustness: error:")
+    assert main(["limits", "pendulum", "--bound", "-1", "--seeds", "1"]) == 2
