@@ -21,11 +21,13 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .exceptions import ParameterError
+from .exceptions import DimensionError, NumericalError, ParameterError
 
-__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function", "DERIVATIVES"]
+__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function",
+           "SmoothedDifference", "slope_weights", "DERIVATIVES"]
 
-DERIVATIVES = ("midpoint", "backward", "exact")
+DERIVATIVES = ("midpoint", "backward", "exact", "smoothed")
+_SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -37,9 +39,11 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
     method : {'midpoint', 'backward', 'exact'}
         ``midpoint``: ((x_{k−1}+x_k)/2, (x_k−x_{k−1})/h), second-order accurate;
         ``backward``: (x_{k−1}, (x_k−x_{k−1})/h), the paper's first-order pairing;
-        ``exact``: (x_k, xdot), with xdot measured at t_k⁻ (under u_{k−1}).
+        ``exact``: (x_k, xdot), with xdot measured at t_k⁻ (under u_{k−1});
+        ``smoothed``: the midpoint pair, which :class:`SmoothedDifference` then
+        averages over a window (for noisy measurements).
     """
-    if method == "midpoint":
+    if method in ("midpoint", "smoothed"):
         return 0.5 * (x_prev + x_now), (x_now - x_prev) / h
     if method == "backward":
         return x_prev, (x_now - x_prev) / h
@@ -62,7 +66,7 @@ def sample_function(problem, method: str, h: float) -> ca.Function:
     n, m, K = problem.n, problem.m, problem.K
     xp, xn, xd = ca.SX.sym("x_prev", n), ca.SX.sym("x_now", n), ca.SX.sym("xdot", n)
     u, Xi = ca.SX.sym("u", m), ca.SX.sym("Xi", n, K)
-    if method == "midpoint":
+    if method in ("midpoint", "smoothed"):        # 'smoothed' averages midpoint pairs afterwards
         xs, y = 0.5 * (xp + xn), (xn - xp) / h
     elif method == "backward":
         xs, y = xp, (xn - xp) / h
@@ -72,6 +76,59 @@ def sample_function(problem, method: str, h: float) -> ca.Function:
     err = ca.norm_2(y - ca.mtimes(Xi, theta))
     return ca.Function("id_sample", [xp, xn, u, xd, Xi], [theta, y, err],
                        ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err"])
+
+
+def slope_weights(window: int) -> np.ndarray:
+    """Weights c_1..c_w of the least-squares slope over w+1 equally spaced samples, per interval.
+
+    The least-squares line through x_0..x_w (a first- or second-order
+    Savitzky–Golay derivative at the window centre, which coincide) has slope
+    Σ_i c_i (x_i − x_{i−1})/h with c_i ≥ 0, Σ c_i = 1: a weighted mean of the
+    one-step differences, heaviest in the middle.
+    """
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+        raise ParameterError(f"smoothing window must be an int >= 1 (intervals), got {window!r}")
+    k = np.arange(window + 1, dtype=float)
+    a = (k - k.mean()) / np.sum((k - k.mean()) ** 2)     # slope = Σ a_k x_k (per sample step)
+    return -np.cumsum(a)[:-1]                            # c_i = −Σ_{k<i} a_k, i = 1..w
+
+
+class SmoothedDifference:
+    """A noise-robust derivative sample: the least-squares slope over the last ``window`` intervals.
+
+    Each interval [t_{i−1}, t_i] gives the midpoint pair (Θ_i, Δx_i/h) with
+    Θ_i = Θ((x_{i−1}+x_i)/2, u_{i−1}).  Because the model ẋ = ΞΘ is linear in
+    Ξ, the weighted mean Σ c_i Δx_i/h of the differences is matched by the same
+    weighted mean Σ c_i Θ_i of the regressors (weights :func:`slope_weights`),
+    so the pair stays consistent even though u changes inside the window, and
+    the noise of the difference drops from √2 σ/h to about √(12/w³) σ/h.
+
+    Parameters
+    ----------
+    window : int
+        Number of intervals w (w+1 samples).  ``window=1`` is the midpoint difference.
+    """
+
+    def __init__(self, window: int):
+        self.c = slope_weights(window)
+        self.window = int(window)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the buffered intervals (a new episode)."""
+        self._theta: list[np.ndarray] = []
+        self._xdot: list[np.ndarray] = []
+
+    def push(self, theta: np.ndarray, xdot: np.ndarray):
+        """Add one interval's midpoint pair; returns the smoothed (Θ, ẋ) once the window is full, else None."""
+        self._theta.append(np.asarray(theta, float))
+        self._xdot.append(np.asarray(xdot, float))
+        if len(self._theta) > self.window:
+            self._theta.pop(0)
+            self._xdot.pop(0)
+        if len(self._theta) < self.window:
+            return None
+        return self.c @ np.array(self._theta), self.c @ np.array(self._xdot)
 
 
 class Database:
@@ -157,6 +214,13 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     ndarray, shape (n, K)
         Ξ, so that ẋ ≈ Ξ Θ.
     """
+    G, B = np.asarray(G, dtype=float), np.asarray(B, dtype=float)
+    if G.ndim != 2 or G.shape[0] != G.shape[1] or B.ndim != 2 or B.shape[0] != G.shape[0]:
+        raise DimensionError(f"stlsq needs G of shape (K, K) and B of shape (K, n), got {G.shape} and {B.shape}")
+    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(B))):
+        raise NumericalError("stlsq got non-finite normal equations (ΘᵀΘ or ΘᵀẊ); a sample was inf or NaN")
+    if not (np.isfinite(threshold) and threshold >= 0):
+        raise ParameterError(f"threshold must be finite and >= 0, got {threshold!r}")
     K, n = B.shape
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
@@ -225,11 +289,19 @@ class OnlineIdentifier:
     admit_floor : float
         Absolute scale below which errors count as small (avoids admitting noise at rest).
     ridge, normalize : see :func:`stlsq`.
+    forget_tol : float
+        Forgetting on large error (0: off, the paper's FIFO only).  When the
+        relative error ‖ẋ − ΞΘ‖ / max(‖ẋ‖, admit_floor) of ``forget_after``
+        consecutive samples exceeds ``forget_tol``, the plant is taken to have
+        changed: the database is cleared (Ξ is kept until the next fit) and
+        refills from the new samples.
+    forget_after : int
+        Consecutive large errors that trigger forgetting.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
-                 normalize: bool = True):
+                 normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -245,6 +317,13 @@ class OnlineIdentifier:
         self.fits = 0
         self.rejected_fits = 0
         self._dirty = False
+        if not forget_tol >= 0 or forget_after < 1:
+            raise ParameterError(f"need forget_tol >= 0 and forget_after >= 1, got {forget_tol}, {forget_after}")
+        self.forget_tol, self.forget_after = float(forget_tol), int(forget_after)
+        self.forgets = 0
+        self._bad = 0
+        self.rejected_samples = 0
+        self._refilling = False
 
     @property
     def has_model(self) -> bool:
@@ -255,9 +334,24 @@ class OnlineIdentifier:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
 
         ``err`` may be passed when already computed (the compiled sample function does).
+        A sample whose Θ or ẋ is not finite or has an entry beyond 1e150 (its
+        square would overflow ΘᵀΘ) is never stored: it returns (False, inf) and
+        counts in ``rejected_samples``, so the database stays finite.
         """
+        if not (np.all(np.abs(theta) < _SAMPLE_LIMIT) and np.all(np.abs(xdot) < _SAMPLE_LIMIT)):
+            self.rejected_samples += 1
+            return False, float("inf")
         if err is None:
-            err = float(np.linalg.norm(xdot - self.Xi @ theta))
+            with np.errstate(over="ignore", invalid="ignore"):
+                err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
+        if self.forget_tol > 0 and self.has_model and not self._refilling:
+            rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
+            self._bad = self._bad + 1 if rel > self.forget_tol else 0
+            if self._bad >= self.forget_after:
+                self.db.clear()
+                self.forgets += 1
+                self._bad = 0
+                self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:
@@ -270,10 +364,14 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
-        Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
-        if not np.all(np.isfinite(Xi)):
+        try:
+            Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
+        except NumericalError:
+            Xi = None
+        if Xi is None or not np.all(np.isfinite(Xi)):
             self.rejected_fits += 1
             return False
         self.Xi = Xi
         self.fits += 1
+        self._refilling = False
         return True
