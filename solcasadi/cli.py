@@ -92,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=_positive_float)
     s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a dask.distributed cluster at ADDRESS (needs the dask extra)")
     s.add_argument("--json", action="store_true")
 
     b = sub.add_parser("bench", help="speed of the online loop, as ratios against plain numpy")
@@ -175,7 +177,7 @@ def _cmd_compare(a) -> int:
 def _cmd_sweep(a) -> int:
     from .runner import sweep
     res = sweep(a.system, a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
-                with_lqr=not a.no_lqr, progress=not a.json)
+                with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
     if a.json:
         print(json.dumps(res))
         return 0

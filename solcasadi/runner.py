@@ -174,12 +174,14 @@ def _sweep_one(args):
 
 def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
           duration: float | None = None, workers: int | None = None, with_lqr: bool = True,
-          progress=False) -> dict:
+          progress=False, scheduler=None) -> dict:
     """Success rate over seeded x0 drawn from the system's initial set.
 
     Seeds ``first_seed .. first_seed+seeds-1``; each seed draws x0 and drives the
-    exploration.  Runs in a process pool of ``workers`` (default: every core);
-    results are identical to a serial run, seed for seed.
+    exploration.  Runs in a process pool of ``workers`` (default: every core), or
+    on a ``dask.distributed`` cluster when ``scheduler`` is given (an address such
+    as ``tcp://host:8786``, or a ``distributed.Client``/``LocalCluster``; needs the
+    ``dask`` extra).  Results are identical to a serial run, seed for seed.
     """
     get_system(system)  # validate the name early
     if seeds < 1:
@@ -192,7 +194,10 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=len(jobs), desc=f"sweep {system}", unit="seed", disable=None)
-    if workers == 1:
+    if scheduler is not None:
+        rows = _sweep_dask(jobs, scheduler, bar)
+        workers = len(rows) and _dask_workers(scheduler)
+    elif workers == 1:
         for j in jobs:
             rows.append(_sweep_one(j))
             if bar:
@@ -206,6 +211,43 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
     if bar:
         bar.close()
     return summarize_sweep(system, rows, time.perf_counter() - t0, workers)
+
+
+def _client(scheduler):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ParameterError("--scheduler needs dask.distributed: pip install 'solcasadi[dask]'") from None
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(scheduler), True
+    except (OSError, TimeoutError, ValueError) as e:
+        raise ParameterError(f"cannot reach the dask scheduler {scheduler!r}: {e}") from None
+
+
+def _sweep_dask(jobs, scheduler, bar):
+    client, own = _client(scheduler)
+    try:
+        futures = client.map(_sweep_one, jobs, pure=False)
+        rows = []
+        for f in futures:                       # in seed order, whatever finishes first
+            rows.append(f.result())
+            if bar:
+                bar.update(1)
+        return rows
+    finally:
+        if own:
+            client.close()
+
+
+def _dask_workers(scheduler) -> int:
+    client, own = _client(scheduler)
+    try:
+        return len(client.scheduler_info().get("workers", {}))
+    finally:
+        if own:
+            client.close()
 
 
 def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) -> dict:

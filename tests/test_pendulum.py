@@ -41,3 +41,20 @@ def test_sweep_parallel_equals_serial():
     b = sweep("pendulum", seeds=2, first_seed=7, workers=2, with_lqr=True, duration=3.0)
     strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
     assert strip(a) == strip(b)
+
+
+def test_sweep_on_dask_local_cluster_equals_serial():
+    distributed = pytest.importorskip("distributed")
+    serial = sweep("pendulum", seeds=3, first_seed=30, workers=1, with_lqr=False, duration=2.0)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = sweep("pendulum", seeds=3, first_seed=30, with_lqr=False, duration=2.0, scheduler=client)
+    strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
+    assert strip(remote) == strip(serial)
+    assert remote["workers"] == 2
+
+
+def test_unreachable_scheduler_is_a_clear_error():
+    pytest.importorskip("distributed")
+    with pytest.raises(sc.ParameterError, match="cannot reach the dask scheduler"):
+        sweep("pendulum", seeds=1, scheduler="tcp://127.0.0.1:1", duration=1.0)
