@@ -1,0 +1,258 @@
+"""The true-model optimum J*: direct multiple shooting with CasADi's Opti and IPOPT.
+
+J* is the smallest cost any controller can reach from x₀ on the *true* plant
+under the same rules as our runs:
+
+* the same sample period h and the same RK4 plant step (one
+  :class:`solcasadi.simulate.Plant` step per sample, so the plant map is the
+  one the simulator integrates, not a finer or coarser one);
+* a zero-order hold of ``hold`` samples: by default the system's
+  ``control_every``, the period at which :class:`~solcasadi.SOLController`
+  changes its input (``hold=1`` lets the input change every sample, as
+  :class:`~solcasadi.lqr.LQRController` does; that J* is a lower bound for both);
+* the same horizon T, discount γ, weights Q, R and reference, with the cost
+  integrated exactly as the simulator does (RK4 of the augmented state, the
+  discount evaluated at the RK4 stage times);
+* the system's input bounds, if it has any.
+
+The decision variables are the state at every hold boundary and the input
+of every hold interval; the dynamics are equality constraints (multiple
+shooting).  The problem is non-convex for nonlinear plants, so IPOPT returns
+a local optimum; :func:`optimal_cost` solves from several warm starts (the LQR
+trajectory by default, plus any trajectory passed, e.g. SOL's) and keeps the
+best that IPOPT reports as solved.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import ParameterError
+from .simulate import Trajectory, simulate
+from .systems import System, get_system
+
+__all__ = ["OptimumResult", "optimal_cost", "shooting_problem"]
+
+
+@dataclass
+class OptimumResult:
+    """J* and the optimal open-loop trajectory.
+
+    Attributes
+    ----------
+    cost : float
+        J* (the best successful local optimum; NaN if no solve succeeded).
+    success : bool
+        True if IPOPT reported success for the solve kept.
+    status : str
+        IPOPT's return status of that solve.
+    iterations : int
+    warm_start : str
+        Name of the warm start that gave the kept optimum.
+    trajectory : Trajectory
+        The optimal x at every sample (each interval stepped from its shooting
+        node), u per sample (held ``hold`` samples) and the running cost.
+    hold : int
+        Samples per input interval.
+    h, duration : float
+    attempts : dict
+        Per warm start: cost, status and iterations.
+    wall_time : float
+    """
+
+    cost: float
+    success: bool
+    status: str
+    iterations: int
+    warm_start: str
+    trajectory: Trajectory | None
+    hold: int
+    h: float
+    duration: float
+    attempts: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    def as_dict(self) -> dict:
+        """The scalar fields as a plain dict (for JSON)."""
+        return {"cost": self.cost, "success": self.success, "status": self.status,
+                "iterations": self.iterations, "warm_start": self.warm_start, "hold": self.hold,
+                "h": self.h, "duration": self.duration, "attempts": self.attempts,
+                "wall_time": self.wall_time}
+
+
+def _interval(plant, steps: int, name: str) -> ca.Function:
+    """``steps`` plant RK4 steps with u held: (x, u, t, h) -> (x_next, dJ)."""
+    x, u = ca.MX.sym("x", plant.n), ca.MX.sym("u", plant.m)
+    t, h = ca.MX.sym("t"), ca.MX.sym("h")
+    xa, J = x, 0
+    for i in range(steps):
+        xa, dJ = plant.step(xa, u, t + i * h, h)
+        J = J + dJ
+    return ca.Function(name, [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"])
+
+
+def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
+                     bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000):
+    """The multiple-shooting NLP as a casadi.Opti, with its variables.
+
+    Returns
+    -------
+    opti : casadi.Opti
+    X : MX, shape (n, N+1)
+        States at the hold boundaries t_k = k·hold·h (the last one at T).
+    U : MX, shape (m, N)
+        Inputs, one per interval.
+    J : MX
+        The cost.
+    steps : list of int
+        Samples per interval (``hold``, except a shorter last one when
+        T/h is not a multiple of ``hold``).
+    """
+    plant = system.plant()
+    n, m = plant.n, plant.m
+    n_samples = int(round(duration / h))
+    full, rem = divmod(n_samples, hold)
+    steps = [hold] * full + ([rem] if rem else [])
+    N = len(steps)
+    opti = ca.Opti()
+    X = opti.variable(n, N + 1)
+    U = opti.variable(m, N)
+    t_start = np.cumsum([0] + steps[:-1]) * h
+    F = _interval(plant, hold, "hold_interval")
+    Xn, dJ = F.map(full)(X[:, :full], U[:, :full], ca.DM(t_start[:full]).T, h)
+    J = ca.sum2(dJ)
+    opti.subject_to(X[:, 1:full + 1] == Xn)
+    if rem:
+        Fr = _interval(plant, rem, "last_interval")
+        xr, dJr = Fr(X[:, full], U[:, full], t_start[full], h)
+        opti.subject_to(X[:, N] == xr)
+        J = J + dJr
+    opti.subject_to(X[:, 0] == np.asarray(x0, float))
+    if bounds:
+        for j in range(m):
+            lo = -np.inf if system.u_min is None else float(np.asarray(system.u_min).reshape(-1)[j])
+            hi = np.inf if system.u_max is None else float(np.asarray(system.u_max).reshape(-1)[j])
+            if np.isfinite(lo):
+                opti.subject_to(U[j, :] >= lo)
+            if np.isfinite(hi):
+                opti.subject_to(U[j, :] <= hi)
+    opti.minimize(J)
+    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"},
+                {"print_level": 0, "tol": tol, "max_iter": int(max_iter)})
+    return opti, X, U, J, steps
+
+
+def _guess(traj: Trajectory, steps: list[int], n: int, m: int):
+    """Initial X, U from a sampled trajectory; padded with its last state and zero input if it stopped early."""
+    idx = np.concatenate([[0], np.cumsum(steps)])
+    xs = np.asarray(traj.x, float)
+    us = np.asarray(traj.u, float).reshape(-1, m)
+    X0 = np.array([xs[min(k, len(xs) - 1)] for k in idx]).T
+    U0 = np.array([us[k] if k < len(us) else np.zeros(m) for k in idx[:-1]]).T
+    bad = ~np.isfinite(X0)
+    if bad.any():
+        X0[bad] = 0.0
+    return X0, np.nan_to_num(U0)
+
+
+def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
+    """The optimum at every sample: each interval stepped from its own shooting node.
+
+    (Replaying the inputs open loop from x0 alone would not do: on an unstable
+    plant the solver's 1e-10 residuals grow by e^{λT}.)
+    """
+    plant = system.plant()
+    u = np.repeat(np.atleast_2d(u_int).T, steps, axis=0)
+    N = len(u)
+    x = np.zeros((N + 1, plant.n)); J = np.zeros(N + 1)
+    t = np.arange(N + 1) * h
+    k = 0
+    for i, s in enumerate(steps):
+        xk = np.asarray(X_nodes[:, i], float)
+        x[k] = xk
+        for _ in range(s):
+            xn, dJ = plant.step(xk, u[k], t[k], h)
+            xk = xn.full().ravel()
+            J[k + 1] = J[k] + float(dJ)
+            k += 1
+    x[N] = X_nodes[:, -1]
+    return Trajectory(t=t, x=x, u=u, J=J, stop="timeout", info={"open_loop_optimum": True})
+
+
+def optimal_cost(system: System | str, x0, duration: float | None = None, h: float | None = None,
+                 hold: int | None = None, warm_starts: dict | None = None, lqr_warm_start: bool = True,
+                 bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000) -> OptimumResult:
+    """J*, the optimal cost from x0 on the true plant, by direct multiple shooting (IPOPT).
+
+    Parameters
+    ----------
+    system : System or str
+    x0 : array_like, shape (n,)
+    duration : float, optional
+        Horizon T (default: the system's run length).
+    h : float, optional
+        Sample period (default: the system's).
+    hold : int, optional
+        Samples per zero-order-hold interval (default: the system's ``control_every``).
+    warm_starts : dict of name -> Trajectory, optional
+        Trajectories from x0 (e.g. the SOL run) to start IPOPT from.
+    lqr_warm_start : bool
+        Also start from the LQR closed loop on the true plant (default True).
+    bounds : bool
+        Impose the system's input bounds (default True).
+    tol : float
+        IPOPT's convergence tolerance.
+
+    Returns
+    -------
+    OptimumResult
+        The best local optimum over the warm starts that IPOPT solved; if none
+        was solved, ``success`` is False and ``cost`` is the best cost found.
+    """
+    system = get_system(system) if isinstance(system, str) else system
+    x0 = np.asarray(x0, float).reshape(-1)
+    if x0.shape != (system.n,) or not np.all(np.isfinite(x0)):
+        raise ParameterError(f"x0 for {system.name} must be {system.n} finite numbers, got {x0}")
+    T = system.duration if duration is None else float(duration)
+    h = system.settings.h if h is None else float(h)
+    hold = system.settings.control_every if hold is None else int(hold)
+    if not T > 0 or not h > 0 or hold < 1 or T < h * (1 - 1e-9):
+        raise ParameterError(f"need duration >= h > 0 and hold >= 1, got duration={T}, h={h}, hold={hold}")
+    t0 = time.perf_counter()
+    starts = dict(warm_starts or {})
+    if lqr_warm_start:
+        starts.setdefault("LQR", simulate(system.plant(), system.lqr(), x0, T, h=h, domain=system.domain))
+    if not starts:
+        N = int(round(T / h))
+        starts["rest"] = Trajectory(t=np.arange(N + 1) * h, x=np.tile(x0, (N + 1, 1)), u=np.zeros((N, system.m)),
+                                    J=np.zeros(N + 1))
+    opti, X, U, J, steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter)
+    best = None
+    attempts = {}
+    for name, tr in starts.items():
+        X0, U0 = _guess(tr, steps, system.n, system.m)
+        opti.set_initial(X, X0)
+        opti.set_initial(U, U0)
+        try:
+            sol = opti.solve()
+            cost, u, xs = float(sol.value(J)), sol.value(U), sol.value(X)
+        except RuntimeError:
+            d = opti.debug
+            cost, u, xs = float(d.value(J)), d.value(U), d.value(X)
+        st = opti.stats()
+        ok = bool(st.get("success", False))
+        attempts[name] = {"cost": cost, "status": st.get("return_status", "?"), "iterations": int(st.get("iter_count", -1)),
+                          "success": ok}
+        key = (not ok, cost if np.isfinite(cost) else np.inf)
+        if best is None or key < best[0]:
+            best = (key, name, np.reshape(u, (system.m, -1)), np.reshape(xs, (system.n, -1)))
+    _, name, u, xs = best
+    traj = _samples(system, xs, u, steps, h)
+    return OptimumResult(cost=attempts[name]["cost"], success=attempts[name]["success"],
+                         status=attempts[name]["status"], iterations=attempts[name]["iterations"],
+                         warm_start=name, trajectory=traj, hold=hold, h=h, duration=T, attempts=attempts,
+                         wall_time=time.perf_counter() - t0)
