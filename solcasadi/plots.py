@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 from .simulate import Trajectory  # noqa: E402
 
-__all__ = ["plot_states_control", "plot_comparison", "plot_learning"]
+__all__ = ["plot_states_control", "plot_comparison", "plot_learning", "plot_run"]
 
 
 def _state_axes(ax_x, ax_u, traj: Trajectory, title: str, state_names=None):
@@ -74,6 +74,16 @@ def plot_learning(traj: Trajectory, path: str, title: str = "") -> str:
     c.set_xlabel("t [s]")
     c.grid(True, alpha=0.3)
     return _save(fig, path)
+
+
+def plot_run(traj: Trajectory, outdir: str, name: str, title: str = "", state_names=None) -> list[str]:
+    """The paper's two figures of one benchmark run: ``{name}_states.png`` (states and control)
+    and, when the run recorded P, ``{name}_vpe.png`` (V(t), components of P(t), prediction error)."""
+    paths = [plot_states_control(traj, os.path.join(outdir, f"{name}_states.png"), title, state_names)]
+    if traj.P is not None:
+        paths.append(plot_learning(traj, os.path.join(outdir, f"{name}_vpe.png"),
+                                   f"{title}: V, P, prediction error" if title else ""))
+    return paths
 
 
 def _save(fig, path: str) -> str:
