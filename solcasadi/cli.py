@@ -86,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
     s.add_argument("--json", action="store_true")
+
+    rp = sub.add_parser("reproduce", help="every Section-4 result into a directory, with summary.md")
+    rp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    rp.add_argument("--systems", nargs="+", choices=SYSTEMS, metavar="SYSTEM",
+                    help=f"benchmarks to include (default: all of {', '.join(SYSTEMS)})")
+    rp.add_argument("--seed", type=_seed, default=0, help="seed of the benchmark runs (default 0)")
+    rp.add_argument("--workers", type=_positive_int, help="processes (default: min(2, cores))")
+    rp.add_argument("--json", action="store_true", help="print summary.json's path and wall time as JSON")
     return p
 
 
@@ -173,12 +181,23 @@ def _cmd_sweep(a) -> int:
     return 0
 
 
+def _cmd_reproduce(a) -> int:
+    from .reproduce import reproduce
+    res = reproduce(a.out, a.systems, a.seed, a.workers, progress=not a.json)
+    if a.json:
+        print(json.dumps({"out": a.out, "wall_time": res["wall_time"], "systems": res["systems"]}))
+    else:
+        print(f"wrote {os.path.join(a.out, 'summary.md')} ({res['wall_time']:.1f} s)")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
     parser = _parser()
     a = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep}[a.command](a)
+        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
+                "reproduce": _cmd_reproduce}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {e}", file=sys.stderr)
         return 2

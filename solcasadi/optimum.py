@@ -183,9 +183,17 @@ def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
     return Trajectory(t=t, x=x, u=u, J=J, stop="timeout", info={"open_loop_optimum": True})
 
 
+def _start_cost(traj: Trajectory, n_samples: int) -> float:
+    """A warm start's own cost; a run that stopped early (left D) ranks last."""
+    if len(traj.t) < n_samples + 1 or not np.isfinite(traj.J[-1]):
+        return np.inf
+    return float(traj.J[-1])
+
+
 def optimal_cost(system: System | str, x0, duration: float | None = None, h: float | None = None,
                  hold: int | None = None, warm_starts: dict | None = None, lqr_warm_start: bool = True,
-                 bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000) -> OptimumResult:
+                 bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000,
+                 try_all: bool = False) -> OptimumResult:
     """J*, the optimal cost from x0 on the true plant, by direct multiple shooting (IPOPT).
 
     Parameters
@@ -206,6 +214,9 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
         Impose the system's input bounds (default True).
     tol : float
         IPOPT's convergence tolerance.
+    try_all : bool
+        Solve from every warm start and keep the best (default False: solve
+        from the cheapest warm start first and stop at the first success).
 
     Returns
     -------
@@ -233,8 +244,11 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
     opti, X, U, J, steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter)
     best = None
     attempts = {}
-    for name, tr in starts.items():
-        X0, U0 = _guess(tr, steps, system.n, system.m)
+    order = sorted(starts, key=lambda k: _start_cost(starts[k], len(steps) and sum(steps)))
+    for name in order:
+        if best is not None and not best[0][0] and not try_all:
+            break
+        X0, U0 = _guess(starts[name], steps, system.n, system.m)
         opti.set_initial(X, X0)
         opti.set_initial(U, U0)
         try:

@@ -1,0 +1,339 @@
+"""``solcasadi reproduce``: every result of the paper's Section 4 into one directory.
+
+What it runs (each an independent job, spread over a process pool):
+
+* **benchmarks**: one learning trial of every registered system (x₀ drawn with
+  the seed from the system's initial set, the system's default episodes), the
+  learned controller run again with model and P frozen, the LQR baseline from
+  the same x₀, and the true-model optimum J* (:mod:`solcasadi.optimum`);
+  figures: states and control, V / P / prediction error, SOL vs LQR vs the
+  optimum, and a GIF for the cartpole and the double pendulum;
+* **LQR comparison** from every x₀ the paper gives (the pendulum's two, by
+  :func:`solcasadi.runner.compare_lqr`), with J* for the SOL hold
+  (``control_every`` samples) and for a per-sample hold (LQR's);
+* **Table 1** (:mod:`solcasadi.table1`): pendulum and Lorenz, exact ẋ and
+  finite differences.
+
+It writes ``summary.md`` (our numbers next to the paper's), ``summary.json``,
+``table1.md`` and ``figures/``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+import numpy as np
+
+from .exceptions import ParameterError
+from .systems import SYSTEMS, get_system
+
+__all__ = ["reproduce", "PAPER_SECTION4", "PROTOTYPE"]
+
+#: What the paper's Section 4 states for each benchmark (it reports figures, not costs).
+PAPER_SECTION4 = {
+    "pendulum": {
+        "objective": "regulate to the upright x = 0 (Fig. pend, pend1; LQR comparison from "
+                     "[-0.51, -1.18] and [3.27, 1.92])",
+        "model": ["ẋ1 = -1.011 x2", "ẋ2 = -0.995 x2 - 19.665 sin(x1) + 40.098 u"],
+    },
+    "lorenz": {
+        "objective": "from x0 in [-40, 40]^3 to (-√72, -√72, 27) (Fig. lorenz_state)",
+        "model": ["ẋ1 = -10.070 x1 + 9.973 x2 + 0.989 u",
+                  "ẋ2 = 0.993 x1 - 0.997 x2 + 8.483 x3 - 1.000 x1*x3",
+                  "ẋ3 = -8.483 x1 - 8.483 x2 - 2.666 x3 + 1.000 x1*x2"],
+    },
+    "cartpole": {
+        "objective": "swing up from angles near ±π to x = 0 and stay (Fig. cartpole_state)",
+        "model": ["ẋ1 = 1.000 x2", "ẋ2 = 12.934 sin(x1) + 0.230 sin(x3) - 1.234 cos(x1)*u",
+                  "ẋ3 = 0.995 x4", "ẋ4 = 0.926 sin(x1) + 0.953 u"],
+    },
+    "double_pendulum": {
+        "objective": "from random angles near upright to x = 0 (Fig. double_state)",
+        "model": ["ẋ1 = 0.998 x4", "ẋ2 = 0.997 x5", "ẋ3 = 0.996 x6",
+                  "ẋ4 = 0.238 x1 - 4.569 x2 + 1.245 x3 - 1.891 x4 - 0.908 x6 - 0.105 x2^2 + 5.0131 u - 2.824 x2^2*u",
+                  "ẋ5 = 16.718 x2 - 2.328 x3 + 1.558 x4 - 0.598 x5 + 0.130 x6 - 0.114 x2^2 - 4.9911 u "
+                  "+ 5.777 x2^2*u - 0.690 x3^2*u",
+                  "ẋ6 = 0.123 x1 - 6.721 x2 + 9.032 x3 + 0.191 x5 - 0.358 x6 + 0.969 x3^2 + 0.184 x6^2 "
+                  "- 1.898 x2^2*u + 1.431 x3^2*u"],
+    },
+}
+
+#: Costs a prototype measured (issue 3), pendulum from [3.27, 1.92], γ = 0.1, T = 10 s.
+PROTOTYPE = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
+
+ANIMATED = ("cartpole", "double_pendulum")
+OPT_MAX_ITER = 1000
+
+
+def _ratio(a, b):
+    return None if a is None or b is None or not b or not math.isfinite(a) else a / b
+
+
+def _opt(system, x0, trajs, hold=None):
+    """J* with warm starts from the given trajectories (and LQR); a dict for JSON and the trajectory."""
+    from .optimum import optimal_cost
+    full = int(round(system.duration / system.settings.h))
+    starts = {k: v for k, v in trajs.items() if v is not None and len(v.t) == full + 1}
+    r = optimal_cost(system, x0, hold=hold, warm_starts=starts, max_iter=OPT_MAX_ITER)
+    return r.as_dict(), r.trajectory
+
+
+def _job_benchmark(name, seed, figdir, gif_frames):
+    from .animate import animate
+    from .plots import plot_comparison, plot_run
+    from .runner import _check_x0, run_frozen, run_learning, trajectory_summary
+    from .simulate import simulate
+    t0 = time.perf_counter()
+    system = get_system(name)
+    res, ctrl, traj = run_learning(system, None, seed)
+    x0 = _check_x0(system, res["x0"])
+    learned, tr_learned = run_frozen(system, ctrl, x0)
+    tr_lqr = simulate(system.plant(), system.lqr(), x0, system.duration, h=system.settings.h, domain=system.domain)
+    lqr = trajectory_summary(system, tr_lqr)
+    opt, tr_opt = _opt(system, x0, {"SOL": traj, "SOL learned": tr_learned, "LQR": tr_lqr})
+    figs = plot_run(traj, figdir, f"{name}", f"{name}: SOL, x0 = {np.round(x0, 2).tolist()}")
+    costs = {"SOL (online)": res["cost"], "LQR": lqr["cost"], "J* (optimum)": opt["cost"]}
+    figs.append(plot_comparison({"SOL (online)": traj, "LQR": tr_lqr, "J* (optimum)": tr_opt},
+                                os.path.join(figdir, f"{name}_vs_lqr_optimum.png"), f"{name}, x0 = {np.round(x0, 2).tolist()}",
+                                costs))
+    if name in ANIMATED:
+        figs.append(animate(name, traj, os.path.join(figdir, f"{name}.gif"), frames=gif_frames,
+                            title=f"{name}: SOL, seed {seed}"))
+    out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "duration",
+                               "episodes_used", "peak_abs_u", "stop", "identified", "value_function", "wall_time")}
+    out.update({"learned": learned, "lqr": lqr, "optimum": opt, "figures": figs,
+                "job_wall_time": time.perf_counter() - t0})
+    return "benchmark", name, out
+
+
+def _job_compare(name, x0, seed, figdir):
+    from .plots import plot_comparison, plot_learning
+    from .runner import compare_lqr
+    t0 = time.perf_counter()
+    system = get_system(name)
+    res, trajs = compare_lqr(system, x0, seed)
+    opt, tr_opt = _opt(system, x0, trajs)
+    opt1, _ = _opt(system, x0, trajs, hold=1)
+    tag = "_".join(f"{v:g}" for v in res["x0"])
+    costs = {"LQR": res["lqr"]["cost"], "SOL (learned)": res["sol"]["cost"],
+             "SOL (online trial)": res["sol_online"]["cost"], "J* (optimum)": opt["cost"]}
+    figs = [
+        plot_comparison({"LQR": trajs["lqr"], "SOL (learned)": trajs["sol"], "J* (optimum)": tr_opt},
+                        os.path.join(figdir, f"{name}_compare_lqr_{tag}.png"), f"{name}, x0 = {res['x0']}", costs),
+        plot_comparison({"SOL (online trial)": trajs["sol_online"]},
+                        os.path.join(figdir, f"{name}_online_trial_{tag}.png"), f"{name}, x0 = {res['x0']}", costs),
+        plot_learning(trajs["sol_online"], os.path.join(figdir, f"{name}_online_trial_vpe_{tag}.png"),
+                      f"{name} online trial, x0 = {res['x0']}: V, P, prediction error"),
+    ]
+    for k in ("sol_online",):
+        res[k] = {kk: v for kk, v in res[k].items() if kk not in ("settings", "controller")}
+    res.update({"optimum": opt, "optimum_hold1": opt1, "figures": figs, "job_wall_time": time.perf_counter() - t0})
+    return "compare", name, res
+
+
+def _job_table1(name, derivative, seed):
+    from .table1 import table1_run
+    return "table1", name, table1_run(name, derivative, seed=seed)
+
+
+def _run(job):
+    kind, args = job
+    return {"benchmark": _job_benchmark, "compare": _job_compare, "table1": _job_table1}[kind](*args)
+
+
+def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None, progress: bool = True,
+              gif_frames: int = 40) -> dict:
+    """Run every Section-4 result into ``out``; returns the summary dict (also written as summary.json).
+
+    Parameters
+    ----------
+    out : str
+        Output directory (created).
+    systems : sequence of str, optional
+        Benchmarks to include (default: every registered one, :data:`solcasadi.systems.SYSTEMS`).
+    seed : int
+        Seed of the benchmark runs (x0 and exploration).
+    workers : int, optional
+        Processes (default: min(2, cores)); jobs are independent and seeded, so
+        results do not depend on it.
+    gif_frames : int
+        Frames per GIF.
+    """
+    from .table1 import PAPER_TABLE1, table1_markdown
+    names = list(SYSTEMS if systems is None else systems)
+    for n in names:
+        get_system(n)
+    if not names:
+        raise ParameterError("systems must name at least one benchmark")
+    workers = workers or min(2, os.cpu_count() or 1)
+    if workers < 1:
+        raise ParameterError(f"workers must be >= 1, got {workers}")
+    figdir = os.path.join(out, "figures")
+    os.makedirs(figdir, exist_ok=True)
+    jobs = []
+    # heaviest first so the pool stays busy
+    order = sorted(names, key=lambda n: -get_system(n).duration / get_system(n).settings.h * get_system(n).n)
+    for n in order:
+        jobs.append(("benchmark", (n, seed, figdir, gif_frames)))
+    for n in names:
+        for x0 in get_system(n).paper_x0:
+            jobs.append(("compare", (n, list(x0), seed, figdir)))
+    for n in names:
+        if n in PAPER_TABLE1:
+            for d in ("exact", "backward", "midpoint"):
+                jobs.append(("table1", (n, d, seed)))
+    t0 = time.perf_counter()
+    results = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=len(jobs), desc="reproduce", unit="job")
+    if workers == 1:
+        for j in jobs:
+            results.append(_run(j))
+            if bar:
+                bar.set_postfix_str(f"{results[-1][0]} {results[-1][1]}")
+                bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            futs = [ex.submit(_run, j) for j in jobs]
+            for f in as_completed(futs):
+                results.append(f.result())
+                if bar:
+                    bar.set_postfix_str(f"{results[-1][0]} {results[-1][1]}")
+                    bar.update(1)
+    if bar:
+        bar.close()
+    bench = {n: r for k, n, r in results if k == "benchmark"}
+    compares = [r for k, _, r in results if k == "compare"]
+    compares.sort(key=lambda r: (r["system"], r["x0"]))
+    t1_runs = [r for k, _, r in results if k == "table1"]
+    dorder = {"exact": 0, "backward": 1, "midpoint": 2}
+    t1_runs.sort(key=lambda r: (list(PAPER_TABLE1).index(r.system), dorder[r.derivative]))
+    t1_md, t1_comp = table1_markdown(t1_runs)
+    with open(os.path.join(out, "table1.md"), "w") as fh:
+        fh.write(t1_md)
+    wall = time.perf_counter() - t0
+    summary = {
+        "systems": names, "seed": seed, "workers": workers, "wall_time": wall,
+        "python": platform.python_version(),
+        "benchmarks": {n: _with_ratios(bench[n]) for n in names if n in bench},
+        "lqr_comparison": [_compare_ratios(r) for r in compares],
+        "table1": [{k: v for k, v in c.items() if k not in ("model_rows", "value_rows")} for c in t1_comp],
+        "table1_rows": t1_comp,
+    }
+    with open(os.path.join(out, "summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=1, default=_json_default)
+    with open(os.path.join(out, "summary.md"), "w") as fh:
+        fh.write(_markdown(summary, out))
+    return summary
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _jstar(opt):
+    return opt["cost"] if opt["success"] else None
+
+
+def _with_ratios(b):
+    js = _jstar(b["optimum"])
+    b["ratios"] = {"sol_online": _ratio(b["cost"], js), "sol_learned": _ratio(b["learned"]["cost"], js),
+                   "lqr": _ratio(b["lqr"]["cost"], js)}
+    b["optimum_below_controllers"] = (None if js is None else
+                                      bool(js <= min(b["cost"], b["learned"]["cost"], b["lqr"]["cost"]) * (1 + 1e-9)))
+    return b
+
+
+def _compare_ratios(r):
+    js, js1 = _jstar(r["optimum"]), _jstar(r["optimum_hold1"])
+    r["ratios"] = {"sol": _ratio(r["sol"]["cost"], js), "sol_online": _ratio(r["sol_online"]["cost"], js),
+                   "lqr": _ratio(r["lqr"]["cost"], js1), "lqr_vs_sol_hold_optimum": _ratio(r["lqr"]["cost"], js)}
+    proto = PROTOTYPE.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
+    r["prototype"] = proto
+    return r
+
+
+def _f(v, d=4):
+    return "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
+
+
+def _md_list(eqs):
+    return "<br>".join(f"`{e}`" for e in eqs)
+
+
+def _markdown(s, out) -> str:
+    rel = lambda p: os.path.relpath(p, out)  # noqa: E731
+    L = ["# solcasadi reproduce: Section 4 of Farsi & Liu (IFAC 2020)", "",
+         f"Systems: {', '.join(s['systems'])}; seed {s['seed']}; {s['workers']} worker(s); "
+         f"wall time {s['wall_time']:.1f} s.", "",
+         "The paper reports figures and identified models, not costs; where a number is not in the paper "
+         "the paper column says what it shows. J* is the true-model optimum by direct multiple shooting "
+         "(same h, zero-order hold of `control_every` samples, horizon, γ and RK4 cost; IPOPT; a local "
+         "optimum, best of the warm starts). Ratios are only given when IPOPT reported success.", ""]
+    if s["benchmarks"]:
+        L += ["## Benchmarks", "",
+              "| system | x0 | regulated | t_reg [s] | episodes | J_SOL online | J_SOL learned | J_LQR | J* | "
+              "J_SOL/J* (online, learned) | J_LQR/J* | peak abs(u) | paper |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+        for n, b in s["benchmarks"].items():
+            o, r = b["optimum"], b["ratios"]
+            jst = _f(o["cost"]) + ("" if o["success"] else f" ({o['status']})")
+            L.append(f"| {n} | {np.round(b['x0'], 3).tolist()} | {b['regulated']} (LQR {b['lqr']['regulated']}) | "
+                     f"{_f(b['time_to_regulate'], 2)} | {b['episodes_used']} | {_f(b['cost'])} | "
+                     f"{_f(b['learned']['cost'])} | {_f(b['lqr']['cost'])} | {jst} | "
+                     f"{_f(r['sol_online'], 3)}, {_f(r['sol_learned'], 3)} | {_f(r['lqr'], 3)} | "
+                     f"{b['peak_abs_u']:.3g} | {PAPER_SECTION4.get(n, {}).get('objective', '')} |")
+            if b["optimum_below_controllers"] is False:
+                L.append(f"| | | | | | | | | | | | | **J* above a controller's cost: a local optimum, not a bound** |")
+        L.append("")
+        L += ["### Identified models", "", "| system | ours (last episode) | paper |", "|---|---|---|"]
+        for n, b in s["benchmarks"].items():
+            L.append(f"| {n} | {_md_list(b['identified'])} | {_md_list(PAPER_SECTION4.get(n, {}).get('model', []))} |")
+        L.append("")
+    if s["lqr_comparison"]:
+        L += ["## LQR comparison (the paper's Fig. pend / pend1)", "",
+              "J*₁: the optimum with the input held one sample (LQR's hold), the bound for J_LQR; "
+              "J*: held `control_every` samples (SOL's hold), the bound for J_SOL. The paper shows these "
+              "runs as figures only; the prototype column is the prototype's measurement quoted in issue 3.", "",
+              "| x0 | J* | J*₁ | J_SOL learned | J_SOL online | J_LQR | J_SOL/J* | J_online/J* | J_LQR/J*₁ | "
+              "prototype (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+        for r in s["lqr_comparison"]:
+            q, p = r["ratios"], r["prototype"]
+            ptxt = "–" if not p else f"{p['J*']}, {p['sol']}, {p['lqr']}, {p['sol_online']}"
+            L.append(f"| {r['system']} {r['x0']} | {_f(_jstar(r['optimum']))} | {_f(_jstar(r['optimum_hold1']))} | "
+                     f"{_f(r['sol']['cost'])} | {_f(r['sol_online']['cost'])} | {_f(r['lqr']['cost'])} | "
+                     f"{_f(q['sol'], 4)} | {_f(q['sol_online'], 4)} | {_f(q['lqr'], 4)} | {ptxt} |")
+        L += ["", "Target (issue 3): J_SOL/J* ≤ 1.02 for the learned controller from [3.27, 1.92].", ""]
+    if s["table1"]:
+        L += ["## Table 1 (full tables in [table1.md](table1.md))", "",
+              "| system | ẋ | model max rel. diff | model ‖Δ‖/‖paper‖ | max abs(Ξ − Ξ_true) | V max rel. diff | "
+              "½∇²V(x_ref) rel. diff |", "|---|---|---:|---:|---:|---:|---:|"]
+        pct = lambda v: "–" if v is None else f"{100 * v:.3g} %"  # noqa: E731
+        for c in s["table1"]:
+            te = c["model_max_abs_err_vs_true"]
+            L.append(f"| {c['system']} | {c['derivative']} | {pct(c['model_max_rel'])} | {pct(c['model_rel_norm'])} | "
+                     f"{'–' if te is None else f'{te:.2g}'} | {pct(c['value_max_rel'])} | {pct(c['value_hessian_rel'])} |")
+        L.append("")
+    missing = [n for n in ("pendulum", "lorenz", "cartpole", "double_pendulum") if n not in s["systems"]]
+    if missing:
+        L += [f"Not included in this run: {', '.join(missing)} "
+              f"({'not registered' if any(m not in SYSTEMS for m in missing) else 'not selected'}).", ""]
+    figs = [f for b in s["benchmarks"].values() for f in b["figures"]] + \
+           [f for r in s["lqr_comparison"] for f in r["figures"]]
+    if figs:
+        L += ["## Figures", ""]
+        for f in figs:
+            L.append(f"![{os.path.basename(f)}]({rel(f)})")
+        L.append("")
+    return "\n".join(L)
