@@ -92,11 +92,13 @@ def _interval(plant, steps: int, name: str) -> ca.Function:
     for i in range(steps):
         xa, dJ = plant.step(xa, u, t + i * h, h)
         J = J + dJ
-    return ca.Function(name, [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"])
+    # expanded to SX: IPOPT's exact Hessian over thousands of intervals is much faster in SX than MX
+    return ca.Function(name, [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"]).expand()
 
 
 def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
-                     bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000):
+                     bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000,
+                     max_cpu_time: float | None = None):
     """The multiple-shooting NLP as a casadi.Opti, with its variables.
 
     Returns
@@ -141,8 +143,10 @@ def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
             if np.isfinite(hi):
                 opti.subject_to(U[j, :] <= hi)
     opti.minimize(J)
-    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"},
-                {"print_level": 0, "tol": tol, "max_iter": int(max_iter)})
+    ipopt = {"print_level": 0, "tol": tol, "max_iter": int(max_iter)}
+    if max_cpu_time is not None:
+        ipopt["max_cpu_time"] = float(max_cpu_time)
+    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"}, ipopt)
     return opti, X, U, J, steps
 
 
@@ -183,6 +187,9 @@ def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
     return Trajectory(t=t, x=x, u=u, J=J, stop="timeout", info={"open_loop_optimum": True})
 
 
+_LIMITS = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
+
+
 def _start_cost(traj: Trajectory, n_samples: int) -> float:
     """A warm start's own cost; a run that stopped early (left D) ranks last."""
     if len(traj.t) < n_samples + 1 or not np.isfinite(traj.J[-1]):
@@ -193,7 +200,7 @@ def _start_cost(traj: Trajectory, n_samples: int) -> float:
 def optimal_cost(system: System | str, x0, duration: float | None = None, h: float | None = None,
                  hold: int | None = None, warm_starts: dict | None = None, lqr_warm_start: bool = True,
                  bounds: bool = True, tol: float = 1e-10, max_iter: int = 3000,
-                 try_all: bool = False) -> OptimumResult:
+                 try_all: bool = False, max_cpu_time: float | None = None) -> OptimumResult:
     """J*, the optimal cost from x0 on the true plant, by direct multiple shooting (IPOPT).
 
     Parameters
@@ -214,9 +221,13 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
         Impose the system's input bounds (default True).
     tol : float
         IPOPT's convergence tolerance.
+    max_cpu_time : float, optional
+        IPOPT's CPU-time limit per solve in seconds (a solve that hits it is
+        reported with ``success=False``).
     try_all : bool
         Solve from every warm start and keep the best (default False: solve
-        from the cheapest warm start first and stop at the first success).
+        from the cheapest warm start first and stop at the first success, or
+        at the first solve that hits the iteration or CPU-time limit).
 
     Returns
     -------
@@ -241,13 +252,13 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
         N = int(round(T / h))
         starts["rest"] = Trajectory(t=np.arange(N + 1) * h, x=np.tile(x0, (N + 1, 1)), u=np.zeros((N, system.m)),
                                     J=np.zeros(N + 1))
-    opti, X, U, J, steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter)
+    opti, X, U, J, steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter, max_cpu_time)
     best = None
     attempts = {}
     order = sorted(starts, key=lambda k: _start_cost(starts[k], len(steps) and sum(steps)))
     for name in order:
-        if best is not None and not best[0][0] and not try_all:
-            break
+        if best is not None and not try_all and (not best[0][0] or attempts[best[1]]["status"] in _LIMITS):
+            break   # solved, or out of budget: another start would not fit in it either
         X0, U0 = _guess(starts[name], steps, system.n, system.m)
         opti.set_initial(X, X0)
         opti.set_initial(U, U0)

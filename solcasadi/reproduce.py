@@ -25,6 +25,7 @@ import math
 import os
 import platform
 import time
+from dataclasses import replace
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
@@ -68,6 +69,9 @@ PROTOTYPE = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24
 
 ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
+#: IPOPT CPU seconds per J* solve, so heavy swing-ups cannot blow the time budget
+#: (a capped solve is reported as not converged, without ratios).
+OPT_CPU_TIME = 30.0
 
 
 def _ratio(a, b):
@@ -79,13 +83,14 @@ def _opt(system, x0, trajs, hold=None):
     from .optimum import optimal_cost
     full = int(round(system.duration / system.settings.h))
     starts = {k: v for k, v in trajs.items() if v is not None and len(v.t) == full + 1}
-    r = optimal_cost(system, x0, hold=hold, warm_starts=starts, max_iter=OPT_MAX_ITER)
+    r = optimal_cost(system, x0, hold=hold, warm_starts=starts, max_iter=OPT_MAX_ITER, max_cpu_time=OPT_CPU_TIME)
     return r.as_dict(), r.trajectory
 
 
 def _job_benchmark(name, seed, figdir, gif_frames):
+    """Stage 1: learning trial, frozen rerun, LQR, the paper's figures and the GIF; J* follows as stage 2."""
     from .animate import animate
-    from .plots import plot_comparison, plot_run
+    from .plots import plot_run
     from .runner import _check_x0, run_frozen, run_learning, trajectory_summary
     from .simulate import simulate
     t0 = time.perf_counter()
@@ -95,20 +100,31 @@ def _job_benchmark(name, seed, figdir, gif_frames):
     learned, tr_learned = run_frozen(system, ctrl, x0)
     tr_lqr = simulate(system.plant(), system.lqr(), x0, system.duration, h=system.settings.h, domain=system.domain)
     lqr = trajectory_summary(system, tr_lqr)
-    opt, tr_opt = _opt(system, x0, {"SOL": traj, "SOL learned": tr_learned, "LQR": tr_lqr})
     figs = plot_run(traj, figdir, f"{name}", f"{name}: SOL, x0 = {np.round(x0, 2).tolist()}")
-    costs = {"SOL (online)": res["cost"], "LQR": lqr["cost"], "J* (optimum)": opt["cost"]}
-    figs.append(plot_comparison({"SOL (online)": traj, "LQR": tr_lqr, "J* (optimum)": tr_opt},
-                                os.path.join(figdir, f"{name}_vs_lqr_optimum.png"), f"{name}, x0 = {np.round(x0, 2).tolist()}",
-                                costs))
     if name in ANIMATED:
         figs.append(animate(name, traj, os.path.join(figdir, f"{name}.gif"), frames=gif_frames,
                             title=f"{name}: SOL, seed {seed}"))
     out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "duration",
                                "episodes_used", "peak_abs_u", "stop", "identified", "value_function", "wall_time")}
-    out.update({"learned": learned, "lqr": lqr, "optimum": opt, "figures": figs,
-                "job_wall_time": time.perf_counter() - t0})
-    return "benchmark", name, out
+    out.update({"learned": learned, "lqr": lqr, "figures": figs, "job_wall_time": time.perf_counter() - t0})
+    lean = {k: replace(v, P=None, V=None, pred_error=None)       # only x, u, J travel to stage 2
+            for k, v in {"SOL (online)": traj, "SOL learned": tr_learned, "LQR": tr_lqr}.items()}
+    follow = ("optimum", (name, x0.tolist(), lean,
+                          {"SOL (online)": res["cost"], "LQR": lqr["cost"]}, figdir))
+    return "benchmark", name, out, follow
+
+
+def _job_optimum(name, x0, trajs, costs, figdir):
+    """Stage 2 of a benchmark: J* warm-started from its runs, and the SOL / LQR / optimum figure."""
+    from .plots import plot_comparison
+    t0 = time.perf_counter()
+    system = get_system(name)
+    opt, tr_opt = _opt(system, x0, {k: v for k, v in trajs.items()})
+    shown = {"SOL (online)": trajs["SOL (online)"], "LQR": trajs["LQR"], "J* (optimum)": tr_opt}
+    fig = plot_comparison(shown, os.path.join(figdir, f"{name}_vs_lqr_optimum.png"),
+                          f"{name}, x0 = {np.round(x0, 2).tolist()}", {**costs, "J* (optimum)": opt["cost"]})
+    opt["job_wall_time"] = time.perf_counter() - t0
+    return "optimum", name, {"optimum": opt, "figure": fig}, None
 
 
 def _job_compare(name, x0, seed, figdir):
@@ -133,17 +149,18 @@ def _job_compare(name, x0, seed, figdir):
     for k in ("sol_online",):
         res[k] = {kk: v for kk, v in res[k].items() if kk not in ("settings", "controller")}
     res.update({"optimum": opt, "optimum_hold1": opt1, "figures": figs, "job_wall_time": time.perf_counter() - t0})
-    return "compare", name, res
+    return "compare", name, res, None
 
 
 def _job_table1(name, derivative, seed):
     from .table1 import table1_run
-    return "table1", name, table1_run(name, derivative, seed=seed)
+    return "table1", name, table1_run(name, derivative, seed=seed), None
 
 
 def _run(job):
     kind, args = job
-    return {"benchmark": _job_benchmark, "compare": _job_compare, "table1": _job_table1}[kind](*args)
+    return {"benchmark": _job_benchmark, "optimum": _job_optimum, "compare": _job_compare,
+            "table1": _job_table1}[kind](*args)
 
 
 def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None, progress: bool = True,
@@ -190,25 +207,40 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
     t0 = time.perf_counter()
     results = []
     bar = None
+    n_follow = sum(1 for k, _ in jobs if k == "benchmark")
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=len(jobs), desc="reproduce", unit="job")
+        bar = tqdm(total=len(jobs) + n_follow, desc="reproduce", unit="job")
+
+    def done(r):
+        results.append(r[:3])
+        if bar:
+            bar.set_postfix_str(f"{r[0]} {r[1]}")
+            bar.update(1)
+        return r[3]
+
     if workers == 1:
-        for j in jobs:
-            results.append(_run(j))
-            if bar:
-                bar.set_postfix_str(f"{results[-1][0]} {results[-1][1]}")
-                bar.update(1)
+        queue = list(jobs)
+        while queue:
+            follow = done(_run(queue.pop(0)))
+            if follow:
+                queue.insert(0, follow)
     else:
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            futs = [ex.submit(_run, j) for j in jobs]
-            for f in as_completed(futs):
-                results.append(f.result())
-                if bar:
-                    bar.set_postfix_str(f"{results[-1][0]} {results[-1][1]}")
-                    bar.update(1)
+            pending = {ex.submit(_run, j) for j in jobs}
+            while pending:
+                f = next(as_completed(pending))
+                pending.remove(f)
+                follow = done(f.result())
+                if follow:
+                    pending.add(ex.submit(_run, follow))
     if bar:
         bar.close()
+    for k, n, r in results:
+        if k == "optimum":
+            b = next(rr for kk, nn, rr in results if kk == "benchmark" and nn == n)
+            b["optimum"] = r["optimum"]
+            b["figures"].append(r["figure"])
     bench = {n: r for k, n, r in results if k == "benchmark"}
     compares = [r for k, _, r in results if k == "compare"]
     compares.sort(key=lambda r: (r["system"], r["x0"]))
@@ -325,10 +357,10 @@ def _markdown(s, out) -> str:
             L.append(f"| {c['system']} | {c['derivative']} | {pct(c['model_max_rel'])} | {pct(c['model_rel_norm'])} | "
                      f"{'–' if te is None else f'{te:.2g}'} | {pct(c['value_max_rel'])} | {pct(c['value_hessian_rel'])} |")
         L.append("")
-    missing = [n for n in ("pendulum", "lorenz", "cartpole", "double_pendulum") if n not in s["systems"]]
+    missing = [f"{n} ({'not selected' if n in SYSTEMS else 'not registered in solcasadi.systems'})"
+               for n in PAPER_SECTION4 if n not in s["systems"]]
     if missing:
-        L += [f"Not included in this run: {', '.join(missing)} "
-              f"({'not registered' if any(m not in SYSTEMS for m in missing) else 'not selected'}).", ""]
+        L += [f"Not included in this run: {', '.join(missing)}.", ""]
     figs = [f for b in s["benchmarks"].values() for f in b["figures"]] + \
            [f for r in s["lqr_comparison"] for f in r["figures"]]
     if figs:
