@@ -194,7 +194,10 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
     os.makedirs(figdir, exist_ok=True)
     jobs = []
     # heaviest first so the pool stays busy
-    order = sorted(names, key=lambda n: -get_system(n).duration / get_system(n).settings.h * get_system(n).n)
+    def weight(n):      # samples x states x episodes: a rough cost of the learning trial
+        sy = get_system(n)
+        return sy.duration / sy.settings.h * sy.n * sy.episodes
+    order = sorted(names, key=lambda n: -weight(n))
     for n in order:
         jobs.append(("benchmark", (n, seed, figdir, gif_frames)))
     for n in names:
