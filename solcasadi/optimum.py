@@ -182,6 +182,7 @@ def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
             xn, dJ = plant.step(xk, u[k], t[k], h)
             xk = xn.full().ravel()
             J[k + 1] = J[k] + float(dJ)
+            x[k + 1] = xk       # overwritten by the next node at interval ends (equal up to the NLP residual)
             k += 1
     x[N] = X_nodes[:, -1]
     return Trajectory(t=t, x=x, u=u, J=J, stop="timeout", info={"open_loop_optimum": True})

@@ -70,6 +70,11 @@ def test_jstar_linear_matches_discrete_and_continuous_lqr():
         xT = r.trajectory.x[-1]
         tail = beta ** N * float(xT @ S @ xT)
         assert -1e-9 * Jd <= Jd - r.cost <= tail + 1e-9 * Jd
+        # the returned trajectory is the plant's: every sample follows from the previous one
+        tr, plant = r.trajectory, system.plant()
+        assert len(tr.t) == N + 1 and abs(tr.J[-1] - r.cost) <= 1e-9 * r.cost
+        nxt = np.array([plant.step(tr.x[k], tr.u[k], tr.t[k], h)[0].full().ravel() for k in range(N)])
+        assert np.abs(nxt - tr.x[1:]).max() < 1e-7
         # Continuous LQR (python-control on A − γ/2 I): the hold of h restricts u to a
         # piecewise-constant input; at a smooth optimum that loss is second order in h
         # (its first variation vanishes) and RK4 adds O(h⁴), so the gap shrinks ~4× per halving.
@@ -206,3 +211,14 @@ def test_animation_writes_requested_frames(tmp_path):
         assert im.n_frames == 5
     with pytest.raises(ParameterError, match="no animation geometry"):
         animate("lorenz", tr, str(tmp_path / "l.gif"))
+
+
+def test_optimum_trajectory_follows_the_plant_with_a_hold():
+    system = _linear_system(0.01, T=2.0)
+    r = optimal_cost(system, [1.0, -0.5], hold=3)      # 200 samples: 66 intervals of 3 and one of 2
+    assert r.success
+    tr, plant = r.trajectory, system.plant()
+    assert len(tr.u) == 200 and np.all(tr.u[0:3] == tr.u[0]) and np.all(tr.u[198:] == tr.u[198])
+    nxt = np.array([plant.step(tr.x[k], tr.u[k], tr.t[k], 0.01)[0].full().ravel() for k in range(200)])
+    assert np.abs(nxt - tr.x[1:]).max() < 1e-7
+    assert abs(tr.J[-1] - r.cost) <= 1e-9 * r.cost
