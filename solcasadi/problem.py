@@ -182,35 +182,36 @@ class SOLProblem:
         self.value = ca.Function("value", [x, P], [ca.dot(phi, ca.mtimes(P, phi))], ["x", "P"], ["V"])
 
         # Over one control update x and Ξ are held, so the state-dependent parts of the
-        # P-ODE are computed once (in SX, where ∂Φ/∂x is sparse and symbolic):
-        #   M = (∂Φ/∂x) W,  g_j = (∂Φ/∂x) W_j Φ   (so the paper's middle factor is N = Σ_j g_j g_j'/r_j)
-        # and the RK4 stages only need, for symmetric P,
-        #   Ṗ = Q̄ + X + X' − γP − (Pg) R⁻¹ (Pg)',   X = P M
-        # one p³ product per stage (X' = M'P exactly, N has rank m) as dense MX
-        # products: compact loops in generated C instead of a p³-term expansion.
+        # P-ODE are computed once (in SX): G = ∂Φ/∂x (sparse), W, and g_j = G W_j Φ
+        # (the paper's middle factor is N = Σ_j g_j g_j'/r_j, of rank m).  The RK4 stages
+        # then need, for symmetric P,
+        #   Ṗ = Q̄ + X + X' − γP − (Pg) R⁻¹ (Pg)',   X = (P G) W
+        # (X' = W'G'P exactly): p·nnz(G) + p²n products per stage instead of the p³-term
+        # expansion of the formula, as MX matrix products (compact loops in generated C).
         g = ca.horzcat(*[ca.mtimes(G, ca.mtimes(Wj[j], phi)) for j in range(m)])   # p×m
-        Mx = ca.mtimes(G, W)
-        self.terms = ca.Function("p_terms", [x, Xi], [Mx, g, phi], ["x", "Xi"], ["M", "g", "phi"])
+        self.terms = ca.Function("p_terms", [x, Xi], [G, W, g, phi], ["x", "Xi"], ["G", "W", "g", "phi"])
 
-        Pm, Mm, gm = ca.MX.sym("P", p, p), ca.MX.sym("M", p, p), ca.MX.sym("g", p, m)
-        Xm = ca.mtimes(Pm, Mm)
+        Pm, Gm = ca.MX.sym("P", p, p), ca.MX.sym("G", G.sparsity())
+        Wm, gm = ca.MX.sym("W", n, p), ca.MX.sym("g", p, m)
+        Xm = ca.mtimes(ca.mtimes(Pm, Gm), Wm)
         Pg = ca.mtimes(Pm, gm)
         Pdot = (ca.DM(self.Qbar) + Xm + Xm.T - self.gamma * Pm
                 - ca.mtimes(Pg, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), Pg.T)))
-        self.rhs_terms = ca.Function("p_rhs_terms", [Pm, Mm, gm], [Pdot], ["P", "M", "g"], ["Pdot"])
+        self.rhs_terms = ca.Function("p_rhs_terms", [Pm, Gm, Wm, gm], [Pdot], ["P", "G", "W", "g"], ["Pdot"])
 
         xm, Xim = ca.MX.sym("x", n), ca.MX.sym("Xi", n, K)
-        M_, g_, phi_ = self.terms(xm, Xim)
-        self.rhs = ca.Function("p_rhs", [xm, Pm, Xim], [self.rhs_terms(Pm, M_, g_)], ["x", "P", "Xi"], ["Pdot"])
+        G_, W_, g_, phi_ = self.terms(xm, Xim)
+        T_ = (G_, W_, g_)
+        self.rhs = ca.Function("p_rhs", [xm, Pm, Xim], [self.rhs_terms(Pm, *T_)], ["x", "P", "Xi"], ["Pdot"])
         self.control = ca.Function("control", [xm, Pm, Xim], [self._control(Pm, g_, phi_)],
                                    ["x", "P", "Xi"], ["u"])
         # Stiffness bound of the P-ODE at (x, P): its Jacobian is X ↦ X A_c + A_c' X with
         # A_c = M − N P − γ/2 I, whose eigenvalues are bounded by 2‖A_c‖_∞.  RK4 is stable
         # for dt · bound ≲ 2.5 (see controller).
-        self.stiffness = ca.Function("p_stiffness", [xm, Pm, Xim], [self._rho(Pm, M_, g_)],
+        self.stiffness = ca.Function("p_stiffness", [xm, Pm, Xim], [self._rho(Pm, *T_)],
                                      ["x", "P", "Xi"], ["rho"])
         dt = ca.MX.sym("dt")
-        self.rk4 = ca.Function("p_rk4", [xm, Pm, Xim, dt], [self._rk4(Pm, M_, g_, dt)],
+        self.rk4 = ca.Function("p_rk4", [xm, Pm, Xim, dt], [self._rk4(Pm, T_, dt)],
                                ["x", "P", "Xi", "dt"], ["P_next"])
         self._steppers: dict[int, ca.Function] = {}
         self.update = self.stepper(1)
@@ -219,17 +220,17 @@ class SOLProblem:
         # u_j = −r_j⁻¹ Φ' P (∂Φ/∂x) W_j Φ = −r_j⁻¹ g_j' P Φ  (P symmetric)
         return -ca.mtimes(g.T, ca.mtimes(P, phi)) / ca.DM(self.r)
 
-    def _rho(self, P, M, g):
-        # N P = g R⁻¹ (P g)'
-        Ac = M - ca.mtimes(g, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), ca.mtimes(P, g).T)) \
+    def _rho(self, P, G, W, g):
+        # A_c = G W − N P − γ/2 I with N P = g R⁻¹ (P g)'
+        Ac = ca.mtimes(G, W) - ca.mtimes(g, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), ca.mtimes(P, g).T)) \
             - self.gamma / 2 * ca.MX.eye(self.p)
         return 2 * ca.mmax(ca.sum2(ca.fabs(Ac)))
 
-    def _rk4(self, P, M, g, dt):
-        k1 = self.rhs_terms(P, M, g)
-        k2 = self.rhs_terms(P + dt / 2 * k1, M, g)
-        k3 = self.rhs_terms(P + dt / 2 * k2, M, g)
-        k4 = self.rhs_terms(P + dt * k3, M, g)
+    def _rk4(self, P, T, dt):
+        k1 = self.rhs_terms(P, *T)
+        k2 = self.rhs_terms(P + dt / 2 * k1, *T)
+        k3 = self.rhs_terms(P + dt / 2 * k2, *T)
+        k4 = self.rhs_terms(P + dt * k3, *T)
         Pn = P + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return 0.5 * (Pn + Pn.T)
 
@@ -245,14 +246,15 @@ class SOLProblem:
             Pm = ca.MX.sym("P", self.p, self.p)
             Xim = ca.MX.sym("Xi", self.n, self.K)
             dt = ca.MX.sym("dt")
-            M, g, phi = self.terms(xm, Xim)
+            G, W, g, phi = self.terms(xm, Xim)
+            T = (G, W, g)
             Pn = Pm
             for _ in range(substeps):
-                Pn = self._rk4(Pn, M, g, dt / substeps)
+                Pn = self._rk4(Pn, T, dt / substeps)
             V = ca.dot(phi, ca.mtimes(Pn, phi))
             self._steppers[substeps] = ca.Function(
                 "sol_update", [xm, Pm, Xim, dt],
-                [Pn, self._control(Pn, g, phi), V, self._rho(Pn, M, g)],
+                [Pn, self._control(Pn, g, phi), V, self._rho(Pn, *T)],
                 ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
         return self._steppers[substeps]
 
@@ -263,7 +265,7 @@ class SOLProblem:
         ``p_rhs(x,P,Xi)->Ṗ``, ``control(x,P,Xi)->u`` (unsaturated), ``value(x,P)->V``,
         ``p_stiffness(x,P,Xi)->rho``, ``p_rk4(x,P,Xi,dt)->P⁺``,
         ``sol_update(x,P,Xi,dt)->(P⁺,u,V,rho)``, and the pieces the last ones are
-        built from: ``p_terms(x,Xi)->(M,g,Φ)`` and ``p_rhs_terms(P,M,g)->Ṗ``.
+        built from: ``p_terms(x,Xi)->(G,W,g,Φ)`` and ``p_rhs_terms(P,G,W,g)->Ṗ``.
         P must be symmetric (the P-ODE keeps it so).
         """
         return {f.name(): f for f in (self.phi, self.dphi, self.theta, self.model, self.rhs,

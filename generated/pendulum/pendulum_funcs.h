@@ -178,7 +178,7 @@ int pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define pendulum_sol_update_SZ_ARG 8
 #define pendulum_sol_update_SZ_RES 4
 #define pendulum_sol_update_SZ_IW 0
-#define pendulum_sol_update_SZ_W 176
+#define pendulum_sol_update_SZ_W 171
 void pendulum_funcs_casadi_version(int* major, int* minor, int* patch);
 int pendulum_funcs_casadi_int_size(void);
 int pendulum_funcs_casadi_real_size(void);

@@ -11,11 +11,11 @@
  *   PENDULUM_NP  = 5     bases p: 1, x1, x2, sin(x1), sin(x2)
  *   PENDULUM_NK  = 10    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
  *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
- *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 4, 1, 198
+ *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 4, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3217 reals, 12 pointers, 8 longs, 19 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 26008 bytes with double on LP64 (x86-64, aarch64),
- *                 13144 with float.
+ *   state memory: 3212 reals, 12 pointers, 8 longs, 19 ints, 30 bytes;
+ *                 sizeof(pendulum_sol_state) = 25968 bytes with double on LP64 (x86-64, aarch64),
+ *                 13120 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
@@ -50,7 +50,7 @@ typedef casadi_real pendulum_real;
 #define PENDULUM_SZ_ARG 8
 #define PENDULUM_SZ_RES 4
 #define PENDULUM_SZ_IW 1
-#define PENDULUM_SZ_W 198
+#define PENDULUM_SZ_W 193
 
 /* Return codes of pendulum_sol_step */
 #define PENDULUM_SOL_OK 0
