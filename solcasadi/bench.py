@@ -92,18 +92,13 @@ class NumpyBaseline:
 
 
 def _c_step_time(system_name: str) -> float | None:
-    """Median seconds of the generated C step in a C loop, if the code generator provides it."""
-    try:
-        from . import codegen  # noqa: F401
-    except ImportError:
+    """Median seconds of the generated C control update (P step + control law) in a C loop, or None without gcc."""
+    import shutil
+    if shutil.which("gcc") is None or shutil.which("make") is None:
         return None
-    fn = getattr(codegen, "bench_c_step", None)
-    if fn is None:
-        return None
-    try:
-        return fn(system_name)
-    except Exception:  # noqa: BLE001 - a missing compiler must not stop the Python bench
-        return None
+    from .codegen import render_system
+    from .codegen_bench import measure
+    return measure(render_system(system_name), system_name)["p_step_us"] * 1e-6
 
 
 def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), seed: int = 0) -> dict:
