@@ -9,7 +9,7 @@ from .base import System
 
 __all__ = ["System", "get_system", "SYSTEMS"]
 
-SYSTEMS = ("pendulum",)
+SYSTEMS = ("pendulum", "lorenz", "cartpole")
 
 
 def get_system(name: str) -> System:

@@ -1,0 +1,101 @@
+"""Example 3 of the paper: cartpole swing-up.
+
+State x = [angle of the pole from upright, angular velocity, cart position, cart
+velocity], input u = force on the cart, m = 0.1, M = 1, L = 0.8, g = 9.8:
+
+    ẋ₁ = x₂
+    ẋ₂ = (−u cos x₁ − mL x₂² sin x₁ cos x₁ + (M+m) g sin x₁) / (L (M + m sin² x₁))
+    ẋ₃ = x₄
+    ẋ₄ = (u + m sin x₁ (L x₂² − g cos x₁)) / (M + m sin² x₁)
+
+(paper eq. (cartpole); it is what Lagrange's equations give for a point mass on a
+massless rod with the angle measured from upright).  Φ = {1, x, x², x³, sin x, cos x}
+(21 bases), Q = diag(60, 1.5, 180, 45), R = 1.  Objective (paper): start near the
+hanging position ±π, swing up to x_ref = 0 and stay.
+
+The angle is NOT wrapped into (−π, π]: x₁ = 0 is the target, x₁ = ±2π is not.
+Wrapping makes the measured state jump by 2π at the bottom, which breaks the
+finite-difference ẋ and the polynomial bases (a prototype holding the paper's own
+identified model fixed stayed hanging 4/4 with a wrapped angle, and swung up 10/10
+unwrapped).
+
+Choices the paper leaves open, documented here (fixed for every seed; tuned on
+seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
+
+* γ = 0.1.
+* initial set: the union of the two boxes x₁ ∈ [π − 0.2, π + 0.2] and
+  x₁ ∈ [−π − 0.2, −π + 0.2], with x₂ = x₃ = x₄ = 0.  Even seeds start on the +π
+  side, odd seeds on the −π side (so 20 seeds are 10 + 10); the seed then draws
+  the angle uniformly in its box.  ``initial_low``/``initial_high`` hold the +π
+  box; :meth:`CartpoleSystem.sample_x0` mirrors it for odd seeds.
+* domain D: |x₁| ≤ 3π (the pole may overshoot by a turn either way), |x₂| ≤ 30 rad/s,
+  |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
+* tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 25 s.
+* input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5 in a prototype).
+* episodes: up to 5 by default.  A later episode restarts from the same x₀ and
+  keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
+  the swing-up happens while P is still growing, and a P grown around upright
+  in a failed episode does not swing up from hanging again.
+* SOLSettings: h = 5 ms, control at 100 Hz, N_d = 2000, first fit after 200
+  samples, exploration multisine of peak 10 for the first 2 s, λ = 0.05,
+  midpoint-paired differences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .. import bases as B
+from ..controller import SOLSettings
+from .base import System
+
+MP, MC, L, G = 0.1, 1.0, 0.8, 9.8   # pole mass m, cart mass M, length, gravity
+
+
+def dynamics(x, u):
+    """The true cartpole, paper eq. (cartpole)."""
+    s, c = ca.sin(x[0]), ca.cos(x[0])
+    d = MC + MP * s ** 2
+    return ca.vertcat(
+        x[1],
+        (-u[0] * c - MP * L * x[1] ** 2 * s * c + (MC + MP) * G * s) / (L * d),
+        x[3],
+        (u[0] + MP * s * (L * x[1] ** 2 - G * c)) / d,
+    )
+
+
+def make_bases():
+    """Φ = {1, x, x², x³, sin x, cos x}."""
+    n = 4
+    return B.constant(n) + B.linear(n) + B.power(n, 2) + B.power(n, 3) + B.sin(n) + B.cos(n)
+
+
+@dataclass
+class CartpoleSystem(System):
+    """The cartpole, whose initial set is the union of a box around +π and its mirror around −π."""
+
+    def sample_x0(self, seed: int) -> np.ndarray:
+        """x₀ near hanging: +π side for even seeds, −π side for odd seeds, angle uniform in the box."""
+        x = np.random.default_rng(seed).uniform(self.initial_low, self.initial_high)
+        if seed % 2:
+            x[0] = -x[0]
+        return x
+
+
+SETTINGS = SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=2000, min_samples=200,
+                       derivative="midpoint", explore_amplitude=10.0, explore_time=2.0)
+
+
+def system() -> System:
+    return CartpoleSystem(
+        name="cartpole", n=4, m=1, dynamics=dynamics, make_bases=make_bases,
+        Q=np.diag([60.0, 1.5, 180.0, 45.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(4),
+        initial_low=np.array([np.pi - 0.2, 0.0, 0.0, 0.0]), initial_high=np.array([np.pi + 0.2, 0.0, 0.0, 0.0]),
+        domain_low=np.array([-3 * np.pi, -30.0, -10.0, -30.0]), domain_high=np.array([3 * np.pi, 30.0, 10.0, 30.0]),
+        tolerance=0.1, duration=25.0, episodes=5, settings=SETTINGS,
+        u_min=np.array([-50.0]), u_max=np.array([50.0]), reset_P=True,
+        notes=__doc__, paper_x0=[],
+    )

@@ -1,0 +1,74 @@
+"""Example 2 of the paper: the chaotic Lorenz system, regulated to an unstable equilibrium.
+
+ẋ₁ = σ(x₂ − x₁) + u,  ẋ₂ = −x₂ + x₁(ρ − x₃),  ẋ₃ = x₁x₂ − βx₃, with σ = 10,
+ρ = 28, β = 8/3.  Φ = {1, x, x², x³, x_i x_j (i < j)} (13 bases), Q = diag(160, 160, 12),
+R = 1.  Objective (paper): from x₀ drawn in [−40, 40]³, reach and hold the
+unstable equilibrium x_ref = (−√72, −√72, 27).
+
+Coordinates.  Like every benchmark, the controller works in x̃ = x − x_ref
+(the paper's Section 4), so it identifies the plant *in the shifted state*:
+
+    ẋ̃₁ = −10 x̃₁ + 10 x̃₂ + u
+    ẋ̃₂ =  x̃₁ − x̃₂ + √72 x̃₃ − x̃₁x̃₃
+    ẋ̃₃ = −√72 x̃₁ − √72 x̃₂ − (8/3) x̃₃ + x̃₁x̃₂
+
+(no constant terms: x_ref is an equilibrium).  This is the form of the paper's
+finite-difference column of Table 1 (0.993 x₁ + 8.483 x₃ − x₁x₃ in ẋ₂); its
+exact-ẋ column prints the unshifted equations instead.  With exact ẋ our model
+matches the shifted equations above to about 1e-6 relative, with no spurious terms
+(tests/test_lorenz_cartpole.py).
+
+Choices the paper leaves open, documented here (tuned on seeds 1000+, never per
+seed; numbers in docs/benchmarks_lorenz_cartpole.md):
+
+* γ = 0.1.
+* initial set [−40, 40]³ (the paper's); domain D = [−150, 150]² × [−100, 200]
+  (a box well outside the attractor that a sane run never touches; the run stops
+  there).
+* tolerance ‖x − x_ref‖ < 0.5, held for at least the last second; runs of 10 s;
+  one episode by default (later episodes keep the database, the model and P).
+* no input bounds (the paper states none).
+* SOLSettings: h = 5 ms, control at 100 Hz, λ = 0.1, N_d = 400, first fit after
+  100 samples, midpoint-paired differences, exploration by a multisine of peak 20
+  for the first second (with W = 0 the SOL control is u = 0, so without it the
+  input column is never excited).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .. import bases as B
+from ..controller import SOLSettings
+from .base import System
+
+SIGMA, RHO, BETA = 10.0, 28.0, 8.0 / 3.0
+X_REF = np.array([-np.sqrt(72.0), -np.sqrt(72.0), 27.0])
+
+
+def dynamics(x, u):
+    """The true Lorenz system with u on ẋ₁, paper eq. (lorenz)."""
+    return ca.vertcat(SIGMA * (x[1] - x[0]) + u[0],
+                      -x[1] + x[0] * (RHO - x[2]),
+                      x[0] * x[1] - BETA * x[2])
+
+
+def make_bases():
+    """Φ = {1, x, x², x³, x_i x_j (i < j)}."""
+    return B.constant(3) + B.linear(3) + B.power(3, 2) + B.power(3, 3) + B.cross(3)
+
+
+SETTINGS = SOLSettings(h=0.005, control_every=2, threshold=0.1, capacity=400, min_samples=100,
+                       derivative="midpoint", explore_amplitude=20.0, explore_time=1.0)
+
+
+def system() -> System:
+    return System(
+        name="lorenz", n=3, m=1, dynamics=dynamics, make_bases=make_bases,
+        Q=np.diag([160.0, 160.0, 12.0]), R=np.array([1.0]), gamma=0.1, x_ref=X_REF.copy(),
+        initial_low=np.full(3, -40.0), initial_high=np.full(3, 40.0),
+        domain_low=np.array([-150.0, -150.0, -100.0]), domain_high=np.array([150.0, 150.0, 200.0]),
+        tolerance=0.5, duration=10.0, episodes=1, settings=SETTINGS, reset_P=False,
+        notes=__doc__, paper_x0=[],
+    )
