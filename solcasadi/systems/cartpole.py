@@ -30,7 +30,8 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   box; :meth:`CartpoleSystem.sample_x0` mirrors it for odd seeds.
 * domain D: |x₁| ≤ 3π (the pole may overshoot by a turn either way), |x₂| ≤ 30 rad/s,
   |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
-* tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 25 s.
+* tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 30 s
+  (on tuning seeds successful swing-ups entered the tolerance at 10–23 s).
 * input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5 in a prototype).
 * episodes: up to 5 by default.  A later episode restarts from the same x₀ and
   keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
@@ -38,7 +39,11 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   in a failed episode does not swing up from hanging again.
 * SOLSettings: h = 5 ms, control at 100 Hz, N_d = 2000, first fit after 200
   samples, exploration multisine of peak 10 for the first 2 s, λ = 0.05,
-  midpoint-paired differences.
+  midpoint-paired differences, ridge 1e-4 on the unit-norm columns of Θ.  Near
+  hanging 1, x₁, x₁², x₁³, sin x₁ and cos x₁ are nearly collinear; without a
+  ridge the least-squares model carries cancelling coefficients of several hundred
+  (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
+  seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
 """
 
 from __future__ import annotations
@@ -86,7 +91,8 @@ class CartpoleSystem(System):
 
 
 SETTINGS = SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=2000, min_samples=200,
-                       derivative="midpoint", explore_amplitude=10.0, explore_time=2.0)
+                       derivative="midpoint", explore_amplitude=10.0, explore_time=2.0,
+                       ridge=1e-4)
 
 
 def system() -> System:
@@ -95,7 +101,7 @@ def system() -> System:
         Q=np.diag([60.0, 1.5, 180.0, 45.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(4),
         initial_low=np.array([np.pi - 0.2, 0.0, 0.0, 0.0]), initial_high=np.array([np.pi + 0.2, 0.0, 0.0, 0.0]),
         domain_low=np.array([-3 * np.pi, -30.0, -10.0, -30.0]), domain_high=np.array([3 * np.pi, 30.0, 10.0, 30.0]),
-        tolerance=0.1, duration=25.0, episodes=5, settings=SETTINGS,
+        tolerance=0.1, duration=30.0, episodes=5, settings=SETTINGS,
         u_min=np.array([-50.0]), u_max=np.array([50.0]), reset_P=True,
         notes=__doc__, paper_x0=[],
     )
