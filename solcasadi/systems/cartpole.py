@@ -35,8 +35,8 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
 * input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5 in a prototype).
 * episodes: up to 5 by default.  A later episode restarts from the same x₀ and
   keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
-  the swing-up happens while P is still growing, and a P grown around upright
-  in a failed episode does not swing up from hanging again.
+  the swing-up happens while P is still growing from 0 (a prototype's lead; we
+  did not re-measure keeping P).
 * SOLSettings: h = 5 ms, control at 100 Hz, N_d = 2000, first fit after 200
   samples, exploration multisine of peak 10 for the first 2 s, λ = 0.05,
   midpoint-paired differences, ridge 1e-4 on the unit-norm columns of Θ.  Near
@@ -44,6 +44,9 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   ridge the least-squares model carries cancelling coefficients of several hundred
   (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
   seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
+
+Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``): 20/20 within
+5 episodes, but only 4/20 in the first episode.
 """
 
 from __future__ import annotations

@@ -31,7 +31,10 @@ seed; numbers in docs/benchmarks_lorenz_cartpole.md):
 * SOLSettings: h = 5 ms, control at 100 Hz, λ = 0.1, N_d = 400, first fit after
   100 samples, midpoint-paired differences, exploration by a multisine of peak 20
   for the first second (with W = 0 the SOL control is u = 0, so without it the
-  input column is never excited).
+  input column is never excited: 0/20 without it on tuning seeds).
+
+Measured on seeds 0..19 (``solcasadi sweep lorenz --seeds 20``): 20/20 regulated
+in one episode, median 2.0 s; with exact ẋ all 20 models are the true ones to 1e-3.
 """
 
 from __future__ import annotations
