@@ -54,6 +54,25 @@ class SOLSettings:
         Seconds of exploration from the controller's first step.
     seed : int
         Seed of the exploration signal.
+    early_model : {'full', 'linear'}
+        Which regressor columns the first fits use: all (default), or only the
+        linear model ẋ = A x + Σ b_j u_j (columns x_i and 1·u_j), which is far
+        better conditioned on the little data of the first second.
+    early_samples : int
+        Admitted samples (counted over all episodes) after which the fit uses
+        every column (0, the default: never restricted).
+    prior_weight : float
+        Each refit is shrunk toward the previous model with this weight in
+        normalised columns (0, the default: off).  See :func:`solcasadi.identify.stlsq`.
+    weight_sigma : float
+        Row weighting exp(−‖x̃‖²/σ²) of each sample in the regression, favouring
+        data near the reference (0, the default: unweighted).
+    p_warm_time : float
+        When the first model appears (and at the start of a later episode whose
+        P was reset), integrate the P-ODE this much P-time at the current state
+        before computing u (0, the default: no warm start).
+    p_warm_step : float
+        RK4 step of that warm start.
     """
 
     h: float = 0.005
@@ -71,6 +90,12 @@ class SOLSettings:
     explore_amplitude: float = 0.0
     explore_time: float = 0.0
     seed: int = 0
+    early_model: str = "full"
+    early_samples: int = 0
+    prior_weight: float = 0.0
+    weight_sigma: float = 0.0
+    p_warm_time: float = 0.0
+    p_warm_step: float = 0.02
 
     def __post_init__(self):
         checks = {
@@ -87,12 +112,18 @@ class SOLSettings:
             "p_limit": self.p_limit > 0,
             "explore_amplitude": self.explore_amplitude >= 0,
             "explore_time": self.explore_time >= 0,
+            "early_model": self.early_model in ("full", "linear"),
+            "early_samples": isinstance(self.early_samples, int) and self.early_samples >= 0,
+            "prior_weight": self.prior_weight >= 0,
+            "weight_sigma": self.weight_sigma >= 0,
+            "p_warm_time": self.p_warm_time >= 0,
+            "p_warm_step": self.p_warm_step > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ParameterError(
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
-                + f" (derivative must be one of {DERIVATIVES}; integers >= 1 for counts; "
+                + f" (derivative must be one of {DERIVATIVES}; early_model 'full' or 'linear'; integers >= 1 for counts; "
                   "min_samples <= capacity; others >= 0)")
 
     def with_(self, **changes) -> "SOLSettings":
@@ -156,7 +187,9 @@ class SOLController:
             if not np.all(np.isfinite(self.P0)):
                 raise ParameterError("P0 must be finite")
         self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
-                                           s.admit_tol, s.admit_floor, s.ridge)
+                                           s.admit_tol, s.admit_floor, s.ridge,
+                                           early_columns=self._early_columns(), early_samples=s.early_samples,
+                                           prior_weight=s.prior_weight)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
         self._update = problem.stepper(s.p_substeps)
         self.learning = True        # identification on; False freezes the model
@@ -164,7 +197,23 @@ class SOLController:
         self.stats = ControllerStats()
         self.P = self.P0.copy()
         self._t_total = 0.0
+        self._warm_pending = False
         self.reset_episode()
+
+    def _early_columns(self):
+        """The regressor mask of ``early_model`` (None: all columns)."""
+        if self.settings.early_model == "full":
+            return None
+        pr = self.problem
+        mask = np.zeros(pr.K, dtype=bool)
+        mask[pr.linear_indices] = True                      # x_i in W
+        names = pr.bases.names
+        if "1" not in names:
+            raise ParameterError("early_model='linear' needs the constant basis 1 (for the u_j columns)")
+        c = names.index("1")
+        for j in range(pr.m):
+            mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
+        return mask
 
     # --- run-time API ---------------------------------------------------------
     @property
@@ -176,6 +225,7 @@ class SOLController:
         """Start a new episode (a restart of the plant): keep database and model; P kept unless reset_P."""
         if reset_P:
             self.P = self.P0.copy()
+            self._warm_pending = self.settings.p_warm_time > 0 and self.identifier.has_model
         self._k = 0
         self._prev_x = None
         self._u = np.zeros(self.problem.m)
@@ -206,10 +256,15 @@ class SOLController:
         if self._prev_x is not None and self.learning:
             xs, yd = derivative_sample(s.derivative, self._prev_x, xt, s.h, xdot)
             theta = np.asarray(pr.theta(xs, self._u)).ravel()
-            _, self.last_error = self.identifier.observe(theta, yd)
+            w = float(np.exp(-xs @ xs / s.weight_sigma ** 2)) if s.weight_sigma > 0 else 1.0
+            _, self.last_error = self.identifier.observe(theta, yd, w)
         if self._k % s.control_every == 0:
             if self.learning:
-                self.identifier.fit()
+                first = not self.identifier.has_model
+                if self.identifier.fit() and first and s.p_warm_time > 0:
+                    self._warm_pending = True
+            if self._warm_pending and self.adapt_P:
+                self._warm_start(xt)
             self._control_update(xt)
         self._prev_x = xt
         self._k += 1
@@ -234,6 +289,22 @@ class SOLController:
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
         self.stats.control_updates += 1
+
+    def _warm_start(self, xt: np.ndarray) -> None:
+        """Integrate the P-ODE for ``p_warm_time`` at the current state (RK4 steps of ``p_warm_step``)."""
+        pr, s = self.problem, self.settings
+        self._warm_pending = False
+        n_steps = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))
+        dt = s.p_warm_time / n_steps
+        P = self.P
+        for _ in range(n_steps):
+            Pn = pr.rk4(xt, P, self.identifier.Xi, dt).full()
+            if not np.all(np.isfinite(Pn)) or np.abs(Pn).max(initial=0.0) > s.p_limit:
+                self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
+                break
+            P = Pn
+        self.P = P
+        self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
 
     def _advance_P(self, xt, Xi, dt):
         """RK4 of the P-ODE over dt; if the step overflows (stiff early model), retry finer, else reset P."""

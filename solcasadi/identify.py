@@ -109,7 +109,8 @@ class Database:
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
-          max_iter: int = 20, normalize: bool = True) -> np.ndarray:
+          max_iter: int = 20, normalize: bool = True, prior: np.ndarray | None = None,
+          prior_weight: float = 0.0, columns: np.ndarray | None = None) -> np.ndarray:
     """Sequentially thresholded least squares on the normal equations.
 
     Parameters
@@ -124,6 +125,13 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
         Ridge weight on the normalised columns (0: plain least squares).
     normalize : bool
         Solve in unit-norm columns (better conditioned; same result without ridge).
+    prior : ndarray, shape (n, K), optional
+        A previous Ξ to shrink toward: adds ``prior_weight``·‖c − c_prior‖² in the
+        normalised coordinates (a ridge centred on the prior instead of on 0).
+    prior_weight : float
+        Weight of that term (0: no prior, the default).
+    columns : ndarray of bool, shape (K,), optional
+        Fit only these columns; the others are zero (default: all).
 
     Returns
     -------
@@ -133,18 +141,27 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     K, n = B.shape
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
+    if columns is not None:
+        usable = usable & np.asarray(columns, dtype=bool)
     if not normalize:
         d = np.where(usable, 1.0, 0.0)
     ds = np.where(usable, d, 1.0)
     Gs = G / np.outer(ds, ds)
     Bs = B / ds[:, None]
+    use_prior = prior is not None and prior_weight > 0
+    if use_prior:
+        Cp = np.asarray(prior, float) * ds[None, :]          # prior in normalised coordinates
     Xi = np.zeros((n, K))
     for i in range(n):
         active = usable.copy()
         for _ in range(max_iter):
             c = np.zeros(K)
             if active.any():
-                c[active] = _solve(Gs[np.ix_(active, active)], Bs[active, i], ridge)
+                if use_prior:
+                    c[active] = _solve(Gs[np.ix_(active, active)] + prior_weight * np.eye(int(active.sum())),
+                                       Bs[active, i] + prior_weight * Cp[i, active], ridge)
+                else:
+                    c[active] = _solve(Gs[np.ix_(active, active)], Bs[active, i], ridge)
             coef = c / ds
             new_active = active & (np.abs(coef) >= threshold)
             if np.array_equal(new_active, active):
@@ -182,11 +199,19 @@ class OnlineIdentifier:
     admit_floor : float
         Absolute scale below which errors count as small (avoids admitting noise at rest).
     ridge, normalize : see :func:`stlsq`.
+    early_columns : ndarray of bool, shape (K,), optional
+        Columns fitted while fewer than ``early_samples`` samples were admitted in
+        total (a smaller, better-conditioned model first; default: all columns).
+    early_samples : int
+        When to switch from ``early_columns`` to all columns (0: never restricted).
+    prior_weight : float
+        Shrink each fit toward the previous Ξ (see :func:`stlsq`); 0 disables it.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
-                 normalize: bool = True):
+                 normalize: bool = True, early_columns: np.ndarray | None = None,
+                 early_samples: int = 0, prior_weight: float = 0.0):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -198,6 +223,14 @@ class OnlineIdentifier:
         self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
         self.min_samples = int(min_samples)
         self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)
+        self.early_columns = None if early_columns is None else np.asarray(early_columns, dtype=bool)
+        if self.early_columns is not None and self.early_columns.shape != (K,):
+            raise ParameterError(f"early_columns must be a boolean mask of length K={K}, got shape {self.early_columns.shape}")
+        if early_samples < 0:
+            raise ParameterError(f"early_samples must be >= 0, got {early_samples}")
+        if prior_weight < 0:
+            raise ParameterError(f"prior_weight must be >= 0, got {prior_weight}")
+        self.early_samples, self.prior_weight = int(early_samples), float(prior_weight)
         self.Xi = np.zeros((n, K))
         self.fits = 0
         self.rejected_fits = 0
@@ -208,12 +241,19 @@ class OnlineIdentifier:
         """True once a first fit was accepted."""
         return self.fits > 0
 
-    def observe(self, theta: np.ndarray, xdot: np.ndarray) -> tuple[bool, float]:
-        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖)."""
+    def observe(self, theta: np.ndarray, xdot: np.ndarray, weight: float = 1.0) -> tuple[bool, float]:
+        """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
+
+        ``weight`` (> 0) scales the sample's row in the regression (weighted
+        least squares: the row is stored times √weight); the default 1 is unweighted.
+        """
         err = float(np.linalg.norm(xdot - self.Xi @ theta))
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:
+            if weight != 1.0:
+                sw = float(np.sqrt(weight))
+                theta, xdot = theta * sw, xdot * sw
             self.db.add(theta, xdot)
             self._dirty = True
         return admit, err
@@ -223,7 +263,10 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
-        Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
+        cols = self.early_columns if self.db.total_added < self.early_samples else None
+        prior = self.Xi if (self.prior_weight > 0 and self.has_model) else None
+        Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
+                   prior=prior, prior_weight=self.prior_weight, columns=cols)
         if not np.all(np.isfinite(Xi)):
             self.rejected_fits += 1
             return False

@@ -9,7 +9,7 @@ from .base import System
 
 __all__ = ["System", "get_system", "SYSTEMS"]
 
-SYSTEMS = ("pendulum",)
+SYSTEMS = ("pendulum", "double_pendulum")
 
 
 def get_system(name: str) -> System:

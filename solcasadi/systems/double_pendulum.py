@@ -1,0 +1,131 @@
+"""Example 4 of the paper: the double inverted pendulum on a cart.
+
+State x = [q, θ₁, θ₂, q̇, θ̇₁, θ̇₂] (cart position, angles from upright, their
+rates), one input u (force on the cart)::
+
+    ẋ = [ẏ; M(y)⁻¹ f(y, ẏ)],  y = [q, θ₁, θ₂],
+
+    M = [[m+m₁+m₂,          l₁(m₁+m₂)cos θ₁,   m₂l₂cos θ₂],
+         [l₁(m₁+m₂)cos θ₁,  l₁²(m₁+m₂),        l₁l₂m₂cos(θ₁−θ₂)],
+         [m₂l₂cos θ₂,       l₁l₂m₂cos(θ₁−θ₂),  l₂²m₂]]
+
+    f = [l₁(m₁+m₂)θ̇₁² sin θ₁ + m₂l₂θ̇₂² sin θ₂ − d₁q̇ + u,
+         −l₁l₂m₂θ̇₂² sin(θ₁−θ₂) + g(m₁+m₂)l₁ sin θ₁ − d₂θ̇₁,
+          l₁l₂m₂θ̇₁² sin(θ₁−θ₂) + g l₂m₂ sin θ₂ − d₃θ̇₂]
+
+with the paper's m = 6, m₁ = 3, m₂ = 1, l₁ = 1, l₂ = 2, d₁ = 10, d₂ = 1,
+d₃ = 0.5, g = 9.8; Φ = {1, x, x²} (13 bases: 1, x₁..x₆,
+x₁²..x₆²; the squares only, as in the paper's identified model), Q = diag(15,15,15,1,1,1), R = 1.
+M⁻¹f is written with ``casadi.solve`` (no hand inversion).
+
+Two readings of the paper, documented
+-------------------------------------
+* **Damping on the angular velocities.** The paper prints "−d₂θ₁, −d₃θ₂" in f.
+  Read literally that is a spring on the angles.  We read it as joint damping,
+  −d₂θ̇₁ and −d₃θ̇₂, like −d₁q̇ on the cart: the paper's own identified model
+  (eq. ``double_id``) has −0.598 x₅ in ẋ₅, a velocity term of the size this
+  reading gives: the true linearisation's ẋ₅ row is 19.6 θ₁ − 3.267 θ₂
+  + 1.667 q̇ − 0.5 θ̇₁ + 0.083 θ̇₂ (see :func:`linearization`).  Under the
+  literal (spring) reading the −0.5 θ̇₁ would vanish (only d₁q̇ would couple in)
+  and d₂, d₃ would only shift the θ coefficients.  The prototype notes measured both readings to behave alike.
+* **Input gain.** With the stated masses the linearisation at the upright has
+  input coefficients ∂ẋ/∂u = [0, 0, 0, 0.1667, −0.1667, 0] (exactly ±1/m with
+  m = 6: the pendulum rows of M(0)⁻¹'s first column cancel for these lengths
+  and masses), computed by ``casadi.jacobian`` in :func:`linearization`.  The
+  paper's identified model has +5.013 u in ẋ₄ and −4.991 u in ẋ₅, about 30×
+  larger, while its A block is close to ours (16.72 θ₁ and −2.33 θ₂ in ẋ₅
+  against our 19.6 and −3.27; −4.57 θ₁ in ẋ₄ against −6.53), so the input
+  gain alone is off by ~30×: the paper's simulation probably scaled the input
+  differently from what it prints (changing the masses would change A too).  We keep the paper's stated parameters; the prototype
+  measured that scaling the input ×30 does not make the problem easier (0/6).
+
+Choices the paper leaves open
+-----------------------------
+* γ = 0.1.
+* Initial set: q = 0, rates 0, θ₁, θ₂ uniform in ±0.1 rad (``angle_range``).
+* Domain D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10; leaving D ends the
+  episode (it keeps the data local, where {1, x, x²} can represent the plant).
+* Tolerance ‖x‖ < 0.05, held for at least the last second; episodes of 20 s.
+* Episodes: up to 5; later episodes keep the database and the model and
+  restart P from P₀ = 0 (``reset_P``), then the warm start below runs again.
+* Input bound |u| ≤ 300 (applied to SOL and LQR alike).
+* Loop settings: see :data:`SETTINGS` and docs/double_pendulum.md for how they
+  were found (ablations over seeds not used for the reported numbers).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .. import bases as B
+from ..controller import SOLSettings
+from ..lqr import linearize
+from .base import System
+
+M_CART, M1, M2 = 6.0, 3.0, 1.0
+L1, L2 = 1.0, 2.0
+D1, D2, D3 = 10.0, 1.0, 0.5
+G = 9.8
+
+#: The default tuning of the online loop (fixed for the system, never per seed).
+SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=400, min_samples=200,
+                       derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
+                       p_substeps=2, p_speed=10.0)
+
+
+def mass_matrix(y):
+    """M(y) of the paper, y = [q, θ₁, θ₂] (CasADi)."""
+    _, t1, t2 = y[0], y[1], y[2]
+    c1, c2, c12 = ca.cos(t1), ca.cos(t2), ca.cos(t1 - t2)
+    return ca.vertcat(
+        ca.horzcat(M_CART + M1 + M2, L1 * (M1 + M2) * c1, M2 * L2 * c2),
+        ca.horzcat(L1 * (M1 + M2) * c1, L1 ** 2 * (M1 + M2), L1 * L2 * M2 * c12),
+        ca.horzcat(M2 * L2 * c2, L1 * L2 * M2 * c12, L2 ** 2 * M2),
+    )
+
+
+def forces(y, yd, u):
+    """f(y, ẏ) of the paper, with the damping on the angular velocities (CasADi)."""
+    _, t1, t2 = y[0], y[1], y[2]
+    qd, t1d, t2d = yd[0], yd[1], yd[2]
+    s1, s2, s12 = ca.sin(t1), ca.sin(t2), ca.sin(t1 - t2)
+    return ca.vertcat(
+        L1 * (M1 + M2) * t1d ** 2 * s1 + M2 * L2 * t2d ** 2 * s2 - D1 * qd + u,
+        -L1 * L2 * M2 * t2d ** 2 * s12 + G * (M1 + M2) * L1 * s1 - D2 * t1d,
+        L1 * L2 * M2 * t1d ** 2 * s12 + G * L2 * M2 * s2 - D3 * t2d,
+    )
+
+
+def dynamics(x, u):
+    """ẋ = [ẏ; M(y)⁻¹ f(y, ẏ)], the paper's eq. (double_pend)."""
+    y, yd = x[0:3], x[3:6]
+    return ca.vertcat(yd, ca.solve(mass_matrix(y), forces(y, yd, u[0])))
+
+
+def make_bases():
+    """Φ = {1, x, x²}: constant, the six states and their 21 second-order monomials."""
+    return B.constant(6) + B.linear(6) + B.monomials(6, [2])
+
+
+def linearization():
+    """(A, B) of the true plant at the upright, by ``casadi.jacobian`` (for documentation and tests)."""
+    x, u = ca.SX.sym("x", 6), ca.SX.sym("u", 1)
+    return linearize(ca.Function("f", [x, u], [dynamics(x, u)]), np.zeros(6))
+
+
+def system(angle_range: float = 0.1, settings: SOLSettings | None = None) -> System:
+    """The benchmark; ``angle_range`` sets the initial set θ₁, θ₂ ∈ [−a, a] (default 0.1 rad)."""
+    a = float(angle_range)
+    zero = np.zeros(6)
+    lo = zero.copy(); hi = zero.copy()
+    lo[1:3], hi[1:3] = -a, a
+    dom = np.array([5.0, 0.6, 0.6, 10.0, 10.0, 10.0])
+    return System(
+        name="double_pendulum", n=6, m=1, dynamics=dynamics, make_bases=make_bases,
+        Q=np.diag([15.0, 15.0, 15.0, 1.0, 1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=zero,
+        initial_low=lo, initial_high=hi, domain_low=-dom, domain_high=dom,
+        tolerance=0.05, duration=20.0, episodes=5,
+        settings=settings or SETTINGS, u_min=np.array([-300.0]), u_max=np.array([300.0]),
+        reset_P=True, notes=__doc__,
+    )
