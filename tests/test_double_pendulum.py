@@ -1,0 +1,149 @@
+"""The double inverted pendulum plant and the optional SOL levers added for it."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from solcasadi import bases as B
+from solcasadi.controller import SOLController, SOLSettings
+from solcasadi.exceptions import ParameterError
+from solcasadi.identify import OnlineIdentifier, stlsq
+from solcasadi.problem import SOLProblem
+from solcasadi.simulate import simulate
+from solcasadi.runner import trajectory_summary
+from solcasadi.systems import SYSTEMS, get_system
+from solcasadi.systems import double_pendulum as dp
+
+
+def _numpy_rhs(x, u):
+    """The paper's ẋ = [ẏ; M⁻¹f] evaluated independently with numpy (damping on the rates)."""
+    m, m1, m2, l1, l2, d1, d2, d3, g = 6.0, 3.0, 1.0, 1.0, 2.0, 10.0, 1.0, 0.5, 9.8
+    q, t1, t2, qd, t1d, t2d = x
+    M = np.array([
+        [m + m1 + m2, l1 * (m1 + m2) * np.cos(t1), m2 * l2 * np.cos(t2)],
+        [l1 * (m1 + m2) * np.cos(t1), l1 ** 2 * (m1 + m2), l1 * l2 * m2 * np.cos(t1 - t2)],
+        [m2 * l2 * np.cos(t2), l1 * l2 * m2 * np.cos(t1 - t2), l2 ** 2 * m2],
+    ])
+    f = np.array([
+        l1 * (m1 + m2) * t1d ** 2 * np.sin(t1) + m2 * l2 * t2d ** 2 * np.sin(t2) - d1 * qd + u,
+        -l1 * l2 * m2 * t2d ** 2 * np.sin(t1 - t2) + g * (m1 + m2) * l1 * np.sin(t1) - d2 * t1d,
+        l1 * l2 * m2 * t1d ** 2 * np.sin(t1 - t2) + g * l2 * m2 * np.sin(t2) - d3 * t2d,
+    ])
+    return np.r_[qd, t1d, t2d, np.linalg.solve(M, f)]
+
+
+def test_registered():
+    assert "double_pendulum" in SYSTEMS
+    s = get_system("double_pendulum")
+    assert (s.n, s.m, s.problem().p) == (6, 1, 13)
+    assert np.allclose(np.diag(s.Q), [15, 15, 15, 1, 1, 1]) and s.R[0] == 1.0
+
+
+def test_plant_matches_independent_numpy():
+    f = get_system("double_pendulum").f()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x = rng.uniform([-2, -1.5, -1.5, -3, -3, -3], [2, 1.5, 1.5, 3, 3, 3])
+        u = rng.uniform(-50, 50)
+        np.testing.assert_allclose(np.asarray(f(x, [u])).ravel(), _numpy_rhs(x, u), rtol=1e-11, atol=1e-11)
+
+
+def test_linearisation_input_coefficients_and_damping():
+    A, Bm = dp.linearization()
+    # with the paper's masses the input enters as ±1/m (m = 6 kg), not the ±5 of eq. double_id
+    np.testing.assert_allclose(Bm.ravel(), [0, 0, 0, 1 / 6, -1 / 6, 0], atol=1e-12)
+    # the damping reading: -d2 on θ̇1 shows up as -0.5 x5 in ẋ5 (paper's identified model: -0.598 x5)
+    assert A[4, 4] == pytest.approx(-0.5, abs=1e-12)
+    assert A[4, 1] == pytest.approx(19.6, abs=1e-12)
+    assert np.max(np.linalg.eigvals(A).real) == pytest.approx(4.163, abs=1e-3)   # unstable upright
+
+
+def test_lqr_baseline_regulates_from_the_initial_set():
+    s = dp.system(0.1)
+    x0 = s.sample_x0(3)
+    assert np.all(np.abs(x0[1:3]) <= 0.1) and np.all(x0[[0, 3, 4, 5]] == 0)
+    tr = simulate(s.plant(), s.lqr(), x0, 20.0, h=0.005, domain=s.domain)   # the cart returns slowly
+    assert trajectory_summary(s, tr)["regulated"]
+
+
+# --- the optional mechanisms ---------------------------------------------------------
+
+def _data(seed=0, N=200, K=5, n=2):
+    rng = np.random.default_rng(seed)
+    T = rng.normal(size=(N, K))
+    Xi = rng.normal(size=(n, K))
+    return T, Xi, T @ Xi.T
+
+
+def test_stlsq_columns_mask_fits_only_those_columns():
+    T, _, Y = _data()
+    cols = np.array([True, False, True, True, False])
+    Xi = stlsq(T.T @ T, T.T @ Y, 0.0, columns=cols)
+    assert np.all(Xi[:, ~cols] == 0)
+    ref = np.linalg.lstsq(T[:, cols], Y, rcond=None)[0].T
+    np.testing.assert_allclose(Xi[:, cols], ref, rtol=1e-9, atol=1e-10)
+
+
+def test_stlsq_prior_weight_limits():
+    T, Xi_true, Y = _data()
+    G, Bv = T.T @ T, T.T @ Y
+    prior = np.ones_like(Xi_true)
+    np.testing.assert_allclose(stlsq(G, Bv, 0.0, prior=prior, prior_weight=0.0), Xi_true, atol=1e-9)
+    np.testing.assert_allclose(stlsq(G, Bv, 0.0, prior=prior, prior_weight=1e9), prior, atol=1e-6)
+    mid = stlsq(G, Bv, 0.0, prior=prior, prior_weight=1.0)
+    assert 0 < np.abs(mid - Xi_true).max() < np.abs(prior - Xi_true).max()
+
+
+def test_observe_weight_is_weighted_least_squares():
+    T, _, Y = _data(N=50)
+    w = np.linspace(0.1, 2.0, len(T))
+    a = OnlineIdentifier(2, 5, 100, 0.0, 1, admit_tol=0.0)
+    for t, y, wi in zip(T, Y, w):
+        a.observe(t, y, wi)
+    np.testing.assert_allclose(a.db.G, (T * w[:, None]).T @ T, rtol=1e-12)
+
+
+def test_early_columns_switch_after_early_samples():
+    T, _, Y = _data(N=60)
+    cols = np.array([True, True, False, False, False])
+    a = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, early_columns=cols, early_samples=30)
+    for t, y in zip(T[:20], Y[:20]):
+        a.observe(t, y)
+    a.fit()
+    assert np.all(a.Xi[:, 2:] == 0)
+    for t, y in zip(T[20:], Y[20:]):
+        a.observe(t, y)
+    a.fit()
+    assert np.all(a.Xi[:, 2:] != 0)
+    with pytest.raises(ParameterError, match="early_columns"):
+        OnlineIdentifier(2, 5, 100, 0.0, 10, early_columns=np.ones(3, bool))
+
+
+def test_early_model_linear_mask_on_the_double_pendulum():
+    pr = dp.system().problem()
+    c = SOLController(pr, SOLSettings(early_model="linear", early_samples=10))
+    mask = c.identifier.early_columns
+    names = pr.bases.names
+    chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
+    assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"]
+    with pytest.raises(ParameterError, match="early_model"):
+        SOLSettings(early_model="quadratic")
+
+
+def test_warm_start_converges_to_the_riccati_solution():
+    # linear model ẋ = A x + b u on Φ = {1, x}: the P-ODE's forward limit on the x block is the
+    # ARE solution of (A − γ/2 I, b, Q, R); the entries of the constant basis stay 0
+    A = np.array([[0.0, 1.0], [2.0, -0.5]])
+    b = np.array([0.0, 1.0])
+    Q, R, gamma = np.diag([1.0, 0.5]), np.array([[2.0]]), 0.1
+    pr = SOLProblem(B.constant(2) + B.linear(2), 1, Q, R, gamma)
+    c = SOLController(pr, SOLSettings(p_warm_time=30.0, p_warm_step=0.02))
+    Xi = np.zeros((2, 6))
+    Xi[:, 1:3] = A          # W on x1, x2
+    Xi[:, 3] = b            # W_1 on the constant basis: b u
+    c.identifier.Xi = Xi
+    c._warm_start(np.array([0.3, -0.2]))
+    P_are = sla.solve_continuous_are(A - gamma / 2 * np.eye(2), b[:, None], Q, R)
+    np.testing.assert_allclose(c.P[1:, 1:], P_are, rtol=1e-6)
+    np.testing.assert_allclose(c.P[0], 0.0, atol=1e-12)
+    assert c.stats.extra["warm_starts"] == 1
