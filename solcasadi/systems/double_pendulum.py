@@ -46,11 +46,20 @@ Choices the paper leaves open
 * Domain D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10; leaving D ends the
   episode (it keeps the data local, where {1, x, x²} can represent the plant).
 * Tolerance ‖x‖ < 0.05, held for at least the last second; episodes of 20 s.
-* Episodes: up to 5; later episodes keep the database and the model and
-  restart P from P₀ = 0 (``reset_P``), then the warm start below runs again.
+* Episodes: up to 10; later episodes keep the database and the model and
+  restart P from P₀ = 0 (``reset_P``), then the warm start runs again.
 * Input bound |u| ≤ 300 (applied to SOL and LQR alike).
-* Loop settings: see :data:`SETTINGS` and docs/double_pendulum.md for how they
-  were found (ablations over seeds not used for the reported numbers).
+* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–105, never
+  the reported seeds; docs/double_pendulum.md has every measured variant):
+  sampling h = 1 ms with control, P and model updates every 10 samples
+  (100 Hz); midpoint differences; multisine exploration of peak 20 for the
+  first second; first fit after 200 samples; N_d = 5000 (the whole history of
+  all episodes); λ = 0.05; the fitted model restricted to the linear columns
+  {x, 1·u} for the whole run (``early_model='linear'``: the {x², x²u} columns
+  made every fit worse); rows weighted by exp(−‖x‖²/0.3²); P-ODE at 10× real
+  time, and 5 s of P-ODE time integrated at the current state when the first
+  model appears and at each episode start (``p_warm_time``).
+* This does not reach the issue's target: see docs/double_pendulum.md.
 """
 
 from __future__ import annotations
@@ -69,9 +78,10 @@ D1, D2, D3 = 10.0, 1.0, 0.5
 G = 9.8
 
 #: The default tuning of the online loop (fixed for the system, never per seed).
-SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=400, min_samples=200,
+SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
-                       p_substeps=2, p_speed=10.0)
+                       p_substeps=2, p_speed=10.0, p_warm_time=5.0,
+                       early_model="linear", early_samples=10 ** 9, weight_sigma=0.3)
 
 
 def mass_matrix(y):
@@ -125,7 +135,7 @@ def system(angle_range: float = 0.1, settings: SOLSettings | None = None) -> Sys
         name="double_pendulum", n=6, m=1, dynamics=dynamics, make_bases=make_bases,
         Q=np.diag([15.0, 15.0, 15.0, 1.0, 1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=zero,
         initial_low=lo, initial_high=hi, domain_low=-dom, domain_high=dom,
-        tolerance=0.05, duration=20.0, episodes=5,
+        tolerance=0.05, duration=20.0, episodes=10,
         settings=settings or SETTINGS, u_min=np.array([-300.0]), u_max=np.array([300.0]),
         reset_P=True, notes=__doc__,
     )

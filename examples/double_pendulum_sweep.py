@@ -1,0 +1,57 @@
+"""Success rate of SOL and LQR on the double inverted pendulum against the initial angle range.
+
+    PYTHONPATH=. python examples/double_pendulum_sweep.py --ranges 0.05 0.1 0.2 0.3 --seeds 20 --json out.json
+
+Each seed draws θ₁, θ₂ uniformly in ±range (q and the rates 0) and drives the
+exploration; SOL runs up to the system's episodes (20 s each), LQR (python-control
+on the true linearisation, same |u| bound, same plant and cost) runs once.
+"""
+
+import argparse
+import json
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from solcasadi.runner import run_learning, trajectory_summary
+from solcasadi.simulate import simulate
+from solcasadi.systems.double_pendulum import system
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ranges", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int)
+    ap.add_argument("--json")
+    a = ap.parse_args()
+    table = []
+    for rng_ in a.ranges:
+        s = system(rng_)
+        rows = []
+        for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
+            res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
+            tr = simulate(s.plant(), s.lqr(), res["x0"], s.duration, h=s.settings.h, domain=s.domain)
+            lq = trajectory_summary(s, tr)
+            rows.append({"seed": seed, "x0": res["x0"], "regulated": res["regulated"], "cost": res["cost"],
+                         "episodes_used": res["episodes_used"], "time_to_regulate": res["time_to_regulate"],
+                         "peak_abs_u": res["peak_abs_u"], "lqr_regulated": lq["regulated"], "lqr_cost": lq["cost"]})
+        ok = [r for r in rows if r["regulated"]]
+        ratios = [r["cost"] / r["lqr_cost"] for r in ok if r["lqr_regulated"]]
+        summary = {"range": rng_, "seeds": len(rows), "sol_regulated": len(ok),
+                   "lqr_regulated": sum(r["lqr_regulated"] for r in rows),
+                   "median_cost_ratio": float(np.median(ratios)) if ratios else None,
+                   "cost_ratios": ratios,
+                   "median_episodes_used": float(np.median([r["episodes_used"] for r in ok])) if ok else None,
+                   "runs": rows}
+        table.append(summary)
+        print(f"±{rng_}: SOL {len(ok)}/{len(rows)}, LQR {summary['lqr_regulated']}/{len(rows)}, "
+              f"median J_SOL/J_LQR {summary['median_cost_ratio']}", flush=True)
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(table, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
