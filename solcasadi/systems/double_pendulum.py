@@ -27,17 +27,20 @@ Two readings of the paper, documented
   reading gives: the true linearisation's ẋ₅ row is 19.6 θ₁ − 3.267 θ₂
   + 1.667 q̇ − 0.5 θ̇₁ + 0.083 θ̇₂ (see :func:`linearization`).  Under the
   literal (spring) reading the −0.5 θ̇₁ would vanish (only d₁q̇ would couple in)
-  and d₂, d₃ would only shift the θ coefficients.  The prototype notes measured both readings to behave alike.
+  and d₂, d₃ would only shift the θ coefficients.  The prototype notes
+  measured both readings to behave alike.
 * **Input gain.** With the stated masses the linearisation at the upright has
-  input coefficients ∂ẋ/∂u = [0, 0, 0, 0.1667, −0.1667, 0] (exactly ±1/m with
-  m = 6: the pendulum rows of M(0)⁻¹'s first column cancel for these lengths
-  and masses), computed by ``casadi.jacobian`` in :func:`linearization`.  The
+  input coefficients ∂ẋ/∂u = [0, 0, 0, 0.1667, −0.1667, 0], computed by
+  ``casadi.jacobian`` in :func:`linearization`: M(0)⁻¹'s first column is
+  [1/m, −1/(m l₁), 0], so the pendulum masses drop out and the gain is ±1/m
+  with the cart mass m = 6.  The
   paper's identified model has +5.013 u in ẋ₄ and −4.991 u in ẋ₅, about 30×
   larger, while its A block is close to ours (16.72 θ₁ and −2.33 θ₂ in ẋ₅
   against our 19.6 and −3.27; −4.57 θ₁ in ẋ₄ against −6.53), so the input
   gain alone is off by ~30×: the paper's simulation probably scaled the input
-  differently from what it prints (changing the masses would change A too).  We keep the paper's stated parameters; the prototype
-  measured that scaling the input ×30 does not make the problem easier (0/6).
+  differently from what it prints (changing the masses would change A too).
+  We keep the paper's stated parameters; the prototype measured that scaling
+  the input ×30 does not make the problem easier (0/6).
 
 Choices the paper leaves open
 -----------------------------
@@ -59,7 +62,9 @@ Choices the paper leaves open
   made every fit worse); rows weighted by exp(−‖x‖²/0.3²); P-ODE at 10× real
   time, and 5 s of P-ODE time integrated at the current state when the first
   model appears and at each episode start (``p_warm_time``).
-* This does not reach the issue's target: see docs/double_pendulum.md.
+* Measured (seeds 0–19, ≤ 10 episodes): 19/20 regulated from ±0.05 rad, 5/20
+  from ±0.1, 4/20 from ±0.2, 2/20 from ±0.3 (LQR: 20, 20, 20, 18). This does
+  not reach the issue's target of 80 % at ±0.1: see docs/double_pendulum.md.
 """
 
 from __future__ import annotations
