@@ -74,6 +74,25 @@ class SOLSettings:
         ``forget_tol=0`` is off, the paper's FIFO only).
     forget_explore : float
         Seconds of exploration restarted after each forgetting (0: none).
+    early_model : {'full', 'linear'}
+        Which regressor columns the first fits use: all (default), or only the
+        linear model ẋ = A x + Σ b_j u_j (columns x_i and 1·u_j), which is far
+        better conditioned on the little data of the first second.
+    early_samples : int
+        Admitted samples (counted over all episodes) after which the fit uses
+        every column (0, the default: never restricted).
+    prior_weight : float
+        Each refit is shrunk toward the previous model with this weight in
+        normalised columns (0, the default: off).  See :func:`solcasadi.identify.stlsq`.
+    weight_sigma : float
+        Row weighting exp(−‖x̃‖²/σ²) of each sample in the regression, favouring
+        data near the reference (0, the default: unweighted).
+    p_warm_time : float
+        When the first model appears (and at the start of a later episode whose
+        P was reset), integrate the P-ODE this much P-time at the current state
+        before computing u (0, the default: no warm start).
+    p_warm_step : float
+        RK4 step of that warm start.
     """
 
     h: float = 0.005
@@ -96,6 +115,12 @@ class SOLSettings:
     forget_tol: float = 0.0
     forget_after: int = 20
     forget_explore: float = 0.0
+    early_model: str = "full"
+    early_samples: int = 0
+    prior_weight: float = 0.0
+    weight_sigma: float = 0.0
+    p_warm_time: float = 0.0
+    p_warm_step: float = 0.02
 
     def __post_init__(self):
         checks = {
@@ -117,12 +142,19 @@ class SOLSettings:
             "forget_tol": self.forget_tol >= 0,
             "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
             "forget_explore": self.forget_explore >= 0,
+            "early_model": self.early_model in ("full", "linear"),
+            "early_samples": isinstance(self.early_samples, int) and self.early_samples >= 0,
+            "prior_weight": self.prior_weight >= 0,
+            "weight_sigma": self.weight_sigma >= 0,
+            "p_warm_time": self.p_warm_time >= 0,
+            "p_warm_step": self.p_warm_step > 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ParameterError(
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
-                + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; integers >= 1 for counts; "
+                + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
+                  "early_model 'full' or 'linear'; integers >= 1 for counts; "
                   "min_samples <= capacity; others >= 0)")
 
     def with_(self, **changes) -> "SOLSettings":
@@ -210,7 +242,9 @@ class SOLController:
                 raise ParameterError("P0 must be finite")
         self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
                                            s.admit_tol, s.admit_floor, s.ridge,
-                                           forget_tol=s.forget_tol, forget_after=s.forget_after)
+                                           forget_tol=s.forget_tol, forget_after=s.forget_after,
+                                           early_columns=self._early_columns(), early_samples=s.early_samples,
+                                           prior_weight=s.prior_weight)
         self._smoother = SmoothedDifference(s.smooth_window) if s.derivative == "smoothed" else None
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
@@ -229,7 +263,23 @@ class SOLController:
         self.P = self.P0.copy()
         self._rho = None            # stiffness bound of the P-ODE from the last update
         self._t_total = 0.0
+        self._warm_pending = False
         self.reset_episode()
+
+    def _early_columns(self):
+        """The regressor mask of ``early_model`` (None: all columns)."""
+        if self.settings.early_model == "full":
+            return None
+        pr = self.problem
+        mask = np.zeros(pr.K, dtype=bool)
+        mask[pr.linear_indices] = True                      # x_i in W
+        names = pr.bases.names
+        if "1" not in names:
+            raise ParameterError("early_model='linear' needs the constant basis 1 (for the u_j columns)")
+        c = names.index("1")
+        for j in range(pr.m):
+            mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
+        return mask
 
     # --- run-time API ---------------------------------------------------------
     @property
@@ -241,6 +291,8 @@ class SOLController:
         """Start a new episode (a restart of the plant): keep database and model; P kept unless reset_P."""
         if reset_P:
             self.P = self.P0.copy()
+            self._rho = None
+            self._warm_pending = self.settings.p_warm_time > 0 and self.identifier.has_model
         self._k = 0
         self._prev_x = None
         self._u = np.zeros(self.problem.m)
@@ -288,12 +340,25 @@ class SOLController:
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
             if theta is not None:
+                w = 1.0
+                if s.weight_sigma > 0:                       # row weight by closeness of the paired state
+                    xs = xt if s.derivative == "exact" else (
+                        self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
+                    w = float(np.exp(-xs @ xs / s.weight_sigma ** 2))
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, err)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
-            changed = self.learning and self.identifier.fit()
+            changed = False
+            if self.learning:
+                first = not self.identifier.has_model
+                changed = self.identifier.fit()
+                if changed and first and s.p_warm_time > 0:
+                    self._warm_pending = True
+            if self._warm_pending and self.adapt_P:
+                self._warm_start(xt)
+                changed = True          # P moved a long way: refresh the stiffness bound
             self._control_update(xt, changed)
         self._prev_x = xt
         self._k += 1
@@ -325,6 +390,24 @@ class SOLController:
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
         return e
+
+    def _warm_start(self, xt: np.ndarray) -> None:
+        """Integrate the P-ODE for ``p_warm_time`` at the current state, in updates of ``p_warm_step``.
+
+        Each update is an ordinary P update (stiffness-chosen RK4 substeps, the
+        plausibility check, a reset to P₀ if it still fails).
+        """
+        s = self.settings
+        self._warm_pending = False
+        n_steps = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))
+        dt = s.p_warm_time / n_steps
+        resets = self.stats.p_resets
+        for k in range(n_steps):
+            self.P, _, _ = self._advance_P(xt, self.identifier.Xi, dt, k == 0)
+            if self.stats.p_resets > resets:
+                self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
+                break
+        self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
 
     def _advance_P(self, xt, Xi, dt, model_changed):
         """RK4 of the P-ODE over dt with enough substeps for stability; if still implausible, retry finer, else reset P.

@@ -193,7 +193,8 @@ class Database:
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
-          max_iter: int = 20, normalize: bool = True) -> np.ndarray:
+          max_iter: int = 20, normalize: bool = True, prior: np.ndarray | None = None,
+          prior_weight: float = 0.0, columns: np.ndarray | None = None) -> np.ndarray:
     """Sequentially thresholded least squares on the normal equations.
 
     Parameters
@@ -208,6 +209,13 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
         Ridge weight on the normalised columns (0: plain least squares).
     normalize : bool
         Solve in unit-norm columns (better conditioned; same result without ridge).
+    prior : ndarray, shape (n, K), optional
+        A previous Ξ to shrink toward: adds ``prior_weight``·‖c − c_prior‖² in the
+        normalised coordinates (a ridge centred on the prior instead of on 0).
+    prior_weight : float
+        Weight of that term (0: no prior, the default).
+    columns : ndarray of bool, shape (K,), optional
+        Fit only these columns; the others are zero (default: all).
 
     Returns
     -------
@@ -224,6 +232,8 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     K, n = B.shape
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
+    if columns is not None:
+        usable = usable & np.asarray(columns, dtype=bool)
     if not normalize:
         d = np.where(usable, 1.0, 0.0)
     ds = np.where(usable, d, 1.0)
@@ -231,7 +241,19 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     Bs = B / ds[:, None]
     if ridge > 0:
         Gs = Gs + ridge * np.eye(K)
+    use_prior = prior is not None and prior_weight > 0
+    if use_prior:
+        Cp = np.asarray(prior, float) * ds[None, :]          # prior in normalised coordinates
     Xi = np.zeros((n, K))
+
+    def solve(idx, outs):
+        A = Gs[idx[:, None], idx]
+        b = Bs[idx[:, None], outs]
+        if use_prior:     # a ridge centred on the prior: + w‖c − c_prior‖²
+            A = A + prior_weight * np.eye(idx.size)
+            b = b + prior_weight * Cp[np.ix_(outs, idx)].T
+        return _solve(A, b) / ds[idx, None]
+
     # Each output iterates its own active set; outputs that share one are solved
     # together (all start on the usable columns, so the first pass is one solve).
     groups = [(usable, list(range(n)))]
@@ -243,7 +265,7 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
             idx = np.flatnonzero(active)
             if idx.size == 0:
                 continue                                  # nothing left: those outputs stay zero
-            C = _solve(Gs[idx[:, None], idx], Bs[idx[:, None], outs]) / ds[idx, None]
+            C = solve(idx, outs)
             keep = np.abs(C) >= threshold
             for col, i in enumerate(outs):
                 if keep[:, col].all():
@@ -256,7 +278,7 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     for active, outs in groups:                           # not converged within max_iter
         idx = np.flatnonzero(active)
         if idx.size:
-            C = _solve(Gs[idx[:, None], idx], Bs[idx[:, None], outs]) / ds[idx, None]
+            C = solve(idx, outs)
             Xi[np.ix_(outs, idx)] = np.where(np.abs(C) >= threshold, C, 0.0).T
     return Xi
 
@@ -297,11 +319,19 @@ class OnlineIdentifier:
         refills from the new samples.
     forget_after : int
         Consecutive large errors that trigger forgetting.
+    early_columns : ndarray of bool, shape (K,), optional
+        Columns fitted while fewer than ``early_samples`` samples were admitted in
+        total (a smaller, better-conditioned model first; default: all columns).
+    early_samples : int
+        When to switch from ``early_columns`` to all columns (0: never restricted).
+    prior_weight : float
+        Shrink each fit toward the previous Ξ (see :func:`stlsq`); 0 disables it.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
-                 normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20):
+                 normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20,
+                 early_columns: np.ndarray | None = None, early_samples: int = 0, prior_weight: float = 0.0):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -313,6 +343,14 @@ class OnlineIdentifier:
         self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
         self.min_samples = int(min_samples)
         self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)
+        self.early_columns = None if early_columns is None else np.asarray(early_columns, dtype=bool)
+        if self.early_columns is not None and self.early_columns.shape != (K,):
+            raise ParameterError(f"early_columns must be a boolean mask of length K={K}, got shape {self.early_columns.shape}")
+        if early_samples < 0:
+            raise ParameterError(f"early_samples must be >= 0, got {early_samples}")
+        if prior_weight < 0:
+            raise ParameterError(f"prior_weight must be >= 0, got {prior_weight}")
+        self.early_samples, self.prior_weight = int(early_samples), float(prior_weight)
         self.Xi = np.zeros((n, K))
         self.fits = 0
         self.rejected_fits = 0
@@ -330,13 +368,16 @@ class OnlineIdentifier:
         """True once a first fit was accepted."""
         return self.fits > 0
 
-    def observe(self, theta: np.ndarray, xdot: np.ndarray, err: float | None = None) -> tuple[bool, float]:
+    def observe(self, theta: np.ndarray, xdot: np.ndarray, weight: float = 1.0, *,
+                err: float | None = None) -> tuple[bool, float]:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
 
         ``err`` may be passed when already computed (the compiled sample function does).
         A sample whose Θ or ẋ is not finite or has an entry beyond 1e150 (its
         square would overflow ΘᵀΘ) is never stored: it returns (False, inf) and
         counts in ``rejected_samples``, so the database stays finite.
+        ``weight`` (> 0) scales the sample's row in the regression (weighted
+        least squares: the row is stored times √weight); the default 1 is unweighted.
         """
         if not (np.all(np.abs(theta) < _SAMPLE_LIMIT) and np.all(np.abs(xdot) < _SAMPLE_LIMIT)):
             self.rejected_samples += 1
@@ -355,6 +396,9 @@ class OnlineIdentifier:
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
         if admit:
+            if weight != 1.0:
+                sw = float(np.sqrt(weight))
+                theta, xdot = theta * sw, xdot * sw
             self.db.add(theta, xdot)
             self._dirty = True
         return admit, err
@@ -364,8 +408,11 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
+        cols = self.early_columns if self.db.total_added < self.early_samples else None
+        prior = self.Xi if (self.prior_weight > 0 and self.has_model) else None
         try:
-            Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize)
+            Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
+                       prior=prior, prior_weight=self.prior_weight, columns=cols)
         except NumericalError:
             Xi = None
         if Xi is None or not np.all(np.isfinite(Xi)):
