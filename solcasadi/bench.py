@@ -98,7 +98,12 @@ def _c_step_time(system_name: str) -> float | None:
         return None
     from .codegen import render_system
     from .codegen_bench import measure
-    return measure(render_system(system_name), system_name)["p_step_us"] * 1e-6
+    from .exceptions import SolcasadiError
+    try:
+        files = render_system(system_name)
+    except SolcasadiError:        # settings the C driver does not implement: no C number
+        return None
+    return measure(files, system_name)["p_step_us"] * 1e-6
 
 
 def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), seed: int = 0) -> dict:

@@ -185,6 +185,7 @@ class ControllerStats:
 
 _RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 _MAX_SUBSTEPS = 4096
+_UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
 
 
 def _plausible(P: np.ndarray, limit: float) -> bool:
@@ -255,6 +256,7 @@ class SOLController:
         self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
         self._update = FastFunction(problem.stepper(s.p_substeps), native)
         self._finer: dict[int, FastFunction] = {}      # rare stiff updates: not worth compiling
+        self._one: FastFunction | None = None           # one substep, looped for very stiff updates
         self._stiffness = FastFunction(problem.stiffness, native)
         self._xdot_zero = np.zeros(problem.n)
         self.learning = True        # identification on; False freezes the model
@@ -430,12 +432,21 @@ class SOLController:
         for attempt in range(4):
             m = min(n * 4 ** attempt, _MAX_SUBSTEPS * 4)
             if m == s.p_substeps:
-                f = self._update
-            else:
+                Pn, u, V, rho = self._update(xt, self.P, Xi, dt)
+            elif m <= _UNROLL_MAX:
                 if m not in self._finer:
                     self._finer[m] = FastFunction(pr.stepper(m))
-                f = self._finer[m]
-            Pn, u, V, rho = f(xt, self.P, Xi, dt)
+                Pn, u, V, rho = self._finer[m](xt, self.P, Xi, dt)
+            else:
+                # many substeps: loop one compiled substep instead of building a huge unrolled function
+                if self._one is None:
+                    self._one = FastFunction(pr.stepper(1), self.native)
+                Pn = self.P
+                for _ in range(m):
+                    Pn, u, V, rho = self._one(xt, Pn, Xi, dt / m)
+                    if not np.isfinite(Pn).all():
+                        break
+                    Pn = Pn.copy()
             if _plausible(Pn, s.p_limit):
                 self._rho = float(rho[0, 0])
                 return Pn.copy(), u.ravel().copy(), float(V[0, 0])
