@@ -257,6 +257,16 @@ def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2) -
             "identical": strip(a) == strip(b)}
 
 
+def _one_blas_thread():
+    """Both sides single-threaded: a BLAS thread pool fighting for 2 loaded cores distorts small solves."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        import contextlib
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)
+
+
 def bench_all(systems=None, repeat: int = 30, progress: bool = False) -> dict:
     """``{"systems": {NAME: {...}}}`` for every registered benchmark (or the ones named)."""
     names = list(systems or SYSTEMS)
@@ -264,4 +274,5 @@ def bench_all(systems=None, repeat: int = 30, progress: bool = False) -> dict:
     if progress:
         from tqdm.auto import tqdm
         it = tqdm(names, desc="bench", unit="system", disable=None)
-    return {"systems": {n: bench_system(n, repeat) for n in it}}
+    with _one_blas_thread():
+        return {"systems": {n: bench_system(n, repeat) for n in it}}
