@@ -95,7 +95,8 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
     assert abs(d["J"][-1] - tr.J[-1]) <= tol * max(1.0, tr.J[-1])
     s = _summary(_run_example(exe, x0, quiet=True))
     py = ctrl.summary()
-    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("stiff_retries", "stiff_retries"),
+    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("stiff_updates", "stiff_updates"),
+                  ("stiff_retries", "stiff_retries"),
                   ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates")):
         assert int(s[ck]) == py[k], f"{k}: C {s[ck]}, Python {py[k]}"
     return tr, ctrl, dx
@@ -176,7 +177,8 @@ def _call(lib, name, inputs, n_out):
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
     refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
-            "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
+            "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
+            "sol_update": pr.stepper(s.p_substeps)}
     assert set(refs) == set(FUNCTIONS)
     rng = np.random.default_rng(0)
     for trial in range(trials):

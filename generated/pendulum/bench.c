@@ -58,7 +58,7 @@ static void plant_step(const pendulum_real* x, const pendulum_real* u, pendulum_
 
 int main(void) {
   static pendulum_sol_state ctrl; /* static here only to keep large states off the stack of the bench */
-  pendulum_real x[NX], xn[NX], u[NU], dJ, dt = (pendulum_real)0.01, Pn[PENDULUM_NP * PENDULUM_NP], uu[NU], V;
+  pendulum_real x[NX], xn[NX], u[NU], dJ, dt = (pendulum_real)0.01, Pn[PENDULUM_NP * PENDULUM_NP], uu[NU], V, rho;
   double* all = malloc(sizeof(double) * NSTEP);
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
@@ -93,7 +93,7 @@ int main(void) {
   for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
     t0 = now_us();
     arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
-    res[0] = Pn; res[1] = uu; res[2] = &V;
+    res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
     pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
     batch[i] = now_us() - t0;
   }
@@ -105,7 +105,7 @@ int main(void) {
     t0 = now_us();
     for (r = 0; r < nrep; ++r) {
       arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
-      res[0] = Pn; res[1] = uu; res[2] = &V;
+      res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
       pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
       sink += (double)uu[0];
     }

@@ -39,6 +39,9 @@ extern "C" {
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fabs CASADI_PREFIX(fabs)
+#define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -62,6 +65,24 @@ extern "C" {
     #define CASADI_SYMBOL_EXPORT
   #endif
 #endif
+
+casadi_real casadi_fabs(casadi_real x) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>0 ? x : -x;
+#else
+  return fabs(x);
+#endif
+}
+
+casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>y ? x : y;
+#else
+  return fmax(x, y);
+#endif
+}
 
 void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   casadi_int i;
@@ -1248,8 +1269,294 @@ CASADI_SYMBOL_EXPORT int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* pendulum_p_rk4:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5]) */
+/* pendulum_p_stiffness:(x[2],P[5x5],Xi[2x10])->(rho) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
+  a00=5.0000000000000003e-02;
+  a01=arg[2]? arg[2][0] : 0;
+  a02=arg[2]? arg[2][10] : 0;
+  a03=arg[2]? arg[2][12] : 0;
+  a04=arg[0]? arg[0][0] : 0;
+  a03=(a03*a04);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][14] : 0;
+  a05=arg[0]? arg[0][1] : 0;
+  a03=(a03*a05);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][16] : 0;
+  a06=sin(a04);
+  a03=(a03*a06);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][18] : 0;
+  a07=sin(a05);
+  a03=(a03*a07);
+  a02=(a02+a03);
+  a03=5.0000000000000000e-01;
+  a08=arg[1]? arg[1][5] : 0;
+  a08=(a08*a02);
+  a09=arg[1]? arg[1][10] : 0;
+  a10=arg[2]? arg[2][11] : 0;
+  a11=arg[2]? arg[2][13] : 0;
+  a11=(a11*a04);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][15] : 0;
+  a11=(a11*a05);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][17] : 0;
+  a11=(a11*a06);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][19] : 0;
+  a11=(a11*a07);
+  a10=(a10+a11);
+  a09=(a09*a10);
+  a08=(a08+a09);
+  a09=arg[1]? arg[1][15] : 0;
+  a04=cos(a04);
+  a11=(a04*a02);
+  a09=(a09*a11);
+  a08=(a08+a09);
+  a09=arg[1]? arg[1][20] : 0;
+  a05=cos(a05);
+  a07=(a05*a10);
+  a09=(a09*a07);
+  a08=(a08+a09);
+  a08=(a03*a08);
+  a09=(a02*a08);
+  a09=(a01-a09);
+  a09=casadi_fabs(a09);
+  a06=arg[2]? arg[2][2] : 0;
+  a12=arg[1]? arg[1][6] : 0;
+  a12=(a12*a02);
+  a13=arg[1]? arg[1][11] : 0;
+  a13=(a13*a10);
+  a12=(a12+a13);
+  a13=arg[1]? arg[1][16] : 0;
+  a13=(a13*a11);
+  a12=(a12+a13);
+  a13=arg[1]? arg[1][21] : 0;
+  a13=(a13*a07);
+  a12=(a12+a13);
+  a12=(a03*a12);
+  a13=(a02*a12);
+  a13=(a06-a13);
+  a13=(a13-a00);
+  a13=casadi_fabs(a13);
+  a09=(a09+a13);
+  a13=arg[2]? arg[2][4] : 0;
+  a14=arg[1]? arg[1][7] : 0;
+  a14=(a14*a02);
+  a15=arg[1]? arg[1][12] : 0;
+  a15=(a15*a10);
+  a14=(a14+a15);
+  a15=arg[1]? arg[1][17] : 0;
+  a15=(a15*a11);
+  a14=(a14+a15);
+  a15=arg[1]? arg[1][22] : 0;
+  a15=(a15*a07);
+  a14=(a14+a15);
+  a14=(a03*a14);
+  a15=(a02*a14);
+  a15=(a13-a15);
+  a15=casadi_fabs(a15);
+  a09=(a09+a15);
+  a15=arg[2]? arg[2][6] : 0;
+  a16=arg[1]? arg[1][8] : 0;
+  a16=(a16*a02);
+  a17=arg[1]? arg[1][13] : 0;
+  a17=(a17*a10);
+  a16=(a16+a17);
+  a17=arg[1]? arg[1][18] : 0;
+  a17=(a17*a11);
+  a16=(a16+a17);
+  a17=arg[1]? arg[1][23] : 0;
+  a17=(a17*a07);
+  a16=(a16+a17);
+  a16=(a03*a16);
+  a17=(a02*a16);
+  a17=(a15-a17);
+  a17=casadi_fabs(a17);
+  a09=(a09+a17);
+  a17=arg[2]? arg[2][8] : 0;
+  a18=arg[1]? arg[1][9] : 0;
+  a18=(a18*a02);
+  a19=arg[1]? arg[1][14] : 0;
+  a19=(a19*a10);
+  a18=(a18+a19);
+  a19=arg[1]? arg[1][19] : 0;
+  a19=(a19*a11);
+  a18=(a18+a19);
+  a19=arg[1]? arg[1][24] : 0;
+  a19=(a19*a07);
+  a18=(a18+a19);
+  a03=(a03*a18);
+  a02=(a02*a03);
+  a02=(a17-a02);
+  a02=casadi_fabs(a02);
+  a09=(a09+a02);
+  a09=casadi_fmax(a00,a09);
+  a02=arg[2]? arg[2][1] : 0;
+  a18=(a10*a08);
+  a18=(a02-a18);
+  a18=casadi_fabs(a18);
+  a19=arg[2]? arg[2][3] : 0;
+  a20=(a10*a12);
+  a20=(a19-a20);
+  a20=casadi_fabs(a20);
+  a18=(a18+a20);
+  a20=arg[2]? arg[2][5] : 0;
+  a21=(a10*a14);
+  a21=(a20-a21);
+  a21=(a21-a00);
+  a21=casadi_fabs(a21);
+  a18=(a18+a21);
+  a21=arg[2]? arg[2][7] : 0;
+  a22=(a10*a16);
+  a22=(a21-a22);
+  a22=casadi_fabs(a22);
+  a18=(a18+a22);
+  a22=arg[2]? arg[2][9] : 0;
+  a10=(a10*a03);
+  a10=(a22-a10);
+  a10=casadi_fabs(a10);
+  a18=(a18+a10);
+  a09=casadi_fmax(a09,a18);
+  a01=(a04*a01);
+  a18=(a11*a08);
+  a01=(a01-a18);
+  a01=casadi_fabs(a01);
+  a06=(a04*a06);
+  a18=(a11*a12);
+  a06=(a06-a18);
+  a06=casadi_fabs(a06);
+  a01=(a01+a06);
+  a13=(a04*a13);
+  a06=(a11*a14);
+  a13=(a13-a06);
+  a13=casadi_fabs(a13);
+  a01=(a01+a13);
+  a15=(a04*a15);
+  a13=(a11*a16);
+  a15=(a15-a13);
+  a15=(a15-a00);
+  a15=casadi_fabs(a15);
+  a01=(a01+a15);
+  a04=(a04*a17);
+  a11=(a11*a03);
+  a04=(a04-a11);
+  a04=casadi_fabs(a04);
+  a01=(a01+a04);
+  a09=casadi_fmax(a09,a01);
+  a02=(a05*a02);
+  a08=(a07*a08);
+  a02=(a02-a08);
+  a02=casadi_fabs(a02);
+  a19=(a05*a19);
+  a12=(a07*a12);
+  a19=(a19-a12);
+  a19=casadi_fabs(a19);
+  a02=(a02+a19);
+  a20=(a05*a20);
+  a14=(a07*a14);
+  a20=(a20-a14);
+  a20=casadi_fabs(a20);
+  a02=(a02+a20);
+  a21=(a05*a21);
+  a16=(a07*a16);
+  a21=(a21-a16);
+  a21=casadi_fabs(a21);
+  a02=(a02+a21);
+  a05=(a05*a22);
+  a07=(a07*a03);
+  a05=(a05-a07);
+  a05=(a05-a00);
+  a05=casadi_fabs(a05);
+  a02=(a02+a05);
+  a09=casadi_fmax(a09,a02);
+  a09=(2.*a09);
+  if (res[0]!=0) res[0][0]=a09;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendulum_p_stiffness_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "P";
+    case 2: return "Xi";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "rho";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s6;
+    case 2: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pendulum_p_rk4:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -2587,7 +2894,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4_checkout(void) {
@@ -2664,10 +2971,10 @@ CASADI_SYMBOL_EXPORT int pendulum_p_rk4_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* pendulum_sol_update:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5],u,V) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* pendulum_sol_update:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5],u,V,rho) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
-  casadi_real **res1=res+3, *w0=w+119, *w1=w+121, w3, w4, *w5=w+146;
+  casadi_real **res1=res+4, *w0=w+119, *w1=w+121, w3, w4, *w5=w+146;
   const casadi_real **arg1=arg+4, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   casadi_copy(arg[0], 2, w0);
@@ -2687,7 +2994,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[2]=wr2;
   arg1[3]=(&w4);
   res1[0]=w5;
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #7: @4 = 2 */
   w4 = 2.;
   /* #8: @3 = (@3/@4) */
@@ -2698,7 +3005,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[2]=wr2;
   arg1[3]=(&w3);
   res1[0]=w1;
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #10: output[0][0] = @1 */
   casadi_copy(w1, 25, res[0]);
   /* #11: @3 = pendulum_control(@0, @1, @2) */
@@ -2716,11 +3023,19 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
   /* #14: output[2][0] = @3 */
   if (res[2]) res[2][0] = w3;
+  /* #15: @3 = pendulum_p_stiffness(@0, @1, @2) */
+  arg1[0]=w0;
+  arg1[1]=w1;
+  arg1[2]=wr2;
+  res1[0]=(&w3);
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  /* #16: output[3][0] = @3 */
+  if (res[3]) res[3][0] = w3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update_checkout(void) {
@@ -2739,7 +3054,7 @@ CASADI_SYMBOL_EXPORT void pendulum_sol_update_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int pendulum_sol_update_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int pendulum_sol_update_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int pendulum_sol_update_n_out(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_real pendulum_sol_update_default_in(casadi_int i) {
   switch (i) {
@@ -2762,6 +3077,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_sol_update_name_out(casadi_int i) {
     case 0: return "P_next";
     case 1: return "u";
     case 2: return "V";
+    case 3: return "rho";
     default: return 0;
   }
 }
@@ -2781,13 +3097,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_out(casadi_i
     case 0: return casadi_s6;
     case 1: return casadi_s3;
     case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 8;
-  if (sz_res) *sz_res = 4;
+  if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 171;
   return 0;
@@ -2795,7 +3112,7 @@ CASADI_SYMBOL_EXPORT int pendulum_sol_update_work(casadi_int *sz_arg, casadi_int
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 171*sizeof(casadi_real);
   return 0;

@@ -143,6 +143,24 @@ int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define pendulum_value_SZ_RES 1
 #define pendulum_value_SZ_IW 0
 #define pendulum_value_SZ_W 0
+int pendulum_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendulum_p_stiffness_checkout(void);
+void pendulum_p_stiffness_release(int mem);
+void pendulum_p_stiffness_incref(void);
+void pendulum_p_stiffness_decref(void);
+casadi_int pendulum_p_stiffness_n_in(void);
+casadi_int pendulum_p_stiffness_n_out(void);
+casadi_real pendulum_p_stiffness_default_in(casadi_int i);
+const char* pendulum_p_stiffness_name_in(casadi_int i);
+const char* pendulum_p_stiffness_name_out(casadi_int i);
+const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i);
+const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_int i);
+int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendulum_p_stiffness_SZ_ARG 3
+#define pendulum_p_stiffness_SZ_RES 1
+#define pendulum_p_stiffness_SZ_IW 0
+#define pendulum_p_stiffness_SZ_W 0
 int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendulum_p_rk4_checkout(void);
 void pendulum_p_rk4_release(int mem);
@@ -176,7 +194,7 @@ const casadi_int* pendulum_sol_update_sparsity_out(casadi_int i);
 int pendulum_sol_update_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define pendulum_sol_update_SZ_ARG 8
-#define pendulum_sol_update_SZ_RES 4
+#define pendulum_sol_update_SZ_RES 5
 #define pendulum_sol_update_SZ_IW 0
 #define pendulum_sol_update_SZ_W 171
 void pendulum_funcs_casadi_version(int* major, int* minor, int* patch);

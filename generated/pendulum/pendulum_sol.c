@@ -25,6 +25,8 @@ typedef pendulum_sol_state state;
 #define RIDGE 0.0
 #define P_SUBSTEPS 2
 #define P_LIMIT 100000000.0
+#define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */
+#define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
 #define MAX_ITER 20
 #define DERIVATIVE 0 /* 0 midpoint, 1 backward, 2 exact */
 #define EXPLORE_ON 1
@@ -54,8 +56,13 @@ static const real EXPLORE_PHASE[NU * N_SINES] = {
 #endif
 
 /* u := clip(u, u_min, u_max); NaN stays NaN (as numpy's minimum/maximum). */
-static void saturate(real* u) {
+static void clip(real* u) {
   (void)u;
+}
+
+/* The saturation law 'clip' (SOLProblem.saturate / saturate_tanh). */
+static void saturate(real* u) {
+  clip(u);
 }
 
 static void explore(real t, real* e) {
@@ -91,15 +98,21 @@ static int call_control_value(state* s, const real* x, const real* P, real* u, r
   return rc | pendulum_value(s->arg, s->res, s->iw, s->w, 0);
 }
 
-static int call_update(state* s, const real* x, const real* P, real dt, real* Pn, real* u, real* V) {
+static int call_update(state* s, const real* x, const real* P, real dt, real* Pn, real* u, real* V, real* rho) {
   s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->arg[3] = &dt;
-  s->res[0] = Pn; s->res[1] = u; s->res[2] = V;
+  s->res[0] = Pn; s->res[1] = u; s->res[2] = V; s->res[3] = rho;
   return pendulum_sol_update(s->arg, s->res, s->iw, s->w, 0);
 }
 
+static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
+  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->res[0] = rho;
+  return pendulum_p_stiffness(s->arg, s->res, s->iw, s->w, 0);
+}
+
 /* P_out after nsub RK4 steps of dt/nsub from P (through the ping-pong buffers Pa, Pb). */
-static int call_rk4_steps(state* s, const real* x, int nsub, real dt, real** P_out) {
-  int i, rc = 0;
+static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_out) {
+  long i;
+  int rc = 0;
   real hsub = dt / (real)nsub;
   const real* Pin = s->P;
   real* Pdst = s->Pa;
@@ -337,45 +350,68 @@ int pendulum_sol_fit(state* s) {
 }
 
 /* --- P and control (controller.py) --------------------------------------------------------- */
+/* controller._plausible: finite, max|P| <= p_limit and no diagonal entry below -1e-9 max(1, max|P|)
+ * (from P0 >= 0 the forward P-ODE keeps P >= 0: a negative diagonal is an RK4 overshoot). */
 static int p_ok(const real* P) {
   int k;
-  for (k = 0; k < NP * NP; ++k) if (!isfinite(P[k]) || fabs(P[k]) > (real)P_LIMIT) return 0;
-  return 1;
+  real big = 0, dmin = 0;
+  for (k = 0; k < NP * NP; ++k) {
+    if (!isfinite(P[k])) return 0;
+    if (fabs(P[k]) > big) big = fabs(P[k]);
+  }
+  if (big > (real)P_LIMIT) return 0;
+  for (k = 0; k < NP; ++k) if (P[k + NP * k] < dmin) dmin = P[k + NP * k];
+  return dmin >= (real)(-1e-9) * (big > 1 ? big : 1);
 }
 
-/* RK4 of the P-ODE over dt; if it overflows (stiff early model) retry 4x, 16x, 64x finer, else P = P0. */
-static int advance_P(state* s, const real* xt, real dt, real* u) {
-  int attempt, rc, nsub = P_SUBSTEPS;
+/* RK4 of the P-ODE over dt with n substeps chosen from the stiffness bound rho (RK4 stable for
+ * dt/n rho <= 2.5); if the result is implausible retry 4x, 16x, 64x finer, else P = P0. */
+static int advance_P(state* s, const real* xt, real dt, int model_changed, real* u) {
+  int attempt, rc;
+  long n = P_SUBSTEPS, m;
   real* Pn;
+  real rho_n = 0, need;
+  if (model_changed || !s->rho_valid) {
+    if (call_stiffness(s, xt, s->P, &s->rho)) return PENDULUM_SOL_ERR_CASADI;
+    s->rho_valid = 1;
+  }
+  need = dt * s->rho / (real)RK4_STABLE;
+  while ((!isfinite(s->rho) || (real)n < need) && n < MAX_SUBSTEPS) n *= 2;
+  if (n > P_SUBSTEPS) s->stiff_updates += 1;
+  m = n;
   for (attempt = 0; attempt < 4; ++attempt) {
-    if (attempt == 0) {
-      rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va);
+    if (m > 4 * MAX_SUBSTEPS) m = 4 * MAX_SUBSTEPS;
+    if (m == P_SUBSTEPS) {
+      rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, &rho_n);
       Pn = s->Pa;
     } else {
-      nsub *= 4;
-      rc = call_rk4_steps(s, xt, nsub, dt, &Pn);
+      rc = call_rk4_steps(s, xt, m, dt, &Pn);
       rc |= call_control_value(s, xt, Pn, u, &s->va);
+      rc |= call_stiffness(s, xt, Pn, &rho_n);
     }
     if (rc) return PENDULUM_SOL_ERR_CASADI;
     if (p_ok(Pn)) {
       memcpy(s->P, Pn, sizeof(real) * NP * NP);
       s->V = s->va;
+      s->rho = rho_n;
       return 0;
     }
     s->stiff_retries += 1;
+    m *= 4;
   }
   s->p_resets += 1;
   memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+  s->rho_valid = 0;
   rc = call_control_value(s, xt, s->P, u, &s->va);
   s->V = s->va;
   return rc ? PENDULUM_SOL_ERR_CASADI : 0;
 }
 
-static int control_update(state* s, const real* xt) {
+static int control_update(state* s, const real* xt, int model_changed) {
   int j, rc = 0, finite = 1;
   real e[NU];
   if (s->adapt_P) {
-    rc = advance_P(s, xt, (real)DT_CONTROL, s->ua);
+    rc = advance_P(s, xt, (real)DT_CONTROL, model_changed, s->ua);
   } else {
     rc = call_control_value(s, xt, s->P, s->ua, &s->va);
     s->V = s->va;
@@ -388,7 +424,7 @@ static int control_update(state* s, const real* xt) {
   if (!finite) {
     s->nonfinite_u += 1;
     for (j = 0; j < NU; ++j) s->ua[j] = 0;
-    saturate(s->ua);
+    clip(s->ua);
   }
   memcpy(s->u, s->ua, sizeof(real) * NU);
   s->control_updates += 1;
@@ -452,8 +488,8 @@ int pendulum_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
     pendulum_sol_observe(s, s->theta, s->yd, &s->last_error);
   }
   if (s->phase == 0) {
-    if (s->learning) pendulum_sol_fit(s);
-    rc = control_update(s, s->xt);
+    int changed = s->learning ? pendulum_sol_fit(s) : 0;
+    rc = control_update(s, s->xt, changed);
     if (rc) return rc;
   }
   memcpy(s->prev_x, s->xt, sizeof(real) * NX);

@@ -11,16 +11,24 @@
  *   PENDULUM_NP  = 5     bases p: 1, x1, x2, sin(x1), sin(x2)
  *   PENDULUM_NK  = 10    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
  *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
- *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 4, 1, 193
+ *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 5, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3212 reals, 12 pointers, 8 longs, 19 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 25968 bytes with double on LP64 (x86-64, aarch64),
- *                 13120 with float.
+ *   state memory: 3213 reals, 13 pointers, 9 longs, 20 ints, 30 bytes;
+ *                 sizeof(pendulum_sol_state) = 25992 bytes with double on LP64 (x86-64, aarch64),
+ *                 13144 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0, p_substeps = 2, p_speed = 1.0,
- * p_limit = 100000000.0, exploration amplitude 0.5 for 1.0 s (seed 0).
+ * p_limit = 100000000.0, exploration amplitude 0.5 for 1.0 s (seed 0),
+ * saturation 'clip'.
+ *
+ * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
+ * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
+ * update (recomputed after a model change or a reset); a result that is non-finite, has
+ * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
+ * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
+ * stiff_retries, p_resets.
  *
  * Use
  *   pendulum_sol_state s;  pendulum_sol_init(&s);
@@ -48,7 +56,7 @@ typedef casadi_real pendulum_real;
 #define PENDULUM_NK 10
 #define PENDULUM_ND 200
 #define PENDULUM_SZ_ARG 8
-#define PENDULUM_SZ_RES 4
+#define PENDULUM_SZ_RES 5
 #define PENDULUM_SZ_IW 1
 #define PENDULUM_SZ_W 193
 
@@ -64,6 +72,7 @@ typedef struct {
   pendulum_real Xi[PENDULUM_NX * PENDULUM_NK];     /* model [W, W_1..W_m], n x K column-major: xdot = Xi * Theta */
   pendulum_real u[PENDULUM_NU];               /* input held since the last control update */
   pendulum_real V;                        /* V(x) = Phi' P Phi at the last control update */
+  pendulum_real rho;                      /* stiffness bound of the P-ODE from the last update (if rho_valid) */
   pendulum_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   pendulum_real t;                        /* controller time since init, s */
   pendulum_real prev_x[PENDULUM_NX];          /* previous x - x_ref */
@@ -82,10 +91,10 @@ typedef struct {
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits;
-  long samples, control_updates, stiff_retries, p_resets, nonfinite_u;
+  long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   /* 4-byte members */
   casadi_int iw[PENDULUM_SZ_IW];
-  int has_prev, phase, learning, adapt_P;
+  int has_prev, phase, learning, adapt_P, rho_valid;
   int db_size, db_head, db_updates, dirty;
   int idx[PENDULUM_NK];
   /* bytes */
