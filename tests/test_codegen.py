@@ -454,3 +454,122 @@ def test_errors():
     pr3 = SOLProblem(B.linear(3), 1, np.eye(3), 1.0)
     with pytest.raises(ParameterError, match="plant"):
         render(pr3, plant=other)
+
+
+# --- stiff P-ODE: substeps from the stiffness bound, plausibility retries, resets --------------
+_LOCKSTEP_SHIM = """
+double* shim_p({P}_sol_state* s) {{ return s->P; }}
+double* shim_xi_rw({P}_sol_state* s) {{ return s->Xi; }}
+void shim_learning({P}_sol_state* s, int on) {{ s->learning = on; }}
+long shim_counter({P}_sol_state* s, int k) {{
+  return k == 0 ? s->stiff_updates : k == 1 ? s->stiff_retries : k == 2 ? s->p_resets : s->control_updates;
+}}
+"""
+
+
+def _lockstep_lib(tmp_path, pr, st, prefix):
+    generate(pr, str(tmp_path), st, prefix=prefix)
+    lib = _shared_lib(tmp_path, prefix, _LOCKSTEP_SHIM.format(P=prefix))
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_p.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_counter.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    getattr(lib, f"{prefix}_sol_init")(state)
+    return lib, state
+
+
+def _lockstep(lib, state, prefix, pr, ctrl, xs_or_plant, nsteps, h=None):
+    """Feed the same x to the C controller and to ``ctrl`` each sample; P (relative to max|P|), u and the
+    counters must agree at every sample.  ``xs_or_plant``: a fixed x, or a Plant closing the loop on
+    Python's u.  Returns the C counters and the states visited."""
+    step = getattr(lib, f"{prefix}_sol_step")
+    plant = None if isinstance(xs_or_plant, (list, tuple, np.ndarray)) else xs_or_plant
+    x = np.array(xs_or_plant if plant is None else [0.3, 0.0], float)
+    uc, p = np.zeros(pr.m), pr.p
+    visited = []
+    for k in range(nsteps):
+        u = ctrl.step(x)
+        assert step(state, x.ctypes.data_as(ctypes.c_void_p), uc.ctypes.data_as(ctypes.c_void_p)) == 0
+        Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(p * p,)).reshape(p, p, order="F")
+        scale = max(np.abs(ctrl.P).max(), 1e-300)
+        assert np.abs(Pc - ctrl.P).max() <= 1e-9 * scale, f"P differs at sample {k}"
+        assert np.abs(uc - u).max() <= 1e-9 * max(1.0, np.abs(u).max()), f"u differs at sample {k}"
+        c = [lib.shim_counter(state, i) for i in range(4)]
+        py = [ctrl.stats.stiff_updates, ctrl.stats.stiff_retries, ctrl.stats.p_resets, ctrl.stats.control_updates]
+        assert c == py, f"counters (stiff_updates, stiff_retries, p_resets, control_updates) at sample {k}: C {c}, Python {py}"
+        visited.append(x.copy())
+        if plant is not None:
+            x = np.asarray(plant.step(x, u, k * h, h)[0]).ravel()
+    return c, np.array(visited)
+
+
+@pytest.mark.parametrize("b, case", [(1000.0, "stiff_fixed_point"), (0.0, "negative_diagonal")])
+def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
+    """A frozen model that makes the P-ODE stiff (as tests/test_controller.py): C chooses the same
+    substeps from p_stiffness as SOLController._advance_P and reaches the same P.
+    ``stiff_fixed_point``: ẋ = 1000 x + x u, where fixed substeps settle on a spurious fixed point;
+    ``negative_diagonal``: ẋ = 1000 x u, whose first RK4 step from P = 0 (rho = 0, one substep)
+    overshoots to a finite, bounded P with a negative diagonal, which must be redone finer."""
+    import control
+    from solcasadi import SOLSettings
+    from solcasadi import bases as B
+    import solcasadi.controller as C
+    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1)
+    Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
+    ctrl = SOLController(pr, st)
+    ctrl.identifier.Xi = Xi.copy()
+    ctrl.learning = False
+    lib, state = _lockstep_lib(tmp_path, pr, st, "stf")
+    np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
+    lib.shim_learning(state, 0)
+    rejected = []
+    orig = C._plausible
+
+    def spy(P, limit):
+        ok = orig(P, limit)
+        if not ok:
+            rejected.append(bool(np.isfinite(P).all() and np.abs(P).max() <= limit and np.diag(P).min() < 0))
+        return ok
+
+    C._plausible = spy
+    try:
+        counters, _ = _lockstep(lib, state, "stf", pr, ctrl, [0.5], 50)
+    finally:
+        C._plausible = orig
+    assert counters[0] > 0, "the case must need more substeps than p_substeps"
+    Acl, Bx = np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]])
+    _, S, _ = control.lqr(Acl, Bx, np.eye(1), np.eye(1))
+    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(1,))
+    assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)       # the true fixed point, in C too
+    if case == "negative_diagonal":
+        assert counters[1] >= 1 and rejected and all(rejected), "the retry must come from the negative diagonal"
+        assert counters[2] == 0
+
+
+@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets"])
+def test_stiff_closed_loop_steps_match_python(tmp_path, case):
+    """Learning on, a fast plant ẋ₂ = −400x₁ − 40x₂ + g u (the bound 2‖A_c‖∞ ≳ 900/s at dt = 10 ms).
+    ``stiff_substeps``: g = 100 and bases {1, x}, which represent the plant; nearly every update takes doubled substeps, and the
+    loop regulates.  ``retries_and_resets``: bases {x} (no constant: g u is not representable) and
+    g = 5000; the early models overflow RK4 even at the bound's substeps (retries) and twice all four
+    attempts fail (P reset to P₀).  1.2 s: later the normal equations of that case lose precision in
+    the FIFO downdates (Python and C alike, differently) and the runs part."""
+    import casadi as ca
+    from solcasadi import Plant, SOLSettings
+    from solcasadi import bases as B
+    g, bs, T = (100.0, B.constant(2) + B.linear(2), 3.0) if case == "stiff_substeps" else (5000.0, B.linear(2), 1.2)
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
+    pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
+    st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     explore_amplitude=0.5, explore_time=2.0, seed=3)
+    ctrl = SOLController(pr, st)
+    lib, state = _lockstep_lib(tmp_path, pr, st, "stc")
+    counters, X = _lockstep(lib, state, "stc", pr, ctrl, Plant(f, pr.Q, pr.R, pr.gamma), int(round(T / st.h)), st.h)
+    assert counters[0] > 0
+    if case == "stiff_substeps":
+        assert np.abs(X[-1]).max() < 1e-3
+    else:
+        assert counters[1] > 0 and counters[2] > 0
