@@ -410,16 +410,60 @@ def test_valgrind_no_errors_no_heap(pendulum_dir):
 
 # --- generated/ is what `solcasadi codegen` writes ---------------------------------------------
 def test_generated_folders_up_to_date():
-    folders = [name for name in SYSTEMS if os.path.isdir(os.path.join(ROOT, "generated", name))]
-    assert "pendulum" in folders
-    for name in folders:
+    """Every benchmark whose settings the C implements has generated/NAME, byte for byte what
+    `solcasadi codegen NAME` writes; the others have none, and codegen refuses them by name."""
+    from solcasadi.codegen import unsupported_settings
+    checked = []
+    for name in SYSTEMS:
         d = os.path.join(ROOT, "generated", name)
+        bad = unsupported_settings(get_system(name).settings)
+        if bad:
+            assert not os.path.isdir(d), f"generated/{name} exists but codegen refuses {bad}"
+            with pytest.raises(ParameterError, match="does not implement the setting.*" + re.escape(bad[0])):
+                render_system(name)
+            continue
+        assert os.path.isdir(d), f"generated/{name} is missing; run `solcasadi codegen {name} --out generated/{name}`"
         files = render_system(name)
         on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
         assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
         for fname, text in files.items():
             with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
                 assert fh.read() == text, f"generated/{name}/{fname} is out of date; rerun `solcasadi codegen {name}`"
+        checked.append(name)
+    assert {"pendulum", "lorenz", "cartpole"} <= set(checked)
+
+
+@pytest.mark.parametrize("name", ["lorenz", "cartpole"])
+def test_benchmark_closed_loop_matches_python(tmp_path, name):
+    """The committed generated/NAME, built with the strict flags, runs the same 10 s closed loop as
+    Python (states to 1e-6, same fits, admissions, stiff updates, retries, resets)."""
+    sy = get_system(name)
+    shutil.copytree(os.path.join(ROOT, "generated", name), tmp_path / name)
+    _make(tmp_path / name, f"{name}_example")
+    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+    _, ctrl, _ = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0)
+    assert ctrl.stats.stiff_updates > 0          # both benchmarks take the stiffness-chosen substeps
+
+
+def test_unsupported_settings_are_refused_by_name():
+    sy = get_system("pendulum")
+    for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
+                         ({"weight_sigma": 0.3}, "weight_sigma"), ({"early_model": "linear"}, "early_model"),
+                         ({"p_warm_time": 1.0}, "p_warm_time"), ({"prior_weight": 0.5}, "prior_weight")):
+        with pytest.raises(ParameterError, match=re.escape(word)):
+            render(sy.problem(), sy.settings.with_(**change))
+    # levers that only act together with another one are inert alone
+    render(sy.problem(), sy.settings.with_(smooth_window=3, forget_after=5, p_warm_step=0.1))
+
+
+def test_tanh_saturation_closed_loop_matches_python(tmp_path):
+    sy = get_system("pendulum")
+    pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.3, u_max=0.5)
+    st = sy.settings.with_(saturation="tanh")
+    generate(pr, str(tmp_path), st, prefix="pt", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    _make(tmp_path, "pt_example")
+    tr, _, _ = _compare_closed_loop(tmp_path / "pt_example", sy, pr, st, sy.paper_x0[0])
+    assert -0.3 < tr.u.min() < 0 < tr.u.max() < 0.5
 
 
 def test_cli_codegen_writes_the_same_files(tmp_path, capsys):

@@ -1,0 +1,40 @@
+# Makefile for the generated SOL controller 'lorenz' (solcasadi 0.1.0).
+#   make              library objects + the example closed loop (lorenz_example)
+#   make REAL=float   the same in single precision (make clean first when switching)
+#   make run          the example: CSV of t, x, u, J on stdout
+#   make bench        timing of sol_step and of the P step + control law
+CC ?= cc
+REAL ?= double
+CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+CPPFLAGS += -Dcasadi_real=$(REAL)
+LDLIBS += -lm
+
+LIB_OBJ = lorenz_funcs.o lorenz_sol.o
+PLANT_OBJ = lorenz_plant.o
+
+.PHONY: all run bench clean
+all: $(LIB_OBJ) lorenz_example
+
+%.o: %.c
+	$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+
+lorenz_sol.o: lorenz_sol.c lorenz_sol.h lorenz_funcs.h
+lorenz_funcs.o: lorenz_funcs.c lorenz_funcs.h
+lorenz_plant.o: lorenz_plant.c lorenz_plant.h
+main.o: main.c lorenz_sol.h lorenz_plant.h
+bench.o: bench.c lorenz_sol.h lorenz_funcs.h lorenz_plant.h
+
+lorenz_example: main.o $(LIB_OBJ) $(PLANT_OBJ)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+
+lorenz_bench: bench.o $(LIB_OBJ) $(PLANT_OBJ)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+
+run: lorenz_example
+	./lorenz_example
+
+bench: lorenz_bench
+	./lorenz_bench
+
+clean:
+	rm -f *.o lorenz_example lorenz_bench

@@ -1,0 +1,90 @@
+/* main.c: closed loop of the generated SOL controller 'lorenz' against the generated plant.
+ * The plant is RK4 over each sample period h with u held (zero-order hold), as
+ * solcasadi.simulate.simulate.  Prints t, x, u, J as CSV (the last row has no u).
+ *
+ *   ./lorenz_example [-q] [duration [x0_1 ... x0_n]]
+ *   -q: no CSV; a one-line summary on stderr (no stdio buffer: the run allocates no heap).
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+
+#include "lorenz_sol.h"
+#include "lorenz_plant.h"
+
+#define NX LORENZ_NX
+#define NU LORENZ_NU
+
+static const double X0_DEFAULT[NX] = {
+  10.956934985716344, -18.417062898890375, -36.72211808510443};
+static const double DURATION_DEFAULT = 10.0;
+static const double H = 0.005;
+static const double D_LOW[NX] = {
+  -150.0, -150.0, -100.0};
+static const double D_HIGH[NX] = {
+  150.0, 150.0, 200.0};
+
+static void plant_step(const lorenz_real* x, const lorenz_real* u, lorenz_real t, lorenz_real h, lorenz_real* xn, lorenz_real* dJ) {
+  const lorenz_real* arg[4];
+  lorenz_real* res[2];
+  casadi_int iw[1];
+  lorenz_real w[25];
+  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
+  res[0] = xn; res[1] = dJ;
+  lorenz_plant_rk4(arg, res, iw, w, 0);
+}
+
+int main(int argc, char** argv) {
+  lorenz_sol_state ctrl;
+  lorenz_real x[NX], xn[NX], u[NU], dJ, J = 0;
+  double duration = DURATION_DEFAULT;
+  int quiet = 0, a = 1, i, rc;
+  long k, N, k_end;
+  const char* stop = "timeout";
+  if (a < argc && strcmp(argv[a], "-q") == 0) { quiet = 1; ++a; }
+  if (a < argc) duration = strtod(argv[a++], 0);
+  for (i = 0; i < NX; ++i) x[i] = (lorenz_real)(a < argc ? strtod(argv[a++], 0) : X0_DEFAULT[i]);
+  N = (long)floor(duration / H + 0.5);
+  k_end = N;
+  lorenz_sol_init(&ctrl);
+  if (!quiet) {
+    printf("t");
+    for (i = 0; i < NX; ++i) printf(",x%d", i + 1);
+    for (i = 0; i < NU; ++i) printf(",u%d", i + 1);
+    printf(",J\n");
+  }
+  for (k = 0; k < N; ++k) {
+    lorenz_real t = (lorenz_real)((double)k * H);
+    rc = lorenz_sol_step(&ctrl, x, u);
+    if (rc != LORENZ_SOL_OK) { fprintf(stderr, "sol_step failed with %d at k=%ld\n", rc, k); return 1; }
+    if (!quiet) {
+      printf("%.17g", (double)t);
+      for (i = 0; i < NX; ++i) printf(",%.17g", (double)x[i]);
+      for (i = 0; i < NU; ++i) printf(",%.17g", (double)u[i]);
+      printf(",%.17g\n", (double)J);
+    }
+    plant_step(x, u, t, (lorenz_real)H, xn, &dJ);
+    J += dJ;
+    memcpy(x, xn, sizeof(x));
+    for (i = 0; i < NX; ++i) if (!isfinite(x[i])) stop = "diverged";
+    if (strcmp(stop, "timeout") == 0)
+      for (i = 0; i < NX; ++i) if (x[i] < D_LOW[i] || x[i] > D_HIGH[i]) stop = "domain";
+    if (strcmp(stop, "timeout") != 0) { k_end = k + 1; break; }
+  }
+  if (!quiet) {
+    printf("%.17g", (double)k_end * H);
+    for (i = 0; i < NX; ++i) printf(",%.17g", (double)x[i]);
+    for (i = 0; i < NU; ++i) printf(",");
+    printf(",%.17g\n", (double)J);
+  } else {
+    fprintf(stderr, "stop=%s samples=%ld J=%.17g x=", stop, k_end, (double)J);
+    for (i = 0; i < NX; ++i) fprintf(stderr, "%s%.17g", i ? "," : "", (double)x[i]);
+    fprintf(stderr, " fits=%ld db=%d admitted=%ld control_updates=%ld stiff_updates=%ld stiff_retries=%ld p_resets=%ld"
+            " nonfinite_u=%ld\n",
+            ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.control_updates, ctrl.stiff_updates, ctrl.stiff_retries,
+            ctrl.p_resets,
+            ctrl.nonfinite_u);
+  }
+  return 0;
+}
