@@ -5,6 +5,12 @@
     python -m solcasadi.codegen_bench                 # every benchmark in solcasadi.systems
     python -m solcasadi.codegen_bench pendulum --p13  # plus a p = 13 problem (n = 6, Φ = {1, x, x²})
 
+It also counts the flops of one control update (the SX instructions of the expanded
+``sol_update``) and prints the achieved GFLOP/s.  A benchmark whose settings the C
+does not implement (see :func:`solcasadi.codegen.unsupported_settings`) is measured
+with those settings at their defaults and marked ``*``: the same bases, cost and
+P step, but not the controller Python runs.
+
 For each problem it renders the C into a temporary folder, compiles the library
 objects (``PREFIX_funcs.o``, ``PREFIX_sol.o``) with ``gcc -O2`` and the strict
 flags, and runs ``make bench`` (see ``bench.c``).  Times depend on the machine
@@ -33,7 +39,7 @@ from .controller import SOLSettings
 from .problem import SOLProblem
 from .simulate import Plant
 
-__all__ = ["measure", "main"]
+__all__ = ["measure", "p_step_flops", "main"]
 
 STRICT = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 
@@ -54,7 +60,38 @@ def _p13():
     st = SOLSettings(capacity=400, min_samples=60, explore_amplitude=1.0, explore_time=1.0)
     x0 = np.array([0.05, -0.05, 0.05, 0.0, 0.0, 0.0])
     dom = (np.full(n, -1.0), np.full(n, 1.0))
-    return render(pr, st, prefix="p13", plant=Plant(f, Q, np.eye(1), 0.1), x0=x0, duration=10.0, domain=dom)
+    return render(pr, st, prefix="p13", plant=Plant(f, Q, np.eye(1), 0.1), x0=x0, duration=10.0, domain=dom), pr, st
+
+
+def _c_settings(settings):
+    """The settings with the levers the C does not implement back at their defaults (for sizing only)."""
+    from dataclasses import fields
+    from .codegen import unsupported_settings
+    names = {b.split("=")[0] for b in unsupported_settings(settings)}
+    default = SOLSettings()
+    return settings.with_(**{f.name: getattr(default, f.name) for f in fields(settings) if f.name in names})
+
+
+_NOT_FLOPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_ASSIGN}
+
+
+def p_step_flops(problem, substeps: int) -> int:
+    """Floating-point operations of one control update in C (``sol_update``: ``substeps`` RK4 steps of P,
+    u, V and the stiffness bound), counted on the SX expansion of the generated function: every
+    SX instruction except inputs, outputs and constants (one per +, -, *, /, sin, fabs, ...)."""
+    from .codegen import controller_functions
+    f = controller_functions(problem, substeps, "flops")["sol_update"].expand()
+    return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_FLOPS)
+
+
+def ident_flops_per_sample(problem) -> int:
+    """Analytic flops of the identification per sample with a full database (excluding the fit):
+    Θ (its SX instructions), the prediction error (2nK + 2n), and the FIFO update of Θ'Θ and Θ'Ẋ
+    (down- and update, 2K² + 2Kn each)."""
+    th = problem.theta
+    nth = sum(1 for k in range(th.n_instructions()) if th.instruction_id(k) not in _NOT_FLOPS)
+    n, K = problem.n, problem.K
+    return nth + 2 * n * K + 2 * n + 2 * (2 * K * K + 2 * K * n)
 
 
 def measure(files: dict[str, str], prefix: str) -> dict:
@@ -101,21 +138,45 @@ def main(argv=None) -> int:
     ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
     ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
     a = ap.parse_args(argv)
-    jobs = [(s, lambda s=s: render_system(s)) for s in (a.systems or SYSTEMS)]
+    from .codegen import unsupported_settings
+    from .systems import get_system
+    jobs = []
+    for name in (a.systems or SYSTEMS):
+        sy = get_system(name)
+        bad = unsupported_settings(sy.settings)
+        if bad:     # size the same controller without those levers; say so
+            st = _c_settings(sy.settings)
+            print(f"{name}: codegen refuses {', '.join(bad)}; measured with those at their defaults "
+                  f"(same bases, cost, p_substeps: the P step is the same size; not the Python controller)")
+            label = name + "*"
+            x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+            make = (lambda sy=sy, st=st, x0=x0: (render(sy.problem(), st, prefix=sy.name, plant=sy.plant(), x0=x0,
+                                                        duration=sy.duration, domain=sy.domain), sy.problem(), st))
+        else:
+            label = name
+            make = lambda sy=sy: (render_system(sy), sy.problem(), sy.settings)
+        jobs.append((label, sy.name, make))
     if a.p13:
-        jobs.append(("p13", _p13))
+        jobs.append(("p13", "p13", _p13))
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; gcc {STRICT}")
-    print(f"{'problem':<18}{'lines':>8}{'obj B':>9}{'compile s':>11}{'state B':>9}"
-          f"{'P step us':>11}{'sol_step us':>13}{'(ctrl/ident)':>16}")
-    for name, make in jobs:
-        r = measure(make(), name)
-        print(f"{name:<18}{r['lines_total']:>8}{r['object_total']:>9}{r['compile_cpu_s']:>11.2f}"
-              f"{r['state_bytes']:>9}{r['p_step_us']:>11.3f}{r['sol_step_median_us']:>13.3f}"
-              f"{r['sol_step_control_median_us']:>8.3f}/{r['sol_step_ident_median_us']:.3f}")
+    print(f"{'problem':<18}{'p':>4}{'lines':>8}{'obj B':>9}{'compile s':>11}{'state B':>9}"
+          f"{'P step us':>11}{'P flops':>9}{'GFLOP/s':>9}{'sol_step us':>13}{'(ctrl/ident)':>16}{'id flops':>10}")
+    for label, prefix, make in jobs:
+        files, pr, st = make()
+        r = measure(files, prefix)
+        fl = p_step_flops(pr, st.p_substeps)
+        print(f"{label:<18}{pr.p:>4}{r['lines_total']:>8}{r['object_total']:>9}{r['compile_cpu_s']:>11.2f}"
+              f"{r['state_bytes']:>9}{r['p_step_us']:>11.3f}{fl:>9}{fl / r['p_step_us'] / 1e3:>9.2f}"
+              f"{r['sol_step_median_us']:>13.3f}"
+              f"{r['sol_step_control_median_us']:>10.3f}/{r['sol_step_ident_median_us']:<7.3f}"
+              f"{ident_flops_per_sample(pr):>10}")
         sys.stdout.flush()
     print("lines: PREFIX_funcs.c/.h + PREFIX_sol.c/.h; obj: text+data+bss of their objects; compile: CPU s "
           "of both at -O2; P step: PREFIX_sol_update (RK4 substeps + u + V), median of 200 batches of ~50 us; "
-          "sol_step: median over 2e4 closed-loop samples (control-update / identification-only samples)")
+          "sol_step: median over 2e4 closed-loop samples (control-update / identification-only samples); "
+          "P flops: SX instructions of the expanded sol_update (p_substeps RK4 steps + u + V + rho), GFLOP/s = "
+          "P flops / P step; id flops: per-sample identification with a full database, fit excluded; "
+          "* = settings the C does not implement reset to defaults")
     return 0
 
 
