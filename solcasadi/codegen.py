@@ -293,7 +293,7 @@ typedef struct {
   @P@_real Xi_new[@UP@_NX * @UP@_NK];
   const @P@_real* arg[@UP@_SZ_ARG];
   @P@_real* res[@UP@_SZ_RES];
-  long db_total_added, fits, rejected_fits;
+  long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   /* 4-byte members */
   casadi_int iw[@UP@_SZ_IW];
@@ -364,6 +364,7 @@ typedef @P@_sol_state state;
 #define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */
 #define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
 #define MAX_ITER 20
+#define SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
 #define DERIVATIVE @DERIV_ID@ /* 0 midpoint, 1 backward, 2 exact */
 #define EXPLORE_ON @EXPLORE_ON@
 #define EXPLORE_TIME @ETIME@
@@ -496,6 +497,14 @@ static real norm2(const real* v, int n) {
 int @P@_sol_observe(state* s, const real* theta, const real* xdot, real* err) {
   int i, j, admit;
   real e = 0, ny;
+  /* a non-finite sample, or one whose square would overflow Theta'Theta, is never stored */
+  for (j = 0; j < NK; ++j) if (!(fabs((double)theta[j]) < SAMPLE_LIMIT)) break;
+  for (i = 0; i < NX && j == NK; ++i) if (!(fabs((double)xdot[i]) < SAMPLE_LIMIT)) break;
+  if (j < NK || i < NX) {
+    s->rejected_samples += 1;
+    if (err) *err = (real)INFINITY;
+    return 0;
+  }
   for (i = 0; i < NX; ++i) {
     real pred = 0;
     for (j = 0; j < NK; ++j) pred += s->Xi[i + NX * j] * theta[j];
@@ -755,7 +764,10 @@ static int control_update(state* s, const real* xt, int model_changed) {
 /* --- public -------------------------------------------------------------------------------- */
 void @P@_sol_reset_episode(state* s, int reset_P) {
   int j;
-  if (reset_P) memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+  if (reset_P) {
+    memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+    s->rho_valid = 0;
+  }
   s->phase = 0;
   s->has_prev = 0;
   for (j = 0; j < NU; ++j) s->u[j] = 0;
@@ -902,9 +914,9 @@ int main(int argc, char** argv) {
   } else {
     fprintf(stderr, "stop=%s samples=%ld J=%.17g x=", stop, k_end, (double)J);
     for (i = 0; i < NX; ++i) fprintf(stderr, "%s%.17g", i ? "," : "", (double)x[i]);
-    fprintf(stderr, " fits=%ld db=%d admitted=%ld control_updates=%ld stiff_updates=%ld stiff_retries=%ld p_resets=%ld"
+    fprintf(stderr, " fits=%ld db=%d admitted=%ld rejected_samples=%ld control_updates=%ld stiff_updates=%ld stiff_retries=%ld p_resets=%ld"
             " nonfinite_u=%ld\n",
-            ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.control_updates, ctrl.stiff_updates, ctrl.stiff_retries,
+            ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.rejected_samples, ctrl.control_updates, ctrl.stiff_updates, ctrl.stiff_retries,
             ctrl.p_resets,
             ctrl.nonfinite_u);
   }
@@ -1253,7 +1265,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     counts = dict(
         nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
                + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K),
-        nptr=wk["arg"] + wk["res"], nlong=9, nint=wk["iw"] + 9 + K, nchar=3 * K)
+        nptr=wk["arg"] + wk["res"], nlong=10, nint=wk["iw"] + 9 + K, nchar=3 * K)
     deriv_id = {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative]
     vals = {
         "P": prefix, "UP": up, "VERSION": _VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,

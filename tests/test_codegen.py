@@ -95,7 +95,8 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
     assert abs(d["J"][-1] - tr.J[-1]) <= tol * max(1.0, tr.J[-1])
     s = _summary(_run_example(exe, x0, quiet=True))
     py = ctrl.summary()
-    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("stiff_updates", "stiff_updates"),
+    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("rejected_samples", "rejected_samples"),
+                  ("stiff_updates", "stiff_updates"),
                   ("stiff_retries", "stiff_retries"),
                   ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates")):
         assert int(s[ck]) == py[k], f"{k}: C {s[ck]}, Python {py[k]}"
@@ -363,6 +364,30 @@ def test_online_identification_matches_python(tmp_path):
     assert lib.shim_fits(state) == ident.fits > 20
     assert ident.db.total_added > 2 * st.capacity           # FIFO forgetting and refreshes happened
     assert 0 < sum(admitted_c) < 400                         # the admission rule rejected some samples
+
+
+def test_overflowing_samples_are_never_stored(tmp_path):
+    """As OnlineIdentifier.observe: a sample with an entry beyond 1e150 or not finite is refused
+    (admitted 0, error inf, rejected_samples + 1) and the normal equations stay finite."""
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    generate_files(render(pr, sy.settings, prefix="idt"), tmp_path)
+    lib = _shared_lib(tmp_path, "idt", "long shim_rej(idt_sol_state* s) { return s->rejected_samples; }\n")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_rej.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.idt_sol_init(state)
+    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10)
+    err = ctypes.c_double()
+    good = np.ones(pr.K)
+    for theta, xdot in ((good, np.array([1e151, 0.0])), (np.r_[np.inf, good[1:]], np.zeros(2)),
+                        (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
+        a_py, e_py = ident.observe(theta, xdot)
+        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p), xdot.ctypes.data_as(ctypes.c_void_p),
+                                  ctypes.byref(err))
+        assert bool(a_c) == a_py and (err.value == e_py or err.value == pytest.approx(e_py))
+    assert lib.shim_rej(state) == ident.rejected_samples == 3
+    assert lib.shim_db_size(state) == ident.db.size == 1
 
 
 def test_stlsq_fallback_minimum_norm(tmp_path):

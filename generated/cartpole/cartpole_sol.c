@@ -28,6 +28,7 @@ typedef cartpole_sol_state state;
 #define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */
 #define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
 #define MAX_ITER 20
+#define SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
 #define DERIVATIVE 0 /* 0 midpoint, 1 backward, 2 exact */
 #define EXPLORE_ON 1
 #define EXPLORE_TIME 2.0
@@ -280,6 +281,14 @@ static real norm2(const real* v, int n) {
 int cartpole_sol_observe(state* s, const real* theta, const real* xdot, real* err) {
   int i, j, admit;
   real e = 0, ny;
+  /* a non-finite sample, or one whose square would overflow Theta'Theta, is never stored */
+  for (j = 0; j < NK; ++j) if (!(fabs((double)theta[j]) < SAMPLE_LIMIT)) break;
+  for (i = 0; i < NX && j == NK; ++i) if (!(fabs((double)xdot[i]) < SAMPLE_LIMIT)) break;
+  if (j < NK || i < NX) {
+    s->rejected_samples += 1;
+    if (err) *err = (real)INFINITY;
+    return 0;
+  }
   for (i = 0; i < NX; ++i) {
     real pred = 0;
     for (j = 0; j < NK; ++j) pred += s->Xi[i + NX * j] * theta[j];
@@ -539,7 +548,10 @@ static int control_update(state* s, const real* xt, int model_changed) {
 /* --- public -------------------------------------------------------------------------------- */
 void cartpole_sol_reset_episode(state* s, int reset_P) {
   int j;
-  if (reset_P) memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+  if (reset_P) {
+    memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+    s->rho_valid = 0;
+  }
   s->phase = 0;
   s->has_prev = 0;
   for (j = 0; j < NU; ++j) s->u[j] = 0;

@@ -13,9 +13,9 @@
  *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104728 reals, 17 pointers, 9 longs, 52 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838368 bytes with double on LP64 (x86-64, aarch64),
- *                 419456 with float.
+ *   state memory: 104728 reals, 17 pointers, 10 longs, 52 ints, 126 bytes;
+ *                 sizeof(cartpole_sol_state) = 838376 bytes with double on LP64 (x86-64, aarch64),
+ *                 419464 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -90,7 +90,7 @@ typedef struct {
   cartpole_real Xi_new[CARTPOLE_NX * CARTPOLE_NK];
   const cartpole_real* arg[CARTPOLE_SZ_ARG];
   cartpole_real* res[CARTPOLE_SZ_RES];
-  long db_total_added, fits, rejected_fits;
+  long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   /* 4-byte members */
   casadi_int iw[CARTPOLE_SZ_IW];

@@ -13,9 +13,9 @@
  *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO)
  *   LORENZ_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1379
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 16651 reals, 17 pointers, 9 longs, 36 ints, 78 bytes;
- *                 sizeof(lorenz_sol_state) = 133640 bytes with double on LP64 (x86-64, aarch64),
- *                 67040 with float.
+ *   state memory: 16651 reals, 17 pointers, 10 longs, 36 ints, 78 bytes;
+ *                 sizeof(lorenz_sol_state) = 133648 bytes with double on LP64 (x86-64, aarch64),
+ *                 67048 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.1, min_samples = 100, admit_tol = 0.01,
@@ -90,7 +90,7 @@ typedef struct {
   lorenz_real Xi_new[LORENZ_NX * LORENZ_NK];
   const lorenz_real* arg[LORENZ_SZ_ARG];
   lorenz_real* res[LORENZ_SZ_RES];
-  long db_total_added, fits, rejected_fits;
+  long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   /* 4-byte members */
   casadi_int iw[LORENZ_SZ_IW];

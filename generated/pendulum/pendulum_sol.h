@@ -13,9 +13,9 @@
  *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
  *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 5, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3213 reals, 13 pointers, 9 longs, 20 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 25992 bytes with double on LP64 (x86-64, aarch64),
- *                 13144 with float.
+ *   state memory: 3213 reals, 13 pointers, 10 longs, 20 ints, 30 bytes;
+ *                 sizeof(pendulum_sol_state) = 26000 bytes with double on LP64 (x86-64, aarch64),
+ *                 13152 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
@@ -90,7 +90,7 @@ typedef struct {
   pendulum_real Xi_new[PENDULUM_NX * PENDULUM_NK];
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
-  long db_total_added, fits, rejected_fits;
+  long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   /* 4-byte members */
   casadi_int iw[PENDULUM_SZ_IW];
