@@ -95,7 +95,9 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
     assert abs(d["J"][-1] - tr.J[-1]) <= tol * max(1.0, tr.J[-1])
     s = _summary(_run_example(exe, x0, quiet=True))
     py = ctrl.summary()
-    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("stiff_retries", "stiff_retries"),
+    for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("rejected_samples", "rejected_samples"),
+                  ("stiff_updates", "stiff_updates"),
+                  ("stiff_retries", "stiff_retries"),
                   ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates")):
         assert int(s[ck]) == py[k], f"{k}: C {s[ck]}, Python {py[k]}"
     return tr, ctrl, dx
@@ -176,7 +178,8 @@ def _call(lib, name, inputs, n_out):
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
     refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
-            "control": pr.control, "value": pr.value, "p_rk4": pr.rk4, "sol_update": pr.stepper(s.p_substeps)}
+            "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
+            "sol_update": pr.stepper(s.p_substeps)}
     assert set(refs) == set(FUNCTIONS)
     rng = np.random.default_rng(0)
     for trial in range(trials):
@@ -363,6 +366,30 @@ def test_online_identification_matches_python(tmp_path):
     assert 0 < sum(admitted_c) < 400                         # the admission rule rejected some samples
 
 
+def test_overflowing_samples_are_never_stored(tmp_path):
+    """As OnlineIdentifier.observe: a sample with an entry beyond 1e150 or not finite is refused
+    (admitted 0, error inf, rejected_samples + 1) and the normal equations stay finite."""
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    generate_files(render(pr, sy.settings, prefix="idt"), tmp_path)
+    lib = _shared_lib(tmp_path, "idt", "long shim_rej(idt_sol_state* s) { return s->rejected_samples; }\n")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_rej.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.idt_sol_init(state)
+    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10)
+    err = ctypes.c_double()
+    good = np.ones(pr.K)
+    for theta, xdot in ((good, np.array([1e151, 0.0])), (np.r_[np.inf, good[1:]], np.zeros(2)),
+                        (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
+        a_py, e_py = ident.observe(theta, xdot)
+        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p), xdot.ctypes.data_as(ctypes.c_void_p),
+                                  ctypes.byref(err))
+        assert bool(a_c) == a_py and (err.value == e_py or err.value == pytest.approx(e_py))
+    assert lib.shim_rej(state) == ident.rejected_samples == 3
+    assert lib.shim_db_size(state) == ident.db.size == 1
+
+
 def test_stlsq_fallback_minimum_norm(tmp_path):
     """An indefinite, numerically singular G: Cholesky fails in both, both take the minimum-norm solve."""
     import scipy.linalg as sla
@@ -408,16 +435,60 @@ def test_valgrind_no_errors_no_heap(pendulum_dir):
 
 # --- generated/ is what `solcasadi codegen` writes ---------------------------------------------
 def test_generated_folders_up_to_date():
-    folders = [name for name in SYSTEMS if os.path.isdir(os.path.join(ROOT, "generated", name))]
-    assert "pendulum" in folders
-    for name in folders:
+    """Every benchmark whose settings the C implements has generated/NAME, byte for byte what
+    `solcasadi codegen NAME` writes; the others have none, and codegen refuses them by name."""
+    from solcasadi.codegen import unsupported_settings
+    checked = []
+    for name in SYSTEMS:
         d = os.path.join(ROOT, "generated", name)
+        bad = unsupported_settings(get_system(name).settings)
+        if bad:
+            assert not os.path.isdir(d), f"generated/{name} exists but codegen refuses {bad}"
+            with pytest.raises(ParameterError, match="does not implement the setting.*" + re.escape(bad[0])):
+                render_system(name)
+            continue
+        assert os.path.isdir(d), f"generated/{name} is missing; run `solcasadi codegen {name} --out generated/{name}`"
         files = render_system(name)
         on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
         assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
         for fname, text in files.items():
             with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
                 assert fh.read() == text, f"generated/{name}/{fname} is out of date; rerun `solcasadi codegen {name}`"
+        checked.append(name)
+    assert {"pendulum", "lorenz", "cartpole"} <= set(checked)
+
+
+@pytest.mark.parametrize("name", ["lorenz", "cartpole"])
+def test_benchmark_closed_loop_matches_python(tmp_path, name):
+    """The committed generated/NAME, built with the strict flags, runs the same 10 s closed loop as
+    Python (states to 1e-6, same fits, admissions, stiff updates, retries, resets)."""
+    sy = get_system(name)
+    shutil.copytree(os.path.join(ROOT, "generated", name), tmp_path / name)
+    _make(tmp_path / name, f"{name}_example")
+    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+    _, ctrl, _ = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0)
+    assert ctrl.stats.stiff_updates > 0          # both benchmarks take the stiffness-chosen substeps
+
+
+def test_unsupported_settings_are_refused_by_name():
+    sy = get_system("pendulum")
+    for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
+                         ({"weight_sigma": 0.3}, "weight_sigma"), ({"early_model": "linear"}, "early_model"),
+                         ({"p_warm_time": 1.0}, "p_warm_time"), ({"prior_weight": 0.5}, "prior_weight")):
+        with pytest.raises(ParameterError, match=re.escape(word)):
+            render(sy.problem(), sy.settings.with_(**change))
+    # levers that only act together with another one are inert alone
+    render(sy.problem(), sy.settings.with_(smooth_window=3, forget_after=5, p_warm_step=0.1))
+
+
+def test_tanh_saturation_closed_loop_matches_python(tmp_path):
+    sy = get_system("pendulum")
+    pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.3, u_max=0.5)
+    st = sy.settings.with_(saturation="tanh")
+    generate(pr, str(tmp_path), st, prefix="pt", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    _make(tmp_path, "pt_example")
+    tr, _, _ = _compare_closed_loop(tmp_path / "pt_example", sy, pr, st, sy.paper_x0[0])
+    assert -0.3 < tr.u.min() < 0 < tr.u.max() < 0.5
 
 
 def test_cli_codegen_writes_the_same_files(tmp_path, capsys):
@@ -452,3 +523,122 @@ def test_errors():
     pr3 = SOLProblem(B.linear(3), 1, np.eye(3), 1.0)
     with pytest.raises(ParameterError, match="plant"):
         render(pr3, plant=other)
+
+
+# --- stiff P-ODE: substeps from the stiffness bound, plausibility retries, resets --------------
+_LOCKSTEP_SHIM = """
+double* shim_p({P}_sol_state* s) {{ return s->P; }}
+double* shim_xi_rw({P}_sol_state* s) {{ return s->Xi; }}
+void shim_learning({P}_sol_state* s, int on) {{ s->learning = on; }}
+long shim_counter({P}_sol_state* s, int k) {{
+  return k == 0 ? s->stiff_updates : k == 1 ? s->stiff_retries : k == 2 ? s->p_resets : s->control_updates;
+}}
+"""
+
+
+def _lockstep_lib(tmp_path, pr, st, prefix):
+    generate(pr, str(tmp_path), st, prefix=prefix)
+    lib = _shared_lib(tmp_path, prefix, _LOCKSTEP_SHIM.format(P=prefix))
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_p.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_counter.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    getattr(lib, f"{prefix}_sol_init")(state)
+    return lib, state
+
+
+def _lockstep(lib, state, prefix, pr, ctrl, xs_or_plant, nsteps, h=None):
+    """Feed the same x to the C controller and to ``ctrl`` each sample; P (relative to max|P|), u and the
+    counters must agree at every sample.  ``xs_or_plant``: a fixed x, or a Plant closing the loop on
+    Python's u.  Returns the C counters and the states visited."""
+    step = getattr(lib, f"{prefix}_sol_step")
+    plant = None if isinstance(xs_or_plant, (list, tuple, np.ndarray)) else xs_or_plant
+    x = np.array(xs_or_plant if plant is None else [0.3, 0.0], float)
+    uc, p = np.zeros(pr.m), pr.p
+    visited = []
+    for k in range(nsteps):
+        u = ctrl.step(x)
+        assert step(state, x.ctypes.data_as(ctypes.c_void_p), uc.ctypes.data_as(ctypes.c_void_p)) == 0
+        Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(p * p,)).reshape(p, p, order="F")
+        scale = max(np.abs(ctrl.P).max(), 1e-300)
+        assert np.abs(Pc - ctrl.P).max() <= 1e-9 * scale, f"P differs at sample {k}"
+        assert np.abs(uc - u).max() <= 1e-9 * max(1.0, np.abs(u).max()), f"u differs at sample {k}"
+        c = [lib.shim_counter(state, i) for i in range(4)]
+        py = [ctrl.stats.stiff_updates, ctrl.stats.stiff_retries, ctrl.stats.p_resets, ctrl.stats.control_updates]
+        assert c == py, f"counters (stiff_updates, stiff_retries, p_resets, control_updates) at sample {k}: C {c}, Python {py}"
+        visited.append(x.copy())
+        if plant is not None:
+            x = np.asarray(plant.step(x, u, k * h, h)[0]).ravel()
+    return c, np.array(visited)
+
+
+@pytest.mark.parametrize("b, case", [(1000.0, "stiff_fixed_point"), (0.0, "negative_diagonal")])
+def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
+    """A frozen model that makes the P-ODE stiff (as tests/test_controller.py): C chooses the same
+    substeps from p_stiffness as SOLController._advance_P and reaches the same P.
+    ``stiff_fixed_point``: ẋ = 1000 x + x u, where fixed substeps settle on a spurious fixed point;
+    ``negative_diagonal``: ẋ = 1000 x u, whose first RK4 step from P = 0 (rho = 0, one substep)
+    overshoots to a finite, bounded P with a negative diagonal, which must be redone finer."""
+    import control
+    from solcasadi import SOLSettings
+    from solcasadi import bases as B
+    import solcasadi.controller as C
+    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1)
+    Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
+    ctrl = SOLController(pr, st)
+    ctrl.identifier.Xi = Xi.copy()
+    ctrl.learning = False
+    lib, state = _lockstep_lib(tmp_path, pr, st, "stf")
+    np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
+    lib.shim_learning(state, 0)
+    rejected = []
+    orig = C._plausible
+
+    def spy(P, limit):
+        ok = orig(P, limit)
+        if not ok:
+            rejected.append(bool(np.isfinite(P).all() and np.abs(P).max() <= limit and np.diag(P).min() < 0))
+        return ok
+
+    C._plausible = spy
+    try:
+        counters, _ = _lockstep(lib, state, "stf", pr, ctrl, [0.5], 50)
+    finally:
+        C._plausible = orig
+    assert counters[0] > 0, "the case must need more substeps than p_substeps"
+    Acl, Bx = np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]])
+    _, S, _ = control.lqr(Acl, Bx, np.eye(1), np.eye(1))
+    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(1,))
+    assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)       # the true fixed point, in C too
+    if case == "negative_diagonal":
+        assert counters[1] >= 1 and rejected and all(rejected), "the retry must come from the negative diagonal"
+        assert counters[2] == 0
+
+
+@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets"])
+def test_stiff_closed_loop_steps_match_python(tmp_path, case):
+    """Learning on, a fast plant ẋ₂ = −400x₁ − 40x₂ + g u (the bound 2‖A_c‖∞ ≳ 900/s at dt = 10 ms).
+    ``stiff_substeps``: g = 100 and bases {1, x}, which represent the plant; nearly every update takes doubled substeps, and the
+    loop regulates.  ``retries_and_resets``: bases {x} (no constant: g u is not representable) and
+    g = 5000; the early models overflow RK4 even at the bound's substeps (retries) and twice all four
+    attempts fail (P reset to P₀).  1.2 s: later the normal equations of that case lose precision in
+    the FIFO downdates (Python and C alike, differently) and the runs part."""
+    import casadi as ca
+    from solcasadi import Plant, SOLSettings
+    from solcasadi import bases as B
+    g, bs, T = (100.0, B.constant(2) + B.linear(2), 3.0) if case == "stiff_substeps" else (5000.0, B.linear(2), 1.2)
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
+    pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
+    st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     explore_amplitude=0.5, explore_time=2.0, seed=3)
+    ctrl = SOLController(pr, st)
+    lib, state = _lockstep_lib(tmp_path, pr, st, "stc")
+    counters, X = _lockstep(lib, state, "stc", pr, ctrl, Plant(f, pr.Q, pr.R, pr.gamma), int(round(T / st.h)), st.h)
+    assert counters[0] > 0
+    if case == "stiff_substeps":
+        assert np.abs(X[-1]).max() < 1e-3
+    else:
+        assert counters[1] > 0 and counters[2] > 0
