@@ -18,7 +18,7 @@ from .systems import get_system
 __version__ = "0.1.0"
 
 __all__ = [
-    "bases", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
+    "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
     "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
     "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
 ]

@@ -330,7 +330,7 @@ def _markdown(s, out) -> str:
                      f"{_f(r['sol_online'], 3)}, {_f(r['sol_learned'], 3)} | {_f(r['lqr'], 3)} | "
                      f"{b['peak_abs_u']:.3g} | {PAPER_SECTION4.get(n, {}).get('objective', '')} |")
             if b["optimum_below_controllers"] is False:
-                L.append(f"| | | | | | | | | | | | | **J* above a controller's cost: a local optimum, not a bound** |")
+                L.append("| | | | | | | | | | | | | **J* above a controller's cost: a local optimum, not a bound** |")
         L.append("")
         L += ["### Identified models", "", "| system | ours (last episode) | paper |", "|---|---|---|"]
         for n, b in s["benchmarks"].items():

@@ -1,6 +1,5 @@
 """Save/load, C header, casadi/python-control export, LaTeX."""
 
-import os
 import re
 import shutil
 import subprocess

@@ -11,12 +11,12 @@ import io
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
 from solcasadi import bases as B
-from solcasadi.identify import Database, OnlineIdentifier, stlsq
+from solcasadi.identify import Database, stlsq
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import SOLProblem, SOLSettings, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
 from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
@@ -154,7 +154,6 @@ def test_input_bounds_hold_for_both_saturated_laws():
 def _toy_system():
     """A 3-state system built inline (not registered), to check the measurements are generic in n."""
     import casadi as ca
-    from dataclasses import replace
     from solcasadi.systems.base import System
 
     def dyn(x, u):
