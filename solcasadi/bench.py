@@ -246,24 +246,29 @@ def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | 
     return out
 
 
-def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2) -> dict:
-    """Wall time of a sweep on ``workers`` processes against the serial run, and that the results agree."""
+def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, repeat: int = 3) -> dict:
+    """Wall time of a sweep on ``workers`` processes against the serial run, and that the results agree.
+
+    Serial and pooled sweeps alternate ``repeat`` times and the medians are
+    compared, so a burst of load on the shared machine hits both sides alike.
+    """
     from .runner import sweep
-    a = sweep(system, seeds, 0, workers=1, with_lqr=False)
-    b = sweep(system, seeds, 0, workers=workers, with_lqr=False)
     strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
-    return {"system": system, "seeds": seeds, "workers": workers, "serial_s": a["wall_time"],
-            "parallel_s": b["wall_time"], "ratio": b["wall_time"] / a["wall_time"],
-            "identical": strip(a) == strip(b)}
+    serial, pooled, identical = [], [], True
+    for _ in range(repeat):
+        a = sweep(system, seeds, 0, workers=1, with_lqr=False)
+        b = sweep(system, seeds, 0, workers=workers, with_lqr=False)
+        serial.append(a["wall_time"])
+        pooled.append(b["wall_time"])
+        identical = identical and strip(a) == strip(b)
+    s, p = float(np.median(serial)), float(np.median(pooled))
+    return {"system": system, "seeds": seeds, "workers": workers, "repeat": repeat, "serial_s": s,
+            "parallel_s": p, "ratio": p / s, "identical": identical}
 
 
 def _one_blas_thread():
     """Both sides single-threaded: a BLAS thread pool fighting for 2 loaded cores distorts small solves."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        import contextlib
-        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
     return threadpool_limits(limits=1)
 
 

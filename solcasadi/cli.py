@@ -100,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--systems", nargs="+", choices=SYSTEMS, metavar="SYSTEM", help="default: all")
     b.add_argument("--repeat", type=_positive_int, default=30, help="timing batches per median (default 30)")
     b.add_argument("--scaling", action="store_true", help="also the P-update cost against p, beside RLS")
-    b.add_argument("--sweep", action="store_true", help="also a 20-seed pendulum sweep, 2 workers against serial")
+    b.add_argument("--sweep", action="store_true", help="also 20-seed pendulum and lorenz sweeps, 2 workers against serial")
     b.add_argument("--plot", metavar="DIR", help="write the scaling plot into DIR")
     b.add_argument("--json", action="store_true")
 
@@ -212,7 +212,7 @@ def _cmd_bench(a) -> int:
             os.makedirs(a.plot, exist_ok=True)
         res["scaling"] = scaling_study(plot=plot)
     if a.sweep:
-        res["sweep"] = sweep_speedup()
+        res["sweep"] = {name: sweep_speedup(name) for name in ("pendulum", "lorenz")}
     if a.json:
         print(json.dumps(res))
         return 0
@@ -242,9 +242,10 @@ def _cmd_bench(a) -> int:
         if sc.get("plot"):
             print(f"  wrote {sc['plot']}")
     if "sweep" in res:
-        sw = res["sweep"]
-        print(f"sweep of {sw['seeds']} pendulum seeds: {sw['workers']} workers {sw['parallel_s']:.1f} s vs serial "
-              f"{sw['serial_s']:.1f} s (×{sw['ratio']:.2f}); identical results: {sw['identical']}")
+        for name, sw in res["sweep"].items():
+            print(f"sweep of {sw['seeds']} {name} seeds (median of {sw['repeat']}): {sw['workers']} workers "
+                  f"{sw['parallel_s']:.2f} s vs serial {sw['serial_s']:.2f} s (×{sw['ratio']:.2f}); "
+                  f"identical results: {sw['identical']}")
     return 0
 
 

@@ -11,6 +11,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .controller import SOLController, SOLSettings
 from .exceptions import ParameterError
@@ -158,6 +159,15 @@ def _check_x0(system: System, x0) -> np.ndarray:
     return a
 
 
+def single_blas_thread():
+    """Pin BLAS to one thread in this process (the pool's initializer).
+
+    A seed's matrices are small; with two BLAS threads in each of two workers
+    on two cores the threads only contend, which measurably slowed the pool.
+    """
+    threadpool_limits(limits=1)
+
+
 def _sweep_one(args):
     name, seed, episodes, duration, with_lqr = args
     system = get_system(name)
@@ -198,12 +208,13 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
         rows = _sweep_dask(jobs, scheduler, bar)
         workers = len(rows) and _dask_workers(scheduler)
     elif workers == 1:
-        for j in jobs:
-            rows.append(_sweep_one(j))
-            if bar:
-                bar.update(1)
+        with threadpool_limits(limits=1):
+            for j in jobs:
+                rows.append(_sweep_one(j))
+                if bar:
+                    bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=single_blas_thread) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)
                 if bar:
