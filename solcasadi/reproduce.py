@@ -70,8 +70,10 @@ PROTOTYPE = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24
 ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
 #: IPOPT CPU seconds per J* solve, so heavy swing-ups cannot blow the time budget
-#: (a capped solve is reported as not converged, without ratios).
-OPT_CPU_TIME = 30.0
+#: (a capped solve is reported as not converged, without ratios).  The cartpole's
+#: swing-up, warm-started from the SOL trial, needs about 31 CPU s (104 iterations,
+#: seed 0), so 30 s just failed it.
+OPT_CPU_TIME = 90.0
 
 
 def _ratio(a, b):
