@@ -45,8 +45,9 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
   seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
 
-Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``): 20/20 within
-5 episodes, but only 4/20 in the first episode.
+Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``, on main): 19/20
+within 5 episodes, but only 5/20 in the first episode (44 % over 36 tuning seeds;
+ablations in docs/benchmarks_lorenz_cartpole.md).
 """
 
 from __future__ import annotations
