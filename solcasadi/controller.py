@@ -18,7 +18,7 @@ from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivat
 from .problem import SOLProblem
 from .readable import equations, value_function
 
-__all__ = ["SOLSettings", "SOLController", "SATURATIONS"]
+__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns"]
 
 SATURATIONS = ("clip", "tanh")
 
@@ -201,6 +201,26 @@ def _plausible(P: np.ndarray, limit: float) -> bool:
     return big <= limit and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
 
 
+def early_columns(problem: SOLProblem, settings: SOLSettings):
+    """The regressor mask of ``settings.early_model`` for ``problem`` (None for 'full').
+
+    'linear': the columns x_i of W and 1·u_j of W_j (the linear model ẋ = A x + Σ b_j u_j).
+    Shared by :class:`SOLController` and the generated C (:mod:`solcasadi.codegen`).
+    """
+    if settings.early_model == "full":
+        return None
+    pr = problem
+    mask = np.zeros(pr.K, dtype=bool)
+    mask[pr.linear_indices] = True                      # x_i in W
+    names = pr.bases.names
+    if "1" not in names:
+        raise ParameterError("early_model='linear' needs the constant basis 1 (for the u_j columns)")
+    c = names.index("1")
+    for j in range(pr.m):
+        mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
+    return mask
+
+
 class SOLController:
     """The online SOL controller.
 
@@ -270,18 +290,7 @@ class SOLController:
 
     def _early_columns(self):
         """The regressor mask of ``early_model`` (None: all columns)."""
-        if self.settings.early_model == "full":
-            return None
-        pr = self.problem
-        mask = np.zeros(pr.K, dtype=bool)
-        mask[pr.linear_indices] = True                      # x_i in W
-        names = pr.bases.names
-        if "1" not in names:
-            raise ParameterError("early_model='linear' needs the constant basis 1 (for the u_j columns)")
-        c = names.index("1")
-        for j in range(pr.m):
-            mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
-        return mask
+        return early_columns(self.problem, self.settings)
 
     # --- run-time API ---------------------------------------------------------
     @property

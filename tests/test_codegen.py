@@ -81,24 +81,26 @@ def _summary(line):
     return {k: v for k, v in re.findall(r"(\w+)=(\S+)", line)}
 
 
-def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6):
-    d = _run_example(exe, x0)
+def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=10.0, u_relative=False):
+    d = _run_example(exe, x0, duration)
     ctrl = SOLController(problem, settings)
-    tr = simulate(system.plant(), ctrl, x0, 10.0, h=settings.h, domain=system.domain,
+    tr = simulate(system.plant(), ctrl, x0, duration, h=settings.h, domain=system.domain,
                   exact_derivative=settings.derivative == "exact")
     X = np.column_stack([d[f"x{i + 1}"] for i in range(system.n)])
     U = np.column_stack([d[f"u{j + 1}"] for j in range(system.m)])[:-1]
     assert X.shape == tr.x.shape, "C and Python stopped at different samples"
     dx = np.abs(X - tr.x).max()
     assert dx <= tol, f"C closed loop differs from Python by {dx:.3g} in the states"
-    assert np.abs(U - tr.u).max() <= tol
+    du = np.abs(U - tr.u).max()
+    assert du <= tol * (max(1.0, np.abs(tr.u).max()) if u_relative else 1.0), f"u differs by {du:.3g}"
     assert abs(d["J"][-1] - tr.J[-1]) <= tol * max(1.0, tr.J[-1])
-    s = _summary(_run_example(exe, x0, quiet=True))
-    py = ctrl.summary()
+    s = _summary(_run_example(exe, x0, duration, quiet=True))
+    py = dict(ctrl.summary(), warm_starts=ctrl.stats.extra.get("warm_starts", 0))
     for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("rejected_samples", "rejected_samples"),
                   ("stiff_updates", "stiff_updates"),
                   ("stiff_retries", "stiff_retries"),
-                  ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates")):
+                  ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates"),
+                  ("warm_starts", "warm_starts")):
         assert int(s[ck]) == py[k], f"{k}: C {s[ck]}, Python {py[k]}"
     return tr, ctrl, dx
 
@@ -433,6 +435,21 @@ def test_valgrind_no_errors_no_heap(pendulum_dir):
     assert "samples=2000" in r.stderr
 
 
+def test_valgrind_double_pendulum_no_errors_no_heap(tmp_path):
+    """The committed double pendulum (1.3 MB state, on main's stack) through its first fit and warm start."""
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind is not installed, so memory errors and heap use cannot be checked")
+    shutil.copytree(os.path.join(ROOT, "generated", "double_pendulum"), tmp_path / "dp")
+    _make(tmp_path / "dp", "double_pendulum_example")
+    x0 = [repr(float(v)) for v in get_system("double_pendulum").sample_x0(0)]
+    r = subprocess.run(["valgrind", "--error-exitcode=1", str(tmp_path / "dp" / "double_pendulum_example"), "-q", "0.4",
+                        *x0], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "ERROR SUMMARY: 0 errors" in r.stderr
+    assert re.search(r"total heap usage: 0 allocs, 0 frees, 0 bytes allocated", r.stderr), r.stderr[-1000:]
+    assert "samples=400" in r.stderr and "warm_starts=1" in r.stderr
+
+
 # --- generated/ is what `solcasadi codegen` writes ---------------------------------------------
 def test_generated_folders_up_to_date():
     """Every benchmark whose settings the C implements has generated/NAME, byte for byte what
@@ -455,7 +472,7 @@ def test_generated_folders_up_to_date():
             with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
                 assert fh.read() == text, f"generated/{name}/{fname} is out of date; rerun `solcasadi codegen {name}`"
         checked.append(name)
-    assert {"pendulum", "lorenz", "cartpole"} <= set(checked)
+    assert {"pendulum", "lorenz", "cartpole", "double_pendulum"} <= set(checked)
 
 
 @pytest.mark.parametrize("name", ["lorenz", "cartpole"])
@@ -470,11 +487,87 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
     assert ctrl.stats.stiff_updates > 0          # both benchmarks take the stiffness-chosen substeps
 
 
+def test_double_pendulum_closed_loop_matches_python(tmp_path):
+    """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
+    the early linear model, row weights exp(-|x|^2/0.3^2), a 5 s P warm start at the first fit)
+    runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
+    States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~100 N here).  Not bit-identical: the
+    fits are ill-conditioned (cond ~ 1e9 in normalised columns), so C's and LAPACK's Cholesky
+    differ by ~4e-9 relative in Xi and the runs drift apart slowly."""
+    sy = get_system("double_pendulum")
+    shutil.copytree(os.path.join(ROOT, "generated", "double_pendulum"), tmp_path / "dp")
+    _make(tmp_path / "dp", "double_pendulum_example")
+    _, ctrl, _ = _compare_closed_loop(tmp_path / "dp" / "double_pendulum_example", sy, sy.problem(), sy.settings,
+                                      sy.sample_x0(0), duration=0.5, u_relative=True)
+    assert ctrl.stats.extra.get("warm_starts") == 1 and ctrl.identifier.fits >= 5
+    assert ctrl.stats.stiff_updates > 0
+
+
+_DP_SHIM = """
+double* shim_p(double_pendulum_sol_state* s) { return s->P; }
+void shim_hold_u(double_pendulum_sol_state* s, const double* u) { s->u[0] = u[0]; }
+long shim_counter(double_pendulum_sol_state* s, int k) {
+  return k == 0 ? s->stiff_updates : k == 1 ? s->stiff_retries : k == 2 ? s->p_resets : k == 3 ? s->control_updates
+       : k == 4 ? s->fits : k == 5 ? s->warm_starts : s->db_total_added;
+}
+"""
+
+
+def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
+    """C and SOLController on the same data: the same x every sample (the plant driven by Python's
+    u) and the same held input (Python's u is written into the C state after each step, so both
+    regressions see identical rows), through the first episode until the pendulum leaves D (1.1 s)
+    and 0.3 s of a second one after reset_episode(reset_P=True), which restarts P from P0 and
+    warm-starts it again.  Each sample: P to 1e-6 relative to max|P| and u to 1e-6 relative to the
+    largest |u| so far (measured: 6.6e-8 and 2e-8; the fits have cond ~ 1e9 in normalised columns,
+    so C's and LAPACK's Cholesky differ by ~1e-8 relative in Xi), and the counters (stiff updates,
+    retries, resets, updates, fits, warm starts, admissions) equal.  Without the shared held input
+    the u differences enter the next rows and the fits amplify them (1e-4 relative by 0.4 s)."""
+    sy = get_system("double_pendulum")
+    pr, st, plant = sy.problem(), sy.settings, sy.plant()
+    shutil.copytree(os.path.join(ROOT, "generated", "double_pendulum"), tmp_path / "dp")
+    lib = _shared_lib(tmp_path / "dp", "double_pendulum", _DP_SHIM)
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_p.restype = ctypes.POINTER(ctypes.c_double)
+    lib.shim_counter.restype = ctypes.c_long
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.double_pendulum_sol_init(state)
+    ctrl = SOLController(pr, st)
+    lo, hi = sy.domain
+    x, uc, p = sy.sample_x0(0), np.zeros(1), pr.p
+    restart_at, worst, u_scale = None, 0.0, 1.0
+    for k in range(3000):
+        u = ctrl.step(x)
+        assert lib.double_pendulum_sol_step(state, x.ctypes.data_as(ctypes.c_void_p),
+                                            uc.ctypes.data_as(ctypes.c_void_p)) == 0
+        Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(p * p,)).reshape(p, p, order="F")
+        u_scale = max(u_scale, np.abs(u).max())
+        dP = np.abs(Pc - ctrl.P).max() / max(np.abs(ctrl.P).max(), 1e-300)
+        du = np.abs(uc - u).max() / u_scale
+        worst = max(worst, dP, du)
+        assert dP <= 1e-6 and du <= 1e-6, f"sample {k}: P differs by {dP:.3g}, u by {du:.3g} (relative)"
+        c = [lib.shim_counter(state, i) for i in range(7)]
+        py = [ctrl.stats.stiff_updates, ctrl.stats.stiff_retries, ctrl.stats.p_resets, ctrl.stats.control_updates,
+              ctrl.identifier.fits, ctrl.stats.extra.get("warm_starts", 0), ctrl.identifier.db.total_added]
+        assert c == py, f"counters at sample {k}: C {c}, Python {py}"
+        lib.shim_hold_u(state, u.ctypes.data_as(ctypes.c_void_p))
+        x = np.asarray(plant.step(x, u, k * st.h, st.h)[0]).ravel()
+        if restart_at is None and (np.any(x < lo) or np.any(x > hi)):
+            restart_at = k
+            x = sy.sample_x0(1)
+            ctrl.reset_episode(reset_P=True)
+            lib.double_pendulum_sol_reset_episode(state, 1)
+        elif restart_at is not None and k >= restart_at + 300:
+            break
+    assert restart_at is not None, "the first episode was expected to leave D (seed 0 falls at ~1.1 s)"
+    assert ctrl.stats.extra["warm_starts"] == 2 and ctrl.stats.stiff_updates > 0
+    assert worst > 0      # not bit-identical (the ill-conditioned fits), and the check would see it
+
+
 def test_unsupported_settings_are_refused_by_name():
     sy = get_system("pendulum")
     for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
-                         ({"weight_sigma": 0.3}, "weight_sigma"), ({"early_model": "linear"}, "early_model"),
-                         ({"p_warm_time": 1.0}, "p_warm_time"), ({"prior_weight": 0.5}, "prior_weight")):
+                         ({"prior_weight": 0.5}, "prior_weight")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
     # levers that only act together with another one are inert alone

@@ -34,6 +34,13 @@ typedef cartpole_sol_state state;
 #define EXPLORE_TIME 2.0
 #define N_SINES 5
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
+#define EARLY_ON 0 /* early_model 'linear' with early_samples > 0 */
+#define EARLY_SAMPLES 0LL
+#define WEIGHT_ON 0
+#define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */
+#define WARM_ON 0
+#define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
+#define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
 
 static const real X_REF[NX] = {
   0.0, 0.0, 0.0, 0.0};
@@ -149,6 +156,12 @@ static const real P_INIT[NP * NP] = {
   0.0, 0.0, 0.0, 0.0,
   0.0, 0.0, 0.0, 0.0,
   0.0};
+#if EARLY_ON
+static const unsigned char EARLY_COLS[NK] = {
+  0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.early_columns */
+#endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
   10.0};
@@ -278,7 +291,7 @@ static real norm2(const real* v, int n) {
   return sqrt(acc);
 }
 
-int cartpole_sol_observe(state* s, const real* theta, const real* xdot, real* err) {
+int cartpole_sol_observe_weighted(state* s, const real* theta, const real* xdot, real w, real* err) {
   int i, j, admit;
   real e = 0, ny;
   /* a non-finite sample, or one whose square would overflow Theta'Theta, is never stored */
@@ -299,11 +312,22 @@ int cartpole_sol_observe(state* s, const real* theta, const real* xdot, real* er
   if (ny < (real)ADMIT_FLOOR) ny = (real)ADMIT_FLOOR;
   admit = s->db_size < MIN_SAMPLES || s->fits == 0 || e > (real)ADMIT_TOL * ny;
   if (admit) {
-    db_add(s, theta, xdot);
+    if (w != 1) { /* the row times sqrt(w): weighted least squares on the same normal equations */
+      real sw = sqrt(w);
+      for (j = 0; j < NK; ++j) s->tw[j] = theta[j] * sw;
+      for (i = 0; i < NX; ++i) s->yw[i] = xdot[i] * sw;
+      db_add(s, s->tw, s->yw);
+    } else {
+      db_add(s, theta, xdot);
+    }
     s->dirty = 1;
   }
   if (err) *err = e;
   return admit;
+}
+
+int cartpole_sol_observe(state* s, const real* theta, const real* xdot, real* err) {
+  return cartpole_sol_observe_weighted(s, theta, xdot, 1, err);
 }
 
 /* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: fails on a pivot <= 0. */
@@ -408,7 +432,7 @@ static void solve_active(state* s, int na, int out) {
   for (a = 0; a < na; ++a) s->c[s->idx[a]] = s->coef[a];
 }
 
-void cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+void cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
   int i, j, it, na;
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
@@ -417,7 +441,7 @@ void cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
     if (s->ds[j] > dmax) dmax = s->ds[j];
   }
   for (j = 0; j < NK; ++j) {
-    s->usable[j] = s->ds[j] > (real)1e-12 * (dmax > 1 ? dmax : 1);
+    s->usable[j] = s->ds[j] > (real)1e-12 * (dmax > 1 ? dmax : 1) && (!columns || columns[j]);
     if (!s->usable[j]) s->ds[j] = 1;
   }
   for (j = 0; j < NK; ++j) {
@@ -447,11 +471,19 @@ void cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
   }
 }
 
+void cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+  cartpole_sol_stlsq_columns(s, G, B, 0, Xi);
+}
+
 int cartpole_sol_fit(state* s) {
   int k;
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
+#if EARLY_ON
+  cartpole_sol_stlsq_columns(s, s->G, s->B, (long long)s->db_total_added < EARLY_SAMPLES ? EARLY_COLS : 0, s->Xi_new);
+#else
   cartpole_sol_stlsq(s, s->G, s->B, s->Xi_new);
+#endif
   for (k = 0; k < NX * NK; ++k) {
     if (!isfinite(s->Xi_new[k])) {
       s->rejected_fits += 1;
@@ -521,6 +553,23 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   return rc ? CARTPOLE_SOL_ERR_CASADI : 0;
 }
 
+/* controller._warm_start: WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */
+static int warm_start(state* s, const real* xt) {
+  long k, resets = s->p_resets;
+  int rc;
+  s->warm_pending = 0;
+  for (k = 0; k < WARM_STEPS; ++k) {
+    rc = advance_P(s, xt, (real)WARM_DT, k == 0, s->ua);
+    if (rc) return rc;
+    if (s->p_resets > resets) {
+      s->warm_start_stopped += 1;
+      break;
+    }
+  }
+  s->warm_starts += 1;
+  return 0;
+}
+
 static int control_update(state* s, const real* xt, int model_changed) {
   int j, rc = 0, finite = 1;
   real e[NU];
@@ -551,6 +600,7 @@ void cartpole_sol_reset_episode(state* s, int reset_P) {
   if (reset_P) {
     memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
     s->rho_valid = 0;
+    s->warm_pending = WARM_ON && s->fits > 0;
   }
   s->phase = 0;
   s->has_prev = 0;
@@ -569,6 +619,7 @@ void cartpole_sol_init(state* s) {
 
 int cartpole_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
   int i, rc;
+  real w = 1;
   for (i = 0; i < NX; ++i) {
     if (!isfinite(x[i])) {
       memcpy(u, s->u, sizeof(real) * NU);
@@ -602,10 +653,27 @@ int cartpole_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
       }
     }
     if (call_theta(s, s->xs, s->u, s->theta)) return CARTPOLE_SOL_ERR_CASADI;
-    cartpole_sol_observe(s, s->theta, s->yd, &s->last_error);
+#if WEIGHT_ON
+    { /* row weight by closeness of the paired state */
+      real q = 0;
+      for (i = 0; i < NX; ++i) q += s->xs[i] * s->xs[i];
+      w = exp(-q / (real)WEIGHT_SIGMA2);
+    }
+#endif
+    cartpole_sol_observe_weighted(s, s->theta, s->yd, w, &s->last_error);
   }
   if (s->phase == 0) {
-    int changed = s->learning ? cartpole_sol_fit(s) : 0;
+    int changed = 0;
+    if (s->learning) {
+      int first = s->fits == 0;
+      changed = cartpole_sol_fit(s);
+      if (changed && first && WARM_ON) s->warm_pending = 1;
+    }
+    if (s->warm_pending && s->adapt_P) {
+      rc = warm_start(s, s->xt);
+      if (rc) return rc;
+      changed = 1; /* P moved a long way: refresh the stiffness bound */
+    }
     rc = control_update(s, s->xt, changed);
     if (rc) return rc;
   }

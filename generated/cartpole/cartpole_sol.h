@@ -13,15 +13,23 @@
  *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104728 reals, 17 pointers, 10 longs, 52 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838376 bytes with double on LP64 (x86-64, aarch64),
- *                 419464 with float.
+ *   state memory: 104774 reals, 17 pointers, 12 longs, 53 ints, 126 bytes;
+ *                 sizeof(cartpole_sol_state) = 838768 bytes with double on LP64 (x86-64, aarch64),
+ *                 419672 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0001, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 10.0 for 2.0 s (seed 0),
- * saturation 'clip'.
+ * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0,
+ * p_warm_time = 0.0 (p_warm_step = 0.02).
+ *
+ * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state;
+ * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
+ * updates of p_warm_time / 1, at the first accepted fit and at the start of an episode
+ * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
@@ -88,14 +96,16 @@ typedef struct {
   cartpole_real Gs[CARTPOLE_NK * CARTPOLE_NK], Bs[CARTPOLE_NK * CARTPOLE_NX], ds[CARTPOLE_NK];
   cartpole_real A[CARTPOLE_NK * CARTPOLE_NK], EV[CARTPOLE_NK * CARTPOLE_NK], r[CARTPOLE_NK], c[CARTPOLE_NK], coef[CARTPOLE_NK];
   cartpole_real Xi_new[CARTPOLE_NX * CARTPOLE_NK];
+  cartpole_real tw[CARTPOLE_NK], yw[CARTPOLE_NX];     /* a weighted row */
   const cartpole_real* arg[CARTPOLE_SZ_ARG];
   cartpole_real* res[CARTPOLE_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   /* 4-byte members */
   casadi_int iw[CARTPOLE_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;
-  int db_size, db_head, db_updates, dirty;
+  int db_size, db_head, db_updates, dirty, warm_pending;
   int idx[CARTPOLE_NK];
   /* bytes */
   unsigned char usable[CARTPOLE_NK], active[CARTPOLE_NK], new_active[CARTPOLE_NK];
@@ -118,11 +128,17 @@ int cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const 
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int cartpole_sol_observe(cartpole_sol_state* s, const cartpole_real* theta, const cartpole_real* xdot, cartpole_real* err);
+/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
+int cartpole_sol_observe_weighted(cartpole_sol_state* s, const cartpole_real* theta, const cartpole_real* xdot, cartpole_real w,
+                             cartpole_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int cartpole_sol_fit(cartpole_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
  * uses the work arrays of s (G, B, Xi must not alias them). */
 void cartpole_sol_stlsq(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, cartpole_real* Xi);
+/* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
+void cartpole_sol_stlsq_columns(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, const unsigned char* columns,
+                           cartpole_real* Xi);
 
 #ifdef __cplusplus
 }

@@ -81,10 +81,10 @@ int main(int argc, char** argv) {
     fprintf(stderr, "stop=%s samples=%ld J=%.17g x=", stop, k_end, (double)J);
     for (i = 0; i < NX; ++i) fprintf(stderr, "%s%.17g", i ? "," : "", (double)x[i]);
     fprintf(stderr, " fits=%ld db=%d admitted=%ld rejected_samples=%ld control_updates=%ld stiff_updates=%ld stiff_retries=%ld p_resets=%ld"
-            " nonfinite_u=%ld\n",
+            " nonfinite_u=%ld warm_starts=%ld\n",
             ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.rejected_samples, ctrl.control_updates, ctrl.stiff_updates, ctrl.stiff_retries,
             ctrl.p_resets,
-            ctrl.nonfinite_u);
+            ctrl.nonfinite_u, ctrl.warm_starts);
   }
   return 0;
 }

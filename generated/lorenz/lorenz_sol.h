@@ -13,15 +13,23 @@
  *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO)
  *   LORENZ_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1379
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 16651 reals, 17 pointers, 10 longs, 36 ints, 78 bytes;
- *                 sizeof(lorenz_sol_state) = 133648 bytes with double on LP64 (x86-64, aarch64),
- *                 67048 with float.
+ *   state memory: 16680 reals, 17 pointers, 12 longs, 37 ints, 78 bytes;
+ *                 sizeof(lorenz_sol_state) = 133904 bytes with double on LP64 (x86-64, aarch64),
+ *                 67184 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.1, min_samples = 100, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
- * saturation 'clip'.
+ * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0,
+ * p_warm_time = 0.0 (p_warm_step = 0.02).
+ *
+ * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state;
+ * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
+ * updates of p_warm_time / 1, at the first accepted fit and at the start of an episode
+ * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
@@ -88,14 +96,16 @@ typedef struct {
   lorenz_real Gs[LORENZ_NK * LORENZ_NK], Bs[LORENZ_NK * LORENZ_NX], ds[LORENZ_NK];
   lorenz_real A[LORENZ_NK * LORENZ_NK], EV[LORENZ_NK * LORENZ_NK], r[LORENZ_NK], c[LORENZ_NK], coef[LORENZ_NK];
   lorenz_real Xi_new[LORENZ_NX * LORENZ_NK];
+  lorenz_real tw[LORENZ_NK], yw[LORENZ_NX];     /* a weighted row */
   const lorenz_real* arg[LORENZ_SZ_ARG];
   lorenz_real* res[LORENZ_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   /* 4-byte members */
   casadi_int iw[LORENZ_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;
-  int db_size, db_head, db_updates, dirty;
+  int db_size, db_head, db_updates, dirty, warm_pending;
   int idx[LORENZ_NK];
   /* bytes */
   unsigned char usable[LORENZ_NK], active[LORENZ_NK], new_active[LORENZ_NK];
@@ -118,11 +128,17 @@ int lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int lorenz_sol_observe(lorenz_sol_state* s, const lorenz_real* theta, const lorenz_real* xdot, lorenz_real* err);
+/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
+int lorenz_sol_observe_weighted(lorenz_sol_state* s, const lorenz_real* theta, const lorenz_real* xdot, lorenz_real w,
+                             lorenz_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int lorenz_sol_fit(lorenz_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
  * uses the work arrays of s (G, B, Xi must not alias them). */
 void lorenz_sol_stlsq(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, lorenz_real* Xi);
+/* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
+void lorenz_sol_stlsq_columns(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, const unsigned char* columns,
+                           lorenz_real* Xi);
 
 #ifdef __cplusplus
 }

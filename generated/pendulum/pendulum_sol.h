@@ -13,15 +13,23 @@
  *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
  *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 5, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3213 reals, 13 pointers, 10 longs, 20 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 26000 bytes with double on LP64 (x86-64, aarch64),
- *                 13152 with float.
+ *   state memory: 3225 reals, 13 pointers, 12 longs, 21 ints, 30 bytes;
+ *                 sizeof(pendulum_sol_state) = 26120 bytes with double on LP64 (x86-64, aarch64),
+ *                 13224 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 0.5 for 1.0 s (seed 0),
- * saturation 'clip'.
+ * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0,
+ * p_warm_time = 0.0 (p_warm_step = 0.02).
+ *
+ * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state;
+ * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
+ * updates of p_warm_time / 1, at the first accepted fit and at the start of an episode
+ * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
@@ -88,14 +96,16 @@ typedef struct {
   pendulum_real Gs[PENDULUM_NK * PENDULUM_NK], Bs[PENDULUM_NK * PENDULUM_NX], ds[PENDULUM_NK];
   pendulum_real A[PENDULUM_NK * PENDULUM_NK], EV[PENDULUM_NK * PENDULUM_NK], r[PENDULUM_NK], c[PENDULUM_NK], coef[PENDULUM_NK];
   pendulum_real Xi_new[PENDULUM_NX * PENDULUM_NK];
+  pendulum_real tw[PENDULUM_NK], yw[PENDULUM_NX];     /* a weighted row */
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   /* 4-byte members */
   casadi_int iw[PENDULUM_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;
-  int db_size, db_head, db_updates, dirty;
+  int db_size, db_head, db_updates, dirty, warm_pending;
   int idx[PENDULUM_NK];
   /* bytes */
   unsigned char usable[PENDULUM_NK], active[PENDULUM_NK], new_active[PENDULUM_NK];
@@ -118,11 +128,17 @@ int pendulum_sol_step_xdot(pendulum_sol_state* s, const pendulum_real* x, const 
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int pendulum_sol_observe(pendulum_sol_state* s, const pendulum_real* theta, const pendulum_real* xdot, pendulum_real* err);
+/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
+int pendulum_sol_observe_weighted(pendulum_sol_state* s, const pendulum_real* theta, const pendulum_real* xdot, pendulum_real w,
+                             pendulum_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int pendulum_sol_fit(pendulum_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
  * uses the work arrays of s (G, B, Xi must not alias them). */
 void pendulum_sol_stlsq(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, pendulum_real* Xi);
+/* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
+void pendulum_sol_stlsq_columns(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, const unsigned char* columns,
+                           pendulum_real* Xi);
 
 #ifdef __cplusplus
 }

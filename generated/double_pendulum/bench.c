@@ -1,0 +1,129 @@
+/* bench.c: time the generated controller 'double_pendulum' (make bench).
+ * 1. full double_pendulum_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples
+ *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
+ * 2. the P step + control law (double_pendulum_sol_update: p_substeps RK4 steps of P, then u and V)
+ *    on the learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each).
+ * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <math.h>
+
+#include "double_pendulum_sol.h"
+#include "double_pendulum_funcs.h"
+#include "double_pendulum_plant.h"
+
+#define NX DOUBLE_PENDULUM_NX
+#define NU DOUBLE_PENDULUM_NU
+#define NSTEP 20000
+#define NBATCH 200
+#define NREP 100
+
+static const double X0_DEFAULT[NX] = {
+  0.0, -0.04604265724722594, -0.09180529521276107, 0.0,
+  0.0, 0.0};
+static const double H = 0.001;
+static const double D_LOW[NX] = {
+  -5.0, -0.6, -0.6, -10.0,
+  -10.0, -10.0};
+static const double D_HIGH[NX] = {
+  5.0, 0.6, 0.6, 10.0,
+  10.0, 10.0};
+
+static double now_us(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec * 1e6 + (double)ts.tv_nsec * 1e-3;
+}
+
+static int cmp(const void* a, const void* b) {
+  double x = *(const double*)a, y = *(const double*)b;
+  return (x > y) - (x < y);
+}
+
+static double median(double* v, int n) {
+  qsort(v, (size_t)n, sizeof(double), cmp);
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+static void plant_step(const double_pendulum_real* x, const double_pendulum_real* u, double_pendulum_real t, double_pendulum_real h, double_pendulum_real* xn, double_pendulum_real* dJ) {
+  const double_pendulum_real* arg[4];
+  double_pendulum_real* res[2];
+  casadi_int iw[1];
+  double_pendulum_real w[61];
+  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
+  res[0] = xn; res[1] = dJ;
+  double_pendulum_plant_rk4(arg, res, iw, w, 0);
+}
+
+int main(void) {
+  static double_pendulum_sol_state ctrl; /* static here only to keep large states off the stack of the bench */
+  double_pendulum_real x[NX], xn[NX], u[NU], dJ, dt = (double_pendulum_real)0.1, Pn[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP], uu[NU], V, rho;
+  double* all = malloc(sizeof(double) * NSTEP);
+  double* ctl = malloc(sizeof(double) * NSTEP);
+  double* idf = malloc(sizeof(double) * NSTEP);
+  double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
+  int i, nc = 0, ni = 0, restarts = 0, nrep;
+  long k;
+  const double_pendulum_real* arg[DOUBLE_PENDULUM_SZ_ARG];
+  double_pendulum_real* res[DOUBLE_PENDULUM_SZ_RES];
+  if (!all || !ctl || !idf) return 1;
+  double_pendulum_sol_init(&ctrl);
+  for (i = 0; i < NX; ++i) x[i] = (double_pendulum_real)X0_DEFAULT[i];
+  for (k = 0; k < NSTEP; ++k) {
+    int phase = ctrl.phase;
+    t0 = now_us();
+    double_pendulum_sol_step(&ctrl, x, u);
+    t1 = now_us();
+    all[k] = t1 - t0;
+    if (phase == 0) ctl[nc++] = t1 - t0; else idf[ni++] = t1 - t0;
+    tsum += t1 - t0;
+    if (t1 - t0 > tmax) tmax = t1 - t0;
+    plant_step(x, u, (double_pendulum_real)((double)k * H), (double_pendulum_real)H, xn, &dJ);
+    memcpy(x, xn, sizeof(x));
+    for (i = 0; i < NX; ++i) {
+      if (!isfinite(x[i]) || x[i] < D_LOW[i] || x[i] > D_HIGH[i]) { /* left D: restart the plant, keep learning */
+        for (i = 0; i < NX; ++i) x[i] = (double_pendulum_real)X0_DEFAULT[i];
+        double_pendulum_sol_reset_episode(&ctrl, 1);
+        restarts += 1;
+        break;
+      }
+    }
+  }
+  for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
+    t0 = now_us();
+    arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
+    res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
+    double_pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+    batch[i] = now_us() - t0;
+  }
+  nrep = (int)(50.0 / median(batch, 21));
+  if (nrep < 1) nrep = 1;
+  if (nrep > NREP) nrep = NREP;
+  for (i = 0; i < NBATCH; ++i) {
+    int r;
+    t0 = now_us();
+    for (r = 0; r < nrep; ++r) {
+      arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
+      res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
+      double_pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+      sink += (double)uu[0];
+    }
+    t1 = now_us();
+    batch[i] = (t1 - t0) / nrep;
+  }
+  printf("system double_pendulum (%s)\n", sizeof(double_pendulum_real) == sizeof(float) ? "float" : "double");
+  printf("sizeof(double_pendulum_sol_state) = %lu bytes\n", (unsigned long)sizeof(double_pendulum_sol_state));
+  printf("P step + control law (double_pendulum_sol_update), median of %d batches of %d calls: %.3f us\n", NBATCH, nrep,
+         median(batch, NBATCH));
+  printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
+         median(all, NSTEP), tsum / NSTEP, tmax);
+  printf("  control-update samples (%d): median %.3f us; identification-only samples (%d): median %.3f us\n",
+         nc, median(ctl, nc), ni, median(idf, ni));
+  printf("  fits %ld, database %d, plant restarts %d (checksum %g)\n", ctrl.fits, ctrl.db_size, restarts, sink);
+  free(all); free(ctl); free(idf);
+  return 0;
+}
