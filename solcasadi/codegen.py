@@ -49,7 +49,8 @@ from .problem import SOLProblem
 __all__ = ["render", "render_system", "generate", "generate_system", "FUNCTIONS"]
 
 #: The CasADi functions generated for the controller, in file order.
-FUNCTIONS = ("phi", "dphi", "theta", "model", "p_rhs", "control", "value", "p_stiffness", "p_rk4", "sol_update")
+FUNCTIONS = ("phi", "dphi", "theta", "model", "p_terms", "p_rhs", "control", "value", "p_stiffness", "p_rk4",
+             "sol_update")
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _VERSION = "0.1.0"
@@ -106,6 +107,11 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
           (("phi", "phi"), ("dphi", "dphi"), ("theta", "theta"), ("model", "model"),
            ("control", "control"), ("value", "value"), ("p_stiffness", "stiffness"))}
     fs["p_rhs"] = _symmetric_rhs(problem, f"{prefix}_p_rhs")
+    # the per-update terms of the loop P step (G sparse as dPhi/dx; W, g, Phi dense for the loops)
+    xs, Xis = problem.terms.sx_in()
+    G, W, g, phi = problem.terms.call([xs, Xis])
+    fs["p_terms"] = ca.Function(f"{prefix}_p_terms", [xs, Xis], [G, ca.densify(W), ca.densify(g), ca.densify(phi)],
+                                problem.terms.name_in(), problem.terms.name_out())
     n, p, K = problem.n, problem.p, problem.K
     xm, Pm, Xim, dt = ca.MX.sym("x", n), ca.MX.sym("P", p, p), ca.MX.sym("Xi", n, K), ca.MX.sym("dt")
     rhs = fs["p_rhs"]
@@ -194,6 +200,32 @@ def _array(values, per_line: int = 4, indent: str = "  ") -> str:
         vals = ["0.0"]
     rows = [", ".join(vals[k:k + per_line]) for k in range(0, len(vals), per_line)]
     return "{\n" + ",\n".join(indent + r for r in rows) + "}"
+
+
+#: The driver's ways of advancing P (see :func:`render`).
+P_STEPS = ("loops", "casadi")
+#: Rows of the loop P step's work matrices are padded to a multiple of this (fixed-length vector loops).
+LD_MULTIPLE = 4
+
+
+def _loop_code(spG, n: int, p: int) -> dict[str, str]:
+    """C statements of Y = P G and A = G W for the loop P step, from the structural sparsity of G = dPhi/dx."""
+    colind, rows = spG.colind(), spG.row()
+    pg, gw = [], []
+    for c in range(n):
+        ks = range(colind[c], colind[c + 1])
+        if not ks:
+            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] = 0;\n")
+        for q, k in enumerate(ks):
+            r = rows[k]
+            op = "=" if q == 0 else "+="
+            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] {op} P[i + LD * {r}] * Gz[{k}];\n")
+            gw.append(f"  for (j = 0; j < NP; ++j) A[{r} + LD * j] += Gz[{k}] * Xi[{c} + NX * j];\n")
+    if not gw:
+        gw.append("  (void)Gz; (void)Xi; (void)i;\n")
+    else:
+        gw.insert(0, "  (void)i;\n")
+    return {"pg": "".join(pg), "gw": "".join(gw)}
 
 
 def _int_array(values, per_line: int = 16, indent: str = "  ") -> str:
@@ -306,7 +338,7 @@ typedef struct {
   @P@_real A[@UP@_NK * @UP@_NK], EV[@UP@_NK * @UP@_NK], r[@UP@_NK], c[@UP@_NK], coef[@UP@_NK];
   @P@_real Xi_new[@UP@_NX * @UP@_NK];
   @P@_real tw[@UP@_NK], yw[@UP@_NX];     /* a weighted row */
-  const @P@_real* arg[@UP@_SZ_ARG];
+@PW_MEMBERS@  const @P@_real* arg[@UP@_SZ_ARG];
   @P@_real* res[@UP@_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
@@ -316,7 +348,7 @@ typedef struct {
   int has_prev, phase, learning, adapt_P, rho_valid;
   int db_size, db_head, db_updates, dirty, warm_pending;
   int idx[@UP@_NK];
-  /* bytes */
+@PW_INTS@  /* bytes */
   unsigned char usable[@UP@_NK], active[@UP@_NK], new_active[@UP@_NK];
 } @P@_sol_state;
 
@@ -333,6 +365,13 @@ int @P@_sol_step(@P@_sol_state* s, const @P@_real* x, @P@_real* u);
 /* As @P@_sol_step, with the measured xdot (under the previous u); needed for derivative 'exact',
  * ignored otherwise (may be 0). */
 int @P@_sol_step_xdot(@P@_sol_state* s, const @P@_real* x, const @P@_real* xdot, @P@_real* u);
+
+/* One control update's P step with the current model s->Xi, as the CasADi @P@_sol_update but with nsub
+ * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
+ * V and the stiffness bound rho at Pn.  @P_STEP_DOC@
+ * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
+int @P@_sol_p_update(@P@_sol_state* s, const @P@_real* x, const @P@_real* P, @P@_real dt, long nsub,
+                     @P@_real* Pn, @P@_real* u, @P@_real* V, @P@_real* rho);
 
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
@@ -399,6 +438,7 @@ typedef @P@_sol_state state;
 #define WARM_ON @WARM_ON@
 #define WARM_STEPS @WARMN@ /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT @WARMDT@ /* p_warm_time / WARM_STEPS */
+#define P_STEP_LOOPS @P_STEP_LOOPS@ /* 1: the P step as loops below; 0: the CasADi sol_update / p_rk4 */
 
 static const real X_REF[NX] = @X_REF@;
 static const real P_INIT[NP * NP] = @P0@;
@@ -452,11 +492,13 @@ static int call_control_value(state* s, const real* x, const real* P, real* u, r
   return rc | @P@_value(s->arg, s->res, s->iw, s->w, 0);
 }
 
+#if !P_STEP_LOOPS
 static int call_update(state* s, const real* x, const real* P, real dt, real* Pn, real* u, real* V, real* rho) {
   s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->arg[3] = &dt;
   s->res[0] = Pn; s->res[1] = u; s->res[2] = V; s->res[3] = rho;
   return @P@_sol_update(s->arg, s->res, s->iw, s->w, 0);
 }
+#endif
 
 static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
   s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->res[0] = rho;
@@ -464,6 +506,7 @@ static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
 }
 
 /* P_out after nsub RK4 steps of dt/nsub from P (through the ping-pong buffers Pa, Pb). */
+#if !P_STEP_LOOPS
 static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_out) {
   long i;
   int rc = 0;
@@ -479,6 +522,171 @@ static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_
   *P_out = (real*)Pin;
   return rc;
 }
+#endif
+
+#if P_STEP_LOOPS
+/* --- the P step as loops (problem.SOLProblem.rhs_terms): per stage, for symmetric P,
+ *   Pdot = Qbar + X + X' - gamma P - (P g) R^-1 (P g)',  X = (P G) W,
+ * with G = dPhi/dx (its sparsity baked in below), W = Xi[:, :p] (its zeros skipped at run time) and
+ * g_j = G W_j Phi computed once per update.  Work matrices have LD >= p rows (zero padding), so the
+ * column loops have a fixed length the compiler vectorises.  Only the upper triangle of Pdot is
+ * formed and mirrored: the P-ODE keeps P symmetric, and RK4 of a symmetric P stays exactly symmetric. */
+#define LD @LD@
+static const real QBAR_LD[LD * NP] = @QBAR@; /* Qbar, LD-padded columns */
+static const real RINV[NU] = @RINV@;
+static const real R_DIAG[NU] = @RDIAG@;
+#define GAMMA @GAMMA@
+
+/* Y = P G (G's nonzeros Gz in CasADi's column-compressed order) */
+static void pw_PG(const real* restrict P, const real* restrict Gz, real* restrict Y) {
+  int i;
+@PG_CODE@}
+
+/* A = G W, rows of G times W (for the stiffness bound) */
+static void pw_GW(const real* restrict Gz, const real* restrict Xi, real* restrict A) {
+  int i, j;
+  for (j = 0; j < NP; ++j) for (i = 0; i < LD; ++i) A[i + LD * j] = 0;
+@GW_CODE@}
+
+/* One RK4 stage at Pin: K = Pdot(Pin), and with it (fused, column by column)
+ *   stage 1: Acc = K,       Snext = Pc + h/2 K     stage 2: Acc += 2K, Snext = Pc + h/2 K
+ *   stage 3: Acc += 2K,     Snext = Pc + h K       stage 4: Pc += h/6 (Acc + K)
+ * K_ij = Qbar_ij + (X_ij + X_ji) - gamma P_ij - sum_l (Pg_il Pg_jl) / r_l is formed in an order that is
+ * symmetric in (i, j), so K, the stages and P stay exactly symmetric without a mirror pass.
+ * Padding rows (and X's padding columns) are 0 and stay 0. */
+static void pw_stage(state* s, const real* restrict Pin, int stage, real h, real* Pc, real* restrict Acc,
+                     real* restrict Snext) { /* Pc: not restrict, it is Pin in stage 0 */
+  int i, j, k, l;
+  real* restrict Y = s->pw_Y;
+  real* restrict X = s->pw_X;
+  real* restrict Pg = s->pw_Pg;
+  const real* restrict g = s->pw_g;
+  const real* restrict W = s->Xi; /* W = Xi[:, :p], W[k, j] = Xi[k + NX j] */
+  real hs = stage == 2 ? h : h / 2, h6 = h / 6; /* the stage-3 slope steps a whole h */
+  pw_PG(Pin, s->pw_Gz, Y);
+  for (j = 0; j < NP; ++j) { /* X = Y W, skipping W's zeros (a sparse model costs less) */
+    real acc[LD]; /* a local accumulator: provably unaliased, so the i loop vectorises */
+    for (i = 0; i < LD; ++i) acc[i] = 0;
+    for (k = 0; k < NX; ++k) {
+      real w = W[k + NX * j];
+      if (w == 0) continue;
+      for (i = 0; i < LD; ++i) acc[i] += Y[i + LD * k] * w;
+    }
+    for (i = 0; i < LD; ++i) X[i + LD * j] = acc[i];
+  }
+  for (l = 0; l < NU; ++l) { /* Pg = P g */
+    real acc[LD];
+    for (i = 0; i < LD; ++i) acc[i] = 0;
+    for (k = 0; k < NP; ++k) {
+      real a = g[k + LD * l];
+      for (i = 0; i < LD; ++i) acc[i] += Pin[i + LD * k] * a;
+    }
+    for (i = 0; i < LD; ++i) Pg[i + LD * l] = acc[i];
+  }
+  for (j = 0; j < NP; ++j) {
+    real Kj[LD], Xr[LD];
+    const real* restrict Xj = X + LD * j;
+    const real* restrict Pj = Pin + LD * j;
+    const real* restrict Qj = QBAR_LD + LD * j;
+    for (i = 0; i < LD; ++i) Xr[i] = X[j + LD * i]; /* row j of X: (X')[:, j] */
+    for (i = 0; i < LD; ++i) Kj[i] = Qj[i] + (Xj[i] + Xr[i]) - (real)GAMMA * Pj[i];
+    for (l = 0; l < NU; ++l) {
+      const real* restrict Pgl = Pg + LD * l;
+      real c = Pg[j + LD * l], ri = RINV[l];
+      for (i = 0; i < LD; ++i) Kj[i] -= (Pgl[i] * c) * ri;
+    }
+    {
+      real* Pcj = Pc + LD * j;
+      real* restrict Aj = Acc + LD * j;
+      real* restrict Sj = Snext + LD * j;
+      if (stage == 0) {
+        for (i = 0; i < LD; ++i) { Aj[i] = Kj[i]; Sj[i] = Pcj[i] + hs * Kj[i]; }
+      } else if (stage < 3) {
+        for (i = 0; i < LD; ++i) { Aj[i] += 2 * Kj[i]; Sj[i] = Pcj[i] + hs * Kj[i]; }
+      } else {
+        for (i = 0; i < LD; ++i) Pcj[i] += h6 * (Aj[i] + Kj[i]);
+      }
+    }
+  }
+}
+
+int @P@_sol_p_update(state* s, const real* x, const real* P, real dt, long nsub, real* Pn, real* u, real* V,
+                     real* rho) {
+  long sub;
+  int i, j, k, l;
+  real h = dt / (real)nsub;
+  real* restrict Pc = s->pw_P;
+  real* restrict S1 = s->pw_S;
+  real* restrict S2 = s->pw_K;
+  real* restrict Acc = s->pw_acc;
+  /* the per-update terms: G (nonzeros), g, Phi from CasADi */
+  s->arg[0] = x; s->arg[1] = s->Xi;
+  s->res[0] = s->pw_Gz; s->res[1] = 0; s->res[2] = s->pw_gd; s->res[3] = s->pw_phi;
+  if (@P@_p_terms(s->arg, s->res, s->iw, s->w, 0)) return 1;
+  for (l = 0; l < NU; ++l) for (i = 0; i < LD; ++i) s->pw_g[i + LD * l] = i < NP ? s->pw_gd[i + NP * l] : 0;
+  for (k = 0; k < LD * LD; ++k) s->pw_X[k] = 0; /* X's padding columns */
+  for (j = 0; j < NP; ++j) { /* P's upper triangle, mirrored, padded */
+    for (i = 0; i <= j; ++i) Pc[i + LD * j] = Pc[j + LD * i] = P[i + NP * j];
+    for (i = NP; i < LD; ++i) Pc[i + LD * j] = 0;
+  }
+  for (sub = 0; sub < nsub; ++sub) {
+    pw_stage(s, Pc, 0, h, Pc, Acc, S1);
+    pw_stage(s, S1, 1, h, Pc, Acc, S2);
+    pw_stage(s, S2, 2, h, Pc, Acc, S1);
+    pw_stage(s, S1, 3, h, Pc, Acc, S2);
+  }
+  for (j = 0; j < NP; ++j) for (i = 0; i < NP; ++i) Pn[i + NP * j] = Pc[i + LD * j];
+  {
+    real Pphi[LD], Pg[LD * NU], rows[LD], acc, big = 0;
+    /* u = -g' P Phi / r, V = Phi' P Phi, at Pn */
+    for (i = 0; i < LD; ++i) Pphi[i] = 0;
+    for (k = 0; k < NP; ++k) for (i = 0; i < LD; ++i) Pphi[i] += Pc[i + LD * k] * s->pw_phi[k];
+    for (l = 0; l < NU; ++l) {
+      acc = 0;
+      for (i = 0; i < NP; ++i) acc += s->pw_g[i + LD * l] * Pphi[i];
+      u[l] = -acc / R_DIAG[l];
+    }
+    acc = 0;
+    for (i = 0; i < NP; ++i) acc += s->pw_phi[i] * Pphi[i];
+    *V = acc;
+    /* rho = 2 max_i sum_j |A_c,ij|, A_c = G W - g R^-1 (Pn g)' - gamma/2 I (column by column) */
+    for (l = 0; l < NU; ++l) {
+      for (i = 0; i < LD; ++i) Pg[i + LD * l] = 0;
+      for (k = 0; k < NP; ++k) for (i = 0; i < LD; ++i) Pg[i + LD * l] += Pc[i + LD * k] * s->pw_g[k + LD * l];
+    }
+    pw_GW(s->pw_Gz, s->Xi, S1);
+    for (i = 0; i < LD; ++i) rows[i] = 0;
+    for (j = 0; j < NP; ++j) {
+      for (i = 0; i < LD; ++i) {
+        real a = S1[i + LD * j];
+        for (l = 0; l < NU; ++l) a -= s->pw_g[i + LD * l] * (RINV[l] * Pg[j + LD * l]);
+        if (i == j) a -= (real)GAMMA / 2;
+        rows[i] += fabs(a);
+      }
+    }
+    for (i = 0; i < NP; ++i) if (!(rows[i] <= big)) big = rows[i]; /* a NaN row propagates */
+    *rho = 2 * big;
+  }
+  return 0;
+}
+#else
+int @P@_sol_p_update(state* s, const real* x, const real* P, real dt, long nsub, real* Pn, real* u, real* V,
+                     real* rho) {
+  long i;
+  int rc = 0;
+  real hsub = dt / (real)nsub;
+  if (nsub == P_SUBSTEPS) return call_update(s, x, P, dt, Pn, u, V, rho);
+  memcpy(Pn, P, sizeof(real) * NP * NP);
+  for (i = 0; i < nsub; ++i) { /* Pn -> Pa -> Pn */
+    s->arg[0] = x; s->arg[1] = Pn; s->arg[2] = s->Xi; s->arg[3] = &hsub; s->res[0] = s->Pa;
+    rc |= @P@_p_rk4(s->arg, s->res, s->iw, s->w, 0);
+    memcpy(Pn, s->Pa, sizeof(real) * NP * NP);
+  }
+  rc |= call_control_value(s, x, Pn, u, V);
+  rc |= call_stiffness(s, x, Pn, rho);
+  return rc;
+}
+#endif
 
 /* --- database and regression (identify.py) ---------------------------------------------- */
 static void db_refresh(state* s) {
@@ -762,6 +970,10 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   m = n;
   for (attempt = 0; attempt < 4; ++attempt) {
     if (m > 4 * MAX_SUBSTEPS) m = 4 * MAX_SUBSTEPS;
+#if P_STEP_LOOPS
+    rc = @P@_sol_p_update(s, xt, s->P, dt, m, s->Pa, u, &s->va, &rho_n);
+    Pn = s->Pa;
+#else
     if (m == P_SUBSTEPS) {
       rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, &rho_n);
       Pn = s->Pa;
@@ -770,6 +982,7 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
       rc |= call_control_value(s, xt, Pn, u, &s->va);
       rc |= call_stiffness(s, xt, Pn, &rho_n);
     }
+#endif
     if (rc) return @UP@_SOL_ERR_CASADI;
     if (p_ok(Pn)) {
       memcpy(s->P, Pn, sizeof(real) * NP * NP);
@@ -1014,8 +1227,9 @@ int main(int argc, char** argv) {
 _BENCH_C = r"""/* bench.c: time the generated controller '@P@' (make bench).
  * 1. full @P@_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples
  *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
- * 2. the P step + control law (@P@_sol_update: p_substeps RK4 steps of P, then u and V)
- *    on the learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each).
+ * 2. the P step + control law (p_substeps RK4 steps of P, then u, V and the stiffness bound) on the
+ *    learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each): the driver's
+ *    @P@_sol_p_update (what sol_step runs), CasADi's @P@_sol_update, and the driver's on a dense Xi.
  * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -1070,8 +1284,10 @@ int main(void) {
   double* all = malloc(sizeof(double) * NSTEP);
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
-  double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
-  int i, nc = 0, ni = 0, restarts = 0, nrep;
+  static @P@_real Xi_l[NX * @UP@_NK], Xi_d[NX * @UP@_NK], Pw[@UP@_NP * @UP@_NP];
+  static double batch[3][NBATCH];
+  double t0, t1, tmax = 0, tsum = 0, sink = 0;
+  int i, nc = 0, ni = 0, restarts = 0, nrep, nnz_w = 0;
   long k;
   const @P@_real* arg[@UP@_SZ_ARG];
   @P@_real* res[@UP@_SZ_RES];
@@ -1098,32 +1314,50 @@ int main(void) {
       }
     }
   }
+  /* the P step + control law, three ways in interleaved batches (same load for all three):
+   * 0 the driver's @P@_sol_p_update (what sol_step runs) on the learned Xi, 1 CasADi's @P@_sol_update on the
+   * learned Xi, 2 the driver's step on a dense Xi (every zero coefficient replaced by 1e-3: the worst case) */
+  memcpy(Xi_l, ctrl.Xi, sizeof(Xi_l));
+  for (i = 0; i < NX * @UP@_NK; ++i) Xi_d[i] = ctrl.Xi[i] != 0 ? ctrl.Xi[i] : (@P@_real)1e-3;
+  for (i = 0; i < NX * @UP@_NP; ++i) nnz_w += ctrl.Xi[i] != 0;
   for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
     t0 = now_us();
     arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
     res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
     @P@_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
-    batch[i] = now_us() - t0;
+    batch[0][i] = now_us() - t0;
   }
-  nrep = (int)(50.0 / median(batch, 21));
+  nrep = (int)(50.0 / median(batch[0], 21));
   if (nrep < 1) nrep = 1;
   if (nrep > NREP) nrep = NREP;
   for (i = 0; i < NBATCH; ++i) {
-    int r;
-    t0 = now_us();
-    for (r = 0; r < nrep; ++r) {
-      arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
-      res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
-      @P@_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
-      sink += (double)uu[0];
+    int r, mode;
+    for (mode = 0; mode < 3; ++mode) {
+      memcpy(ctrl.Xi, mode == 2 ? Xi_d : Xi_l, sizeof(Xi_l));
+      memcpy(Pw, ctrl.P, sizeof(Pw));
+      t0 = now_us();
+      for (r = 0; r < nrep; ++r) {
+        if (mode == 1) {
+          arg[0] = ctrl.xt; arg[1] = Pw; arg[2] = ctrl.Xi; arg[3] = &dt;
+          res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
+          @P@_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+        } else {
+          @P@_sol_p_update(&ctrl, ctrl.xt, Pw, dt, @SUBS@, Pn, uu, &V, &rho);
+        }
+        sink += (double)uu[0];
+      }
+      t1 = now_us();
+      batch[mode][i] = (t1 - t0) / nrep;
     }
-    t1 = now_us();
-    batch[i] = (t1 - t0) / nrep;
   }
+  memcpy(ctrl.Xi, Xi_l, sizeof(Xi_l));
   printf("system @P@ (%s)\n", sizeof(@P@_real) == sizeof(float) ? "float" : "double");
   printf("sizeof(@P@_sol_state) = %lu bytes\n", (unsigned long)sizeof(@P@_sol_state));
-  printf("P step + control law (@P@_sol_update), median of %d batches of %d calls: %.3f us\n", NBATCH, nrep,
-         median(batch, NBATCH));
+  printf("P step + control law, median of %d batches of %d calls (%d substeps; nonzeros of the learned W: %d of %d):\n",
+         NBATCH, nrep, @SUBS@, nnz_w, NX * @UP@_NP);
+  printf("  driver @P@_sol_p_update (@P_STEP@), learned Xi: %.3f us\n", median(batch[0], NBATCH));
+  printf("  CasADi @P@_sol_update, learned Xi: %.3f us\n", median(batch[1], NBATCH));
+  printf("  driver @P@_sol_p_update (@P_STEP@), dense Xi: %.3f us\n", median(batch[2], NBATCH));
   printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
          median(all, NSTEP), tsum / NSTEP, tmax);
   printf("  control-update samples (%d): median %.3f us; identification-only samples (%d): median %.3f us\n",
@@ -1151,9 +1385,16 @@ _MAKEFILE = """# Makefile for the generated SOL controller '@P@' (solcasadi @VER
 #   make REAL=float   the same in single precision (make clean first when switching)
 #   make run          the example: CSV of t, x, u, J on stdout
 #   make bench        timing of sol_step and of the P step + control law
+#   make ARCH=        portable code for any CPU of the family (default: -march=native if $(CC) accepts it)
+#   make ARCH=-mcpu=cortex-m7 CC=arm-none-eabi-gcc ...   cross-compiling: name the target CPU
+# -ffp-contract=fast lets the compiler fuse a*b+c into one FMA (ISO C mode forbids it by default):
+# the results differ from the unfused ones in the last bits only.
 CC ?= cc
 REAL ?= double
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+CFLAGS ?= -std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic
+ifeq ($(origin ARCH), undefined)
+ARCH := $(shell $(CC) -march=native -E -x c /dev/null >/dev/null 2>&1 && echo -march=native)
+endif
 CPPFLAGS += -Dcasadi_real=$(REAL)
 LDLIBS += -lm
 
@@ -1163,7 +1404,7 @@ LIB_OBJ = @P@_funcs.o @P@_sol.o
 all: $(LIB_OBJ)@ALL_EXTRA@
 
 %.o: %.c
-\t$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+\t$(CC) $(CPPFLAGS) $(CFLAGS) $(ARCH) -c $< -o $@
 
 @P@_sol.o: @P@_sol.c @P@_sol.h @P@_funcs.h
 @P@_funcs.o: @P@_funcs.c @P@_funcs.h
@@ -1178,10 +1419,10 @@ main.o: main.c @P@_sol.h @P@_plant.h
 bench.o: bench.c @P@_sol.h @P@_funcs.h @P@_plant.h
 
 @P@_example: main.o $(LIB_OBJ) $(PLANT_OBJ)
-\t$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+\t$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
 
 @P@_bench: bench.o $(LIB_OBJ) $(PLANT_OBJ)
-\t$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+\t$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
 
 run: @P@_example
 \t./@P@_example
@@ -1268,7 +1509,7 @@ def _check_prefix(prefix):
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
            x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False,
-           expand_rk4: bool | None = None) -> dict[str, str]:
+           expand_rk4: bool | None = None, p_step: str | None = None) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
     Parameters
@@ -1296,6 +1537,13 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         CasADi's ``avoid_stack`` option (work in the caller's arrays, not on the stack).
     expand_rk4 : bool, optional
         Expand the RK4 step of P to SX (default: when p <= :data:`EXPAND_RK4_MAX_P`).
+    p_step : {'loops', 'casadi'}, optional
+        How the driver advances P: ``loops`` runs the RK4 stages as C loops over the
+        per-update terms G, W, g (G's sparsity baked in, W's zeros skipped, fixed-length
+        column loops that vectorise); ``casadi`` calls the generated ``sol_update`` /
+        ``p_rk4`` (default: with the shipped flags, -O3 -ffp-contract=fast -march=native,
+        CASADI's straight-line symmetric RHS is faster than the loops at p = 5 and p = 13;
+        see docs/codegen.md).
 
     Returns
     -------
@@ -1320,7 +1568,16 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
 
     fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4)
     files = _codegen(f"{prefix}_funcs", [fs[k] for k in FUNCTIONS], avoid_stack)
-    wk = _work([fs[k] for k in ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update")])
+    wk = _work([fs[k] for k in ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update", "p_terms")])
+    if p_step is None:
+        p_step = "casadi"
+    if p_step not in P_STEPS:
+        raise ParameterError(f"p_step must be one of {P_STEPS}, got {p_step!r}")
+    loops = p_step == "loops"
+    ld = -(-p // LD_MULTIPLE) * LD_MULTIPLE
+    spG = fs["p_terms"].sparsity_out(0)
+    nnzG = spG.nnz()
+    pw = _loop_code(spG, n, p)
 
     # exploration, drawn as controller.Multisine draws it
     ms = Multisine(m, s.explore_amplitude, s.explore_time, seed=s.seed)
@@ -1352,6 +1609,8 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
                + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n),
         nptr=wk["arg"] + wk["res"], nlong=12, nint=wk["iw"] + 10 + K, nchar=3 * K)
+    if loops:
+        counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
     deriv_id = {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative]
     early = early_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
@@ -1378,6 +1637,16 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         "WSIG": _lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": _lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
         "WARMT": _lit(s.p_warm_time), "WARMS": _lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
+        "P_STEP_LOOPS": int(loops), "LD": ld, "QBAR": _array(np.vstack([problem.Qbar, np.zeros((ld - p, p))])), "RINV": _array(1.0 / problem.r),
+        "RDIAG": _array(problem.r), "GAMMA": _lit(problem.gamma), "PG_CODE": pw["pg"], "GW_CODE": pw["gw"],
+        "P_STEP_DOC": ("Loops (p_step='loops'): G's sparsity baked in, W's zeros skipped, upper triangle only."
+                       if loops else "Calls the CasADi functions (p_step='casadi')."),
+        "PW_MEMBERS": (f"  {prefix}_real pw_Gz[{max(1, nnzG)}], pw_gd[{p * m}], pw_g[{ld * m}], pw_phi[{p}]; "
+                       "/* P step: per-update terms */\n"
+                       f"  {prefix}_real pw_P[{ld * p}], pw_S[{ld * p}], pw_K[{ld * p}], pw_acc[{ld * p}], "
+                       f"pw_X[{ld * ld}], pw_Y[{ld * n}], pw_Pg[{ld * m}]; "
+                       f"/* P step: {ld}-row padded work */\n") if loops else "",
+        "PW_INTS": "", "P_STEP": p_step,
         "WARMN": n_warm, "WARMDT": _lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
     }
     files[f"{prefix}_sol.h"] = _fill(_SOL_H, vals)

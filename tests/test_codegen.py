@@ -30,7 +30,7 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("mak
 def _make(d, *targets, real="double", opt="-O1"):
     """Build with the strict flags (-O1 keeps the tests quick; the strict-build test uses -O2)."""
     subprocess.run(["make", "-s", "-C", str(d), "CC=gcc", f"REAL={real}",
-                    "CFLAGS=" + " ".join(STRICT + [opt]), *targets],
+                    "CFLAGS=" + " ".join(STRICT + [opt]), "ARCH=", *targets],
                    check=True, capture_output=True, text=True)
 
 
@@ -135,6 +135,18 @@ def test_strict_c99_float_build_size_and_regulation(tmp_path):
     assert s["stop"] == "timeout" and np.linalg.norm(x) < sy.tolerance
 
 
+@pytest.mark.parametrize("p_step", ["casadi", "loops"])
+def test_strict_c99_float_build_double_pendulum(tmp_path, p_step):
+    """The double pendulum (warm start, row weights, early mask; and the loop P step) builds in float too,
+    and its float closed loop runs its first fit and warm start without error (0.3 s)."""
+    sy = get_system("double_pendulum")
+    generate(sy.problem(), str(tmp_path), sy.settings, prefix="dpf", plant=sy.plant(), x0=sy.sample_x0(0),
+             duration=0.3, domain=sy.domain, p_step=p_step)
+    _make(tmp_path, "dpf_example", real="float", opt="-O2")
+    s = _summary(_run_example(tmp_path / "dpf_example", sy.sample_x0(0), 0.3, quiet=True))
+    assert s["samples"] == "300" and s["warm_starts"] == "1" and int(s["fits"]) >= 1
+
+
 def test_no_mutable_globals(pendulum_dir):
     for obj in ("pendulum_funcs.o", "pendulum_sol.o"):
         out = subprocess.run(["nm", str(pendulum_dir / obj)], capture_output=True, text=True, check=True).stdout
@@ -179,7 +191,7 @@ def _call(lib, name, inputs, n_out):
 
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
-    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
+    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_terms": pr.terms, "p_rhs": pr.rhs,
             "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
             "sol_update": pr.stepper(s.p_substeps)}
     assert set(refs) == set(FUNCTIONS)
@@ -210,6 +222,64 @@ def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
         generate(sy.problem(), str(tmp_path), sy.settings, prefix="pendulum", plant=sy.plant(), expand_rk4=False)
         lib = _shared_lib(tmp_path, "pendulum")
     _check_functions(lib, "pendulum", sy.problem(), sy.settings, sy.plant())
+
+
+@pytest.mark.parametrize("system, p_step", [("pendulum", "casadi"), ("pendulum", "loops"), ("double_pendulum", "casadi"),
+                                            ("double_pendulum", "loops"), ("user", "loops")])
+def test_driver_p_step_equals_casadi(tmp_path, system, p_step):
+    """The driver's P step PREFIX_sol_p_update (what sol_step runs), either way (CasADi's functions, or the
+    C loops with G's sparsity baked in and W's zeros skipped), equals SOLProblem.stepper(nsub) on random
+    symmetric P and random Xi, dense and 60 % zeros, for p_substeps and for 3 substeps (the stiff path)."""
+    if system == "user":
+        pr, st, _ = _user_problem()                      # m = 2, a custom basis, x_ref != 0
+    else:
+        sy = get_system(system)
+        pr, st = sy.problem(), sy.settings
+    generate(pr, str(tmp_path), st, prefix="ps", p_step=p_step)
+    lib = _shared_lib(tmp_path, "ps", "double* shim_xi_rw(ps_sol_state* s) { return s->Xi; }\n")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.ps_sol_init(state)
+    rng = np.random.default_rng(5)
+    p, n, K, m = pr.p, pr.n, pr.K, pr.m
+    ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+    for trial in range(4):
+        A = rng.normal(size=(p, p))
+        P = np.asfortranarray(A + A.T)
+        Xi = rng.normal(size=(n, K))
+        if trial % 2:
+            Xi[rng.random(Xi.shape) < 0.6] = 0.0
+        x = rng.normal(size=n)
+        np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
+        for nsub in (st.p_substeps, 3):
+            ref = [np.asarray(r.full()).ravel(order="F") for r in pr.stepper(nsub)(x, P, Xi, 0.01)]
+            Pn, u, V, rho = np.zeros(p * p), np.zeros(m), ctypes.c_double(), ctypes.c_double()
+            assert lib.ps_sol_p_update(state, ptr(x), ptr(P), ctypes.c_double(0.01), ctypes.c_long(nsub), ptr(Pn),
+                                       ptr(u), ctypes.byref(V), ctypes.byref(rho)) == 0
+            for name, got, r in zip(("P", "u", "V", "rho"), (Pn, u, [V.value], [rho.value]), ref):
+                scale = max(np.abs(r).max(), 1e-300)
+                assert np.abs(np.asarray(got) - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial}, {nsub} substeps)"
+            assert np.array_equal(Pn.reshape(p, p), Pn.reshape(p, p).T)      # exactly symmetric
+
+
+def test_loop_p_step_closed_loop_matches_python(tmp_path):
+    """The pendulum's 10 s closed loop with p_step='loops' (stiff substeps included) equals Python."""
+    sy = get_system("pendulum")
+    generate(sy.problem(), str(tmp_path), sy.settings, prefix="pl", plant=sy.plant(), duration=10.0,
+             domain=sy.domain, p_step="loops")
+    _make(tmp_path, "pl_example")
+    _compare_closed_loop(tmp_path / "pl_example", sy, sy.problem(), sy.settings, sy.paper_x0[0])
+
+
+def test_shipped_makefile_flags(tmp_path):
+    """The Makefile's own flags (-O3 -ffp-contract=fast, and -march=native when the compiler takes it)
+    build the committed pendulum, and its closed loop still equals Python's (FMAs change last bits only)."""
+    sy = get_system("pendulum")
+    shutil.copytree(os.path.join(ROOT, "generated", "pendulum"), tmp_path / "p")
+    subprocess.run(["make", "-s", "-C", str(tmp_path / "p"), "CC=gcc", "pendulum_example"], check=True,
+                   capture_output=True, text=True)
+    _compare_closed_loop(tmp_path / "p" / "pendulum_example", sy, sy.problem(), sy.settings, sy.paper_x0[0])
 
 
 # --- the closed loop reproduces Python ---------------------------------------------------------

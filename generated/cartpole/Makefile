@@ -3,9 +3,16 @@
 #   make REAL=float   the same in single precision (make clean first when switching)
 #   make run          the example: CSV of t, x, u, J on stdout
 #   make bench        timing of sol_step and of the P step + control law
+#   make ARCH=        portable code for any CPU of the family (default: -march=native if $(CC) accepts it)
+#   make ARCH=-mcpu=cortex-m7 CC=arm-none-eabi-gcc ...   cross-compiling: name the target CPU
+# -ffp-contract=fast lets the compiler fuse a*b+c into one FMA (ISO C mode forbids it by default):
+# the results differ from the unfused ones in the last bits only.
 CC ?= cc
 REAL ?= double
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
+CFLAGS ?= -std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic
+ifeq ($(origin ARCH), undefined)
+ARCH := $(shell $(CC) -march=native -E -x c /dev/null >/dev/null 2>&1 && echo -march=native)
+endif
 CPPFLAGS += -Dcasadi_real=$(REAL)
 LDLIBS += -lm
 
@@ -16,7 +23,7 @@ PLANT_OBJ = cartpole_plant.o
 all: $(LIB_OBJ) cartpole_example
 
 %.o: %.c
-	$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+	$(CC) $(CPPFLAGS) $(CFLAGS) $(ARCH) -c $< -o $@
 
 cartpole_sol.o: cartpole_sol.c cartpole_sol.h cartpole_funcs.h
 cartpole_funcs.o: cartpole_funcs.c cartpole_funcs.h
@@ -25,10 +32,10 @@ main.o: main.c cartpole_sol.h cartpole_plant.h
 bench.o: bench.c cartpole_sol.h cartpole_funcs.h cartpole_plant.h
 
 cartpole_example: main.o $(LIB_OBJ) $(PLANT_OBJ)
-	$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+	$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
 
 cartpole_bench: bench.o $(LIB_OBJ) $(PLANT_OBJ)
-	$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
+	$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
 
 run: cartpole_example
 	./cartpole_example

@@ -1,8 +1,9 @@
 /* bench.c: time the generated controller 'cartpole' (make bench).
  * 1. full cartpole_sol_step in the closed loop against the plant, each call timed, >= 2e4 samples
  *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
- * 2. the P step + control law (cartpole_sol_update: p_substeps RK4 steps of P, then u and V)
- *    on the learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each).
+ * 2. the P step + control law (p_substeps RK4 steps of P, then u, V and the stiffness bound) on the
+ *    learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each): the driver's
+ *    cartpole_sol_p_update (what sol_step runs), CasADi's cartpole_sol_update, and the driver's on a dense Xi.
  * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -62,8 +63,10 @@ int main(void) {
   double* all = malloc(sizeof(double) * NSTEP);
   double* ctl = malloc(sizeof(double) * NSTEP);
   double* idf = malloc(sizeof(double) * NSTEP);
-  double batch[NBATCH], t0, t1, tmax = 0, tsum = 0, sink = 0;
-  int i, nc = 0, ni = 0, restarts = 0, nrep;
+  static cartpole_real Xi_l[NX * CARTPOLE_NK], Xi_d[NX * CARTPOLE_NK], Pw[CARTPOLE_NP * CARTPOLE_NP];
+  static double batch[3][NBATCH];
+  double t0, t1, tmax = 0, tsum = 0, sink = 0;
+  int i, nc = 0, ni = 0, restarts = 0, nrep, nnz_w = 0;
   long k;
   const cartpole_real* arg[CARTPOLE_SZ_ARG];
   cartpole_real* res[CARTPOLE_SZ_RES];
@@ -90,32 +93,50 @@ int main(void) {
       }
     }
   }
+  /* the P step + control law, three ways in interleaved batches (same load for all three):
+   * 0 the driver's cartpole_sol_p_update (what sol_step runs) on the learned Xi, 1 CasADi's cartpole_sol_update on the
+   * learned Xi, 2 the driver's step on a dense Xi (every zero coefficient replaced by 1e-3: the worst case) */
+  memcpy(Xi_l, ctrl.Xi, sizeof(Xi_l));
+  for (i = 0; i < NX * CARTPOLE_NK; ++i) Xi_d[i] = ctrl.Xi[i] != 0 ? ctrl.Xi[i] : (cartpole_real)1e-3;
+  for (i = 0; i < NX * CARTPOLE_NP; ++i) nnz_w += ctrl.Xi[i] != 0;
   for (i = 0; i < 21; ++i) { /* calibrate: batches of about 50 us, so preemption rarely hits one */
     t0 = now_us();
     arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
     res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
     cartpole_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
-    batch[i] = now_us() - t0;
+    batch[0][i] = now_us() - t0;
   }
-  nrep = (int)(50.0 / median(batch, 21));
+  nrep = (int)(50.0 / median(batch[0], 21));
   if (nrep < 1) nrep = 1;
   if (nrep > NREP) nrep = NREP;
   for (i = 0; i < NBATCH; ++i) {
-    int r;
-    t0 = now_us();
-    for (r = 0; r < nrep; ++r) {
-      arg[0] = ctrl.xt; arg[1] = ctrl.P; arg[2] = ctrl.Xi; arg[3] = &dt;
-      res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
-      cartpole_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
-      sink += (double)uu[0];
+    int r, mode;
+    for (mode = 0; mode < 3; ++mode) {
+      memcpy(ctrl.Xi, mode == 2 ? Xi_d : Xi_l, sizeof(Xi_l));
+      memcpy(Pw, ctrl.P, sizeof(Pw));
+      t0 = now_us();
+      for (r = 0; r < nrep; ++r) {
+        if (mode == 1) {
+          arg[0] = ctrl.xt; arg[1] = Pw; arg[2] = ctrl.Xi; arg[3] = &dt;
+          res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
+          cartpole_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
+        } else {
+          cartpole_sol_p_update(&ctrl, ctrl.xt, Pw, dt, 2, Pn, uu, &V, &rho);
+        }
+        sink += (double)uu[0];
+      }
+      t1 = now_us();
+      batch[mode][i] = (t1 - t0) / nrep;
     }
-    t1 = now_us();
-    batch[i] = (t1 - t0) / nrep;
   }
+  memcpy(ctrl.Xi, Xi_l, sizeof(Xi_l));
   printf("system cartpole (%s)\n", sizeof(cartpole_real) == sizeof(float) ? "float" : "double");
   printf("sizeof(cartpole_sol_state) = %lu bytes\n", (unsigned long)sizeof(cartpole_sol_state));
-  printf("P step + control law (cartpole_sol_update), median of %d batches of %d calls: %.3f us\n", NBATCH, nrep,
-         median(batch, NBATCH));
+  printf("P step + control law, median of %d batches of %d calls (%d substeps; nonzeros of the learned W: %d of %d):\n",
+         NBATCH, nrep, 2, nnz_w, NX * CARTPOLE_NP);
+  printf("  driver cartpole_sol_p_update (casadi), learned Xi: %.3f us\n", median(batch[0], NBATCH));
+  printf("  CasADi cartpole_sol_update, learned Xi: %.3f us\n", median(batch[1], NBATCH));
+  printf("  driver cartpole_sol_p_update (casadi), dense Xi: %.3f us\n", median(batch[2], NBATCH));
   printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
          median(all, NSTEP), tsum / NSTEP, tmax);
   printf("  control-update samples (%d): median %.3f us; identification-only samples (%d): median %.3f us\n",

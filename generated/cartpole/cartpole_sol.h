@@ -125,6 +125,13 @@ int cartpole_sol_step(cartpole_sol_state* s, const cartpole_real* x, cartpole_re
  * ignored otherwise (may be 0). */
 int cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* xdot, cartpole_real* u);
 
+/* One control update's P step with the current model s->Xi, as the CasADi cartpole_sol_update but with nsub
+ * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
+ * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
+int cartpole_sol_p_update(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* P, cartpole_real dt, long nsub,
+                     cartpole_real* Pn, cartpole_real* u, cartpole_real* V, cartpole_real* rho);
+
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int cartpole_sol_observe(cartpole_sol_state* s, const cartpole_real* theta, const cartpole_real* xdot, cartpole_real* err);

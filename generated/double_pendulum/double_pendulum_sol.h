@@ -125,6 +125,13 @@ int double_pendulum_sol_step(double_pendulum_sol_state* s, const double_pendulum
  * ignored otherwise (may be 0). */
 int double_pendulum_sol_step_xdot(double_pendulum_sol_state* s, const double_pendulum_real* x, const double_pendulum_real* xdot, double_pendulum_real* u);
 
+/* One control update's P step with the current model s->Xi, as the CasADi double_pendulum_sol_update but with nsub
+ * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
+ * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
+int double_pendulum_sol_p_update(double_pendulum_sol_state* s, const double_pendulum_real* x, const double_pendulum_real* P, double_pendulum_real dt, long nsub,
+                     double_pendulum_real* Pn, double_pendulum_real* u, double_pendulum_real* V, double_pendulum_real* rho);
+
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int double_pendulum_sol_observe(double_pendulum_sol_state* s, const double_pendulum_real* theta, const double_pendulum_real* xdot, double_pendulum_real* err);

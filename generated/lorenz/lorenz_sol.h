@@ -125,6 +125,13 @@ int lorenz_sol_step(lorenz_sol_state* s, const lorenz_real* x, lorenz_real* u);
  * ignored otherwise (may be 0). */
 int lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* xdot, lorenz_real* u);
 
+/* One control update's P step with the current model s->Xi, as the CasADi lorenz_sol_update but with nsub
+ * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
+ * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
+int lorenz_sol_p_update(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* P, lorenz_real dt, long nsub,
+                     lorenz_real* Pn, lorenz_real* u, lorenz_real* V, lorenz_real* rho);
+
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int lorenz_sol_observe(lorenz_sol_state* s, const lorenz_real* theta, const lorenz_real* xdot, lorenz_real* err);

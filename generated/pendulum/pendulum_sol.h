@@ -125,6 +125,13 @@ int pendulum_sol_step(pendulum_sol_state* s, const pendulum_real* x, pendulum_re
  * ignored otherwise (may be 0). */
 int pendulum_sol_step_xdot(pendulum_sol_state* s, const pendulum_real* x, const pendulum_real* xdot, pendulum_real* u);
 
+/* One control update's P step with the current model s->Xi, as the CasADi pendulum_sol_update but with nsub
+ * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
+ * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
+int pendulum_sol_p_update(pendulum_sol_state* s, const pendulum_real* x, const pendulum_real* P, pendulum_real dt, long nsub,
+                     pendulum_real* Pn, pendulum_real* u, pendulum_real* V, pendulum_real* rho);
+
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
 int pendulum_sol_observe(pendulum_sol_state* s, const pendulum_real* theta, const pendulum_real* xdot, pendulum_real* err);
