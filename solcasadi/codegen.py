@@ -20,8 +20,9 @@ strings, written by :func:`generate`):
     mutable globals, the real type is ``casadi_real`` (double by default,
     ``-Dcasadi_real=float`` for single precision).
 ``Makefile``
-    Builds the objects with ``-std=c99 -O2 -Wall -Wextra -Werror -pedantic``;
-    ``make REAL=float`` for single precision.
+    Builds the objects with ``-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror
+    -pedantic`` plus ``ARCH`` (``-march=native`` when the compiler accepts it; ``make
+    ARCH=`` for portable code); ``make REAL=float`` for single precision.
 ``PREFIX_plant.c/.h``, ``main.c``, ``bench.c``
     When a plant is given: the plant's RK4 step (same ZOH as
     :func:`solcasadi.simulate.simulate`), an example closed loop printing the

@@ -4,6 +4,7 @@
 
     python -m solcasadi.codegen_bench                 # every benchmark in solcasadi.systems
     python -m solcasadi.codegen_bench pendulum --p13  # plus a p = 13 problem (n = 6, Φ = {1, x, x²})
+    python -m solcasadi.codegen_bench --repeat 3 --cflags "-std=c99 -O2" --arch ""   # other flags
 
 It also counts the flops of one control update (the SX instructions of the expanded
 ``sol_update``) and prints the achieved GFLOP/s.  A benchmark whose settings the C
@@ -12,9 +13,10 @@ with those settings at their defaults and marked ``*``: the same bases, cost and
 P step, but not the controller Python runs.
 
 For each problem it renders the C into a temporary folder, compiles the library
-objects (``PREFIX_funcs.o``, ``PREFIX_sol.o``) with ``gcc -O2`` and the strict
-flags, and runs ``make bench`` (see ``bench.c``).  Times depend on the machine
-and its load; the script prints the load average next to them.  The ``--p13``
+objects (``PREFIX_funcs.o``, ``PREFIX_sol.o``) with the generated Makefile's flags
+(``--cflags``/``--arch`` to compare others), and runs the bench (see ``bench.c``)
+``--repeat`` times.  Times depend on the machine and its load; the script prints the
+load average next to them and the median and range over the runs.  The ``--p13``
 problem uses the double-pendulum bases and cost with a stand-in linear plant
 (a chain of unstable double integrators): its numbers are about the size of the
 controller, not about that plant.
@@ -42,6 +44,8 @@ from .simulate import Plant
 __all__ = ["measure", "p_step_flops", "main"]
 
 STRICT = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
+#: The flags of the generated Makefile (ARCH: -march=native when the compiler accepts it).
+SHIPPED = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
 
 
 def _p13():
@@ -94,8 +98,21 @@ def ident_flops_per_sample(problem) -> int:
     return nth + 2 * n * K + 2 * n + 2 * (2 * K * K + 2 * K * n)
 
 
-def measure(files: dict[str, str], prefix: str) -> dict:
-    """Build and time one rendered controller; returns the numbers as a dict."""
+def _native_arch() -> str:
+    r = subprocess.run(["gcc", "-march=native", "-E", "-x", "c", os.devnull], capture_output=True)
+    return "-march=native" if r.returncode == 0 else ""
+
+
+def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str | None = None,
+            repeat: int = 1) -> dict:
+    """Build and time one rendered controller; returns the numbers as a dict.
+
+    ``cflags``/``arch`` are the compiler flags (default: the generated Makefile's, with
+    ``-march=native`` when gcc accepts it); ``repeat`` runs ``make bench`` that many times and
+    keeps every run (the reported numbers are medians over runs, with their range).
+    """
+    arch = _native_arch() if arch is None else arch
+    flags = (cflags + " " + arch).split()
     with tempfile.TemporaryDirectory() as d:
         for name, text in files.items():
             with open(os.path.join(d, name), "w", encoding="utf-8") as fh:
@@ -105,7 +122,7 @@ def measure(files: dict[str, str], prefix: str) -> dict:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         for src in (f"{prefix}_funcs.c", f"{prefix}_sol.c"):
-            subprocess.run(["gcc", *STRICT.split(), "-c", src, "-o", src[:-2] + ".o"], cwd=d, check=True)
+            subprocess.run(["gcc", *flags, "-c", src, "-o", src[:-2] + ".o"], cwd=d, check=True)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
@@ -115,20 +132,27 @@ def measure(files: dict[str, str], prefix: str) -> dict:
         for line in out.splitlines()[1:]:
             parts = line.split()
             sizes[parts[-1]] = int(parts[0]) + int(parts[1]) + int(parts[2])   # text + data + bss
-        bench = subprocess.run(["make", "-s", "CC=gcc", f"CFLAGS={STRICT}", "bench"], cwd=d, check=True,
-                               capture_output=True, text=True).stdout
-    num = lambda pat: float(re.search(pat, bench).group(1))
+        subprocess.run(["make", "-s", "CC=gcc", f"CFLAGS={cflags}", f"ARCH={arch}", f"{prefix}_bench"], cwd=d,
+                       check=True, capture_output=True, text=True)
+        runs = [subprocess.run([f"./{prefix}_bench"], cwd=d, check=True, capture_output=True, text=True).stdout
+                for _ in range(repeat)]
+
+    def num(pat):
+        v = [float(re.search(pat, b).group(1)) for b in runs]
+        return float(np.median(v)), min(v), max(v)
     return {
-        "prefix": prefix, "lines": lines, "lines_total": sum(lines.values()),
+        "prefix": prefix, "flags": " ".join(flags), "lines": lines, "lines_total": sum(lines.values()),
         "object_bytes": sizes, "object_total": sum(sizes.values()),
         "compile_wall_s": wall, "compile_cpu_s": cpu,
-        "state_bytes": int(num(r"sizeof\(\w+\) = (\d+)")),
-        "p_step_us": num(r"calls: ([\d.]+) us"),
+        "state_bytes": int(num(r"sizeof\(\w+\) = (\d+)")[0]),
+        "p_step_us": num(r"_sol_p_update \(\w+\), learned Xi: ([\d.]+) us"),
+        "p_step_casadi_us": num(r"CasADi \w+_sol_update, learned Xi: ([\d.]+) us"),
+        "p_step_dense_us": num(r"_sol_p_update \(\w+\), dense Xi: ([\d.]+) us"),
         "sol_step_median_us": num(r"samples: median ([\d.]+) us"),
         "sol_step_control_median_us": num(r"control-update samples \(\d+\): median ([\d.]+)"),
         "sol_step_ident_median_us": num(r"identification-only samples \(\d+\): median ([\d.]+)"),
         "sol_step_max_us": num(r"max ([\d.]+) us"),
-        "bench_output": bench,
+        "bench_output": runs,
     }
 
 
@@ -137,6 +161,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m solcasadi.codegen_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
     ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
+    ap.add_argument("--cflags", default=SHIPPED, help=f"compiler flags (default: the generated Makefile's, {SHIPPED!r})")
+    ap.add_argument("--arch", default=None, help="ARCH flags (default: -march=native when gcc accepts it; '' for none)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of the bench per problem (median and range reported)")
+    ap.add_argument("--p-step", choices=("casadi", "loops"), default=None, help="the driver's P step (default: render's)")
     a = ap.parse_args(argv)
     from .codegen import unsupported_settings
     from .systems import get_system
@@ -151,28 +179,38 @@ def main(argv=None) -> int:
             label = name + "*"
             x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
             make = (lambda sy=sy, st=st, x0=x0: (render(sy.problem(), st, prefix=sy.name, plant=sy.plant(), x0=x0,
-                                                        duration=sy.duration, domain=sy.domain), sy.problem(), st))
+                                                        duration=sy.duration, domain=sy.domain, p_step=a.p_step),
+                                                 sy.problem(), st))
         else:
             label = name
-            make = lambda sy=sy: (render_system(sy), sy.problem(), sy.settings)
+            x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+            make = (lambda sy=sy, x0=x0: (render(sy.problem(), sy.settings, prefix=sy.name, plant=sy.plant(), x0=x0,
+                                                 duration=sy.duration, domain=sy.domain, p_step=a.p_step),
+                                          sy.problem(), sy.settings))
         jobs.append((label, sy.name, make))
     if a.p13:
         jobs.append(("p13", "p13", _p13))
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; gcc {STRICT}")
-    print(f"{'problem':<18}{'p':>4}{'lines':>8}{'obj B':>9}{'compile s':>11}{'state B':>9}"
-          f"{'P step us':>11}{'P flops':>9}{'GFLOP/s':>9}{'sol_step us':>13}{'(ctrl/ident)':>16}{'id flops':>10}")
+    arch = _native_arch() if a.arch is None else a.arch
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; gcc {a.cflags} {arch}; "
+          f"{a.repeat} run(s) of the bench per problem: median [min-max]")
+    print(f"{'problem':<18}{'p':>4}{'lines':>8}{'obj B':>9}{'compile s':>11}{'state B':>10}"
+          f"{'P step us':>22}{'P flops':>9}{'GFLOP/s':>9}{'dense-Xi us':>13}{'sol_step us':>13}{'(ctrl/ident)':>16}"
+          f"{'id flops':>10}")
     for label, prefix, make in jobs:
         files, pr, st = make()
-        r = measure(files, prefix)
+        r = measure(files, prefix, a.cflags, arch, a.repeat)
         fl = p_step_flops(pr, st.p_substeps)
+        ps = r["p_step_us"]
         print(f"{label:<18}{pr.p:>4}{r['lines_total']:>8}{r['object_total']:>9}{r['compile_cpu_s']:>11.2f}"
-              f"{r['state_bytes']:>9}{r['p_step_us']:>11.3f}{fl:>9}{fl / r['p_step_us'] / 1e3:>9.2f}"
-              f"{r['sol_step_median_us']:>13.3f}"
-              f"{r['sol_step_control_median_us']:>10.3f}/{r['sol_step_ident_median_us']:<7.3f}"
+              f"{r['state_bytes']:>10}{ps[0]:>9.3f} [{ps[1]:.2f}-{ps[2]:.2f}]{fl:>9}{fl / ps[0] / 1e3:>9.2f}"
+              f"{r['p_step_dense_us'][0]:>13.3f}{r['sol_step_median_us'][0]:>13.3f}"
+              f"{r['sol_step_control_median_us'][0]:>10.3f}/{r['sol_step_ident_median_us'][0]:<7.3f}"
               f"{ident_flops_per_sample(pr):>10}")
         sys.stdout.flush()
     print("lines: PREFIX_funcs.c/.h + PREFIX_sol.c/.h; obj: text+data+bss of their objects; compile: CPU s "
-          "of both at -O2; P step: PREFIX_sol_update (RK4 substeps + u + V), median of 200 batches of ~50 us; "
+          "of both with the flags above; P step: PREFIX_sol_p_update, the driver's step (RK4 substeps + u + V + rho) "
+          "on the learned x, P, Xi, median of 200 batches of ~50 us (dense-Xi: the same with every zero of Xi "
+          "replaced, the worst case of p_step='loops'); "
           "sol_step: median over 2e4 closed-loop samples (control-update / identification-only samples); "
           "P flops: SX instructions of the expanded sol_update (p_substeps RK4 steps + u + V + rho), GFLOP/s = "
           "P flops / P step; id flops: per-sample identification with a full database, fit excluded; "

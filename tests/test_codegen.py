@@ -589,7 +589,7 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
     regressions see identical rows), through the first episode until the pendulum leaves D (1.1 s)
     and 0.3 s of a second one after reset_episode(reset_P=True), which restarts P from P0 and
     warm-starts it again.  Each sample: P to 1e-6 relative to max|P| and u to 1e-6 relative to the
-    largest |u| so far (measured: 6.6e-8 and 2e-8; the fits have cond ~ 1e9 in normalised columns,
+    largest |u| so far (measured: 6.6e-8 and 6.5e-8; the fits have cond ~ 1e9 in normalised columns,
     so C's and LAPACK's Cholesky differ by ~1e-8 relative in Xi), and the counters (stiff updates,
     retries, resets, updates, fits, warm starts, admissions) equal.  Without the shared held input
     the u differences enter the next rows and the fits amplify them (1e-4 relative by 0.4 s)."""
