@@ -36,7 +36,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .codegen import render, render_system
+from .codegen import render
 from .controller import SOLSettings
 from .problem import SOLProblem
 from .simulate import Plant
