@@ -87,12 +87,33 @@ class SOLSettings:
     weight_sigma : float
         Row weighting exp(−‖x̃‖²/σ²) of each sample in the regression, favouring
         data near the reference (0, the default: unweighted).
+    weight_metric : {'euclid', 'Q'}
+        The norm of that weight: ‖x̃‖² (default) or x̃ᵀQx̃ (the cost's own
+        metric, which counts the heavily penalised states more than the others).
     p_warm_time : float
         When the first model appears (and at the start of a later episode whose
         P was reset), integrate the P-ODE this much P-time at the current state
         before computing u (0, the default: no warm start).
     p_warm_step : float
         RK4 step of that warm start.
+    explore_episodes : bool
+        Restart the exploration (``explore_amplitude`` for ``explore_time``) at
+        the start of every episode, with a multisine of its own per episode
+        (seeded by (``seed``, episode index); the first episode's is the usual
+        one).  False (the default): exploration only in the first
+        ``explore_time`` seconds of the controller's life.
+    explore_floor : float
+        Peak of a small multisine (its own frequencies and phases, seeded by
+        (``seed``, episode index)) kept on after the exploration window, for
+        closed-loop identification data (0, the default: off).
+    probe_time : float
+        At the start of every episode after the first, apply only the
+        exploration (no control law, no P update) for this many seconds, as the
+        first episode does until its first fit: fresh open-loop data near x₀,
+        so that an episode ended by a bad model is not repeated identically.
+        The warm start (``p_warm_time``) runs when the probe ends (0, the
+        default: no probe).  Meant with ``explore_episodes=True`` (otherwise
+        every probe is the same free fall).
     """
 
     h: float = 0.005
@@ -119,8 +140,12 @@ class SOLSettings:
     early_samples: int = 0
     prior_weight: float = 0.0
     weight_sigma: float = 0.0
+    weight_metric: str = "euclid"
     p_warm_time: float = 0.0
     p_warm_step: float = 0.02
+    explore_episodes: bool = False
+    explore_floor: float = 0.0
+    probe_time: float = 0.0
 
     def __post_init__(self):
         checks = {
@@ -146,15 +171,19 @@ class SOLSettings:
             "early_samples": isinstance(self.early_samples, int) and self.early_samples >= 0,
             "prior_weight": self.prior_weight >= 0,
             "weight_sigma": self.weight_sigma >= 0,
+            "weight_metric": self.weight_metric in ("euclid", "Q"),
             "p_warm_time": self.p_warm_time >= 0,
             "p_warm_step": self.p_warm_step > 0,
+            "explore_episodes": isinstance(self.explore_episodes, bool),
+            "explore_floor": self.explore_floor >= 0 and np.isfinite(self.explore_floor),
+            "probe_time": self.probe_time >= 0 and np.isfinite(self.probe_time),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ParameterError(
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
                 + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
-                  "early_model 'full' or 'linear'; integers >= 1 for counts; "
+                  "early_model 'full' or 'linear'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
                   "min_samples <= capacity; others >= 0)")
 
     def with_(self, **changes) -> "SOLSettings":
@@ -250,6 +279,8 @@ class SOLController:
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
+        self._episode = 0
+        self._floor = None
         # One compiled call per sample (derivative pairing, Θ, prediction error) and one
         # per control update (all RK4 substeps of P, u, V and the stiffness bound).
         self.native = native
@@ -295,6 +326,14 @@ class SOLController:
             self.P = self.P0.copy()
             self._rho = None
             self._warm_pending = self.settings.p_warm_time > 0 and self.identifier.has_model
+        s = self.settings
+        if self._k_started():
+            self._episode += 1
+            if s.explore_episodes:
+                self.explore = Multisine(self.problem.m, s.explore_amplitude, s.explore_time,
+                                         seed=[s.seed, self._episode])
+        if s.explore_floor > 0:
+            self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1])
         self._k = 0
         self._prev_x = None
         self._u = np.zeros(self.problem.m)
@@ -346,7 +385,8 @@ class SOLController:
                 if s.weight_sigma > 0:                       # row weight by closeness of the paired state
                     xs = xt if s.derivative == "exact" else (
                         self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
-                    w = float(np.exp(-xs @ xs / s.weight_sigma ** 2))
+                    d2 = xs @ pr.Q @ xs if s.weight_metric == "Q" else xs @ xs
+                    w = float(np.exp(-d2 / s.weight_sigma ** 2))
                 forgets = self.identifier.forgets
                 _, self.last_error = self.identifier.observe(theta, yd, w, err=err)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
@@ -358,10 +398,13 @@ class SOLController:
                 changed = self.identifier.fit()
                 if changed and first and s.p_warm_time > 0:
                     self._warm_pending = True
-            if self._warm_pending and self.adapt_P:
-                self._warm_start(xt)
-                changed = True          # P moved a long way: refresh the stiffness bound
-            self._control_update(xt, changed)
+            if self._episode > 0 and self._k * s.h < s.probe_time:
+                self._probe_update(changed)
+            else:
+                if self._warm_pending and self.adapt_P:
+                    self._warm_start(xt)
+                    changed = True          # P moved a long way: refresh the stiffness bound
+                self._control_update(xt, changed)
         self._prev_x = xt
         self._k += 1
         self._t_total += s.h
@@ -387,8 +430,25 @@ class SOLController:
         self._u = u
         self.stats.control_updates += 1
 
+    def _k_started(self) -> bool:
+        # True once this episode took a step (reset_episode before the first step is not a new episode)
+        return getattr(self, "_k", 0) > 0
+
+    def _probe_update(self, model_changed: bool) -> None:
+        """An update of the probe phase: u is the exploration alone; P waits."""
+        pr = self.problem
+        if model_changed:
+            self._rho = None
+        u = self._exploration()
+        self._u = pr.saturate_tanh(u) if self.settings.saturation == "tanh" else pr.saturate(u)
+        self.stats.control_updates += 1
+
     def _exploration(self) -> np.ndarray:
-        e = self.explore(self._t_total)
+        s = self.settings
+        t = self._k * s.h if (s.explore_episodes and self._episode > 0) else self._t_total
+        e = self.explore(t)
+        if self._floor is not None and t >= s.explore_time:
+            e = e + self._floor(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
         return e

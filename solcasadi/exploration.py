@@ -23,9 +23,9 @@ class Multisine:
     amplitude : float or array_like, shape (m,)
         Peak amplitude per input; 0 disables exploration.
     duration : float
-        Seconds from the controller's first step during which it is on.
-    seed : int
-        Seed of the random frequencies and phases.
+        Seconds from the controller's first step during which it is on (``inf``: always).
+    seed : int or sequence of int
+        Seed of the random frequencies and phases (anything ``numpy.random.default_rng`` takes).
     n_sines : int
         Number of sines per input.
     f_min, f_max : float
@@ -37,8 +37,8 @@ class Multisine:
         amp = np.broadcast_to(np.asarray(amplitude, dtype=float), (m,)).copy()
         if np.any(~np.isfinite(amp)) or np.any(amp < 0):
             raise ParameterError(f"exploration amplitude must be finite and >= 0, got {amplitude!r}")
-        if not np.isfinite(duration) or duration < 0:
-            raise ParameterError(f"exploration duration must be finite and >= 0, got {duration!r}")
+        if np.isnan(duration) or duration < 0:
+            raise ParameterError(f"exploration duration must be >= 0 (inf: always on), got {duration!r}")
         if not 0 < f_min <= f_max:
             raise ParameterError(f"need 0 < f_min <= f_max, got {f_min}, {f_max}")
         rng = np.random.default_rng(seed)

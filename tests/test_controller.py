@@ -93,3 +93,84 @@ def test_same_seed_same_run(pendulum):
     b = sc.simulate(plant, pendulum.controller(seed=5), [1.0, 0.5], 2.0)
     c = sc.simulate(plant, pendulum.controller(seed=6), [1.0, 0.5], 2.0)
     assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
+
+
+def _explore_only(settings):
+    """A 1-state controller whose learning is off and model zero, so u is the exploration alone."""
+    pr = sc.SOLProblem(B.constant(1) + B.linear(1), 1, np.eye(1), 1.0)
+    ctrl = sc.SOLController(pr, settings)
+    ctrl.learning = False
+    return ctrl
+
+
+def _episode_inputs(ctrl, steps):
+    return np.array([ctrl.step([0.1])[0] for _ in range(steps)])
+
+
+def test_exploration_is_off_in_later_episodes_unless_explore_episodes():
+    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3)
+    old = _explore_only(base)
+    first = _episode_inputs(old, 100)
+    old.reset_episode()
+    assert np.any(first[:50] != 0) and np.all(first[50:] == 0)
+    assert np.all(_episode_inputs(old, 100) == 0)            # the old behaviour: one window per controller life
+    new = _explore_only(base.with_(explore_episodes=True))
+    assert np.array_equal(_episode_inputs(new, 100), first)   # first episode unchanged
+    seconds = []
+    for _ in range(2):
+        new.reset_episode()
+        u = _episode_inputs(new, 100)
+        assert np.any(u[:50] != 0) and np.all(u[50:] == 0) and np.abs(u).max() <= 1.0
+        seconds.append(u)
+    assert not np.allclose(seconds[0][:50], first[:50]) and not np.allclose(seconds[0][:50], seconds[1][:50])
+
+
+def test_explore_floor_stays_on_after_the_window_and_is_bounded():
+    ctrl = _explore_only(sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5,
+                                        explore_floor=0.05))
+    u = _episode_inputs(ctrl, 300)
+    tail = u[50:]
+    assert np.all(tail != 0) and np.abs(tail).max() <= 0.05
+    with pytest.raises(sc.ParameterError, match="explore_floor"):
+        sc.SOLSettings(explore_floor=-1.0)
+
+
+def test_probe_applies_only_exploration_and_holds_P_at_later_episode_starts():
+    pr = sc.SOLProblem(B.constant(1) + B.linear(1), 1, np.eye(1), 1.0)
+    s = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=0.5, explore_time=0.3, explore_episodes=True,
+                       probe_time=0.2, seed=1)
+    ctrl = sc.SOLController(pr, s)
+    ctrl.learning = False
+    ctrl.identifier.Xi = np.array([[0.0, 1.0, 0.0, 1.0]])      # ẋ = x + u: the law is not zero
+    for _ in range(50):
+        ctrl.step([0.1])
+    P_end = ctrl.P.copy()
+    assert P_end[1, 1] > 0
+    ctrl.reset_episode(reset_P=True)
+    probe = ctrl.explore                                        # this episode's multisine
+    for k in range(20):                                         # 0.2 s of probe: u is the exploration, P stays P0
+        u = ctrl.step([0.1])
+        assert u[0] == pytest.approx(probe(k * s.h)[0]) and np.all(ctrl.P == 0)
+    ctrl.step([0.1])
+    assert ctrl.P[1, 1] > 0                                     # after the probe the P-ODE runs again
+    with pytest.raises(sc.ParameterError, match="probe_time"):
+        sc.SOLSettings(probe_time=-0.1)
+
+
+@pytest.mark.parametrize("metric", ["euclid", "Q"])
+def test_row_weight_uses_the_chosen_metric(metric):
+    Q = np.diag([4.0, 1.0])
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, 1.0)
+    plain = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5))
+    weighted = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, weight_sigma=0.5, weight_metric=metric))
+    xa, xb = np.array([0.2, -0.1]), np.array([0.22, -0.12])
+    for c in (plain, weighted):
+        c.step(xa)
+        c.step(xb)
+    xs = 0.5 * (xa + xb)                                   # the midpoint pair's state
+    d2 = xs @ Q @ xs if metric == "Q" else xs @ xs
+    w = np.exp(-d2 / 0.5 ** 2)
+    assert weighted.identifier.db.theta[0] == pytest.approx(np.sqrt(w) * plain.identifier.db.theta[0], rel=1e-12)
+    assert weighted.identifier.db.xdot[0] == pytest.approx(np.sqrt(w) * plain.identifier.db.xdot[0], rel=1e-12)
+    with pytest.raises(sc.ParameterError, match="weight_metric"):
+        sc.SOLSettings(weight_metric="mahalanobis")
