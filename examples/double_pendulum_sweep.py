@@ -40,14 +40,18 @@ def main():
         ok = [r for r in rows if r["regulated"]]
         ratios = [r["cost"] / r["lqr_cost"] for r in ok if r["lqr_regulated"]]
         summary = {"range": rng_, "seeds": len(rows), "sol_regulated": len(ok),
+                   "sol_regulated_1_episode": sum(r["episodes_used"] == 1 for r in ok),
+                   "sol_regulated_5_episodes": sum(r["episodes_used"] <= 5 for r in ok),
                    "lqr_regulated": sum(r["lqr_regulated"] for r in rows),
                    "median_cost_ratio": float(np.median(ratios)) if ratios else None,
                    "cost_ratios": ratios,
                    "median_episodes_used": float(np.median([r["episodes_used"] for r in ok])) if ok else None,
                    "runs": rows}
         table.append(summary)
-        print(f"±{rng_}: SOL {len(ok)}/{len(rows)}, LQR {summary['lqr_regulated']}/{len(rows)}, "
-              f"median J_SOL/J_LQR {summary['median_cost_ratio']}", flush=True)
+        rng_ratio = f" ({min(ratios):.2f}-{max(ratios):.2f})" if ratios else ""
+        print(f"±{rng_}: SOL {len(ok)}/{len(rows)} (1 episode {summary['sol_regulated_1_episode']}, "
+              f"<=5 episodes {summary['sol_regulated_5_episodes']}), LQR {summary['lqr_regulated']}/{len(rows)}, "
+              f"median J_SOL/J_LQR {summary['median_cost_ratio']}{rng_ratio}", flush=True)
         if a.json:
             with open(a.json, "w") as fh:
                 json.dump(table, fh, indent=1)

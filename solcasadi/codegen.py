@@ -1140,16 +1140,19 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
     only matter together with another one (``smooth_window`` with
     ``derivative='smoothed'``; ``forget_after``, ``forget_explore`` with
     ``forget_tol > 0``; ``early_samples`` with ``early_model='linear'``;
-    ``p_warm_step`` with ``p_warm_time > 0``) only then.  Not implemented in C:
+    ``p_warm_step`` with ``p_warm_time > 0``; ``weight_metric`` with
+    ``weight_sigma > 0``) only then.  Not implemented in C:
     ``derivative='smoothed'``, forgetting, ``early_model``, ``prior_weight``,
-    ``weight_sigma``, ``p_warm_time``.
+    ``weight_sigma``, ``weight_metric``, ``p_warm_time``, ``explore_episodes``,
+    ``explore_floor``, ``probe_time``.
     """
     from dataclasses import fields
     default = SOLSettings()
     inert = {"smooth_window": settings.derivative != "smoothed",
              "forget_after": settings.forget_tol == 0, "forget_explore": settings.forget_tol == 0,
              "early_samples": getattr(settings, "early_model", "full") == "full",
-             "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0}
+             "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0,
+             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0}
     bad = []
     if settings.derivative not in _C_DERIVATIVES:
         bad.append(f"derivative={settings.derivative!r}")

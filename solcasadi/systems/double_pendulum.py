@@ -50,21 +50,26 @@ Choices the paper leaves open
   episode (it keeps the data local, where {1, x, x²} can represent the plant).
 * Tolerance ‖x‖ < 0.05, held for at least the last second; episodes of 20 s.
 * Episodes: up to 10; later episodes keep the database and the model and
-  restart P from P₀ = 0 (``reset_P``), then the warm start runs again.
+  restart P from P₀ = 0 (``reset_P``), then the warm start runs again; the
+  exploration restarts with that episode's own multisine.
 * Input bound |u| ≤ 300 (applied to SOL and LQR alike).
-* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–105, never
+* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–111, never
   the reported seeds; docs/double_pendulum.md has every measured variant):
   sampling h = 1 ms with control, P and model updates every 10 samples
   (100 Hz); midpoint differences; multisine exploration of peak 20 for the
-  first second; first fit after 200 samples; N_d = 5000 (the whole history of
-  all episodes); λ = 0.05; the fitted model restricted to the linear columns
-  {x, 1·u} for the whole run (``early_model='linear'``: the {x², x²u} columns
-  made every fit worse); rows weighted by exp(−‖x‖²/0.3²); P-ODE at 10× real
-  time, and 5 s of P-ODE time integrated at the current state when the first
-  model appears and at each episode start (``p_warm_time``).
-* Measured (seeds 0–19, ≤ 10 episodes): 19/20 regulated from ±0.05 rad, 5/20
-  from ±0.1, 4/20 from ±0.2, 2/20 from ±0.3 (LQR: 20, 20, 20, 18). This does
-  not reach the issue's target of 80 % at ±0.1: see docs/double_pendulum.md.
+  first second of *every* episode, a different multisine per episode
+  (``explore_episodes``: without it episodes 2–10 had no excitation and an
+  episode ended by a bad model repeated identically); first fit after 200
+  samples; N_d = 5000; λ = 0.05; the fitted model restricted to the linear
+  columns {x, 1·u} for the whole run (``early_model='linear'``: the {x², x²u}
+  columns made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
+  cost's metric (``weight_metric='Q'``: the Euclidean ‖x̃‖ is dominated by the
+  rates, in which the plant is nearly linear, and discarded the data of fast
+  episodes); P-ODE at 10× real time, and 5 s of P-ODE time integrated at the
+  current state when the first model appears and at each episode start
+  (``p_warm_time``).
+* Measured: see docs/double_pendulum.md (seeds 0–19, ≤ 10 episodes, against
+  LQR on the same plant, at ±0.05, ±0.1, ±0.2 and ±0.3 rad).
 """
 
 from __future__ import annotations
@@ -86,7 +91,8 @@ G = 9.8
 SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
-                       early_model="linear", early_samples=10 ** 9, weight_sigma=0.3)
+                       early_model="linear", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
+                       explore_episodes=True)
 
 
 def mass_matrix(y):

@@ -1,0 +1,84 @@
+"""Tuning harness for the double pendulum: per seed, the episode durations and (``--diag``) the model's quality.
+
+    PYTHONPATH=. python examples/double_pendulum_tune.py --seeds $(seq 100 111) --diag \
+        --set weight_sigma=0.3 weight_metric=euclid explore_episodes=False
+
+Runs the same loop as ``solcasadi.runner.run_learning`` (same controller, same
+episodes) with ``SETTINGS.with_(**--set)``.  ``--diag`` prints, after each
+episode, the relative error of the identified A against the true linearisation
+and the largest real part of eig(A − B·K_model), K_model the LQR gain designed on
+the identified (A, B): a diagnostic computed offline from the true model, which
+never reaches the controller.  ``--dom`` narrows the angle limit of D.
+Tune only on seeds that are not reported (100+).
+"""
+import sys, json, time, argparse
+import numpy as np
+from threadpoolctl import threadpool_limits
+from solcasadi.systems import double_pendulum as dp
+from solcasadi.runner import trajectory_summary, _simulate
+from solcasadi.lqr import lqr_gain
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--seeds", type=int, nargs="+", default=list(range(100, 106)))
+ap.add_argument("--range", type=float, default=0.1)
+ap.add_argument("--episodes", type=int, default=10)
+ap.add_argument("--duration", type=float, default=20.0)
+ap.add_argument("--set", nargs="*", default=[])
+ap.add_argument("--dom", type=float, default=None)
+ap.add_argument("--tag", default="")
+ap.add_argument("--diag", action="store_true")
+a = ap.parse_args()
+changes = {}
+for kv in a.set:
+    k, v = kv.split("=")
+    if v in ("True", "False"):
+        changes[k] = v == "True"; continue
+    try:
+        v = int(v)
+    except ValueError:
+        try:
+            v = float(v)
+        except ValueError:
+            pass
+    changes[k] = v
+S = dp.SETTINGS.with_(**changes)
+sysm = dp.system(a.range, S)
+if a.dom is not None:
+    sysm.domain_low = sysm.domain_low.copy(); sysm.domain_high = sysm.domain_high.copy()
+    sysm.domain_low[1:3] = -a.dom; sysm.domain_high[1:3] = a.dom
+A0, B0 = dp.linearization()
+pr = sysm.problem()
+li = list(pr.linear_indices); cu = pr.p + pr.bases.names.index("1")
+
+def diag(ctrl):
+    Xi = ctrl.Xi
+    A = Xi[:, li]; Bm = Xi[:, [cu]]
+    ea = np.linalg.norm(A - A0) / np.linalg.norm(A0)
+    try:
+        K = lqr_gain(A, Bm, sysm.Q, np.diag(sysm.R), sysm.gamma)
+        st = np.linalg.eigvals(A0 - B0 @ K).real.max()
+    except Exception:
+        st = np.nan
+    return ea, st
+
+ok = 0; t0 = time.time(); rows = []
+with threadpool_limits(limits=1):
+    for seed in a.seeds:
+        x0 = sysm.sample_x0(seed)
+        s = S.with_(seed=seed)
+        ctrl = sysm.controller(seed, s)
+        durs = []; dg = []
+        for ep in range(1, a.episodes + 1):
+            if ep > 1:
+                ctrl.reset_episode(reset_P=sysm.reset_P)
+            tr = _simulate(sysm, ctrl, x0, a.duration, s.h, False, False, "")
+            sm = trajectory_summary(sysm, tr)
+            durs.append(round(sm["duration"], 2))
+            if a.diag:
+                dg.append("%.2f/%+.2f" % diag(ctrl))
+            if sm["regulated"]:
+                break
+        ok += sm["regulated"]
+        rows.append(dict(seed=seed, reg=sm["regulated"], ep=ep, cost=sm["cost"], durs=durs))
+        print(seed, "REG" if sm["regulated"] else "---", ep, "%.1f" % sm["cost"], durs, " ".join(dg), flush=True)
+print(f"RESULT {a.tag} {changes} dom={a.dom} range={a.range}: {ok}/{len(a.seeds)}  ({time.time()-t0:.0f}s)", flush=True)
