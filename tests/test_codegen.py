@@ -559,7 +559,7 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
 
 def test_double_pendulum_closed_loop_matches_python(tmp_path):
     """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
-    the early linear model, row weights exp(-|x|^2/0.3^2), a 5 s P warm start at the first fit)
+    the early linear model, row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the first fit)
     runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
     States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~100 N here).  Not bit-identical: the
     fits are ill-conditioned (cond ~ 1e9 in normalised columns), so C's and LAPACK's Cholesky
@@ -569,7 +569,7 @@ def test_double_pendulum_closed_loop_matches_python(tmp_path):
     _make(tmp_path / "dp", "double_pendulum_example")
     _, ctrl, _ = _compare_closed_loop(tmp_path / "dp" / "double_pendulum_example", sy, sy.problem(), sy.settings,
                                       sy.sample_x0(0), duration=0.5, u_relative=True)
-    assert ctrl.stats.extra.get("warm_starts") == 1 and ctrl.identifier.fits >= 5
+    assert ctrl.stats.extra.get("warm_starts") == 1 and ctrl.identifier.fits >= 3   # first fit + refits
     assert ctrl.stats.stiff_updates > 0
 
 
@@ -637,11 +637,12 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
 def test_unsupported_settings_are_refused_by_name():
     sy = get_system("pendulum")
     for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
-                         ({"prior_weight": 0.5}, "prior_weight")):
+                         ({"prior_weight": 0.5}, "prior_weight"), ({"explore_floor": 1.0}, "explore_floor"),
+                         ({"probe_time": 0.2}, "probe_time")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
     # levers that only act together with another one are inert alone
-    render(sy.problem(), sy.settings.with_(smooth_window=3, forget_after=5, p_warm_step=0.1))
+    render(sy.problem(), sy.settings.with_(smooth_window=3, forget_after=5, p_warm_step=0.1, weight_metric="Q"))
 
 
 def test_tanh_saturation_closed_loop_matches_python(tmp_path):

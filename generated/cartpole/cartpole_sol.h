@@ -13,20 +13,25 @@
  *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104774 reals, 17 pointers, 12 longs, 53 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838768 bytes with double on LP64 (x86-64, aarch64),
- *                 419672 with float.
+ *   state memory: 104774 reals, 17 pointers, 14 longs, 53 ints, 126 bytes;
+ *                 sizeof(cartpole_sol_state) = 838784 bytes with double on LP64 (x86-64, aarch64),
+ *                 419688 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0001, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 10.0 for 2.0 s (seed 0),
- * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0,
- * p_warm_time = 0.0 (p_warm_step = 0.02).
+ * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0
+ * (metric 'euclid'), p_warm_time = 0.0 (p_warm_step = 0.02), explore_episodes = 0.
  *
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state;
+ * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
+ * explore_episodes restarts the exploration at each later episode (time counted from the
+ * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
+ * [seed, episode]); CARTPOLE_EXPLORE_EPISODES = 1 of them are baked in, and episodes after
+ * those run without exploration (SOLController keeps drawing new ones);
  * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
  * updates of p_warm_time / 1, at the first accepted fit and at the start of an episode
  * whose P was reset (if a model exists), stopping early if P is reset to P0.
@@ -102,6 +107,7 @@ typedef struct {
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
+  long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */
   casadi_int iw[CARTPOLE_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;

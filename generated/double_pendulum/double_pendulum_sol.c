@@ -33,11 +33,13 @@ typedef double_pendulum_sol_state state;
 #define EXPLORE_ON 1
 #define EXPLORE_TIME 1.0
 #define N_SINES 5
+#define EXPLORE_EPISODES 10 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
 #define EARLY_ON 1 /* early_model 'linear' with early_samples > 0 */
 #define EARLY_SAMPLES 1000000000LL
 #define WEIGHT_ON 1
-#define WEIGHT_SIGMA2 0.09 /* weight_sigma ** 2 */
+#define WEIGHT_SIGMA2 1.44 /* weight_sigma ** 2 */
+#define WEIGHT_Q 1 /* weight_metric 'Q': the distance is xs' Q xs */
 #define WARM_ON 1
 #define WARM_STEPS 250 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.02 /* p_warm_time / WARM_STEPS */
@@ -98,12 +100,46 @@ static const unsigned char EARLY_COLS[NK] = {
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
   20.0};
-static const real EXPLORE_W[NU * N_SINES] = {
+static const real EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = {
   20.466948973505417, 9.393212658204305, 2.492369430616411, 1.7550988056692294,
-  25.784289626441897}; /* 2 pi f, input-major */
-static const real EXPLORE_PHASE[NU * N_SINES] = {
+  25.784289626441897, 28.090526824251107, 18.059524794842847, 25.41145589644848,
+  30.104414168997373, 3.024428643972247, 3.6942326553553357, 13.393874925633844,
+  19.39109229023019, 5.632757058112031, 4.734567238168047, 28.248379022669322,
+  27.206125128137455, 10.949073358116783, 10.813350107279797, 10.278306189821675,
+  27.889459194202903, 8.150829621829386, 13.64144661326163, 14.72858901795604,
+  24.51796345643149, 12.781590359128502, 17.77635952637446, 13.665318961671776,
+  12.382497107919367, 5.427485054688307, 13.68504945994593, 7.689466937961743,
+  23.23548896726329, 17.72095834274983, 17.33432787025553, 2.428659082519948,
+  24.69424960366514, 25.35901370485954, 15.627743952712335, 26.62035460287146,
+  24.168249726828925, 24.657159846385408, 5.800250894825858, 3.593629122058548,
+  15.740236483920143, 18.359728633461142, 30.965581107999984, 8.348070222150385,
+  21.444813580208383, 29.104024432759484}; /* 2 pi f, episode- then input-major */
+static const real EXPLORE_PHASE[EXPLORE_EPISODES * NU * N_SINES] = {
   5.735012432197602, 3.811604993109835, 4.583562073612696, 3.415696558991173,
-  5.8752333142921085};
+  5.8752333142921085, 1.4853493753133646, 4.949970026487241, 0.0019367312831340315,
+  4.559852551623995, 3.8878255945871727, 2.054216441677446, 0.7435627380697428,
+  2.3676530753957694, 3.012945965296869, 1.64229656259367, 4.325910107335087,
+  2.0123928457575744, 4.542129074108722, 0.4026900108041295, 1.0353958007694195,
+  1.3796860166114437, 4.33188114647133, 5.193290419603417, 5.0183392034916645,
+  4.132400069047289, 3.845728827491864, 0.6185805369898301, 4.001406342765901,
+  0.48251063078308526, 2.874449926273951, 3.9372587356673656, 5.177756232111249,
+  0.44583937781871075, 0.8244172529872688, 0.5350540578205152, 5.958716570912753,
+  0.7784625478412752, 3.35996263506492, 2.853944951722352, 5.713587437438915,
+  3.360617132750533, 4.1162797359536665, 3.769766647674072, 4.485993672129416,
+  1.5144868091356452, 0.99623236716993, 2.5014649949391643, 2.376809031476491,
+  3.502173714563879, 5.008194784107818};
+#endif
+#if WEIGHT_ON && WEIGHT_Q
+static const real Q_WEIGHT[NX * NX] = {
+  15.0, 0.0, 0.0, 0.0,
+  0.0, 0.0, 0.0, 15.0,
+  0.0, 0.0, 0.0, 0.0,
+  0.0, 0.0, 15.0, 0.0,
+  0.0, 0.0, 0.0, 0.0,
+  0.0, 1.0, 0.0, 0.0,
+  0.0, 0.0, 0.0, 0.0,
+  1.0, 0.0, 0.0, 0.0,
+  0.0, 0.0, 0.0, 1.0}; /* the problem's Q, row-major */
 #endif
 
 /* u := clip(u, u_min, u_max); NaN stays NaN (as numpy's minimum/maximum). */
@@ -117,21 +153,25 @@ static void saturate(real* u) {
   clip(u);
 }
 
-static void explore(real t, real* e) {
+/* The exploration of episode ep at time t (zero after EXPLORE_TIME, or past the baked episodes). */
+static void explore(long ep, real t, real* e) {
   int j;
 #if EXPLORE_ON
   int i;
-  if (t >= EXPLORE_TIME) {
+  const real *w, *ph;
+  if (t >= EXPLORE_TIME || ep >= EXPLORE_EPISODES) {
     for (j = 0; j < NU; ++j) e[j] = 0;
     return;
   }
+  w = EXPLORE_W + ep * NU * N_SINES;
+  ph = EXPLORE_PHASE + ep * NU * N_SINES;
   for (j = 0; j < NU; ++j) {
     real acc = 0;
-    for (i = 0; i < N_SINES; ++i) acc += sin(EXPLORE_W[j * N_SINES + i] * t + EXPLORE_PHASE[j * N_SINES + i]);
+    for (i = 0; i < N_SINES; ++i) acc += sin(w[j * N_SINES + i] * t + ph[j * N_SINES + i]);
     e[j] = EXPLORE_AMP[j] * (acc / N_SINES);
   }
 #else
-  (void)t;
+  (void)ep; (void)t;
   for (j = 0; j < NU; ++j) e[j] = 0;
 #endif
 }
@@ -765,7 +805,10 @@ static int control_update(state* s, const real* xt, int model_changed) {
     s->V = s->va;
   }
   if (rc) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
-  explore(s->t, e);
+  if (EXPLORE_EPISODES > 1 && s->episode > 0)   /* explore_episodes: this episode's own multisine */
+    explore(s->episode, (real)s->episode_samples * (real)H_SAMPLE, e);
+  else
+    explore(0, s->t, e);
   for (j = 0; j < NU; ++j) s->ua[j] += e[j];
   saturate(s->ua);
   for (j = 0; j < NU; ++j) if (!isfinite(s->ua[j])) finite = 0;
@@ -787,6 +830,8 @@ void double_pendulum_sol_reset_episode(state* s, int reset_P) {
     s->rho_valid = 0;
     s->warm_pending = WARM_ON && s->fits > 0;
   }
+  if (s->episode_samples > 0) s->episode += 1;   /* a reset before the first step is no new episode */
+  s->episode_samples = 0;
   s->phase = 0;
   s->has_prev = 0;
   for (j = 0; j < NU; ++j) s->u[j] = 0;
@@ -841,7 +886,16 @@ int double_pendulum_sol_step_xdot(state* s, const real* x, const real* xdot, rea
 #if WEIGHT_ON
     { /* row weight by closeness of the paired state */
       real q = 0;
+#if WEIGHT_Q
+      int k;
+      for (k = 0; k < NX; ++k) {
+        real qk = 0;
+        for (i = 0; i < NX; ++i) qk += s->xs[i] * Q_WEIGHT[i * NX + k];
+        q += qk * s->xs[k];
+      }
+#else
       for (i = 0; i < NX; ++i) q += s->xs[i] * s->xs[i];
+#endif
       w = exp(-q / (real)WEIGHT_SIGMA2);
     }
 #endif
@@ -867,6 +921,7 @@ int double_pendulum_sol_step_xdot(state* s, const real* x, const real* xdot, rea
   s->phase = (s->phase + 1) % CONTROL_EVERY;
   s->t += (real)H_SAMPLE;
   s->samples += 1;
+  s->episode_samples += 1;
   memcpy(u, s->u, sizeof(real) * NU);
   return DOUBLE_PENDULUM_SOL_OK;
 }

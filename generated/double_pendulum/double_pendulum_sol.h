@@ -13,20 +13,25 @@
  *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO)
  *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1610
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 165638 reals, 17 pointers, 12 longs, 37 ints, 78 bytes;
- *                 sizeof(double_pendulum_sol_state) = 1325568 bytes with double on LP64 (x86-64, aarch64),
- *                 663016 with float.
+ *   state memory: 165638 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
+ *                 sizeof(double_pendulum_sol_state) = 1325584 bytes with double on LP64 (x86-64, aarch64),
+ *                 663032 with float.
  *
  * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0, p_substeps = 2, p_speed = 10.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
- * saturation 'clip', early_model 'linear' (early_samples = 1000000000), weight_sigma = 0.3,
- * p_warm_time = 5.0 (p_warm_step = 0.02).
+ * saturation 'clip', early_model 'linear' (early_samples = 1000000000), weight_sigma = 1.2
+ * (metric 'Q'), p_warm_time = 5.0 (p_warm_step = 0.02), explore_episodes = 1.
  *
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state;
+ * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
+ * explore_episodes restarts the exploration at each later episode (time counted from the
+ * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
+ * [seed, episode]); DOUBLE_PENDULUM_EXPLORE_EPISODES = 10 of them are baked in, and episodes after
+ * those run without exploration (SOLController keeps drawing new ones);
  * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
  * updates of p_warm_time / 250, at the first accepted fit and at the start of an episode
  * whose P was reset (if a model exists), stopping early if P is reset to P0.
@@ -102,6 +107,7 @@ typedef struct {
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
+  long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */
   casadi_int iw[DOUBLE_PENDULUM_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;

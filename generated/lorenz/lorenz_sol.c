@@ -33,11 +33,13 @@ typedef lorenz_sol_state state;
 #define EXPLORE_ON 1
 #define EXPLORE_TIME 1.0
 #define N_SINES 5
+#define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
 #define EARLY_ON 0 /* early_model 'linear' with early_samples > 0 */
 #define EARLY_SAMPLES 0LL
 #define WEIGHT_ON 0
 #define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */
+#define WEIGHT_Q 0 /* weight_metric 'Q': the distance is xs' Q xs */
 #define WARM_ON 0
 #define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
@@ -97,12 +99,18 @@ static const unsigned char EARLY_COLS[NK] = {
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
   20.0};
-static const real EXPLORE_W[NU * N_SINES] = {
+static const real EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = {
   20.466948973505417, 9.393212658204305, 2.492369430616411, 1.7550988056692294,
-  25.784289626441897}; /* 2 pi f, input-major */
-static const real EXPLORE_PHASE[NU * N_SINES] = {
+  25.784289626441897}; /* 2 pi f, episode- then input-major */
+static const real EXPLORE_PHASE[EXPLORE_EPISODES * NU * N_SINES] = {
   5.735012432197602, 3.811604993109835, 4.583562073612696, 3.415696558991173,
   5.8752333142921085};
+#endif
+#if WEIGHT_ON && WEIGHT_Q
+static const real Q_WEIGHT[NX * NX] = {
+  160.0, 0.0, 0.0, 0.0,
+  160.0, 0.0, 0.0, 0.0,
+  12.0}; /* the problem's Q, row-major */
 #endif
 
 /* u := clip(u, u_min, u_max); NaN stays NaN (as numpy's minimum/maximum). */
@@ -115,21 +123,25 @@ static void saturate(real* u) {
   clip(u);
 }
 
-static void explore(real t, real* e) {
+/* The exploration of episode ep at time t (zero after EXPLORE_TIME, or past the baked episodes). */
+static void explore(long ep, real t, real* e) {
   int j;
 #if EXPLORE_ON
   int i;
-  if (t >= EXPLORE_TIME) {
+  const real *w, *ph;
+  if (t >= EXPLORE_TIME || ep >= EXPLORE_EPISODES) {
     for (j = 0; j < NU; ++j) e[j] = 0;
     return;
   }
+  w = EXPLORE_W + ep * NU * N_SINES;
+  ph = EXPLORE_PHASE + ep * NU * N_SINES;
   for (j = 0; j < NU; ++j) {
     real acc = 0;
-    for (i = 0; i < N_SINES; ++i) acc += sin(EXPLORE_W[j * N_SINES + i] * t + EXPLORE_PHASE[j * N_SINES + i]);
+    for (i = 0; i < N_SINES; ++i) acc += sin(w[j * N_SINES + i] * t + ph[j * N_SINES + i]);
     e[j] = EXPLORE_AMP[j] * (acc / N_SINES);
   }
 #else
-  (void)t;
+  (void)ep; (void)t;
   for (j = 0; j < NU; ++j) e[j] = 0;
 #endif
 }
@@ -769,7 +781,10 @@ static int control_update(state* s, const real* xt, int model_changed) {
     s->V = s->va;
   }
   if (rc) return LORENZ_SOL_ERR_CASADI;
-  explore(s->t, e);
+  if (EXPLORE_EPISODES > 1 && s->episode > 0)   /* explore_episodes: this episode's own multisine */
+    explore(s->episode, (real)s->episode_samples * (real)H_SAMPLE, e);
+  else
+    explore(0, s->t, e);
   for (j = 0; j < NU; ++j) s->ua[j] += e[j];
   saturate(s->ua);
   for (j = 0; j < NU; ++j) if (!isfinite(s->ua[j])) finite = 0;
@@ -791,6 +806,8 @@ void lorenz_sol_reset_episode(state* s, int reset_P) {
     s->rho_valid = 0;
     s->warm_pending = WARM_ON && s->fits > 0;
   }
+  if (s->episode_samples > 0) s->episode += 1;   /* a reset before the first step is no new episode */
+  s->episode_samples = 0;
   s->phase = 0;
   s->has_prev = 0;
   for (j = 0; j < NU; ++j) s->u[j] = 0;
@@ -845,7 +862,16 @@ int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
 #if WEIGHT_ON
     { /* row weight by closeness of the paired state */
       real q = 0;
+#if WEIGHT_Q
+      int k;
+      for (k = 0; k < NX; ++k) {
+        real qk = 0;
+        for (i = 0; i < NX; ++i) qk += s->xs[i] * Q_WEIGHT[i * NX + k];
+        q += qk * s->xs[k];
+      }
+#else
       for (i = 0; i < NX; ++i) q += s->xs[i] * s->xs[i];
+#endif
       w = exp(-q / (real)WEIGHT_SIGMA2);
     }
 #endif
@@ -871,6 +897,7 @@ int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
   s->phase = (s->phase + 1) % CONTROL_EVERY;
   s->t += (real)H_SAMPLE;
   s->samples += 1;
+  s->episode_samples += 1;
   memcpy(u, s->u, sizeof(real) * NU);
   return LORENZ_SOL_OK;
 }
