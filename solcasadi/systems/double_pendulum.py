@@ -68,8 +68,10 @@ Choices the paper leaves open
   episodes); P-ODE at 10× real time, and 5 s of P-ODE time integrated at the
   current state when the first model appears and at each episode start
   (``p_warm_time``).
-* Measured: see docs/double_pendulum.md (seeds 0–19, ≤ 10 episodes, against
-  LQR on the same plant, at ±0.05, ±0.1, ±0.2 and ±0.3 rad).
+* Measured (seeds 0–19, ≤ 10 episodes): 12/20 regulated from ±0.05 rad, 8/20
+  from ±0.1, 5/20 from ±0.2, 4/20 from ±0.3 (LQR: 20, 20, 20, 18; the second
+  session's settings: 19, 5, 4, 2).  This does not reach the issue's target of
+  80 % at ±0.1: see docs/double_pendulum.md.
 """
 
 from __future__ import annotations
