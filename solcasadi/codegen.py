@@ -1137,7 +1137,7 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
 
     A field outside the implemented set counts only when it differs from its
     default (new optional levers default to the old behaviour), and fields that
-    only matter together with another one (``smooth_window`` with
+    only matter together with another one (``smooth_window``, ``smooth_order`` with
     ``derivative='smoothed'``; ``forget_after``, ``forget_explore`` with
     ``forget_tol > 0``; ``early_samples`` with ``early_model='linear'``;
     ``p_warm_step`` with ``p_warm_time > 0``) only then.  Not implemented in C:
@@ -1147,6 +1147,7 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
     from dataclasses import fields
     default = SOLSettings()
     inert = {"smooth_window": settings.derivative != "smoothed",
+             "smooth_order": settings.derivative != "smoothed",
              "forget_after": settings.forget_tol == 0, "forget_explore": settings.forget_tol == 0,
              "early_samples": getattr(settings, "early_model", "full") == "full",
              "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0}

@@ -45,6 +45,9 @@ class SOLSettings:
         (:class:`solcasadi.identify.SmoothedDifference`), for noisy measurements.
     smooth_window : int
         Intervals of the ``smoothed`` derivative (ignored by the other methods).
+    smooth_order : int
+        Polynomial order of the ``smoothed`` derivative's local fit (≤ 2, the
+        default: the least-squares line; ≥ 3: Savitzky–Golay of that order).
     admit_tol, admit_floor : float
         Admission rule of :class:`solcasadi.identify.OnlineIdentifier`.
     ridge : float
@@ -111,6 +114,7 @@ class SOLSettings:
     explore_time: float = 0.0
     seed: int = 0
     smooth_window: int = 8
+    smooth_order: int = 2
     saturation: str = "clip"
     forget_tol: float = 0.0
     forget_after: int = 20
@@ -138,6 +142,8 @@ class SOLSettings:
             "explore_amplitude": self.explore_amplitude >= 0,
             "explore_time": self.explore_time >= 0,
             "smooth_window": isinstance(self.smooth_window, int) and self.smooth_window >= 1,
+            "smooth_order": isinstance(self.smooth_order, int) and self.smooth_order >= 1
+                            and (self.smooth_order <= 2 or self.smooth_order <= self.smooth_window),
             "saturation": self.saturation in SATURATIONS,
             "forget_tol": self.forget_tol >= 0,
             "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
@@ -246,7 +252,7 @@ class SOLController:
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
                                            prior_weight=s.prior_weight)
-        self._smoother = SmoothedDifference(s.smooth_window) if s.derivative == "smoothed" else None
+        self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)

@@ -78,18 +78,31 @@ def sample_function(problem, method: str, h: float) -> ca.Function:
                        ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err"])
 
 
-def slope_weights(window: int) -> np.ndarray:
-    """Weights c_1..c_w of the least-squares slope over w+1 equally spaced samples, per interval.
+def slope_weights(window: int, order: int = 2) -> np.ndarray:
+    """Weights c_1..c_w of a local-polynomial derivative over w+1 equally spaced samples, per interval.
 
-    The least-squares line through x_0..x_w (a first- or second-order
-    Savitzky–Golay derivative at the window centre, which coincide) has slope
-    Σ_i c_i (x_i − x_{i−1})/h with c_i ≥ 0, Σ c_i = 1: a weighted mean of the
-    one-step differences, heaviest in the middle.
+    ``order`` ≤ 2: the least-squares line through x_0..x_w (a first- or
+    second-order Savitzky–Golay derivative at the window centre, which
+    coincide) has slope Σ_i c_i (x_i − x_{i−1})/h with c_i ≥ 0, Σ c_i = 1: a
+    weighted mean of the one-step differences, heaviest in the middle.
+    ``order`` ≥ 3: the Savitzky–Golay derivative of that order at the window
+    centre (coefficients from :func:`scipy.signal.savgol_coeffs`), written the
+    same way (Σ c_i = 1, some c_i < 0); less bias on curved signals for the
+    same window, so a longer window can be used.
     """
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
         raise ParameterError(f"smoothing window must be an int >= 1 (intervals), got {window!r}")
-    k = np.arange(window + 1, dtype=float)
-    a = (k - k.mean()) / np.sum((k - k.mean()) ** 2)     # slope = Σ a_k x_k (per sample step)
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise ParameterError(f"smoothing polynomial order must be an int >= 1, got {order!r}")
+    if order <= 2:
+        k = np.arange(window + 1, dtype=float)
+        a = (k - k.mean()) / np.sum((k - k.mean()) ** 2)     # slope = Σ a_k x_k (per sample step)
+    else:
+        if order >= window + 1:
+            raise ParameterError(f"smoothing polynomial order ({order}) must be below the window's "
+                                 f"{window + 1} samples")
+        from scipy.signal import savgol_coeffs
+        a = savgol_coeffs(window + 1, order, deriv=1, delta=1.0, use="dot")
     return -np.cumsum(a)[:-1]                            # c_i = −Σ_{k<i} a_k, i = 1..w
 
 
@@ -107,10 +120,12 @@ class SmoothedDifference:
     ----------
     window : int
         Number of intervals w (w+1 samples).  ``window=1`` is the midpoint difference.
+    order : int
+        Polynomial order of the local fit (≤ 2: the least-squares line; see :func:`slope_weights`).
     """
 
-    def __init__(self, window: int):
-        self.c = slope_weights(window)
+    def __init__(self, window: int, order: int = 2):
+        self.c = slope_weights(window, order)
         self.window = int(window)
         self.reset()
 

@@ -51,18 +51,44 @@ def _system(system) -> System:
     return get_system(system) if isinstance(system, str) else system
 
 
-def state_scale(system) -> np.ndarray:
-    """Per-state scale for noise: half the width of the system's initial set.
+#: Seeds of the noise-free LQR runs that define :func:`state_scale` (tuning seeds,
+#: never reported ones).
+SCALE_SEEDS = tuple(range(1000, 1020))
+_SCALE_CACHE: dict = {}
 
-    A state whose initial interval is a point (e.g. a run that starts at an
-    equilibrium) gets max(‖x_ref − c‖/√n, tolerance) instead, c the centre of
-    the initial set: the size of the move the controller has to make.
+
+def state_scale(system, kind: str = "rms") -> np.ndarray:
+    """Per-state scale σ is a fraction of.
+
+    ``kind='rms'`` (the default, the SINDy convention of noise relative to the
+    signal's RMS): the RMS of x_i − x_ref,i over the noise-free runs of the LQR
+    baseline (true linearisation, :meth:`System.lqr`) from the x₀ of
+    :data:`SCALE_SEEDS`, each over the system's run length, all samples pooled.
+    It is fixed per system and does not depend on the controller under test (the
+    same LQR runs for every SOL variant); x − x_ref makes it independent of where
+    the origin of the coordinates is.  A run that leaves D counts up to where it
+    stops.
+
+    ``kind='initial'`` (the first definition, kept to compare): half the width of
+    the initial set per state (pendulum [π, 4]); a state whose initial interval is
+    a point gets max(‖x_ref − c‖/√n, tolerance), c the centre of the initial set.
     """
     s = _system(system)
-    lo, hi = np.asarray(s.initial_low, float), np.asarray(s.initial_high, float)
-    w = 0.5 * (hi - lo)
-    move = np.linalg.norm(np.asarray(s.x_ref, float) - 0.5 * (lo + hi)) / np.sqrt(s.n)
-    return np.where(w > 0, w, max(move, s.tolerance))
+    if kind == "initial":
+        lo, hi = np.asarray(s.initial_low, float), np.asarray(s.initial_high, float)
+        w = 0.5 * (hi - lo)
+        move = np.linalg.norm(np.asarray(s.x_ref, float) - 0.5 * (lo + hi)) / np.sqrt(s.n)
+        return np.where(w > 0, w, max(move, s.tolerance))
+    if kind != "rms":
+        raise ParameterError(f"state scale kind must be 'rms' or 'initial', got {kind!r}")
+    key = (s.name, s.n, tuple(np.asarray(s.x_ref, float)), tuple(s.initial_low), tuple(s.initial_high), s.duration)
+    if key not in _SCALE_CACHE:
+        plant, lqr = s.plant(), s.lqr()
+        dev = [simulate(plant, lqr, s.sample_x0(seed), s.duration, h=s.settings.h, domain=s.domain).x - s.x_ref
+               for seed in SCALE_SEEDS]
+        rms = np.sqrt(np.mean(np.vstack(dev) ** 2, axis=0))
+        _SCALE_CACHE[key] = np.maximum(rms, 1e-3 * s.tolerance)     # a state LQR never moves keeps a floor
+    return _SCALE_CACHE[key].copy()
 
 
 def noise_settings(system, **overrides) -> SOLSettings:
@@ -93,8 +119,8 @@ def _bar(total, desc, progress):
 
 # --- 1. measurement noise ---------------------------------------------------------
 def run_noisy(system, sigma: float, seed: int = 0, settings: SOLSettings | None = None,
-              duration: float | None = None):
-    """One learning run with measurement noise σ (fraction of :func:`state_scale`).
+              duration: float | None = None, scale: str = "rms"):
+    """One learning run with measurement noise σ (fraction of :func:`state_scale` of kind ``scale``).
 
     Returns (summary dict, controller, trajectory).
     """
@@ -102,19 +128,19 @@ def run_noisy(system, sigma: float, seed: int = 0, settings: SOLSettings | None 
     if not (np.isfinite(sigma) and sigma >= 0):
         raise ParameterError(f"sigma must be a finite fraction >= 0, got {sigma!r}")
     st = (settings or noise_settings(s)).with_(seed=seed)
-    ctrl = SOLController(s.problem(), st)
+    ctrl = s.controller(seed, st)          # native code when a compiler is there: same results, faster
     x0 = s.sample_x0(seed)
     traj = simulate(s.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain,
-                    noise=sigma * state_scale(s), noise_seed=seed)
+                    noise=sigma * state_scale(s, scale), noise_seed=seed)
     out = {"system": s.name, "seed": seed, "sigma": sigma, "x0": x0.tolist(), **_summary(s, traj, ctrl)}
     return out, ctrl, traj
 
 
-def _run_lqr_noisy(s: System, sigma: float, seed: int, duration=None) -> dict:
+def _run_lqr_noisy(s: System, sigma: float, seed: int, duration=None, scale: str = "rms") -> dict:
     """Reference ceiling: LQR on the TRUE linearisation under the same noise (not a SOL run)."""
     x0 = s.sample_x0(seed)
     traj = simulate(s.plant(), s.lqr(), x0, duration or s.duration, h=s.settings.h, domain=s.domain,
-                    noise=sigma * state_scale(s), noise_seed=seed)
+                    noise=sigma * state_scale(s, scale), noise_seed=seed)
     return {"seed": seed, "sigma": sigma, **_summary(s, traj)}
 
 

@@ -66,7 +66,7 @@ def test_noise_reaches_only_the_controller_and_is_seeded():
             seen.append(np.array(x))
             return np.zeros(1)
 
-    scale = state_scale(PEND)
+    scale = state_scale(PEND, "initial")
     np.testing.assert_allclose(scale, [np.pi, 4.0])
     kw = dict(duration=0.5, h=0.005, noise=0.01 * scale, noise_seed=7)
     tr = simulate(PEND.plant(), Rec(), [0.1, 0.0], **kw)
@@ -82,6 +82,57 @@ def test_noise_reaches_only_the_controller_and_is_seeded():
     np.testing.assert_array_equal(tr.info["x_measured"], tr2.info["x_measured"])
     with pytest.raises(SolcasadiError, match="noise"):
         simulate(PEND.plant(), Rec(), [0.1, 0.0], duration=0.1, noise=[-1.0, 0.0])
+
+
+def test_savitzky_golay_weights_are_exact_on_polynomials_and_scale_the_noise_as_predicted():
+    """Order <= 2 is the least-squares line; order q is exact on degree-q polynomials; the noise of
+    the estimate is ‖a‖ σ / h for the sample coefficients a (independent noise), which follows from σ."""
+    from scipy.signal import savgol_coeffs
+    for w in (4, 20):
+        np.testing.assert_allclose(slope_weights(w, 1), slope_weights(w, 2), atol=1e-15)
+        np.testing.assert_allclose(-np.cumsum(savgol_coeffs(w + 1, 2, deriv=1, use="dot"))[:-1],
+                                   slope_weights(w), atol=1e-12)
+    w, q, h = 30, 4, 0.005
+    c = slope_weights(w, q)
+    assert c.sum() == pytest.approx(1.0) and c.min() < 0           # not a plain mean any more
+    t = np.arange(w + 1) * h
+    for poly in ([1.0, -2.0, 3.0, 0.5, 7.0], [0.0, 1.0, 0.0, -4.0, 0.0]):   # degree 4, value at centre
+        x = np.polyval(poly, t - t.mean())
+        assert c @ np.diff(x) / h == pytest.approx(poly[-2], rel=1e-9, abs=1e-9)
+    with pytest.raises(SolcasadiError, match="order"):
+        slope_weights(3, 4)
+    sigma = 0.002
+    rng = np.random.default_rng(5)
+    e = rng.normal(scale=sigma, size=(20000, w + 1))
+    est = np.diff(e, axis=1) @ c / h
+    a = np.diff(np.r_[0.0, c, 0.0]) * -1
+    assert np.std(est) == pytest.approx(np.linalg.norm(a) * sigma / h, rel=0.03)
+
+
+def test_regulation_and_cost_are_judged_on_the_true_state():
+    """Measurement noise is a sensor artefact: a plant held exactly at x_ref is regulated with cost 0,
+    however noisy the measurement (σ = 20× the tolerance here)."""
+    class Zero:
+        def step(self, x):
+            return np.zeros(1)
+
+    tr = simulate(PEND.plant(), Zero(), [0.0, 0.0], duration=2.0, h=0.005, noise=1.0, noise_seed=0)
+    from solcasadi.simulate import regulation
+    assert np.abs(tr.info["x_measured"]).max() > 20 * PEND.tolerance
+    assert regulation(tr, PEND.x_ref, PEND.tolerance) == (True, 0.0)
+    assert tr.cost == 0.0 and np.all(tr.x == 0.0) and tr.stop == "timeout"
+    r, _, tr2 = run_noisy(PEND, 0.05, seed=3, duration=1.5)
+    errs = np.linalg.norm(tr2.x[tr2.t >= tr2.t[-1] - 1.0], axis=1)
+    assert r["last_second_max_error"] == pytest.approx(errs.max())   # the summary reads the true state
+
+
+def test_rms_state_scale_is_fixed_per_system():
+    sc = state_scale(PEND)
+    assert sc.shape == (2,) and np.all(sc > 0) and np.all(np.isfinite(sc))
+    np.testing.assert_array_equal(sc, state_scale("pendulum"))        # cached, same for every caller
+    assert np.all(sc < state_scale(PEND, "initial"))                  # a run is mostly near x_ref
+    with pytest.raises(SolcasadiError, match="kind"):
+        state_scale(PEND, "peak")
 
 
 def test_noise_free_run_is_unchanged_by_the_new_options():
@@ -169,7 +220,7 @@ def _toy_system():
 
 def test_measurements_are_generic_in_the_system():
     s = _toy_system()
-    np.testing.assert_allclose(state_scale(s), [1.0, 1.0, 0.05])    # a point interval falls back
+    np.testing.assert_allclose(state_scale(s, "initial"), [1.0, 1.0, 0.05])    # a point interval falls back
     r, _, tr = run_noisy(s, 0.01, seed=0, duration=1.0)
     assert tr.x.shape[1] == 3 and tr.info["x_measured"].shape == tr.x.shape
     r, _, _ = run_fault(s, "gain", seed=0, t_fault=0.5, duration=1.0)
