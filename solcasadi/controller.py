@@ -50,6 +50,16 @@ class SOLSettings:
         default: the least-squares line; ≥ 3: Savitzky–Golay of that order).
     admit_tol, admit_floor : float
         Admission rule of :class:`solcasadi.identify.OnlineIdentifier`.
+    admit_noise : float
+        Noise-aware admission (0, the default: off).  With k = ``admit_noise`` > 0
+        a sample is admitted only if its prediction error also exceeds k·‖ν̂‖,
+        ν̂ the estimated noise of the derivative sample: ν̂_i = g σ̂_i / h, σ̂_i the
+        measurement noise of state i estimated from the measurements themselves
+        (1.4826 · median |x_k − 2x_{k−1} + x_{k−2}| / √6 over the last
+        ``capacity`` samples; robust to the transient) and g the gain of the
+        derivative on white noise (‖a‖ of the smoothed weights, √2 for one
+        difference).  Samples whose error the noise explains carry no new
+        information and would otherwise fill the database at rest.
     ridge : float
         Ridge weight of the regression (normalised columns).
     p_substeps : int
@@ -106,6 +116,7 @@ class SOLSettings:
     derivative: str = "midpoint"
     admit_tol: float = 0.01
     admit_floor: float = 1e-3
+    admit_noise: float = 0.0
     ridge: float = 0.0
     p_substeps: int = 2
     p_speed: float = 1.0
@@ -135,6 +146,7 @@ class SOLSettings:
             "min_samples": isinstance(self.min_samples, int) and 1 <= self.min_samples <= self.capacity,
             "derivative": self.derivative in DERIVATIVES,
             "admit_tol": self.admit_tol >= 0,
+            "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
             "ridge": self.ridge >= 0,
             "p_substeps": isinstance(self.p_substeps, int) and self.p_substeps >= 1,
             "p_speed": self.p_speed > 0,
@@ -253,6 +265,11 @@ class SOLController:
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
                                            prior_weight=s.prior_weight)
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
+        if s.admit_noise > 0:    # white-noise gain of the derivative sample (see admit_noise)
+            self._noise_gain = (float(np.linalg.norm(np.diff(np.r_[0.0, self._smoother.c, 0.0])))
+                                if self._smoother is not None else np.sqrt(2.0))
+            self._d2 = np.zeros((s.capacity, problem.n))      # ring buffer of |second differences|
+            self._d2_n = 0
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
@@ -303,6 +320,7 @@ class SOLController:
             self._warm_pending = self.settings.p_warm_time > 0 and self.identifier.has_model
         self._k = 0
         self._prev_x = None
+        self._prev_x2 = None
         self._u = np.zeros(self.problem.m)
         self.V = 0.0
         self.last_error = float("nan")
@@ -313,8 +331,20 @@ class SOLController:
         """Form no derivative sample across the next step: call it when the measurement jumps
         (an angle wrapping at ±π, a sensor reset); the model, P and u are untouched."""
         self._prev_x = None
+        self._prev_x2 = None
         if self._smoother is not None:
             self._smoother.reset()
+
+    def _noise_floor(self, xt: np.ndarray) -> float:
+        """k·‖ν̂‖ of ``admit_noise`` after taking this measurement's second difference into the estimate."""
+        s = self.settings
+        if self._prev_x2 is not None:
+            self._d2[self._d2_n % s.capacity] = np.abs(xt - 2 * self._prev_x + self._prev_x2)
+            self._d2_n += 1
+        if self._d2_n == 0:
+            return 0.0
+        sig = 1.4826 * np.median(self._d2[:min(self._d2_n, s.capacity)], axis=0) / np.sqrt(6.0)
+        return float(s.admit_noise * self._noise_gain / s.h * np.linalg.norm(sig))
 
     def step(self, x, xdot=None) -> np.ndarray:
         """One sample: take the measured state, learn, and return the input to hold until the next sample.
@@ -337,6 +367,7 @@ class SOLController:
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
+        floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
         if self._prev_x is not None and self.learning:
             if xdot is None and s.derivative == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
@@ -354,7 +385,7 @@ class SOLController:
                         self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
                     w = float(np.exp(-xs @ xs / s.weight_sigma ** 2))
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
@@ -368,7 +399,7 @@ class SOLController:
                 self._warm_start(xt)
                 changed = True          # P moved a long way: refresh the stiffness bound
             self._control_update(xt, changed)
-        self._prev_x = xt
+        self._prev_x2, self._prev_x = self._prev_x, xt
         self._k += 1
         self._t_total += s.h
         self.stats.samples += 1

@@ -384,10 +384,13 @@ class OnlineIdentifier:
         return self.fits > 0
 
     def observe(self, theta: np.ndarray, xdot: np.ndarray, weight: float = 1.0, *,
-                err: float | None = None) -> tuple[bool, float]:
+                err: float | None = None, min_error: float = 0.0) -> tuple[bool, float]:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
 
         ``err`` may be passed when already computed (the compiled sample function does).
+        ``min_error``: once a model exists and ``min_samples`` are stored, a sample is
+        admitted only if its error also exceeds this (the noise level of the sample,
+        see ``SOLSettings.admit_noise``; 0: the paper's rule only).
         A sample whose Θ or ẋ is not finite or has an entry beyond 1e150 (its
         square would overflow ΘᵀΘ) is never stored: it returns (False, inf) and
         counts in ``rejected_samples``, so the database stays finite.
@@ -409,7 +412,7 @@ class OnlineIdentifier:
                 self._bad = 0
                 self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
-                 or err > self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor))
+                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor), min_error))
         if admit:
             if weight != 1.0:
                 sw = float(np.sqrt(weight))

@@ -35,7 +35,8 @@ from .exceptions import ParameterError, SolcasadiError
 from .simulate import Plant, regulation, simulate
 from .systems import SYSTEMS, System, get_system
 
-__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "run_noisy", "noise_sweep",
+__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_VARIANTS", "run_noisy",
+           "noise_sweep", "noise_table", "plot_noise",
            "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
@@ -148,40 +149,75 @@ def _rate(rows):
     return sum(r["regulated"] for r in rows) / len(rows)
 
 
-def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
-                derivatives=("midpoint", "smoothed", "smoothed+ridge", "lqr"), duration: float | None = None, progress=False) -> dict:
-    """Success rate against noise level, for each derivative method.
+NOISE_VARIANTS = ("sol", "midpoint", "lqr")
 
-    ``smoothed`` uses :data:`NOISE_DEFAULTS`; ``smoothed+ridge`` adds ridge = 1e-2 (normalised
-    columns); ``midpoint`` is the system's own settings;
-    ``lqr`` is not SOL but the reference ceiling: python-control's LQR on the
-    true linearisation, fed the same noisy measurements.
+
+def _variant_settings(s: System, variant: str) -> SOLSettings | None:
+    if variant == "sol":
+        return noise_settings(s)
+    if variant == "midpoint":
+        return s.settings
+    if variant == "lqr":
+        return None
+    raise ParameterError(f"noise variant must be one of {NOISE_VARIANTS}, got {variant!r}")
+
+
+def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
+                variants=("sol", "lqr"), duration: float | None = None, progress=False,
+                scale: str = "rms") -> dict:
+    """Success rate against noise level σ (fraction of :func:`state_scale` of kind ``scale``).
+
+    Variants: ``sol`` is SOL with the documented noise settings (:func:`noise_settings`);
+    ``midpoint`` is SOL with the system's own (noise-free) settings; ``lqr`` is
+    not SOL but the reference of what feedback on these measurements can do:
+    python-control's LQR on the true linearisation, fed the same noisy measurements.
     """
     s = _system(system)
+    for v in variants:
+        _variant_settings(s, v)
     table = []
-    bar = _bar(len(sigmas) * seeds * len(derivatives), f"noise {s.name}", progress)
+    bar = _bar(len(sigmas) * seeds * len(variants), f"noise {s.name}", progress)
     t0 = time.perf_counter()
-    for der in derivatives:
-        st = (noise_settings(s) if der == "smoothed" else noise_settings(s, ridge=1e-2) if der == "smoothed+ridge"
-              else s.settings if der == "lqr" else s.settings.with_(derivative=der))
+    for var in variants:
+        st = _variant_settings(s, var)
         for sg in sigmas:
             rows = []
             for seed in range(first_seed, first_seed + seeds):
-                r = _run_lqr_noisy(s, sg, seed, duration) if der == "lqr" else run_noisy(s, sg, seed, st, duration)[0]
+                r = (_run_lqr_noisy(s, sg, seed, duration, scale) if var == "lqr"
+                     else run_noisy(s, sg, seed, st, duration, scale)[0])
                 rows.append(r)
                 if bar:
                     bar.update(1)
             ok = [r for r in rows if r["regulated"]]
-            table.append({"derivative": der, "smooth_window": st.smooth_window if der.startswith("smoothed") else None,
-                          "sigma": sg, "seeds": seeds,
-                          "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])), "success_rate": _rate(rows),
+            table.append({"variant": var, "sigma": sg, "seeds": seeds, "success_rate": _rate(rows),
+                          "regulated": len(ok),
+                          "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])),
                           "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
                           "median_final_error": float(np.median([r["final_error"] for r in rows])),
-                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
+                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]],
+                          "failed_stops": [r["stop"] for r in rows if not r["regulated"]]})
     if bar:
         bar.close()
-    return {"system": s.name, "state_scale": state_scale(s).tolist(), "tolerance": s.tolerance,
+    return {"system": s.name, "scale": scale, "state_scale": state_scale(s, scale).tolist(),
+            "tolerance": s.tolerance, "noise_settings": {k: v for k, v in noise_settings(s).as_dict().items()},
             "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+
+
+def noise_table(results) -> str:
+    """A markdown table: one row per (system, variant), one column per σ, cells 'regulated/seeds (median error)'."""
+    results = [results] if isinstance(results, dict) else list(results)
+    sigmas = list(dict.fromkeys(r["sigma"] for res in results for r in res["table"]))
+    head = "| system | variant | " + " | ".join(f"σ = {100 * sg:g} %" for sg in sigmas) + " |"
+    lines = [head, "|" + "---|" * (2 + len(sigmas))]
+    names = {"sol": "SOL (noise default)", "midpoint": "SOL (noise-free settings)", "lqr": "LQR, true model (reference)"}
+    for res in results:
+        for var in dict.fromkeys(r["variant"] for r in res["table"]):
+            cells = []
+            for sg in sigmas:
+                r = next((r for r in res["table"] if r["variant"] == var and r["sigma"] == sg), None)
+                cells.append("—" if r is None else f"{r['regulated']}/{r['seeds']} ({r['median_last_second_max_error']:.3g})")
+            lines.append(f"| {res['system']} | {names.get(var, var)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 # --- 2. a fault mid-run -------------------------------------------------------------
@@ -332,22 +368,28 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
 
 
 # --- plots ---------------------------------------------------------------------------
-def plot_noise(result: dict, path: str) -> str:
-    """Success rate against σ, one line per derivative method."""
+def plot_noise(results, path: str) -> str:
+    """Success rate against σ, one panel per system, one line per variant (SOL solid, LQR dashed)."""
     from .plots import _save, plt
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for der in dict.fromkeys(r["derivative"] for r in result["table"]):
-        rows = [r for r in result["table"] if r["derivative"] == der]
-        x = [max(r["sigma"], 1e-4) * 100 for r in rows]
-        label = "LQR on the true model (reference, not SOL)" if der == "lqr" else f"SOL, {der}"
-        ax.plot(x, [100 * r["success_rate"] for r in rows], "o--" if der == "lqr" else "o-", label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel("noise σ [% of state scale] (σ = 0 drawn at 0.01 %)")
-    ax.set_ylabel("success rate [%]")
-    ax.set_ylim(-5, 105)
-    ax.set_title(f"{result['system']}: success vs measurement noise ({result['table'][0]['seeds']} seeds)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
+    results = [results] if isinstance(results, dict) else list(results)
+    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4), squeeze=False)
+    names = {"sol": "SOL, noise default", "midpoint": "SOL, noise-free settings",
+             "lqr": "LQR on the true model (reference, not SOL)"}
+    for ax, res in zip(axes[0], results):
+        for var in dict.fromkeys(r["variant"] for r in res["table"]):
+            rows = [r for r in res["table"] if r["variant"] == var]
+            x = [max(r["sigma"], 1e-4) * 100 for r in rows]
+            ax.plot(x, [100 * r["success_rate"] for r in rows], "s--" if var == "lqr" else "o-",
+                    label=names.get(var, var))
+        ax.set_xscale("log")
+        ax.set_xlabel(f"noise σ [% of state {'RMS' if res.get('scale', 'rms') == 'rms' else 'scale'}]"
+                      " (σ = 0 drawn at 0.01 %)")
+        ax.set_ylabel("success rate [%]")
+        ax.set_ylim(-5, 105)
+        ax.set_title(f"{res['system']} ({res['table'][0]['seeds']} seeds from {res['first_seed']})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    fig.suptitle("Success rate against measurement noise")
     return _save(fig, path)
 
 
@@ -386,13 +428,16 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     for name in ("noise", "fault", "limits"):
         q = sub.add_parser(name)
-        q.add_argument("system", choices=SYSTEMS)
+        q.add_argument("system", choices=SYSTEMS, nargs="+" if name == "noise" else None)
         q.add_argument("--seeds", type=int, default=20)
         q.add_argument("--first-seed", type=int, default=0)
         q.add_argument("--json", action="store_true")
         q.add_argument("--plot", metavar="DIR")
         if name == "noise":
             q.add_argument("--sigmas", type=float, nargs="+", default=list(NOISE_LEVELS))
+            q.add_argument("--variants", nargs="+", choices=NOISE_VARIANTS, default=["sol", "lqr"])
+            q.add_argument("--scale", choices=("rms", "initial"), default="rms")
+            q.add_argument("--data", metavar="DIR", help="write noise_SYSTEM[_initial].json there")
         if name == "fault":
             q.add_argument("--fault", choices=("gain", "mass"), default="gain")
             q.add_argument("--t-fault", type=float, default=5.0)
@@ -409,11 +454,21 @@ def main(argv=None) -> int:
         return 2
     try:
         if a.command == "noise":
-            res = noise_sweep(a.system, a.sigmas, a.seeds, a.first_seed, progress=not a.json)
+            if any(sg < 0 or not np.isfinite(sg) for sg in a.sigmas):
+                raise ParameterError(f"--sigmas must be finite fractions >= 0, got {a.sigmas}")
+            tag = "" if a.scale == "rms" else f"_{a.scale}"
+            allres = [noise_sweep(n, a.sigmas, a.seeds, a.first_seed, a.variants, progress=not a.json, scale=a.scale)
+                      for n in a.system]
+            res = {"system": ",".join(a.system), "results": allres,
+                   "wall_time": sum(r["wall_time"] for r in allres), "plots": []}
+            if a.data:
+                os.makedirs(a.data, exist_ok=True)
+                for r in allres:
+                    with open(os.path.join(a.data, f"noise_{r['system']}{tag}.json"), "w") as f:
+                        json.dump(r, f, indent=1)
             if a.plot:
-                res["plots"] = [plot_noise(res, os.path.join(a.plot, f"noise_{a.system}.png"))]
-            lines = [f"{r['derivative']:<9} σ = {100 * r['sigma']:5.2f} %: {100 * r['success_rate']:5.1f} % regulated"
-                     f" (median final ‖x−x_ref‖ {r['median_final_error']:.3g})" for r in res["table"]]
+                res["plots"].append(plot_noise(allres, os.path.join(a.plot, f"noise_{'_'.join(a.system)}{tag}.png")))
+            lines = noise_table(allres).splitlines()
         elif a.command == "fault":
             res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
             if a.plot:
