@@ -56,12 +56,21 @@ class SOLSettings:
         ν̂ the estimated noise of the derivative sample: ν̂_i = g σ̂_i / h, σ̂_i the
         measurement noise of state i estimated from the measurements themselves
         (1.4826 · median |x_k − 2x_{k−1} + x_{k−2}| / √6 over the last
-        ``capacity`` samples; robust to the transient) and g the gain of the
+        ``capacity`` such triples in which u was held over both intervals, so a
+        step of u is not taken for noise; the median is robust to the transient) and g the gain of the
         derivative on white noise (‖a‖ of the smoothed weights, √2 for one
         difference).  Samples whose error the noise explains carry no new
         information and would otherwise fill the database at rest.
     ridge : float
         Ridge weight of the regression (normalised columns).
+    law_filter : int
+        Causal filter of the state the control law (and the P-ODE) sees, for
+        noisy measurements (0, the default: off, the measured state as is).  With
+        L = ``law_filter`` ≥ 2 the law gets the newest-sample value of the
+        least-squares line through the last L measured states (a causal
+        Savitzky–Golay filter, :func:`scipy.signal.savgol_coeffs` with
+        ``pos=L−1``): no lag on a ramp, white noise cut to √((4L−2)/(L(L+1))).
+        Identification always uses the raw measurements.
     p_substeps : int
         RK4 steps of P per control update (at least; more when the P-ODE is stiff).
     p_speed : float
@@ -118,6 +127,7 @@ class SOLSettings:
     admit_floor: float = 1e-3
     admit_noise: float = 0.0
     ridge: float = 0.0
+    law_filter: int = 0
     p_substeps: int = 2
     p_speed: float = 1.0
     p_limit: float = 1e8
@@ -148,6 +158,7 @@ class SOLSettings:
             "admit_tol": self.admit_tol >= 0,
             "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
             "ridge": self.ridge >= 0,
+            "law_filter": isinstance(self.law_filter, int) and (self.law_filter == 0 or self.law_filter >= 2),
             "p_substeps": isinstance(self.p_substeps, int) and self.p_substeps >= 1,
             "p_speed": self.p_speed > 0,
             "p_limit": self.p_limit > 0,
@@ -265,6 +276,9 @@ class SOLController:
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
                                            prior_weight=s.prior_weight)
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
+        if s.law_filter:
+            from scipy.signal import savgol_coeffs
+            self._law_c = savgol_coeffs(s.law_filter, 1, deriv=0, pos=s.law_filter - 1, use="dot")
         if s.admit_noise > 0:    # white-noise gain of the derivative sample (see admit_noise)
             self._noise_gain = (float(np.linalg.norm(np.diff(np.r_[0.0, self._smoother.c, 0.0])))
                                 if self._smoother is not None else np.sqrt(2.0))
@@ -321,7 +335,9 @@ class SOLController:
         self._k = 0
         self._prev_x = None
         self._prev_x2 = None
+        self._law_buf = []
         self._u = np.zeros(self.problem.m)
+        self._u_before = self._u.copy()     # the input held over the interval before the last
         self.V = 0.0
         self.last_error = float("nan")
         if getattr(self, "_smoother", None) is not None:
@@ -336,9 +352,13 @@ class SOLController:
             self._smoother.reset()
 
     def _noise_floor(self, xt: np.ndarray) -> float:
-        """k·‖ν̂‖ of ``admit_noise`` after taking this measurement's second difference into the estimate."""
+        """k·‖ν̂‖ of ``admit_noise`` after taking this measurement's second difference into the estimate.
+
+        Only second differences over two intervals with the same held input are
+        used: a step of u is a kink in x whose second difference is h·Δẋ, not noise.
+        """
         s = self.settings
-        if self._prev_x2 is not None:
+        if self._prev_x2 is not None and np.array_equal(self._u, self._u_before):
             self._d2[self._d2_n % s.capacity] = np.abs(xt - 2 * self._prev_x + self._prev_x2)
             self._d2_n += 1
         if self._d2_n == 0:
@@ -367,7 +387,12 @@ class SOLController:
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
+        u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        if s.law_filter:
+            self._law_buf.append(xt)
+            if len(self._law_buf) > s.law_filter:
+                self._law_buf.pop(0)
         if self._prev_x is not None and self.learning:
             if xdot is None and s.derivative == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
@@ -395,15 +420,24 @@ class SOLController:
                 changed = self.identifier.fit()
                 if changed and first and s.p_warm_time > 0:
                     self._warm_pending = True
+            xl = self._law_state(xt)
             if self._warm_pending and self.adapt_P:
-                self._warm_start(xt)
+                self._warm_start(xl)
                 changed = True          # P moved a long way: refresh the stiffness bound
-            self._control_update(xt, changed)
+            self._control_update(xl, changed)
         self._prev_x2, self._prev_x = self._prev_x, xt
+        self._u_before = u_held
         self._k += 1
         self._t_total += s.h
         self.stats.samples += 1
         return self._u.copy()
+
+    def _law_state(self, xt: np.ndarray) -> np.ndarray:
+        """The state the law sees: xt, or its causal ``law_filter`` estimate once L samples are in."""
+        L = self.settings.law_filter
+        if not L or len(self._law_buf) < L:
+            return xt
+        return self._law_c @ np.array(self._law_buf)
 
     def _control_update(self, xt: np.ndarray, model_changed: bool) -> None:
         pr, s = self.problem, self.settings

@@ -474,11 +474,12 @@ def test_unsupported_settings_are_refused_by_name():
     sy = get_system("pendulum")
     for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
                          ({"weight_sigma": 0.3}, "weight_sigma"), ({"early_model": "linear"}, "early_model"),
-                         ({"p_warm_time": 1.0}, "p_warm_time"), ({"prior_weight": 0.5}, "prior_weight")):
+                         ({"p_warm_time": 1.0}, "p_warm_time"), ({"prior_weight": 0.5}, "prior_weight"),
+                         ({"admit_noise": 3.0}, "admit_noise"), ({"law_filter": 10}, "law_filter")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
     # levers that only act together with another one are inert alone
-    render(sy.problem(), sy.settings.with_(smooth_window=3, forget_after=5, p_warm_step=0.1))
+    render(sy.problem(), sy.settings.with_(smooth_window=3, smooth_order=3, forget_after=5, p_warm_step=0.1))
 
 
 def test_tanh_saturation_closed_loop_matches_python(tmp_path):

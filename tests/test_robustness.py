@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from solcasadi import SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
 from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
@@ -124,6 +124,42 @@ def test_regulation_and_cost_are_judged_on_the_true_state():
     r, _, tr2 = run_noisy(PEND, 0.05, seed=3, duration=1.5)
     errs = np.linalg.norm(tr2.x[tr2.t >= tr2.t[-1] - 1.0], axis=1)
     assert r["last_second_max_error"] == pytest.approx(errs.max())   # the summary reads the true state
+
+
+def test_noise_aware_admission_estimates_the_noise_and_skips_samples_it_explains():
+    st = PEND.settings.with_(derivative="smoothed", smooth_window=20, admit_noise=3.0, seed=0)
+    sigma = np.array([0.004, 0.006])
+    ctrl = SOLController(PEND.problem(), st)
+    tr = simulate(PEND.plant(), ctrl, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
+    sig_hat = 1.4826 * np.median(ctrl._d2[:ctrl._d2_n], axis=0) / np.sqrt(6.0)
+    np.testing.assert_allclose(sig_hat, sigma, rtol=0.15)          # from the measurements alone
+    nu = ctrl._noise_gain / st.h * np.linalg.norm(sig_hat)
+    assert ctrl._noise_gain == pytest.approx(np.sqrt(12 / (20 * 21 * 22)), rel=1e-9)
+    assert ctrl._noise_floor(np.zeros(2)) == pytest.approx(3.0 * nu, rel=0.02)
+    plain = SOLController(PEND.problem(), st.with_(admit_noise=0.0))
+    simulate(PEND.plant(), plain, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
+    assert ctrl.identifier.db.total_added < plain.identifier.db.total_added    # rest samples are skipped
+    idf = OnlineIdentifier(1, 1, capacity=10, threshold=0.0, min_samples=1)
+    idf.observe(np.array([1.0]), np.array([2.0]))
+    idf.fit()
+    assert not idf.observe(np.array([1.0]), np.array([2.5]), min_error=0.6)[0]   # error 0.5 < 0.6
+    assert idf.observe(np.array([1.0]), np.array([2.7]), min_error=0.6)[0]
+    with pytest.raises(SolcasadiError, match="admit_noise"):
+        SOLSettings(admit_noise=1.0, derivative="exact")
+
+
+def test_law_filter_is_a_causal_least_squares_line():
+    st = PEND.settings.with_(law_filter=10)
+    ctrl = SOLController(PEND.problem(), st)
+    c = ctrl._law_c
+    k = np.arange(10.0)
+    assert c @ (2.0 + 0.5 * k) == pytest.approx(2.0 + 0.5 * 9)     # exact on a ramp, at the newest sample
+    assert np.sum(c ** 2) == pytest.approx((4 * 10 - 2) / (10 * 11))   # white-noise variance factor
+    for i in range(12):
+        ctrl.step(np.array([0.01 * i, 0.0]))
+    assert ctrl._law_state(np.zeros(2)) == pytest.approx([0.11, 0.0])
+    with pytest.raises(SolcasadiError, match="law_filter"):
+        SOLSettings(law_filter=1)
 
 
 def test_rms_state_scale_is_fixed_per_system():
