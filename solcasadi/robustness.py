@@ -4,14 +4,17 @@ Each measurement takes a benchmark *name* (any of :data:`solcasadi.systems.SYSTE
 and returns a plain dict (JSON-ready), so it runs unchanged on every system
 that is registered.  Run them from the shell::
 
-    python -m solcasadi.robustness noise pendulum --seeds 20 --plot docs/figures
+    python -m solcasadi.robustness noise pendulum lorenz --seeds 20 --plot docs/figures --data docs/data
     python -m solcasadi.robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
     python -m solcasadi.robustness limits pendulum --bound 1.0 --seeds 20
+    python -m solcasadi.robustness limits cartpole --bound 30 --seeds 10 --saturation clip --episodes 5
 
 Definitions (also in docs/robustness.md):
 
-* **State scale** of a system (:func:`state_scale`): half the width of its
-  initial set, per state (pendulum: [π, 4]).  Noise σ is a fraction of it.
+* **State scale** of a system (:func:`state_scale`): the RMS of x − x_ref per
+  state over noise-free LQR runs from fixed seeds (the SINDy convention of
+  noise relative to the signal's RMS); noise σ is a fraction of it.  The first
+  definition, half the width of the initial set, is ``kind='initial'``.
 * **Success**: the run regulates by the system's own rule
   (:func:`solcasadi.simulate.regulation` on the *true* state: ‖x − x_ref‖ below
   the system's tolerance for the last second, never leaving D).
@@ -35,17 +38,32 @@ from .exceptions import ParameterError, SolcasadiError
 from .simulate import Plant, regulation, simulate
 from .systems import SYSTEMS, System, get_system
 
-__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_VARIANTS", "run_noisy",
+__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
            "noise_sweep", "noise_table", "plot_noise",
            "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
 
-#: The documented noise default: the least-squares-slope derivative over 20
-#: intervals (100 ms at h = 5 ms), a first fit only after 200 samples (1 s; an
-#: early fit on 20 noisy samples throws the pendulum out of D) and a database of
-#: 1000.  Chosen on the pendulum (6 seeds, σ = 0.1 % and 1 %); see docs/robustness.md.
-NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000}
+#: The documented noise default (every system), on top of the system's own settings:
+#:
+#: * ``smoothed`` derivative, the least-squares slope over 20 intervals (100 ms at
+#:   h = 5 ms; its white-noise gain is 0.036 against √2 for one difference);
+#: * first fit after 200 samples (1 s; an early fit on 20 noisy samples threw the
+#:   pendulum out of D), database of 1000;
+#: * ``admit_noise=3``: a sample is admitted only if its prediction error exceeds 3× the
+#:   noise of the derivative sample, estimated from the measurements (otherwise the
+#:   database fills with samples at rest whose "error" is noise);
+#: * ``law_filter=10``: the law sees the causal least-squares line through the last
+#:   10 measured states (50 ms), its noise cut by 0.59.
+#:
+#: Tuned on seeds 1000–1099 (pendulum) and 1000–1049 (Lorenz); see docs/robustness.md.
+NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000,
+                  "admit_noise": 3.0, "law_filter": 10}
+
+#: Per-system additions to :data:`NOISE_DEFAULTS`: the pendulum's λ goes from 0.05 to 0.2 under
+#: noise (at σ = 5 %: 74/100 tuning seeds against 45/100; unchanged at 0 and 1 %); on Lorenz
+#: λ = 0.2 lost a seed at 1 % (49/50), so it keeps its 0.1.
+NOISE_SYSTEM = {"pendulum": {"threshold": 0.2}}
 
 
 def _system(system) -> System:
@@ -93,9 +111,9 @@ def state_scale(system, kind: str = "rms") -> np.ndarray:
 
 
 def noise_settings(system, **overrides) -> SOLSettings:
-    """The system's settings with :data:`NOISE_DEFAULTS` (and any overrides) applied."""
+    """The system's settings with :data:`NOISE_DEFAULTS`, :data:`NOISE_SYSTEM` (and any overrides) applied."""
     s = _system(system)
-    return s.settings.with_(**{**NOISE_DEFAULTS, **overrides})
+    return s.settings.with_(**{**NOISE_DEFAULTS, **NOISE_SYSTEM.get(s.name, {}), **overrides})
 
 
 def _summary(system: System, traj, ctrl=None) -> dict:
@@ -325,25 +343,39 @@ FORGET_DEFAULTS = {"forget_tol": 0.2, "forget_after": 20, "forget_explore": 1.0}
 
 
 # --- 3. actuator limits --------------------------------------------------------------
-def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None):
-    """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law."""
+def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None,
+                episodes: int = 1):
+    """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law.
+
+    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.runner.run_learning`,
+    stopping at the first regulated one; the system's ``reset_P`` rule); the summary
+    is of the last episode plus ``episodes_used``.
+    """
     s = _system(system)
     b = np.broadcast_to(np.asarray(bound, float), (s.m,))
     if not np.all(np.isfinite(b)) or np.any(b <= 0):
         raise ParameterError(f"bound must be finite and > 0, got {bound!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
     from dataclasses import replace
     sl = replace(s, u_min=-b.copy(), u_max=b.copy())
     st = s.settings.with_(seed=seed, saturation=saturation)
-    ctrl = SOLController(sl.problem(), st)
+    ctrl = sl.controller(seed, st)
     x0 = s.sample_x0(seed)
-    traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
+    for ep in range(1, episodes + 1):
+        if ep > 1:
+            ctrl.reset_episode(reset_P=s.reset_P)
+        traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
+        summ = _summary(s, traj, ctrl)
+        if summ["regulated"]:
+            break
     out = {"system": s.name, "seed": seed, "bound": b.tolist(), "saturation": saturation, "x0": x0.tolist(),
-           **_summary(s, traj, ctrl)}
+           "episodes_used": ep, **summ}
     return out, ctrl, traj
 
 
 def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturations=("clip", "tanh"),
-                 duration: float | None = None, progress=False) -> dict:
+                 duration: float | None = None, progress=False, episodes: int = 1) -> dict:
     """Success rate against the input bound, for each saturated law."""
     s = _system(system)
     table = []
@@ -353,7 +385,7 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
         for b in bounds:
             rows = []
             for seed in range(first_seed, first_seed + seeds):
-                r, _, _ = run_limited(s, b, seed, sat, duration)
+                r, _, _ = run_limited(s, b, seed, sat, duration, episodes)
                 rows.append(r)
                 if bar:
                     bar.update(1)
@@ -361,10 +393,13 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
             table.append({"saturation": sat, "bound": b, "seeds": seeds, "success_rate": _rate(rows),
                           "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
                           "median_cost": float(np.median([r["cost"] for r in ok])) if ok else None,
+                          "median_episodes_used": float(np.median([r["episodes_used"] for r in rows])),
+                          "peak_abs_u": float(max(r["peak_abs_u"] for r in rows)),
                           "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
     if bar:
         bar.close()
-    return {"system": s.name, "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+    return {"system": s.name, "first_seed": first_seed, "episodes": episodes, "table": table,
+            "wall_time": time.perf_counter() - t0}
 
 
 # --- plots ---------------------------------------------------------------------------
@@ -444,6 +479,8 @@ def _parser():
             q.add_argument("--duration", type=float, default=15.0)
         if name == "limits":
             q.add_argument("--bound", type=float, nargs="+", required=True)
+            q.add_argument("--saturation", nargs="+", choices=("clip", "tanh"), default=["clip", "tanh"])
+            q.add_argument("--episodes", type=int, default=1)
     return p
 
 
@@ -481,8 +518,10 @@ def main(argv=None) -> int:
                      f"median |B error| at end {r['median_B_error_end']:.3g}; median forgets {r['median_forgets']:g}"
                      for r in res["table"]]
         else:
-            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, progress=not a.json)
+            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, tuple(a.saturation),
+                               progress=not a.json, episodes=a.episodes)
             lines = [f"{r['saturation']:<5} |u| <= {r['bound']:g}: {100 * r['success_rate']:5.1f} % regulated"
+                     f" (median episodes {r['median_episodes_used']:g}, peak |u| {r['peak_abs_u']:.3g})"
                      for r in res["table"]]
     except SolcasadiError as e:
         print(f"solcasadi.robustness: error: {e}", file=sys.stderr)
