@@ -414,8 +414,10 @@ def plot_noise(results, path: str) -> str:
         for var in dict.fromkeys(r["variant"] for r in res["table"]):
             rows = [r for r in res["table"] if r["variant"] == var]
             x = [max(r["sigma"], 1e-4) * 100 for r in rows]
-            ax.plot(x, [100 * r["success_rate"] for r in rows], "s--" if var == "lqr" else "o-",
-                    label=names.get(var, var))
+            if var == "lqr":      # hollow and larger, so a SOL curve on top of it stays visible
+                ax.plot(x, [100 * r["success_rate"] for r in rows], "s--", mfc="none", ms=10, label=names[var])
+            else:
+                ax.plot(x, [100 * r["success_rate"] for r in rows], "o-", label=names.get(var, var))
         ax.set_xscale("log")
         ax.set_xlabel(f"noise σ [% of state {'RMS' if res.get('scale', 'rms') == 'rms' else 'scale'}]"
                       " (σ = 0 drawn at 0.01 %)")
