@@ -45,10 +45,32 @@ class SOLSettings:
         (:class:`solcasadi.identify.SmoothedDifference`), for noisy measurements.
     smooth_window : int
         Intervals of the ``smoothed`` derivative (ignored by the other methods).
+    smooth_order : int
+        Polynomial order of the ``smoothed`` derivative's local fit (≤ 2, the
+        default: the least-squares line; ≥ 3: Savitzky–Golay of that order).
     admit_tol, admit_floor : float
         Admission rule of :class:`solcasadi.identify.OnlineIdentifier`.
+    admit_noise : float
+        Noise-aware admission (0, the default: off).  With k = ``admit_noise`` > 0
+        a sample is admitted only if its prediction error also exceeds k·‖ν̂‖,
+        ν̂ the estimated noise of the derivative sample: ν̂_i = g σ̂_i / h, σ̂_i the
+        measurement noise of state i estimated from the measurements themselves
+        (1.4826 · median |x_k − 2x_{k−1} + x_{k−2}| / √6 over the last
+        ``capacity`` such triples in which u was held over both intervals, so a
+        step of u is not taken for noise; the median is robust to the transient) and g the gain of the
+        derivative on white noise (‖a‖ of the smoothed weights, √2 for one
+        difference).  Samples whose error the noise explains carry no new
+        information and would otherwise fill the database at rest.
     ridge : float
         Ridge weight of the regression (normalised columns).
+    law_filter : int
+        Causal filter of the state the control law (and the P-ODE) sees, for
+        noisy measurements (0, the default: off, the measured state as is).  With
+        L = ``law_filter`` ≥ 2 the law gets the newest-sample value of the
+        least-squares line through the last L measured states (a causal
+        Savitzky–Golay filter, :func:`scipy.signal.savgol_coeffs` with
+        ``pos=L−1``): no lag on a ramp, white noise cut to √((4L−2)/(L(L+1))).
+        Identification always uses the raw measurements.
     p_substeps : int
         RK4 steps of P per control update (at least; more when the P-ODE is stiff).
     p_speed : float
@@ -124,7 +146,9 @@ class SOLSettings:
     derivative: str = "midpoint"
     admit_tol: float = 0.01
     admit_floor: float = 1e-3
+    admit_noise: float = 0.0
     ridge: float = 0.0
+    law_filter: int = 0
     p_substeps: int = 2
     p_speed: float = 1.0
     p_limit: float = 1e8
@@ -132,6 +156,7 @@ class SOLSettings:
     explore_time: float = 0.0
     seed: int = 0
     smooth_window: int = 8
+    smooth_order: int = 2
     saturation: str = "clip"
     forget_tol: float = 0.0
     forget_after: int = 20
@@ -156,13 +181,17 @@ class SOLSettings:
             "min_samples": isinstance(self.min_samples, int) and 1 <= self.min_samples <= self.capacity,
             "derivative": self.derivative in DERIVATIVES,
             "admit_tol": self.admit_tol >= 0,
+            "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
             "ridge": self.ridge >= 0,
+            "law_filter": isinstance(self.law_filter, int) and (self.law_filter == 0 or self.law_filter >= 2),
             "p_substeps": isinstance(self.p_substeps, int) and self.p_substeps >= 1,
             "p_speed": self.p_speed > 0,
             "p_limit": self.p_limit > 0,
             "explore_amplitude": self.explore_amplitude >= 0,
             "explore_time": self.explore_time >= 0,
             "smooth_window": isinstance(self.smooth_window, int) and self.smooth_window >= 1,
+            "smooth_order": isinstance(self.smooth_order, int) and self.smooth_order >= 1
+                            and (self.smooth_order <= 2 or self.smooth_order <= self.smooth_window),
             "saturation": self.saturation in SATURATIONS,
             "forget_tol": self.forget_tol >= 0,
             "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
@@ -295,7 +324,15 @@ class SOLController:
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
                                            prior_weight=s.prior_weight)
-        self._smoother = SmoothedDifference(s.smooth_window) if s.derivative == "smoothed" else None
+        self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
+        if s.law_filter:
+            from scipy.signal import savgol_coeffs
+            self._law_c = savgol_coeffs(s.law_filter, 1, deriv=0, pos=s.law_filter - 1, use="dot")
+        if s.admit_noise > 0:    # white-noise gain of the derivative sample (see admit_noise)
+            self._noise_gain = (float(np.linalg.norm(np.diff(np.r_[0.0, self._smoother.c, 0.0])))
+                                if self._smoother is not None else np.sqrt(2.0))
+            self._d2 = np.zeros((s.capacity, problem.n))      # ring buffer of |second differences|
+            self._d2_n = 0
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
         self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
@@ -345,7 +382,10 @@ class SOLController:
             self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1])
         self._k = 0
         self._prev_x = None
+        self._prev_x2 = None
+        self._law_buf = []
         self._u = np.zeros(self.problem.m)
+        self._u_before = self._u.copy()     # the input held over the interval before the last
         self.V = 0.0
         self.last_error = float("nan")
         if getattr(self, "_smoother", None) is not None:
@@ -355,8 +395,24 @@ class SOLController:
         """Form no derivative sample across the next step: call it when the measurement jumps
         (an angle wrapping at ±π, a sensor reset); the model, P and u are untouched."""
         self._prev_x = None
+        self._prev_x2 = None
         if self._smoother is not None:
             self._smoother.reset()
+
+    def _noise_floor(self, xt: np.ndarray) -> float:
+        """k·‖ν̂‖ of ``admit_noise`` after taking this measurement's second difference into the estimate.
+
+        Only second differences over two intervals with the same held input are
+        used: a step of u is a kink in x whose second difference is h·Δẋ, not noise.
+        """
+        s = self.settings
+        if self._prev_x2 is not None and np.array_equal(self._u, self._u_before):
+            self._d2[self._d2_n % s.capacity] = np.abs(xt - 2 * self._prev_x + self._prev_x2)
+            self._d2_n += 1
+        if self._d2_n == 0:
+            return 0.0
+        sig = 1.4826 * np.median(self._d2[:min(self._d2_n, s.capacity)], axis=0) / np.sqrt(6.0)
+        return float(s.admit_noise * self._noise_gain / s.h * np.linalg.norm(sig))
 
     def step(self, x, xdot=None) -> np.ndarray:
         """One sample: take the measured state, learn, and return the input to hold until the next sample.
@@ -379,6 +435,12 @@ class SOLController:
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
+        u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
+        floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        if s.law_filter:
+            self._law_buf.append(xt)
+            if len(self._law_buf) > s.law_filter:
+                self._law_buf.pop(0)
         if self._prev_x is not None and self.learning:
             if xdot is None and s.derivative == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
@@ -397,7 +459,7 @@ class SOLController:
                     d2 = xs @ pr.Q @ xs if s.weight_metric == "Q" else xs @ xs
                     w = float(np.exp(-d2 / s.weight_sigma ** 2))
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
@@ -407,18 +469,27 @@ class SOLController:
                 changed = self.identifier.fit()
                 if changed and first and s.p_warm_time > 0:
                     self._warm_pending = True
+            xl = self._law_state(xt)
             if self._episode > 0 and self._k * s.h < s.probe_time:
                 self._probe_update(changed)
             else:
                 if self._warm_pending and self.adapt_P:
-                    self._warm_start(xt)
+                    self._warm_start(xl)
                     changed = True          # P moved a long way: refresh the stiffness bound
-                self._control_update(xt, changed)
-        self._prev_x = xt
+                self._control_update(xl, changed)
+        self._prev_x2, self._prev_x = self._prev_x, xt
+        self._u_before = u_held
         self._k += 1
         self._t_total += s.h
         self.stats.samples += 1
         return self._u.copy()
+
+    def _law_state(self, xt: np.ndarray) -> np.ndarray:
+        """The state the law sees: xt, or its causal ``law_filter`` estimate once L samples are in."""
+        L = self.settings.law_filter
+        if not L or len(self._law_buf) < L:
+            return xt
+        return self._law_c @ np.array(self._law_buf)
 
     def _control_update(self, xt: np.ndarray, model_changed: bool) -> None:
         pr, s = self.problem, self.settings

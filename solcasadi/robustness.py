@@ -4,14 +4,17 @@ Each measurement takes a benchmark *name* (any of :data:`solcasadi.systems.SYSTE
 and returns a plain dict (JSON-ready), so it runs unchanged on every system
 that is registered.  Run them from the shell::
 
-    python -m solcasadi.robustness noise pendulum --seeds 20 --plot docs/figures
+    python -m solcasadi.robustness noise pendulum lorenz --seeds 20 --plot docs/figures --data docs/data
     python -m solcasadi.robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
     python -m solcasadi.robustness limits pendulum --bound 1.0 --seeds 20
+    python -m solcasadi.robustness limits cartpole --bound 30 --seeds 10 --saturation clip --episodes 5
 
 Definitions (also in docs/robustness.md):
 
-* **State scale** of a system (:func:`state_scale`): half the width of its
-  initial set, per state (pendulum: [π, 4]).  Noise σ is a fraction of it.
+* **State scale** of a system (:func:`state_scale`): the RMS of x − x_ref per
+  state over noise-free LQR runs from fixed seeds (the SINDy convention of
+  noise relative to the signal's RMS); noise σ is a fraction of it.  The first
+  definition, half the width of the initial set, is ``kind='initial'``.
 * **Success**: the run regulates by the system's own rule
   (:func:`solcasadi.simulate.regulation` on the *true* state: ‖x − x_ref‖ below
   the system's tolerance for the last second, never leaving D).
@@ -35,40 +38,82 @@ from .exceptions import ParameterError, SolcasadiError
 from .simulate import Plant, regulation, simulate
 from .systems import SYSTEMS, System, get_system
 
-__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "run_noisy", "noise_sweep",
+__all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
+           "noise_sweep", "noise_table", "plot_noise",
            "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
 
-#: The documented noise default: the least-squares-slope derivative over 20
-#: intervals (100 ms at h = 5 ms), a first fit only after 200 samples (1 s; an
-#: early fit on 20 noisy samples throws the pendulum out of D) and a database of
-#: 1000.  Chosen on the pendulum (6 seeds, σ = 0.1 % and 1 %); see docs/robustness.md.
-NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000}
+#: The documented noise default (every system), on top of the system's own settings:
+#:
+#: * ``smoothed`` derivative, the least-squares slope over 20 intervals (100 ms at
+#:   h = 5 ms; its white-noise gain is 0.036 against √2 for one difference);
+#: * first fit after 200 samples (1 s; an early fit on 20 noisy samples threw the
+#:   pendulum out of D), database of 1000;
+#: * ``admit_noise=3``: a sample is admitted only if its prediction error exceeds 3× the
+#:   noise of the derivative sample, estimated from the measurements (otherwise the
+#:   database fills with samples at rest whose "error" is noise);
+#: * ``law_filter=10``: the law sees the causal least-squares line through the last
+#:   10 measured states (50 ms), its noise cut by 0.59.
+#:
+#: Tuned on seeds 1000–1099 (pendulum) and 1000–1049 (Lorenz); see docs/robustness.md.
+NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000,
+                  "admit_noise": 3.0, "law_filter": 10}
+
+#: Per-system additions to :data:`NOISE_DEFAULTS`: the pendulum's λ goes from 0.05 to 0.2 under
+#: noise (at σ = 5 %: 74/100 tuning seeds against 45/100; unchanged at 0 and 1 %); on Lorenz
+#: λ = 0.2 lost a seed at 1 % (49/50), so it keeps its 0.1.
+NOISE_SYSTEM = {"pendulum": {"threshold": 0.2}}
 
 
 def _system(system) -> System:
     return get_system(system) if isinstance(system, str) else system
 
 
-def state_scale(system) -> np.ndarray:
-    """Per-state scale for noise: half the width of the system's initial set.
+#: Seeds of the noise-free LQR runs that define :func:`state_scale` (tuning seeds,
+#: never reported ones).
+SCALE_SEEDS = tuple(range(1000, 1020))
+_SCALE_CACHE: dict = {}
 
-    A state whose initial interval is a point (e.g. a run that starts at an
-    equilibrium) gets max(‖x_ref − c‖/√n, tolerance) instead, c the centre of
-    the initial set: the size of the move the controller has to make.
+
+def state_scale(system, kind: str = "rms") -> np.ndarray:
+    """Per-state scale σ is a fraction of.
+
+    ``kind='rms'`` (the default, the SINDy convention of noise relative to the
+    signal's RMS): the RMS of x_i − x_ref,i over the noise-free runs of the LQR
+    baseline (true linearisation, :meth:`System.lqr`) from the x₀ of
+    :data:`SCALE_SEEDS`, each over the system's run length, all samples pooled.
+    It is fixed per system and does not depend on the controller under test (the
+    same LQR runs for every SOL variant); x − x_ref makes it independent of where
+    the origin of the coordinates is.  A run that leaves D counts up to where it
+    stops.
+
+    ``kind='initial'`` (the first definition, kept to compare): half the width of
+    the initial set per state (pendulum [π, 4]); a state whose initial interval is
+    a point gets max(‖x_ref − c‖/√n, tolerance), c the centre of the initial set.
     """
     s = _system(system)
-    lo, hi = np.asarray(s.initial_low, float), np.asarray(s.initial_high, float)
-    w = 0.5 * (hi - lo)
-    move = np.linalg.norm(np.asarray(s.x_ref, float) - 0.5 * (lo + hi)) / np.sqrt(s.n)
-    return np.where(w > 0, w, max(move, s.tolerance))
+    if kind == "initial":
+        lo, hi = np.asarray(s.initial_low, float), np.asarray(s.initial_high, float)
+        w = 0.5 * (hi - lo)
+        move = np.linalg.norm(np.asarray(s.x_ref, float) - 0.5 * (lo + hi)) / np.sqrt(s.n)
+        return np.where(w > 0, w, max(move, s.tolerance))
+    if kind != "rms":
+        raise ParameterError(f"state scale kind must be 'rms' or 'initial', got {kind!r}")
+    key = (s.name, s.n, tuple(np.asarray(s.x_ref, float)), tuple(s.initial_low), tuple(s.initial_high), s.duration)
+    if key not in _SCALE_CACHE:
+        plant, lqr = s.plant(), s.lqr()
+        dev = [simulate(plant, lqr, s.sample_x0(seed), s.duration, h=s.settings.h, domain=s.domain).x - s.x_ref
+               for seed in SCALE_SEEDS]
+        rms = np.sqrt(np.mean(np.vstack(dev) ** 2, axis=0))
+        _SCALE_CACHE[key] = np.maximum(rms, 1e-3 * s.tolerance)     # a state LQR never moves keeps a floor
+    return _SCALE_CACHE[key].copy()
 
 
 def noise_settings(system, **overrides) -> SOLSettings:
-    """The system's settings with :data:`NOISE_DEFAULTS` (and any overrides) applied."""
+    """The system's settings with :data:`NOISE_DEFAULTS`, :data:`NOISE_SYSTEM` (and any overrides) applied."""
     s = _system(system)
-    return s.settings.with_(**{**NOISE_DEFAULTS, **overrides})
+    return s.settings.with_(**{**NOISE_DEFAULTS, **NOISE_SYSTEM.get(s.name, {}), **overrides})
 
 
 def _summary(system: System, traj, ctrl=None) -> dict:
@@ -93,8 +138,8 @@ def _bar(total, desc, progress):
 
 # --- 1. measurement noise ---------------------------------------------------------
 def run_noisy(system, sigma: float, seed: int = 0, settings: SOLSettings | None = None,
-              duration: float | None = None):
-    """One learning run with measurement noise σ (fraction of :func:`state_scale`).
+              duration: float | None = None, scale: str = "rms"):
+    """One learning run with measurement noise σ (fraction of :func:`state_scale` of kind ``scale``).
 
     Returns (summary dict, controller, trajectory).
     """
@@ -102,19 +147,19 @@ def run_noisy(system, sigma: float, seed: int = 0, settings: SOLSettings | None 
     if not (np.isfinite(sigma) and sigma >= 0):
         raise ParameterError(f"sigma must be a finite fraction >= 0, got {sigma!r}")
     st = (settings or noise_settings(s)).with_(seed=seed)
-    ctrl = SOLController(s.problem(), st)
+    ctrl = s.controller(seed, st)          # native code when a compiler is there: same results, faster
     x0 = s.sample_x0(seed)
     traj = simulate(s.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain,
-                    noise=sigma * state_scale(s), noise_seed=seed)
+                    noise=sigma * state_scale(s, scale), noise_seed=seed)
     out = {"system": s.name, "seed": seed, "sigma": sigma, "x0": x0.tolist(), **_summary(s, traj, ctrl)}
     return out, ctrl, traj
 
 
-def _run_lqr_noisy(s: System, sigma: float, seed: int, duration=None) -> dict:
+def _run_lqr_noisy(s: System, sigma: float, seed: int, duration=None, scale: str = "rms") -> dict:
     """Reference ceiling: LQR on the TRUE linearisation under the same noise (not a SOL run)."""
     x0 = s.sample_x0(seed)
     traj = simulate(s.plant(), s.lqr(), x0, duration or s.duration, h=s.settings.h, domain=s.domain,
-                    noise=sigma * state_scale(s), noise_seed=seed)
+                    noise=sigma * state_scale(s, scale), noise_seed=seed)
     return {"seed": seed, "sigma": sigma, **_summary(s, traj)}
 
 
@@ -122,40 +167,75 @@ def _rate(rows):
     return sum(r["regulated"] for r in rows) / len(rows)
 
 
-def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
-                derivatives=("midpoint", "smoothed", "smoothed+ridge", "lqr"), duration: float | None = None, progress=False) -> dict:
-    """Success rate against noise level, for each derivative method.
+NOISE_VARIANTS = ("sol", "midpoint", "lqr")
 
-    ``smoothed`` uses :data:`NOISE_DEFAULTS`; ``smoothed+ridge`` adds ridge = 1e-2 (normalised
-    columns); ``midpoint`` is the system's own settings;
-    ``lqr`` is not SOL but the reference ceiling: python-control's LQR on the
-    true linearisation, fed the same noisy measurements.
+
+def _variant_settings(s: System, variant: str) -> SOLSettings | None:
+    if variant == "sol":
+        return noise_settings(s)
+    if variant == "midpoint":
+        return s.settings
+    if variant == "lqr":
+        return None
+    raise ParameterError(f"noise variant must be one of {NOISE_VARIANTS}, got {variant!r}")
+
+
+def noise_sweep(system, sigmas=NOISE_LEVELS, seeds: int = 20, first_seed: int = 0,
+                variants=("sol", "lqr"), duration: float | None = None, progress=False,
+                scale: str = "rms") -> dict:
+    """Success rate against noise level σ (fraction of :func:`state_scale` of kind ``scale``).
+
+    Variants: ``sol`` is SOL with the documented noise settings (:func:`noise_settings`);
+    ``midpoint`` is SOL with the system's own (noise-free) settings; ``lqr`` is
+    not SOL but the reference of what feedback on these measurements can do:
+    python-control's LQR on the true linearisation, fed the same noisy measurements.
     """
     s = _system(system)
+    for v in variants:
+        _variant_settings(s, v)
     table = []
-    bar = _bar(len(sigmas) * seeds * len(derivatives), f"noise {s.name}", progress)
+    bar = _bar(len(sigmas) * seeds * len(variants), f"noise {s.name}", progress)
     t0 = time.perf_counter()
-    for der in derivatives:
-        st = (noise_settings(s) if der == "smoothed" else noise_settings(s, ridge=1e-2) if der == "smoothed+ridge"
-              else s.settings if der == "lqr" else s.settings.with_(derivative=der))
+    for var in variants:
+        st = _variant_settings(s, var)
         for sg in sigmas:
             rows = []
             for seed in range(first_seed, first_seed + seeds):
-                r = _run_lqr_noisy(s, sg, seed, duration) if der == "lqr" else run_noisy(s, sg, seed, st, duration)[0]
+                r = (_run_lqr_noisy(s, sg, seed, duration, scale) if var == "lqr"
+                     else run_noisy(s, sg, seed, st, duration, scale)[0])
                 rows.append(r)
                 if bar:
                     bar.update(1)
             ok = [r for r in rows if r["regulated"]]
-            table.append({"derivative": der, "smooth_window": st.smooth_window if der.startswith("smoothed") else None,
-                          "sigma": sg, "seeds": seeds,
-                          "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])), "success_rate": _rate(rows),
+            table.append({"variant": var, "sigma": sg, "seeds": seeds, "success_rate": _rate(rows),
+                          "regulated": len(ok),
+                          "median_last_second_max_error": float(np.median([r["last_second_max_error"] for r in rows])),
                           "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
                           "median_final_error": float(np.median([r["final_error"] for r in rows])),
-                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
+                          "failed_seeds": [r["seed"] for r in rows if not r["regulated"]],
+                          "failed_stops": [r["stop"] for r in rows if not r["regulated"]]})
     if bar:
         bar.close()
-    return {"system": s.name, "state_scale": state_scale(s).tolist(), "tolerance": s.tolerance,
+    return {"system": s.name, "scale": scale, "state_scale": state_scale(s, scale).tolist(),
+            "tolerance": s.tolerance, "noise_settings": {k: v for k, v in noise_settings(s).as_dict().items()},
             "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+
+
+def noise_table(results) -> str:
+    """A markdown table: one row per (system, variant), one column per σ, cells 'regulated/seeds (median error)'."""
+    results = [results] if isinstance(results, dict) else list(results)
+    sigmas = list(dict.fromkeys(r["sigma"] for res in results for r in res["table"]))
+    head = "| system | variant | " + " | ".join(f"σ = {100 * sg:g} %" for sg in sigmas) + " |"
+    lines = [head, "|" + "---|" * (2 + len(sigmas))]
+    names = {"sol": "SOL (noise default)", "midpoint": "SOL (noise-free settings)", "lqr": "LQR, true model (reference)"}
+    for res in results:
+        for var in dict.fromkeys(r["variant"] for r in res["table"]):
+            cells = []
+            for sg in sigmas:
+                r = next((r for r in res["table"] if r["variant"] == var and r["sigma"] == sg), None)
+                cells.append("—" if r is None else f"{r['regulated']}/{r['seeds']} ({r['median_last_second_max_error']:.3g})")
+            lines.append(f"| {res['system']} | {names.get(var, var)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 # --- 2. a fault mid-run -------------------------------------------------------------
@@ -263,25 +343,39 @@ FORGET_DEFAULTS = {"forget_tol": 0.2, "forget_after": 20, "forget_explore": 1.0}
 
 
 # --- 3. actuator limits --------------------------------------------------------------
-def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None):
-    """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law."""
+def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None,
+                episodes: int = 1):
+    """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law.
+
+    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.runner.run_learning`,
+    stopping at the first regulated one; the system's ``reset_P`` rule); the summary
+    is of the last episode plus ``episodes_used``.
+    """
     s = _system(system)
     b = np.broadcast_to(np.asarray(bound, float), (s.m,))
     if not np.all(np.isfinite(b)) or np.any(b <= 0):
         raise ParameterError(f"bound must be finite and > 0, got {bound!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
     from dataclasses import replace
     sl = replace(s, u_min=-b.copy(), u_max=b.copy())
     st = s.settings.with_(seed=seed, saturation=saturation)
-    ctrl = SOLController(sl.problem(), st)
+    ctrl = sl.controller(seed, st)
     x0 = s.sample_x0(seed)
-    traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
+    for ep in range(1, episodes + 1):
+        if ep > 1:
+            ctrl.reset_episode(reset_P=s.reset_P)
+        traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
+        summ = _summary(s, traj, ctrl)
+        if summ["regulated"]:
+            break
     out = {"system": s.name, "seed": seed, "bound": b.tolist(), "saturation": saturation, "x0": x0.tolist(),
-           **_summary(s, traj, ctrl)}
+           "episodes_used": ep, **summ}
     return out, ctrl, traj
 
 
 def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturations=("clip", "tanh"),
-                 duration: float | None = None, progress=False) -> dict:
+                 duration: float | None = None, progress=False, episodes: int = 1) -> dict:
     """Success rate against the input bound, for each saturated law."""
     s = _system(system)
     table = []
@@ -291,7 +385,7 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
         for b in bounds:
             rows = []
             for seed in range(first_seed, first_seed + seeds):
-                r, _, _ = run_limited(s, b, seed, sat, duration)
+                r, _, _ = run_limited(s, b, seed, sat, duration, episodes)
                 rows.append(r)
                 if bar:
                     bar.update(1)
@@ -299,29 +393,40 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
             table.append({"saturation": sat, "bound": b, "seeds": seeds, "success_rate": _rate(rows),
                           "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
                           "median_cost": float(np.median([r["cost"] for r in ok])) if ok else None,
+                          "median_episodes_used": float(np.median([r["episodes_used"] for r in rows])),
+                          "peak_abs_u": float(max(r["peak_abs_u"] for r in rows)),
                           "failed_seeds": [r["seed"] for r in rows if not r["regulated"]]})
     if bar:
         bar.close()
-    return {"system": s.name, "first_seed": first_seed, "table": table, "wall_time": time.perf_counter() - t0}
+    return {"system": s.name, "first_seed": first_seed, "episodes": episodes, "table": table,
+            "wall_time": time.perf_counter() - t0}
 
 
 # --- plots ---------------------------------------------------------------------------
-def plot_noise(result: dict, path: str) -> str:
-    """Success rate against σ, one line per derivative method."""
+def plot_noise(results, path: str) -> str:
+    """Success rate against σ, one panel per system, one line per variant (SOL solid, LQR dashed)."""
     from .plots import _save, plt
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for der in dict.fromkeys(r["derivative"] for r in result["table"]):
-        rows = [r for r in result["table"] if r["derivative"] == der]
-        x = [max(r["sigma"], 1e-4) * 100 for r in rows]
-        label = "LQR on the true model (reference, not SOL)" if der == "lqr" else f"SOL, {der}"
-        ax.plot(x, [100 * r["success_rate"] for r in rows], "o--" if der == "lqr" else "o-", label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel("noise σ [% of state scale] (σ = 0 drawn at 0.01 %)")
-    ax.set_ylabel("success rate [%]")
-    ax.set_ylim(-5, 105)
-    ax.set_title(f"{result['system']}: success vs measurement noise ({result['table'][0]['seeds']} seeds)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
+    results = [results] if isinstance(results, dict) else list(results)
+    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4), squeeze=False)
+    names = {"sol": "SOL, noise default", "midpoint": "SOL, noise-free settings",
+             "lqr": "LQR on the true model (reference, not SOL)"}
+    for ax, res in zip(axes[0], results):
+        for var in dict.fromkeys(r["variant"] for r in res["table"]):
+            rows = [r for r in res["table"] if r["variant"] == var]
+            x = [max(r["sigma"], 1e-4) * 100 for r in rows]
+            if var == "lqr":      # hollow and larger, so a SOL curve on top of it stays visible
+                ax.plot(x, [100 * r["success_rate"] for r in rows], "s--", mfc="none", ms=10, label=names[var])
+            else:
+                ax.plot(x, [100 * r["success_rate"] for r in rows], "o-", label=names.get(var, var))
+        ax.set_xscale("log")
+        ax.set_xlabel(f"noise σ [% of state {'RMS' if res.get('scale', 'rms') == 'rms' else 'scale'}]"
+                      " (σ = 0 drawn at 0.01 %)")
+        ax.set_ylabel("success rate [%]")
+        ax.set_ylim(-5, 105)
+        ax.set_title(f"{res['system']} ({res['table'][0]['seeds']} seeds from {res['first_seed']})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    fig.suptitle("Success rate against measurement noise")
     return _save(fig, path)
 
 
@@ -360,19 +465,24 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     for name in ("noise", "fault", "limits"):
         q = sub.add_parser(name)
-        q.add_argument("system", choices=SYSTEMS)
+        q.add_argument("system", choices=SYSTEMS, nargs="+" if name == "noise" else None)
         q.add_argument("--seeds", type=int, default=20)
         q.add_argument("--first-seed", type=int, default=0)
         q.add_argument("--json", action="store_true")
         q.add_argument("--plot", metavar="DIR")
         if name == "noise":
             q.add_argument("--sigmas", type=float, nargs="+", default=list(NOISE_LEVELS))
+            q.add_argument("--variants", nargs="+", choices=NOISE_VARIANTS, default=["sol", "lqr"])
+            q.add_argument("--scale", choices=("rms", "initial"), default="rms")
+            q.add_argument("--data", metavar="DIR", help="write noise_SYSTEM[_initial].json there")
         if name == "fault":
             q.add_argument("--fault", choices=("gain", "mass"), default="gain")
             q.add_argument("--t-fault", type=float, default=5.0)
             q.add_argument("--duration", type=float, default=15.0)
         if name == "limits":
             q.add_argument("--bound", type=float, nargs="+", required=True)
+            q.add_argument("--saturation", nargs="+", choices=("clip", "tanh"), default=["clip", "tanh"])
+            q.add_argument("--episodes", type=int, default=1)
     return p
 
 
@@ -383,11 +493,21 @@ def main(argv=None) -> int:
         return 2
     try:
         if a.command == "noise":
-            res = noise_sweep(a.system, a.sigmas, a.seeds, a.first_seed, progress=not a.json)
+            if any(sg < 0 or not np.isfinite(sg) for sg in a.sigmas):
+                raise ParameterError(f"--sigmas must be finite fractions >= 0, got {a.sigmas}")
+            tag = "" if a.scale == "rms" else f"_{a.scale}"
+            allres = [noise_sweep(n, a.sigmas, a.seeds, a.first_seed, a.variants, progress=not a.json, scale=a.scale)
+                      for n in a.system]
+            res = {"system": ",".join(a.system), "results": allres,
+                   "wall_time": sum(r["wall_time"] for r in allres), "plots": []}
+            if a.data:
+                os.makedirs(a.data, exist_ok=True)
+                for r in allres:
+                    with open(os.path.join(a.data, f"noise_{r['system']}{tag}.json"), "w") as f:
+                        json.dump(r, f, indent=1)
             if a.plot:
-                res["plots"] = [plot_noise(res, os.path.join(a.plot, f"noise_{a.system}.png"))]
-            lines = [f"{r['derivative']:<9} σ = {100 * r['sigma']:5.2f} %: {100 * r['success_rate']:5.1f} % regulated"
-                     f" (median final ‖x−x_ref‖ {r['median_final_error']:.3g})" for r in res["table"]]
+                res["plots"].append(plot_noise(allres, os.path.join(a.plot, f"noise_{'_'.join(a.system)}{tag}.png")))
+            lines = noise_table(allres).splitlines()
         elif a.command == "fault":
             res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
             if a.plot:
@@ -400,8 +520,10 @@ def main(argv=None) -> int:
                      f"median |B error| at end {r['median_B_error_end']:.3g}; median forgets {r['median_forgets']:g}"
                      for r in res["table"]]
         else:
-            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, progress=not a.json)
+            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, tuple(a.saturation),
+                               progress=not a.json, episodes=a.episodes)
             lines = [f"{r['saturation']:<5} |u| <= {r['bound']:g}: {100 * r['success_rate']:5.1f} % regulated"
+                     f" (median episodes {r['median_episodes_used']:g}, peak |u| {r['peak_abs_u']:.3g})"
                      for r in res["table"]]
     except SolcasadiError as e:
         print(f"solcasadi.robustness: error: {e}", file=sys.stderr)

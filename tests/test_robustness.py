@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from solcasadi import SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
 from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
@@ -66,7 +66,7 @@ def test_noise_reaches_only_the_controller_and_is_seeded():
             seen.append(np.array(x))
             return np.zeros(1)
 
-    scale = state_scale(PEND)
+    scale = state_scale(PEND, "initial")
     np.testing.assert_allclose(scale, [np.pi, 4.0])
     kw = dict(duration=0.5, h=0.005, noise=0.01 * scale, noise_seed=7)
     tr = simulate(PEND.plant(), Rec(), [0.1, 0.0], **kw)
@@ -82,6 +82,93 @@ def test_noise_reaches_only_the_controller_and_is_seeded():
     np.testing.assert_array_equal(tr.info["x_measured"], tr2.info["x_measured"])
     with pytest.raises(SolcasadiError, match="noise"):
         simulate(PEND.plant(), Rec(), [0.1, 0.0], duration=0.1, noise=[-1.0, 0.0])
+
+
+def test_savitzky_golay_weights_are_exact_on_polynomials_and_scale_the_noise_as_predicted():
+    """Order <= 2 is the least-squares line; order q is exact on degree-q polynomials; the noise of
+    the estimate is ‖a‖ σ / h for the sample coefficients a (independent noise), which follows from σ."""
+    from scipy.signal import savgol_coeffs
+    for w in (4, 20):
+        np.testing.assert_allclose(slope_weights(w, 1), slope_weights(w, 2), atol=1e-15)
+        np.testing.assert_allclose(-np.cumsum(savgol_coeffs(w + 1, 2, deriv=1, use="dot"))[:-1],
+                                   slope_weights(w), atol=1e-12)
+    w, q, h = 30, 4, 0.005
+    c = slope_weights(w, q)
+    assert c.sum() == pytest.approx(1.0) and c.min() < 0           # not a plain mean any more
+    t = np.arange(w + 1) * h
+    for poly in ([1.0, -2.0, 3.0, 0.5, 7.0], [0.0, 1.0, 0.0, -4.0, 0.0]):   # degree 4, value at centre
+        x = np.polyval(poly, t - t.mean())
+        assert c @ np.diff(x) / h == pytest.approx(poly[-2], rel=1e-9, abs=1e-9)
+    with pytest.raises(SolcasadiError, match="order"):
+        slope_weights(3, 4)
+    sigma = 0.002
+    rng = np.random.default_rng(5)
+    e = rng.normal(scale=sigma, size=(20000, w + 1))
+    est = np.diff(e, axis=1) @ c / h
+    a = np.diff(np.r_[0.0, c, 0.0]) * -1
+    assert np.std(est) == pytest.approx(np.linalg.norm(a) * sigma / h, rel=0.03)
+
+
+def test_regulation_and_cost_are_judged_on_the_true_state():
+    """Measurement noise is a sensor artefact: a plant held exactly at x_ref is regulated with cost 0,
+    however noisy the measurement (σ = 20× the tolerance here)."""
+    class Zero:
+        def step(self, x):
+            return np.zeros(1)
+
+    tr = simulate(PEND.plant(), Zero(), [0.0, 0.0], duration=2.0, h=0.005, noise=1.0, noise_seed=0)
+    from solcasadi.simulate import regulation
+    assert np.abs(tr.info["x_measured"]).max() > 20 * PEND.tolerance
+    assert regulation(tr, PEND.x_ref, PEND.tolerance) == (True, 0.0)
+    assert tr.cost == 0.0 and np.all(tr.x == 0.0) and tr.stop == "timeout"
+    r, _, tr2 = run_noisy(PEND, 0.05, seed=3, duration=1.5)
+    errs = np.linalg.norm(tr2.x[tr2.t >= tr2.t[-1] - 1.0], axis=1)
+    assert r["last_second_max_error"] == pytest.approx(errs.max())   # the summary reads the true state
+
+
+def test_noise_aware_admission_estimates_the_noise_and_skips_samples_it_explains():
+    st = PEND.settings.with_(derivative="smoothed", smooth_window=20, admit_noise=3.0, seed=0)
+    sigma = np.array([0.004, 0.006])
+    ctrl = SOLController(PEND.problem(), st)
+    tr = simulate(PEND.plant(), ctrl, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
+    sig_hat = 1.4826 * np.median(ctrl._d2[:ctrl._d2_n], axis=0) / np.sqrt(6.0)
+    np.testing.assert_allclose(sig_hat, sigma, rtol=0.15)          # from the measurements alone
+    nu = ctrl._noise_gain / st.h * np.linalg.norm(sig_hat)
+    assert ctrl._noise_gain == pytest.approx(np.sqrt(12 / (20 * 21 * 22)), rel=1e-9)
+    assert ctrl._noise_floor(np.zeros(2)) == pytest.approx(3.0 * nu, rel=0.02)
+    plain = SOLController(PEND.problem(), st.with_(admit_noise=0.0))
+    simulate(PEND.plant(), plain, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
+    assert ctrl.identifier.db.total_added < plain.identifier.db.total_added    # rest samples are skipped
+    idf = OnlineIdentifier(1, 1, capacity=10, threshold=0.0, min_samples=1)
+    idf.observe(np.array([1.0]), np.array([2.0]))
+    idf.fit()
+    assert not idf.observe(np.array([1.0]), np.array([2.5]), min_error=0.6)[0]   # error 0.5 < 0.6
+    assert idf.observe(np.array([1.0]), np.array([2.7]), min_error=0.6)[0]
+    with pytest.raises(SolcasadiError, match="admit_noise"):
+        SOLSettings(admit_noise=1.0, derivative="exact")
+
+
+def test_law_filter_is_a_causal_least_squares_line():
+    st = PEND.settings.with_(law_filter=10)
+    ctrl = SOLController(PEND.problem(), st)
+    c = ctrl._law_c
+    k = np.arange(10.0)
+    assert c @ (2.0 + 0.5 * k) == pytest.approx(2.0 + 0.5 * 9)     # exact on a ramp, at the newest sample
+    assert np.sum(c ** 2) == pytest.approx((4 * 10 - 2) / (10 * 11))   # white-noise variance factor
+    for i in range(12):
+        ctrl.step(np.array([0.01 * i, 0.0]))
+    assert ctrl._law_state(np.zeros(2)) == pytest.approx([0.11, 0.0])
+    with pytest.raises(SolcasadiError, match="law_filter"):
+        SOLSettings(law_filter=1)
+
+
+def test_rms_state_scale_is_fixed_per_system():
+    sc = state_scale(PEND)
+    assert sc.shape == (2,) and np.all(sc > 0) and np.all(np.isfinite(sc))
+    np.testing.assert_array_equal(sc, state_scale("pendulum"))        # cached, same for every caller
+    assert np.all(sc < state_scale(PEND, "initial"))                  # a run is mostly near x_ref
+    with pytest.raises(SolcasadiError, match="kind"):
+        state_scale(PEND, "peak")
 
 
 def test_noise_free_run_is_unchanged_by_the_new_options():
@@ -169,7 +256,7 @@ def _toy_system():
 
 def test_measurements_are_generic_in_the_system():
     s = _toy_system()
-    np.testing.assert_allclose(state_scale(s), [1.0, 1.0, 0.05])    # a point interval falls back
+    np.testing.assert_allclose(state_scale(s, "initial"), [1.0, 1.0, 0.05])    # a point interval falls back
     r, _, tr = run_noisy(s, 0.01, seed=0, duration=1.0)
     assert tr.x.shape[1] == 3 and tr.info["x_measured"].shape == tr.x.shape
     r, _, _ = run_fault(s, "gain", seed=0, t_fault=0.5, duration=1.0)
