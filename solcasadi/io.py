@@ -16,7 +16,9 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     controller has run, which positions the exploration signal), ``learning``
     and ``adapt_P`` flags, ``identifier`` (``fits``, ``rejected_fits``,
     ``forgets``, ``rejected_samples``), ``database`` (``size``, ``head``,
-    ``total_added``, ``updates``).
+    ``total_added``, ``updates``), ``episode`` and ``episode_started`` (the
+    episode counter that picks each episode's multisine with
+    ``explore_episodes``), ``noise_samples`` (with ``admit_noise``).
 ``Q`` (n×n), ``R`` (m, the diagonal), ``x_ref`` (n), ``u_min``, ``u_max`` (m; ±inf when unbounded)
 ``Xi`` (n × p(1+m)), ``P`` (p×p), ``P0`` (p×p)
 ``db_theta`` (N_d × p(1+m)), ``db_xdot`` (N_d × n)
@@ -24,6 +26,8 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 ``db_G``, ``db_B``
     Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
     bit-identical to an uninterrupted one).
+``noise_d2`` (capacity × n, only with ``admit_noise``)
+    The ring buffer of second differences behind the noise estimate.
 
 :func:`load` rebuilds the :class:`SOLProblem` and :class:`SOLController` and
 restores Ξ, P and the database exactly, so learning resumes where it stopped
@@ -85,6 +89,9 @@ def save(ctrl: SOLController, path: str) -> str:
         "gamma": pr.gamma, "settings": ctrl.settings.as_dict(),
         "stats": {f.name: getattr(ctrl.stats, f.name) for f in fields(ctrl.stats) if f.name != "extra"},
         "t_total": ctrl._t_total, "learning": bool(ctrl.learning), "adapt_P": bool(ctrl.adapt_P),
+        # episodes pick their own multisine (explore_episodes); an episode under way ends at load
+        "episode": int(ctrl._episode), "episode_started": bool(ctrl._k > 0),
+        "noise_samples": int(getattr(ctrl, "_d2_n", 0)),
         "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets,
                        "rejected_samples": idf.rejected_samples},
         "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
@@ -96,7 +103,8 @@ def save(ctrl: SOLController, path: str) -> str:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     np.savez(path, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
              u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
-             db_theta=idf.db.theta, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B)
+             db_theta=idf.db.theta, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
+             **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
     return path
 
 
@@ -153,6 +161,13 @@ def load(path: str, frozen: bool = False) -> SOLController:
     ctrl._t_total = float(header["t_total"])
     for k, v in header["stats"].items():
         setattr(ctrl.stats, k, v)
+    if "noise_d2" in z.files and getattr(ctrl, "_d2", None) is not None:     # admit_noise's estimate
+        ctrl._d2[:] = z["noise_d2"]
+        ctrl._d2_n = int(header.get("noise_samples", 0))
+    ctrl._episode = int(header.get("episode", 0))
+    if header.get("episode_started", False):
+        ctrl._k = 1                 # the saved episode had begun: the next one is a new episode
+    ctrl.reset_episode()
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])
     return ctrl

@@ -55,6 +55,27 @@ def test_loaded_controller_resumes_learning_exactly(tmp_path):
     assert c1.identifier.db.total_added == c2.identifier.db.total_added
 
 
+def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
+    """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
+    multisine by it) travel in the file, so a resumed controller continues as the original."""
+    from solcasadi.robustness import noise_settings
+    s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0)
+    _, c1, _ = run_learning(PEND, seed=1, duration=0.6, settings=s)
+    c1.reset_episode()
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        c1.step(rng.uniform(-1, 1, 2))
+    c2 = sio.load(sio.save(c1, tmp_path / "noisy.npz"))
+    assert c2._d2_n == c1._d2_n > 0
+    c1.reset_episode()
+    c2.reset_episode()
+    assert c1._episode == c2._episode == 2
+    for _ in range(60):
+        x = rng.uniform(-1, 1, 2)
+        np.testing.assert_array_equal(c1.step(x), c2.step(x))
+    np.testing.assert_array_equal(c1.P, c2.P)
+
+
 def test_custom_basis_survives_serialisation(tmp_path):
     from solcasadi import SOLController, SOLProblem
     from solcasadi import bases as B
