@@ -103,7 +103,7 @@ def _c_step_time(system_name: str) -> float | None:
         files = render_system(system_name)
     except SolcasadiError:        # settings the C driver does not implement: no C number
         return None
-    return measure(files, system_name)["p_step_us"] * 1e-6
+    return measure(files, system_name)["p_step_us"][0] * 1e-6      # (median, min, max) over runs
 
 
 def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), seed: int = 0) -> dict:

@@ -54,3 +54,15 @@ def test_user_errors_one_line_no_traceback(argv, fragment):
     assert fragment in p.stderr
     assert "Traceback" not in p.stderr
     assert p.stderr.strip().splitlines()[-1].startswith("solcasadi")
+
+
+def test_bench_json_contract(capsys):
+    """`solcasadi bench --json` runs end to end (the generated C timing included when gcc is
+    there) and has the issue's shape: {"systems": {NAME: {..., "speedup_vs_numpy": X}}}."""
+    import shutil
+    assert main(["bench", "--systems", "pendulum", "--repeat", "1", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)["systems"]["pendulum"]
+    assert r["speedup_vs_numpy"] > 0 and r["control_update_us"] > 0
+    assert r["max_rel_diff_vs_numpy"] < 1e-9       # ours and the numpy baseline compute the same update
+    if shutil.which("gcc") and shutil.which("make"):
+        assert r["c_step_us"] > 0
