@@ -168,9 +168,25 @@ def single_blas_thread():
     threadpool_limits(limits=1)
 
 
+#: One System per name and process, whose problem (and compiled functions) every seed reuses.
+_SWEEP_SYSTEMS: dict = {}
+
+
+def _sweep_system(name: str) -> System:
+    """The cached System for a sweep; built in the parent before the pool forks, so the
+    workers inherit the symbolic problem instead of each building it again."""
+    if name not in _SWEEP_SYSTEMS:
+        system = get_system(name)
+        problem, plant, make_plant = system.problem(), system.plant(), system.plant
+        system.problem = lambda: problem       # both are stateless between runs: share them across seeds
+        system.plant = lambda native=None: plant if native is None else make_plant(native)
+        _SWEEP_SYSTEMS[name] = system
+    return _SWEEP_SYSTEMS[name]
+
+
 def _sweep_one(args):
     name, seed, episodes, duration, with_lqr = args
-    system = get_system(name)
+    system = _sweep_system(name)
     res, _, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "episodes_used",
                                 "peak_abs_u", "stop", "wall_time")}
@@ -193,7 +209,7 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
     as ``tcp://host:8786``, or a ``distributed.Client``/``LocalCluster``; needs the
     ``dask`` extra).  Results are identical to a serial run, seed for seed.
     """
-    get_system(system)  # validate the name early
+    _sweep_system(system)  # validate the name early, and build the problem once before any fork
     if seeds < 1:
         raise ParameterError(f"seeds must be >= 1, got {seeds}")
     jobs = [(system, s, episodes, duration, with_lqr) for s in range(first_seed, first_seed + seeds)]
