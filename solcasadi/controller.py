@@ -502,8 +502,7 @@ class SOLController:
             u = np.asarray(pr.control(xt, P, Xi)).ravel()
             V = float(pr.value(xt, P))
         self.P, self.V = P, V
-        u = u + self._exploration()
-        u = pr.saturate_tanh(u) if s.saturation == "tanh" else pr.saturate(u)
+        u = self._saturate(u + self._exploration())
         if not np.isfinite(u).all():
             self.stats.nonfinite_u += 1
             u = pr.saturate(np.zeros(pr.m))
@@ -516,12 +515,15 @@ class SOLController:
 
     def _probe_update(self, model_changed: bool) -> None:
         """An update of the probe phase: u is the exploration alone; P waits."""
-        pr = self.problem
         if model_changed:
             self._rho = None
-        u = self._exploration()
-        self._u = pr.saturate_tanh(u) if self.settings.saturation == "tanh" else pr.saturate(u)
+        self._u = self._saturate(self._exploration())
         self.stats.control_updates += 1
+
+    def _saturate(self, u: np.ndarray) -> np.ndarray:
+        """The input bounds by the ``saturation`` law (clip or tanh)."""
+        pr = self.problem
+        return pr.saturate_tanh(u) if self.settings.saturation == "tanh" else pr.saturate(u)
 
     def _exploration(self) -> np.ndarray:
         s = self.settings
