@@ -1192,16 +1192,7 @@ static const double X0_DEFAULT[NX] = @X0@;
 static const double DURATION_DEFAULT = @DURATION@;
 static const double H = @H@;
 @DOMAIN@
-static void plant_step(const @P@_real* x, const @P@_real* u, @P@_real t, @P@_real h, @P@_real* xn, @P@_real* dJ) {
-  const @P@_real* arg[@PL_ARG@];
-  @P@_real* res[@PL_RES@];
-  casadi_int iw[@PL_IW@];
-  @P@_real w[@PL_W@];
-  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
-  res[0] = xn; res[1] = dJ;
-  @P@_plant_rk4(arg, res, iw, w, 0);
-}
-@PLANT_XDOT@
+@PLANT_FUNCS@
 int main(int argc, char** argv) {
   @P@_sol_state ctrl;
   @P@_real x[NX], xn[NX], u[NU], dJ, J = 0;@XD_DECL@
@@ -1299,16 +1290,7 @@ static double median(double* v, int n) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-static void plant_step(const @P@_real* x, const @P@_real* u, @P@_real t, @P@_real h, @P@_real* xn, @P@_real* dJ) {
-  const @P@_real* arg[@PL_ARG@];
-  @P@_real* res[@PL_RES@];
-  casadi_int iw[@PL_IW@];
-  @P@_real w[@PL_W@];
-  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
-  res[0] = xn; res[1] = dJ;
-  @P@_plant_rk4(arg, res, iw, w, 0);
-}
-@PLANT_XDOT@
+@PLANT_FUNCS@
 int main(void) {
   static @P@_sol_state ctrl; /* static here only to keep large states off the stack of the bench */
   @P@_real x[NX], xn[NX], u[NU], dJ, dt = (@P@_real)@DT@, Pn[@UP@_NP * @UP@_NP], uu[NU], V, rho;@XD_DECL@
@@ -1396,6 +1378,18 @@ int main(void) {
   printf("  fits %ld, database %d, plant restarts %d (checksum %g)\n", ctrl.fits, ctrl.db_size, restarts, sink);
   free(all); free(ctl); free(idf);
   return 0;
+}
+"""
+
+# The plant of the main and bench examples (both drive the same generated plant).
+_PLANT_STEP = r"""static void plant_step(const @P@_real* x, const @P@_real* u, @P@_real t, @P@_real h, @P@_real* xn, @P@_real* dJ) {
+  const @P@_real* arg[@PL_ARG@];
+  @P@_real* res[@PL_RES@];
+  casadi_int iw[@PL_IW@];
+  @P@_real w[@PL_W@];
+  arg[0] = x; arg[1] = u; arg[2] = &t; arg[3] = &h;
+  res[0] = xn; res[1] = dJ;
+  @P@_plant_rk4(arg, res, iw, w, 0);
 }
 """
 
@@ -1729,6 +1723,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
                   U_PREV="\n    memcpy(u_prev, u, sizeof(u));" if exact else "",
                   PL_ARG=max(1, pstep.sz_arg()), PL_RES=max(1, pstep.sz_res()),
                   PL_IW=max(1, pstep.sz_iw()), PL_W=max(1, pstep.sz_w()))
+        pv["PLANT_FUNCS"] = _fill(_PLANT_STEP, pv) + pv.pop("PLANT_XDOT")
         files["main.c"] = _fill(_MAIN_C, pv)
         files["bench.c"] = _fill(_BENCH_C, pv)
         mk = dict(vals, PLANT_VARS=_fill(_PLANT_VARS, vals), PLANT_RULES=_fill(_PLANT_RULES, vals),
