@@ -136,6 +136,11 @@ class SOLSettings:
         The warm start (``p_warm_time``) runs when the probe ends (0, the
         default: no probe).  Meant with ``explore_episodes=True`` (otherwise
         every probe is the same free fall).
+    explore_amplitude_later : float or None
+        With ``explore_episodes``, the peak of the multisine of every episode
+        after the first (the first episode keeps ``explore_amplitude``); None,
+        the default: ``explore_amplitude`` for every episode.  The frequencies
+        and phases are those of the episode's own seed either way.
     """
 
     h: float = 0.005
@@ -171,6 +176,7 @@ class SOLSettings:
     explore_episodes: bool = False
     explore_floor: float = 0.0
     probe_time: float = 0.0
+    explore_amplitude_later: float | None = None
 
     def __post_init__(self):
         checks = {
@@ -206,6 +212,11 @@ class SOLSettings:
             "explore_episodes": isinstance(self.explore_episodes, bool),
             "explore_floor": self.explore_floor >= 0 and np.isfinite(self.explore_floor),
             "probe_time": self.probe_time >= 0 and np.isfinite(self.probe_time),
+            "explore_amplitude_later": self.explore_amplitude_later is None
+                                       or (isinstance(self.explore_amplitude_later, (int, float, np.integer))
+                                           and not isinstance(self.explore_amplitude_later, bool)
+                                           and np.isfinite(self.explore_amplitude_later)
+                                           and self.explore_amplitude_later >= 0),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -213,7 +224,12 @@ class SOLSettings:
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
                 + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
                   "early_model 'full' or 'linear'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
-                  "min_samples <= capacity; others >= 0)")
+                  "min_samples <= capacity; explore_amplitude_later None or a finite number >= 0; others >= 0)")
+
+    @property
+    def later_explore_amplitude(self) -> float:
+        """The exploration peak of the episodes after the first (``explore_episodes``)."""
+        return self.explore_amplitude if self.explore_amplitude_later is None else float(self.explore_amplitude_later)
 
     def with_(self, **changes) -> "SOLSettings":
         """A copy with some fields changed."""
@@ -376,7 +392,7 @@ class SOLController:
         if self._k_started():
             self._episode += 1
             if s.explore_episodes:
-                self.explore = Multisine(self.problem.m, s.explore_amplitude, s.explore_time,
+                self.explore = Multisine(self.problem.m, s.later_explore_amplitude, s.explore_time,
                                          seed=[s.seed, self._episode])
         if s.explore_floor > 0:
             self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1])

@@ -125,6 +125,24 @@ def test_exploration_is_off_in_later_episodes_unless_explore_episodes():
     assert not np.allclose(seconds[0][:50], first[:50]) and not np.allclose(seconds[0][:50], seconds[1][:50])
 
 
+def test_explore_amplitude_later_sets_the_peak_of_later_episodes_only():
+    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3,
+                          explore_episodes=True)
+    same, later = _explore_only(base), _explore_only(base.with_(explore_amplitude_later=0.25))
+    assert np.array_equal(_episode_inputs(later, 100), _episode_inputs(same, 100))   # episode 1: explore_amplitude
+    for _ in range(2):                                        # episodes 2 and 3: same sines, peak 0.25 instead of 1
+        same.reset_episode()
+        later.reset_episode()
+        u1, u_later = _episode_inputs(same, 100), _episode_inputs(later, 100)
+        assert np.any(u1[:50] != 0) and np.all(u_later[50:] == 0)
+        np.testing.assert_allclose(u_later, 0.25 * u1, rtol=1e-12, atol=0)
+        assert np.all(later.explore.amplitude == 0.25) and np.all(same.explore.amplitude == 1.0)
+    assert base.later_explore_amplitude == 1.0 and later.settings.later_explore_amplitude == 0.25
+    for bad in (-1.0, float("nan"), float("inf"), True, "5"):
+        with pytest.raises(sc.ParameterError, match="explore_amplitude_later"):
+            sc.SOLSettings(explore_amplitude_later=bad)
+
+
 def test_explore_floor_stays_on_after_the_window_and_is_bounded():
     ctrl = _explore_only(sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5,
                                         explore_floor=0.05))

@@ -55,11 +55,13 @@ def test_loaded_controller_resumes_learning_exactly(tmp_path):
     assert c1.identifier.db.total_added == c2.identifier.db.total_added
 
 
-def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
+@pytest.mark.parametrize("later", [None, 0.5])
+def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, later):
     """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
-    multisine by it) travel in the file, so a resumed controller continues as the original."""
+    multisine by it) travel in the file, so a resumed controller continues as the original
+    (also with a later episodes' exploration peak of its own)."""
     from solcasadi.robustness import noise_settings
-    s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0)
+    s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0, explore_amplitude_later=later)
     _, c1, _ = run_learning(PEND, seed=1, duration=0.6, settings=s)
     c1.reset_episode()
     rng = np.random.default_rng(3)
@@ -70,6 +72,8 @@ def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
     c1.reset_episode()
     c2.reset_episode()
     assert c1._episode == c2._episode == 2
+    assert c2.settings == c1.settings
+    np.testing.assert_array_equal(c2.explore.amplitude, s.later_explore_amplitude)
     for _ in range(60):
         x = rng.uniform(-1, 1, 2)
         np.testing.assert_array_equal(c1.step(x), c2.step(x))
