@@ -1501,9 +1501,10 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
     ``derivative='smoothed'``; ``forget_after``, ``forget_explore`` with
     ``forget_tol > 0``; ``early_samples`` with ``early_model='linear'``;
     ``p_warm_step`` with ``p_warm_time > 0``; ``weight_metric`` with
-    ``weight_sigma > 0``) only then.  Not implemented in C:
-    ``derivative='smoothed'``, forgetting (``forget_tol > 0``), ``prior_weight``,
-    ``explore_floor`` and ``probe_time``.
+    ``weight_sigma > 0``; ``explore_amplitude_later`` with ``explore_episodes``)
+    only then.  Not implemented in C: ``derivative='smoothed'``, forgetting
+    (``forget_tol > 0``), ``prior_weight``, ``explore_floor``, ``probe_time`` and
+    ``explore_amplitude_later``.
     """
     from dataclasses import fields
     default = SOLSettings()
@@ -1512,7 +1513,8 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
              "forget_after": settings.forget_tol == 0, "forget_explore": settings.forget_tol == 0,
              "early_samples": getattr(settings, "early_model", "full") == "full",
              "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0,
-             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0}
+             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0,
+             "explore_amplitude_later": not getattr(settings, "explore_episodes", False)}
     bad = []
     if settings.derivative not in _C_DERIVATIVES:
         bad.append(f"derivative={settings.derivative!r}")

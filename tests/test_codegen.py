@@ -639,12 +639,13 @@ def test_unsupported_settings_are_refused_by_name():
     for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
                          ({"prior_weight": 0.5}, "prior_weight"), ({"explore_floor": 1.0}, "explore_floor"),
                          ({"probe_time": 0.2}, "probe_time"),
+                         ({"explore_episodes": True, "explore_amplitude_later": 5.0}, "explore_amplitude_later"),
                          ({"admit_noise": 3.0}, "admit_noise"), ({"law_filter": 10}, "law_filter")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
     # levers that only act together with another one are inert alone
     render(sy.problem(), sy.settings.with_(smooth_window=3, smooth_order=3, forget_after=5, p_warm_step=0.1,
-                                           weight_metric="Q"))
+                                           weight_metric="Q", explore_amplitude_later=5.0))
 
 
 def test_tanh_saturation_closed_loop_matches_python(tmp_path):
