@@ -119,11 +119,13 @@ class SOLSettings:
     p_warm_step : float
         RK4 step of that warm start.
     explore_episodes : bool
-        Restart the exploration (``explore_amplitude`` for ``explore_time``) at
-        the start of every episode, with a multisine of its own per episode
-        (seeded by (``seed``, episode index); the first episode's is the usual
-        one).  False (the default): exploration only in the first
-        ``explore_time`` seconds of the controller's life.
+        Restart the exploration (``explore_amplitude``, or
+        ``explore_amplitude_later`` if set, for ``explore_time``) at the start
+        of every episode, with a multisine of its own per episode (seeded by
+        (``seed``, episode index); the first episode's is the usual one).
+        False (the default): exploration only in the first ``explore_time``
+        seconds of the controller's life (an episode that ends sooner leaves
+        the rest of that multisine to the start of the next).
     explore_floor : float
         Peak of a small multisine (its own frequencies and phases, seeded by
         (``seed``, episode index)) kept on after the exploration window, for
