@@ -393,9 +393,9 @@ class SOLController:
         s = self.settings
         if self._k_started():
             self._episode += 1
-            if s.explore_episodes:
-                self.explore = Multisine(self.problem.m, s.later_explore_amplitude, s.explore_time,
-                                         seed=[s.seed, self._episode])
+        if s.explore_episodes and self._episode > 0:    # drawn from the counter: also right after io.load
+            self.explore = Multisine(self.problem.m, s.later_explore_amplitude, s.explore_time,
+                                     seed=[s.seed, self._episode])
         if s.explore_floor > 0:
             self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1])
         self._k = 0

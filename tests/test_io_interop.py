@@ -80,6 +80,21 @@ def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, la
     np.testing.assert_array_equal(c1.P, c2.P)
 
 
+def test_save_between_episodes_restores_that_episodes_exploration(tmp_path):
+    """Saved after reset_episode() and before the new episode's first step, the loaded
+    controller explores with that episode's multisine, not episode 1's."""
+    s = PEND.settings.with_(explore_episodes=True, explore_amplitude=1.0, explore_time=2.0,
+                            explore_amplitude_later=0.5)
+    _, c1, _ = run_learning(PEND, seed=1, duration=0.3, settings=s)
+    c1.reset_episode()
+    c2 = sio.load(sio.save(c1, tmp_path / "between.npz"))
+    assert c2._episode == c1._episode == 1
+    np.testing.assert_array_equal(c2.explore.phases, c1.explore.phases)
+    np.testing.assert_array_equal(c2.explore.amplitude, [0.5])
+    for t in (0.0, 0.1, 1.3):
+        np.testing.assert_array_equal(c2.explore(t), c1.explore(t))
+
+
 def test_custom_basis_survives_serialisation(tmp_path):
     from solcasadi import SOLController, SOLProblem
     from solcasadi import bases as B
