@@ -22,7 +22,7 @@ typedef double_pendulum_sol_state state;
 #define THRESHOLD 0.05
 #define ADMIT_TOL 0.01
 #define ADMIT_FLOOR 0.001
-#define RIDGE 0.0
+#define RIDGE 0.0003
 #define P_SUBSTEPS 2
 #define P_LIMIT 100000000.0
 #define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */

@@ -53,14 +53,17 @@ Choices the paper leaves open
   restart P from P₀ = 0 (``reset_P``), then the warm start runs again; the
   exploration restarts with that episode's own multisine.
 * Input bound |u| ≤ 300 (applied to SOL and LQR alike).
-* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–111, never
+* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–135, never
   the reported seeds; docs/double_pendulum.md has every measured variant):
   sampling h = 1 ms with control, P and model updates every 10 samples
   (100 Hz); midpoint differences; multisine exploration of peak 20 for the
   first second of *every* episode, a different multisine per episode
   (``explore_episodes``: without it episodes 2–10 had no excitation and an
   episode ended by a bad model repeated identically); first fit after 200
-  samples; N_d = 5000; λ = 0.05; the fitted model restricted to the linear
+  samples; N_d = 5000; λ = 0.05; a ridge of 3·10⁻⁴ on the unit-norm columns
+  (it bounds the fit in the regressor's weak directions, q̇ + θ̇₁ and θ₁ with θ₂,
+  where plain least squares put large cancelling coefficients: 32/36 tuning
+  seeds regulated against 26/36 without); the fitted model restricted to the linear
   columns {x, 1·u} for the whole run (``early_model='linear'``: the {x², x²u}
   columns made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
   cost's metric (``weight_metric='Q'``: the Euclidean ‖x̃‖ is dominated by the
@@ -68,10 +71,10 @@ Choices the paper leaves open
   episodes); P-ODE at 10× real time, and 5 s of P-ODE time integrated at the
   current state when the first model appears and at each episode start
   (``p_warm_time``).
-* Measured (seeds 0–19, ≤ 10 episodes): 12/20 regulated from ±0.05 rad, 8/20
-  from ±0.1, 5/20 from ±0.2, 4/20 from ±0.3 (LQR: 20, 20, 20, 18; the second
-  session's settings: 19, 5, 4, 2).  This does not reach the issue's target of
-  80 % at ±0.1: see docs/double_pendulum.md.
+* Measured (seeds 0–19, ≤ 10 episodes): 20/20 regulated from ±0.05 rad, 15/20
+  from ±0.1, 7/20 from ±0.2, 3/20 from ±0.3 (LQR: 20, 20, 20, 18; without the
+  ridge: 12, 8, 5, 4).  This is one seed short of the issue's target of 80 % at
+  ±0.1: see docs/double_pendulum.md.
 """
 
 from __future__ import annotations
@@ -94,7 +97,7 @@ SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
                        early_model="linear", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
-                       explore_episodes=True)
+                       explore_episodes=True, ridge=3e-4)
 
 
 def mass_matrix(y):
