@@ -1489,7 +1489,7 @@ _C_SATURATIONS = ("clip", "tanh")
 _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "derivative", "admit_tol",
              "admit_floor", "ridge", "p_substeps", "p_speed", "p_limit", "explore_amplitude", "explore_time",
              "seed", "saturation", "early_model", "early_samples", "weight_sigma", "weight_metric", "p_warm_time",
-             "p_warm_step", "explore_episodes"}
+             "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax"}
 
 
 def unsupported_settings(settings: SOLSettings) -> list[str]:
@@ -1620,13 +1620,15 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     pw = _loop_code(spG, n, p)
 
     # exploration, drawn as controller.Multisine draws it (one per episode with explore_episodes)
-    ms = Multisine(m, s.explore_amplitude, s.explore_time, seed=s.seed)
+    band = dict(f_min=s.explore_fmin, f_max=s.explore_fmax)
+    ms = Multisine(m, s.explore_amplitude, s.explore_time, seed=s.seed, **band)
     explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
     n_sines = ms.freqs.shape[1]
     n_ep = int(episodes) if s.explore_episodes else 1
     if n_ep < 1:
         raise ParameterError(f"episodes must be >= 1, got {episodes!r}")
-    sines = [ms] + [Multisine(m, s.explore_amplitude, s.explore_time, seed=[s.seed, e]) for e in range(1, n_ep)]
+    sines = [ms] + [Multisine(m, s.explore_amplitude, s.explore_time, seed=[s.seed, e], **band)
+                    for e in range(1, n_ep)]
 
     # saturation: only finite bounds produce code
     sat = [[] for _ in range(m)]

@@ -23,6 +23,11 @@ __all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns"]
 SATURATIONS = ("clip", "tanh")
 
 
+def _finite_number(v) -> bool:
+    """True for a finite real number (not a bool, not a string)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
 @dataclass(frozen=True)
 class SOLSettings:
     """Tuning of the online loop (per-system defaults live in ``solcasadi.systems``).
@@ -136,6 +141,11 @@ class SOLSettings:
         The warm start (``p_warm_time``) runs when the probe ends (0, the
         default: no probe).  Meant with ``explore_episodes=True`` (otherwise
         every probe is the same free fall).
+    explore_fmin, explore_fmax : float
+        Frequency band (Hz) from which every exploration multisine (the
+        episodes', the floor's and the one after a forgetting) draws its
+        frequencies; need 0 < ``explore_fmin`` <= ``explore_fmax`` (defaults
+        0.2 and 5, the band of :class:`solcasadi.exploration.Multisine`).
     """
 
     h: float = 0.005
@@ -171,6 +181,8 @@ class SOLSettings:
     explore_episodes: bool = False
     explore_floor: float = 0.0
     probe_time: float = 0.0
+    explore_fmin: float = 0.2
+    explore_fmax: float = 5.0
 
     def __post_init__(self):
         checks = {
@@ -206,6 +218,9 @@ class SOLSettings:
             "explore_episodes": isinstance(self.explore_episodes, bool),
             "explore_floor": self.explore_floor >= 0 and np.isfinite(self.explore_floor),
             "probe_time": self.probe_time >= 0 and np.isfinite(self.probe_time),
+            "explore_fmin": _finite_number(self.explore_fmin) and self.explore_fmin > 0,
+            "explore_fmax": (_finite_number(self.explore_fmax) and self.explore_fmax > 0
+                             and (not _finite_number(self.explore_fmin) or self.explore_fmax >= self.explore_fmin)),
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -213,7 +228,7 @@ class SOLSettings:
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
                 + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
                   "early_model 'full' or 'linear'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
-                  "min_samples <= capacity; others >= 0)")
+                  "min_samples <= capacity; 0 < explore_fmin <= explore_fmax, finite; others >= 0)")
 
     def with_(self, **changes) -> "SOLSettings":
         """A copy with some fields changed."""
@@ -334,8 +349,10 @@ class SOLController:
             self._d2 = np.zeros((s.capacity, problem.n))      # ring buffer of |second differences|
             self._d2_n = 0
         self._explore_from = None   # time of the last forgetting (restarts exploration)
-        self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1)
-        self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed)
+        self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1,
+                                    f_min=s.explore_fmin, f_max=s.explore_fmax)
+        self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed,
+                                 f_min=s.explore_fmin, f_max=s.explore_fmax)
         self._episode = 0
         self._floor = None
         # One compiled call per sample (derivative pairing, Θ, prediction error) and one
@@ -377,9 +394,10 @@ class SOLController:
             self._episode += 1
             if s.explore_episodes:
                 self.explore = Multisine(self.problem.m, s.explore_amplitude, s.explore_time,
-                                         seed=[s.seed, self._episode])
+                                         seed=[s.seed, self._episode], f_min=s.explore_fmin, f_max=s.explore_fmax)
         if s.explore_floor > 0:
-            self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1])
+            self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1],
+                                    f_min=s.explore_fmin, f_max=s.explore_fmax)
         self._k = 0
         self._prev_x = None
         self._prev_x2 = None

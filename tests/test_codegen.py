@@ -647,6 +647,22 @@ def test_unsupported_settings_are_refused_by_name():
                                            weight_metric="Q"))
 
 
+def test_explore_band_is_baked_into_the_c():
+    """The C's 2πf table is the one Multisine draws from the settings' band (every episode's)."""
+    from solcasadi.codegen import _array
+    from solcasadi.exploration import Multisine
+    sy = get_system("double_pendulum")
+    for band in ({}, {"explore_fmin": 0.5, "explore_fmax": 10.0}):
+        st = sy.settings.with_(**band)
+        text = "".join(render(sy.problem(), st, prefix="dp", episodes=3).values())
+        kw = dict(f_min=st.explore_fmin, f_max=st.explore_fmax)
+        sines = [Multisine(1, st.explore_amplitude, st.explore_time, seed=st.seed, **kw)]
+        sines += [Multisine(1, st.explore_amplitude, st.explore_time, seed=[st.seed, e], **kw) for e in (1, 2)]
+        w = np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])
+        assert np.all(w >= 2 * np.pi * st.explore_fmin) and np.all(w <= 2 * np.pi * st.explore_fmax)
+        assert "EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = " + _array(w) + ";" in text
+
+
 def test_tanh_saturation_closed_loop_matches_python(tmp_path):
     sy = get_system("pendulum")
     pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.3, u_max=0.5)

@@ -157,6 +157,34 @@ def test_probe_applies_only_exploration_and_holds_P_at_later_episode_starts():
         sc.SOLSettings(probe_time=-0.1)
 
 
+@pytest.mark.parametrize("field, value", [("explore_fmin", 0.0), ("explore_fmin", -1.0), ("explore_fmin", np.nan),
+                                          ("explore_fmax", np.inf), ("explore_fmax", 0.1), ("explore_fmin", "1")])
+def test_explore_band_is_validated_by_name(field, value):
+    with pytest.raises(sc.ParameterError, match=field):
+        sc.SOLSettings(**{field: value})
+
+
+def test_every_exploration_multisine_draws_from_the_explore_band():
+    """The first window, later episodes' windows, the floor and the one after a forgetting all
+    take their frequencies from [explore_fmin, explore_fmax]; the default band is Multisine's own."""
+    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3,
+                          explore_episodes=True, explore_floor=0.1, forget_explore=0.5)
+    default = _explore_only(base)
+    ref = sc.exploration.Multisine(1, 1.0, 0.5, seed=3)
+    assert np.array_equal(default.explore.freqs, ref.freqs) and np.array_equal(default.explore.phases, ref.phases)
+    for lo, hi in ((0.5, 10.0), (0.2, 2.0), (1.0, 1.0)):
+        ctrl = _explore_only(base.with_(explore_fmin=lo, explore_fmax=hi))
+        sines = [ctrl.explore, ctrl._floor, ctrl._reexplore]
+        for _ in range(2):
+            _episode_inputs(ctrl, 10)
+            ctrl.reset_episode()
+            sines += [ctrl.explore, ctrl._floor]
+        for ms in sines:
+            assert np.all(ms.freqs >= lo) and np.all(ms.freqs <= hi)
+        if lo < hi:         # the band is used, not just respected: the draws are not the default's
+            assert not np.allclose(ctrl.explore.freqs, default.explore.freqs)
+
+
 @pytest.mark.parametrize("metric", ["euclid", "Q"])
 def test_row_weight_uses_the_chosen_metric(metric):
     Q = np.diag([4.0, 1.0])
