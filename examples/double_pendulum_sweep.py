@@ -1,10 +1,13 @@
 """Success rate of SOL and LQR on the double inverted pendulum against the initial angle range.
 
     PYTHONPATH=. python examples/double_pendulum_sweep.py --ranges 0.05 0.1 0.2 0.3 --seeds 20 --json out.json
+    PYTHONPATH=. python examples/double_pendulum_sweep.py --ranges 0.1 --set explore_fmin=0.5 explore_fmax=10.0
 
 Each seed draws θ₁, θ₂ uniformly in ±range (q and the rates 0) and drives the
 exploration; SOL runs up to the system's episodes (20 s each), LQR (python-control
 on the true linearisation, same |u| bound, same plant and cost) runs once.
+``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (the same parsing as
+examples/double_pendulum_tune.py), for checking a lever chosen on the tuning seeds.
 """
 
 import argparse
@@ -15,7 +18,25 @@ from tqdm.auto import tqdm
 
 from solcasadi.runner import run_learning, trajectory_summary
 from solcasadi.simulate import simulate
-from solcasadi.systems.double_pendulum import system
+from solcasadi.systems.double_pendulum import SETTINGS, system
+
+
+def parse_set(pairs):
+    """``["key=value", ...]`` → dict, values read as bool, int, float or else str."""
+    out = {}
+    for kv in pairs:
+        k, v = kv.split("=", 1)
+        if v in ("True", "False"):
+            out[k] = v == "True"
+            continue
+        for cast in (int, float):
+            try:
+                v = cast(v)
+                break
+            except ValueError:
+                pass
+        out[k] = v
+    return out
 
 
 def main():
@@ -25,10 +46,13 @@ def main():
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--episodes", type=int)
     ap.add_argument("--json")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
+    changes = parse_set(a.set)
+    settings = SETTINGS.with_(**changes)
     table = []
     for rng_ in a.ranges:
-        s = system(rng_)
+        s = system(rng_, settings)
         rows = []
         for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
             res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
@@ -39,7 +63,7 @@ def main():
                          "peak_abs_u": res["peak_abs_u"], "lqr_regulated": lq["regulated"], "lqr_cost": lq["cost"]})
         ok = [r for r in rows if r["regulated"]]
         ratios = [r["cost"] / r["lqr_cost"] for r in ok if r["lqr_regulated"]]
-        summary = {"range": rng_, "seeds": len(rows), "sol_regulated": len(ok),
+        summary = {"range": rng_, "changes": changes, "seeds": len(rows), "sol_regulated": len(ok),
                    "sol_regulated_1_episode": sum(r["episodes_used"] == 1 for r in ok),
                    "sol_regulated_5_episodes": sum(r["episodes_used"] <= 5 for r in ok),
                    "lqr_regulated": sum(r["lqr_regulated"] for r in rows),
