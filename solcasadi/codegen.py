@@ -42,9 +42,8 @@ from numbers import Integral
 import casadi as ca
 import numpy as np
 
-from .controller import SOLSettings, early_columns
+from .controller import SOLSettings, early_columns, episode_exploration
 from .exceptions import ArgumentError, ParameterError
-from .exploration import Multisine
 from .problem import SOLProblem
 
 __all__ = ["render", "render_system", "generate", "generate_system", "FUNCTIONS"]
@@ -1615,16 +1614,14 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     nnzG = spG.nnz()
     pw = _loop_code(spG, n, p)
 
-    # exploration, drawn as controller.Multisine draws it (one per episode with explore_episodes)
-    band = dict(f_min=s.explore_fmin, f_max=s.explore_fmax)
-    ms = Multisine(m, s.explore_amplitude, s.explore_time, seed=s.seed, **band)
-    explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
-    n_sines = ms.freqs.shape[1]
+    # exploration, drawn as the controller draws it (one per episode with explore_episodes)
     n_ep = int(episodes) if s.explore_episodes else 1
     if n_ep < 1:
         raise ParameterError(f"episodes must be >= 1, got {episodes!r}")
-    sines = [ms] + [Multisine(m, s.explore_amplitude, s.explore_time, seed=[s.seed, e], **band)
-                    for e in range(1, n_ep)]
+    sines = [episode_exploration(m, s, e) for e in range(n_ep)]
+    ms = sines[0]
+    explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
+    n_sines = ms.freqs.shape[1]
 
     # saturation: only finite bounds produce code
     sat = [[] for _ in range(m)]

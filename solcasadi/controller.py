@@ -18,7 +18,7 @@ from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivat
 from .problem import SOLProblem
 from .readable import equations, value_function
 
-__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns"]
+__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns", "episode_exploration"]
 
 SATURATIONS = ("clip", "tanh")
 
@@ -311,6 +311,24 @@ def early_columns(problem: SOLProblem, settings: SOLSettings):
     return mask
 
 
+def _band_multisine(m: int, s: SOLSettings, amplitude, duration: float, seed) -> Multisine:
+    """A multisine drawn from the settings' exploration band (``explore_fmin``..``explore_fmax``)."""
+    return Multisine(m, amplitude, duration, seed=seed, f_min=s.explore_fmin, f_max=s.explore_fmax)
+
+
+def episode_exploration(m: int, s: SOLSettings, episode: int) -> Multisine:
+    """The exploration multisine of episode ``episode`` as :class:`SOLController` draws it.
+
+    Episode 0 is the first (the controller's whole life without ``explore_episodes``):
+    ``explore_amplitude``, seeded by ``seed``; a later one (``explore_episodes``):
+    ``later_explore_amplitude``, seeded by (``seed``, episode).  Shared with the
+    generated C (:mod:`solcasadi.codegen` bakes these).
+    """
+    if episode == 0:
+        return _band_multisine(m, s, s.explore_amplitude, s.explore_time, s.seed)
+    return _band_multisine(m, s, s.later_explore_amplitude, s.explore_time, [s.seed, episode])
+
+
 class SOLController:
     """The online SOL controller.
 
@@ -366,10 +384,8 @@ class SOLController:
             self._d2 = np.zeros((s.capacity, problem.n))      # ring buffer of |second differences|
             self._d2_n = 0
         self._explore_from = None   # time of the last forgetting (restarts exploration)
-        self._reexplore = Multisine(problem.m, s.explore_amplitude, s.forget_explore, seed=s.seed + 1,
-                                    f_min=s.explore_fmin, f_max=s.explore_fmax)
-        self.explore = Multisine(problem.m, s.explore_amplitude, s.explore_time, seed=s.seed,
-                                 f_min=s.explore_fmin, f_max=s.explore_fmax)
+        self._reexplore = _band_multisine(problem.m, s, s.explore_amplitude, s.forget_explore, s.seed + 1)
+        self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
         self._floor = None
         # One compiled call per sample (derivative pairing, Θ, prediction error) and one
@@ -410,12 +426,9 @@ class SOLController:
         if self._k_started():
             self._episode += 1
         if s.explore_episodes and self._episode > 0:    # drawn from the counter: also right after io.load
-            self.explore = Multisine(self.problem.m, s.later_explore_amplitude, s.explore_time,
-                                     seed=[s.seed, self._episode],
-                                     f_min=s.explore_fmin, f_max=s.explore_fmax)
+            self.explore = episode_exploration(self.problem.m, s, self._episode)
         if s.explore_floor > 0:
-            self._floor = Multisine(self.problem.m, s.explore_floor, np.inf, seed=[s.seed, self._episode, 1],
-                                    f_min=s.explore_fmin, f_max=s.explore_fmax)
+            self._floor = _band_multisine(self.problem.m, s, s.explore_floor, np.inf, [s.seed, self._episode, 1])
         self._k = 0
         self._prev_x = None
         self._prev_x2 = None
