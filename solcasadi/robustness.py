@@ -35,6 +35,7 @@ import numpy as np
 
 from .controller import SOLController, SOLSettings
 from .exceptions import ParameterError, SolcasadiError
+from .runner import run_episodes
 from .simulate import Plant, regulation, simulate
 from .systems import SYSTEMS, System, get_system
 
@@ -362,13 +363,10 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
     st = s.settings.with_(seed=seed, saturation=saturation)
     ctrl = sl.controller(seed, st)
     x0 = s.sample_x0(seed)
-    for ep in range(1, episodes + 1):
-        if ep > 1:
-            ctrl.reset_episode(reset_P=s.reset_P)
+    def episode(_):
         traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
-        summ = _summary(s, traj, ctrl)
-        if summ["regulated"]:
-            break
+        return traj, _summary(s, traj, ctrl)
+    ep, traj, summ = run_episodes(s, ctrl, episode, episodes)
     out = {"system": s.name, "seed": seed, "bound": b.tolist(), "saturation": saturation, "x0": x0.tolist(),
            "episodes_used": ep, **summ}
     return out, ctrl, traj

@@ -18,7 +18,7 @@ from .exceptions import ParameterError
 from .simulate import Trajectory, regulation, simulate
 from .systems import System, get_system
 
-__all__ = ["run_learning", "run_frozen", "compare_lqr", "sweep", "trajectory_summary"]
+__all__ = ["run_learning", "run_frozen", "compare_lqr", "sweep", "trajectory_summary", "run_episodes"]
 
 
 def _progress_bar(total: int, desc: str, enabled):
@@ -60,6 +60,23 @@ def _simulate(system, ctrl, x0, duration, h, exact, progress, desc):
             bar.close()
 
 
+def run_episodes(system: System, ctrl: SOLController, episode, episodes: int):
+    """The episode rule: up to ``episodes`` runs of ``episode(ep) -> (trajectory, summary)``.
+
+    Stops at the first episode whose summary says ``regulated``.  Before each later
+    episode the controller keeps its database and model and resets P by the
+    system's ``reset_P`` rule (:meth:`SOLController.reset_episode`).  Returns
+    (episodes used, last trajectory, last summary).
+    """
+    for ep in range(1, episodes + 1):
+        if ep > 1:
+            ctrl.reset_episode(reset_P=system.reset_P)
+        traj, summ = episode(ep)
+        if summ["regulated"]:
+            break
+    return ep, traj, summ
+
+
 def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | None = None,
                  duration: float | None = None, exact_derivative: bool = False,
                  settings: SOLSettings | None = None, progress=False):
@@ -89,13 +106,11 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
         s = s.with_(derivative="exact")
     ctrl = system.controller(seed, s)
     t0 = time.perf_counter()
-    for ep in range(1, K + 1):
-        if ep > 1:
-            ctrl.reset_episode(reset_P=system.reset_P)
+
+    def episode(ep):
         traj = _simulate(system, ctrl, x0, T, s.h, exact_derivative, progress, f"{system.name} episode {ep}/{K}")
-        summ = trajectory_summary(system, traj)
-        if summ["regulated"]:
-            break
+        return traj, trajectory_summary(system, traj)
+    ep, traj, summ = run_episodes(system, ctrl, episode, K)
     result = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed,
         **summ,
