@@ -6,8 +6,8 @@
 Each seed draws θ₁, θ₂ uniformly in ±range (q and the rates 0) and drives the
 exploration; SOL runs up to the system's episodes (20 s each), LQR (python-control
 on the true linearisation, same |u| bound, same plant and cost) runs once.
-``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (the same parsing as
-examples/double_pendulum_tune.py), for checking a lever chosen on the tuning seeds.
+``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (:func:`parse_set`, which
+examples/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
 """
 
 import argparse

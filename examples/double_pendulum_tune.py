@@ -17,6 +17,7 @@ from threadpoolctl import threadpool_limits
 from solcasadi.systems import double_pendulum as dp
 from solcasadi.runner import trajectory_summary, _simulate
 from solcasadi.lqr import lqr_gain
+from double_pendulum_sweep import parse_set   # the same --set parsing (examples/ is sys.path[0])
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", type=int, nargs="+", default=list(range(100, 106)))
@@ -28,19 +29,7 @@ ap.add_argument("--dom", type=float, default=None)
 ap.add_argument("--tag", default="")
 ap.add_argument("--diag", action="store_true")
 a = ap.parse_args()
-changes = {}
-for kv in a.set:
-    k, v = kv.split("=")
-    if v in ("True", "False"):
-        changes[k] = v == "True"; continue
-    try:
-        v = int(v)
-    except ValueError:
-        try:
-            v = float(v)
-        except ValueError:
-            pass
-    changes[k] = v
+changes = parse_set(a.set)
 S = dp.SETTINGS.with_(**changes)
 sysm = dp.system(a.range, S)
 if a.dom is not None:

@@ -1404,6 +1404,9 @@ static void plant_xdot(const @P@_real* x, const @P@_real* u, @P@_real* xd) {
 }
 """
 
+#: The C flags of the generated Makefile (``codegen_bench`` builds with the same).
+MAKEFILE_CFLAGS = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
+
 _MAKEFILE = """# Makefile for the generated SOL controller '@P@' (solcasadi @VERSION@).
 #   make              library objects + the example closed loop (@P@_example)
 #   make REAL=float   the same in single precision (make clean first when switching)
@@ -1415,7 +1418,7 @@ _MAKEFILE = """# Makefile for the generated SOL controller '@P@' (solcasadi @VER
 # the results differ from the unfused ones in the last bits only.
 CC ?= cc
 REAL ?= double
-CFLAGS ?= -std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic
+CFLAGS ?= @CFLAGS@
 ifeq ($(origin ARCH), undefined)
 ARCH := $(shell $(CC) -march=native -E -x c /dev/null >/dev/null 2>&1 && echo -march=native)
 endif
@@ -1731,7 +1734,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
                   ALL_EXTRA=f" {prefix}_example")
     else:
         mk = dict(vals, PLANT_VARS="", PLANT_RULES="", ALL_EXTRA="")
-    files["Makefile"] = _fill(_MAKEFILE, mk).replace("\\t", "\t")
+    files["Makefile"] = _fill(_MAKEFILE, dict(mk, CFLAGS=MAKEFILE_CFLAGS)).replace("\\t", "\t")
     return dict(sorted(files.items()))
 
 

@@ -36,7 +36,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .codegen import render
+from .codegen import MAKEFILE_CFLAGS, render
 from .controller import SOLSettings
 from .problem import SOLProblem
 from .simulate import Plant
@@ -45,7 +45,7 @@ __all__ = ["measure", "p_step_flops", "main"]
 
 STRICT = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 #: The flags of the generated Makefile (ARCH: -march=native when the compiler accepts it).
-SHIPPED = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
+SHIPPED = MAKEFILE_CFLAGS
 
 
 def _p13():
