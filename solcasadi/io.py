@@ -164,10 +164,9 @@ def load(path: str, frozen: bool = False) -> SOLController:
     if "noise_d2" in z.files and getattr(ctrl, "_d2", None) is not None:     # admit_noise's estimate
         ctrl._d2[:] = z["noise_d2"]
         ctrl._d2_n = int(header.get("noise_samples", 0))
-    ctrl._episode = int(header.get("episode", 0))
-    if header.get("episode_started", False):
-        ctrl._k = 1                 # the saved episode had begun: the next one is a new episode
-    ctrl.reset_episode()
+    # an episode under way when saved ends at load: resume at the next one
+    ctrl._episode = int(header.get("episode", 0)) + int(bool(header.get("episode_started", False)))
+    ctrl.reset_episode()            # draws that episode's exploration from the counter
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])
     return ctrl
