@@ -29,6 +29,7 @@ from dataclasses import replace
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .exceptions import ParameterError
 from .systems import SYSTEMS, get_system
@@ -231,7 +232,8 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
             if follow:
                 queue.insert(0, follow)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        # one BLAS thread, set before the fork (as runner.sweep: inherited OpenBLAS threads spin)
+        with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
             pending = {ex.submit(_run, j) for j in jobs}
             while pending:
                 f = next(as_completed(pending))

@@ -174,15 +174,6 @@ def _check_x0(system: System, x0) -> np.ndarray:
     return a
 
 
-def single_blas_thread():
-    """Pin BLAS to one thread in this process (the pool's initializer).
-
-    A seed's matrices are small; with two BLAS threads in each of two workers
-    on two cores the threads only contend, which measurably slowed the pool.
-    """
-    threadpool_limits(limits=1)
-
-
 #: One System per name and process, whose problem (and compiled functions) every seed reuses.
 _SWEEP_SYSTEMS: dict = {}
 
@@ -245,7 +236,11 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
                 if bar:
                     bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=single_blas_thread) as ex:
+        # One BLAS thread, set in the parent *before* the fork: a seed's matrices are
+        # small, and a forked worker that inherits a multi-threaded OpenBLAS lets its
+        # threads spin (OpenBLAS busy-waits ~0.1 s after a call) beside the main one,
+        # which measurably doubled each worker's first seed (docs/sweep_scaling.md).
+        with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)
                 if bar:
