@@ -246,11 +246,14 @@ def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | 
     return out
 
 
-def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, repeat: int = 3) -> dict:
+def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, repeat: int = 7) -> dict:
     """Wall time of a sweep on ``workers`` processes against the serial run, and that the results agree.
 
     Serial and pooled sweeps alternate ``repeat`` times and the medians are
     compared, so a burst of load on the shared machine hits both sides alike.
+    ``ratio_range`` gives the smallest and largest per-pair ratio: on a shared
+    VM a 1.5 s pendulum sweep varies by tens of percent from run to run
+    (docs/sweep_scaling.md), so one pair says little.
     """
     from .runner import sweep
     strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
@@ -262,8 +265,10 @@ def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, r
         pooled.append(b["wall_time"])
         identical = identical and strip(a) == strip(b)
     s, p = float(np.median(serial)), float(np.median(pooled))
+    pair = np.array(pooled) / np.array(serial)
     return {"system": system, "seeds": seeds, "workers": workers, "repeat": repeat, "serial_s": s,
-            "parallel_s": p, "ratio": p / s, "identical": identical}
+            "parallel_s": p, "ratio": p / s, "ratio_range": [float(pair.min()), float(pair.max())],
+            "identical": identical}
 
 
 def _one_blas_thread():

@@ -244,8 +244,8 @@ def _cmd_bench(a) -> int:
     if "sweep" in res:
         for name, sw in res["sweep"].items():
             print(f"sweep of {sw['seeds']} {name} seeds (median of {sw['repeat']}): {sw['workers']} workers "
-                  f"{sw['parallel_s']:.2f} s vs serial {sw['serial_s']:.2f} s (×{sw['ratio']:.2f}); "
-                  f"identical results: {sw['identical']}")
+                  f"{sw['parallel_s']:.2f} s vs serial {sw['serial_s']:.2f} s (×{sw['ratio']:.2f}, pairs "
+                  f"×{sw['ratio_range'][0]:.2f}–{sw['ratio_range'][1]:.2f}); identical results: {sw['identical']}")
     return 0
 
 

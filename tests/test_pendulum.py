@@ -43,6 +43,23 @@ def test_sweep_parallel_equals_serial():
     assert strip(a) == strip(b)
 
 
+def test_pooled_sweep_leaves_the_callers_blas_threads_as_they_were():
+    """The pool limits BLAS to one thread in the parent before forking; the caller gets its own limits back."""
+    from threadpoolctl import threadpool_info
+    before = [(i["internal_api"], i["num_threads"]) for i in threadpool_info()]
+    assert before, "numpy's BLAS should be visible to threadpoolctl"
+    sweep("pendulum", seeds=2, first_seed=7, workers=2, with_lqr=False, duration=1.0)
+    assert [(i["internal_api"], i["num_threads"]) for i in threadpool_info()] == before
+
+
+def test_sweep_speedup_reports_pairs_and_agreement():
+    from solcasadi.bench import sweep_speedup
+    r = sweep_speedup("pendulum", seeds=2, workers=2, repeat=2)
+    assert r["identical"] is True
+    lo, hi = r["ratio_range"]
+    assert 0 < lo <= hi and r["serial_s"] > 0 and r["parallel_s"] > 0
+
+
 def test_sweep_on_dask_local_cluster_equals_serial():
     distributed = pytest.importorskip("distributed")
     serial = sweep("pendulum", seeds=3, first_seed=30, workers=1, with_lqr=False, duration=2.0)
