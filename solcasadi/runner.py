@@ -237,9 +237,10 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
                     bar.update(1)
     else:
         # One BLAS thread, set in the parent *before* the fork: a seed's matrices are
-        # small, and a forked worker that inherits a multi-threaded OpenBLAS lets its
-        # threads spin (OpenBLAS busy-waits ~0.1 s after a call) beside the main one,
-        # which measurably doubled each worker's first seed (docs/sweep_scaling.md).
+        # small, and a worker forked from a multi-threaded OpenBLAS starts two OpenBLAS
+        # threads of its own that spin beside the main one (30 ms of CPU each in the
+        # first seed, measured), which doubled each worker's first seed; a limit set
+        # in the worker after the fork came too late (docs/sweep_scaling.md).
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)
