@@ -651,14 +651,12 @@ def test_unsupported_settings_are_refused_by_name():
 def test_explore_band_is_baked_into_the_c():
     """The C's 2πf table is the one Multisine draws from the settings' band (every episode's)."""
     from solcasadi.codegen import _array
-    from solcasadi.exploration import Multisine
+    from solcasadi.controller import episode_exploration
     sy = get_system("double_pendulum")
     for band in ({}, {"explore_fmin": 0.5, "explore_fmax": 10.0}):
         st = sy.settings.with_(**band)
         text = "".join(render(sy.problem(), st, prefix="dp", episodes=3).values())
-        kw = dict(f_min=st.explore_fmin, f_max=st.explore_fmax)
-        sines = [Multisine(1, st.explore_amplitude, st.explore_time, seed=st.seed, **kw)]
-        sines += [Multisine(1, st.explore_amplitude, st.explore_time, seed=[st.seed, e], **kw) for e in (1, 2)]
+        sines = [episode_exploration(1, st, e) for e in range(3)]      # as the controller draws them
         w = np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])
         assert np.all(w >= 2 * np.pi * st.explore_fmin) and np.all(w <= 2 * np.pi * st.explore_fmax)
         assert "EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = " + _array(w) + ";" in text
