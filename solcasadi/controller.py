@@ -101,10 +101,13 @@ class SOLSettings:
         ``forget_tol=0`` is off, the paper's FIFO only).
     forget_explore : float
         Seconds of exploration restarted after each forgetting (0: none).
-    early_model : {'full', 'linear'}
-        Which regressor columns the first fits use: all (default), or only the
+    early_model : {'full', 'linear', 'odd'}
+        Which regressor columns the first fits use: all (default), only the
         linear model ẋ = A x + Σ b_j u_j (columns x_i and 1·u_j), which is far
-        better conditioned on the little data of the first second.
+        better conditioned on the little data of the first second, or 'odd':
+        the columns that keep the model odd, f(−x, −u) = −f(x, u) (bases odd in
+        x in W, bases even in x times u_j in W_j; for {1, x, x²} that is the
+        linear model plus x_i²·u_j), for a plant symmetric about the origin.
     early_samples : int
         Admitted samples (counted over all episodes) after which the fit uses
         every column (0, the default: never restricted).
@@ -216,7 +219,7 @@ class SOLSettings:
             "forget_tol": self.forget_tol >= 0,
             "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
             "forget_explore": self.forget_explore >= 0,
-            "early_model": self.early_model in ("full", "linear"),
+            "early_model": self.early_model in ("full", "linear", "odd"),
             "early_samples": isinstance(self.early_samples, int) and self.early_samples >= 0,
             "prior_weight": self.prior_weight >= 0,
             "weight_sigma": self.weight_sigma >= 0,
@@ -238,7 +241,7 @@ class SOLSettings:
             raise ParameterError(
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
                 + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
-                  "early_model 'full' or 'linear'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
+                  "early_model 'full', 'linear' or 'odd'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
                   "min_samples <= capacity; explore_amplitude_later None or a finite number >= 0; "
                   "0 < explore_fmin <= explore_fmax, finite; others >= 0)")
 
@@ -291,16 +294,37 @@ def _plausible(P: np.ndarray, limit: float) -> bool:
     return big <= limit and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
 
 
+def _basis_parity(problem: SOLProblem):
+    """(odd, even) boolean masks over the bases: φ(−x) = −φ(x), resp. φ(−x) = φ(x), at random x."""
+    X = np.random.default_rng(0).uniform(-1.0, 1.0, (8, problem.n))   # fixed points: the mask is reproducible
+    F = np.array([problem.phi(x).full().ravel() for x in X])
+    Fm = np.array([problem.phi(-x).full().ravel() for x in X])
+    tol = 1e-9 * (1.0 + np.abs(F))
+    return np.all(np.abs(F + Fm) <= tol, axis=0), np.all(np.abs(F - Fm) <= tol, axis=0)
+
+
 def early_columns(problem: SOLProblem, settings: SOLSettings):
     """The regressor mask of ``settings.early_model`` for ``problem`` (None for 'full').
 
     'linear': the columns x_i of W and 1·u_j of W_j (the linear model ẋ = A x + Σ b_j u_j).
+    'odd': the columns of W whose basis is odd in x, and of W_j whose basis is even
+    (so φ·u_j is odd in (x, u)): the model class of a plant with f(−x, −u) = −f(x, u).
     Shared by :class:`SOLController` and the generated C (:mod:`solcasadi.codegen`).
     """
     if settings.early_model == "full":
         return None
     pr = problem
     mask = np.zeros(pr.K, dtype=bool)
+    if settings.early_model == "odd":
+        odd, even = _basis_parity(pr)
+        if not odd.any() or not even.any():
+            raise ParameterError("early_model='odd' needs bases odd in x (for W) and bases even in x "
+                                 "(for the u_j columns), e.g. x and 1; these bases have "
+                                 f"{int(odd.sum())} odd and {int(even.sum())} even")
+        mask[:pr.p] = odd                                # odd φ in W
+        for j in range(pr.m):
+            mask[pr.p * (j + 1):pr.p * (j + 2)] = even   # even φ·u_j in W_j
+        return mask
     mask[pr.linear_indices] = True                      # x_i in W
     names = pr.bases.names
     if "1" not in names:

@@ -130,6 +130,31 @@ def test_early_model_linear_mask_on_the_double_pendulum():
         SOLSettings(early_model="quadratic")
 
 
+def test_early_model_odd_keeps_the_columns_of_an_odd_model():
+    # {1, x, x²} on the double pendulum: x_i in W, 1·u and x_i²·u in W_j (odd in (x, u))
+    pr = dp.system().problem()
+    mask = SOLController(pr, SOLSettings(early_model="odd", early_samples=10)).identifier.early_columns
+    names = pr.bases.names
+    chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
+    assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"] + [f"x{i}^2*u" for i in range(1, 7)]
+    # parity is read off the bases numerically: sin and x³ are odd, cos even, x² even
+    pc = get_system("cartpole").problem()
+    mc = SOLController(pc, SOLSettings(early_model="odd", early_samples=10)).identifier.early_columns
+    nc = pc.bases.names
+    w = [nc[i] for i in np.flatnonzero(mc[:pc.p])]
+    wu = [nc[i] for i in np.flatnonzero(mc[pc.p:])]
+    assert all(nm.startswith(("x", "sin")) and "^2" not in nm for nm in w) and len(w) == 12
+    assert "1" in wu and all(not nm.startswith("sin") and "^3" not in nm for nm in wu) and len(wu) == 9
+    # the check is numeric, so a model on it is odd: f(-x, -u) = -f(x, u) for random Ξ on the mask
+    rng = np.random.default_rng(1)
+    Xi = rng.normal(size=(pr.n, pr.K)) * mask
+    x, u = rng.normal(size=6), rng.normal(size=1)
+    f = lambda x, u: np.asarray(pr.model(x, u, Xi)).ravel()  # noqa: E731
+    np.testing.assert_allclose(f(-x, -u), -f(x, u), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ParameterError, match="odd.*even"):
+        SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), SOLSettings(early_model="odd"))
+
+
 def test_warm_start_converges_to_the_riccati_solution():
     # linear model ẋ = A x + b u on Φ = {1, x}: the P-ODE's forward limit on the x block is the
     # ARE solution of (A − γ/2 I, b, Q, R); the entries of the constant basis stay 0

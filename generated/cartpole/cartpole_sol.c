@@ -35,7 +35,7 @@ typedef cartpole_sol_state state;
 #define N_SINES 5
 #define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
-#define EARLY_ON 0 /* early_model 'linear' with early_samples > 0 */
+#define EARLY_ON 0 /* early_model 'linear' or 'odd' with early_samples > 0 */
 #define EARLY_SAMPLES 0LL
 #define WEIGHT_ON 0
 #define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */

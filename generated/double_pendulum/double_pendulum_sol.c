@@ -35,7 +35,7 @@ typedef double_pendulum_sol_state state;
 #define N_SINES 5
 #define EXPLORE_EPISODES 10 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
-#define EARLY_ON 1 /* early_model 'linear' with early_samples > 0 */
+#define EARLY_ON 1 /* early_model 'linear' or 'odd' with early_samples > 0 */
 #define EARLY_SAMPLES 1000000000LL
 #define WEIGHT_ON 1
 #define WEIGHT_SIGMA2 1.44 /* weight_sigma ** 2 */

@@ -25,7 +25,8 @@
  * (metric 'euclid'), p_warm_time = 0.0 (p_warm_step = 0.02), explore_episodes = 0.
  *
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
- * 1*u_j of W_j while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
+ * while fewer than early_samples samples were admitted in total; weight_sigma > 0
  * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
