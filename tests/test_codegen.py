@@ -559,9 +559,9 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
 
 def test_double_pendulum_closed_loop_matches_python(tmp_path):
     """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
-    the early linear model, row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the first fit)
-    runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
-    States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~100 N here).  Not bit-identical: the
+    the odd model class early_model='odd', row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the
+    first fit) runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
+    States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~150 N here).  Not bit-identical: the
     fits are ill-conditioned (cond ~ 1e9 in normalised columns), so C's and LAPACK's Cholesky
     differ by ~4e-9 relative in Xi and the runs drift apart slowly."""
     sy = get_system("double_pendulum")
@@ -586,11 +586,11 @@ long shim_counter(double_pendulum_sol_state* s, int k) {
 def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
     """C and SOLController on the same data: the same x every sample (the plant driven by Python's
     u) and the same held input (Python's u is written into the C state after each step, so both
-    regressions see identical rows), through the first episode until the pendulum leaves D (1.1 s)
+    regressions see identical rows), through the first episode until the pendulum leaves D (0.6 s)
     and 0.3 s of a second one after reset_episode(reset_P=True), which restarts P from P0 and
     warm-starts it again.  Each sample: P to 1e-6 relative to max|P| and u to 1e-6 relative to the
-    largest |u| so far (measured: 6.6e-8 and 6.5e-8; the fits have cond ~ 1e9 in normalised columns,
-    so C's and LAPACK's Cholesky differ by ~1e-8 relative in Xi), and the counters (stiff updates,
+    largest |u| so far (measured: at most 1.4e-11 with the odd model, 6.6e-8 with the fifth session's
+    linear one; the fits are ill-conditioned, so C's and LAPACK's Cholesky differ slightly in Xi), and the counters (stiff updates,
     retries, resets, updates, fits, warm starts, admissions) equal.  Without the shared held input
     the u differences enter the next rows and the fits amplify them (1e-4 relative by 0.4 s)."""
     sy = get_system("double_pendulum")
@@ -629,7 +629,7 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
             lib.double_pendulum_sol_reset_episode(state, 1)
         elif restart_at is not None and k >= restart_at + 300:
             break
-    assert restart_at is not None, "the first episode was expected to leave D (seed 0 falls at ~1.1 s)"
+    assert restart_at is not None, "the first episode was expected to leave D (seed 0 falls at ~0.6 s)"
     assert ctrl.stats.extra["warm_starts"] == 2 and ctrl.stats.stiff_updates > 0
     assert worst > 0      # not bit-identical (the ill-conditioned fits), and the check would see it
 

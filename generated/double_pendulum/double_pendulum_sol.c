@@ -95,7 +95,7 @@ static const real P_INIT[NP * NP] = {
 #if EARLY_ON
 static const unsigned char EARLY_COLS[NK] = {
   0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0,
-  0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.early_columns */
+  0, 0, 0, 0, 1, 1, 1, 1, 1, 1}; /* controller.early_columns */
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {

@@ -21,7 +21,7 @@
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0003, p_substeps = 2, p_speed = 10.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
- * saturation 'clip', early_model 'linear' (early_samples = 1000000000), weight_sigma = 1.2
+ * saturation 'clip', early_model 'odd' (early_samples = 1000000000), weight_sigma = 1.2
  * (metric 'Q'), p_warm_time = 5.0 (p_warm_step = 0.02), explore_episodes = 1.
  *
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and

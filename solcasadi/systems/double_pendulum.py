@@ -63,18 +63,22 @@ Choices the paper leaves open
   samples; N_d = 5000; λ = 0.05; a ridge of 3·10⁻⁴ on the unit-norm columns
   (it bounds the fit in the regressor's weak directions, q̇ + θ̇₁ and θ₁ with θ₂,
   where plain least squares put large cancelling coefficients: 32/36 tuning
-  seeds regulated against 26/36 without); the fitted model restricted to the linear
-  columns {x, 1·u} for the whole run (``early_model='linear'``: the {x², x²u}
-  columns made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
+  seeds regulated against 26/36 without); the fitted model restricted for the
+  whole run to the columns that keep it odd, f(−x, −u) = −f(x, u), as the plant is
+  about the upright (``early_model='odd'``: x in W, 1·u and x_i²·u in W_j; the
+  x_i²·u carry the input gain's change with the angles, the largest nonlinear
+  term; 34/36 tuning seeds against 32/36 for the linear columns {x, 1·u}; all
+  columns, x² and x·u too, made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
   cost's metric (``weight_metric='Q'``: the Euclidean ‖x̃‖ is dominated by the
   rates, in which the plant is nearly linear, and discarded the data of fast
   episodes); P-ODE at 10× real time, and 5 s of P-ODE time integrated at the
   current state when the first model appears and at each episode start
   (``p_warm_time``).
-* Measured (seeds 0–19, ≤ 10 episodes): 20/20 regulated from ±0.05 rad, 15/20
-  from ±0.1, 7/20 from ±0.2, 3/20 from ±0.3 (LQR: 20, 20, 20, 18; without the
-  ridge: 12, 8, 5, 4).  This is one seed short of the issue's target of 80 % at
-  ±0.1: see docs/double_pendulum.md.
+* Measured (seeds 0–19, ≤ 10 episodes): 20/20 regulated from ±0.05 rad, 18/20
+  from ±0.1, 8/20 from ±0.2, 2/20 from ±0.3 (LQR: 20, 20, 20, 18; with the
+  linear model: 20, 15, 7, 3; without the ridge either: 12, 8, 5, 4).  At ±0.1
+  over the 100 seeds 0–99: 87/100 (linear model: 81/100); see
+  docs/double_pendulum.md.
 """
 
 from __future__ import annotations
@@ -96,7 +100,7 @@ G = 9.8
 SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
-                       early_model="linear", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
+                       early_model="odd", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
                        explore_episodes=True, ridge=3e-4)
 
 
