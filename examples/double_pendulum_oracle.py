@@ -1,6 +1,7 @@
 """Offline diagnostic: is a double-pendulum model's error from the data or from the plant's nonlinearity?
 
     PYTHONPATH=. python examples/double_pendulum_oracle.py 129 --episodes 10
+    PYTHONPATH=. python examples/double_pendulum_oracle.py 116 129 --set early_model=linear
 
 Runs the learning loop of ``double_pendulum_tune.py`` (the system's SETTINGS,
 ±0.1 rad) and, after each episode, refits the database's own rows four ways. It
@@ -10,8 +11,15 @@ prints the relative error of the identified A against the true linearisation A0:
 * ``oracle``: the same rows with ẋ replaced by A0·x + B0·u, the true linearisation
   (fitted with the ridge, and by plain least squares): what the data could give if
   the plant were linear;
-* ``data LS``: the measured ẋ by plain least squares;
-* ``resid``: ‖ẋ − (A0·x + B0·u)‖ / ‖ẋ‖, the plant's nonlinearity on these rows.
+* ``data LS``: the measured ẋ by plain least squares, on the linear and on the odd columns;
+* ``resid``: ‖ẋ − (A0·x + B0·u)‖ / ‖ẋ‖, the plant's nonlinearity on these rows;
+* ``explained``: the fraction of that residual's ‖·‖² which least squares on the
+  linear columns {x, u}, resp. on the odd columns {x, u, x_i²·u} (``early_model``
+  'linear' and 'odd'), absorbs: what a model of that class mistakes the
+  nonlinearity for (linear), or can represent of it (odd).
+
+``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the fifth
+session's diagnosis ran ``early_model=linear``).
 
 The true model is used only here, offline; it never reaches the controller.
 Seeds 100+ are tuning seeds; do not tune on 0–19.
@@ -21,6 +29,8 @@ import argparse
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from double_pendulum_sweep import parse_set   # examples/ is sys.path[0]
+from solcasadi.controller import early_columns
 from solcasadi.identify import stlsq
 from solcasadi.runner import _simulate, trajectory_summary
 from solcasadi.systems import double_pendulum as dp
@@ -28,9 +38,10 @@ from solcasadi.systems import double_pendulum as dp
 ap = argparse.ArgumentParser()
 ap.add_argument("seeds", type=int, nargs="+")
 ap.add_argument("--episodes", type=int, default=10)
+ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
 a = ap.parse_args()
 
-S = dp.SETTINGS
+S = dp.SETTINGS.with_(**parse_set(a.set))
 sysm = dp.system(0.1, S)
 pr = sysm.problem()
 A0, B0 = dp.linearization()
@@ -39,7 +50,14 @@ one = pr.bases.names.index("1")
 cu = pr.p + one                                   # the column 1·u
 cols = np.zeros(2 * pr.p, bool)
 cols[li] = True
-cols[cu] = True                                   # the linear model the controller fits
+cols[cu] = True                                   # the linear model {x, u}
+odd = early_columns(pr, S.with_(early_model="odd"))   # {x, u, x_i²·u}
+
+
+def explained(T, R, mask):
+    """Fraction of ‖R‖² that least squares on the columns ``mask`` of T absorbs."""
+    coef, *_ = np.linalg.lstsq(T[:, mask], R, rcond=None)
+    return 1.0 - np.linalg.norm(R - T[:, mask] @ coef) ** 2 / np.linalg.norm(R) ** 2
 
 
 def rel_a(Xi):
@@ -59,11 +77,12 @@ with threadpool_limits(limits=1):
             X, U = T[:, li] / sw[:, None], T[:, cu] / sw
             Yo = (X @ A0.T + np.outer(U, B0[:, 0])) * sw[:, None]
             G = T.T @ T
-            fit = lambda Yt, ridge: stlsq(G, T.T @ Yt, S.threshold, ridge, columns=cols)  # noqa: E731
+            fit = lambda Yt, ridge, c=cols: stlsq(G, T.T @ Yt, S.threshold, ridge, columns=c)  # noqa: E731
             reg = trajectory_summary(sysm, tr)["regulated"]
             print(f"seed {seed} episode {ep}: {len(T)} rows, {tr.t[-1]:.2f} s, A error: ctrl {rel_a(ctrl.Xi):.2f}, "
                   f"oracle {rel_a(fit(Yo, S.ridge)):.3f} (ridge) {rel_a(fit(Yo, 0.0)):.4f} (LS), "
-                  f"data LS {rel_a(fit(Y, 0.0)):.2f}; resid {np.linalg.norm(Y - Yo) / np.linalg.norm(Y):.3f}"
+                  f"data LS {rel_a(fit(Y, 0.0)):.2f} (linear) {rel_a(fit(Y, 0.0, odd)):.2f} (odd); resid {np.linalg.norm(Y - Yo) / np.linalg.norm(Y):.3f}, "
+                  f"explained: linear {explained(T, Y - Yo, cols):.2f}, odd {explained(T, Y - Yo, odd):.2f}"
                   + ("  regulated" if reg else ""), flush=True)
             if reg:
                 break
