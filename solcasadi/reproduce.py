@@ -319,7 +319,9 @@ def _markdown(s, out) -> str:
          "The paper reports figures and identified models, not costs; where a number is not in the paper "
          "the paper column says what it shows. J* is the true-model optimum by direct multiple shooting "
          "(same h, zero-order hold of `control_every` samples, horizon, γ and RK4 cost; IPOPT; a local "
-         "optimum, best of the warm starts). Ratios are only given when IPOPT reported success.", ""]
+         "optimum, best of the warm starts). Ratios are only given when IPOPT reported success.", "",
+         f"Each benchmark row is one run, from seed {s['seed']}'s x0; a seed may fail where most succeed. "
+         "Success rates over many seeds are measured by `solcasadi sweep SYSTEM --seeds N`, not here.", ""]
     if s["benchmarks"]:
         L += ["## Benchmarks", "",
               "| system | x0 | regulated | t_reg [s] | episodes | J_SOL online | J_SOL learned | J_LQR | J* | "
