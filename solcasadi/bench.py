@@ -22,6 +22,7 @@ The numpy baseline lives here, not in the library.
 
 from __future__ import annotations
 
+import os
 import time
 
 import casadi as ca
@@ -246,6 +247,29 @@ def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | 
     return out
 
 
+def _process_tree_cpu() -> float:
+    """CPU seconds of this process plus its waited-for children (the pool's workers, once joined)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def _steal_seconds():
+    """The host's steal time so far, all vCPUs (Linux /proc/stat, USER_HZ = 100); None elsewhere."""
+    try:
+        with open("/proc/stat") as fh:
+            return int(fh.readline().split()[8]) / 100.0
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _timed_sweep(system, seeds, workers):
+    from .runner import sweep
+    c0, s0 = _process_tree_cpu(), _steal_seconds()
+    r = sweep(system, seeds, 0, workers=workers, with_lqr=False)
+    c1, s1 = _process_tree_cpu(), _steal_seconds()
+    return r, c1 - c0, (None if s0 is None or s1 is None else s1 - s0)
+
+
 def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, repeat: int = 7) -> dict:
     """Wall time of a sweep on ``workers`` processes against the serial run, and that the results agree.
 
@@ -254,21 +278,30 @@ def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, r
     ``ratio_range`` gives the smallest and largest per-pair ratio: on a shared
     VM a 1.5 s pendulum sweep varies by tens of percent from run to run
     (docs/sweep_scaling.md), so one pair says little.
+
+    Two fields say how much of a ratio is the machine: ``cpu_ratio``, the
+    median over pairs of the CPU time the pooled sweep's processes used
+    against the serial sweep's for the same seeds (1 when two busy cores run
+    as fast as one), and ``steal_s``, the host's steal time during the serial
+    and the pooled runs in total (Linux; None elsewhere).
     """
-    from .runner import sweep
     strip = lambda r: [{k: v for k, v in row.items() if k != "wall_time"} for row in r["runs"]]  # noqa: E731
-    serial, pooled, identical = [], [], True
+    serial, pooled, cpu, steal, identical = [], [], [], [[], []], True
     for _ in range(repeat):
-        a = sweep(system, seeds, 0, workers=1, with_lqr=False)
-        b = sweep(system, seeds, 0, workers=workers, with_lqr=False)
+        a, ca_, sa = _timed_sweep(system, seeds, 1)
+        b, cb, sb = _timed_sweep(system, seeds, workers)
         serial.append(a["wall_time"])
         pooled.append(b["wall_time"])
+        cpu.append(cb / ca_ if ca_ > 0 else float("nan"))
+        steal[0].append(sa)
+        steal[1].append(sb)
         identical = identical and strip(a) == strip(b)
     s, p = float(np.median(serial)), float(np.median(pooled))
     pair = np.array(pooled) / np.array(serial)
+    st = None if None in steal[0] + steal[1] else [float(sum(steal[0])), float(sum(steal[1]))]
     return {"system": system, "seeds": seeds, "workers": workers, "repeat": repeat, "serial_s": s,
             "parallel_s": p, "ratio": p / s, "ratio_range": [float(pair.min()), float(pair.max())],
-            "identical": identical}
+            "cpu_ratio": float(np.median(cpu)), "steal_s": st, "identical": identical}
 
 
 def _one_blas_thread():

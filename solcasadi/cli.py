@@ -246,6 +246,10 @@ def _cmd_bench(a) -> int:
             print(f"sweep of {sw['seeds']} {name} seeds (median of {sw['repeat']}): {sw['workers']} workers "
                   f"{sw['parallel_s']:.2f} s vs serial {sw['serial_s']:.2f} s (×{sw['ratio']:.2f}, pairs "
                   f"×{sw['ratio_range'][0]:.2f}–{sw['ratio_range'][1]:.2f}); identical results: {sw['identical']}")
+            steal = "" if sw["steal_s"] is None else (f"; host steal {sw['steal_s'][0]:.2f} s serial, "
+                                                      f"{sw['steal_s'][1]:.2f} s pooled")
+            print(f"  CPU of the pooled processes / serial: ×{sw['cpu_ratio']:.2f} (1 if two busy cores ran as "
+                  f"fast as one){steal}")
     return 0
 
 

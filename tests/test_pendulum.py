@@ -58,6 +58,9 @@ def test_sweep_speedup_reports_pairs_and_agreement():
     assert r["identical"] is True
     lo, hi = r["ratio_range"]
     assert 0 < lo <= hi and r["serial_s"] > 0 and r["parallel_s"] > 0
+    # the workers' CPU is counted (children joined at the pool's exit): without it the ratio would be ~0
+    assert 0.5 < r["cpu_ratio"] < 3.0
+    assert r["steal_s"] is None or (len(r["steal_s"]) == 2 and min(r["steal_s"]) >= 0)
 
 
 def test_sweep_on_dask_local_cluster_equals_serial():
