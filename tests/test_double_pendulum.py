@@ -155,6 +155,33 @@ def test_early_model_odd_keeps_the_columns_of_an_odd_model():
         SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), SOLSettings(early_model="odd"))
 
 
+def test_early_model_odd_identifies_an_input_gain_that_varies_with_the_state():
+    # an odd plant ẋ1 = x2, ẋ2 = -2 x1 - 0.5 x2 + (1 + 0.8 x1²) u on Φ = {1, x, x²}: the odd class
+    # holds it exactly (x1²·u is one of its columns), so STLSQ recovers it; the linear class
+    # cannot, and its fit of the linear coefficients is biased by the missing term
+    bases = B.constant(2) + B.linear(2) + B.monomials(2, [2])
+    pr = SOLProblem(bases, 1, np.eye(2), [1.0])
+    rng = np.random.default_rng(3)
+    X, U = rng.uniform(-1, 1, (400, 2)), rng.uniform(-2, 2, (400, 1))
+    Y = np.column_stack([X[:, 1], -2 * X[:, 0] - 0.5 * X[:, 1] + (1 + 0.8 * X[:, 0] ** 2) * U[:, 0]])
+    names = list(bases.names) + [nm + "*u" for nm in bases.names]
+    fits = {}
+    for model in ("odd", "linear"):
+        ident = SOLController(pr, SOLSettings(early_model=model, early_samples=10 ** 9, threshold=0.01,
+                                             admit_tol=0.0, min_samples=50, capacity=1000)).identifier
+        for x, u, y in zip(X, U, Y):
+            ident.observe(np.asarray(pr.theta(x, u)).ravel(), y)
+        assert ident.fit()
+        fits[model] = {nm: ident.Xi[1, k] for k, nm in enumerate(names)}
+        assert np.all(ident.Xi[:, ~ident.early_columns] == 0)
+    odd = fits["odd"]
+    want = {"x1": -2.0, "x2": -0.5, "1*u": 1.0, "x1^2*u": 0.8}
+    for nm, v in odd.items():
+        assert abs(v - want.get(nm, 0.0)) < 1e-8, (nm, v)
+    lin = fits["linear"]
+    assert abs(lin["1*u"] - 1.0) > 0.1          # the x1²·u term lands on the constant input gain
+
+
 def test_warm_start_converges_to_the_riccati_solution():
     # linear model ẋ = A x + b u on Φ = {1, x}: the P-ODE's forward limit on the x block is the
     # ARE solution of (A − γ/2 I, b, Q, R); the entries of the constant basis stay 0
