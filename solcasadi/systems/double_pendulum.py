@@ -77,7 +77,7 @@ Choices the paper leaves open
 * Measured (seeds 0–19, ≤ 10 episodes): 20/20 regulated from ±0.05 rad, 18/20
   from ±0.1, 8/20 from ±0.2, 2/20 from ±0.3 (LQR: 20, 20, 20, 18; with the
   linear model: 20, 15, 7, 3; without the ridge either: 12, 8, 5, 4).  At ±0.1
-  over the 100 seeds 0–99: 87/100 (linear model: 81/100); see
+  over the 200 seeds 0–99 and 200–299: 168/200 (linear model: 153/200); see
   docs/double_pendulum.md.
 """
 
