@@ -48,10 +48,8 @@ A0, B0 = dp.linearization()
 li = list(pr.linear_indices)
 one = pr.bases.names.index("1")
 cu = pr.p + one                                   # the column 1·u
-cols = np.zeros(2 * pr.p, bool)
-cols[li] = True
-cols[cu] = True                                   # the linear model {x, u}
-odd = early_columns(pr, S.with_(early_model="odd"))   # {x, u, x_i²·u}
+cols = early_columns(pr, S.with_(early_model="linear"))   # the linear model {x, u}
+odd = early_columns(pr, S.with_(early_model="odd"))      # {x, u, x_i²·u}
 
 
 def explained(T, R, mask):

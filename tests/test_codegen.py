@@ -561,9 +561,9 @@ def test_double_pendulum_closed_loop_matches_python(tmp_path):
     """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
     the odd model class early_model='odd', row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the
     first fit) runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
-    States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~150 N here).  Not bit-identical: the
-    fits are ill-conditioned (cond ~ 1e9 in normalised columns), so C's and LAPACK's Cholesky
-    differ by ~4e-9 relative in Xi and the runs drift apart slowly."""
+    States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~150 N here).  Not bit-identical: C's
+    and LAPACK's Cholesky round differently on these ill-conditioned fits (measured with the odd
+    model: states 5.2e-12 apart over the 0.5 s; 3.5e-8 with the fifth session's linear model)."""
     sy = get_system("double_pendulum")
     shutil.copytree(os.path.join(ROOT, "generated", "double_pendulum"), tmp_path / "dp")
     _make(tmp_path / "dp", "double_pendulum_example")
