@@ -32,7 +32,7 @@ from threadpoolctl import threadpool_limits
 from double_pendulum_sweep import parse_set   # examples/ is sys.path[0]
 from solcasadi.controller import early_columns
 from solcasadi.identify import stlsq
-from solcasadi.runner import _simulate, trajectory_summary
+from solcasadi.experiments.runner import _simulate, trajectory_summary
 from solcasadi.systems import double_pendulum as dp
 
 ap = argparse.ArgumentParser()

@@ -16,7 +16,7 @@ import json
 import numpy as np
 from tqdm.auto import tqdm
 
-from solcasadi.runner import run_learning, trajectory_summary
+from solcasadi.experiments.runner import run_learning, trajectory_summary
 from solcasadi.simulate import simulate
 from solcasadi.systems.double_pendulum import SETTINGS, system
 

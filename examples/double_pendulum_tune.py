@@ -3,7 +3,7 @@
     PYTHONPATH=. python examples/double_pendulum_tune.py --seeds $(seq 100 111) --diag \
         --set weight_sigma=0.3 weight_metric=euclid explore_episodes=False
 
-Runs the same loop as ``solcasadi.runner.run_learning`` (same controller, same
+Runs the same loop as ``solcasadi.experiments.runner.run_learning`` (same controller, same
 episodes) with ``SETTINGS.with_(**--set)``.  ``--diag`` prints, after each
 episode, the relative error of the identified A against the true linearisation
 and the largest real part of eig(A − B·K_model), K_model the LQR gain designed on
@@ -15,7 +15,7 @@ import sys, json, time, argparse
 import numpy as np
 from threadpoolctl import threadpool_limits
 from solcasadi.systems import double_pendulum as dp
-from solcasadi.runner import trajectory_summary, _simulate
+from solcasadi.experiments.runner import trajectory_summary, _simulate
 from solcasadi.lqr import lqr_gain
 from double_pendulum_sweep import parse_set   # the same --set parsing (examples/ is sys.path[0])
 

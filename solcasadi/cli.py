@@ -131,7 +131,7 @@ def _print_run(res: dict) -> None:
 
 
 def _cmd_run(a) -> int:
-    from .runner import run_learning
+    from .experiments.runner import run_learning
     res, ctrl, traj = run_learning(a.system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
                                    progress=not a.json)
     if a.plot:
@@ -150,7 +150,7 @@ def _cmd_run(a) -> int:
 
 
 def _cmd_compare(a) -> int:
-    from .runner import compare_lqr
+    from .experiments.runner import compare_lqr
     res, trajs = compare_lqr(a.system, a.x0, a.seed, a.duration, progress=not a.json)
     if a.plot:
         from .plots import plot_comparison, plot_learning
@@ -183,7 +183,7 @@ def _cmd_compare(a) -> int:
 
 
 def _cmd_sweep(a) -> int:
-    from .runner import sweep
+    from .experiments.runner import sweep
     res = sweep(a.system, a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
                 with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
     if a.json:
@@ -204,7 +204,7 @@ def _cmd_sweep(a) -> int:
 
 
 def _cmd_bench(a) -> int:
-    from .bench import bench_all, scaling_study, sweep_speedup
+    from .experiments.bench import bench_all, scaling_study, sweep_speedup
     res = bench_all(a.systems, a.repeat, progress=not a.json)
     if a.scaling or a.plot:
         plot = os.path.join(a.plot, "scaling.png") if a.plot else None
@@ -262,7 +262,7 @@ def _cmd_codegen(a) -> int:
 
 
 def _cmd_reproduce(a) -> int:
-    from .reproduce import reproduce
+    from .experiments.reproduce import reproduce
     res = reproduce(a.out, a.systems, a.seed, a.workers, progress=not a.json)
     if a.json:
         print(json.dumps({"out": a.out, "wall_time": res["wall_time"], "systems": res["systems"]}))

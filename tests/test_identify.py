@@ -5,7 +5,7 @@ import pytest
 
 import solcasadi as sc
 from solcasadi.identify import Database, OnlineIdentifier, derivative_sample, stlsq
-from solcasadi.runner import run_learning
+from solcasadi.experiments.runner import run_learning
 
 # True pendulum in Θ = [1, x1, x2, sin x1, sin x2, (same)·u]
 TRUE = np.zeros((2, 10))

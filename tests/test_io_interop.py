@@ -12,7 +12,7 @@ import pytest
 from solcasadi import SolcasadiError
 from solcasadi import io as sio
 from solcasadi import interop
-from solcasadi.runner import run_frozen, run_learning
+from solcasadi.experiments.runner import run_frozen, run_learning
 from solcasadi.systems import get_system
 
 PEND = get_system("pendulum")
@@ -60,7 +60,7 @@ def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, la
     """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
     multisine by it) travel in the file, so a resumed controller continues as the original
     (also with a later episodes' exploration peak of its own)."""
-    from solcasadi.robustness import noise_settings
+    from solcasadi.experiments.robustness import noise_settings
     s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0, explore_amplitude_later=later)
     _, c1, _ = run_learning(PEND, seed=1, duration=0.6, settings=s)
     c1.reset_episode()

@@ -214,7 +214,7 @@ TOKENS = st.sampled_from(["run", "sweep", "compare-lqr", "pendulum", "lorenz", "
 @pytest.fixture(scope="module")
 def short_runs():
     """Cap every simulated run at 0.02 s so fuzzed valid commands finish fast."""
-    import solcasadi.runner as R
+    import solcasadi.experiments.runner as R
     real_sim, real_inner = R._simulate, R.simulate
     R._simulate = lambda system, ctrl, x0, duration, *a, **k: real_sim(system, ctrl, x0, min(duration, 0.02), *a, **k)
     R.simulate = lambda plant, ctrl, x0, duration, *a, **k: real_inner(plant, ctrl, x0, min(duration, 0.02), *a, **k)

@@ -16,11 +16,11 @@ from solcasadi.animate import animate
 from solcasadi.cli import main
 from solcasadi.controller import SOLSettings
 from solcasadi.exceptions import ParameterError
-from solcasadi.optimum import optimal_cost
+from solcasadi.experiments.optimum import optimal_cost
 from solcasadi.simulate import Trajectory
 from solcasadi.systems import SYSTEMS
 from solcasadi.systems.base import System
-from solcasadi.table1 import (PAPER_TABLE1, table1_markdown, table1_run, term_key,
+from solcasadi.experiments.table1 import (PAPER_TABLE1, table1_markdown, table1_run, term_key,
                               to_original_coordinates, true_coefficients, value_hessian)
 
 A_LIN = np.array([[0.0, 1.0], [2.0, -0.5]])     # unstable (eigenvalue +1.19), controllable

@@ -6,7 +6,7 @@ import pytest
 from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
-from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
+from solcasadi.experiments.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
 from solcasadi.simulate import simulate
 from solcasadi.systems import get_system
 
@@ -173,7 +173,7 @@ def test_rms_state_scale_is_fixed_per_system():
 
 def test_noise_free_run_is_unchanged_by_the_new_options():
     r0, _, t0 = run_noisy(PEND, 0.0, seed=0, settings=PEND.settings)
-    from solcasadi.runner import run_learning
+    from solcasadi.experiments.runner import run_learning
     r1, _, t1 = run_learning(PEND, seed=0)
     assert r0["cost"] == pytest.approx(r1["cost"], rel=1e-12)
 
@@ -268,10 +268,10 @@ def test_measurements_are_generic_in_the_system():
 
 
 def test_robustness_cli_errors_are_one_line(capsys):
-    from solcasadi.robustness import main
+    from solcasadi.experiments.robustness import main
     with pytest.raises(SystemExit) as e:
         main(["noise", "nosuchsystem"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("solcasadi.robustness: error:")
+    assert len(err) == 1 and err[0].startswith("solcasadi.experiments.robustness: error:")
     assert main(["limits", "pendulum", "--bound", "-1", "--seeds", "1"]) == 2

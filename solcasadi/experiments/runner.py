@@ -13,10 +13,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .controller import SOLController, SOLSettings
-from .exceptions import ParameterError
-from .simulate import Trajectory, regulation, simulate
-from .systems import System, get_system
+from ..controller import SOLController, SOLSettings
+from ..exceptions import ParameterError
+from ..simulate import Trajectory, regulation, simulate
+from ..systems import System, get_system
 
 __all__ = ["run_learning", "run_frozen", "compare_lqr", "sweep", "trajectory_summary", "run_episodes"]
 

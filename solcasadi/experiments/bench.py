@@ -28,9 +28,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from .fastcall import FastFunction, native_available
-from .identify import Database, stlsq
-from .systems import SYSTEMS, get_system
+from ..fastcall import FastFunction, native_available
+from ..identify import Database, stlsq
+from ..systems import SYSTEMS, get_system
 
 __all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup"]
 
@@ -97,9 +97,9 @@ def _c_step_time(system_name: str) -> float | None:
     import shutil
     if shutil.which("gcc") is None or shutil.which("make") is None:
         return None
-    from .codegen import render_system
+    from ..codegen import render_system
     from .codegen_bench import measure
-    from .exceptions import SolcasadiError
+    from ..exceptions import SolcasadiError
     try:
         files = render_system(system_name)
     except SolcasadiError:        # settings the C driver does not implement: no C number
@@ -184,8 +184,8 @@ def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | 
 
     Returns the times and the fitted log-log exponents (in p and in L).
     """
-    from . import bases as B
-    from .problem import SOLProblem
+    from .. import bases as B
+    from ..problem import SOLProblem
     native = native_available()
     rng = np.random.default_rng(0)
     rows = []

@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .exceptions import ParameterError
-from .simulate import Trajectory, simulate
-from .systems import System, get_system
+from ..exceptions import ParameterError
+from ..simulate import Trajectory, simulate
+from ..systems import System, get_system
 
 __all__ = ["OptimumResult", "optimal_cost", "shooting_problem"]
 

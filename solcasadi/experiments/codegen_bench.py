@@ -36,10 +36,10 @@ import time
 import casadi as ca
 import numpy as np
 
-from .codegen import MAKEFILE_CFLAGS, render
-from .controller import SOLSettings
-from .problem import SOLProblem
-from .simulate import Plant
+from ..codegen import MAKEFILE_CFLAGS, render
+from ..controller import SOLSettings
+from ..problem import SOLProblem
+from ..simulate import Plant
 
 __all__ = ["measure", "p_step_flops", "main"]
 
@@ -49,7 +49,7 @@ SHIPPED = MAKEFILE_CFLAGS
 
 
 def _p13():
-    from . import bases as B
+    from .. import bases as B
     n = 6
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", 1)
     A = np.zeros((n, n))
@@ -70,7 +70,7 @@ def _p13():
 def _c_settings(settings):
     """The settings with the levers the C does not implement back at their defaults (for sizing only)."""
     from dataclasses import fields
-    from .codegen import unsupported_settings
+    from ..codegen import unsupported_settings
     names = {b.split("=")[0] for b in unsupported_settings(settings)}
     default = SOLSettings()
     return settings.with_(**{f.name: getattr(default, f.name) for f in fields(settings) if f.name in names})
@@ -83,7 +83,7 @@ def p_step_flops(problem, substeps: int) -> int:
     """Floating-point operations of one control update in C (``sol_update``: ``substeps`` RK4 steps of P,
     u, V and the stiffness bound), counted on the SX expansion of the generated function: every
     SX instruction except inputs, outputs and constants (one per +, -, *, /, sin, fabs, ...)."""
-    from .codegen import controller_functions
+    from ..codegen import controller_functions
     f = controller_functions(problem, substeps, "flops")["sol_update"].expand()
     return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_FLOPS)
 
@@ -157,7 +157,7 @@ def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str
 
 
 def main(argv=None) -> int:
-    from .systems import SYSTEMS
+    from ..systems import SYSTEMS
     ap = argparse.ArgumentParser(prog="python -m solcasadi.codegen_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
     ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
@@ -166,8 +166,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs of the bench per problem (median and range reported)")
     ap.add_argument("--p-step", choices=("casadi", "loops"), default=None, help="the driver's P step (default: render's)")
     a = ap.parse_args(argv)
-    from .codegen import unsupported_settings
-    from .systems import get_system
+    from ..codegen import unsupported_settings
+    from ..systems import get_system
     jobs = []
     for name in (a.systems or SYSTEMS):
         sy = get_system(name)

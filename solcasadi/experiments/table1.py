@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .exceptions import ParameterError
-from .readable import _join, equation_terms, value_terms
-from .systems import SYSTEMS, get_system
+from ..exceptions import ParameterError
+from ..readable import _join, equation_terms, value_terms
+from ..systems import SYSTEMS, get_system
 
 __all__ = ["PAPER_TABLE1", "TABLE1_X0", "Table1Run", "table1_run", "table1_markdown",
            "to_original_coordinates", "true_coefficients", "term_key"]

@@ -31,8 +31,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .exceptions import ParameterError
-from .systems import SYSTEMS, get_system
+from ..exceptions import ParameterError
+from ..systems import SYSTEMS, get_system
 
 __all__ = ["reproduce", "PAPER_SECTION4", "PROTOTYPE"]
 
@@ -92,10 +92,10 @@ def _opt(system, x0, trajs, hold=None):
 
 def _job_benchmark(name, seed, figdir, gif_frames):
     """Stage 1: learning trial, frozen rerun, LQR, the paper's figures and the GIF; J* follows as stage 2."""
-    from .animate import animate
-    from .plots import plot_run
+    from ..animate import animate
+    from ..plots import plot_run
     from .runner import _check_x0, run_frozen, run_learning, trajectory_summary
-    from .simulate import simulate
+    from ..simulate import simulate
     t0 = time.perf_counter()
     system = get_system(name)
     res, ctrl, traj = run_learning(system, None, seed)
@@ -119,7 +119,7 @@ def _job_benchmark(name, seed, figdir, gif_frames):
 
 def _job_optimum(name, x0, trajs, costs, figdir):
     """Stage 2 of a benchmark: J* warm-started from its runs, and the SOL / LQR / optimum figure."""
-    from .plots import plot_comparison
+    from ..plots import plot_comparison
     t0 = time.perf_counter()
     system = get_system(name)
     opt, tr_opt = _opt(system, x0, {k: v for k, v in trajs.items()})
@@ -131,7 +131,7 @@ def _job_optimum(name, x0, trajs, costs, figdir):
 
 
 def _job_compare(name, x0, seed, figdir):
-    from .plots import plot_comparison, plot_learning
+    from ..plots import plot_comparison, plot_learning
     from .runner import compare_lqr
     t0 = time.perf_counter()
     system = get_system(name)

@@ -33,11 +33,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from .controller import SOLController, SOLSettings
-from .exceptions import ParameterError, SolcasadiError
+from ..controller import SOLController, SOLSettings
+from ..exceptions import ParameterError, SolcasadiError
 from .runner import run_episodes
-from .simulate import Plant, regulation, simulate
-from .systems import SYSTEMS, System, get_system
+from ..simulate import Plant, regulation, simulate
+from ..systems import SYSTEMS, System, get_system
 
 __all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
            "noise_sweep", "noise_table", "plot_noise",
@@ -253,7 +253,7 @@ def faulted_plant(system, fault: str = "gain") -> Plant:
     elif fault == "mass":
         if s.name != "pendulum":
             raise ParameterError(f"fault 'mass' is defined for the pendulum only, got {s.name!r}; use 'gain'")
-        from .systems import pendulum as pd
+        from ..systems import pendulum as pd
         m2 = 2 * pd.M
         f = ca.vertcat(-x[1], -pd.G / pd.L * ca.sin(x[0]) - pd.KF / m2 * x[1] + u[0] / (m2 * pd.L ** 2))
     else:
@@ -288,7 +288,7 @@ def run_fault(system, fault: str = "gain", seed: int = 0, t_fault: float = 5.0, 
             return ctrl.step(xm, xd)
 
     traj = simulate(s.plant(), _Spy(), x0, duration, h=st.h, domain=s.domain, events=[(t_fault, fp)])
-    from .lqr import linearize
+    from ..lqr import linearize
     _, B_true = linearize(fp.f, s.x_ref)
     _, B_before = linearize(s.f(), s.x_ref)
     B_id = _model_B(ctrl, ctrl.Xi)
@@ -403,7 +403,7 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
 # --- plots ---------------------------------------------------------------------------
 def plot_noise(results, path: str) -> str:
     """Success rate against σ, one panel per system, one line per variant (SOL solid, LQR dashed)."""
-    from .plots import _save, plt
+    from ..plots import _save, plt
     results = [results] if isinstance(results, dict) else list(results)
     fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4), squeeze=False)
     names = {"sol": "SOL, noise default", "midpoint": "SOL, noise-free settings",
@@ -430,7 +430,7 @@ def plot_noise(results, path: str) -> str:
 
 def plot_fault(traj, result: dict, path: str) -> str:
     """States, input and prediction error of one fault run, the fault time marked."""
-    from .plots import _save, plt
+    from ..plots import _save, plt
     fig, (a, b, c) = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     for i in range(traj.x.shape[1]):
         a.plot(traj.t, traj.x[:, i], label=f"x{i + 1}")
@@ -454,11 +454,11 @@ def plot_fault(traj, result: dict, path: str) -> str:
 # --- command line ----------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
-        self.exit(2, f"solcasadi.robustness: error: {' '.join(str(message).split())}\n")
+        self.exit(2, f"solcasadi.experiments.robustness: error: {' '.join(str(message).split())}\n")
 
 
 def _parser():
-    p = _Parser(prog="python -m solcasadi.robustness",
+    p = _Parser(prog="python -m solcasadi.experiments.robustness",
                                 description="Robustness measurements (noise, fault, actuator limits).")
     sub = p.add_subparsers(dest="command", required=True)
     for name in ("noise", "fault", "limits"):
@@ -524,7 +524,7 @@ def main(argv=None) -> int:
                      f" (median episodes {r['median_episodes_used']:g}, peak |u| {r['peak_abs_u']:.3g})"
                      for r in res["table"]]
     except SolcasadiError as e:
-        print(f"solcasadi.robustness: error: {e}", file=sys.stderr)
+        print(f"solcasadi.experiments.robustness: error: {e}", file=sys.stderr)
         return 2
     if a.json:
         print(json.dumps(res))
