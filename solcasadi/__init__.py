@@ -9,16 +9,16 @@ from . import bases
 from .bases import Bases
 from .controller import SOLController, SOLSettings
 from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
-                         SolcasadiError, UnknownSystemError)
+                         SolcasadiError, SystemFileError, UnknownSystemError)
 from . import readable
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
-from .systems import get_system
+from .systems import System, get_system, load_system
 
 __version__ = "0.1.0"
 
 __all__ = [
     "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
-    "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
-    "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
+    "simulate", "regulation", "System", "get_system", "load_system", "SolcasadiError", "DimensionError",
+    "ParameterError", "ArgumentError", "BasisError", "UnknownSystemError", "SystemFileError", "NumericalError",
 ]

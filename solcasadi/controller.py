@@ -704,3 +704,53 @@ class SOLController:
             "stiff_updates": st.stiff_updates, "stiff_retries": st.stiff_retries, "p_resets": st.p_resets,
             "nonfinite_u": st.nonfinite_u, "forgets": self.identifier.forgets,
         }
+
+    # --- a learned controller, frozen -------------------------------------------
+    def freeze(self) -> "SOLController":
+        """A frozen copy: the learned policy, to run again from any x₀.
+
+        The copy has this controller's model Ξ, P, database, settings and
+        counters, with identification and the P-ODE off (``learning`` and
+        ``adapt_P`` False) and no exploration signal: it applies the control law
+        of the learned P and model, within the input bounds, and nothing else.
+        It starts a new episode; call
+        :meth:`reset_episode` between runs.  This controller is left untouched
+        and may go on learning.
+
+        Returns
+        -------
+        SOLController
+            The frozen copy (its ``frozen`` is True).
+
+        Examples
+        --------
+        >>> policy = ctrl.freeze()
+        >>> u = policy.step(x)        # same Ξ and P after any number of steps
+        """
+        import copy
+        # compiled functions are shared (stateless) but get buffers of their own; the problem
+        # and the settings are immutable; everything else (database, P, counters) is copied
+        fast = [v for v in vars(self).values() if isinstance(v, FastFunction)] + list(self._finer.values())
+        memo = {id(f): f.copy() for f in fast}
+        memo[id(self.problem)], memo[id(self.settings)] = self.problem, self.settings
+        new = copy.deepcopy(self, memo)
+        new.__class__ = _FrozenController
+        new.learning = new.adapt_P = False
+        new.reset_episode()
+        return new
+
+    @property
+    def frozen(self) -> bool:
+        """Whether this controller is a :meth:`freeze` copy (no learning, no P-ODE, no exploration)."""
+        return False
+
+
+class _FrozenController(SOLController):
+    """A copy made by :meth:`SOLController.freeze`: the same controller, never exploring."""
+
+    def _exploration(self) -> np.ndarray:
+        return np.zeros(self.problem.m)
+
+    @property
+    def frozen(self) -> bool:
+        return True

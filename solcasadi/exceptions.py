@@ -16,6 +16,7 @@ __all__ = [
     "ArgumentError",
     "BasisError",
     "UnknownSystemError",
+    "SystemFileError",
     "NumericalError",
 ]
 
@@ -42,6 +43,11 @@ class BasisError(SolcasadiError, ValueError):
 
 class UnknownSystemError(SolcasadiError, LookupError):
     """A benchmark system name that solcasadi does not know."""
+
+
+class SystemFileError(SolcasadiError, ImportError):
+    """A user's system file (``FILE.py:NAME``) cannot give its system: the file is missing,
+    importing it raises, NAME is not in it, or calling NAME raises."""
 
 
 class NumericalError(SolcasadiError, ArithmeticError):

@@ -115,6 +115,17 @@ class FastFunction:
         self._in = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(self._in_store, self._in)]
         self.outputs, self._out_store = self._bind(f, False)
 
+    def copy(self) -> "FastFunction":
+        """The same (already compiled) function with buffers of its own, for a second caller."""
+        new = FastFunction.__new__(FastFunction)
+        new.native = self.native
+        new.function = self.function
+        new._buf, new._eval = self.function.buffer()
+        new._in, new._in_store = new._bind(self.function, True)
+        new._in = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(new._in_store, new._in)]
+        new.outputs, new._out_store = new._bind(self.function, False)
+        return new
+
     def _bind(self, f, inputs):
         views, store = [], []
         n = f.n_in() if inputs else f.n_out()

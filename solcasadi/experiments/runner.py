@@ -1,14 +1,27 @@
-"""Experiments on the benchmarks: learning runs with episodes, the LQR comparison, seed sweeps.
+"""Experiments on a system: learning runs with episodes, frozen re-runs, the LQR comparison, seed sweeps.
 
-Everything here returns plain dicts shaped like the JSON contract of DESIGN.md,
-so the CLI only prints them.
+Every function takes a :class:`~solcasadi.System`, a benchmark name or a user
+file ``FILE.py:NAME`` (:func:`~solcasadi.systems.load_system`).  Results are
+plain dicts shaped like the JSON contract of docs/contract.md (the CLI only
+prints them), returned in the named tuples below beside the controller and the
+trajectories.
+
+A cost is *comparable* only when its run was regulated (which also means it
+never left the domain D): a run stopped early by D, or one that never settled,
+has a truncated or meaningless integral.  Every summary carries
+``cost_comparable``, and every ratio of costs (:func:`cost_ratio`) is None
+unless both sides are comparable.
 """
 
 from __future__ import annotations
 
+import copy
+import math
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -16,9 +29,49 @@ from threadpoolctl import threadpool_limits
 from ..controller import SOLController, SOLSettings
 from ..exceptions import ParameterError
 from ..simulate import Trajectory, regulation, simulate
-from ..systems import System, get_system
+from ..systems import System, load_system
 
-__all__ = ["run_learning", "run_frozen", "compare_lqr", "sweep", "trajectory_summary", "run_episodes"]
+__all__ = ["run_learning", "run_frozen", "run_closed_loop", "compare_lqr", "sweep", "summarize_sweep",
+           "trajectory_summary", "run_episodes", "cost_ratio", "LearningRun", "FrozenRun", "LQRComparison"]
+
+
+class LearningRun(NamedTuple):
+    """What :func:`run_learning` returns (unpacks as ``result, controller, trajectory``)."""
+
+    #: The JSON contract's fields of ``solcasadi run`` (see :func:`run_learning`).
+    result: dict
+    #: The controller as learned, still learning (:meth:`~solcasadi.SOLController.freeze` it to run it again).
+    controller: SOLController
+    #: The last episode.
+    trajectory: Trajectory
+
+
+class FrozenRun(NamedTuple):
+    """What :func:`run_frozen` returns (unpacks as ``result, trajectory``)."""
+
+    #: :func:`trajectory_summary` of the run.
+    result: dict
+    #: The run.
+    trajectory: Trajectory
+
+
+class LQRComparison(NamedTuple):
+    """What :func:`compare_lqr` returns (unpacks as ``result, trajectories``)."""
+
+    #: The JSON of ``solcasadi compare-lqr`` (see :func:`compare_lqr`).
+    result: dict
+    #: The three runs, keyed ``lqr``, ``sol_online`` and ``sol`` like ``result``.
+    trajectories: dict
+
+
+def cost_ratio(a: dict, b: dict) -> float | None:
+    """a's cost over b's, or None unless both summaries are ``cost_comparable`` (and b's cost > 0)."""
+    if not (a.get("cost_comparable") and b.get("cost_comparable")):
+        return None
+    ca_, cb = a["cost"], b["cost"]
+    if not (math.isfinite(ca_) and math.isfinite(cb)) or cb <= 0:
+        return None
+    return ca_ / cb
 
 
 def _progress_bar(total: int, desc: str, enabled):
@@ -36,10 +89,16 @@ def _progress_bar(total: int, desc: str, enabled):
 
 
 def trajectory_summary(system: System, traj: Trajectory) -> dict:
-    """cost, regulated, time_to_regulate, duration, steps, final_state and peak |u| of one run."""
+    """cost, cost_comparable, regulated, time_to_regulate, duration, steps, stop, final_state and peak |u|.
+
+    ``cost_comparable`` is True only for a regulated run (regulated implies it
+    stayed in D and ran to the end): the cost of a run that fell or diverged is
+    a truncated integral, kept as measured but not to be compared.
+    """
     reg, t_reg = regulation(traj, system.x_ref, system.tolerance)
     return {
         "cost": traj.cost,
+        "cost_comparable": bool(reg and traj.stop == "timeout" and math.isfinite(traj.cost)),
         "regulated": reg,
         "time_to_regulate": t_reg if reg else None,
         "duration": traj.duration,
@@ -48,6 +107,36 @@ def trajectory_summary(system: System, traj: Trajectory) -> dict:
         "final_state": traj.x[-1].tolist(),
         "peak_abs_u": float(np.abs(traj.u).max(initial=0.0)),
     }
+
+
+def run_closed_loop(system: System | str, ctrl, x0, duration: float | None = None,
+                    exact_derivative: bool = False, progress=False):
+    """One run of any controller (``step(x) -> u``) on the system's true plant, inside its domain D.
+
+    Parameters
+    ----------
+    system : System or str
+        A System, a benchmark name or ``FILE.py:NAME``.
+    ctrl : SOLController, LQRController or any object with ``step(x[, xdot]) -> u``
+    x0 : array_like, shape (n,)
+    duration : float, optional
+        Seconds (default: the system's).
+    exact_derivative : bool
+        Hand the plant's exact ẋ to ``ctrl.step`` (``derivative='exact'``).
+    progress : bool
+        A progress bar.
+
+    Returns
+    -------
+    Trajectory
+        Sampled at the system's ``settings.h``; it stops early when x leaves D.
+    """
+    system = load_system(system)
+    x0 = _check_x0(system, x0)
+    T = system.duration if duration is None else float(duration)
+    if not T > 0:
+        raise ParameterError(f"duration must be > 0 seconds, got {T}")
+    return _simulate(system, ctrl, x0, T, system.settings.h, exact_derivative, progress, f"{system.name}")
 
 
 def _simulate(system, ctrl, x0, duration, h, exact, progress, desc):
@@ -79,21 +168,35 @@ def run_episodes(system: System, ctrl: SOLController, episode, episodes: int):
 
 def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | None = None,
                  duration: float | None = None, exact_derivative: bool = False,
-                 settings: SOLSettings | None = None, progress=False):
+                 settings: SOLSettings | None = None, progress=False) -> LearningRun:
     """One learning trial of up to ``episodes`` episodes from x0; stops at the first regulated episode.
+
+    Parameters
+    ----------
+    system : System or str
+        A System, a benchmark name or ``FILE.py:NAME``.
+    x0 : array_like, optional
+        Initial state (default: drawn from the system's initial set with ``seed``).
+    seed : int
+        Seed of the x0 draw and of the exploration.
+    episodes, duration : optional
+        Default: the system's.
+    exact_derivative : bool
+        Identify from the plant's exact ẋ.
+    settings : SOLSettings, optional
+        Default: the system's ``settings``.
 
     Returns
     -------
-    result : dict
-        The JSON contract's fields (system, x0, seed, regulated, time_to_regulate,
-        cost, duration, steps, wall_time, episodes_used, identified, value_function,
-        final_state) plus ``stop``, ``peak_abs_u``, ``controller`` counters and ``settings``.
-    controller : SOLController
-        The controller as learned.
-    trajectory : Trajectory
-        The last episode.
+    LearningRun
+        ``(result, controller, trajectory)``.  ``result`` has the JSON
+        contract's fields (system, x0, seed, regulated, time_to_regulate, cost,
+        cost_comparable, duration, steps, wall_time, episodes_used, identified,
+        value_function, final_state) plus ``stop``, ``peak_abs_u``,
+        ``derivative``, ``controller`` counters and ``settings``; ``controller``
+        is the controller as learned; ``trajectory`` the last episode.
     """
-    system = get_system(system) if isinstance(system, str) else system
+    system = load_system(system)
     x0 = system.sample_x0(seed) if x0 is None else _check_x0(system, x0)
     K = system.episodes if episodes is None else int(episodes)
     if K < 1:
@@ -122,31 +225,75 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
         "controller": ctrl.summary(),
         "settings": s.as_dict(),
     }
-    return result, ctrl, traj
+    return LearningRun(result, ctrl, traj)
 
 
-def run_frozen(system: System, ctrl: SOLController, x0, duration: float | None = None, progress=False):
-    """Run a learned controller again with its model and P frozen; returns (summary, trajectory)."""
-    ctrl.reset_episode()
-    learning, adapt = ctrl.learning, ctrl.adapt_P
-    ctrl.learning, ctrl.adapt_P = False, False
-    try:
-        traj = _simulate(system, ctrl, x0, duration or system.duration, ctrl.settings.h, False, progress, f"{system.name} learned")
-    finally:
-        ctrl.learning, ctrl.adapt_P = learning, adapt
-    return trajectory_summary(system, traj), traj
+def run_frozen(system: System | str, ctrl: SOLController, x0, duration: float | None = None,
+               progress=False) -> FrozenRun:
+    """Run a learned controller again from x0 with model and P frozen and no exploration.
+
+    The run uses :meth:`SOLController.freeze`'s copy, so ``ctrl`` itself is not
+    changed and may go on learning.
+
+    Parameters
+    ----------
+    system : System or str
+        A System, a benchmark name or ``FILE.py:NAME``.
+    ctrl : SOLController
+        A controller as learned (for example ``run_learning(...).controller``,
+        or :func:`solcasadi.io.load`).
+    x0 : array_like, shape (n,)
+    duration : float, optional
+        Default: the system's.
+
+    Returns
+    -------
+    FrozenRun
+        ``(result, trajectory)``, ``result`` from :func:`trajectory_summary`.
+    """
+    system = load_system(system)
+    if not isinstance(ctrl, SOLController):
+        raise ParameterError(f"ctrl must be a SOLController, got {type(ctrl).__name__}")
+    x0 = _check_x0(system, x0)
+    T = system.duration if duration is None else float(duration)
+    if not T > 0:
+        raise ParameterError(f"duration must be > 0 seconds, got {T}")
+    policy = ctrl.freeze()
+    traj = _simulate(system, policy, x0, T, ctrl.settings.h, False, progress, f"{system.name} learned")
+    return FrozenRun(trajectory_summary(system, traj), traj)
 
 
-def compare_lqr(system: System | str, x0, seed: int = 0, duration: float | None = None, progress=False):
+def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | None = None,
+                progress=False) -> LQRComparison:
     """SOL and LQR from the same x0 on the same plant, costs computed the same way.
 
-    Returns a dict with ``lqr`` (python-control's gain on the true linearisation),
-    ``sol_online`` (the learning trial from P₀ = 0 and W = 0) and ``sol`` (the
-    controller as learned in that trial, model and P frozen, run again from x0),
-    and the trajectories keyed the same way.
+    Parameters
+    ----------
+    system : System or str
+        A System, a benchmark name or ``FILE.py:NAME``.
+    x0 : array_like, optional
+        Default: drawn from the system's initial set with ``seed`` (as :func:`run_learning`).
+    seed : int
+        Seed of the x0 draw and of the exploration.
+    duration : float, optional
+        Default: the system's.
+
+    Returns
+    -------
+    LQRComparison
+        ``(result, trajectories)``.  ``result`` has ``system``, ``x0``,
+        ``seed``, ``gamma``, ``identified``, ``value_function`` and three run
+        objects: ``lqr`` (python-control's gain on the true linearisation,
+        with its ``gain``), ``sol_online`` (the learning trial from P₀ = 0 and
+        W = 0, a whole :func:`run_learning` result) and ``sol`` (the controller
+        as learned in that trial, frozen, run again from x0); each has ``cost``
+        and ``cost_comparable``.  ``cost_ratio_vs_lqr`` and
+        ``online_cost_ratio_vs_lqr`` are J_sol/J_lqr and J_sol_online/J_lqr,
+        None unless both runs are comparable.  ``trajectories`` holds the three
+        runs under the same keys.
     """
-    system = get_system(system) if isinstance(system, str) else system
-    x0 = _check_x0(system, x0)
+    system = load_system(system)
+    x0 = system.sample_x0(seed) if x0 is None else _check_x0(system, x0)
     T = system.duration if duration is None else float(duration)
     online, ctrl, tr_online = run_learning(system, x0, seed, episodes=1, duration=T, progress=progress)
     sol, tr_sol = run_frozen(system, ctrl, x0, T, progress)
@@ -157,9 +304,10 @@ def compare_lqr(system: System | str, x0, seed: int = 0, duration: float | None 
     out = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed, "gamma": system.gamma,
         "lqr": lqr, "sol_online": online, "sol": sol,
+        "cost_ratio_vs_lqr": cost_ratio(sol, lqr), "online_cost_ratio_vs_lqr": cost_ratio(online, lqr),
         "identified": online["identified"], "value_function": ctrl.value_function(),
     }
-    return out, {"lqr": tr_lqr, "sol_online": tr_online, "sol": tr_sol}
+    return LQRComparison(out, {"lqr": tr_lqr, "sol_online": tr_online, "sol": tr_sol})
 
 
 def _check_x0(system: System, x0) -> np.ndarray:
@@ -174,37 +322,53 @@ def _check_x0(system: System, x0) -> np.ndarray:
     return a
 
 
-#: One System per name and process, whose problem (and compiled functions) every seed reuses.
+#: One prepared System per key and process, whose problem (and compiled functions) every seed
+#: reuses; a key is a benchmark name, ``FILE.py:NAME``, or a token for a System object.
 _SWEEP_SYSTEMS: dict = {}
 
 
-def _sweep_system(name: str) -> System:
-    """The cached System for a sweep; built in the parent before the pool forks, so the
-    workers inherit the symbolic problem instead of each building it again."""
-    if name not in _SWEEP_SYSTEMS:
-        system = get_system(name)
-        problem, plant, make_plant = system.problem(), system.plant(), system.plant
-        system.problem = lambda: problem       # both are stateless between runs: share them across seeds
-        system.plant = lambda native=None: plant if native is None else make_plant(native)
-        _SWEEP_SYSTEMS[name] = system
-    return _SWEEP_SYSTEMS[name]
+def _object_key(system: System) -> str:
+    # not a name nor a file spec (no ".py:"), so it cannot be mistaken for one
+    return f"<System {system.name!r} #{id(system)}>"
+
+
+def _sweep_system(spec) -> tuple[str, System]:
+    """(key, the cached System for a sweep); built in the parent before the pool forks, so the
+    workers inherit the symbolic problem instead of each building it again.  A System object is
+    copied, so the caller's object keeps its own methods."""
+    key = _object_key(spec) if isinstance(spec, System) else spec
+    hit = _SWEEP_SYSTEMS.get(key)
+    if hit is not None and (not isinstance(spec, System) or hit[0] is spec):
+        return key, hit[1]
+    if isinstance(spec, str) and spec.startswith("<System "):
+        raise ParameterError(f"{spec} is not known in this process: a sweep of a System object "
+                             "needs workers forked from the caller (or workers=1)")
+    original = load_system(spec)
+    system = copy.copy(original)
+    problem, plant, make_plant = system.problem(), system.plant(), system.plant
+    system.problem = lambda: problem       # both are stateless between runs: share them across seeds
+    system.plant = lambda native=None: plant if native is None else make_plant(native)
+    _SWEEP_SYSTEMS[key] = (spec if isinstance(spec, System) else None, system)
+    return key, system
 
 
 def _sweep_one(args):
-    name, seed, episodes, duration, with_lqr = args
-    system = _sweep_system(name)
+    spec, seed, episodes, duration, with_lqr = args
+    _, system = _sweep_system(spec)
     res, _, _ = run_learning(system, None, seed, episodes, duration)
-    row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "episodes_used",
-                                "peak_abs_u", "stop", "wall_time")}
+    row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
+                                "episodes_used", "peak_abs_u", "stop", "wall_time")}
     if with_lqr:
         tr = simulate(system.plant(), system.lqr(), res["x0"], duration or system.duration,
                       h=system.settings.h, domain=system.domain)
         lq = trajectory_summary(system, tr)
         row["lqr_cost"], row["lqr_regulated"] = lq["cost"], lq["regulated"]
+        row["lqr_cost_comparable"] = lq["cost_comparable"]
+        row["cost_ratio_vs_lqr"] = cost_ratio(res, lq)
     return row
 
 
-def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
+def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
           duration: float | None = None, workers: int | None = None, with_lqr: bool = True,
           progress=False, scheduler=None) -> dict:
     """Success rate over seeded x0 drawn from the system's initial set.
@@ -214,18 +378,37 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
     on a ``dask.distributed`` cluster when ``scheduler`` is given (an address such
     as ``tcp://host:8786``, or a ``distributed.Client``/``LocalCluster``; needs the
     ``dask`` extra).  Results are identical to a serial run, seed for seed.
+
+    Parameters
+    ----------
+    system : System or str
+        A System, a benchmark name or ``FILE.py:NAME``.  A System object is
+        handed to the pool's workers by forking (and to a dask cluster by
+        pickling it, which its functions must allow).
+
+    Returns
+    -------
+    dict
+        :func:`summarize_sweep`'s report: ``system``, ``seeds``,
+        ``success_rate``, ``regulated``, ``median_time_to_regulate``,
+        ``median_cost_ratio_vs_lqr`` (over the seeds where both costs are
+        comparable, None if there is none), ``cost_ratio_seeds`` (how many),
+        ``lqr_success_rate``, ``peak_abs_u``, ``median_episodes_used``,
+        ``wall_time``, ``workers``, ``failed_seeds`` and the per-seed ``runs``.
     """
-    _sweep_system(system)  # validate the name early, and build the problem once before any fork
+    key, prepared = _sweep_system(system)  # validate early, and build the problem once before any fork
     if seeds < 1:
         raise ParameterError(f"seeds must be >= 1, got {seeds}")
-    jobs = [(system, s, episodes, duration, with_lqr) for s in range(first_seed, first_seed + seeds)]
+    # a System object travels to forked workers by its key, to a dask cluster as itself
+    spec = system if (scheduler is not None and isinstance(system, System)) else key
+    jobs = [(spec, s, episodes, duration, with_lqr) for s in range(first_seed, first_seed + seeds)]
     workers = workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     rows = []
     bar = None
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=len(jobs), desc=f"sweep {system}", unit="seed", disable=None)
+        bar = tqdm(total=len(jobs), desc=f"sweep {prepared.name}", unit="seed", disable=None)
     if scheduler is not None:
         rows = _sweep_dask(jobs, scheduler, bar)
         workers = len(rows) and _dask_workers(scheduler)
@@ -241,14 +424,21 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
         # threads of its own that spin beside the main one (30 ms of CPU each in the
         # first seed, measured), which doubled each worker's first seed; a limit set
         # in the worker after the fork came too late (docs/sweep_scaling.md).
-        with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
+        with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers, mp_context=_fork_context(key)) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)
                 if bar:
                     bar.update(1)
     if bar:
         bar.close()
-    return summarize_sweep(system, rows, time.perf_counter() - t0, workers)
+    return summarize_sweep(prepared.name, rows, time.perf_counter() - t0, workers)
+
+
+def _fork_context(key: str):
+    """Fork for a System object (the workers find it in the inherited cache); the default otherwise."""
+    if key.startswith("<System ") and "fork" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("fork")
+    return None
 
 
 def _client(scheduler):
@@ -289,15 +479,21 @@ def _dask_workers(scheduler) -> int:
 
 
 def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) -> dict:
-    """Aggregate per-seed rows into the sweep report."""
+    """Aggregate per-seed rows into the sweep report (see :func:`sweep`).
+
+    The median J_SOL/J_LQR is over the seeds whose two costs are both
+    comparable (``cost_ratio_vs_lqr`` of the row not None); the others are
+    counted out, never averaged in.
+    """
     ok = [r for r in rows if r["regulated"]]
-    ratios = [r["cost"] / r["lqr_cost"] for r in ok if r.get("lqr_regulated") and r.get("lqr_cost")]
+    ratios = [r["cost_ratio_vs_lqr"] for r in rows if r.get("cost_ratio_vs_lqr") is not None]
     out = {
         "system": system, "seeds": len(rows),
         "success_rate": len(ok) / len(rows),
         "regulated": len(ok),
         "median_time_to_regulate": float(np.median([r["time_to_regulate"] for r in ok])) if ok else None,
         "median_cost_ratio_vs_lqr": float(np.median(ratios)) if ratios else None,
+        "cost_ratio_seeds": len(ratios),
         "lqr_success_rate": (sum(bool(r.get("lqr_regulated")) for r in rows) / len(rows)
                              if "lqr_regulated" in rows[0] else None),
         "peak_abs_u": float(max(r["peak_abs_u"] for r in rows)),
