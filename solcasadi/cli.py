@@ -1,7 +1,14 @@
-"""The ``solcasadi`` command line (contract in DESIGN.md).
+"""The ``solcasadi`` command line (contract in docs/contract.md).
 
-User errors (unknown system, malformed --x0, bad values) print one line
-``solcasadi: error: ...`` and exit with status 2, never a traceback.
+SYSTEM is a benchmark name or ``FILE.py:NAME``, a user's file that defines a
+:class:`~solcasadi.System` (or a zero-argument function returning one) called
+NAME.  ``robustness`` and ``codegen-bench`` hand their arguments to
+:mod:`solcasadi.experiments.robustness` and
+:mod:`solcasadi.experiments.codegen_bench`.
+
+User errors (unknown system, a system file that cannot be loaded, malformed
+--x0, bad values) print one line ``solcasadi: error: ...`` and exit with status
+2, never a traceback.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import sys
 
 from .exceptions import SolcasadiError
 from .systems import SYSTEMS
+from .systems.spec import is_file_spec, split_file_spec
 
 __all__ = ["main"]
 
@@ -55,6 +63,28 @@ def _seed(s: str) -> int:
     return v
 
 
+def _system(s: str) -> str:
+    """A benchmark name or FILE.py:NAME (the file is loaded when the command runs)."""
+    if s in SYSTEMS:
+        return s
+    if is_file_spec(s):
+        try:
+            split_file_spec(s)
+        except SolcasadiError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return s
+    raise argparse.ArgumentTypeError(f"invalid choice: {s!r} (choose from {', '.join(SYSTEMS)}, or FILE.py:NAME)")
+
+
+_SYSTEM_HELP = f"a benchmark ({', '.join(SYSTEMS)}) or FILE.py:NAME, a System in a Python file"
+
+
+def _delegated():
+    """Subcommands whose options live in their experiment module: name -> that module's main."""
+    from .experiments import codegen_bench, robustness
+    return {"robustness": robustness.main, "codegen-bench": codegen_bench.main}
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the CLI's error contract: one line on stderr, exit status 2 (no usage block)."""
 
@@ -66,8 +96,8 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="solcasadi", description="Structured Online Learning control with CasADi.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    r = sub.add_parser("run", help="online learning on a benchmark")
-    r.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    r = sub.add_parser("run", help="online learning on a benchmark or a user's system")
+    r.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
     r.add_argument("--x0", type=_finite_float, nargs="+", metavar="X", help="initial state (default: drawn with --seed)")
     r.add_argument("--seed", type=_seed, default=0, help="seed of x0 and of the exploration (default 0)")
     r.add_argument("--episodes", type=_positive_int, help="learning episodes (default: the system's)")
@@ -77,15 +107,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print one JSON object")
 
     c = sub.add_parser("compare-lqr", help="SOL and LQR from the same x0 (the paper's Fig. pend/pend1)")
-    c.add_argument("system", choices=["pendulum"], metavar="SYSTEM", help="pendulum")
-    c.add_argument("--x0", type=_finite_float, nargs="+", required=True, metavar="X")
-    c.add_argument("--seed", type=_seed, default=0)
+    c.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
+    c.add_argument("--x0", type=_finite_float, nargs="+", metavar="X", help="initial state (default: drawn with --seed)")
+    c.add_argument("--seed", type=_seed, default=0, help="seed of x0 and of the exploration (default 0)")
     c.add_argument("--duration", type=_positive_float)
     c.add_argument("--plot", metavar="DIR")
     c.add_argument("--json", action="store_true")
 
     s = sub.add_parser("sweep", help="success rate over seeded starts")
-    s.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
+    s.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
     s.add_argument("--seeds", type=_positive_int, default=20, help="number of seeds (default 20)")
     s.add_argument("--first-seed", type=_seed, default=0, help="first seed (default 0)")
     s.add_argument("--episodes", type=_positive_int)
@@ -105,8 +135,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true")
 
     g = sub.add_parser("codegen", help="embedded C of the whole online SOL step, plant and example")
-    g.add_argument("system", choices=SYSTEMS, metavar="SYSTEM", help=f"one of {', '.join(SYSTEMS)}")
-    g.add_argument("--out", metavar="DIR", help="output folder (default generated/SYSTEM)")
+    g.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
+    g.add_argument("--out", metavar="DIR", help="output folder (default generated/NAME, NAME the system's name)")
     g.add_argument("--seed", type=_seed, default=0, help="seed of the exploration baked into the C (default 0)")
 
     rp = sub.add_parser("reproduce", help="every Section-4 result into a directory, with summary.md")
@@ -116,13 +146,28 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=_seed, default=0, help="seed of the benchmark runs (default 0)")
     rp.add_argument("--workers", type=_positive_int, help="processes (default: min(2, cores))")
     rp.add_argument("--json", action="store_true", help="print summary.json's path and wall time as JSON")
+
+    # parsed by their own modules (main() hands them everything after the command)
+    sub.add_parser("robustness", add_help=False,
+                   help="noise, plant faults and actuator limits: robustness {noise,fault,limits} ... (see -h)")
+    sub.add_parser("codegen-bench", add_help=False,
+                   help="size and speed of the generated C: codegen-bench [SYSTEM ...] [--p13] ... (see -h)")
     return p
+
+
+def _cost(r: dict, d: int = 4) -> str:
+    """A cost for the text output, marked n/c when it is not comparable (run not regulated)."""
+    return f"{r['cost']:.{d}f}" + ("" if r.get("cost_comparable", True) else " (n/c)")
+
+
+def _ratio(v, d: int = 3) -> str:
+    return "n/c" if v is None else f"{v:.{d}f}"
 
 
 def _print_run(res: dict) -> None:
     print(f"{res['system']} from x0 = {res['x0']} (seed {res['seed']}, ẋ: {res['derivative']})")
     reg = f"regulated at t = {res['time_to_regulate']:.2f} s" if res["regulated"] else f"NOT regulated (stop: {res['stop']})"
-    print(f"  {reg}; cost J = {res['cost']:.4f}; episodes used {res['episodes_used']}; "
+    print(f"  {reg}; cost J = {_cost(res)}; episodes used {res['episodes_used']}; "
           f"wall {res['wall_time']:.2f} s for {res['steps']} samples")
     print("  identified model:")
     for eq in res["identified"]:
@@ -130,15 +175,22 @@ def _print_run(res: dict) -> None:
     print(f"  {res['value_function']}")
 
 
+def _load(spec):
+    from .systems import load_system
+    return load_system(spec)
+
+
 def _cmd_run(a) -> int:
     from .experiments.runner import run_learning
-    res, ctrl, traj = run_learning(a.system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
+    system = _load(a.system)
+    res, ctrl, traj = run_learning(system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
                                    progress=not a.json)
     if a.plot:
         from .plots import plot_learning, plot_states_control
+        nm = system.name
         res["plots"] = [
-            plot_states_control(traj, os.path.join(a.plot, f"{a.system}_states.png"), f"{a.system}: SOL (last episode)"),
-            plot_learning(traj, os.path.join(a.plot, f"{a.system}_vpe.png"), f"{a.system}: V, P, prediction error"),
+            plot_states_control(traj, os.path.join(a.plot, f"{nm}_states.png"), f"{nm}: SOL (last episode)"),
+            plot_learning(traj, os.path.join(a.plot, f"{nm}_vpe.png"), f"{nm}: V, P, prediction error"),
         ]
     if a.json:
         print(json.dumps(res))
@@ -151,12 +203,13 @@ def _cmd_run(a) -> int:
 
 def _cmd_compare(a) -> int:
     from .experiments.runner import compare_lqr
-    res, trajs = compare_lqr(a.system, a.x0, a.seed, a.duration, progress=not a.json)
+    res, trajs = compare_lqr(_load(a.system), a.x0, a.seed, a.duration, progress=not a.json)
     if a.plot:
         from .plots import plot_comparison, plot_learning
         tag = "_".join(f"{v:g}" for v in res["x0"])
-        costs = {"LQR": res["lqr"]["cost"], "SOL (learned)": res["sol"]["cost"],
-                 "SOL (online trial)": res["sol_online"]["cost"]}
+        # a cost that is not comparable shows as n/c, not as a number beside the others
+        costs = {label: (res[k]["cost"] if res[k]["cost_comparable"] else None) for label, k in
+                 (("LQR", "lqr"), ("SOL (learned)", "sol"), ("SOL (online trial)", "sol_online"))}
         res["plots"] = [
             plot_comparison({"LQR": trajs["lqr"], "SOL (learned)": trajs["sol"]},
                             os.path.join(a.plot, f"compare_lqr_{tag}.png"), f"x0 = {res['x0']}", costs),
@@ -172,7 +225,9 @@ def _cmd_compare(a) -> int:
     for key, label in (("lqr", "LQR"), ("sol", "SOL (learned)"), ("sol_online", "SOL (online trial)")):
         r = res[key]
         t = f"{r['time_to_regulate']:.2f} s" if r["regulated"] else "not regulated"
-        print(f"  {label:<19} J = {r['cost']:8.4f}   {t}")
+        print(f"  {label:<19} J = {_cost(r):>8}   {t}")
+    print(f"  J_SOL/J_LQR = {_ratio(res['cost_ratio_vs_lqr'])} (learned), "
+          f"{_ratio(res['online_cost_ratio_vs_lqr'])} (online trial); n/c: a run not regulated")
     print("  identified model:")
     for eq in res["identified"]:
         print(f"    {eq}")
@@ -184,7 +239,7 @@ def _cmd_compare(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .experiments.runner import sweep
-    res = sweep(a.system, a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
+    res = sweep(_load(a.system), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
                 with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
     if a.json:
         print(json.dumps(res))
@@ -193,9 +248,11 @@ def _cmd_sweep(a) -> int:
           f"({100 * res['success_rate']:.0f}%), seeds {a.first_seed}..{a.first_seed + a.seeds - 1}")
     if res["median_time_to_regulate"] is not None:
         print(f"  median time to regulate {res['median_time_to_regulate']:.2f} s")
-    if res["median_cost_ratio_vs_lqr"] is not None:
-        print(f"  median cost J_SOL/J_LQR {res['median_cost_ratio_vs_lqr']:.3f} "
-              f"(LQR regulated {100 * res['lqr_success_rate']:.0f}%)")
+    if res["lqr_success_rate"] is not None:
+        over = (f"over the {res['cost_ratio_seeds']} seed(s) where both are regulated" if res["cost_ratio_seeds"]
+                else "(no seed where both are regulated)")
+        print(f"  median cost J_SOL/J_LQR {_ratio(res['median_cost_ratio_vs_lqr'])} {over}; "
+              f"LQR regulated {100 * res['lqr_success_rate']:.0f}%")
     print(f"  peak |u| {res['peak_abs_u']:.3g}; median episodes used {res['median_episodes_used']:g}; "
           f"wall {res['wall_time']:.1f} s on {res['workers']} workers")
     if res["failed_seeds"]:
@@ -255,8 +312,9 @@ def _cmd_bench(a) -> int:
 
 def _cmd_codegen(a) -> int:
     from .codegen import generate_system
-    out = a.out or os.path.join("generated", a.system)
-    for path in generate_system(a.system, out, seed=a.seed):
+    system = _load(a.system)
+    out = a.out or os.path.join("generated", system.name)
+    for path in generate_system(system, out, seed=a.seed):
         print(f"wrote {path}")
     return 0
 
@@ -273,9 +331,13 @@ def _cmd_reproduce(a) -> int:
 
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
-    parser = _parser()
-    a = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    delegated = bool(argv) and argv[0] in ("robustness", "codegen-bench")
+    if not delegated:
+        a = _parser().parse_args(argv)
     try:
+        if delegated:
+            return _delegated()[argv[0]](argv[1:])
         return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
                 "bench": _cmd_bench, "codegen": _cmd_codegen, "reproduce": _cmd_reproduce}[a.command](a)
     except SolcasadiError as e:

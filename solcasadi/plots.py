@@ -41,13 +41,17 @@ def plot_states_control(traj: Trajectory, path: str, title: str = "", state_name
 
 
 def plot_comparison(trajs: dict[str, Trajectory], path: str, title: str = "", costs=None) -> str:
-    """Runs side by side, one column each (the paper's Fig. pend/pend1: (a) LQR, (b) SOL)."""
+    """Runs side by side, one column each (the paper's Fig. pend/pend1: (a) LQR, (b) SOL).
+
+    ``costs`` maps a label to its J for the panel title; None marks a cost that
+    is not comparable (a run not regulated), shown as "J n/c".
+    """
     k = len(trajs)
     fig, axes = plt.subplots(2, k, figsize=(4.5 * k, 5), sharex=True, squeeze=False)
     for c, (label, tr) in enumerate(trajs.items()):
         t = f"({chr(97 + c)}) {label}"
         if costs and label in costs:
-            t += f"  J = {costs[label]:.3f}"
+            t += "  J n/c" if costs[label] is None else f"  J = {costs[label]:.3f}"
         _state_axes(axes[0, c], axes[1, c], tr, t)
     if title:
         fig.suptitle(title)

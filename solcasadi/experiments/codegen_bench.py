@@ -2,9 +2,9 @@
 
 ::
 
-    python -m solcasadi.codegen_bench                 # every benchmark in solcasadi.systems
-    python -m solcasadi.codegen_bench pendulum --p13  # plus a p = 13 problem (n = 6, Φ = {1, x, x²})
-    python -m solcasadi.codegen_bench --repeat 3 --cflags "-std=c99 -O2" --arch ""   # other flags
+    solcasadi codegen-bench                 # every benchmark in solcasadi.systems
+    solcasadi codegen-bench pendulum --p13  # plus a p = 13 problem (n = 6, Φ = {1, x, x²})
+    solcasadi codegen-bench --repeat 3 --cflags "-std=c99 -O2" --arch ""   # other flags
 
 It also counts the flops of one control update (the SX instructions of the expanded
 ``sol_update``) and prints the achieved GFLOP/s.  A benchmark whose settings the C
@@ -156,9 +156,15 @@ def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str
     }
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
+        self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi codegen-bench --help)\n")
+
+
 def main(argv=None) -> int:
+    """``solcasadi codegen-bench ...`` (the CLI hands this everything after ``codegen-bench``)."""
     from ..systems import SYSTEMS
-    ap = argparse.ArgumentParser(prog="python -m solcasadi.codegen_bench", description=__doc__.split("\n\n")[0])
+    ap = _Parser(prog="solcasadi codegen-bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
     ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
     ap.add_argument("--cflags", default=SHIPPED, help=f"compiler flags (default: the generated Makefile's, {SHIPPED!r})")

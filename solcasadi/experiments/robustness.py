@@ -4,10 +4,10 @@ Each measurement takes a benchmark *name* (any of :data:`solcasadi.systems.SYSTE
 and returns a plain dict (JSON-ready), so it runs unchanged on every system
 that is registered.  Run them from the shell::
 
-    python -m solcasadi.robustness noise pendulum lorenz --seeds 20 --plot docs/figures --data docs/data
-    python -m solcasadi.robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
-    python -m solcasadi.robustness limits pendulum --bound 1.0 --seeds 20
-    python -m solcasadi.robustness limits cartpole --bound 30 --seeds 10 --saturation clip --episodes 5
+    solcasadi robustness noise pendulum lorenz --seeds 20 --plot docs/figures --data docs/data
+    solcasadi robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
+    solcasadi robustness limits pendulum --bound 1.0 --seeds 20
+    solcasadi robustness limits cartpole --bound 30 --seeds 10 --saturation clip --episodes 5
 
 Definitions (also in docs/robustness.md):
 
@@ -454,12 +454,12 @@ def plot_fault(traj, result: dict, path: str) -> str:
 # --- command line ----------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
-        self.exit(2, f"solcasadi.experiments.robustness: error: {' '.join(str(message).split())}\n")
+        self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi robustness --help)\n")
 
 
 def _parser():
-    p = _Parser(prog="python -m solcasadi.experiments.robustness",
-                                description="Robustness measurements (noise, fault, actuator limits).")
+    p = _Parser(prog="solcasadi robustness",
+                description="Robustness measurements (noise, fault, actuator limits).")
     sub = p.add_subparsers(dest="command", required=True)
     for name in ("noise", "fault", "limits"):
         q = sub.add_parser(name)
@@ -485,9 +485,10 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    """``solcasadi robustness ...`` (the CLI hands this everything after ``robustness``)."""
     a = _parser().parse_args(argv)
     if a.seeds < 1 or a.first_seed < 0:
-        print("solcasadi.robustness: error: --seeds must be >= 1 and --first-seed >= 0", file=sys.stderr)
+        print("solcasadi: error: --seeds must be >= 1 and --first-seed >= 0", file=sys.stderr)
         return 2
     try:
         if a.command == "noise":
@@ -524,7 +525,7 @@ def main(argv=None) -> int:
                      f" (median episodes {r['median_episodes_used']:g}, peak |u| {r['peak_abs_u']:.3g})"
                      for r in res["table"]]
     except SolcasadiError as e:
-        print(f"solcasadi.experiments.robustness: error: {e}", file=sys.stderr)
+        print(f"solcasadi: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     if a.json:
         print(json.dumps(res))

@@ -16,6 +16,5 @@ SYSTEMS = ("pendulum", "lorenz", "cartpole", "double_pendulum")
 def get_system(name: str) -> System:
     """The benchmark called ``name`` (one of :data:`SYSTEMS`)."""
     if name not in SYSTEMS:
-        raise UnknownSystemError(f"unknown system {name!r}; known systems: {', '.join(SYSTEMS)} "
-                                 "(or a user file: FILE.py:NAME, see load_system)")
+        raise UnknownSystemError(f"unknown system {name!r}; known systems: {', '.join(SYSTEMS)}")
     return import_module(f".{name}", __name__).system()
