@@ -34,8 +34,26 @@ def test_compare_lqr_json(capsys, tmp_path):
     assert main(["compare-lqr", "pendulum", "--x0", "3.27", "1.92", "--json", "--plot", str(tmp_path)]) == 0
     res = json.loads(capsys.readouterr().out)
     for key in ("lqr", "sol", "sol_online"):
-        assert {"cost", "regulated", "time_to_regulate"} <= set(res[key])
+        assert {"cost", "cost_comparable", "regulated", "time_to_regulate"} <= set(res[key])
+    assert res["cost_ratio_vs_lqr"] == res["sol"]["cost"] / res["lqr"]["cost"]
     assert (tmp_path / "compare_lqr_3.27_1.92.png").exists()
+
+
+def test_compare_lqr_any_system_x0_from_the_seed(capsys):
+    from solcasadi.systems import get_system
+    assert main(["compare-lqr", "lorenz", "--seed", "2", "--duration", "1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["system"] == "lorenz" and res["x0"] == get_system("lorenz").sample_x0(2).tolist()
+    assert {"lqr", "sol", "sol_online"} <= set(res) and len(res["lqr"]["gain"]) == 1
+
+
+def test_robustness_and_codegen_bench_are_subcommands(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["robustness", "--help"])
+    assert e.value.code == 0 and "usage: solcasadi robustness" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main(["codegen-bench", "--help"])
+    assert e.value.code == 0 and "usage: solcasadi codegen-bench" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, fragment", [
@@ -45,7 +63,11 @@ def test_compare_lqr_json(capsys, tmp_path):
     (["run", "pendulum", "--x0", "1", "2", "3"], "x0 for pendulum must have 2 entries, got 3"),
     (["run", "pendulum", "--seed", "-1"], "must be >= 0"),
     (["run", "pendulum", "--duration", "0"], "must be > 0"),
-    (["compare-lqr", "pendulum"], "--x0"),
+    (["compare-lqr", "pendulum", "--x0", "1"], "x0 for pendulum must have 2 entries, got 1"),
+    (["compare-lqr", "nosuch"], "invalid choice: 'nosuch'"),
+    (["run", "no_such_file.py:plant"], "system file 'no_such_file.py' not found"),
+    (["robustness", "noise", "nosuch"], "invalid choice: 'nosuch'"),
+    (["codegen-bench", "nosuch"], "unknown system 'nosuch'"),
     (["sweep", "pendulum", "--seeds", "0"], "must be >= 1"),
 ])
 def test_user_errors_one_line_no_traceback(argv, fragment):

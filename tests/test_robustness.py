@@ -273,5 +273,5 @@ def test_robustness_cli_errors_are_one_line(capsys):
         main(["noise", "nosuchsystem"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("solcasadi.experiments.robustness: error:")
+    assert len(err) == 1 and err[0].startswith("solcasadi: error:")
     assert main(["limits", "pendulum", "--bound", "-1", "--seeds", "1"]) == 2

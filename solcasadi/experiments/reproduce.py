@@ -16,6 +16,12 @@ What it runs (each an independent job, spread over a process pool):
 
 It writes ``summary.md`` (our numbers next to the paper's), ``summary.json``,
 ``table1.md`` and ``figures/``.
+
+A cost is compared only when its run was regulated (``cost_comparable``, see
+:func:`solcasadi.experiments.runner.trajectory_summary`): a run that fell out of
+D stops early, and its truncated integral would read as a small cost.  Every
+ratio with such a run on either side is null in ``summary.json`` and "n/c" in
+``summary.md``; the cost itself is kept as measured and marked "(n/c)".
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from ..exceptions import ParameterError
 from ..systems import SYSTEMS, get_system
 
-__all__ = ["reproduce", "PAPER_SECTION4", "PROTOTYPE"]
+__all__ = ["reproduce", "PAPER_SECTION4", "EARLIER_COSTS"]
 
 #: What the paper's Section 4 states for each benchmark (it reports figures, not costs).
 PAPER_SECTION4 = {
@@ -65,8 +71,9 @@ PAPER_SECTION4 = {
     },
 }
 
-#: Costs a prototype measured (issue 3), pendulum from [3.27, 1.92], γ = 0.1, T = 10 s.
-PROTOTYPE = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
+#: Costs measured by an earlier, independent implementation, for the pendulum from
+#: [3.27, 1.92], γ = 0.1, T = 10 s (``earlier`` in summary.json).
+EARLIER_COSTS = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
 
 ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
@@ -77,8 +84,12 @@ OPT_MAX_ITER = 1000
 OPT_CPU_TIME = 90.0
 
 
-def _ratio(a, b):
-    return None if a is None or b is None or not b or not math.isfinite(a) else a / b
+def _ratio(run: dict, jstar):
+    """J_run / J*, or None when the run's cost is not comparable or there is no J*."""
+    a = run["cost"]
+    if not run.get("cost_comparable") or jstar is None or not jstar or not math.isfinite(a):
+        return None
+    return a / jstar
 
 
 def _opt(system, x0, trajs, hold=None):
@@ -107,13 +118,15 @@ def _job_benchmark(name, seed, figdir, gif_frames):
     if name in ANIMATED:
         figs.append(animate(name, traj, os.path.join(figdir, f"{name}.gif"), frames=gif_frames,
                             title=f"{name}: SOL, seed {seed}"))
-    out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "duration",
-                               "episodes_used", "peak_abs_u", "stop", "identified", "value_function", "wall_time")}
+    out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "cost_comparable",
+                               "duration", "episodes_used", "peak_abs_u", "stop", "identified", "value_function",
+                               "wall_time")}
     out.update({"learned": learned, "lqr": lqr, "figures": figs, "job_wall_time": time.perf_counter() - t0})
     lean = {k: replace(v, P=None, V=None, pred_error=None)       # only x, u, J travel to stage 2
             for k, v in {"SOL (online)": traj, "SOL learned": tr_learned, "LQR": tr_lqr}.items()}
     follow = ("optimum", (name, x0.tolist(), lean,
-                          {"SOL (online)": res["cost"], "LQR": lqr["cost"]}, figdir))
+                          {"SOL (online)": res["cost"] if res["cost_comparable"] else None,
+                           "LQR": lqr["cost"] if lqr["cost_comparable"] else None}, figdir))
     return "benchmark", name, out, follow
 
 
@@ -139,8 +152,9 @@ def _job_compare(name, x0, seed, figdir):
     opt, tr_opt = _opt(system, x0, trajs)
     opt1, _ = _opt(system, x0, trajs, hold=1)
     tag = "_".join(f"{v:g}" for v in res["x0"])
-    costs = {"LQR": res["lqr"]["cost"], "SOL (learned)": res["sol"]["cost"],
-             "SOL (online trial)": res["sol_online"]["cost"], "J* (optimum)": opt["cost"]}
+    costs = {label: (res[k]["cost"] if res[k]["cost_comparable"] else None) for label, k in
+             (("LQR", "lqr"), ("SOL (learned)", "sol"), ("SOL (online trial)", "sol_online"))}
+    costs["J* (optimum)"] = opt["cost"]
     figs = [
         plot_comparison({"LQR": trajs["lqr"], "SOL (learned)": trajs["sol"], "J* (optimum)": tr_opt},
                         os.path.join(figdir, f"{name}_compare_lqr_{tag}.png"), f"{name}, x0 = {res['x0']}", costs),
@@ -287,24 +301,35 @@ def _jstar(opt):
 
 def _with_ratios(b):
     js = _jstar(b["optimum"])
-    b["ratios"] = {"sol_online": _ratio(b["cost"], js), "sol_learned": _ratio(b["learned"]["cost"], js),
-                   "lqr": _ratio(b["lqr"]["cost"], js)}
-    b["optimum_below_controllers"] = (None if js is None else
-                                      bool(js <= min(b["cost"], b["learned"]["cost"], b["lqr"]["cost"]) * (1 + 1e-9)))
+    b["ratios"] = {"sol_online": _ratio(b, js), "sol_learned": _ratio(b["learned"], js),
+                   "lqr": _ratio(b["lqr"], js)}
+    # J* bounds only costs that are comparable; a truncated cost says nothing about it
+    costs = [r["cost"] for r in (b, b["learned"], b["lqr"]) if r.get("cost_comparable")]
+    b["optimum_below_controllers"] = (None if js is None or not costs else
+                                      bool(js <= min(costs) * (1 + 1e-9)))
     return b
 
 
 def _compare_ratios(r):
     js, js1 = _jstar(r["optimum"]), _jstar(r["optimum_hold1"])
-    r["ratios"] = {"sol": _ratio(r["sol"]["cost"], js), "sol_online": _ratio(r["sol_online"]["cost"], js),
-                   "lqr": _ratio(r["lqr"]["cost"], js1), "lqr_vs_sol_hold_optimum": _ratio(r["lqr"]["cost"], js)}
-    proto = PROTOTYPE.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
-    r["prototype"] = proto
+    r["ratios"] = {"sol": _ratio(r["sol"], js), "sol_online": _ratio(r["sol_online"], js),
+                   "lqr": _ratio(r["lqr"], js1), "lqr_vs_sol_hold_optimum": _ratio(r["lqr"], js)}
+    r["earlier"] = EARLIER_COSTS.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
     return r
 
 
 def _f(v, d=4):
     return "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
+
+
+def _cost(run: dict, d=4) -> str:
+    """A run's cost, marked (n/c) when it is not comparable."""
+    return _f(run["cost"], d) + ("" if run.get("cost_comparable") else " (n/c)")
+
+
+def _q(v, run: dict, d=3) -> str:
+    """A ratio of ``run``'s cost: n/c if the run is not comparable, – if there is no J*."""
+    return "n/c" if not run.get("cost_comparable") else _f(v, d)
 
 
 def _md_list(eqs):
@@ -319,7 +344,9 @@ def _markdown(s, out) -> str:
          "The paper reports figures and identified models, not costs; where a number is not in the paper "
          "the paper column says what it shows. J* is the true-model optimum by direct multiple shooting "
          "(same h, zero-order hold of `control_every` samples, horizon, γ and RK4 cost; IPOPT; a local "
-         "optimum, best of the warm starts). Ratios are only given when IPOPT reported success.", "",
+         "optimum, best of the warm starts). Ratios are only given when IPOPT reported success (else –).", "",
+         "A cost marked (n/c) is not comparable: its run was not regulated (it left D, which stops the "
+         "run early and truncates the integral, or never settled). Its ratios read n/c.", "",
          f"Each benchmark row is one run, from seed {s['seed']}'s x0; a seed may fail where most succeed. "
          "Success rates over many seeds are measured by `solcasadi sweep SYSTEM --seeds N`, not here.", ""]
     if s["benchmarks"]:
@@ -331,9 +358,9 @@ def _markdown(s, out) -> str:
             o, r = b["optimum"], b["ratios"]
             jst = _f(o["cost"]) + ("" if o["success"] else f" ({o['status']})")
             L.append(f"| {n} | {np.round(b['x0'], 3).tolist()} | {b['regulated']} (LQR {b['lqr']['regulated']}) | "
-                     f"{_f(b['time_to_regulate'], 2)} | {b['episodes_used']} | {_f(b['cost'])} | "
-                     f"{_f(b['learned']['cost'])} | {_f(b['lqr']['cost'])} | {jst} | "
-                     f"{_f(r['sol_online'], 3)}, {_f(r['sol_learned'], 3)} | {_f(r['lqr'], 3)} | "
+                     f"{_f(b['time_to_regulate'], 2)} | {b['episodes_used']} | {_cost(b)} | "
+                     f"{_cost(b['learned'])} | {_cost(b['lqr'])} | {jst} | "
+                     f"{_q(r['sol_online'], b)}, {_q(r['sol_learned'], b['learned'])} | {_q(r['lqr'], b['lqr'])} | "
                      f"{b['peak_abs_u']:.3g} | {PAPER_SECTION4.get(n, {}).get('objective', '')} |")
             if b["optimum_below_controllers"] is False:
                 L.append("| | | | | | | | | | | | | **J* above a controller's cost: a local optimum, not a bound** |")
@@ -346,16 +373,18 @@ def _markdown(s, out) -> str:
         L += ["## LQR comparison (the paper's Fig. pend / pend1)", "",
               "J*₁: the optimum with the input held one sample (LQR's hold), the bound for J_LQR; "
               "J*: held `control_every` samples (SOL's hold), the bound for J_SOL. The paper shows these "
-              "runs as figures only; the prototype column is the prototype's measurement quoted in issue 3.", "",
+              "runs as figures only; the last column is an earlier, independent implementation's "
+              "measurement from the same x0.", "",
               "| x0 | J* | J*₁ | J_SOL learned | J_SOL online | J_LQR | J_SOL/J* | J_online/J* | J_LQR/J*₁ | "
-              "prototype (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "earlier implementation (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in s["lqr_comparison"]:
-            q, p = r["ratios"], r["prototype"]
+            q, p = r["ratios"], r["earlier"]
             ptxt = "–" if not p else f"{p['J*']}, {p['sol']}, {p['lqr']}, {p['sol_online']}"
             L.append(f"| {r['system']} {r['x0']} | {_f(_jstar(r['optimum']))} | {_f(_jstar(r['optimum_hold1']))} | "
-                     f"{_f(r['sol']['cost'])} | {_f(r['sol_online']['cost'])} | {_f(r['lqr']['cost'])} | "
-                     f"{_f(q['sol'], 4)} | {_f(q['sol_online'], 4)} | {_f(q['lqr'], 4)} | {ptxt} |")
-        L += ["", "Target (issue 3): J_SOL/J* ≤ 1.02 for the learned controller from [3.27, 1.92].", ""]
+                     f"{_cost(r['sol'])} | {_cost(r['sol_online'])} | {_cost(r['lqr'])} | "
+                     f"{_q(q['sol'], r['sol'], 4)} | {_q(q['sol_online'], r['sol_online'], 4)} | "
+                     f"{_q(q['lqr'], r['lqr'], 4)} | {ptxt} |")
+        L += ["", "Target: J_SOL/J* ≤ 1.02 for the learned controller from [3.27, 1.92].", ""]
     if s["table1"]:
         L += ["## Table 1 (full tables in [table1.md](table1.md))", "",
               "| system | ẋ | model max rel. diff | model ‖Δ‖/‖paper‖ | max abs(Ξ − Ξ_true) | V max rel. diff | "
