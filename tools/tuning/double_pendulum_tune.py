@@ -1,6 +1,6 @@
 """Tuning harness for the double pendulum: per seed, the episode durations and (``--diag``) the model's quality.
 
-    PYTHONPATH=. python examples/double_pendulum_tune.py --seeds $(seq 100 111) --diag \
+    PYTHONPATH=. python tools/tuning/double_pendulum_tune.py --seeds $(seq 100 111) --diag \
         --set weight_sigma=0.3 weight_metric=euclid explore_episodes=False
 
 Runs the same loop as ``solcasadi.experiments.runner.run_learning`` (same controller, same
@@ -15,9 +15,9 @@ import sys, json, time, argparse
 import numpy as np
 from threadpoolctl import threadpool_limits
 from solcasadi.systems import double_pendulum as dp
-from solcasadi.experiments.runner import trajectory_summary, _simulate
+from solcasadi.experiments.runner import run_closed_loop, trajectory_summary
 from solcasadi.lqr import lqr_gain
-from double_pendulum_sweep import parse_set   # the same --set parsing (examples/ is sys.path[0])
+from double_pendulum_sweep import parse_set   # the same --set parsing (this folder is sys.path[0])
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", type=int, nargs="+", default=list(range(100, 106)))
@@ -60,7 +60,7 @@ with threadpool_limits(limits=1):
         for ep in range(1, a.episodes + 1):
             if ep > 1:
                 ctrl.reset_episode(reset_P=sysm.reset_P)
-            tr = _simulate(sysm, ctrl, x0, a.duration, s.h, False, False, "")
+            tr = run_closed_loop(sysm, ctrl, x0, a.duration)
             sm = trajectory_summary(sysm, tr)
             durs.append(round(sm["duration"], 2))
             if a.diag:

@@ -1,13 +1,13 @@
 """Success rate of SOL and LQR on the double inverted pendulum against the initial angle range.
 
-    PYTHONPATH=. python examples/double_pendulum_sweep.py --ranges 0.05 0.1 0.2 0.3 --seeds 20 --json out.json
-    PYTHONPATH=. python examples/double_pendulum_sweep.py --ranges 0.1 --set explore_fmin=0.5 explore_fmax=10.0
+    PYTHONPATH=. python tools/tuning/double_pendulum_sweep.py --ranges 0.05 0.1 0.2 0.3 --seeds 20 --json out.json
+    PYTHONPATH=. python tools/tuning/double_pendulum_sweep.py --ranges 0.1 --set explore_fmin=0.5 explore_fmax=10.0
 
 Each seed draws θ₁, θ₂ uniformly in ±range (q and the rates 0) and drives the
 exploration; SOL runs up to the system's episodes (20 s each), LQR (python-control
 on the true linearisation, same |u| bound, same plant and cost) runs once.
 ``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (:func:`parse_set`, which
-examples/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
+tools/tuning/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
 """
 
 import argparse

@@ -1,7 +1,7 @@
 """Offline diagnostic: is a double-pendulum model's error from the data or from the plant's nonlinearity?
 
-    PYTHONPATH=. python examples/double_pendulum_oracle.py 129 --episodes 10
-    PYTHONPATH=. python examples/double_pendulum_oracle.py 116 129 --set early_model=linear
+    PYTHONPATH=. python tools/tuning/double_pendulum_oracle.py 129 --episodes 10
+    PYTHONPATH=. python tools/tuning/double_pendulum_oracle.py 116 129 --set early_model=linear
 
 Runs the learning loop of ``double_pendulum_tune.py`` (the system's SETTINGS,
 ±0.1 rad) and, after each episode, refits the database's own rows four ways. It
@@ -18,8 +18,8 @@ prints the relative error of the identified A against the true linearisation A0:
   'linear' and 'odd'), absorbs: what a model of that class mistakes the
   nonlinearity for (linear), or can represent of it (odd).
 
-``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the fifth
-session's diagnosis ran ``early_model=linear``).
+``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the diagnosis
+in docs/double_pendulum.md ran ``early_model=linear``).
 
 The true model is used only here, offline; it never reaches the controller.
 Seeds 100+ are tuning seeds; do not tune on 0–19.
@@ -29,10 +29,10 @@ import argparse
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from double_pendulum_sweep import parse_set   # examples/ is sys.path[0]
+from double_pendulum_sweep import parse_set   # this folder is sys.path[0]
 from solcasadi.controller import early_columns
 from solcasadi.identify import stlsq
-from solcasadi.experiments.runner import _simulate, trajectory_summary
+from solcasadi.experiments.runner import run_closed_loop, trajectory_summary
 from solcasadi.systems import double_pendulum as dp
 
 ap = argparse.ArgumentParser()
@@ -69,7 +69,7 @@ with threadpool_limits(limits=1):
         for ep in range(1, a.episodes + 1):
             if ep > 1:
                 ctrl.reset_episode(reset_P=sysm.reset_P)
-            tr = _simulate(sysm, ctrl, x0, sysm.duration, S.h, False, False, "")
+            tr = run_closed_loop(sysm, ctrl, x0)
             T, Y = ctrl.identifier.db.rows()       # rows stored times √(row weight)
             sw = T[:, one]                         # the constant basis carries √w itself
             X, U = T[:, li] / sw[:, None], T[:, cu] / sw
