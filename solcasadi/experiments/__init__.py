@@ -12,4 +12,14 @@ them:
 - :mod:`~solcasadi.experiments.robustness`: noise, faults and actuator limits.
 - :mod:`~solcasadi.experiments.bench`: speed of the online loop against numpy.
 - :mod:`~solcasadi.experiments.codegen_bench`: size and speed of the generated C.
+
+The functions behind ``solcasadi run``, ``compare-lqr`` and ``sweep``, and the
+frozen re-run, are importable from here; each takes a System, a benchmark name
+or ``FILE.py:NAME``.
 """
+
+from .runner import (FrozenRun, LearningRun, LQRComparison, compare_lqr, cost_ratio, run_closed_loop,
+                     run_frozen, run_learning, sweep)
+
+__all__ = ["run_learning", "run_frozen", "run_closed_loop", "compare_lqr", "sweep", "cost_ratio",
+           "LearningRun", "FrozenRun", "LQRComparison"]
