@@ -431,6 +431,8 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
                     bar.update(1)
     if bar:
         bar.close()
+    if isinstance(system, System):      # the workers are done with it: do not keep the caller's object alive
+        _SWEEP_SYSTEMS.pop(key, None)
     return summarize_sweep(prepared.name, rows, time.perf_counter() - t0, workers)
 
 
