@@ -1,14 +1,14 @@
-"""The ``solcasadi`` command line (contract in docs/contract.md).
+"""The ``solcasadi`` command line (its contract: docs/contract.md).
+
+User errors (unknown system, malformed --x0, bad values) print one line
+``solcasadi: error: ...`` and exit with status 2, never a traceback.
 
 SYSTEM is a benchmark name or ``FILE.py:NAME``, a user's file that defines a
 :class:`~solcasadi.System` (or a zero-argument function returning one) called
-NAME.  ``robustness`` and ``codegen-bench`` hand their arguments to
+NAME; a file that cannot give its system is a user error too.  ``robustness``
+and ``codegen-bench`` hand their arguments to
 :mod:`solcasadi.experiments.robustness` and
 :mod:`solcasadi.experiments.codegen_bench`.
-
-User errors (unknown system, a system file that cannot be loaded, malformed
---x0, bad values) print one line ``solcasadi: error: ...`` and exit with status
-2, never a traceback.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from ..exceptions import ParameterError
 from ..systems import SYSTEMS, get_system
 
-__all__ = ["reproduce", "PAPER_SECTION4", "EARLIER_COSTS"]
+__all__ = ["reproduce", "PAPER_SECTION4", "EARLIER"]
 
 #: What the paper's Section 4 states for each benchmark (it reports figures, not costs).
 PAPER_SECTION4 = {
@@ -71,9 +71,9 @@ PAPER_SECTION4 = {
     },
 }
 
-#: Costs measured by an earlier, independent implementation, for the pendulum from
-#: [3.27, 1.92], γ = 0.1, T = 10 s (``earlier`` in summary.json).
-EARLIER_COSTS = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
+#: Costs measured by an independent implementation that preceded this package (the
+#: reference the ≤ 1.02 target was set against), pendulum from [3.27, 1.92], γ = 0.1, T = 10 s.
+EARLIER = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
 
 ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
@@ -314,7 +314,7 @@ def _compare_ratios(r):
     js, js1 = _jstar(r["optimum"]), _jstar(r["optimum_hold1"])
     r["ratios"] = {"sol": _ratio(r["sol"], js), "sol_online": _ratio(r["sol_online"], js),
                    "lqr": _ratio(r["lqr"], js1), "lqr_vs_sol_hold_optimum": _ratio(r["lqr"], js)}
-    r["earlier"] = EARLIER_COSTS.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
+    r["earlier"] = EARLIER.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
     return r
 
 
@@ -373,8 +373,7 @@ def _markdown(s, out) -> str:
         L += ["## LQR comparison (the paper's Fig. pend / pend1)", "",
               "J*₁: the optimum with the input held one sample (LQR's hold), the bound for J_LQR; "
               "J*: held `control_every` samples (SOL's hold), the bound for J_SOL. The paper shows these "
-              "runs as figures only; the last column is an earlier, independent implementation's "
-              "measurement from the same x0.", "",
+              "runs as figures only; the last column is an earlier, independent implementation's measurement.", "",
               "| x0 | J* | J*₁ | J_SOL learned | J_SOL online | J_LQR | J_SOL/J* | J_online/J* | J_LQR/J*₁ | "
               "earlier implementation (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in s["lqr_comparison"]:
