@@ -1,0 +1,223 @@
+"""Every value the C templates need, computed from the problem, the settings, the prefix and the plant.
+
+:func:`driver_context` gives the placeholders of ``sol.h.in``, ``sol.c.in`` and
+``Makefile.in``; :func:`plant_context` adds those of ``main.c.in``, ``bench.c.in``
+and the plant's Makefile rules.  Numbers become C literals here (:func:`c_literal`,
+:func:`c_array`); C text that depends on the problem (the saturation per input,
+the domain test) is filled from the small templates in ``templates/pieces``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..controller import SOLSettings, early_columns, episode_exploration
+from ..exceptions import ParameterError
+from ..problem import SOLProblem
+from .renderer import fill, piece
+
+__all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
+           "P_STEPS", "LD_MULTIPLE", "VERSION"]
+
+#: The solcasadi version written into the generated files' banners.
+VERSION = "0.1.0"
+#: The C flags of the generated Makefile (``codegen_bench`` builds with the same).
+MAKEFILE_CFLAGS = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
+#: The driver's ways of advancing P (see :func:`solcasadi.codegen.render`).
+P_STEPS = ("loops", "casadi")
+#: Rows of the loop P step's work matrices are padded to a multiple of this (fixed-length vector loops).
+LD_MULTIPLE = 4
+
+
+# --- C literals ----------------------------------------------------------------------------
+def c_literal(v) -> str:
+    """``v`` as a C floating constant that reads back to the same double (repr, with '.0' if integral)."""
+    v = float(v)
+    if not np.isfinite(v):
+        raise ParameterError(f"cannot write the non-finite value {v} as a C constant")
+    r = repr(v)
+    if not any(ch in r for ch in ".en"):
+        r += ".0"
+    return r
+
+
+def c_array(values, per_line: int = 4, indent: str = "  ") -> str:
+    """A brace initializer of ``values`` in column-major order, ``per_line`` per line."""
+    vals = [c_literal(v) for v in np.asarray(values, float).ravel(order="F")]
+    if not vals:
+        vals = ["0.0"]
+    rows = [", ".join(vals[k:k + per_line]) for k in range(0, len(vals), per_line)]
+    return "{\n" + ",\n".join(indent + r for r in rows) + "}"
+
+
+def c_int_array(values, per_line: int = 16, indent: str = "  ") -> str:
+    """A brace initializer of integers."""
+    vals = [str(int(v)) for v in np.asarray(values).ravel()] or ["0"]
+    rows = [", ".join(vals[k:k + per_line]) for k in range(0, len(vals), per_line)]
+    return "{\n" + ",\n".join(indent + r for r in rows) + "}"
+
+
+def _loop_code(spG, n: int, p: int) -> dict[str, str]:
+    """C statements of Y = P G and A = G W for the loop P step, from the structural sparsity of G = dPhi/dx."""
+    colind, rows = spG.colind(), spG.row()
+    pg, gw = [], []
+    for c in range(n):
+        ks = range(colind[c], colind[c + 1])
+        if not ks:
+            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] = 0;\n")
+        for q, k in enumerate(ks):
+            r = rows[k]
+            op = "=" if q == 0 else "+="
+            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] {op} P[i + LD * {r}] * Gz[{k}];\n")
+            gw.append(f"  for (j = 0; j < NP; ++j) A[{r} + LD * j] += Gz[{k}] * Xi[{c} + NX * j];\n")
+    if not gw:
+        gw.append("  (void)Gz; (void)Xi; (void)i;\n")
+    else:
+        gw.insert(0, "  (void)i;\n")
+    return {"pg": "".join(pg), "gw": "".join(gw)}
+
+
+# --- saturation ------------------------------------------------------------------------------
+def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
+    """The bodies of the C functions clip() and saturate(): only finite bounds produce code."""
+    m = problem.m
+    sat = [[] for _ in range(m)]
+    for j in range(m):
+        if np.isfinite(problem.u_min[j]):
+            sat[j].append(fill("pieces/clip_low.c.in", {"J": j, "BOUND": c_literal(problem.u_min[j])}))
+        if np.isfinite(problem.u_max[j]):
+            sat[j].append(fill("pieces/clip_high.c.in", {"J": j, "BOUND": c_literal(problem.u_max[j])}))
+    clip = "".join(t for sj in sat for t in sj) or fill("pieces/unused_u.c.in", {})
+    if law == "tanh":
+        lines = []
+        for j in range(m):
+            lo, hi = problem.u_min[j], problem.u_max[j]
+            if np.isfinite(lo) and np.isfinite(hi):
+                lines.append(fill("pieces/tanh_bound.c.in", {"J": j, "MID": c_literal(0.5 * (lo + hi)),
+                                                             "HALF": c_literal(0.5 * (hi - lo))}))
+            else:       # a one-sided or no bound: clipped, as saturate_tanh
+                lines.extend(sat[j])
+        saturate = "".join(lines) or fill("pieces/unused_u.c.in", {})
+    else:
+        saturate = fill("pieces/saturate_clip.c.in", {})
+    return clip, saturate
+
+
+# --- the driver ------------------------------------------------------------------------------
+def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: dict, work: dict,
+                   P0: np.ndarray, episodes: int, p_step: str) -> dict:
+    """The placeholders of ``sol.h.in``, ``sol.c.in`` and ``Makefile.in``.
+
+    ``fs`` are the controller's CasADi functions, ``work`` their work sizes
+    (:func:`~solcasadi.codegen.functions.work_sizes`).
+    """
+    s = settings
+    n, m, p, K, Nd = problem.n, problem.m, problem.p, problem.K, s.capacity
+    loops = p_step == "loops"
+    ld = -(-p // LD_MULTIPLE) * LD_MULTIPLE
+    spG = fs["p_terms"].sparsity_out(0)
+    nnzG = spG.nnz()
+    pw = _loop_code(spG, n, p)
+
+    # exploration, drawn as the controller draws it (one per episode with explore_episodes)
+    n_ep = int(episodes) if s.explore_episodes else 1
+    if n_ep < 1:
+        raise ParameterError(f"episodes must be >= 1, got {episodes!r}")
+    sines = [episode_exploration(m, s, e) for e in range(n_ep)]
+    ms = sines[0]
+    explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
+    clip, saturate = _saturation(problem, s.saturation)
+
+    wk = work
+    counts = dict(
+        nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
+               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n),
+        nptr=wk["arg"] + wk["res"], nlong=14, nint=wk["iw"] + 10 + K, nchar=3 * K)
+    if loops:
+        counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
+    early = early_columns(problem, s)
+    n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
+    lit = c_literal
+    return {
+        "P": prefix, "UP": prefix.upper(), "VERSION": VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
+        **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
+        "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
+        "SZ_ARG": wk["arg"], "SZ_RES": wk["res"], "SZ_IW": wk["iw"], "SZ_W": wk["w"],
+        "NREAL": counts["nreal"], "NPTR": counts["nptr"], "NLONG": counts["nlong"], "NINT": counts["nint"],
+        "NCHAR": counts["nchar"], "BYTES_D": _state_bytes(real_size=8, **counts),
+        "BYTES_F": _state_bytes(real_size=4, **counts),
+        "H": lit(s.h), "CE": s.control_every, "DT": lit(s.control_every * s.h * s.p_speed),
+        "DERIV": s.derivative, "DERIV_ID": {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative],
+        "THR": lit(s.threshold), "MINS": s.min_samples,
+        "ATOL": lit(s.admit_tol), "AFLOOR": lit(s.admit_floor), "RIDGE": lit(s.ridge),
+        "SUBS": s.p_substeps, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
+        "EAMP": ", ".join(lit(a) for a in ms.amplitude), "ETIME": lit(ms.duration), "SEED": s.seed,
+        "EXPLORE_ON": explore_on, "NSINES": ms.freqs.shape[1],
+        "EAMP_ARR": c_array(ms.amplitude),
+        "EW": c_array(np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])),
+        "EPH": c_array(np.concatenate([q.phases.ravel() for q in sines])), "NEP": n_ep,
+        "EEP": int(s.explore_episodes),
+        "WMETRIC": s.weight_metric, "WEIGHT_Q": int(s.weight_metric == "Q"),
+        "QW": c_array(np.asarray(problem.Q, float).ravel()),
+        "X_REF": c_array(problem.x_ref), "P0": c_array(P0), "SATURATE": saturate, "CLIP": clip,
+        "SATNAME": s.saturation,
+        "EARLY": s.early_model, "ES": s.early_samples, "EARLY_ON": int(early is not None and s.early_samples > 0),
+        "EARLY_COLS": c_int_array(early if early is not None else np.zeros(K, bool)),
+        "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
+        "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
+        "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
+        "P_STEP_LOOPS": int(loops), "LD": ld, "QBAR": c_array(np.vstack([problem.Qbar, np.zeros((ld - p, p))])),
+        "RINV": c_array(1.0 / problem.r),
+        "RDIAG": c_array(problem.r), "GAMMA": lit(problem.gamma), "PG_CODE": pw["pg"], "GW_CODE": pw["gw"],
+        "P_STEP_DOC": ("Loops (p_step='loops'): G's sparsity baked in, W's zeros skipped, upper triangle only."
+                       if loops else "Calls the CasADi functions (p_step='casadi')."),
+        "PW_MEMBERS": fill("pieces/loop_members.c.in", {
+            "P": prefix, "NNZG": max(1, nnzG), "PM": p * m, "LDM": ld * m, "NP": p, "LDP": ld * p,
+            "LDLD": ld * ld, "LDN": ld * n, "LD": ld}) if loops else "",
+        "PW_INTS": "", "P_STEP": p_step,
+        "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
+        "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
+    }
+
+
+def _state_bytes(nreal, nptr, nlong, nint, nchar, real_size):
+    """sizeof the state struct on LP64 given the member counts (members are ordered by alignment)."""
+    b8 = nptr * 8 + nlong * 8
+    size = nreal * real_size
+    if real_size == 4 and b8 and size % 8:       # pointers after the float block need 8-alignment
+        size += 4
+    size += b8 + nint * 4 + nchar
+    return size + (-size) % 8
+
+
+# --- the example and the benchmark with a plant ------------------------------------------------
+def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain) -> dict:
+    """``vals`` (:func:`driver_context`) plus the placeholders of ``main.c.in``, ``bench.c.in`` and the
+    Makefile's plant rules; ``pstep`` is the plant's CasADi RK4 step, ``pxdot`` its ẋ = f(x, u) when the
+    controller measures the derivative exactly (else None)."""
+    prefix = vals["P"]
+    exact = pxdot is not None
+    if domain is not None:
+        n = len(x0)
+        lo, hi = (np.asarray(d, float).reshape(n) for d in domain)
+        dom = fill("pieces/domain.c.in", {"D_LOW": c_array(lo), "D_HIGH": c_array(hi)})
+        dom_check = fill("pieces/domain_check.c.in", {})
+    else:
+        dom, dom_check = "", ""
+    sz = (lambda f: {k: max(1, int(getattr(f, f"sz_{k}")())) for k in ("arg", "res", "iw", "w")})
+    pl = sz(pstep)
+    pv = dict(vals, X0=c_array(x0), DURATION=c_literal(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
+              BENCH_DOMAIN=piece("pieces/bench_domain.c.in") if domain is not None else "",
+              XD_DECL=piece("pieces/xdot_decl.c.in", {"P": prefix}) if exact else "",
+              STEP_CALL=piece("pieces/step_call_xdot.c.in" if exact else "pieces/step_call.c.in", {"P": prefix}),
+              U_PREV=piece("pieces/u_prev.c.in") if exact else "",
+              PL_ARG=pl["arg"], PL_RES=pl["res"], PL_IW=pl["iw"], PL_W=pl["w"])
+    funcs = fill("plant_step.c.in", pv)
+    if exact:
+        pf = sz(pxdot)
+        funcs += fill("plant_xdot.c.in", dict(vals, PF_ARG=pf["arg"], PF_RES=pf["res"], PF_IW=pf["iw"],
+                                              PF_W=pf["w"]))
+    pv["PLANT_FUNCS"] = funcs
+    pv.update(PLANT_VARS=fill("Makefile.plant_vars.in", vals), PLANT_RULES=fill("Makefile.plant_rules.in", vals),
+              ALL_EXTRA=piece("pieces/Makefile.all_example.in", vals))
+    return pv
