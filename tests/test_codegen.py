@@ -1,5 +1,5 @@
 """Embedded C (solcasadi.codegen): strict C99 builds, function equality, closed loop against Python,
-identification in C, no heap, no mutable globals, and generated/ up to date."""
+identification in C, no heap, no mutable globals (the checks without a compiler: test_generated.py)."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from solcasadi import SOLController, SOLProblem
-from solcasadi.codegen import FUNCTIONS, generate, render, render_system
-from solcasadi.exceptions import ArgumentError, ParameterError, UnknownSystemError
+from solcasadi.codegen import FUNCTIONS, generate, render, render_system, state_size
+from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.simulate import regulation, simulate
-from solcasadi.systems import SYSTEMS, get_system
+from solcasadi.systems import get_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -106,42 +106,40 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=
 
 
 # --- builds ----------------------------------------------------------------------------------
-def _documented_size(d, real):
-    header = (d / "pendulum_sol.h").read_text()
-    m = re.search(r"sizeof\(pendulum_sol_state\) = (\d+) bytes with double.*?\n.*?(\d+) with float", header)
-    (d / "sz.c").write_text('#include <stdio.h>\n#include "pendulum_sol.h"\n'
-                            'int main(void) { printf("%lu\\n", (unsigned long)sizeof(pendulum_sol_state)); return 0; }\n')
-    subprocess.run(["gcc", *STRICT, f"-Dcasadi_real={real}", "-I", str(d), str(d / "sz.c"), "-o", str(d / "sz")],
-                   check=True)
-    size = int(subprocess.run([str(d / "sz")], capture_output=True, text=True, check=True).stdout)
-    return size, int(m.group(1) if real == "double" else m.group(2))
+def _measured_size(files, real):
+    """state_size, checked against the arrays the struct must hold at least (database, normal equations, P, Xi)."""
+    pr, st = get_system("pendulum").problem(), get_system("pendulum").settings
+    size = state_size(files, real, cc="gcc")
+    n, p, K, Nd = pr.n, pr.p, pr.K, st.capacity
+    arrays = Nd * (K + n) + K * K + K * n + p * p + n * K
+    assert size >= arrays * (8 if real == "double" else 4)
+    return size
 
 
-def test_strict_c99_double_build_and_documented_size(pendulum_dir):
-    """pendulum_dir is built by the Makefile with -std=c99 -O2 -Wall -Wextra -Werror -pedantic."""
+def test_strict_c99_double_build_and_measured_size(pendulum_dir, pendulum_lib):
+    """pendulum_dir is built by the Makefile with -std=c99 -O2 -Wall -Wextra -Werror -pedantic; state_size
+    measures the struct the library was built with."""
     _make(pendulum_dir, "pendulum_bench", opt="-O2")
-    size, documented = _documented_size(pendulum_dir, "double")
-    assert size == documented
+    assert _measured_size(render_system("pendulum"), "double") == pendulum_lib.shim_size()
 
 
 def test_strict_c99_float_build_size_and_regulation(tmp_path):
-    generate_files(render_system("pendulum"), tmp_path)
+    files = render_system("pendulum")
+    generate_files(files, tmp_path)
     _make(tmp_path, "pendulum_example", "pendulum_bench", real="float", opt="-O2")
-    size, documented = _documented_size(tmp_path, "float")
-    assert size == documented
+    assert _measured_size(files, "float") < _measured_size(files, "double")
     sy = get_system("pendulum")
     s = _summary(_run_example(tmp_path / "pendulum_example", sy.paper_x0[0], quiet=True))
     x = np.array([float(v) for v in s["x"].split(",")])
     assert s["stop"] == "timeout" and np.linalg.norm(x) < sy.tolerance
 
 
-@pytest.mark.parametrize("p_step", ["casadi", "loops"])
-def test_strict_c99_float_build_double_pendulum(tmp_path, p_step):
-    """The double pendulum (warm start, row weights, early mask; and the loop P step) builds in float too,
+def test_strict_c99_float_build_double_pendulum(tmp_path):
+    """The double pendulum (warm start, row weights, early mask) builds in float too,
     and its float closed loop runs its first fit and warm start without error (0.3 s)."""
     sy = get_system("double_pendulum")
     generate(sy.problem(), str(tmp_path), sy.settings, prefix="dpf", plant=sy.plant(), x0=sy.sample_x0(0),
-             duration=0.3, domain=sy.domain, p_step=p_step)
+             duration=0.3, domain=sy.domain)
     _make(tmp_path, "dpf_example", real="float", opt="-O2")
     s = _summary(_run_example(tmp_path / "dpf_example", sy.sample_x0(0), 0.3, quiet=True))
     assert s["samples"] == "300" and s["warm_starts"] == "1" and int(s["fits"]) >= 1
@@ -191,7 +189,7 @@ def _call(lib, name, inputs, n_out):
 
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
-    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_terms": pr.terms, "p_rhs": pr.rhs,
+    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
             "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
             "sol_update": pr.stepper(s.p_substeps)}
     assert set(refs) == set(FUNCTIONS)
@@ -224,18 +222,16 @@ def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
     _check_functions(lib, "pendulum", sy.problem(), sy.settings, sy.plant())
 
 
-@pytest.mark.parametrize("system, p_step", [("pendulum", "casadi"), ("pendulum", "loops"), ("double_pendulum", "casadi"),
-                                            ("double_pendulum", "loops"), ("user", "loops")])
-def test_driver_p_step_equals_casadi(tmp_path, system, p_step):
-    """The driver's P step PREFIX_sol_p_update (what sol_step runs), either way (CasADi's functions, or the
-    C loops with G's sparsity baked in and W's zeros skipped), equals SOLProblem.stepper(nsub) on random
+@pytest.mark.parametrize("system", ["pendulum", "double_pendulum", "user"])
+def test_driver_p_step_equals_casadi(tmp_path, system):
+    """The driver's P step PREFIX_sol_p_update (what sol_step runs) equals SOLProblem.stepper(nsub) on random
     symmetric P and random Xi, dense and 60 % zeros, for p_substeps and for 3 substeps (the stiff path)."""
     if system == "user":
         pr, st, _ = _user_problem()                      # m = 2, a custom basis, x_ref != 0
     else:
         sy = get_system(system)
         pr, st = sy.problem(), sy.settings
-    generate(pr, str(tmp_path), st, prefix="ps", p_step=p_step)
+    generate(pr, str(tmp_path), st, prefix="ps")
     lib = _shared_lib(tmp_path, "ps", "double* shim_xi_rw(ps_sol_state* s) { return s->Xi; }\n")
     lib.shim_size.restype = ctypes.c_size_t
     lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
@@ -261,15 +257,6 @@ def test_driver_p_step_equals_casadi(tmp_path, system, p_step):
                 scale = max(np.abs(r).max(), 1e-300)
                 assert np.abs(np.asarray(got) - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial}, {nsub} substeps)"
             assert np.array_equal(Pn.reshape(p, p), Pn.reshape(p, p).T)      # exactly symmetric
-
-
-def test_loop_p_step_closed_loop_matches_python(tmp_path):
-    """The pendulum's 10 s closed loop with p_step='loops' (stiff substeps included) equals Python."""
-    sy = get_system("pendulum")
-    generate(sy.problem(), str(tmp_path), sy.settings, prefix="pl", plant=sy.plant(), duration=10.0,
-             domain=sy.domain, p_step="loops")
-    _make(tmp_path, "pl_example")
-    _compare_closed_loop(tmp_path / "pl_example", sy, sy.problem(), sy.settings, sy.paper_x0[0])
 
 
 def test_shipped_makefile_flags(tmp_path):
@@ -520,31 +507,6 @@ def test_valgrind_double_pendulum_no_errors_no_heap(tmp_path):
     assert "samples=400" in r.stderr and "warm_starts=1" in r.stderr
 
 
-# --- generated/ is what `solcasadi codegen` writes ---------------------------------------------
-def test_generated_folders_up_to_date():
-    """Every benchmark whose settings the C implements has generated/NAME, byte for byte what
-    `solcasadi codegen NAME` writes; the others have none, and codegen refuses them by name."""
-    from solcasadi.codegen import unsupported_settings
-    checked = []
-    for name in SYSTEMS:
-        d = os.path.join(ROOT, "generated", name)
-        bad = unsupported_settings(get_system(name).settings)
-        if bad:
-            assert not os.path.isdir(d), f"generated/{name} exists but codegen refuses {bad}"
-            with pytest.raises(ParameterError, match="does not implement the setting.*" + re.escape(bad[0])):
-                render_system(name)
-            continue
-        assert os.path.isdir(d), f"generated/{name} is missing; run `solcasadi codegen {name} --out generated/{name}`"
-        files = render_system(name)
-        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
-        assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
-        for fname, text in files.items():
-            with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
-                assert fh.read() == text, f"generated/{name}/{fname} is out of date; rerun `solcasadi codegen {name}`"
-        checked.append(name)
-    assert {"pendulum", "lorenz", "cartpole", "double_pendulum"} <= set(checked)
-
-
 @pytest.mark.parametrize("name", ["lorenz", "cartpole"])
 def test_benchmark_closed_loop_matches_python(tmp_path, name):
     """The committed generated/NAME, built with the strict flags, runs the same 10 s closed loop as
@@ -650,7 +612,7 @@ def test_unsupported_settings_are_refused_by_name():
 
 def test_explore_band_is_baked_into_the_c():
     """The C's 2πf table is the one Multisine draws from the settings' band (every episode's)."""
-    from solcasadi.codegen import _array
+    from solcasadi.codegen.context import c_array as _array
     from solcasadi.controller import episode_exploration
     sy = get_system("double_pendulum")
     for band in ({}, {"explore_fmin": 0.5, "explore_fmax": 10.0}):
@@ -670,40 +632,6 @@ def test_tanh_saturation_closed_loop_matches_python(tmp_path):
     _make(tmp_path, "pt_example")
     tr, _, _ = _compare_closed_loop(tmp_path / "pt_example", sy, pr, st, sy.paper_x0[0])
     assert -0.3 < tr.u.min() < 0 < tr.u.max() < 0.5
-
-
-def test_cli_codegen_writes_the_same_files(tmp_path, capsys):
-    from solcasadi.cli import main
-    assert main(["codegen", "pendulum", "--out", str(tmp_path)]) == 0
-    files = render_system("pendulum")
-    assert sorted(os.listdir(tmp_path)) == sorted(files)
-    for fname, text in files.items():
-        assert (tmp_path / fname).read_text() == text
-    assert "wrote" in capsys.readouterr().out
-
-
-def test_reproducible_and_path_free():
-    a, b = render_system("pendulum"), render_system("pendulum")
-    assert a == b
-    text = "".join(a.values())
-    assert ROOT not in text and "/tmp" not in text
-
-
-def test_errors():
-    sy = get_system("pendulum")
-    with pytest.raises(ArgumentError, match="prefix"):
-        render(sy.problem(), prefix="9bad")
-    with pytest.raises(ArgumentError, match="SOLProblem"):
-        render("not a problem")
-    with pytest.raises(UnknownSystemError):
-        render_system("nosuch")
-    with pytest.raises(ParameterError, match="P0"):
-        render(sy.problem(), P0=np.zeros((2, 2)))
-    other = get_system("pendulum").plant()
-    from solcasadi import bases as B
-    pr3 = SOLProblem(B.linear(3), 1, np.eye(3), 1.0)
-    with pytest.raises(ParameterError, match="plant"):
-        render(pr3, plant=other)
 
 
 # --- stiff P-ODE: substeps from the stiffness bound, plausibility retries, resets --------------

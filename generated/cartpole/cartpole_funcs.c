@@ -32,7 +32,6 @@ extern "C" {
 #define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
-#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -50,7 +49,6 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
-#define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_sq CASADI_PREFIX(sq)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
@@ -119,8 +117,7 @@ static const casadi_int casadi_s2[27] =
 static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {42, 1, 1};
 static const casadi_int casadi_s5[3] = {4, 42, 1};
-static const casadi_int casadi_s6[3] = {4, 21, 1};
-static const casadi_int casadi_s7[3] = {21, 21, 1};
+static const casadi_int casadi_s6[3] = {21, 21, 1};
 
 static const casadi_real casadi_zeros[441] = 
   {0.};
@@ -1187,646 +1184,8 @@ CASADI_SYMBOL_EXPORT int cartpole_model_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* cartpole_p_terms:(x[4],Xi[4x42])->(G[21x4,20nz],W[4x21],g[21],phi[21]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41;
-  a00=1.;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[0]? arg[0][0] : 0;
-  a02=(2.*a01);
-  if (res[0]!=0) res[0][1]=a02;
-  a03=casadi_sq(a01);
-  a04=(2.*a01);
-  a04=(a01*a04);
-  a04=(a03+a04);
-  if (res[0]!=0) res[0][2]=a04;
-  a05=cos(a01);
-  if (res[0]!=0) res[0][3]=a05;
-  a06=sin(a01);
-  a07=(-a06);
-  if (res[0]!=0) res[0][4]=a07;
-  if (res[0]!=0) res[0][5]=a00;
-  a07=arg[0]? arg[0][1] : 0;
-  a08=(2.*a07);
-  if (res[0]!=0) res[0][6]=a08;
-  a09=casadi_sq(a07);
-  a10=(2.*a07);
-  a10=(a07*a10);
-  a10=(a09+a10);
-  if (res[0]!=0) res[0][7]=a10;
-  a11=cos(a07);
-  if (res[0]!=0) res[0][8]=a11;
-  a12=sin(a07);
-  a13=(-a12);
-  if (res[0]!=0) res[0][9]=a13;
-  if (res[0]!=0) res[0][10]=a00;
-  a13=arg[0]? arg[0][2] : 0;
-  a14=(2.*a13);
-  if (res[0]!=0) res[0][11]=a14;
-  a15=casadi_sq(a13);
-  a16=(2.*a13);
-  a16=(a13*a16);
-  a16=(a15+a16);
-  if (res[0]!=0) res[0][12]=a16;
-  a17=cos(a13);
-  if (res[0]!=0) res[0][13]=a17;
-  a18=sin(a13);
-  a19=(-a18);
-  if (res[0]!=0) res[0][14]=a19;
-  if (res[0]!=0) res[0][15]=a00;
-  a19=arg[0]? arg[0][3] : 0;
-  a20=(2.*a19);
-  if (res[0]!=0) res[0][16]=a20;
-  a21=casadi_sq(a19);
-  a22=(2.*a19);
-  a22=(a19*a22);
-  a22=(a21+a22);
-  if (res[0]!=0) res[0][17]=a22;
-  a23=cos(a19);
-  if (res[0]!=0) res[0][18]=a23;
-  a24=sin(a19);
-  a25=(-a24);
-  if (res[0]!=0) res[0][19]=a25;
-  a25=arg[1]? arg[1][0] : 0;
-  if (res[1]!=0) res[1][0]=a25;
-  a25=arg[1]? arg[1][1] : 0;
-  if (res[1]!=0) res[1][1]=a25;
-  a25=arg[1]? arg[1][2] : 0;
-  if (res[1]!=0) res[1][2]=a25;
-  a25=arg[1]? arg[1][3] : 0;
-  if (res[1]!=0) res[1][3]=a25;
-  a25=arg[1]? arg[1][4] : 0;
-  if (res[1]!=0) res[1][4]=a25;
-  a25=arg[1]? arg[1][5] : 0;
-  if (res[1]!=0) res[1][5]=a25;
-  a25=arg[1]? arg[1][6] : 0;
-  if (res[1]!=0) res[1][6]=a25;
-  a25=arg[1]? arg[1][7] : 0;
-  if (res[1]!=0) res[1][7]=a25;
-  a25=arg[1]? arg[1][8] : 0;
-  if (res[1]!=0) res[1][8]=a25;
-  a25=arg[1]? arg[1][9] : 0;
-  if (res[1]!=0) res[1][9]=a25;
-  a25=arg[1]? arg[1][10] : 0;
-  if (res[1]!=0) res[1][10]=a25;
-  a25=arg[1]? arg[1][11] : 0;
-  if (res[1]!=0) res[1][11]=a25;
-  a25=arg[1]? arg[1][12] : 0;
-  if (res[1]!=0) res[1][12]=a25;
-  a25=arg[1]? arg[1][13] : 0;
-  if (res[1]!=0) res[1][13]=a25;
-  a25=arg[1]? arg[1][14] : 0;
-  if (res[1]!=0) res[1][14]=a25;
-  a25=arg[1]? arg[1][15] : 0;
-  if (res[1]!=0) res[1][15]=a25;
-  a25=arg[1]? arg[1][16] : 0;
-  if (res[1]!=0) res[1][16]=a25;
-  a25=arg[1]? arg[1][17] : 0;
-  if (res[1]!=0) res[1][17]=a25;
-  a25=arg[1]? arg[1][18] : 0;
-  if (res[1]!=0) res[1][18]=a25;
-  a25=arg[1]? arg[1][19] : 0;
-  if (res[1]!=0) res[1][19]=a25;
-  a25=arg[1]? arg[1][20] : 0;
-  if (res[1]!=0) res[1][20]=a25;
-  a25=arg[1]? arg[1][21] : 0;
-  if (res[1]!=0) res[1][21]=a25;
-  a25=arg[1]? arg[1][22] : 0;
-  if (res[1]!=0) res[1][22]=a25;
-  a25=arg[1]? arg[1][23] : 0;
-  if (res[1]!=0) res[1][23]=a25;
-  a25=arg[1]? arg[1][24] : 0;
-  if (res[1]!=0) res[1][24]=a25;
-  a25=arg[1]? arg[1][25] : 0;
-  if (res[1]!=0) res[1][25]=a25;
-  a25=arg[1]? arg[1][26] : 0;
-  if (res[1]!=0) res[1][26]=a25;
-  a25=arg[1]? arg[1][27] : 0;
-  if (res[1]!=0) res[1][27]=a25;
-  a25=arg[1]? arg[1][28] : 0;
-  if (res[1]!=0) res[1][28]=a25;
-  a25=arg[1]? arg[1][29] : 0;
-  if (res[1]!=0) res[1][29]=a25;
-  a25=arg[1]? arg[1][30] : 0;
-  if (res[1]!=0) res[1][30]=a25;
-  a25=arg[1]? arg[1][31] : 0;
-  if (res[1]!=0) res[1][31]=a25;
-  a25=arg[1]? arg[1][32] : 0;
-  if (res[1]!=0) res[1][32]=a25;
-  a25=arg[1]? arg[1][33] : 0;
-  if (res[1]!=0) res[1][33]=a25;
-  a25=arg[1]? arg[1][34] : 0;
-  if (res[1]!=0) res[1][34]=a25;
-  a25=arg[1]? arg[1][35] : 0;
-  if (res[1]!=0) res[1][35]=a25;
-  a25=arg[1]? arg[1][36] : 0;
-  if (res[1]!=0) res[1][36]=a25;
-  a25=arg[1]? arg[1][37] : 0;
-  if (res[1]!=0) res[1][37]=a25;
-  a25=arg[1]? arg[1][38] : 0;
-  if (res[1]!=0) res[1][38]=a25;
-  a25=arg[1]? arg[1][39] : 0;
-  if (res[1]!=0) res[1][39]=a25;
-  a25=arg[1]? arg[1][40] : 0;
-  if (res[1]!=0) res[1][40]=a25;
-  a25=arg[1]? arg[1][41] : 0;
-  if (res[1]!=0) res[1][41]=a25;
-  a25=arg[1]? arg[1][42] : 0;
-  if (res[1]!=0) res[1][42]=a25;
-  a25=arg[1]? arg[1][43] : 0;
-  if (res[1]!=0) res[1][43]=a25;
-  a25=arg[1]? arg[1][44] : 0;
-  if (res[1]!=0) res[1][44]=a25;
-  a25=arg[1]? arg[1][45] : 0;
-  if (res[1]!=0) res[1][45]=a25;
-  a25=arg[1]? arg[1][46] : 0;
-  if (res[1]!=0) res[1][46]=a25;
-  a25=arg[1]? arg[1][47] : 0;
-  if (res[1]!=0) res[1][47]=a25;
-  a25=arg[1]? arg[1][48] : 0;
-  if (res[1]!=0) res[1][48]=a25;
-  a25=arg[1]? arg[1][49] : 0;
-  if (res[1]!=0) res[1][49]=a25;
-  a25=arg[1]? arg[1][50] : 0;
-  if (res[1]!=0) res[1][50]=a25;
-  a25=arg[1]? arg[1][51] : 0;
-  if (res[1]!=0) res[1][51]=a25;
-  a25=arg[1]? arg[1][52] : 0;
-  if (res[1]!=0) res[1][52]=a25;
-  a25=arg[1]? arg[1][53] : 0;
-  if (res[1]!=0) res[1][53]=a25;
-  a25=arg[1]? arg[1][54] : 0;
-  if (res[1]!=0) res[1][54]=a25;
-  a25=arg[1]? arg[1][55] : 0;
-  if (res[1]!=0) res[1][55]=a25;
-  a25=arg[1]? arg[1][56] : 0;
-  if (res[1]!=0) res[1][56]=a25;
-  a25=arg[1]? arg[1][57] : 0;
-  if (res[1]!=0) res[1][57]=a25;
-  a25=arg[1]? arg[1][58] : 0;
-  if (res[1]!=0) res[1][58]=a25;
-  a25=arg[1]? arg[1][59] : 0;
-  if (res[1]!=0) res[1][59]=a25;
-  a25=arg[1]? arg[1][60] : 0;
-  if (res[1]!=0) res[1][60]=a25;
-  a25=arg[1]? arg[1][61] : 0;
-  if (res[1]!=0) res[1][61]=a25;
-  a25=arg[1]? arg[1][62] : 0;
-  if (res[1]!=0) res[1][62]=a25;
-  a25=arg[1]? arg[1][63] : 0;
-  if (res[1]!=0) res[1][63]=a25;
-  a25=arg[1]? arg[1][64] : 0;
-  if (res[1]!=0) res[1][64]=a25;
-  a25=arg[1]? arg[1][65] : 0;
-  if (res[1]!=0) res[1][65]=a25;
-  a25=arg[1]? arg[1][66] : 0;
-  if (res[1]!=0) res[1][66]=a25;
-  a25=arg[1]? arg[1][67] : 0;
-  if (res[1]!=0) res[1][67]=a25;
-  a25=arg[1]? arg[1][68] : 0;
-  if (res[1]!=0) res[1][68]=a25;
-  a25=arg[1]? arg[1][69] : 0;
-  if (res[1]!=0) res[1][69]=a25;
-  a25=arg[1]? arg[1][70] : 0;
-  if (res[1]!=0) res[1][70]=a25;
-  a25=arg[1]? arg[1][71] : 0;
-  if (res[1]!=0) res[1][71]=a25;
-  a25=arg[1]? arg[1][72] : 0;
-  if (res[1]!=0) res[1][72]=a25;
-  a25=arg[1]? arg[1][73] : 0;
-  if (res[1]!=0) res[1][73]=a25;
-  a25=arg[1]? arg[1][74] : 0;
-  if (res[1]!=0) res[1][74]=a25;
-  a25=arg[1]? arg[1][75] : 0;
-  if (res[1]!=0) res[1][75]=a25;
-  a25=arg[1]? arg[1][76] : 0;
-  if (res[1]!=0) res[1][76]=a25;
-  a25=arg[1]? arg[1][77] : 0;
-  if (res[1]!=0) res[1][77]=a25;
-  a25=arg[1]? arg[1][78] : 0;
-  if (res[1]!=0) res[1][78]=a25;
-  a25=arg[1]? arg[1][79] : 0;
-  if (res[1]!=0) res[1][79]=a25;
-  a25=arg[1]? arg[1][80] : 0;
-  if (res[1]!=0) res[1][80]=a25;
-  a25=arg[1]? arg[1][81] : 0;
-  if (res[1]!=0) res[1][81]=a25;
-  a25=arg[1]? arg[1][82] : 0;
-  if (res[1]!=0) res[1][82]=a25;
-  a25=arg[1]? arg[1][83] : 0;
-  if (res[1]!=0) res[1][83]=a25;
-  a25=0.;
-  if (res[2]!=0) res[2][0]=a25;
-  a25=arg[1]? arg[1][84] : 0;
-  a26=arg[1]? arg[1][88] : 0;
-  a26=(a26*a01);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][92] : 0;
-  a26=(a26*a07);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][96] : 0;
-  a26=(a26*a13);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][100] : 0;
-  a26=(a26*a19);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][104] : 0;
-  a27=casadi_sq(a01);
-  a26=(a26*a27);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][108] : 0;
-  a28=casadi_sq(a07);
-  a26=(a26*a28);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][112] : 0;
-  a29=casadi_sq(a13);
-  a26=(a26*a29);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][116] : 0;
-  a30=casadi_sq(a19);
-  a26=(a26*a30);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][120] : 0;
-  a03=(a01*a03);
-  a26=(a26*a03);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][124] : 0;
-  a09=(a07*a09);
-  a26=(a26*a09);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][128] : 0;
-  a15=(a13*a15);
-  a26=(a26*a15);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][132] : 0;
-  a21=(a19*a21);
-  a26=(a26*a21);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][136] : 0;
-  a31=sin(a01);
-  a26=(a26*a31);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][140] : 0;
-  a32=sin(a07);
-  a26=(a26*a32);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][144] : 0;
-  a33=sin(a13);
-  a26=(a26*a33);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][148] : 0;
-  a34=sin(a19);
-  a26=(a26*a34);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][152] : 0;
-  a35=cos(a01);
-  a26=(a26*a35);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][156] : 0;
-  a36=cos(a07);
-  a26=(a26*a36);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][160] : 0;
-  a37=cos(a13);
-  a26=(a26*a37);
-  a25=(a25+a26);
-  a26=arg[1]? arg[1][164] : 0;
-  a38=cos(a19);
-  a26=(a26*a38);
-  a25=(a25+a26);
-  if (res[2]!=0) res[2][1]=a25;
-  a26=arg[1]? arg[1][85] : 0;
-  a39=arg[1]? arg[1][89] : 0;
-  a39=(a39*a01);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][93] : 0;
-  a39=(a39*a07);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][97] : 0;
-  a39=(a39*a13);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][101] : 0;
-  a39=(a39*a19);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][105] : 0;
-  a39=(a39*a27);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][109] : 0;
-  a39=(a39*a28);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][113] : 0;
-  a39=(a39*a29);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][117] : 0;
-  a39=(a39*a30);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][121] : 0;
-  a39=(a39*a03);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][125] : 0;
-  a39=(a39*a09);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][129] : 0;
-  a39=(a39*a15);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][133] : 0;
-  a39=(a39*a21);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][137] : 0;
-  a39=(a39*a31);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][141] : 0;
-  a39=(a39*a32);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][145] : 0;
-  a39=(a39*a33);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][149] : 0;
-  a39=(a39*a34);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][153] : 0;
-  a39=(a39*a35);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][157] : 0;
-  a39=(a39*a36);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][161] : 0;
-  a39=(a39*a37);
-  a26=(a26+a39);
-  a39=arg[1]? arg[1][165] : 0;
-  a39=(a39*a38);
-  a26=(a26+a39);
-  if (res[2]!=0) res[2][2]=a26;
-  a39=arg[1]? arg[1][86] : 0;
-  a40=arg[1]? arg[1][90] : 0;
-  a40=(a40*a01);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][94] : 0;
-  a40=(a40*a07);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][98] : 0;
-  a40=(a40*a13);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][102] : 0;
-  a40=(a40*a19);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][106] : 0;
-  a40=(a40*a27);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][110] : 0;
-  a40=(a40*a28);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][114] : 0;
-  a40=(a40*a29);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][118] : 0;
-  a40=(a40*a30);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][122] : 0;
-  a40=(a40*a03);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][126] : 0;
-  a40=(a40*a09);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][130] : 0;
-  a40=(a40*a15);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][134] : 0;
-  a40=(a40*a21);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][138] : 0;
-  a40=(a40*a31);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][142] : 0;
-  a40=(a40*a32);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][146] : 0;
-  a40=(a40*a33);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][150] : 0;
-  a40=(a40*a34);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][154] : 0;
-  a40=(a40*a35);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][158] : 0;
-  a40=(a40*a36);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][162] : 0;
-  a40=(a40*a37);
-  a39=(a39+a40);
-  a40=arg[1]? arg[1][166] : 0;
-  a40=(a40*a38);
-  a39=(a39+a40);
-  if (res[2]!=0) res[2][3]=a39;
-  a40=arg[1]? arg[1][87] : 0;
-  a41=arg[1]? arg[1][91] : 0;
-  a41=(a41*a01);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][95] : 0;
-  a41=(a41*a07);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][99] : 0;
-  a41=(a41*a13);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][103] : 0;
-  a41=(a41*a19);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][107] : 0;
-  a41=(a41*a27);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][111] : 0;
-  a41=(a41*a28);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][115] : 0;
-  a41=(a41*a29);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][119] : 0;
-  a41=(a41*a30);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][123] : 0;
-  a41=(a41*a03);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][127] : 0;
-  a41=(a41*a09);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][131] : 0;
-  a41=(a41*a15);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][135] : 0;
-  a41=(a41*a21);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][139] : 0;
-  a41=(a41*a31);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][143] : 0;
-  a41=(a41*a32);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][147] : 0;
-  a41=(a41*a33);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][151] : 0;
-  a41=(a41*a34);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][155] : 0;
-  a41=(a41*a35);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][159] : 0;
-  a41=(a41*a36);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][163] : 0;
-  a41=(a41*a37);
-  a40=(a40+a41);
-  a41=arg[1]? arg[1][167] : 0;
-  a41=(a41*a38);
-  a40=(a40+a41);
-  if (res[2]!=0) res[2][4]=a40;
-  a02=(a02*a25);
-  if (res[2]!=0) res[2][5]=a02;
-  a08=(a08*a26);
-  if (res[2]!=0) res[2][6]=a08;
-  a14=(a14*a39);
-  if (res[2]!=0) res[2][7]=a14;
-  a20=(a20*a40);
-  if (res[2]!=0) res[2][8]=a20;
-  a04=(a04*a25);
-  if (res[2]!=0) res[2][9]=a04;
-  a10=(a10*a26);
-  if (res[2]!=0) res[2][10]=a10;
-  a16=(a16*a39);
-  if (res[2]!=0) res[2][11]=a16;
-  a22=(a22*a40);
-  if (res[2]!=0) res[2][12]=a22;
-  a05=(a05*a25);
-  if (res[2]!=0) res[2][13]=a05;
-  a11=(a11*a26);
-  if (res[2]!=0) res[2][14]=a11;
-  a17=(a17*a39);
-  if (res[2]!=0) res[2][15]=a17;
-  a23=(a23*a40);
-  if (res[2]!=0) res[2][16]=a23;
-  a06=(a06*a25);
-  a06=(-a06);
-  if (res[2]!=0) res[2][17]=a06;
-  a12=(a12*a26);
-  a12=(-a12);
-  if (res[2]!=0) res[2][18]=a12;
-  a18=(a18*a39);
-  a18=(-a18);
-  if (res[2]!=0) res[2][19]=a18;
-  a24=(a24*a40);
-  a24=(-a24);
-  if (res[2]!=0) res[2][20]=a24;
-  if (res[3]!=0) res[3][0]=a00;
-  if (res[3]!=0) res[3][1]=a01;
-  if (res[3]!=0) res[3][2]=a07;
-  if (res[3]!=0) res[3][3]=a13;
-  if (res[3]!=0) res[3][4]=a19;
-  if (res[3]!=0) res[3][5]=a27;
-  if (res[3]!=0) res[3][6]=a28;
-  if (res[3]!=0) res[3][7]=a29;
-  if (res[3]!=0) res[3][8]=a30;
-  if (res[3]!=0) res[3][9]=a03;
-  if (res[3]!=0) res[3][10]=a09;
-  if (res[3]!=0) res[3][11]=a15;
-  if (res[3]!=0) res[3][12]=a21;
-  if (res[3]!=0) res[3][13]=a31;
-  if (res[3]!=0) res[3][14]=a32;
-  if (res[3]!=0) res[3][15]=a33;
-  if (res[3]!=0) res[3][16]=a34;
-  if (res[3]!=0) res[3][17]=a35;
-  if (res[3]!=0) res[3][18]=a36;
-  if (res[3]!=0) res[3][19]=a37;
-  if (res[3]!=0) res[3][20]=a38;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int cartpole_p_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int cartpole_p_terms_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void cartpole_p_terms_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void cartpole_p_terms_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void cartpole_p_terms_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int cartpole_p_terms_n_in(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_int cartpole_p_terms_n_out(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_real cartpole_p_terms_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* cartpole_p_terms_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* cartpole_p_terms_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "G";
-    case 1: return "W";
-    case 2: return "g";
-    case 3: return "phi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_terms_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_terms_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s2;
-    case 1: return casadi_s6;
-    case 2: return casadi_s1;
-    case 3: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int cartpole_p_terms_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 4;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int cartpole_p_terms_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* cartpole_p_rhs:(x[4],P[21x21],Xi[4x42])->(Pdot[21x21]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -8676,7 +8035,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_rhs_checkout(void) {
@@ -8722,7 +8081,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_p_rhs_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rhs_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -8730,7 +8089,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rhs_sparsity_in(casadi_int i) 
 
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rhs_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -8752,7 +8111,7 @@ CASADI_SYMBOL_EXPORT int cartpole_p_rhs_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* cartpole_control:(x[4],P[21x21],Xi[4x42])->(u) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -10330,7 +9689,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_control_checkout(void) {
@@ -10376,7 +9735,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_control_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_control_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -10406,7 +9765,7 @@ CASADI_SYMBOL_EXPORT int cartpole_control_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* cartpole_value:(x[4],P[21x21])->(V) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
@@ -11760,7 +11119,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_value(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_value_checkout(void) {
@@ -11805,7 +11164,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_value_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_value_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     default: return 0;
   }
 }
@@ -11834,7 +11193,7 @@ CASADI_SYMBOL_EXPORT int cartpole_value_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* cartpole_p_stiffness:(x[4],P[21x21],Xi[4x42])->(rho) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -15522,7 +14881,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_stiffness_checkout(void) {
@@ -15568,7 +14927,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_p_stiffness_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_stiffness_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -15598,7 +14957,7 @@ CASADI_SYMBOL_EXPORT int cartpole_p_stiffness_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* cartpole_p_rk4:(x[4],P[21x21],Xi[4x42],dt)->(P_next[21x21]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
   casadi_int i, j;
   casadi_real **res1=res+1, *rr, w0, *w1=w+448, w2, w3, *w4=w+889, *w6=w+893, w7, *w8=w+1334, *w9=w+1775;
@@ -15622,7 +14981,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=wr1;
   arg1[2]=wr5;
   res1[0]=w6;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #8: @7 = 2 */
   w7 = 2.;
   /* #9: @7 = (@2/@7) */
@@ -15636,7 +14995,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w8;
   arg1[2]=wr5;
   res1[0]=w9;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #13: @8 = (2.*@9) */
   for (i=0, rr=w8, cs=w9; i<441; ++i) *rr++ = (2.* *cs++ );
   /* #14: @6 = (@6+@8) */
@@ -15654,7 +15013,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w9;
   arg1[2]=wr5;
   res1[0]=w8;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #20: @9 = (2.*@8) */
   for (i=0, rr=w9, cs=w8; i<441; ++i) *rr++ = (2.* *cs++ );
   /* #21: @6 = (@6+@9) */
@@ -15668,7 +15027,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w8;
   arg1[2]=wr5;
   res1[0]=w9;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #25: @6 = (@6+@9) */
   for (i=0, rr=w6, cs=w9; i<441; ++i) (*rr++) += (*cs++);
   /* #26: @6 = (@3*@6) */
@@ -15687,7 +15046,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_p_rk4_checkout(void) {
@@ -15734,7 +15093,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_p_rk4_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rk4_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -15743,7 +15102,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rk4_sparsity_in(casadi_int i) 
 
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_p_rk4_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -15765,7 +15124,7 @@ CASADI_SYMBOL_EXPORT int cartpole_p_rk4_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* cartpole_sol_update:(x[4],P[21x21],Xi[4x42],dt)->(P_next[21x21],u,V,rho) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
   casadi_real **res1=res+4, *w0=w+2388, *w1=w+2392, w3, w4, *w5=w+2833;
   const casadi_real **arg1=arg+4, *wr1, *wr2;
@@ -15787,7 +15146,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w4);
   res1[0]=w5;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #7: @4 = 2 */
   w4 = 2.;
   /* #8: @3 = (@3/@4) */
@@ -15798,7 +15157,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w3);
   res1[0]=w1;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #10: output[0][0] = @1 */
   casadi_copy(w1, 441, res[0]);
   /* #11: @3 = cartpole_control(@0, @1, @2) */
@@ -15806,14 +15165,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
   /* #12: output[1][0] = @3 */
   if (res[1]) res[1][0] = w3;
   /* #13: @3 = cartpole_value(@0, @1) */
   arg1[0]=w0;
   arg1[1]=w1;
   res1[0]=(&w3);
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
   /* #14: output[2][0] = @3 */
   if (res[2]) res[2][0] = w3;
   /* #15: @3 = cartpole_p_stiffness(@0, @1, @2) */
@@ -15821,14 +15180,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #16: output[3][0] = @3 */
   if (res[3]) res[3][0] = w3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cartpole_sol_update_checkout(void) {
@@ -15878,7 +15237,7 @@ CASADI_SYMBOL_EXPORT const char* cartpole_sol_update_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_sol_update_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -15887,7 +15246,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* cartpole_sol_update_sparsity_in(casadi_in
 
 CASADI_SYMBOL_EXPORT const casadi_int* cartpole_sol_update_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     case 1: return casadi_s3;
     case 2: return casadi_s3;
     case 3: return casadi_s3;

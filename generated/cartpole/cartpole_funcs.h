@@ -89,24 +89,6 @@ int cartpole_model_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define cartpole_model_SZ_RES 1
 #define cartpole_model_SZ_IW 0
 #define cartpole_model_SZ_W 0
-int cartpole_p_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int cartpole_p_terms_checkout(void);
-void cartpole_p_terms_release(int mem);
-void cartpole_p_terms_incref(void);
-void cartpole_p_terms_decref(void);
-casadi_int cartpole_p_terms_n_in(void);
-casadi_int cartpole_p_terms_n_out(void);
-casadi_real cartpole_p_terms_default_in(casadi_int i);
-const char* cartpole_p_terms_name_in(casadi_int i);
-const char* cartpole_p_terms_name_out(casadi_int i);
-const casadi_int* cartpole_p_terms_sparsity_in(casadi_int i);
-const casadi_int* cartpole_p_terms_sparsity_out(casadi_int i);
-int cartpole_p_terms_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int cartpole_p_terms_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define cartpole_p_terms_SZ_ARG 2
-#define cartpole_p_terms_SZ_RES 4
-#define cartpole_p_terms_SZ_IW 0
-#define cartpole_p_terms_SZ_W 0
 int cartpole_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cartpole_p_rhs_checkout(void);
 void cartpole_p_rhs_release(int mem);

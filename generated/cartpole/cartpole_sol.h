@@ -13,9 +13,8 @@
  *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104774 reals, 17 pointers, 14 longs, 53 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838784 bytes with double on LP64 (x86-64, aarch64),
- *                 419688 with float.
+ *   memory: sizeof(cartpole_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with CARTPOLE_ND * (CARTPOLE_NK + CARTPOLE_NX) reals
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -134,7 +133,7 @@ int cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const 
 
 /* One control update's P step with the current model s->Xi, as the CasADi cartpole_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int cartpole_sol_p_update(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* P, cartpole_real dt, long nsub,
                      cartpole_real* Pn, cartpole_real* u, cartpole_real* V, cartpole_real* rho);

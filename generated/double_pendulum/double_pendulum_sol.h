@@ -13,9 +13,8 @@
  *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO)
  *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1610
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 165638 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(double_pendulum_sol_state) = 1325584 bytes with double on LP64 (x86-64, aarch64),
- *                 663032 with float.
+ *   memory: sizeof(double_pendulum_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with DOUBLE_PENDULUM_ND * (DOUBLE_PENDULUM_NK + DOUBLE_PENDULUM_NX) reals
  *
  * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -134,7 +133,7 @@ int double_pendulum_sol_step_xdot(double_pendulum_sol_state* s, const double_pen
 
 /* One control update's P step with the current model s->Xi, as the CasADi double_pendulum_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int double_pendulum_sol_p_update(double_pendulum_sol_state* s, const double_pendulum_real* x, const double_pendulum_real* P, double_pendulum_real dt, long nsub,
                      double_pendulum_real* Pn, double_pendulum_real* u, double_pendulum_real* V, double_pendulum_real* rho);

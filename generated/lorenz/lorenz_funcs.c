@@ -32,7 +32,6 @@ extern "C" {
 #define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
-#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -50,7 +49,6 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
-#define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_sq CASADI_PREFIX(sq)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
@@ -118,8 +116,7 @@ static const casadi_int casadi_s2[21] =
 static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {26, 1, 1};
 static const casadi_int casadi_s5[3] = {3, 26, 1};
-static const casadi_int casadi_s6[3] = {3, 13, 1};
-static const casadi_int casadi_s7[3] = {13, 13, 1};
+static const casadi_int casadi_s6[3] = {13, 13, 1};
 
 static const casadi_real casadi_zeros[169] = 
   {0.};
@@ -826,370 +823,8 @@ CASADI_SYMBOL_EXPORT int lorenz_model_work_bytes(casadi_int *sz_arg, casadi_int*
   return 0;
 }
 
-/* lorenz_p_terms:(x[3],Xi[3x26])->(G[13x3,15nz],W[3x13],g[13],phi[13]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
-  a00=1.;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[0]? arg[0][0] : 0;
-  a02=(2.*a01);
-  if (res[0]!=0) res[0][1]=a02;
-  a03=casadi_sq(a01);
-  a04=(2.*a01);
-  a04=(a01*a04);
-  a04=(a03+a04);
-  if (res[0]!=0) res[0][2]=a04;
-  a05=arg[0]? arg[0][1] : 0;
-  if (res[0]!=0) res[0][3]=a05;
-  a06=arg[0]? arg[0][2] : 0;
-  if (res[0]!=0) res[0][4]=a06;
-  if (res[0]!=0) res[0][5]=a00;
-  a07=(2.*a05);
-  if (res[0]!=0) res[0][6]=a07;
-  a08=casadi_sq(a05);
-  a09=(2.*a05);
-  a09=(a05*a09);
-  a09=(a08+a09);
-  if (res[0]!=0) res[0][7]=a09;
-  if (res[0]!=0) res[0][8]=a01;
-  if (res[0]!=0) res[0][9]=a06;
-  if (res[0]!=0) res[0][10]=a00;
-  a10=(2.*a06);
-  if (res[0]!=0) res[0][11]=a10;
-  a11=casadi_sq(a06);
-  a12=(2.*a06);
-  a12=(a06*a12);
-  a12=(a11+a12);
-  if (res[0]!=0) res[0][12]=a12;
-  if (res[0]!=0) res[0][13]=a01;
-  if (res[0]!=0) res[0][14]=a05;
-  a13=arg[1]? arg[1][0] : 0;
-  if (res[1]!=0) res[1][0]=a13;
-  a13=arg[1]? arg[1][1] : 0;
-  if (res[1]!=0) res[1][1]=a13;
-  a13=arg[1]? arg[1][2] : 0;
-  if (res[1]!=0) res[1][2]=a13;
-  a13=arg[1]? arg[1][3] : 0;
-  if (res[1]!=0) res[1][3]=a13;
-  a13=arg[1]? arg[1][4] : 0;
-  if (res[1]!=0) res[1][4]=a13;
-  a13=arg[1]? arg[1][5] : 0;
-  if (res[1]!=0) res[1][5]=a13;
-  a13=arg[1]? arg[1][6] : 0;
-  if (res[1]!=0) res[1][6]=a13;
-  a13=arg[1]? arg[1][7] : 0;
-  if (res[1]!=0) res[1][7]=a13;
-  a13=arg[1]? arg[1][8] : 0;
-  if (res[1]!=0) res[1][8]=a13;
-  a13=arg[1]? arg[1][9] : 0;
-  if (res[1]!=0) res[1][9]=a13;
-  a13=arg[1]? arg[1][10] : 0;
-  if (res[1]!=0) res[1][10]=a13;
-  a13=arg[1]? arg[1][11] : 0;
-  if (res[1]!=0) res[1][11]=a13;
-  a13=arg[1]? arg[1][12] : 0;
-  if (res[1]!=0) res[1][12]=a13;
-  a13=arg[1]? arg[1][13] : 0;
-  if (res[1]!=0) res[1][13]=a13;
-  a13=arg[1]? arg[1][14] : 0;
-  if (res[1]!=0) res[1][14]=a13;
-  a13=arg[1]? arg[1][15] : 0;
-  if (res[1]!=0) res[1][15]=a13;
-  a13=arg[1]? arg[1][16] : 0;
-  if (res[1]!=0) res[1][16]=a13;
-  a13=arg[1]? arg[1][17] : 0;
-  if (res[1]!=0) res[1][17]=a13;
-  a13=arg[1]? arg[1][18] : 0;
-  if (res[1]!=0) res[1][18]=a13;
-  a13=arg[1]? arg[1][19] : 0;
-  if (res[1]!=0) res[1][19]=a13;
-  a13=arg[1]? arg[1][20] : 0;
-  if (res[1]!=0) res[1][20]=a13;
-  a13=arg[1]? arg[1][21] : 0;
-  if (res[1]!=0) res[1][21]=a13;
-  a13=arg[1]? arg[1][22] : 0;
-  if (res[1]!=0) res[1][22]=a13;
-  a13=arg[1]? arg[1][23] : 0;
-  if (res[1]!=0) res[1][23]=a13;
-  a13=arg[1]? arg[1][24] : 0;
-  if (res[1]!=0) res[1][24]=a13;
-  a13=arg[1]? arg[1][25] : 0;
-  if (res[1]!=0) res[1][25]=a13;
-  a13=arg[1]? arg[1][26] : 0;
-  if (res[1]!=0) res[1][26]=a13;
-  a13=arg[1]? arg[1][27] : 0;
-  if (res[1]!=0) res[1][27]=a13;
-  a13=arg[1]? arg[1][28] : 0;
-  if (res[1]!=0) res[1][28]=a13;
-  a13=arg[1]? arg[1][29] : 0;
-  if (res[1]!=0) res[1][29]=a13;
-  a13=arg[1]? arg[1][30] : 0;
-  if (res[1]!=0) res[1][30]=a13;
-  a13=arg[1]? arg[1][31] : 0;
-  if (res[1]!=0) res[1][31]=a13;
-  a13=arg[1]? arg[1][32] : 0;
-  if (res[1]!=0) res[1][32]=a13;
-  a13=arg[1]? arg[1][33] : 0;
-  if (res[1]!=0) res[1][33]=a13;
-  a13=arg[1]? arg[1][34] : 0;
-  if (res[1]!=0) res[1][34]=a13;
-  a13=arg[1]? arg[1][35] : 0;
-  if (res[1]!=0) res[1][35]=a13;
-  a13=arg[1]? arg[1][36] : 0;
-  if (res[1]!=0) res[1][36]=a13;
-  a13=arg[1]? arg[1][37] : 0;
-  if (res[1]!=0) res[1][37]=a13;
-  a13=arg[1]? arg[1][38] : 0;
-  if (res[1]!=0) res[1][38]=a13;
-  a13=0.;
-  if (res[2]!=0) res[2][0]=a13;
-  a13=arg[1]? arg[1][39] : 0;
-  a14=arg[1]? arg[1][42] : 0;
-  a14=(a14*a01);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][45] : 0;
-  a14=(a14*a05);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][48] : 0;
-  a14=(a14*a06);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][51] : 0;
-  a15=casadi_sq(a01);
-  a14=(a14*a15);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][54] : 0;
-  a16=casadi_sq(a05);
-  a14=(a14*a16);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][57] : 0;
-  a17=casadi_sq(a06);
-  a14=(a14*a17);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][60] : 0;
-  a03=(a01*a03);
-  a14=(a14*a03);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][63] : 0;
-  a08=(a05*a08);
-  a14=(a14*a08);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][66] : 0;
-  a11=(a06*a11);
-  a14=(a14*a11);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][69] : 0;
-  a18=(a01*a05);
-  a14=(a14*a18);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][72] : 0;
-  a19=(a01*a06);
-  a14=(a14*a19);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][75] : 0;
-  a20=(a05*a06);
-  a14=(a14*a20);
-  a13=(a13+a14);
-  if (res[2]!=0) res[2][1]=a13;
-  a14=arg[1]? arg[1][40] : 0;
-  a21=arg[1]? arg[1][43] : 0;
-  a21=(a21*a01);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][46] : 0;
-  a21=(a21*a05);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][49] : 0;
-  a21=(a21*a06);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][52] : 0;
-  a21=(a21*a15);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][55] : 0;
-  a21=(a21*a16);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][58] : 0;
-  a21=(a21*a17);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][61] : 0;
-  a21=(a21*a03);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][64] : 0;
-  a21=(a21*a08);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][67] : 0;
-  a21=(a21*a11);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][70] : 0;
-  a21=(a21*a18);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][73] : 0;
-  a21=(a21*a19);
-  a14=(a14+a21);
-  a21=arg[1]? arg[1][76] : 0;
-  a21=(a21*a20);
-  a14=(a14+a21);
-  if (res[2]!=0) res[2][2]=a14;
-  a21=arg[1]? arg[1][41] : 0;
-  a22=arg[1]? arg[1][44] : 0;
-  a22=(a22*a01);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][47] : 0;
-  a22=(a22*a05);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][50] : 0;
-  a22=(a22*a06);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][53] : 0;
-  a22=(a22*a15);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][56] : 0;
-  a22=(a22*a16);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][59] : 0;
-  a22=(a22*a17);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][62] : 0;
-  a22=(a22*a03);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][65] : 0;
-  a22=(a22*a08);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][68] : 0;
-  a22=(a22*a11);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][71] : 0;
-  a22=(a22*a18);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][74] : 0;
-  a22=(a22*a19);
-  a21=(a21+a22);
-  a22=arg[1]? arg[1][77] : 0;
-  a22=(a22*a20);
-  a21=(a21+a22);
-  if (res[2]!=0) res[2][3]=a21;
-  a02=(a02*a13);
-  if (res[2]!=0) res[2][4]=a02;
-  a07=(a07*a14);
-  if (res[2]!=0) res[2][5]=a07;
-  a10=(a10*a21);
-  if (res[2]!=0) res[2][6]=a10;
-  a04=(a04*a13);
-  if (res[2]!=0) res[2][7]=a04;
-  a09=(a09*a14);
-  if (res[2]!=0) res[2][8]=a09;
-  a12=(a12*a21);
-  if (res[2]!=0) res[2][9]=a12;
-  a12=(a05*a13);
-  a09=(a01*a14);
-  a12=(a12+a09);
-  if (res[2]!=0) res[2][10]=a12;
-  a13=(a06*a13);
-  a12=(a01*a21);
-  a13=(a13+a12);
-  if (res[2]!=0) res[2][11]=a13;
-  a14=(a06*a14);
-  a21=(a05*a21);
-  a14=(a14+a21);
-  if (res[2]!=0) res[2][12]=a14;
-  if (res[3]!=0) res[3][0]=a00;
-  if (res[3]!=0) res[3][1]=a01;
-  if (res[3]!=0) res[3][2]=a05;
-  if (res[3]!=0) res[3][3]=a06;
-  if (res[3]!=0) res[3][4]=a15;
-  if (res[3]!=0) res[3][5]=a16;
-  if (res[3]!=0) res[3][6]=a17;
-  if (res[3]!=0) res[3][7]=a03;
-  if (res[3]!=0) res[3][8]=a08;
-  if (res[3]!=0) res[3][9]=a11;
-  if (res[3]!=0) res[3][10]=a18;
-  if (res[3]!=0) res[3][11]=a19;
-  if (res[3]!=0) res[3][12]=a20;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int lorenz_p_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int lorenz_p_terms_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void lorenz_p_terms_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void lorenz_p_terms_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void lorenz_p_terms_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int lorenz_p_terms_n_in(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_int lorenz_p_terms_n_out(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_real lorenz_p_terms_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* lorenz_p_terms_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* lorenz_p_terms_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "G";
-    case 1: return "W";
-    case 2: return "g";
-    case 3: return "phi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_terms_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_terms_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s2;
-    case 1: return casadi_s6;
-    case 2: return casadi_s1;
-    case 3: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int lorenz_p_terms_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 4;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int lorenz_p_terms_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* lorenz_p_rhs:(x[3],P[13x13],Xi[3x26])->(Pdot[13x13]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -3581,7 +3216,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_rhs_checkout(void) {
@@ -3627,7 +3262,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_p_rhs_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rhs_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -3635,7 +3270,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rhs_sparsity_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rhs_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -3657,7 +3292,7 @@ CASADI_SYMBOL_EXPORT int lorenz_p_rhs_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* lorenz_control:(x[3],P[13x13],Xi[3x26])->(u) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
@@ -4287,7 +3922,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_control_checkout(void) {
@@ -4333,7 +3968,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_control_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_control_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -4363,7 +3998,7 @@ CASADI_SYMBOL_EXPORT int lorenz_control_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* lorenz_value:(x[3],P[13x13])->(V) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14;
@@ -4892,7 +4527,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_value(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_value_checkout(void) {
@@ -4937,7 +4572,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_value_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_value_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     default: return 0;
   }
 }
@@ -4966,7 +4601,7 @@ CASADI_SYMBOL_EXPORT int lorenz_value_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* lorenz_p_stiffness:(x[3],P[13x13],Xi[3x26])->(rho) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -6460,7 +6095,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_stiffness_checkout(void) {
@@ -6506,7 +6141,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_p_stiffness_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_stiffness_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -6536,7 +6171,7 @@ CASADI_SYMBOL_EXPORT int lorenz_p_stiffness_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* lorenz_p_rk4:(x[3],P[13x13],Xi[3x26],dt)->(P_next[13x13]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
   casadi_int i, j;
   casadi_real **res1=res+1, *rr, w0, *w1=w+197, w2, w3, *w4=w+366, *w6=w+369, w7, *w8=w+538, *w9=w+707;
@@ -6560,7 +6195,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=wr1;
   arg1[2]=wr5;
   res1[0]=w6;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #8: @7 = 2 */
   w7 = 2.;
   /* #9: @7 = (@2/@7) */
@@ -6574,7 +6209,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w8;
   arg1[2]=wr5;
   res1[0]=w9;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #13: @8 = (2.*@9) */
   for (i=0, rr=w8, cs=w9; i<169; ++i) *rr++ = (2.* *cs++ );
   /* #14: @6 = (@6+@8) */
@@ -6592,7 +6227,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w9;
   arg1[2]=wr5;
   res1[0]=w8;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #20: @9 = (2.*@8) */
   for (i=0, rr=w9, cs=w8; i<169; ++i) *rr++ = (2.* *cs++ );
   /* #21: @6 = (@6+@9) */
@@ -6606,7 +6241,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   arg1[1]=w8;
   arg1[2]=wr5;
   res1[0]=w9;
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f4(arg1, res1, iw, w, 0)) return 1;
   /* #25: @6 = (@6+@9) */
   for (i=0, rr=w6, cs=w9; i<169; ++i) (*rr++) += (*cs++);
   /* #26: @6 = (@3*@6) */
@@ -6625,7 +6260,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_p_rk4_checkout(void) {
@@ -6672,7 +6307,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_p_rk4_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rk4_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -6681,7 +6316,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rk4_sparsity_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_p_rk4_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -6703,7 +6338,7 @@ CASADI_SYMBOL_EXPORT int lorenz_p_rk4_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* lorenz_sol_update:(x[3],P[13x13],Xi[3x26],dt)->(P_next[13x13],u,V,rho) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
   casadi_real **res1=res+4, *w0=w+958, *w1=w+961, w3, w4, *w5=w+1130;
   const casadi_real **arg1=arg+4, *wr1, *wr2;
@@ -6725,7 +6360,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w4);
   res1[0]=w5;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #7: @4 = 2 */
   w4 = 2.;
   /* #8: @3 = (@3/@4) */
@@ -6736,7 +6371,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w3);
   res1[0]=w1;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #10: output[0][0] = @1 */
   casadi_copy(w1, 169, res[0]);
   /* #11: @3 = lorenz_control(@0, @1, @2) */
@@ -6744,14 +6379,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
   /* #12: output[1][0] = @3 */
   if (res[1]) res[1][0] = w3;
   /* #13: @3 = lorenz_value(@0, @1) */
   arg1[0]=w0;
   arg1[1]=w1;
   res1[0]=(&w3);
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
   /* #14: output[2][0] = @3 */
   if (res[2]) res[2][0] = w3;
   /* #15: @3 = lorenz_p_stiffness(@0, @1, @2) */
@@ -6759,14 +6394,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #16: output[3][0] = @3 */
   if (res[3]) res[3][0] = w3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int lorenz_sol_update_checkout(void) {
@@ -6816,7 +6451,7 @@ CASADI_SYMBOL_EXPORT const char* lorenz_sol_update_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_sol_update_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -6825,7 +6460,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* lorenz_sol_update_sparsity_in(casadi_int 
 
 CASADI_SYMBOL_EXPORT const casadi_int* lorenz_sol_update_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     case 1: return casadi_s3;
     case 2: return casadi_s3;
     case 3: return casadi_s3;

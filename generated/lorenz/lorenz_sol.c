@@ -43,7 +43,6 @@ typedef lorenz_sol_state state;
 #define WARM_ON 0
 #define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
-#define P_STEP_LOOPS 0 /* 1: the P step as loops below; 0: the CasADi sol_update / p_rk4 */
 
 static const real X_REF[NX] = {
   -8.48528137423857, -8.48528137423857, 27.0};
@@ -160,13 +159,11 @@ static int call_control_value(state* s, const real* x, const real* P, real* u, r
   return rc | lorenz_value(s->arg, s->res, s->iw, s->w, 0);
 }
 
-#if !P_STEP_LOOPS
 static int call_update(state* s, const real* x, const real* P, real dt, real* Pn, real* u, real* V, real* rho) {
   s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->arg[3] = &dt;
   s->res[0] = Pn; s->res[1] = u; s->res[2] = V; s->res[3] = rho;
   return lorenz_sol_update(s->arg, s->res, s->iw, s->w, 0);
 }
-#endif
 
 static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
   s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->res[0] = rho;
@@ -174,7 +171,6 @@ static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
 }
 
 /* P_out after nsub RK4 steps of dt/nsub from P (through the ping-pong buffers Pa, Pb). */
-#if !P_STEP_LOOPS
 static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_out) {
   long i;
   int rc = 0;
@@ -190,239 +186,7 @@ static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_
   *P_out = (real*)Pin;
   return rc;
 }
-#endif
 
-#if P_STEP_LOOPS
-/* --- the P step as loops (problem.SOLProblem.rhs_terms): per stage, for symmetric P,
- *   Pdot = Qbar + X + X' - gamma P - (P g) R^-1 (P g)',  X = (P G) W,
- * with G = dPhi/dx (its sparsity baked in below), W = Xi[:, :p] (its zeros skipped at run time) and
- * g_j = G W_j Phi computed once per update.  Work matrices have LD >= p rows (zero padding), so the
- * column loops have a fixed length the compiler vectorises.  Only the upper triangle of Pdot is
- * formed and mirrored: the P-ODE keeps P symmetric, and RK4 of a symmetric P stays exactly symmetric. */
-#define LD 16
-static const real QBAR_LD[LD * NP] = {
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 160.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 160.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 12.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0,
-  0.0, 0.0, 0.0, 0.0}; /* Qbar, LD-padded columns */
-static const real RINV[NU] = {
-  1.0};
-static const real R_DIAG[NU] = {
-  1.0};
-#define GAMMA 0.1
-
-/* Y = P G (G's nonzeros Gz in CasADi's column-compressed order) */
-static void pw_PG(const real* restrict P, const real* restrict Gz, real* restrict Y) {
-  int i;
-  for (i = 0; i < LD; ++i) Y[i + LD * 0] = P[i + LD * 1] * Gz[0];
-  for (i = 0; i < LD; ++i) Y[i + LD * 0] += P[i + LD * 4] * Gz[1];
-  for (i = 0; i < LD; ++i) Y[i + LD * 0] += P[i + LD * 7] * Gz[2];
-  for (i = 0; i < LD; ++i) Y[i + LD * 0] += P[i + LD * 10] * Gz[3];
-  for (i = 0; i < LD; ++i) Y[i + LD * 0] += P[i + LD * 11] * Gz[4];
-  for (i = 0; i < LD; ++i) Y[i + LD * 1] = P[i + LD * 2] * Gz[5];
-  for (i = 0; i < LD; ++i) Y[i + LD * 1] += P[i + LD * 5] * Gz[6];
-  for (i = 0; i < LD; ++i) Y[i + LD * 1] += P[i + LD * 8] * Gz[7];
-  for (i = 0; i < LD; ++i) Y[i + LD * 1] += P[i + LD * 10] * Gz[8];
-  for (i = 0; i < LD; ++i) Y[i + LD * 1] += P[i + LD * 12] * Gz[9];
-  for (i = 0; i < LD; ++i) Y[i + LD * 2] = P[i + LD * 3] * Gz[10];
-  for (i = 0; i < LD; ++i) Y[i + LD * 2] += P[i + LD * 6] * Gz[11];
-  for (i = 0; i < LD; ++i) Y[i + LD * 2] += P[i + LD * 9] * Gz[12];
-  for (i = 0; i < LD; ++i) Y[i + LD * 2] += P[i + LD * 11] * Gz[13];
-  for (i = 0; i < LD; ++i) Y[i + LD * 2] += P[i + LD * 12] * Gz[14];
-}
-
-/* A = G W, rows of G times W (for the stiffness bound) */
-static void pw_GW(const real* restrict Gz, const real* restrict Xi, real* restrict A) {
-  int i, j;
-  for (j = 0; j < NP; ++j) for (i = 0; i < LD; ++i) A[i + LD * j] = 0;
-  (void)i;
-  for (j = 0; j < NP; ++j) A[1 + LD * j] += Gz[0] * Xi[0 + NX * j];
-  for (j = 0; j < NP; ++j) A[4 + LD * j] += Gz[1] * Xi[0 + NX * j];
-  for (j = 0; j < NP; ++j) A[7 + LD * j] += Gz[2] * Xi[0 + NX * j];
-  for (j = 0; j < NP; ++j) A[10 + LD * j] += Gz[3] * Xi[0 + NX * j];
-  for (j = 0; j < NP; ++j) A[11 + LD * j] += Gz[4] * Xi[0 + NX * j];
-  for (j = 0; j < NP; ++j) A[2 + LD * j] += Gz[5] * Xi[1 + NX * j];
-  for (j = 0; j < NP; ++j) A[5 + LD * j] += Gz[6] * Xi[1 + NX * j];
-  for (j = 0; j < NP; ++j) A[8 + LD * j] += Gz[7] * Xi[1 + NX * j];
-  for (j = 0; j < NP; ++j) A[10 + LD * j] += Gz[8] * Xi[1 + NX * j];
-  for (j = 0; j < NP; ++j) A[12 + LD * j] += Gz[9] * Xi[1 + NX * j];
-  for (j = 0; j < NP; ++j) A[3 + LD * j] += Gz[10] * Xi[2 + NX * j];
-  for (j = 0; j < NP; ++j) A[6 + LD * j] += Gz[11] * Xi[2 + NX * j];
-  for (j = 0; j < NP; ++j) A[9 + LD * j] += Gz[12] * Xi[2 + NX * j];
-  for (j = 0; j < NP; ++j) A[11 + LD * j] += Gz[13] * Xi[2 + NX * j];
-  for (j = 0; j < NP; ++j) A[12 + LD * j] += Gz[14] * Xi[2 + NX * j];
-}
-
-/* One RK4 stage at Pin: K = Pdot(Pin), and with it (fused, column by column)
- *   stage 1: Acc = K,       Snext = Pc + h/2 K     stage 2: Acc += 2K, Snext = Pc + h/2 K
- *   stage 3: Acc += 2K,     Snext = Pc + h K       stage 4: Pc += h/6 (Acc + K)
- * K_ij = Qbar_ij + (X_ij + X_ji) - gamma P_ij - sum_l (Pg_il Pg_jl) / r_l is formed in an order that is
- * symmetric in (i, j), so K, the stages and P stay exactly symmetric without a mirror pass.
- * Padding rows (and X's padding columns) are 0 and stay 0. */
-static void pw_stage(state* s, const real* restrict Pin, int stage, real h, real* Pc, real* restrict Acc,
-                     real* restrict Snext) { /* Pc: not restrict, it is Pin in stage 0 */
-  int i, j, k, l;
-  real* restrict Y = s->pw_Y;
-  real* restrict X = s->pw_X;
-  real* restrict Pg = s->pw_Pg;
-  const real* restrict g = s->pw_g;
-  const real* restrict W = s->Xi; /* W = Xi[:, :p], W[k, j] = Xi[k + NX j] */
-  real hs = stage == 2 ? h : h / 2, h6 = h / 6; /* the stage-3 slope steps a whole h */
-  pw_PG(Pin, s->pw_Gz, Y);
-  for (j = 0; j < NP; ++j) { /* X = Y W, skipping W's zeros (a sparse model costs less) */
-    real acc[LD]; /* a local accumulator: provably unaliased, so the i loop vectorises */
-    for (i = 0; i < LD; ++i) acc[i] = 0;
-    for (k = 0; k < NX; ++k) {
-      real w = W[k + NX * j];
-      if (w == 0) continue;
-      for (i = 0; i < LD; ++i) acc[i] += Y[i + LD * k] * w;
-    }
-    for (i = 0; i < LD; ++i) X[i + LD * j] = acc[i];
-  }
-  for (l = 0; l < NU; ++l) { /* Pg = P g */
-    real acc[LD];
-    for (i = 0; i < LD; ++i) acc[i] = 0;
-    for (k = 0; k < NP; ++k) {
-      real a = g[k + LD * l];
-      for (i = 0; i < LD; ++i) acc[i] += Pin[i + LD * k] * a;
-    }
-    for (i = 0; i < LD; ++i) Pg[i + LD * l] = acc[i];
-  }
-  for (j = 0; j < NP; ++j) {
-    real Kj[LD], Xr[LD];
-    const real* restrict Xj = X + LD * j;
-    const real* restrict Pj = Pin + LD * j;
-    const real* restrict Qj = QBAR_LD + LD * j;
-    for (i = 0; i < LD; ++i) Xr[i] = X[j + LD * i]; /* row j of X: (X')[:, j] */
-    for (i = 0; i < LD; ++i) Kj[i] = Qj[i] + (Xj[i] + Xr[i]) - (real)GAMMA * Pj[i];
-    for (l = 0; l < NU; ++l) {
-      const real* restrict Pgl = Pg + LD * l;
-      real c = Pg[j + LD * l], ri = RINV[l];
-      for (i = 0; i < LD; ++i) Kj[i] -= (Pgl[i] * c) * ri;
-    }
-    {
-      real* Pcj = Pc + LD * j;
-      real* restrict Aj = Acc + LD * j;
-      real* restrict Sj = Snext + LD * j;
-      if (stage == 0) {
-        for (i = 0; i < LD; ++i) { Aj[i] = Kj[i]; Sj[i] = Pcj[i] + hs * Kj[i]; }
-      } else if (stage < 3) {
-        for (i = 0; i < LD; ++i) { Aj[i] += 2 * Kj[i]; Sj[i] = Pcj[i] + hs * Kj[i]; }
-      } else {
-        for (i = 0; i < LD; ++i) Pcj[i] += h6 * (Aj[i] + Kj[i]);
-      }
-    }
-  }
-}
-
-int lorenz_sol_p_update(state* s, const real* x, const real* P, real dt, long nsub, real* Pn, real* u, real* V,
-                     real* rho) {
-  long sub;
-  int i, j, k, l;
-  real h = dt / (real)nsub;
-  real* restrict Pc = s->pw_P;
-  real* restrict S1 = s->pw_S;
-  real* restrict S2 = s->pw_K;
-  real* restrict Acc = s->pw_acc;
-  /* the per-update terms: G (nonzeros), g, Phi from CasADi */
-  s->arg[0] = x; s->arg[1] = s->Xi;
-  s->res[0] = s->pw_Gz; s->res[1] = 0; s->res[2] = s->pw_gd; s->res[3] = s->pw_phi;
-  if (lorenz_p_terms(s->arg, s->res, s->iw, s->w, 0)) return 1;
-  for (l = 0; l < NU; ++l) for (i = 0; i < LD; ++i) s->pw_g[i + LD * l] = i < NP ? s->pw_gd[i + NP * l] : 0;
-  for (k = 0; k < LD * LD; ++k) s->pw_X[k] = 0; /* X's padding columns */
-  for (j = 0; j < NP; ++j) { /* P's upper triangle, mirrored, padded */
-    for (i = 0; i <= j; ++i) Pc[i + LD * j] = Pc[j + LD * i] = P[i + NP * j];
-    for (i = NP; i < LD; ++i) Pc[i + LD * j] = 0;
-  }
-  for (sub = 0; sub < nsub; ++sub) {
-    pw_stage(s, Pc, 0, h, Pc, Acc, S1);
-    pw_stage(s, S1, 1, h, Pc, Acc, S2);
-    pw_stage(s, S2, 2, h, Pc, Acc, S1);
-    pw_stage(s, S1, 3, h, Pc, Acc, S2);
-  }
-  for (j = 0; j < NP; ++j) for (i = 0; i < NP; ++i) Pn[i + NP * j] = Pc[i + LD * j];
-  {
-    real Pphi[LD], Pg[LD * NU], rows[LD], acc, big = 0;
-    /* u = -g' P Phi / r, V = Phi' P Phi, at Pn */
-    for (i = 0; i < LD; ++i) Pphi[i] = 0;
-    for (k = 0; k < NP; ++k) for (i = 0; i < LD; ++i) Pphi[i] += Pc[i + LD * k] * s->pw_phi[k];
-    for (l = 0; l < NU; ++l) {
-      acc = 0;
-      for (i = 0; i < NP; ++i) acc += s->pw_g[i + LD * l] * Pphi[i];
-      u[l] = -acc / R_DIAG[l];
-    }
-    acc = 0;
-    for (i = 0; i < NP; ++i) acc += s->pw_phi[i] * Pphi[i];
-    *V = acc;
-    /* rho = 2 max_i sum_j |A_c,ij|, A_c = G W - g R^-1 (Pn g)' - gamma/2 I (column by column) */
-    for (l = 0; l < NU; ++l) {
-      for (i = 0; i < LD; ++i) Pg[i + LD * l] = 0;
-      for (k = 0; k < NP; ++k) for (i = 0; i < LD; ++i) Pg[i + LD * l] += Pc[i + LD * k] * s->pw_g[k + LD * l];
-    }
-    pw_GW(s->pw_Gz, s->Xi, S1);
-    for (i = 0; i < LD; ++i) rows[i] = 0;
-    for (j = 0; j < NP; ++j) {
-      for (i = 0; i < LD; ++i) {
-        real a = S1[i + LD * j];
-        for (l = 0; l < NU; ++l) a -= s->pw_g[i + LD * l] * (RINV[l] * Pg[j + LD * l]);
-        if (i == j) a -= (real)GAMMA / 2;
-        rows[i] += fabs(a);
-      }
-    }
-    for (i = 0; i < NP; ++i) if (!(rows[i] <= big)) big = rows[i]; /* a NaN row propagates */
-    *rho = 2 * big;
-  }
-  return 0;
-}
-#else
 int lorenz_sol_p_update(state* s, const real* x, const real* P, real dt, long nsub, real* Pn, real* u, real* V,
                      real* rho) {
   long i;
@@ -439,7 +203,6 @@ int lorenz_sol_p_update(state* s, const real* x, const real* P, real dt, long ns
   rc |= call_stiffness(s, x, Pn, rho);
   return rc;
 }
-#endif
 
 /* --- database and regression (identify.py) ---------------------------------------------- */
 static void db_refresh(state* s) {
@@ -723,10 +486,6 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   m = n;
   for (attempt = 0; attempt < 4; ++attempt) {
     if (m > 4 * MAX_SUBSTEPS) m = 4 * MAX_SUBSTEPS;
-#if P_STEP_LOOPS
-    rc = lorenz_sol_p_update(s, xt, s->P, dt, m, s->Pa, u, &s->va, &rho_n);
-    Pn = s->Pa;
-#else
     if (m == P_SUBSTEPS) {
       rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, &rho_n);
       Pn = s->Pa;
@@ -735,7 +494,6 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
       rc |= call_control_value(s, xt, Pn, u, &s->va);
       rc |= call_stiffness(s, xt, Pn, &rho_n);
     }
-#endif
     if (rc) return LORENZ_SOL_ERR_CASADI;
     if (p_ok(Pn)) {
       memcpy(s->P, Pn, sizeof(real) * NP * NP);

@@ -13,9 +13,8 @@
  *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO)
  *   LORENZ_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1379
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 16680 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(lorenz_sol_state) = 133920 bytes with double on LP64 (x86-64, aarch64),
- *                 67200 with float.
+ *   memory: sizeof(lorenz_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with LORENZ_ND * (LORENZ_NK + LORENZ_NX) reals
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.1, min_samples = 100, admit_tol = 0.01,
@@ -134,7 +133,7 @@ int lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz
 
 /* One control update's P step with the current model s->Xi, as the CasADi lorenz_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int lorenz_sol_p_update(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* P, lorenz_real dt, long nsub,
                      lorenz_real* Pn, lorenz_real* u, lorenz_real* V, lorenz_real* rho);

@@ -32,7 +32,6 @@ extern "C" {
 #define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
-#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -50,7 +49,6 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
-#define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
@@ -114,8 +112,7 @@ static const casadi_int casadi_s2[9] =
 static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {2, 10, 1};
-static const casadi_int casadi_s6[3] = {2, 5, 1};
-static const casadi_int casadi_s7[3] = {5, 5, 1};
+static const casadi_int casadi_s6[3] = {5, 5, 1};
 
 static const casadi_real casadi_zeros[25] = 
   {0.};
@@ -548,165 +545,8 @@ CASADI_SYMBOL_EXPORT int pendulum_model_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* pendulum_p_terms:(x[2],Xi[2x10])->(G[5x2,4nz],W[2x5],g[5],phi[5]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
-  a0=1.;
-  if (res[0]!=0) res[0][0]=a0;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=cos(a1);
-  if (res[0]!=0) res[0][1]=a2;
-  if (res[0]!=0) res[0][2]=a0;
-  a3=arg[0]? arg[0][1] : 0;
-  a4=cos(a3);
-  if (res[0]!=0) res[0][3]=a4;
-  a5=arg[1]? arg[1][0] : 0;
-  if (res[1]!=0) res[1][0]=a5;
-  a5=arg[1]? arg[1][1] : 0;
-  if (res[1]!=0) res[1][1]=a5;
-  a5=arg[1]? arg[1][2] : 0;
-  if (res[1]!=0) res[1][2]=a5;
-  a5=arg[1]? arg[1][3] : 0;
-  if (res[1]!=0) res[1][3]=a5;
-  a5=arg[1]? arg[1][4] : 0;
-  if (res[1]!=0) res[1][4]=a5;
-  a5=arg[1]? arg[1][5] : 0;
-  if (res[1]!=0) res[1][5]=a5;
-  a5=arg[1]? arg[1][6] : 0;
-  if (res[1]!=0) res[1][6]=a5;
-  a5=arg[1]? arg[1][7] : 0;
-  if (res[1]!=0) res[1][7]=a5;
-  a5=arg[1]? arg[1][8] : 0;
-  if (res[1]!=0) res[1][8]=a5;
-  a5=arg[1]? arg[1][9] : 0;
-  if (res[1]!=0) res[1][9]=a5;
-  a5=0.;
-  if (res[2]!=0) res[2][0]=a5;
-  a5=arg[1]? arg[1][10] : 0;
-  a6=arg[1]? arg[1][12] : 0;
-  a6=(a6*a1);
-  a5=(a5+a6);
-  a6=arg[1]? arg[1][14] : 0;
-  a6=(a6*a3);
-  a5=(a5+a6);
-  a6=arg[1]? arg[1][16] : 0;
-  a7=sin(a1);
-  a6=(a6*a7);
-  a5=(a5+a6);
-  a6=arg[1]? arg[1][18] : 0;
-  a8=sin(a3);
-  a6=(a6*a8);
-  a5=(a5+a6);
-  if (res[2]!=0) res[2][1]=a5;
-  a6=arg[1]? arg[1][11] : 0;
-  a9=arg[1]? arg[1][13] : 0;
-  a9=(a9*a1);
-  a6=(a6+a9);
-  a9=arg[1]? arg[1][15] : 0;
-  a9=(a9*a3);
-  a6=(a6+a9);
-  a9=arg[1]? arg[1][17] : 0;
-  a9=(a9*a7);
-  a6=(a6+a9);
-  a9=arg[1]? arg[1][19] : 0;
-  a9=(a9*a8);
-  a6=(a6+a9);
-  if (res[2]!=0) res[2][2]=a6;
-  a2=(a2*a5);
-  if (res[2]!=0) res[2][3]=a2;
-  a4=(a4*a6);
-  if (res[2]!=0) res[2][4]=a4;
-  if (res[3]!=0) res[3][0]=a0;
-  if (res[3]!=0) res[3][1]=a1;
-  if (res[3]!=0) res[3][2]=a3;
-  if (res[3]!=0) res[3][3]=a7;
-  if (res[3]!=0) res[3][4]=a8;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_terms_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_terms_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_terms_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_terms_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_terms_n_in(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_terms_n_out(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_real pendulum_p_terms_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_terms_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_terms_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "G";
-    case 1: return "W";
-    case 2: return "g";
-    case 3: return "phi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_terms_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_terms_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s2;
-    case 1: return casadi_s6;
-    case 2: return casadi_s1;
-    case 3: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_terms_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 4;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_terms_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* pendulum_p_rhs:(x[2],P[5x5],Xi[2x10])->(Pdot[5x5]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1015,7 +855,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rhs_checkout(void) {
@@ -1061,7 +901,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_p_rhs_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rhs_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -1069,7 +909,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rhs_sparsity_in(casadi_int i) 
 
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rhs_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -1091,7 +931,7 @@ CASADI_SYMBOL_EXPORT int pendulum_p_rhs_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* pendulum_control:(x[2],P[5x5],Xi[2x10])->(u) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[2]? arg[2][10] : 0;
@@ -1195,7 +1035,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_control_checkout(void) {
@@ -1241,7 +1081,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_control_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_control_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -1271,7 +1111,7 @@ CASADI_SYMBOL_EXPORT int pendulum_control_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* pendulum_value:(x[2],P[5x5])->(V) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[1]? arg[1][0] : 0;
@@ -1356,7 +1196,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_value(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_value_checkout(void) {
@@ -1401,7 +1241,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_value_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_value_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     default: return 0;
   }
 }
@@ -1430,7 +1270,7 @@ CASADI_SYMBOL_EXPORT int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* pendulum_p_stiffness:(x[2],P[5x5],Xi[2x10])->(rho) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
@@ -1640,7 +1480,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_checkout(void) {
@@ -1686,7 +1526,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     default: return 0;
   }
@@ -1716,7 +1556,7 @@ CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* pendulum_p_rk4:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -3054,7 +2894,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4_checkout(void) {
@@ -3101,7 +2941,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_p_rk4_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rk4_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -3110,7 +2950,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rk4_sparsity_in(casadi_int i) 
 
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rk4_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -3132,7 +2972,7 @@ CASADI_SYMBOL_EXPORT int pendulum_p_rk4_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* pendulum_sol_update:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5],u,V,rho) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)mem;
   casadi_real **res1=res+4, *w0=w+119, *w1=w+121, w3, w4, *w5=w+146;
   const casadi_real **arg1=arg+4, *wr1, *wr2;
@@ -3154,7 +2994,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w4);
   res1[0]=w5;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #7: @4 = 2 */
   w4 = 2.;
   /* #8: @3 = (@3/@4) */
@@ -3165,7 +3005,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[2]=wr2;
   arg1[3]=(&w3);
   res1[0]=w1;
-  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #10: output[0][0] = @1 */
   casadi_copy(w1, 25, res[0]);
   /* #11: @3 = pendulum_control(@0, @1, @2) */
@@ -3173,14 +3013,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
   /* #12: output[1][0] = @3 */
   if (res[1]) res[1][0] = w3;
   /* #13: @3 = pendulum_value(@0, @1) */
   arg1[0]=w0;
   arg1[1]=w1;
   res1[0]=(&w3);
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
   /* #14: output[2][0] = @3 */
   if (res[2]) res[2][0] = w3;
   /* #15: @3 = pendulum_p_stiffness(@0, @1, @2) */
@@ -3188,14 +3028,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[1]=w1;
   arg1[2]=wr2;
   res1[0]=(&w3);
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #16: output[3][0] = @3 */
   if (res[3]) res[3][0] = w3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_sol_update_checkout(void) {
@@ -3245,7 +3085,7 @@ CASADI_SYMBOL_EXPORT const char* pendulum_sol_update_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s7;
+    case 1: return casadi_s6;
     case 2: return casadi_s5;
     case 3: return casadi_s3;
     default: return 0;
@@ -3254,7 +3094,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_in(casadi_in
 
 CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s6;
     case 1: return casadi_s3;
     case 2: return casadi_s3;
     case 3: return casadi_s3;

@@ -89,24 +89,6 @@ int pendulum_model_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define pendulum_model_SZ_RES 1
 #define pendulum_model_SZ_IW 0
 #define pendulum_model_SZ_W 0
-int pendulum_p_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int pendulum_p_terms_checkout(void);
-void pendulum_p_terms_release(int mem);
-void pendulum_p_terms_incref(void);
-void pendulum_p_terms_decref(void);
-casadi_int pendulum_p_terms_n_in(void);
-casadi_int pendulum_p_terms_n_out(void);
-casadi_real pendulum_p_terms_default_in(casadi_int i);
-const char* pendulum_p_terms_name_in(casadi_int i);
-const char* pendulum_p_terms_name_out(casadi_int i);
-const casadi_int* pendulum_p_terms_sparsity_in(casadi_int i);
-const casadi_int* pendulum_p_terms_sparsity_out(casadi_int i);
-int pendulum_p_terms_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int pendulum_p_terms_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendulum_p_terms_SZ_ARG 2
-#define pendulum_p_terms_SZ_RES 4
-#define pendulum_p_terms_SZ_IW 0
-#define pendulum_p_terms_SZ_W 0
 int pendulum_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendulum_p_rhs_checkout(void);
 void pendulum_p_rhs_release(int mem);

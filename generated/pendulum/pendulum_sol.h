@@ -13,9 +13,8 @@
  *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
  *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 5, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3225 reals, 13 pointers, 14 longs, 21 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 26136 bytes with double on LP64 (x86-64, aarch64),
- *                 13240 with float.
+ *   memory: sizeof(pendulum_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with PENDULUM_ND * (PENDULUM_NK + PENDULUM_NX) reals
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
@@ -134,7 +133,7 @@ int pendulum_sol_step_xdot(pendulum_sol_state* s, const pendulum_real* x, const 
 
 /* One control update's P step with the current model s->Xi, as the CasADi pendulum_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int pendulum_sol_p_update(pendulum_sol_state* s, const pendulum_real* x, const pendulum_real* P, pendulum_real dt, long nsub,
                      pendulum_real* Pn, pendulum_real* u, pendulum_real* V, pendulum_real* rho);

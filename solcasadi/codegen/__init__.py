@@ -35,15 +35,17 @@ Layout of this package: :mod:`~solcasadi.codegen.functions` (the CasADi
 functions and CasADi's C), :mod:`~solcasadi.codegen.context` (every value the
 templates need), :mod:`~solcasadi.codegen.renderer` (fills the template files of
 ``solcasadi/codegen/templates``, shipped as package data),
-:mod:`~solcasadi.codegen.support` (the settings the C implements) and
-:mod:`~solcasadi.codegen.build` (:func:`render`, :func:`generate`).
+:mod:`~solcasadi.codegen.support` (the settings the C implements),
+:mod:`~solcasadi.codegen.build` (:func:`render`, :func:`generate`) and
+:mod:`~solcasadi.codegen.measure` (:func:`state_size`, the struct's bytes by compiling).
 ``python -m solcasadi.codegen SYSTEM`` is ``solcasadi codegen SYSTEM``.
 """
 
 from .build import generate, generate_system, render, render_system
-from .context import LD_MULTIPLE, MAKEFILE_CFLAGS, P_STEPS, c_array as _array, c_literal as _lit
+from .context import MAKEFILE_CFLAGS, P_STEPS
 from .functions import EXPAND_RK4_MAX_P, FUNCTIONS, controller_functions
+from .measure import state_size
 from .support import unsupported_settings
 
 __all__ = ["render", "render_system", "generate", "generate_system", "unsupported_settings",
-           "controller_functions", "FUNCTIONS", "MAKEFILE_CFLAGS", "EXPAND_RK4_MAX_P", "P_STEPS"]
+           "controller_functions", "state_size", "FUNCTIONS", "MAKEFILE_CFLAGS", "EXPAND_RK4_MAX_P", "P_STEPS"]

@@ -20,7 +20,7 @@ __all__ = ["render", "render_system", "generate", "generate_system"]
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 #: The CasADi functions whose work the driver's arrays must hold.
-_DRIVER_CALLS = ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update", "p_terms")
+_DRIVER_CALLS = ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update")
 
 
 def _check_prefix(prefix):
@@ -63,13 +63,11 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         With ``settings.explore_episodes``, the number of episodes whose own
         multisine is baked in (default 16; :func:`render_system` uses the
         system's episode count); later episodes run without exploration.
-    p_step : {'loops', 'casadi'}, optional
-        How the driver advances P: ``loops`` runs the RK4 stages as C loops over the
-        per-update terms G, W, g (G's sparsity baked in, W's zeros skipped, fixed-length
-        column loops that vectorise); ``casadi`` calls the generated ``sol_update`` /
-        ``p_rk4`` (default: with the shipped flags, -O3 -ffp-contract=fast -march=native,
-        CASADI's straight-line symmetric RHS is faster than the loops at p = 5 and p = 13;
-        see docs/codegen.md).
+    p_step : {'casadi'}, optional
+        How the driver advances P: it calls the generated ``sol_update`` / ``p_rk4``,
+        the only way left (C loops over the per-update terms were slower than
+        CasADi's straight-line symmetric right-hand side with the shipped flags at
+        p = 5 and p = 13, see docs/codegen.md, and were removed).
 
     Returns
     -------
@@ -90,14 +88,13 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"P0 must be a finite ({p}, {p}) array, got shape {P0.shape}")
     if not (isinstance(duration, (int, float)) and duration > 0):
         raise ParameterError(f"duration must be a number > 0, got {duration!r}")
+    if p_step is not None and p_step not in P_STEPS:
+        raise ParameterError(f"p_step must be one of {P_STEPS} (the C loops 'loops' were slower than CasADi's code "
+                             f"with the shipped flags and were removed), got {p_step!r}")
 
     fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4)
     files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in FUNCTIONS], avoid_stack)
-    if p_step is None:
-        p_step = "casadi"
-    if p_step not in P_STEPS:
-        raise ParameterError(f"p_step must be one of {P_STEPS}, got {p_step!r}")
-    vals = driver_context(problem, s, prefix, fs, work_sizes([fs[k] for k in _DRIVER_CALLS]), P0, episodes, p_step)
+    vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in _DRIVER_CALLS]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)
     files[f"{prefix}_sol.c"] = fill("sol.c.in", vals)
 

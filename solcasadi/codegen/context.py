@@ -17,16 +17,14 @@ from ..problem import SOLProblem
 from .renderer import fill, piece
 
 __all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
-           "P_STEPS", "LD_MULTIPLE", "VERSION"]
+           "P_STEPS", "VERSION"]
 
 #: The solcasadi version written into the generated files' banners.
 VERSION = "0.1.0"
 #: The C flags of the generated Makefile (``codegen_bench`` builds with the same).
 MAKEFILE_CFLAGS = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
-#: The driver's ways of advancing P (see :func:`solcasadi.codegen.render`).
-P_STEPS = ("loops", "casadi")
-#: Rows of the loop P step's work matrices are padded to a multiple of this (fixed-length vector loops).
-LD_MULTIPLE = 4
+#: The driver's ways of advancing P: the CasADi functions (see :func:`solcasadi.codegen.render`).
+P_STEPS = ("casadi",)
 
 
 # --- C literals ----------------------------------------------------------------------------
@@ -57,26 +55,6 @@ def c_int_array(values, per_line: int = 16, indent: str = "  ") -> str:
     return "{\n" + ",\n".join(indent + r for r in rows) + "}"
 
 
-def _loop_code(spG, n: int, p: int) -> dict[str, str]:
-    """C statements of Y = P G and A = G W for the loop P step, from the structural sparsity of G = dPhi/dx."""
-    colind, rows = spG.colind(), spG.row()
-    pg, gw = [], []
-    for c in range(n):
-        ks = range(colind[c], colind[c + 1])
-        if not ks:
-            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] = 0;\n")
-        for q, k in enumerate(ks):
-            r = rows[k]
-            op = "=" if q == 0 else "+="
-            pg.append(f"  for (i = 0; i < LD; ++i) Y[i + LD * {c}] {op} P[i + LD * {r}] * Gz[{k}];\n")
-            gw.append(f"  for (j = 0; j < NP; ++j) A[{r} + LD * j] += Gz[{k}] * Xi[{c} + NX * j];\n")
-    if not gw:
-        gw.append("  (void)Gz; (void)Xi; (void)i;\n")
-    else:
-        gw.insert(0, "  (void)i;\n")
-    return {"pg": "".join(pg), "gw": "".join(gw)}
-
-
 # --- saturation ------------------------------------------------------------------------------
 def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
     """The bodies of the C functions clip() and saturate(): only finite bounds produce code."""
@@ -104,20 +82,15 @@ def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
 
 
 # --- the driver ------------------------------------------------------------------------------
-def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: dict, work: dict,
-                   P0: np.ndarray, episodes: int, p_step: str) -> dict:
+def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work: dict, P0: np.ndarray,
+                   episodes: int) -> dict:
     """The placeholders of ``sol.h.in``, ``sol.c.in`` and ``Makefile.in``.
 
-    ``fs`` are the controller's CasADi functions, ``work`` their work sizes
+    ``work`` are the work sizes of the CasADi functions the driver calls
     (:func:`~solcasadi.codegen.functions.work_sizes`).
     """
     s = settings
     n, m, p, K, Nd = problem.n, problem.m, problem.p, problem.K, s.capacity
-    loops = p_step == "loops"
-    ld = -(-p // LD_MULTIPLE) * LD_MULTIPLE
-    spG = fs["p_terms"].sparsity_out(0)
-    nnzG = spG.nnz()
-    pw = _loop_code(spG, n, p)
 
     # exploration, drawn as the controller draws it (one per episode with explore_episodes)
     n_ep = int(episodes) if s.explore_episodes else 1
@@ -129,12 +102,6 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
     clip, saturate = _saturation(problem, s.saturation)
 
     wk = work
-    counts = dict(
-        nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
-               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n),
-        nptr=wk["arg"] + wk["res"], nlong=14, nint=wk["iw"] + 10 + K, nchar=3 * K)
-    if loops:
-        counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
     early = early_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
@@ -143,9 +110,6 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
         "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
         "SZ_ARG": wk["arg"], "SZ_RES": wk["res"], "SZ_IW": wk["iw"], "SZ_W": wk["w"],
-        "NREAL": counts["nreal"], "NPTR": counts["nptr"], "NLONG": counts["nlong"], "NINT": counts["nint"],
-        "NCHAR": counts["nchar"], "BYTES_D": _state_bytes(real_size=8, **counts),
-        "BYTES_F": _state_bytes(real_size=4, **counts),
         "H": lit(s.h), "CE": s.control_every, "DT": lit(s.control_every * s.h * s.p_speed),
         "DERIV": s.derivative, "DERIV_ID": {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative],
         "THR": lit(s.threshold), "MINS": s.min_samples,
@@ -166,28 +130,9 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
         "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
         "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
-        "P_STEP_LOOPS": int(loops), "LD": ld, "QBAR": c_array(np.vstack([problem.Qbar, np.zeros((ld - p, p))])),
-        "RINV": c_array(1.0 / problem.r),
-        "RDIAG": c_array(problem.r), "GAMMA": lit(problem.gamma), "PG_CODE": pw["pg"], "GW_CODE": pw["gw"],
-        "P_STEP_DOC": ("Loops (p_step='loops'): G's sparsity baked in, W's zeros skipped, upper triangle only."
-                       if loops else "Calls the CasADi functions (p_step='casadi')."),
-        "PW_MEMBERS": fill("pieces/loop_members.c.in", {
-            "P": prefix, "NNZG": max(1, nnzG), "PM": p * m, "LDM": ld * m, "NP": p, "LDP": ld * p,
-            "LDLD": ld * ld, "LDN": ld * n, "LD": ld}) if loops else "",
-        "PW_INTS": "", "P_STEP": p_step,
         "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
-
-
-def _state_bytes(nreal, nptr, nlong, nint, nchar, real_size):
-    """sizeof the state struct on LP64 given the member counts (members are ordered by alignment)."""
-    b8 = nptr * 8 + nlong * 8
-    size = nreal * real_size
-    if real_size == 4 and b8 and size % 8:       # pointers after the float block need 8-alignment
-        size += 4
-    size += b8 + nint * 4 + nchar
-    return size + (-size) % 8
 
 
 # --- the example and the benchmark with a plant ------------------------------------------------

@@ -1,7 +1,7 @@
 """The controller's CasADi functions and their C from ``casadi.CodeGenerator``.
 
 :func:`controller_functions` builds Φ, ∂Φ/∂x, Θ, the model prediction, the
-P-ODE right-hand side and its terms, the control law, V, the stiffness bound,
+P-ODE right-hand side, the control law, V, the stiffness bound,
 one RK4 step of P and the control update ``sol_update``, each named
 ``PREFIX_<function>`` (acados style); :func:`casadi_sources` turns a list of
 them into ``NAME.c``/``NAME.h``.
@@ -20,8 +20,7 @@ from ..problem import SOLProblem
 __all__ = ["FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx", "casadi_sources", "work_sizes"]
 
 #: The CasADi functions generated for the controller, in file order.
-FUNCTIONS = ("phi", "dphi", "theta", "model", "p_terms", "p_rhs", "control", "value", "p_stiffness", "p_rk4",
-             "sol_update")
+FUNCTIONS = ("phi", "dphi", "theta", "model", "p_rhs", "control", "value", "p_stiffness", "p_rk4", "sol_update")
 
 # --- CasADi functions with prefixed names -----------------------------------------------
 def renamed_sx(f: ca.Function, name: str) -> ca.Function:
@@ -74,11 +73,6 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
           (("phi", "phi"), ("dphi", "dphi"), ("theta", "theta"), ("model", "model"),
            ("control", "control"), ("value", "value"), ("p_stiffness", "stiffness"))}
     fs["p_rhs"] = _symmetric_rhs(problem, f"{prefix}_p_rhs")
-    # the per-update terms of the loop P step (G sparse as dPhi/dx; W, g, Phi dense for the loops)
-    xs, Xis = problem.terms.sx_in()
-    G, W, g, phi = problem.terms.call([xs, Xis])
-    fs["p_terms"] = ca.Function(f"{prefix}_p_terms", [xs, Xis], [G, ca.densify(W), ca.densify(g), ca.densify(phi)],
-                                problem.terms.name_in(), problem.terms.name_out())
     n, p, K = problem.n, problem.p, problem.K
     xm, Pm, Xim, dt = ca.MX.sym("x", n), ca.MX.sym("P", p, p), ca.MX.sym("Xi", n, K), ca.MX.sym("dt")
     rhs = fs["p_rhs"]

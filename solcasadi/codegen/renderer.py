@@ -2,8 +2,8 @@
 
 The templates are plain files (package data, as acados's ``c_templates_tera``) with
 ``@NAME@`` placeholders: :class:`string.Template` with that delimiter instead of
-``$``, so Makefile variables (``$(CC)``, ``$@``) and C need no escaping.  Every
-placeholder must be given a value; a missing one is an error, never left in the output.
+``$``, so Makefile text (variables, ``$@``) and C need no escaping.  Every placeholder
+must be given a value; a missing one is an error, never left in the output.
 """
 
 from __future__ import annotations
