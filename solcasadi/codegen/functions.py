@@ -16,6 +16,7 @@ import tempfile
 import casadi as ca
 
 from ..problem import SOLProblem
+from .renderer import piece
 
 __all__ = ["FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx", "casadi_sources", "work_sizes"]
 
@@ -122,7 +123,7 @@ def _void_unused_params(code: str) -> str:
         unused = [p for p in params if not re.search(rf"\b{re.escape(p)}\b", body)]
         out.append(line)
         if unused:
-            out.append("  " + " ".join(f"(void){p};" for p in unused))
+            out.append("  " + " ".join(piece("pieces/void_cast.c.in", {"NAME": p}) for p in unused))
         out.extend(lines[i + 1:j])
         i = j
     return "\n".join(out)
