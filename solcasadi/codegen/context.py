@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import __version__
 from ..controller import SOLSettings, early_columns, episode_exploration
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
@@ -20,7 +21,7 @@ __all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_arr
            "P_STEPS", "VERSION"]
 
 #: The solcasadi version written into the generated files' banners.
-VERSION = "0.1.0"
+VERSION = __version__
 #: The C flags of the generated Makefile (``codegen_bench`` builds with the same).
 MAKEFILE_CFLAGS = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
 #: The driver's ways of advancing P: the CasADi functions (see :func:`solcasadi.codegen.render`).
