@@ -1,7 +1,7 @@
 """Offline diagnostic: is a double-pendulum model's error from the data or from the plant's nonlinearity?
 
     PYTHONPATH=. python examples/double_pendulum_oracle.py 129 --episodes 10
-    PYTHONPATH=. python examples/double_pendulum_oracle.py 116 129 --set early_model=linear
+    PYTHONPATH=. python examples/double_pendulum_oracle.py 116 129 --set model_class=linear
 
 Runs the learning loop of ``double_pendulum_tune.py`` (the system's SETTINGS,
 ±0.1 rad) and, after each episode, refits the database's own rows four ways. It
@@ -14,12 +14,12 @@ prints the relative error of the identified A against the true linearisation A0:
 * ``data LS``: the measured ẋ by plain least squares, on the linear and on the odd columns;
 * ``resid``: ‖ẋ − (A0·x + B0·u)‖ / ‖ẋ‖, the plant's nonlinearity on these rows;
 * ``explained``: the fraction of that residual's ‖·‖² which least squares on the
-  linear columns {x, u}, resp. on the odd columns {x, u, x_i²·u} (``early_model``
+  linear columns {x, u}, resp. on the odd columns {x, u, x_i²·u} (``model_class``
   'linear' and 'odd'), absorbs: what a model of that class mistakes the
   nonlinearity for (linear), or can represent of it (odd).
 
 ``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the fifth
-session's diagnosis ran ``early_model=linear``).
+session's diagnosis ran ``model_class=linear``).
 
 The true model is used only here, offline; it never reaches the controller.
 Seeds 100+ are tuning seeds; do not tune on 0–19.
@@ -30,7 +30,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from double_pendulum_sweep import parse_set   # examples/ is sys.path[0]
-from solcasadi.controller import early_columns
+from solcasadi.controller import model_class_columns
 from solcasadi.identify import stlsq
 from solcasadi.runner import _simulate, trajectory_summary
 from solcasadi.systems import double_pendulum as dp
@@ -48,8 +48,8 @@ A0, B0 = dp.linearization()
 li = list(pr.linear_indices)
 one = pr.bases.names.index("1")
 cu = pr.p + one                                   # the column 1·u
-cols = early_columns(pr, S.with_(early_model="linear"))   # the linear model {x, u}
-odd = early_columns(pr, S.with_(early_model="odd"))      # {x, u, x_i²·u}
+cols = model_class_columns(pr, S.with_(model_class="linear"))   # the linear model {x, u}
+odd = model_class_columns(pr, S.with_(model_class="odd"))      # {x, u, x_i²·u}
 
 
 def explained(T, R, mask):

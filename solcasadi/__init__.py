@@ -5,17 +5,19 @@ LQR comparison, plots and C code.  Start from :class:`SOLProblem` and
 :class:`SOLController`, or from a benchmark in :mod:`solcasadi.systems`.
 """
 
+#: The one place of the version (pyproject.toml reads it; the generated C prints it).
+__version__ = "0.1.0"
+
 from . import bases
 from .bases import Bases
-from .controller import SOLController, SOLSettings
+from .controller import SOLController
+from .settings import SOLSettings
 from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
                          SolcasadiError, UnknownSystemError)
 from . import readable
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
 from .systems import get_system
-
-__version__ = "0.1.0"
 
 __all__ = [
     "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",

@@ -42,9 +42,11 @@ from numbers import Integral
 import casadi as ca
 import numpy as np
 
-from .controller import SOLSettings, early_columns, episode_exploration
+from . import __version__
+from .controller import SOLSettings, episode_exploration, model_class_columns
 from .exceptions import ArgumentError, ParameterError
 from .problem import SOLProblem
+from .settings import DERIVATIVES, SATURATIONS
 
 __all__ = ["render", "render_system", "generate", "generate_system", "FUNCTIONS"]
 
@@ -53,7 +55,6 @@ FUNCTIONS = ("phi", "dphi", "theta", "model", "p_terms", "p_rhs", "control", "va
              "sol_update")
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-_VERSION = "0.1.0"
 
 
 # --- CasADi functions with prefixed names -----------------------------------------------
@@ -1481,12 +1482,24 @@ def _state_bytes(nreal, nptr, nlong, nint, nchar, real_size):
 
 
 #: SOLSettings fields the C driver implements (for derivative and saturation: these values).
-_C_DERIVATIVES = ("midpoint", "backward", "exact")
-_C_SATURATIONS = ("clip", "tanh")
+_C_DERIVATIVES = tuple(d for d in DERIVATIVES if d != "smoothed")
+_C_SATURATIONS = SATURATIONS
 _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "derivative", "admit_tol",
              "admit_floor", "ridge", "p_substeps", "p_speed", "p_limit", "explore_amplitude", "explore_time",
-             "seed", "saturation", "early_model", "early_samples", "weight_sigma", "weight_metric", "p_warm_time",
+             "seed", "saturation", "model_class", "model_class_until", "weight_sigma", "weight_metric", "p_warm_time",
              "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax"}
+
+
+#: The C counts admitted samples in a long long; ``model_class_until=None`` (the whole run)
+#: becomes this bound, 10^9 admitted samples (at least 11.5 days at 1 kHz).
+_C_WHOLE_RUN = 10 ** 9
+
+
+def _c_model_class_until(s: SOLSettings) -> int:
+    """EARLY_SAMPLES of the C: admitted samples under ``model_class`` (0 for 'full')."""
+    if s.model_class == "full":
+        return 0
+    return _C_WHOLE_RUN if s.model_class_until is None else int(s.model_class_until)
 
 
 def unsupported_settings(settings: SOLSettings) -> list[str]:
@@ -1496,22 +1509,19 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
     default (new optional levers default to the old behaviour), and fields that
     only matter together with another one (``smooth_window``, ``smooth_order`` with
     ``derivative='smoothed'``; ``forget_after``, ``forget_explore`` with
-    ``forget_tol > 0``; ``early_samples`` with ``early_model`` 'linear' or 'odd';
+    ``forget_tol > 0``; ``model_class_until`` with ``model_class`` 'linear' or 'odd';
     ``p_warm_step`` with ``p_warm_time > 0``; ``weight_metric`` with
-    ``weight_sigma > 0``; ``explore_amplitude_later`` with ``explore_episodes``)
-    only then.  Not implemented in C: ``derivative='smoothed'``, forgetting
-    (``forget_tol > 0``), ``prior_weight``, ``explore_floor``, ``probe_time`` and
-    ``explore_amplitude_later``.
+    ``weight_sigma > 0``) only then.  Not implemented in C: ``derivative='smoothed'``,
+    forgetting (``forget_tol > 0``), ``admit_noise`` and ``law_filter``.
     """
     from dataclasses import fields
     default = SOLSettings()
     inert = {"smooth_window": settings.derivative != "smoothed",
              "smooth_order": settings.derivative != "smoothed",
              "forget_after": settings.forget_tol == 0, "forget_explore": settings.forget_tol == 0,
-             "early_samples": getattr(settings, "early_model", "full") == "full",
+             "model_class_until": settings.model_class == "full",
              "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0,
-             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0,
-             "explore_amplitude_later": not getattr(settings, "explore_episodes", False)}
+             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0}
     bad = []
     if settings.derivative not in _C_DERIVATIVES:
         bad.append(f"derivative={settings.derivative!r}")
@@ -1655,10 +1665,10 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     if loops:
         counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
     deriv_id = {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative]
-    early = early_columns(problem, s)
+    early = model_class_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     vals = {
-        "P": prefix, "UP": up, "VERSION": _VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
+        "P": prefix, "UP": up, "VERSION": __version__, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
         "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
         "SZ_ARG": wk["arg"], "SZ_RES": wk["res"], "SZ_IW": wk["iw"], "SZ_W": wk["w"],
@@ -1676,7 +1686,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         "WMETRIC": s.weight_metric, "WEIGHT_Q": int(s.weight_metric == "Q"), "QW": _array(np.asarray(problem.Q, float).ravel()),
         "X_REF": _array(problem.x_ref), "P0": _array(P0), "SATURATE": saturate, "CLIP": clip,
         "SATNAME": s.saturation,
-        "EARLY": s.early_model, "ES": s.early_samples, "EARLY_ON": int(early is not None and s.early_samples > 0),
+        "EARLY": s.model_class, "ES": _c_model_class_until(s), "EARLY_ON": int(early is not None),
         "EARLY_COLS": _int_array(early if early is not None else np.zeros(K, bool)),
         "WSIG": _lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": _lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),

@@ -7,261 +7,19 @@ hardware) and call :meth:`SOLController.step` once per sample period ``h``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .exceptions import DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
-from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
+from .identify import OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
 from .problem import SOLProblem
 from .readable import equations, value_function
+from .settings import SATURATIONS, SOLSettings
 
-__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns", "episode_exploration"]
-
-SATURATIONS = ("clip", "tanh")
-
-
-def _finite_number(v) -> bool:
-    """True for a finite real number (not a bool, not a string)."""
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(v))
-
-
-@dataclass(frozen=True)
-class SOLSettings:
-    """Tuning of the online loop (per-system defaults live in ``solcasadi.systems``).
-
-    Attributes
-    ----------
-    h : float
-        Sample period in seconds (paper: 5 ms).
-    control_every : int
-        Control (and P, and model) update every this many samples (paper: 2 → 100 Hz).
-    threshold : float
-        SINDy sparsity threshold λ (physical units).
-    capacity : int
-        N_d, the database size.
-    min_samples : int
-        Samples needed before the first fit.
-    derivative : {'midpoint', 'backward', 'exact', 'smoothed'}
-        How ẋ is obtained (see :func:`solcasadi.identify.derivative_sample`);
-        ``smoothed`` is the least-squares slope over ``smooth_window`` intervals
-        (:class:`solcasadi.identify.SmoothedDifference`), for noisy measurements.
-    smooth_window : int
-        Intervals of the ``smoothed`` derivative (ignored by the other methods).
-    smooth_order : int
-        Polynomial order of the ``smoothed`` derivative's local fit (≤ 2, the
-        default: the least-squares line; ≥ 3: Savitzky–Golay of that order).
-    admit_tol, admit_floor : float
-        Admission rule of :class:`solcasadi.identify.OnlineIdentifier`.
-    admit_noise : float
-        Noise-aware admission (0, the default: off).  With k = ``admit_noise`` > 0
-        a sample is admitted only if its prediction error also exceeds k·‖ν̂‖,
-        ν̂ the estimated noise of the derivative sample: ν̂_i = g σ̂_i / h, σ̂_i the
-        measurement noise of state i estimated from the measurements themselves
-        (1.4826 · median |x_k − 2x_{k−1} + x_{k−2}| / √6 over the last
-        ``capacity`` such triples in which u was held over both intervals, so a
-        step of u is not taken for noise; the median is robust to the transient) and g the gain of the
-        derivative on white noise (‖a‖ of the smoothed weights, √2 for one
-        difference).  Samples whose error the noise explains carry no new
-        information and would otherwise fill the database at rest.
-    ridge : float
-        Ridge weight of the regression (normalised columns).
-    law_filter : int
-        Causal filter of the state the control law (and the P-ODE) sees, for
-        noisy measurements (0, the default: off, the measured state as is).  With
-        L = ``law_filter`` ≥ 2 the law gets the newest-sample value of the
-        least-squares line through the last L measured states (a causal
-        Savitzky–Golay filter, :func:`scipy.signal.savgol_coeffs` with
-        ``pos=L−1``): no lag on a ramp, white noise cut to √((4L−2)/(L(L+1))).
-        Identification always uses the raw measurements.
-    p_substeps : int
-        RK4 steps of P per control update (at least; more when the P-ODE is stiff).
-    p_speed : float
-        P-ODE time per real second (1: the paper; >1 integrates P faster than real time).
-    p_limit : float
-        An update that makes max|P| exceed this, or that is non-finite or has a
-        negative diagonal entry (P must stay ⪰ 0), is rejected as stiff and redone
-        with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀.
-    explore_amplitude : float
-        Peak of the multisine exploration added to u.
-    explore_time : float
-        Seconds of exploration from the controller's first step.
-    seed : int
-        Seed of the exploration signal.
-    saturation : {'clip', 'tanh'}
-        How the law meets the problem's input bounds: ``clip`` cuts u at the
-        bounds (exactly the unbounded law inside them); ``tanh`` maps it through
-        c + r·tanh((u − c)/r), c and r the centre and half-width of the bounds
-        (smooth, slope 1 at the centre, never reaches the bounds).  Either way
-        the model is identified from the input actually applied.
-    forget_tol, forget_after : float, int
-        Forgetting on large error (see :class:`solcasadi.identify.OnlineIdentifier`;
-        ``forget_tol=0`` is off, the paper's FIFO only).
-    forget_explore : float
-        Seconds of exploration restarted after each forgetting (0: none).
-    early_model : {'full', 'linear', 'odd'}
-        Which regressor columns the first fits use: all (default), only the
-        linear model ẋ = A x + Σ b_j u_j (columns x_i and 1·u_j), which is far
-        better conditioned on the little data of the first second, or 'odd':
-        the columns that keep the model odd, f(−x, −u) = −f(x, u) (bases odd in
-        x in W, bases even in x times u_j in W_j; for {1, x, x²} that is the
-        linear model plus x_i²·u_j), for a plant symmetric about the origin.
-    early_samples : int
-        Admitted samples (counted over all episodes) after which the fit uses
-        every column (0, the default: never restricted).
-    prior_weight : float
-        Each refit is shrunk toward the previous model with this weight in
-        normalised columns (0, the default: off).  See :func:`solcasadi.identify.stlsq`.
-    weight_sigma : float
-        Row weighting exp(−‖x̃‖²/σ²) of each sample in the regression, favouring
-        data near the reference (0, the default: unweighted).
-    weight_metric : {'euclid', 'Q'}
-        The norm of that weight: ‖x̃‖² (default) or x̃ᵀQx̃ (the cost's own
-        metric, which counts the heavily penalised states more than the others).
-    p_warm_time : float
-        When the first model appears (and at the start of a later episode whose
-        P was reset), integrate the P-ODE this much P-time at the current state
-        before computing u (0, the default: no warm start).
-    p_warm_step : float
-        RK4 step of that warm start.
-    explore_episodes : bool
-        Restart the exploration (``explore_amplitude``, or
-        ``explore_amplitude_later`` if set, for ``explore_time``) at the start
-        of every episode, with a multisine of its own per episode (seeded by
-        (``seed``, episode index); the first episode's is the usual one).
-        False (the default): exploration only in the first ``explore_time``
-        seconds of the controller's life (an episode that ends sooner leaves
-        the rest of that multisine to the start of the next).
-    explore_floor : float
-        Peak of a small multisine (its own frequencies and phases, seeded by
-        (``seed``, episode index)) kept on after the exploration window, for
-        closed-loop identification data (0, the default: off).
-    probe_time : float
-        At the start of every episode after the first, apply only the
-        exploration (no control law, no P update) for this many seconds, as the
-        first episode does until its first fit: fresh open-loop data near x₀,
-        so that an episode ended by a bad model is not repeated identically.
-        The warm start (``p_warm_time``) runs when the probe ends (0, the
-        default: no probe).  Meant with ``explore_episodes=True`` (otherwise
-        every probe is the same free fall).
-    explore_amplitude_later : float or None
-        With ``explore_episodes``, the peak of the multisine of every episode
-        after the first (the first episode keeps ``explore_amplitude``); None,
-        the default: ``explore_amplitude`` for every episode.  The frequencies
-        and phases are those of the episode's own seed either way.
-    explore_fmin, explore_fmax : float
-        Frequency band (Hz) from which every exploration multisine (the
-        episodes', the floor's and the one after a forgetting) draws its
-        frequencies; need 0 < ``explore_fmin`` <= ``explore_fmax`` (defaults
-        0.2 and 5, the band of :class:`solcasadi.exploration.Multisine`).
-    """
-
-    h: float = 0.005
-    control_every: int = 2
-    threshold: float = 0.05
-    capacity: int = 400
-    min_samples: int = 50
-    derivative: str = "midpoint"
-    admit_tol: float = 0.01
-    admit_floor: float = 1e-3
-    admit_noise: float = 0.0
-    ridge: float = 0.0
-    law_filter: int = 0
-    p_substeps: int = 2
-    p_speed: float = 1.0
-    p_limit: float = 1e8
-    explore_amplitude: float = 0.0
-    explore_time: float = 0.0
-    seed: int = 0
-    smooth_window: int = 8
-    smooth_order: int = 2
-    saturation: str = "clip"
-    forget_tol: float = 0.0
-    forget_after: int = 20
-    forget_explore: float = 0.0
-    early_model: str = "full"
-    early_samples: int = 0
-    prior_weight: float = 0.0
-    weight_sigma: float = 0.0
-    weight_metric: str = "euclid"
-    p_warm_time: float = 0.0
-    p_warm_step: float = 0.02
-    explore_episodes: bool = False
-    explore_floor: float = 0.0
-    probe_time: float = 0.0
-    explore_amplitude_later: float | None = None
-    explore_fmin: float = 0.2
-    explore_fmax: float = 5.0
-
-    def __post_init__(self):
-        checks = {
-            "h": self.h > 0 and np.isfinite(self.h),
-            "control_every": isinstance(self.control_every, int) and self.control_every >= 1,
-            "threshold": self.threshold >= 0,
-            "capacity": isinstance(self.capacity, int) and self.capacity >= 1,
-            "min_samples": isinstance(self.min_samples, int) and 1 <= self.min_samples <= self.capacity,
-            "derivative": self.derivative in DERIVATIVES,
-            "admit_tol": self.admit_tol >= 0,
-            "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
-            "ridge": self.ridge >= 0,
-            "law_filter": isinstance(self.law_filter, int) and (self.law_filter == 0 or self.law_filter >= 2),
-            "p_substeps": isinstance(self.p_substeps, int) and self.p_substeps >= 1,
-            "p_speed": self.p_speed > 0,
-            "p_limit": self.p_limit > 0,
-            "explore_amplitude": self.explore_amplitude >= 0,
-            "explore_time": self.explore_time >= 0,
-            "smooth_window": isinstance(self.smooth_window, int) and self.smooth_window >= 1,
-            "smooth_order": isinstance(self.smooth_order, int) and self.smooth_order >= 1
-                            and (self.smooth_order <= 2 or self.smooth_order <= self.smooth_window),
-            "saturation": self.saturation in SATURATIONS,
-            "forget_tol": self.forget_tol >= 0,
-            "forget_after": isinstance(self.forget_after, int) and self.forget_after >= 1,
-            "forget_explore": self.forget_explore >= 0,
-            "early_model": self.early_model in ("full", "linear", "odd"),
-            "early_samples": isinstance(self.early_samples, int) and self.early_samples >= 0,
-            "prior_weight": self.prior_weight >= 0,
-            "weight_sigma": self.weight_sigma >= 0,
-            "weight_metric": self.weight_metric in ("euclid", "Q"),
-            "p_warm_time": self.p_warm_time >= 0,
-            "p_warm_step": self.p_warm_step > 0,
-            "explore_episodes": isinstance(self.explore_episodes, bool),
-            "explore_floor": self.explore_floor >= 0 and np.isfinite(self.explore_floor),
-            "probe_time": self.probe_time >= 0 and np.isfinite(self.probe_time),
-            "explore_amplitude_later": self.explore_amplitude_later is None
-                                       or (_finite_number(self.explore_amplitude_later)
-                                           and self.explore_amplitude_later >= 0),
-            "explore_fmin": _finite_number(self.explore_fmin) and self.explore_fmin > 0,
-            "explore_fmax": (_finite_number(self.explore_fmax) and self.explore_fmax > 0
-                             and (not _finite_number(self.explore_fmin) or self.explore_fmax >= self.explore_fmin)),
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ParameterError(
-                "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
-                + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
-                  "early_model 'full', 'linear' or 'odd'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
-                  "min_samples <= capacity; explore_amplitude_later None or a finite number >= 0; "
-                  "0 < explore_fmin <= explore_fmax, finite; others >= 0)")
-
-    @property
-    def later_explore_amplitude(self) -> float:
-        """The exploration peak of the episodes after the first (``explore_episodes``)."""
-        return self.explore_amplitude if self.explore_amplitude_later is None else float(self.explore_amplitude_later)
-
-    def with_(self, **changes) -> "SOLSettings":
-        """A copy with some fields changed."""
-        known = {f.name for f in fields(self)}
-        unknown = set(changes) - known
-        if unknown:
-            raise ParameterError(f"unknown SOLSettings field(s) {sorted(unknown)}; known: {sorted(known)}")
-        return replace(self, **changes)
-
-    def as_dict(self) -> dict:
-        """The settings as a plain dict."""
-        return asdict(self)
-
+__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "model_class_columns", "episode_exploration"]
 
 @dataclass
 class ControllerStats:
@@ -303,22 +61,22 @@ def _basis_parity(problem: SOLProblem):
     return np.all(np.abs(F + Fm) <= tol, axis=0), np.all(np.abs(F - Fm) <= tol, axis=0)
 
 
-def early_columns(problem: SOLProblem, settings: SOLSettings):
-    """The regressor mask of ``settings.early_model`` for ``problem`` (None for 'full').
+def model_class_columns(problem: SOLProblem, settings: SOLSettings):
+    """The regressor mask of ``settings.model_class`` for ``problem`` (None for 'full').
 
     'linear': the columns x_i of W and 1·u_j of W_j (the linear model ẋ = A x + Σ b_j u_j).
     'odd': the columns of W whose basis is odd in x, and of W_j whose basis is even
     (so φ·u_j is odd in (x, u)): the model class of a plant with f(−x, −u) = −f(x, u).
     Shared by :class:`SOLController` and the generated C (:mod:`solcasadi.codegen`).
     """
-    if settings.early_model == "full":
+    if settings.model_class == "full":
         return None
     pr = problem
     mask = np.zeros(pr.K, dtype=bool)
-    if settings.early_model == "odd":
+    if settings.model_class == "odd":
         odd, even = _basis_parity(pr)
         if not odd.any() or not even.any():
-            raise ParameterError("early_model='odd' needs bases odd in x (for W) and bases even in x "
+            raise ParameterError("model_class='odd' needs bases odd in x (for W) and bases even in x "
                                  "(for the u_j columns), e.g. x and 1; these bases have "
                                  f"{int(odd.sum())} odd and {int(even.sum())} even")
         mask[:pr.p] = odd                                # odd φ in W
@@ -328,11 +86,14 @@ def early_columns(problem: SOLProblem, settings: SOLSettings):
     mask[pr.linear_indices] = True                      # x_i in W
     names = pr.bases.names
     if "1" not in names:
-        raise ParameterError("early_model='linear' needs the constant basis 1 (for the u_j columns)")
+        raise ParameterError("model_class='linear' needs the constant basis 1 (for the u_j columns)")
     c = names.index("1")
     for j in range(pr.m):
         mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
     return mask
+
+
+early_columns = model_class_columns     # the former name (solcasadi.codegen imports it)
 
 
 def _band_multisine(m: int, s: SOLSettings, amplitude, duration: float, seed) -> Multisine:
@@ -345,12 +106,12 @@ def episode_exploration(m: int, s: SOLSettings, episode: int) -> Multisine:
 
     Episode 0 is the first (the controller's whole life without ``explore_episodes``):
     ``explore_amplitude``, seeded by ``seed``; a later one (``explore_episodes``):
-    ``later_explore_amplitude``, seeded by (``seed``, episode).  Shared with the
+    the same peak, seeded by (``seed``, episode).  Shared with the
     generated C (:mod:`solcasadi.codegen` bakes these).
     """
     if episode == 0:
         return _band_multisine(m, s, s.explore_amplitude, s.explore_time, s.seed)
-    return _band_multisine(m, s, s.later_explore_amplitude, s.explore_time, [s.seed, episode])
+    return _band_multisine(m, s, s.explore_amplitude, s.explore_time, [s.seed, episode])
 
 
 class SOLController:
@@ -396,8 +157,8 @@ class SOLController:
         self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
                                            s.admit_tol, s.admit_floor, s.ridge,
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
-                                           early_columns=self._early_columns(), early_samples=s.early_samples,
-                                           prior_weight=s.prior_weight)
+                                           columns=model_class_columns(problem, s),
+                                           columns_until=s.model_class_until)
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs
@@ -411,7 +172,6 @@ class SOLController:
         self._reexplore = _band_multisine(problem.m, s, s.explore_amplitude, s.forget_explore, s.seed + 1)
         self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
-        self._floor = None
         # One compiled call per sample (derivative pairing, Θ, prediction error) and one
         # per control update (all RK4 substeps of P, u, V and the stiffness bound).
         self.native = native
@@ -430,10 +190,6 @@ class SOLController:
         self._warm_pending = False
         self.reset_episode()
 
-    def _early_columns(self):
-        """The regressor mask of ``early_model`` (None: all columns)."""
-        return early_columns(self.problem, self.settings)
-
     # --- run-time API ---------------------------------------------------------
     @property
     def Xi(self) -> np.ndarray:
@@ -451,8 +207,6 @@ class SOLController:
             self._episode += 1
         if s.explore_episodes and self._episode > 0:    # drawn from the counter: also right after io.load
             self.explore = episode_exploration(self.problem.m, s, self._episode)
-        if s.explore_floor > 0:
-            self._floor = _band_multisine(self.problem.m, s, s.explore_floor, np.inf, [s.seed, self._episode, 1])
         self._k = 0
         self._prev_x = None
         self._prev_x2 = None
@@ -543,13 +297,10 @@ class SOLController:
                 if changed and first and s.p_warm_time > 0:
                     self._warm_pending = True
             xl = self._law_state(xt)
-            if self._episode > 0 and self._k * s.h < s.probe_time:
-                self._probe_update(changed)
-            else:
-                if self._warm_pending and self.adapt_P:
-                    self._warm_start(xl)
-                    changed = True          # P moved a long way: refresh the stiffness bound
-                self._control_update(xl, changed)
+            if self._warm_pending and self.adapt_P:
+                self._warm_start(xl)
+                changed = True          # P moved a long way: refresh the stiffness bound
+            self._control_update(xl, changed)
         self._prev_x2, self._prev_x = self._prev_x, xt
         self._u_before = u_held
         self._k += 1
@@ -586,13 +337,6 @@ class SOLController:
         # True once this episode took a step (reset_episode before the first step is not a new episode)
         return getattr(self, "_k", 0) > 0
 
-    def _probe_update(self, model_changed: bool) -> None:
-        """An update of the probe phase: u is the exploration alone; P waits."""
-        if model_changed:
-            self._rho = None
-        self._u = self._saturate(self._exploration())
-        self.stats.control_updates += 1
-
     def _saturate(self, u: np.ndarray) -> np.ndarray:
         """The input bounds by the ``saturation`` law (clip or tanh)."""
         pr = self.problem
@@ -602,8 +346,6 @@ class SOLController:
         s = self.settings
         t = self._k * s.h if (s.explore_episodes and self._episode > 0) else self._t_total
         e = self.explore(t)
-        if self._floor is not None and t >= s.explore_time:
-            e = e + self._floor(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
         return e

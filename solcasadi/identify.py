@@ -22,11 +22,11 @@ import numpy as np
 import scipy.linalg as sla
 
 from .exceptions import DimensionError, NumericalError, ParameterError
+from .settings import DERIVATIVES
 
 __all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function",
            "SmoothedDifference", "slope_weights", "DERIVATIVES"]
 
-DERIVATIVES = ("midpoint", "backward", "exact", "smoothed")
 _SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
 
 
@@ -208,8 +208,7 @@ class Database:
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
-          max_iter: int = 20, normalize: bool = True, prior: np.ndarray | None = None,
-          prior_weight: float = 0.0, columns: np.ndarray | None = None) -> np.ndarray:
+          max_iter: int = 20, normalize: bool = True, columns: np.ndarray | None = None) -> np.ndarray:
     """Sequentially thresholded least squares on the normal equations.
 
     Parameters
@@ -224,11 +223,6 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
         Ridge weight on the normalised columns (0: plain least squares).
     normalize : bool
         Solve in unit-norm columns (better conditioned; same result without ridge).
-    prior : ndarray, shape (n, K), optional
-        A previous Ξ to shrink toward: adds ``prior_weight``·‖c − c_prior‖² in the
-        normalised coordinates (a ridge centred on the prior instead of on 0).
-    prior_weight : float
-        Weight of that term (0: no prior, the default).
     columns : ndarray of bool, shape (K,), optional
         Fit only these columns; the others are zero (default: all).
 
@@ -256,17 +250,11 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     Bs = B / ds[:, None]
     if ridge > 0:
         Gs = Gs + ridge * np.eye(K)
-    use_prior = prior is not None and prior_weight > 0
-    if use_prior:
-        Cp = np.asarray(prior, float) * ds[None, :]          # prior in normalised coordinates
     Xi = np.zeros((n, K))
 
     def solve(idx, outs):
         A = Gs[idx[:, None], idx]
         b = Bs[idx[:, None], outs]
-        if use_prior:     # a ridge centred on the prior: + w‖c − c_prior‖²
-            A = A + prior_weight * np.eye(idx.size)
-            b = b + prior_weight * Cp[np.ix_(outs, idx)].T
         return _solve(A, b) / ds[idx, None]
 
     # Each output iterates its own active set; outputs that share one are solved
@@ -334,19 +322,18 @@ class OnlineIdentifier:
         refills from the new samples.
     forget_after : int
         Consecutive large errors that trigger forgetting.
-    early_columns : ndarray of bool, shape (K,), optional
-        Columns fitted while fewer than ``early_samples`` samples were admitted in
-        total (a smaller, better-conditioned model first; default: all columns).
-    early_samples : int
-        When to switch from ``early_columns`` to all columns (0: never restricted).
-    prior_weight : float
-        Shrink each fit toward the previous Ξ (see :func:`stlsq`); 0 disables it.
+    columns : ndarray of bool, shape (K,), optional
+        The columns fitted (a model class, e.g. the linear model, which is better
+        conditioned on little data; default: all columns).
+    columns_until : int, optional
+        Admitted samples (in total) after which every column is fitted; None (the
+        default): ``columns`` for the whole run.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
                  normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20,
-                 early_columns: np.ndarray | None = None, early_samples: int = 0, prior_weight: float = 0.0):
+                 columns: np.ndarray | None = None, columns_until: int | None = None):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -358,14 +345,12 @@ class OnlineIdentifier:
         self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
         self.min_samples = int(min_samples)
         self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)
-        self.early_columns = None if early_columns is None else np.asarray(early_columns, dtype=bool)
-        if self.early_columns is not None and self.early_columns.shape != (K,):
-            raise ParameterError(f"early_columns must be a boolean mask of length K={K}, got shape {self.early_columns.shape}")
-        if early_samples < 0:
-            raise ParameterError(f"early_samples must be >= 0, got {early_samples}")
-        if prior_weight < 0:
-            raise ParameterError(f"prior_weight must be >= 0, got {prior_weight}")
-        self.early_samples, self.prior_weight = int(early_samples), float(prior_weight)
+        self.columns = None if columns is None else np.asarray(columns, dtype=bool)
+        if self.columns is not None and self.columns.shape != (K,):
+            raise ParameterError(f"columns must be a boolean mask of length K={K}, got shape {self.columns.shape}")
+        if columns_until is not None and not columns_until >= 1:
+            raise ParameterError(f"columns_until must be None or >= 1, got {columns_until}")
+        self.columns_until = None if columns_until is None else int(columns_until)
         self.Xi = np.zeros((n, K))
         self.fits = 0
         self.rejected_fits = 0
@@ -426,11 +411,10 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
-        cols = self.early_columns if self.db.total_added < self.early_samples else None
-        prior = self.Xi if (self.prior_weight > 0 and self.has_model) else None
+        restricted = self.columns_until is None or self.db.total_added < self.columns_until
         try:
             Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
-                       prior=prior, prior_weight=self.prior_weight, columns=cols)
+                       columns=self.columns if restricted else None)
         except NumericalError:
             Xi = None
         if Xi is None or not np.all(np.isfinite(Xi)):

@@ -7,7 +7,7 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 
 ``header``
     A 0-d unicode array holding one JSON object:
-    ``format`` ("solcasadi-controller"), ``version`` (1), ``n``, ``m``, ``p``,
+    ``format`` ("solcasadi-controller"), ``version`` (:data:`VERSION`), ``n``, ``m``, ``p``,
     ``basis_names`` (list of p str), ``basis_monomials`` (list of p exponent
     lists or null), ``basis_function`` (the CasADi serialisation of the SX
     function x ↦ Φ(x), :meth:`casadi.Function.serialize`, so any expression the
@@ -33,6 +33,16 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 restores Ξ, P and the database exactly, so learning resumes where it stopped
 (``ctrl.learning = True``) or the controller runs frozen (:func:`load` with
 ``frozen=True`` sets ``learning = adapt_P = False``).
+
+Format versions: 2 (this one) names the model class ``model_class`` and
+``model_class_until``.  A file of version 1 (or without a version) is migrated
+when loaded: ``early_model``/``early_samples`` become ``model_class``/
+``model_class_until`` (``early_samples`` 0 meant never restricted, 10⁹ the whole
+run), and the settings since removed (``prior_weight``, ``explore_floor``,
+``probe_time``, ``explore_amplitude_later``) are dropped when at their default
+value; at any other value the file is refused, since the controller would not
+behave as saved.  A file of a newer version is refused with the advice to
+upgrade solcasadi.
 
 C header (:func:`export_c_header`)
 ----------------------------------
@@ -61,6 +71,7 @@ from dataclasses import fields
 import casadi as ca
 import numpy as np
 
+from . import __version__
 from .bases import Bases, state
 from .controller import SOLController, SOLSettings
 from .exceptions import ArgumentError, ParameterError
@@ -69,7 +80,11 @@ from .problem import SOLProblem
 __all__ = ["save", "load", "export_c_header", "FORMAT", "VERSION"]
 
 FORMAT = "solcasadi-controller"
-VERSION = 1
+VERSION = 2
+
+#: Settings of format 1 that version 2 no longer has, with the value that made them inert.
+_REMOVED_IN_2 = {"prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None}
+_WHOLE_RUN_1 = 10 ** 9      # format 1's early_samples for "the whole run"
 
 
 def save(ctrl: SOLController, path: str) -> str:
@@ -129,9 +144,14 @@ def load(path: str, frozen: bool = False) -> SOLController:
         header = json.loads(str(z["header"]))
     except (OSError, ValueError, KeyError) as e:
         raise ParameterError(f"{path!r} is not a solcasadi controller file ({e})") from None
-    if header.get("format") != FORMAT or header.get("version") != VERSION:
-        raise ParameterError(f"{path!r} has format {header.get('format')!r} v{header.get('version')!r}; "
-                             f"expected {FORMAT!r} v{VERSION}")
+    if header.get("format") != FORMAT:
+        raise ParameterError(f"{path!r} has format {header.get('format')!r}, not a {FORMAT!r} file of solcasadi.io.save")
+    version = header.get("version", 1)
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ParameterError(f"{path!r} has an invalid format version {version!r}")
+    if version > VERSION:
+        raise ParameterError(f"{path!r} is format version {version}, newer than this solcasadi "
+                             f"({__version__}) reads (up to {VERSION}): upgrade solcasadi to load it")
     n, m = int(header["n"]), int(header["m"])
     f = ca.Function.deserialize(header["basis_function"])
     exprs = f.call([state(n)])
@@ -142,8 +162,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     pr = SOLProblem(bases, m, z["Q"], z["R"], header["gamma"], z["x_ref"],
                     None if np.all(np.isneginf(u_min)) else u_min,
                     None if np.all(np.isposinf(u_max)) else u_max)
-    known = {fl.name for fl in fields(SOLSettings)}
-    settings = SOLSettings(**{k: v for k, v in header["settings"].items() if k in known})
+    settings = SOLSettings(**_settings_of(header["settings"], version, path))
     ctrl = SOLController(pr, settings, P0=z["P0"])
     idf, db = ctrl.identifier, ctrl.identifier.db
     idf.Xi = np.array(z["Xi"], dtype=float)
@@ -170,6 +189,32 @@ def load(path: str, frozen: bool = False) -> SOLController:
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])
     return ctrl
+
+
+def _settings_of(saved: dict, version: int, path) -> dict:
+    """The SOLSettings keywords of a saved header, migrated from ``version`` to :data:`VERSION`."""
+    d = dict(saved)
+    if version < 2:
+        for name, inert in _REMOVED_IN_2.items():
+            v = d.pop(name, inert)
+            if v != inert:
+                raise ParameterError(
+                    f"{path!r} was saved with {name}={v!r}, a setting this solcasadi ({__version__}) no longer "
+                    f"has, so the controller would not behave as saved. Load it with the solcasadi that wrote "
+                    f"it, or drop the setting there (ctrl.settings = ctrl.settings.with_({name}={inert!r}), "
+                    f"then solcasadi.io.save) and load the new file here")
+        model, until = d.pop("early_model", "full"), d.pop("early_samples", 0)
+        if model == "full" or until == 0:           # early_samples 0: never restricted
+            d["model_class"], d["model_class_until"] = "full", None
+        else:
+            d["model_class"] = model
+            d["model_class_until"] = None if until >= _WHOLE_RUN_1 else until
+    known = {fl.name for fl in fields(SOLSettings)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ParameterError(f"{path!r} has settings {unknown} that SOLSettings does not know; "
+                             "it was written by another solcasadi: load it with that one")
+    return d
 
 
 def _c_array(name: str, a: np.ndarray, comment: str) -> str:

@@ -559,7 +559,7 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
 
 def test_double_pendulum_closed_loop_matches_python(tmp_path):
     """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
-    the odd model class early_model='odd', row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the
+    the odd model class model_class='odd', row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the
     first fit) runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
     States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~150 N here).  Not bit-identical: C's
     and LAPACK's Cholesky round differently on these ill-conditioned fits (measured with the odd
@@ -637,15 +637,12 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
 def test_unsupported_settings_are_refused_by_name():
     sy = get_system("pendulum")
     for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
-                         ({"prior_weight": 0.5}, "prior_weight"), ({"explore_floor": 1.0}, "explore_floor"),
-                         ({"probe_time": 0.2}, "probe_time"),
-                         ({"explore_episodes": True, "explore_amplitude_later": 5.0}, "explore_amplitude_later"),
                          ({"admit_noise": 3.0}, "admit_noise"), ({"law_filter": 10}, "law_filter")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
     # levers that only act together with another one are inert alone
     render(sy.problem(), sy.settings.with_(smooth_window=3, smooth_order=3, forget_after=5, p_warm_step=0.1,
-                                           weight_metric="Q", explore_amplitude_later=5.0))
+                                           weight_metric="Q", model_class_until=5))
 
 
 def test_explore_band_is_baked_into_the_c():

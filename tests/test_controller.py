@@ -125,78 +125,30 @@ def test_exploration_is_off_in_later_episodes_unless_explore_episodes():
     assert not np.allclose(seconds[0][:50], first[:50]) and not np.allclose(seconds[0][:50], seconds[1][:50])
 
 
-def test_explore_amplitude_later_sets_the_peak_of_later_episodes_only():
-    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3,
-                          explore_episodes=True)
-    same, later = _explore_only(base), _explore_only(base.with_(explore_amplitude_later=0.25))
-    assert np.array_equal(_episode_inputs(later, 100), _episode_inputs(same, 100))   # episode 1: explore_amplitude
-    for _ in range(2):                                        # episodes 2 and 3: same sines, peak 0.25 instead of 1
-        same.reset_episode()
-        later.reset_episode()
-        u1, u_later = _episode_inputs(same, 100), _episode_inputs(later, 100)
-        assert np.any(u1[:50] != 0) and np.all(u_later[50:] == 0)
-        np.testing.assert_allclose(u_later, 0.25 * u1, rtol=1e-12, atol=0)
-        assert np.all(later.explore.amplitude == 0.25) and np.all(same.explore.amplitude == 1.0)
-    assert base.later_explore_amplitude == 1.0 and later.settings.later_explore_amplitude == 0.25
-    for bad in (-1.0, float("nan"), float("inf"), True, "5"):
-        with pytest.raises(sc.ParameterError, match="explore_amplitude_later"):
-            sc.SOLSettings(explore_amplitude_later=bad)
-
-
-def test_explore_floor_stays_on_after_the_window_and_is_bounded():
-    ctrl = _explore_only(sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5,
-                                        explore_floor=0.05))
-    u = _episode_inputs(ctrl, 300)
-    tail = u[50:]
-    assert np.all(tail != 0) and np.abs(tail).max() <= 0.05
-    with pytest.raises(sc.ParameterError, match="explore_floor"):
-        sc.SOLSettings(explore_floor=-1.0)
-
-
-def test_probe_applies_only_exploration_and_holds_P_at_later_episode_starts():
-    pr = sc.SOLProblem(B.constant(1) + B.linear(1), 1, np.eye(1), 1.0)
-    s = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=0.5, explore_time=0.3, explore_episodes=True,
-                       probe_time=0.2, seed=1)
-    ctrl = sc.SOLController(pr, s)
-    ctrl.learning = False
-    ctrl.identifier.Xi = np.array([[0.0, 1.0, 0.0, 1.0]])      # ẋ = x + u: the law is not zero
-    for _ in range(50):
-        ctrl.step([0.1])
-    P_end = ctrl.P.copy()
-    assert P_end[1, 1] > 0
-    ctrl.reset_episode(reset_P=True)
-    probe = ctrl.explore                                        # this episode's multisine
-    for k in range(20):                                         # 0.2 s of probe: u is the exploration, P stays P0
-        u = ctrl.step([0.1])
-        assert u[0] == pytest.approx(probe(k * s.h)[0]) and np.all(ctrl.P == 0)
-    ctrl.step([0.1])
-    assert ctrl.P[1, 1] > 0                                     # after the probe the P-ODE runs again
-    with pytest.raises(sc.ParameterError, match="probe_time"):
-        sc.SOLSettings(probe_time=-0.1)
-
-
-@pytest.mark.parametrize("field, value", [("explore_fmin", 0.0), ("explore_fmin", -1.0), ("explore_fmin", np.nan),
-                                          ("explore_fmax", np.inf), ("explore_fmax", 0.1), ("explore_fmin", "1")])
-def test_explore_band_is_validated_by_name(field, value):
-    with pytest.raises(sc.ParameterError, match=field):
+@pytest.mark.parametrize("field, value, error", [
+    ("explore_fmin", 0.0, sc.ParameterError), ("explore_fmin", -1.0, sc.ParameterError),
+    ("explore_fmin", np.nan, sc.ParameterError), ("explore_fmax", np.inf, sc.ParameterError),
+    ("explore_fmax", 0.1, sc.ParameterError), ("explore_fmin", "1", sc.ArgumentError)])
+def test_explore_band_is_validated_by_name(field, value, error):
+    with pytest.raises(error, match=f"^{field} must be"):
         sc.SOLSettings(**{field: value})
 
 
 def test_every_exploration_multisine_draws_from_the_explore_band():
-    """The first window, later episodes' windows, the floor and the one after a forgetting all
+    """The first window, later episodes' windows and the one after a forgetting all
     take their frequencies from [explore_fmin, explore_fmax]; the default band is Multisine's own."""
     base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3,
-                          explore_episodes=True, explore_floor=0.1, forget_explore=0.5)
+                          explore_episodes=True, forget_explore=0.5)
     default = _explore_only(base)
     ref = sc.exploration.Multisine(1, 1.0, 0.5, seed=3)
     assert np.array_equal(default.explore.freqs, ref.freqs) and np.array_equal(default.explore.phases, ref.phases)
     for lo, hi in ((0.5, 10.0), (0.2, 2.0), (1.0, 1.0)):
         ctrl = _explore_only(base.with_(explore_fmin=lo, explore_fmax=hi))
-        sines = [ctrl.explore, ctrl._floor, ctrl._reexplore]
+        sines = [ctrl.explore, ctrl._reexplore]
         for _ in range(2):
             _episode_inputs(ctrl, 10)
             ctrl.reset_episode()
-            sines += [ctrl.explore, ctrl._floor]
+            sines.append(ctrl.explore)
         for ms in sines:
             assert np.all(ms.freqs >= lo) and np.all(ms.freqs <= hi)
         if lo < hi:         # the band is used, not just respected: the draws are not the default's

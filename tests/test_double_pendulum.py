@@ -84,16 +84,6 @@ def test_stlsq_columns_mask_fits_only_those_columns():
     np.testing.assert_allclose(Xi[:, cols], ref, rtol=1e-9, atol=1e-10)
 
 
-def test_stlsq_prior_weight_limits():
-    T, Xi_true, Y = _data()
-    G, Bv = T.T @ T, T.T @ Y
-    prior = np.ones_like(Xi_true)
-    np.testing.assert_allclose(stlsq(G, Bv, 0.0, prior=prior, prior_weight=0.0), Xi_true, atol=1e-9)
-    np.testing.assert_allclose(stlsq(G, Bv, 0.0, prior=prior, prior_weight=1e9), prior, atol=1e-6)
-    mid = stlsq(G, Bv, 0.0, prior=prior, prior_weight=1.0)
-    assert 0 < np.abs(mid - Xi_true).max() < np.abs(prior - Xi_true).max()
-
-
 def test_observe_weight_is_weighted_least_squares():
     T, _, Y = _data(N=50)
     w = np.linspace(0.1, 2.0, len(T))
@@ -103,43 +93,52 @@ def test_observe_weight_is_weighted_least_squares():
     np.testing.assert_allclose(a.db.G, (T * w[:, None]).T @ T, rtol=1e-12)
 
 
-def test_early_columns_switch_after_early_samples():
+def test_columns_hold_until_columns_until_or_for_the_whole_run():
     T, _, Y = _data(N=60)
     cols = np.array([True, True, False, False, False])
-    a = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, early_columns=cols, early_samples=30)
+    a = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, columns=cols, columns_until=30)
+    whole = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, columns=cols)
     for t, y in zip(T[:20], Y[:20]):
         a.observe(t, y)
+        whole.observe(t, y)
     a.fit()
-    assert np.all(a.Xi[:, 2:] == 0)
+    whole.fit()
+    assert np.all(a.Xi[:, 2:] == 0) and np.all(whole.Xi[:, 2:] == 0)
     for t, y in zip(T[20:], Y[20:]):
         a.observe(t, y)
+        whole.observe(t, y)
     a.fit()
-    assert np.all(a.Xi[:, 2:] != 0)
-    with pytest.raises(ParameterError, match="early_columns"):
-        OnlineIdentifier(2, 5, 100, 0.0, 10, early_columns=np.ones(3, bool))
+    whole.fit()
+    assert np.all(a.Xi[:, 2:] != 0)                  # 60 admitted > 30: every column
+    assert np.all(whole.Xi[:, 2:] == 0) and np.all(whole.Xi[:, :2] != 0)   # None: restricted throughout
+    with pytest.raises(ParameterError, match="columns"):
+        OnlineIdentifier(2, 5, 100, 0.0, 10, columns=np.ones(3, bool))
+    with pytest.raises(ParameterError, match="columns_until"):
+        OnlineIdentifier(2, 5, 100, 0.0, 10, columns=cols, columns_until=0)
 
 
-def test_early_model_linear_mask_on_the_double_pendulum():
+def test_model_class_linear_mask_on_the_double_pendulum():
     pr = dp.system().problem()
-    c = SOLController(pr, SOLSettings(early_model="linear", early_samples=10))
-    mask = c.identifier.early_columns
+    c = SOLController(pr, SOLSettings(model_class="linear", model_class_until=10))
+    mask = c.identifier.columns
+    assert c.identifier.columns_until == 10
     names = pr.bases.names
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
     assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"]
-    with pytest.raises(ParameterError, match="early_model"):
-        SOLSettings(early_model="quadratic")
+    with pytest.raises(ParameterError, match="model_class"):
+        SOLSettings(model_class="quadratic")
 
 
-def test_early_model_odd_keeps_the_columns_of_an_odd_model():
+def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     # {1, x, x²} on the double pendulum: x_i in W, 1·u and x_i²·u in W_j (odd in (x, u))
     pr = dp.system().problem()
-    mask = SOLController(pr, SOLSettings(early_model="odd", early_samples=10)).identifier.early_columns
+    mask = SOLController(pr, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
     names = pr.bases.names
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
     assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"] + [f"x{i}^2*u" for i in range(1, 7)]
     # parity is read off the bases numerically: sin and x³ are odd, cos even, x² even
     pc = get_system("cartpole").problem()
-    mc = SOLController(pc, SOLSettings(early_model="odd", early_samples=10)).identifier.early_columns
+    mc = SOLController(pc, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
     nc = pc.bases.names
     w = [nc[i] for i in np.flatnonzero(mc[:pc.p])]
     wu = [nc[i] for i in np.flatnonzero(mc[pc.p:])]
@@ -152,10 +151,10 @@ def test_early_model_odd_keeps_the_columns_of_an_odd_model():
     f = lambda x, u: np.asarray(pr.model(x, u, Xi)).ravel()  # noqa: E731
     np.testing.assert_allclose(f(-x, -u), -f(x, u), rtol=1e-12, atol=1e-12)
     with pytest.raises(ParameterError, match="odd.*even"):
-        SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), SOLSettings(early_model="odd"))
+        SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), SOLSettings(model_class="odd"))
 
 
-def test_early_model_odd_identifies_an_input_gain_that_varies_with_the_state():
+def test_model_class_odd_identifies_an_input_gain_that_varies_with_the_state():
     # an odd plant ẋ1 = x2, ẋ2 = -2 x1 - 0.5 x2 + (1 + 0.8 x1²) u on Φ = {1, x, x²}: the odd class
     # holds it exactly (x1²·u is one of its columns), so STLSQ recovers it; the linear class
     # cannot, and its fit of the linear coefficients is biased by the missing term
@@ -167,13 +166,13 @@ def test_early_model_odd_identifies_an_input_gain_that_varies_with_the_state():
     names = list(bases.names) + [nm + "*u" for nm in bases.names]
     fits = {}
     for model in ("odd", "linear"):
-        ident = SOLController(pr, SOLSettings(early_model=model, early_samples=10 ** 9, threshold=0.01,
+        ident = SOLController(pr, SOLSettings(model_class=model, threshold=0.01,
                                              admit_tol=0.0, min_samples=50, capacity=1000)).identifier
         for x, u, y in zip(X, U, Y):
             ident.observe(np.asarray(pr.theta(x, u)).ravel(), y)
         assert ident.fit()
         fits[model] = {nm: ident.Xi[1, k] for k, nm in enumerate(names)}
-        assert np.all(ident.Xi[:, ~ident.early_columns] == 0)
+        assert np.all(ident.Xi[:, ~ident.columns] == 0)
     odd = fits["odd"]
     want = {"x1": -2.0, "x2": -0.5, "1*u": 1.0, "x1^2*u": 0.8}
     for nm, v in odd.items():

@@ -55,13 +55,11 @@ def test_loaded_controller_resumes_learning_exactly(tmp_path):
     assert c1.identifier.db.total_added == c2.identifier.db.total_added
 
 
-@pytest.mark.parametrize("later", [None, 0.5])
-def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, later):
+def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
     """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
-    multisine by it) travel in the file, so a resumed controller continues as the original
-    (also with a later episodes' exploration peak of its own)."""
+    multisine by it) travel in the file, so a resumed controller continues as the original."""
     from solcasadi.robustness import noise_settings
-    s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0, explore_amplitude_later=later)
+    s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0)
     _, c1, _ = run_learning(PEND, seed=1, duration=0.6, settings=s)
     c1.reset_episode()
     rng = np.random.default_rng(3)
@@ -73,7 +71,7 @@ def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, la
     c2.reset_episode()
     assert c1._episode == c2._episode == 2
     assert c2.settings == c1.settings
-    np.testing.assert_array_equal(c2.explore.amplitude, s.later_explore_amplitude)
+    np.testing.assert_array_equal(c2.explore.phases, c1.explore.phases)
     for _ in range(60):
         x = rng.uniform(-1, 1, 2)
         np.testing.assert_array_equal(c1.step(x), c2.step(x))
@@ -83,14 +81,13 @@ def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path, la
 def test_save_between_episodes_restores_that_episodes_exploration(tmp_path):
     """Saved after reset_episode() and before the new episode's first step, the loaded
     controller explores with that episode's multisine, not episode 1's."""
-    s = PEND.settings.with_(explore_episodes=True, explore_amplitude=1.0, explore_time=2.0,
-                            explore_amplitude_later=0.5)
+    s = PEND.settings.with_(explore_episodes=True, explore_amplitude=1.0, explore_time=2.0)
     _, c1, _ = run_learning(PEND, seed=1, duration=0.3, settings=s)
     c1.reset_episode()
     c2 = sio.load(sio.save(c1, tmp_path / "between.npz"))
     assert c2._episode == c1._episode == 1
     np.testing.assert_array_equal(c2.explore.phases, c1.explore.phases)
-    np.testing.assert_array_equal(c2.explore.amplitude, [0.5])
+    np.testing.assert_array_equal(c2.explore.amplitude, [1.0])
     for t in (0.0, 0.1, 1.3):
         np.testing.assert_array_equal(c2.explore(t), c1.explore(t))
 

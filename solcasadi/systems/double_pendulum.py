@@ -65,7 +65,7 @@ Choices the paper leaves open
   where plain least squares put large cancelling coefficients: 32/36 tuning
   seeds regulated against 26/36 without); the fitted model restricted for the
   whole run to the columns that keep it odd, f(−x, −u) = −f(x, u), as the plant is
-  about the upright (``early_model='odd'``: x in W, 1·u and x_i²·u in W_j; the
+  about the upright (``model_class='odd'``: x in W, 1·u and x_i²·u in W_j; the
   x_i²·u carry the input gain's change with the angles, the largest nonlinear
   term; 34/36 tuning seeds against 32/36 for the linear columns {x, 1·u}; all
   columns, x² and x·u too, made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
@@ -100,7 +100,7 @@ G = 9.8
 SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
-                       early_model="odd", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
+                       model_class="odd", weight_sigma=1.2, weight_metric="Q",
                        explore_episodes=True, ridge=3e-4)
 
 
