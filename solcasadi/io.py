@@ -139,8 +139,9 @@ def load(path: str, frozen: bool = False) -> SOLController:
     SOLController
         Ready for :meth:`SOLController.step` at the start of a new episode.
     """
+    path = os.fspath(path)
     try:
-        z = np.load(os.fspath(path), allow_pickle=False)
+        z = np.load(path, allow_pickle=False)
         header = json.loads(str(z["header"]))
     except (OSError, ValueError, KeyError) as e:
         raise ParameterError(f"{path!r} is not a solcasadi controller file ({e})") from None

@@ -111,6 +111,90 @@ def test_load_rejects_foreign_files(tmp_path):
         sio.load(p)
 
 
+def _small_learned(tmp_path, **settings):
+    """A controller of ẋ = −x + u on {1, x} that has learned a little, saved as format 2."""
+    from solcasadi import SOLController, SOLProblem, SOLSettings
+    from solcasadi import bases as B
+    c = SOLController(SOLProblem(B.constant(1) + B.linear(1), 1, np.eye(1), 1.0),
+                      SOLSettings(h=0.01, min_samples=5, capacity=50, explore_amplitude=1.0, explore_time=1.0,
+                                  **settings))
+    x = np.array([0.5])
+    for _ in range(40):
+        u = c.step(x)
+        x = x + 0.01 * (-x + u)
+    return c, sio.save(c, tmp_path / "new.npz")
+
+
+def _as_format_1(path, out, old_settings: dict, version=1):
+    """Rewrite a saved file as the first format wrote it: early_model/early_samples, the four
+    levers since removed, and (``version=None``) no version at all."""
+    import json
+    z = np.load(path)
+    arrays = {k: z[k] for k in z.files if k != "header"}
+    header = json.loads(str(z["header"]))
+    st = header["settings"]
+    del st["model_class"], st["model_class_until"]
+    st.update({"early_model": "full", "early_samples": 0, "prior_weight": 0.0, "explore_floor": 0.0,
+               "probe_time": 0.0, "explore_amplitude_later": None, **old_settings})
+    if version is None:
+        del header["version"]
+    else:
+        header["version"] = version
+    np.savez(out, header=np.array(json.dumps(header)), **arrays)
+    return out
+
+
+@pytest.mark.parametrize("version", [1, None])
+@pytest.mark.parametrize("old, model_class, until", [
+    ({"early_model": "full", "early_samples": 0}, "full", None),
+    ({"early_model": "linear", "early_samples": 0}, "full", None),          # 0: never restricted
+    ({"early_model": "linear", "early_samples": 10 ** 9}, "linear", None),  # 10**9: the whole run
+    ({"early_model": "linear", "early_samples": 30}, "linear", 30)])
+def test_format_1_files_load_migrated(tmp_path, version, old, model_class, until):
+    c, new = _small_learned(tmp_path)
+    old_file = _as_format_1(new, tmp_path / "old.npz", old, version)
+    c2 = sio.load(old_file)
+    assert c2.settings == c.settings.with_(model_class=model_class, model_class_until=until)
+    assert c2.identifier.columns_until == until
+    np.testing.assert_array_equal(c2.Xi, c.Xi)
+    np.testing.assert_array_equal(c2.P, c.P)
+    resaved = sio.load(sio.save(c2, tmp_path / "resaved.npz"))      # written again as format 2
+    assert resaved.settings == c2.settings
+
+
+@pytest.mark.parametrize("field, value", [("prior_weight", 0.5), ("explore_floor", 0.1), ("probe_time", 0.2),
+                                          ("explore_amplitude_later", 2.0)])
+def test_format_1_file_with_a_removed_lever_on_is_refused_with_what_to_do(tmp_path, field, value):
+    _, new = _small_learned(tmp_path)
+    old_file = _as_format_1(new, tmp_path / "old.npz", {field: value})
+    with pytest.raises(SolcasadiError) as e:
+        sio.load(old_file)
+    msg = str(e.value)
+    assert f"{field}={value!r}" in msg and "no longer" in msg
+    assert f"ctrl.settings.with_({field}=" in msg and "solcasadi.io.save" in msg
+
+
+def test_newer_format_is_refused_with_what_to_do(tmp_path):
+    import json
+    _, new = _small_learned(tmp_path)
+    z = np.load(new)
+    header = json.loads(str(z["header"]))
+    header["version"] = sio.VERSION + 1
+    np.savez(tmp_path / "future.npz", header=np.array(json.dumps(header)),
+             **{k: z[k] for k in z.files if k != "header"})
+    with pytest.raises(SolcasadiError, match=f"format version {sio.VERSION + 1}, newer.*upgrade solcasadi"):
+        sio.load(tmp_path / "future.npz")
+
+
+def test_saved_files_carry_the_format_version(tmp_path):
+    import json
+    _, new = _small_learned(tmp_path, model_class="linear", model_class_until=25)
+    header = json.loads(str(np.load(new)["header"]))
+    assert header["format"] == sio.FORMAT and header["version"] == sio.VERSION == 2
+    assert header["settings"]["model_class"] == "linear" and header["settings"]["model_class_until"] == 25
+    assert sio.load(new).settings.model_class_until == 25
+
+
 def test_c_header_layout_round_trips(learned, tmp_path):
     h = sio.export_c_header(learned, tmp_path / "w.h")
     text = open(h).read()
