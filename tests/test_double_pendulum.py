@@ -33,8 +33,8 @@ def _numpy_rhs(x, u):
 
 
 def test_registered():
-    assert "double_pendulum" in SYSTEMS
     s = get_system("double_pendulum")
+    assert s.name == "double_pendulum"
     assert (s.n, s.m, s.problem().p) == (6, 1, 13)
     assert np.allclose(np.diag(s.Q), [15, 15, 15, 1, 1, 1]) and s.R[0] == 1.0
 

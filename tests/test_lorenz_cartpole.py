@@ -114,8 +114,17 @@ def test_cli_run_lorenz_json():
 
 # --- cartpole: initial set, bounds, unwrapped angle, identification ------------------------
 
-def test_registry_has_both():
-    assert "lorenz" in SYSTEMS and "cartpole" in SYSTEMS
+@pytest.mark.parametrize("name", ["lorenz", "cartpole"])
+def test_registry_builds_the_named_system(name):
+    """get_system returns the system of that name, with plant, bases and settings of its dimensions."""
+    s = get_system(name)
+    assert s.name == name and name in SYSTEMS
+    pr = s.problem()
+    assert (pr.n, pr.m) == (s.n, s.m) and pr.x_ref.shape == (s.n,)
+    x0 = s.sample_x0(0)
+    assert x0.shape == (s.n,) and np.all(x0 >= s.initial_low) and np.all(x0 <= s.initial_high)
+    xn, _ = s.plant().advance(x0, np.zeros(s.m), 0.0, s.settings.h)
+    assert xn.shape == (s.n,) and np.all(np.isfinite(xn)) and not np.array_equal(xn, x0)
 
 
 def test_cartpole_initial_set_covers_both_sides():

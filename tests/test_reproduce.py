@@ -18,7 +18,6 @@ from solcasadi.controller import SOLSettings
 from solcasadi.exceptions import ParameterError
 from solcasadi.optimum import optimal_cost
 from solcasadi.simulate import Trajectory
-from solcasadi.systems import SYSTEMS
 from solcasadi.systems.base import System
 from solcasadi.table1 import (PAPER_TABLE1, table1_markdown, table1_run, term_key,
                               to_original_coordinates, true_coefficients, value_hessian)
@@ -141,8 +140,6 @@ def test_table1_markdown_has_paper_and_our_numbers():
     # exact ẋ identifies the true pendulum (it is in the span of Θ)
     assert ours["model_max_abs_err_vs_true"] < 1e-6
     assert ours["model_max_rel"] < 1e-6
-    if "lorenz" not in SYSTEMS:
-        assert "lorenz: not registered" in md
 
 
 def test_term_keys_match_reordered_names():

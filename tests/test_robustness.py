@@ -171,11 +171,19 @@ def test_rms_state_scale_is_fixed_per_system():
         state_scale(PEND, "peak")
 
 
-def test_noise_free_run_is_unchanged_by_the_new_options():
-    r0, _, t0 = run_noisy(PEND, 0.0, seed=0, settings=PEND.settings)
+def test_zero_noise_adds_nothing_and_the_noise_options_really_act():
+    """σ = 0 through run_noisy is the noise-free run sample by sample; the noise settings
+    (smoothed derivative, noise-aware admission, law filter) are switched on by run_noisy's
+    default and change the run, which still regulates without noise."""
     from solcasadi.runner import run_learning
-    r1, _, t1 = run_learning(PEND, seed=0)
-    assert r0["cost"] == pytest.approx(r1["cost"], rel=1e-12)
+    _, _, t0 = run_noisy(PEND, 0.0, seed=0, settings=PEND.settings)
+    _, _, t1 = run_learning(PEND, seed=0)
+    np.testing.assert_array_equal(t0.x, t1.x)
+    r2, c2, t2 = run_noisy(PEND, 0.0, seed=0)
+    s = c2.settings
+    assert s.derivative == "smoothed" and s.admit_noise > 0 and s.law_filter >= 2
+    assert t2.x.shape == t1.x.shape and not np.allclose(t2.x, t1.x)
+    assert r2["regulated"], r2
 
 
 def test_noisy_run_at_0p1_percent_regulates_with_the_noise_default():
