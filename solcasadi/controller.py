@@ -93,7 +93,7 @@ def model_class_columns(problem: SOLProblem, settings: SOLSettings):
     return mask
 
 
-early_columns = model_class_columns     # the former name (solcasadi.codegen imports it)
+early_columns = model_class_columns     # the former name, for code written against it
 
 
 def _band_multisine(m: int, s: SOLSettings, amplitude, duration: float, seed) -> Multisine:

@@ -139,7 +139,7 @@ class SOLSettings:
 
     # --- identification (online SINDy) -------------------------------------------------
     threshold: float = 0.05
-    """SINDy sparsity threshold λ (physical units): coefficients with |ξ| < λ are zero."""
+    """SINDy sparsity threshold λ (physical units): coefficients smaller than λ in magnitude are zero."""
     capacity: int = 400
     """N_d, the database size (samples kept, first in first out)."""
     min_samples: int = 50
@@ -154,7 +154,7 @@ class SOLSettings:
     sample is admitted only if its prediction error also exceeds k·‖ν̂‖, ν̂ the
     estimated noise of the derivative sample: ν̂_i = g σ̂_i / h, σ̂_i the
     measurement noise of state i estimated from the measurements themselves
-    (1.4826 · median |x_k − 2x_{k−1} + x_{k−2}| / √6 over the last ``capacity``
+    (1.4826 · median ``|x_k − 2x_{k−1} + x_{k−2}|`` / √6 over the last ``capacity``
     such triples in which u was held over both intervals, so a step of u is not
     taken for noise) and g the gain of the derivative on white noise (‖a‖ of the
     smoothed weights, √2 for one difference).  Samples whose error the noise
