@@ -9,6 +9,7 @@ and the code generator all read them from here.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
@@ -16,7 +17,8 @@ import numpy as np
 
 from .exceptions import ArgumentError, ParameterError
 
-__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "GROUPS"]
+__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "GROUPS",
+           "FORMER_FIELDS"]
 
 #: How ẋ is obtained (:func:`solcasadi.identify.derivative_sample`): the midpoint
 #: pairing of a difference, the paper's backward pairing, a measured ẋ, or a
@@ -272,6 +274,7 @@ class SOLSettings:
 
     def with_(self, **changes) -> "SOLSettings":
         """A copy with some fields changed."""
+        _refuse_former_names(changes)
         known = {f.name for f in fields(self)}
         unknown = set(changes) - known
         if unknown:
@@ -282,6 +285,34 @@ class SOLSettings:
         """The settings as a plain dict."""
         return asdict(self)
 
+
+#: Former field names: what replaces each (files saved with them load migrated, see :mod:`solcasadi.io`).
+FORMER_FIELDS = {
+    "early_model": "renamed model_class",
+    "early_samples": "replaced by model_class_until (None: the whole run; 0 meant model_class='full')",
+    "prior_weight": "removed (no shipped system used it)",
+    "explore_floor": "removed (no shipped system used it)",
+    "probe_time": "removed (no shipped system used it)",
+    "explore_amplitude_later": "removed (no shipped system used it; explore_amplitude holds for every episode)",
+}
+
+
+def _refuse_former_names(kwargs) -> None:
+    former = [f"{k}: {FORMER_FIELDS[k]}" for k in kwargs if k in FORMER_FIELDS]
+    if former:
+        raise ArgumentError("SOLSettings has no field " + "; ".join(former))
+
+
+_dataclass_init = SOLSettings.__init__
+
+
+@functools.wraps(_dataclass_init)
+def _init(self, *args, **kwargs):
+    _refuse_former_names(kwargs)          # before the dataclass's bare "unexpected keyword"
+    _dataclass_init(self, *args, **kwargs)
+
+
+SOLSettings.__init__ = _init
 
 #: The fields of :class:`SOLSettings` by component, in the order of the class body.
 GROUPS = {

@@ -80,10 +80,17 @@ def test_fields_are_grouped_ruled_and_documented_in_the_class_body():
         assert f"``{n}``" in sc.SOLSettings.__doc__
 
 
-def test_the_removed_levers_are_gone():
+def test_the_removed_levers_are_gone_and_their_names_say_what_replaces_them():
     names = {f.name for f in fields(sc.SOLSettings)}
     for gone in ("prior_weight", "explore_floor", "probe_time", "explore_amplitude_later",
                  "early_model", "early_samples"):
         assert gone not in names
-        with pytest.raises(sc.ParameterError, match="unknown SOLSettings"):
-            sc.SOLSettings().with_(**{gone: 0})
+        for make in (lambda: sc.SOLSettings(**{gone: 0}), lambda: sc.SOLSettings().with_(**{gone: 0})):
+            with pytest.raises(sc.ArgumentError, match=f"^SOLSettings has no field {gone}: (renamed|replaced|removed)"):
+                make()
+    with pytest.raises(sc.ArgumentError, match="early_model: renamed model_class"):
+        sc.SOLSettings(h=0.01, early_model="odd")
+    with pytest.raises(sc.ParameterError, match="unknown SOLSettings"):
+        sc.SOLSettings().with_(lamda=0.1)
+    assert sc.SOLSettings(0.01, 4).control_every == 4        # positional fields still work
+    assert list(inspect.signature(sc.SOLSettings).parameters)[:2] == ["h", "control_every"]
