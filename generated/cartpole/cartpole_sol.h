@@ -20,12 +20,12 @@
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0001, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 10.0 for 2.0 s (seed 0),
- * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0
+ * saturation 'clip', model_class 'full' (model_class_until = None: the whole run), weight_sigma = 0.0
  * (metric 'euclid'), p_warm_time = 0.0 (p_warm_step = 0.02), explore_episodes = 0.
  *
- * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * Optional levers (as SOLController): model_class 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
- * while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * while fewer than model_class_until samples were admitted in total (None: the whole run); weight_sigma > 0
  * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the

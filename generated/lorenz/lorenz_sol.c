@@ -35,8 +35,8 @@ typedef lorenz_sol_state state;
 #define N_SINES 5
 #define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
-#define EARLY_ON 0 /* early_model 'linear' or 'odd' with early_samples > 0 */
-#define EARLY_SAMPLES 0LL
+#define EARLY_ON 0 /* model_class 'linear' or 'odd' */
+#define EARLY_SAMPLES -1LL /* model_class_until; -1: the whole run */
 #define WEIGHT_ON 0
 #define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */
 #define WEIGHT_Q 0 /* weight_metric 'Q': the distance is xs' Q xs */
@@ -93,7 +93,7 @@ static const real P_INIT[NP * NP] = {
 #if EARLY_ON
 static const unsigned char EARLY_COLS[NK] = {
   0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-  0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.early_columns */
+  0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.model_class_columns */
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
@@ -439,7 +439,7 @@ int lorenz_sol_fit(state* s) {
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
 #if EARLY_ON
-  lorenz_sol_stlsq_columns(s, s->G, s->B, (long long)s->db_total_added < EARLY_SAMPLES ? EARLY_COLS : 0, s->Xi_new);
+  lorenz_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new);
 #else
   lorenz_sol_stlsq(s, s->G, s->B, s->Xi_new);
 #endif

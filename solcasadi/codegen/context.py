@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import __version__
-from ..controller import SOLSettings, early_columns, episode_exploration
+from ..controller import SOLSettings, episode_exploration, model_class_columns
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
 from .renderer import fill, piece
@@ -103,7 +103,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     clip, saturate = _saturation(problem, s.saturation)
 
     wk = work
-    early = early_columns(problem, s)
+    early = model_class_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
     return {
@@ -126,7 +126,10 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "QW": c_array(np.asarray(problem.Q, float).ravel()),
         "X_REF": c_array(problem.x_ref), "P0": c_array(P0), "SATURATE": saturate, "CLIP": clip,
         "SATNAME": s.saturation,
-        "EARLY": s.early_model, "ES": s.early_samples, "EARLY_ON": int(early is not None and s.early_samples > 0),
+        "EARLY": s.model_class, "EARLY_ON": int(early is not None),
+        "ES": -1 if s.model_class_until is None else int(s.model_class_until),
+        "MODEL_UNTIL": ("model_class_until = None: the whole run" if s.model_class_until is None
+                        else f"model_class_until = {s.model_class_until}"),
         "EARLY_COLS": c_int_array(early if early is not None else np.zeros(K, bool)),
         "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),

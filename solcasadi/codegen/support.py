@@ -8,15 +8,16 @@ import numpy as np
 
 from ..controller import SOLSettings
 from ..exceptions import ParameterError
+from ..settings import DERIVATIVES, SATURATIONS
 
 __all__ = ["unsupported_settings", "check_supported", "C_DERIVATIVES", "C_SATURATIONS"]
 
 #: SOLSettings fields the C driver implements (for derivative and saturation: these values).
-C_DERIVATIVES = ("midpoint", "backward", "exact")
-C_SATURATIONS = ("clip", "tanh")
+C_DERIVATIVES = tuple(d for d in DERIVATIVES if d != "smoothed")
+C_SATURATIONS = SATURATIONS
 _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "derivative", "admit_tol",
              "admit_floor", "ridge", "p_substeps", "p_speed", "p_limit", "explore_amplitude", "explore_time",
-             "seed", "saturation", "early_model", "early_samples", "weight_sigma", "weight_metric", "p_warm_time",
+             "seed", "saturation", "model_class", "model_class_until", "weight_sigma", "weight_metric", "p_warm_time",
              "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax"}
 
 
@@ -27,21 +28,18 @@ def unsupported_settings(settings: SOLSettings) -> list[str]:
     default (new optional levers default to the old behaviour), and fields that
     only matter together with another one (``smooth_window``, ``smooth_order`` with
     ``derivative='smoothed'``; ``forget_after``, ``forget_explore`` with
-    ``forget_tol > 0``; ``early_samples`` with ``early_model`` 'linear' or 'odd';
+    ``forget_tol > 0``; ``model_class_until`` with ``model_class`` 'linear' or 'odd';
     ``p_warm_step`` with ``p_warm_time > 0``; ``weight_metric`` with
-    ``weight_sigma > 0``; ``explore_amplitude_later`` with ``explore_episodes``)
-    only then.  Not implemented in C: ``derivative='smoothed'``, forgetting
-    (``forget_tol > 0``), ``prior_weight``, ``explore_floor``, ``probe_time`` and
-    ``explore_amplitude_later``.
+    ``weight_sigma > 0``) only then.  Not implemented in C: ``derivative='smoothed'``,
+    forgetting (``forget_tol > 0``), ``admit_noise`` and ``law_filter``.
     """
     default = SOLSettings()
     inert = {"smooth_window": settings.derivative != "smoothed",
              "smooth_order": settings.derivative != "smoothed",
              "forget_after": settings.forget_tol == 0, "forget_explore": settings.forget_tol == 0,
-             "early_samples": getattr(settings, "early_model", "full") == "full",
+             "model_class_until": settings.model_class == "full",
              "p_warm_step": getattr(settings, "p_warm_time", 0.0) == 0,
-             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0,
-             "explore_amplitude_later": not getattr(settings, "explore_episodes", False)}
+             "weight_metric": getattr(settings, "weight_sigma", 0.0) == 0}
     bad = []
     if settings.derivative not in C_DERIVATIVES:
         bad.append(f"derivative={settings.derivative!r}")
