@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from .exceptions import DimensionError, ParameterError
+from .exceptions import ArgumentError, BasisError, DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
 from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
@@ -381,6 +381,9 @@ class SOLController:
                  native: bool = False):
         if not isinstance(problem, SOLProblem):
             raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
+        if settings is not None and not isinstance(settings, SOLSettings):
+            raise ArgumentError(f"settings must be a SOLSettings, got {type(settings).__name__}"
+                                + ("; build one with SOLSettings(**your_dict)" if isinstance(settings, dict) else ""))
         self.problem = problem
         self.settings = settings or SOLSettings()
         s = self.settings
@@ -398,6 +401,10 @@ class SOLController:
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
                                            prior_weight=s.prior_weight)
+        if problem.input_gain_vanishes():
+            raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
+                             f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "
+                             f"vanishes there and u cannot act; add B.constant({problem.n}) to the bases")
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs

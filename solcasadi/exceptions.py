@@ -17,6 +17,7 @@ __all__ = [
     "BasisError",
     "UnknownSystemError",
     "NumericalError",
+    "BasisWarning",
 ]
 
 
@@ -46,3 +47,7 @@ class UnknownSystemError(SolcasadiError, LookupError):
 
 class NumericalError(SolcasadiError, ArithmeticError):
     """A computation produced non-finite values and could not recover."""
+
+
+class BasisWarning(UserWarning):
+    """A basis set that works but is likely to fit badly (two bases numerically collinear near x_ref)."""

@@ -21,15 +21,22 @@ shape n × p(1+m), matching the regressor Θ(x,u) = [Φ; Φu_1; ...; Φu_m].
 
 from __future__ import annotations
 
+import warnings
 from numbers import Integral, Real
 
 import casadi as ca
 import numpy as np
 
 from .bases import Bases
-from .exceptions import ArgumentError, DimensionError, ParameterError
+from .exceptions import ArgumentError, BasisWarning, DimensionError, ParameterError
 
-__all__ = ["SOLProblem"]
+__all__ = ["SOLProblem", "collinear_bases"]
+
+#: Half-width of the box around x_ref (in x − x_ref) where :func:`collinear_bases` looks.
+COLLINEAR_RADIUS = 0.1
+#: Two bases count as collinear there when 1 − |cos∠(φ_i, φ_j)| is below this
+#: ({x, sin x}: 1e-7; {1, cos x}: 1e-6; {x, x³}: 0.09).
+COLLINEAR_TOL = 1e-5
 
 
 def _as_matrix(name, value, shape):
@@ -56,6 +63,35 @@ def _as_vector(name, value, n):
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name} must be finite, got {a.ravel()}")
     return a.reshape(n)
+
+
+def collinear_bases(bases: Bases, radius: float = COLLINEAR_RADIUS, tol: float = COLLINEAR_TOL,
+                    samples: int = 256) -> list[tuple[str, str, float]]:
+    """Pairs of bases that are numerically collinear near the reference.
+
+    Each basis is sampled at ``samples`` fixed points drawn uniformly from the
+    box |x_i| ≤ ``radius`` (in the shifted state x − x_ref, where SOL evaluates
+    Φ); two bases whose sample vectors satisfy 1 − |cos∠| < ``tol`` can hardly
+    be told apart by a regression on data near the reference (for example x
+    and sin x, or 1 and cos x), so their coefficients are poorly determined.
+
+    Returns
+    -------
+    list of (name_i, name_j, 1 − |cos∠|)
+    """
+    rng = np.random.default_rng(0)          # fixed points: the answer is reproducible
+    X = rng.uniform(-radius, radius, size=(bases.n, samples))
+    F = np.asarray(ca.Function("phi", [bases.x], [bases.phi]).map(samples)(X), dtype=float)   # p × samples
+    norms = np.linalg.norm(F, axis=1)
+    pairs = []
+    for i in range(bases.p):
+        for j in range(i + 1, bases.p):
+            if norms[i] == 0 or norms[j] == 0:
+                continue
+            gap = 1.0 - abs(F[i] @ F[j]) / (norms[i] * norms[j])
+            if gap < tol:
+                pairs.append((bases.names[i], bases.names[j], float(gap)))
+    return pairs
 
 
 class SOLProblem:
@@ -122,6 +158,7 @@ class SOLProblem:
         li = np.array(self.linear_indices)
         self.Qbar[np.ix_(li, li)] = self.Q
         self._build()
+        self._warn_collinear()
 
     # --- validation ---------------------------------------------------------
     def _check_R(self, R):
@@ -149,6 +186,22 @@ class SOLProblem:
         if not np.all(np.isfinite(r)) or np.any(r <= 0):
             raise ParameterError(f"R must be positive (every diagonal entry > 0), got {r}")
         return r
+
+    def _warn_collinear(self):
+        for a, b, gap in collinear_bases(self.bases):
+            warnings.warn(f"bases: {a!r} and {b!r} are numerically collinear near x_ref "
+                          f"(1 - |cos| = {gap:.1e} over |x - x_ref| <= {COLLINEAR_RADIUS}); their "
+                          f"coefficients are poorly determined by data near the reference. Drop one, "
+                          f"or keep both if the plant needs them far from it",
+                          BasisWarning, stacklevel=3)
+
+    def input_gain_vanishes(self) -> bool:
+        """True when every basis is 0 at the reference (Φ(x_ref) = 0).
+
+        The model's input gain W_jΦ(x) is then 0 at the reference whatever W_j
+        is, so the learned law cannot act there; a constant basis fixes it.
+        """
+        return not np.any(np.asarray(self.phi(np.zeros(self.n)), dtype=float))
 
     def _check_bound(self, name, value, default):
         if value is None:

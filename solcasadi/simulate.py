@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from numbers import Integral, Real
+
 import casadi as ca
 import numpy as np
 
-from .exceptions import DimensionError, ParameterError
+from .exceptions import ArgumentError, DimensionError, ParameterError
 from .fastcall import FastFunction
 
 __all__ = ["Plant", "Trajectory", "simulate", "regulation"]
@@ -40,14 +42,28 @@ class Plant:
 
     def __init__(self, f: ca.Function, Q, R, gamma=0.0, x_ref=None, substeps: int = 1,
                  native: bool = False):
+        from .problem import _as_matrix, _as_vector
+        if not isinstance(f, ca.Function) or f.n_in() != 2 or f.n_out() < 1:
+            raise ArgumentError(f"f must be a casadi.Function (x, u) -> xdot, got {f!r}")
         self.f = f
         self.n = f.size1_in(0)
         self.m = f.size1_in(1)
         n, m = self.n, self.m
-        self.Q = np.asarray(Q, float)
-        self.R = np.atleast_2d(np.asarray(R, float))
+        if f.size_out(0) != (n, 1):
+            raise DimensionError(f"f must return xdot of shape ({n}, 1) for x of {n} entries, got {f.size_out(0)}")
+        self.Q = _as_matrix("Q", Q, (n, n))
+        if np.ndim(R) < 2:      # a scalar or the diagonal
+            r = np.atleast_1d(np.asarray(R, float))
+            if r.shape not in ((1,), (m,)):
+                raise DimensionError(f"R must be a scalar, {m} diagonal entries or an ({m}, {m}) matrix, got shape {r.shape}")
+            R = np.diag(np.broadcast_to(r, (m,)))
+        self.R = _as_matrix("R", R, (m, m))
+        if isinstance(gamma, bool) or not isinstance(gamma, Real) or not np.isfinite(gamma):
+            raise ParameterError(f"gamma must be a finite number, got {gamma!r}")
         self.gamma = float(gamma)
-        self.x_ref = np.zeros(n) if x_ref is None else np.asarray(x_ref, float).reshape(n)
+        self.x_ref = np.zeros(n) if x_ref is None else _as_vector("x_ref", x_ref, n)
+        if isinstance(substeps, bool) or not isinstance(substeps, Integral) or substeps < 1:
+            raise ParameterError(f"substeps must be an int >= 1, got {substeps!r}")
         x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
 
@@ -123,6 +139,10 @@ def regulation(traj: Trajectory, x_ref, tol: float, hold: float = 1.0) -> tuple[
     until the end, for at least ``hold`` seconds. time_to_regulate: the first
     time it enters for good (None if it never does).
     """
+    if isinstance(tol, bool) or not isinstance(tol, Real) or not tol > 0 or not np.isfinite(tol):
+        raise ParameterError(f"tol must be a finite number > 0, got {tol!r}")
+    if isinstance(hold, bool) or not isinstance(hold, Real) or not hold >= 0 or not np.isfinite(hold):
+        raise ParameterError(f"hold must be a finite number >= 0, got {hold!r}")
     err = np.linalg.norm(traj.x - np.asarray(x_ref).reshape(1, -1), axis=1)
     inside = err < tol
     if not inside[-1]:
@@ -134,7 +154,14 @@ def regulation(traj: Trajectory, x_ref, tol: float, hold: float = 1.0) -> tuple[
     return bool(ok), t_in
 
 
-def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
+def _bound(name, value, n):
+    a = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else np.asarray(value, float)
+    if a.shape not in ((n,), (n, 1)):
+        raise DimensionError(f"{name} must have {n} entries, got shape {a.shape}")
+    return a.reshape(n)
+
+
+def simulate(plant: Plant, controller, x0, duration: float, h: float | None = None,
              domain: tuple[np.ndarray, np.ndarray] | None = None, exact_derivative: bool = False,
              record: bool = True, progress=None, noise=None, noise_seed: int = 0,
              events=None) -> Trajectory:
@@ -144,6 +171,11 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
     ----------
     controller : object with ``step(x[, xdot]) -> u``
         Called once per sample; its u is held (ZOH) until the next sample.
+    h : float, optional
+        Sample period.  Default: the controller's ``settings.h`` if it has
+        one, else 5 ms.  A controller with ``settings.h`` must be sampled at
+        that period (its derivative estimates and its P-ODE assume it), so a
+        different ``h`` is refused.
     domain : (lower, upper), optional
         The box D; the run stops when x leaves it.
     exact_derivative : bool
@@ -164,14 +196,33 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float = 0.005,
         Plant switches (faults): from the first sample at or after t the plant
         is the given one (same n, m).  Recorded in ``info['events']``.
     """
+    if not isinstance(plant, Plant):
+        raise ArgumentError(f"plant must be a solcasadi Plant, got {type(plant).__name__}")
+    if not callable(getattr(controller, "step", None)):
+        raise ArgumentError(f"controller must have a step(x) method, got {type(controller).__name__}")
+    h_ctrl = getattr(getattr(controller, "settings", None), "h", None)
+    if h is None:
+        h = 0.005 if h_ctrl is None else h_ctrl
+    if isinstance(h, bool) or not isinstance(h, Real) or not h > 0 or not np.isfinite(h):
+        raise ParameterError(f"h (sample period) must be a finite number > 0, got {h!r}")
+    if h_ctrl is not None and not np.isclose(h, h_ctrl, rtol=1e-9, atol=0.0):
+        raise ParameterError(f"h={h} (the loop's sample period) differs from the controller's settings.h={h_ctrl}; "
+                             f"its derivative estimates and P-ODE assume settings.h, so the model would come out "
+                             f"scaled by {h_ctrl / h:.3g}: sample at h={h_ctrl} or build the controller with "
+                             f"SOLSettings(h={h})")
     n, m = plant.n, plant.m
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.shape != (n,):
         raise DimensionError(f"x0 must have {n} entries, got {x.shape}")
     if not np.isfinite(x).all():
         raise ParameterError(f"x0 must be finite, got {x}")
-    if not duration > 0:
-        raise ParameterError(f"duration must be > 0, got {duration}")
+    if isinstance(duration, bool) or not isinstance(duration, Real) or not duration > 0 or not np.isfinite(duration):
+        raise ParameterError(f"duration must be a finite number > 0, got {duration!r}")
+    if domain is not None:
+        try:
+            domain = (_bound("domain lower bound", domain[0], n), _bound("domain upper bound", domain[1], n))
+        except (TypeError, IndexError, KeyError):
+            raise ArgumentError(f"domain must be a (lower, upper) pair of {n}-vectors, got {domain!r}") from None
     N = int(round(duration / h))
     ts = np.arange(N + 1) * h
     X = np.zeros((N + 1, n)); U = np.zeros((N, m)); J = np.zeros(N + 1)

@@ -765,9 +765,11 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     from solcasadi import SOLSettings
     from solcasadi import bases as B
     import solcasadi.controller as C
-    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    # Φ = {x, 1}: the constant basis carries the input gain's constant part (0 here); P's x-x
+    # entry follows the scalar Riccati ODE of Φ = x exactly, the others stay 0
+    pr = SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)
     st = SOLSettings(min_samples=5, capacity=10, p_substeps=1)
-    Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
+    Xi = np.array([[b, 0.0, 1.0, 0.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 0.0, 1000.0, 0.0]])
     ctrl = SOLController(pr, st)
     ctrl.identifier.Xi = Xi.copy()
     ctrl.learning = False
@@ -789,10 +791,11 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     finally:
         C._plausible = orig
     assert counters[0] > 0, "the case must need more substeps than p_substeps"
-    Acl, Bx = np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]])
+    Acl, Bx = np.array([[Xi[0, 0]]]), np.array([[Xi[0, 2] * 0.5]])
     _, S, _ = control.lqr(Acl, Bx, np.eye(1), np.eye(1))
-    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(1,))
+    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(4,))
     assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)       # the true fixed point, in C too
+    assert not Pc[1:].any()
     if case == "negative_diagonal":
         assert counters[1] >= 1 and rejected and all(rejected), "the retry must come from the negative diagonal"
         assert counters[2] == 0
@@ -813,6 +816,10 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
     xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
     pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
+    if case == "retries_and_resets":
+        # SOLController refuses bases that vanish at x_ref (they cannot carry an input gain there);
+        # this case wants exactly such a model, for the paths it drives the P update down
+        pr.input_gain_vanishes = lambda: False
     st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
                      explore_amplitude=0.5, explore_time=2.0, seed=3)
     ctrl = SOLController(pr, st)

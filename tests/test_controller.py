@@ -59,9 +59,9 @@ def test_stiff_model_never_gives_nonfinite_u_and_is_counted():
 def test_stiff_p_ode_takes_enough_substeps_for_the_true_fixed_point():
     """RK4 at 10 ms on a fast Riccati ODE overshoots onto a spurious fixed point (4614 here,
     found before the stiffness bound existed); the bound-chosen substeps reach the true one."""
-    pr = sc.SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    pr = sc.SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)
     ctrl = sc.SOLController(pr, sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1))
-    ctrl.identifier.Xi = np.array([[1000.0, 1.0]])   # ẋ = 1000 x + x u: at x = 0.5, B = 0.5
+    ctrl.identifier.Xi = np.array([[1000.0, 0.0, 1.0, 0.0]])   # ẋ = 1000 x + x u: at x = 0.5, B = 0.5
     ctrl.learning = False
     for _ in range(50):
         ctrl.step([0.5])

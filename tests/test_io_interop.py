@@ -99,7 +99,7 @@ def test_custom_basis_survives_serialisation(tmp_path):
     from solcasadi import SOLController, SOLProblem
     from solcasadi import bases as B
     x = B.state(2)
-    b = B.linear(2) + B.custom([x[0] * ca.cos(x[1])], ["x1*cos(x2)"])
+    b = B.constant(2) + B.linear(2) + B.custom([x[0] * ca.cos(x[1])], ["x1*cos(x2)"])
     c = SOLController(SOLProblem(b, 1, np.eye(2), 1.0, u_min=-3, u_max=3))
     c2 = sio.load(sio.save(c, tmp_path / "c.npz"))
     v = [0.3, -0.7]
