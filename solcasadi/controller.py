@@ -428,6 +428,7 @@ class SOLController:
         self._one: FastFunction | None = None           # one substep, looped for very stiff updates
         self._stiffness = FastFunction(problem.stiffness, native)
         self._xdot_zero = np.zeros(problem.n)
+        self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
         self.adapt_P = True         # P-ODE on; False freezes P
         self.stats = ControllerStats()
@@ -606,6 +607,11 @@ class SOLController:
         return pr.saturate_tanh(u) if self.settings.saturation == "tanh" else pr.saturate(u)
 
     def _exploration(self) -> np.ndarray:
+        e = self._exploration_signal()
+        self.exploring = bool(np.any(e))        # recorded by simulate, shaded in the figures
+        return e
+
+    def _exploration_signal(self) -> np.ndarray:
         s = self.settings
         t = self._k * s.h if (s.explore_episodes and self._episode > 0) else self._t_total
         e = self.explore(t)

@@ -110,6 +110,11 @@ class Trajectory:
     P : ndarray, shape (N+1, p, p) or None
     pred_error : ndarray, shape (N+1,) or None   ‖ẋ − ΞΘ‖ of each sample
     stop : str   'timeout', 'domain' (left D) or 'diverged'
+    exploring : ndarray of bool, shape (N,), or None
+        Whether u[k] carried exploration (recorded from a SOLController).
+    info : dict
+        Extras: ``x_measured`` (with noise), ``events`` (plant switches),
+        ``state_labels``/``input_labels`` (axis labels, set by the runners).
     """
 
     t: np.ndarray
@@ -121,6 +126,7 @@ class Trajectory:
     pred_error: np.ndarray | None = None
     stop: str = "timeout"
     info: dict = field(default_factory=dict)
+    exploring: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -252,6 +258,8 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float | None = No
     Ps = np.zeros((N + 1,) + np.shape(controller.P)) if has_P else None
     Vs = np.zeros(N + 1) if has_P else None
     E = np.full(N + 1, np.nan) if has_P else None
+    has_explore = hasattr(controller, "exploring")
+    Ex = np.zeros(N, dtype=bool) if has_explore else None
     X[0] = x
     u_prev = np.zeros(m)
     stop, k_end = "timeout", N
@@ -268,6 +276,8 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float | None = No
         u = controller.step(xm, xd) if exact_derivative else controller.step(xm)
         u = np.asarray(u, float).reshape(m)
         U[k] = u
+        if has_explore:
+            Ex[k] = controller.exploring
         if has_P:
             Ps[k], Vs[k], E[k] = controller.P, controller.V, controller.last_error
         x, dJ = plant.advance(x, u, ts[k], h)
@@ -293,4 +303,5 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float | None = No
         info["events"] = done_events
     return Trajectory(t=ts[sl], x=X[sl], u=U[:k_end], J=J[sl],
                       V=Vs[sl] if has_P else None, P=Ps[sl] if has_P else None,
-                      pred_error=E[sl] if has_P else None, stop=stop, info=info)
+                      pred_error=E[sl] if has_P else None, stop=stop, info=info,
+                      exploring=Ex[:k_end] if has_explore else None)

@@ -53,8 +53,12 @@ def trajectory_summary(system: System, traj: Trajectory) -> dict:
 def _simulate(system, ctrl, x0, duration, h, exact, progress, desc):
     bar, cb = _progress_bar(int(round(duration / h)), desc, progress)
     try:
-        return simulate(system.plant(), ctrl, x0, duration, h=h, domain=system.domain,
+        traj = simulate(system.plant(), ctrl, x0, duration, h=h, domain=system.domain,
                         exact_derivative=exact, progress=cb)
+        traj.info["state_labels"], traj.info["input_labels"] = system.labels()
+        if hasattr(ctrl, "problem"):
+            traj.info["basis_names"] = list(ctrl.problem.bases.names)
+        return traj
     finally:
         if bar is not None:
             bar.close()

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..bases import Bases
 from ..controller import SOLController, SOLSettings
+from ..exceptions import DimensionError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
 from ..problem import SOLProblem
@@ -59,6 +60,10 @@ class System:
         Whether later episodes restart P from P₀ (True) or keep it.
     notes : str
         Documentation of the choices above.
+    state_names, state_units : sequence of str, optional
+        Names and units of the states, for figures (default ``x1``, ``x2``, ... without units).
+    input_names, input_units : sequence of str, optional
+        Names and units of the inputs (default ``u`` or ``u1``, ``u2``, ...).
     """
 
     name: str
@@ -83,6 +88,22 @@ class System:
     reset_P: bool = True
     notes: str = ""
     paper_x0: list = field(default_factory=list)
+    state_names: tuple | None = None
+    state_units: tuple | None = None
+    input_names: tuple | None = None
+    input_units: tuple | None = None
+
+    def labels(self) -> tuple[list[str], list[str]]:
+        """Axis labels of the states and inputs, e.g. ``θ [rad]`` (names and units where given)."""
+        def make(names, units, k, default):
+            names = list(names) if names is not None else default
+            units = list(units) if units is not None else [""] * k
+            if len(names) != k or len(units) != k:
+                raise DimensionError(f"{self.name}: need {k} names and units, got {len(names)} and {len(units)}")
+            return [f"{a} [{b}]" if b else a for a, b in zip(names, units)]
+        return (make(self.state_names, self.state_units, self.n, [f"x{i + 1}" for i in range(self.n)]),
+                make(self.input_names, self.input_units, self.m,
+                     ["u"] if self.m == 1 else [f"u{j + 1}" for j in range(self.m)]))
 
     def f(self) -> ca.Function:
         """The true plant as a casadi.Function (x, u) -> ẋ."""

@@ -107,5 +107,7 @@ def system() -> System:
         domain_low=np.array([-3 * np.pi, -30.0, -10.0, -30.0]), domain_high=np.array([3 * np.pi, 30.0, 10.0, 30.0]),
         tolerance=0.1, duration=30.0, episodes=5, settings=SETTINGS,
         u_min=np.array([-50.0]), u_max=np.array([50.0]), reset_P=True,
+        state_names=(r"$\theta$", r"$\dot\theta$", r"$x$", r"$\dot x$"), state_units=("rad", "rad/s", "m", "m/s"),
+        input_names=("force",), input_units=("N",),
         notes=__doc__, paper_x0=[],
     )

@@ -74,4 +74,5 @@ def system() -> System:
         domain_low=np.array([-150.0, -150.0, -100.0]), domain_high=np.array([150.0, 150.0, 200.0]),
         tolerance=0.5, duration=10.0, episodes=1, settings=SETTINGS, reset_P=False,
         notes=__doc__, paper_x0=[],
+        state_names=(r"$x$", r"$y$", r"$z$"),
     )

@@ -51,4 +51,5 @@ def system() -> System:
         settings=SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
                              derivative="midpoint", explore_amplitude=0.5, explore_time=1.0),
         notes=__doc__, paper_x0=[[-0.51, -1.18], [3.27, 1.92]],
+        state_names=(r"$\theta$", r"$-\dot\theta$"), state_units=("rad", "rad/s"), input_names=("torque",), input_units=("N·m",),
     )
