@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .exceptions import DimensionError, ParameterError
+from .exceptions import ArgumentError, BasisError, DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
 from .identify import OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
@@ -141,6 +141,9 @@ class SOLController:
                  native: bool = False):
         if not isinstance(problem, SOLProblem):
             raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
+        if settings is not None and not isinstance(settings, SOLSettings):
+            raise ArgumentError(f"settings must be a SOLSettings, got {type(settings).__name__}"
+                                + ("; build one with SOLSettings(**your_dict)" if isinstance(settings, dict) else ""))
         self.problem = problem
         self.settings = settings or SOLSettings()
         s = self.settings
@@ -158,6 +161,10 @@ class SOLController:
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            columns=model_class_columns(problem, s),
                                            columns_until=s.model_class_until)
+        if problem.input_gain_vanishes():
+            raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
+                             f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "
+                             f"vanishes there and u cannot act; add B.constant({problem.n}) to the bases")
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs
@@ -180,6 +187,7 @@ class SOLController:
         self._one: FastFunction | None = None           # one substep, looped for very stiff updates
         self._stiffness = FastFunction(problem.stiffness, native)
         self._xdot_zero = np.zeros(problem.n)
+        self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
         self.adapt_P = True         # P-ODE on; False freezes P
         self.stats = ControllerStats()
@@ -347,6 +355,7 @@ class SOLController:
         e = self.explore(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
+        self.exploring = bool(np.any(e))        # recorded by simulate, shaded in the figures
         return e
 
     def _warm_start(self, xt: np.ndarray) -> None:
