@@ -18,8 +18,8 @@ prints the relative error of the identified A against the true linearisation A0:
   'linear' and 'odd'), absorbs: what a model of that class mistakes the
   nonlinearity for (linear), or can represent of it (odd).
 
-``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the fifth
-session's diagnosis ran ``early_model=linear``).
+``--set key=value`` runs the loop with ``SETTINGS.with_(...)`` (the diagnosis of
+commit a067ad6 ran ``early_model=linear``).
 
 The true model is used only here, offline; it never reaches the controller.
 Seeds 100+ are tuning seeds; do not tune on 0–19.

@@ -1,4 +1,4 @@
-"""The ``solcasadi`` command line (contract in DESIGN.md).
+"""The ``solcasadi`` command line (its contract: docs/contract.md).
 
 User errors (unknown system, malformed --x0, bad values) print one line
 ``solcasadi: error: ...`` and exit with status 2, never a traceback.

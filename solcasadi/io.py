@@ -1,7 +1,7 @@
 """Save and load a learned SOL controller; export its weights as a C header.
 
 File format (``.npz``, one file, written by :func:`save`)
---------------------------------------------------------
+---------------------------------------------------------
 
 A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 
@@ -19,10 +19,12 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``total_added``, ``updates``), ``episode`` and ``episode_started`` (the
     episode counter that picks each episode's multisine with
     ``explore_episodes``), ``noise_samples`` (with ``admit_noise``).
-``Q`` (n×n), ``R`` (m, the diagonal), ``x_ref`` (n), ``u_min``, ``u_max`` (m; ±inf when unbounded)
-``Xi`` (n × p(1+m)), ``P`` (p×p), ``P0`` (p×p)
-``db_theta`` (N_d × p(1+m)), ``db_xdot`` (N_d × n)
-    The database ring buffer as stored (rows beyond ``size`` are zero).
+``Q``, ``R``, ``x_ref``, ``u_min``, ``u_max``
+    Q (n×n), R (m, the diagonal), x_ref (n), the input bounds (m; ±inf when unbounded).
+``Xi``, ``P``, ``P0``
+    Ξ (n × p(1+m)), P and P₀ (p×p).
+``db_theta``, ``db_xdot``
+    Θ (N_d × p(1+m)) and Ẋ (N_d × n): the database ring buffer as stored (rows beyond ``size`` are zero).
 ``db_G``, ``db_B``
     Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
     bit-identical to an uninterrupted one).

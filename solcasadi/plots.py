@@ -55,7 +55,7 @@ def plot_comparison(trajs: dict[str, Trajectory], path: str, title: str = "", co
 
 
 def plot_learning(traj: Trajectory, path: str, title: str = "") -> str:
-    """The value V(t), the components of P(t), and the prediction error ‖ẋ − ΞΘ‖ (the paper's *_vpe figures)."""
+    """The value V(t), the components of P(t), and the prediction error ‖ẋ − ΞΘ‖ (the paper's ``*_vpe`` figures)."""
     if traj.P is None:
         raise ValueError("plot_learning needs a trajectory recorded from a SOLController (P, V, errors)")
     fig, (a, b, c) = plt.subplots(3, 1, figsize=(7, 7), sharex=True)

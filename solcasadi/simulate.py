@@ -117,7 +117,7 @@ class Trajectory:
 
 
 def regulation(traj: Trajectory, x_ref, tol: float, hold: float = 1.0) -> tuple[bool, float | None]:
-    """(regulated, time_to_regulate) per DESIGN.md.
+    """(regulated, time_to_regulate), as defined in docs/contract.md.
 
     Regulated: the run did not leave D, and ‖x − x_ref‖ < tol from some time on
     until the end, for at least ``hold`` seconds. time_to_regulate: the first

@@ -563,7 +563,7 @@ def test_double_pendulum_closed_loop_matches_python(tmp_path):
     first fit) runs the same first 0.5 s as Python: first fit at 0.2 s, a warm start, refits.
     States to 1e-6, u to 1e-6 relative to max|u| (u reaches ~150 N here).  Not bit-identical: C's
     and LAPACK's Cholesky round differently on these ill-conditioned fits (measured with the odd
-    model: states 5.2e-12 apart over the 0.5 s; 3.5e-8 with the fifth session's linear model)."""
+    model: states 5.2e-12 apart over the 0.5 s; 3.5e-8 with the linear model class used before commit ecaa5ad)."""
     sy = get_system("double_pendulum")
     shutil.copytree(os.path.join(ROOT, "generated", "double_pendulum"), tmp_path / "dp")
     _make(tmp_path / "dp", "double_pendulum_example")
@@ -589,8 +589,8 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
     regressions see identical rows), through the first episode until the pendulum leaves D (0.6 s)
     and 0.3 s of a second one after reset_episode(reset_P=True), which restarts P from P0 and
     warm-starts it again.  Each sample: P to 1e-6 relative to max|P| and u to 1e-6 relative to the
-    largest |u| so far (measured: at most 1.4e-11 with the odd model, 6.6e-8 with the fifth session's
-    linear one; the fits are ill-conditioned, so C's and LAPACK's Cholesky differ slightly in Xi), and the counters (stiff updates,
+    largest |u| so far (measured: at most 1.4e-11 with the odd model, 6.6e-8 with the linear
+    model class; the fits are ill-conditioned, so C's and LAPACK's Cholesky differ slightly in Xi), and the counters (stiff updates,
     retries, resets, updates, fits, warm starts, admissions) equal.  Without the shared held input
     the u differences enter the next rows and the fits amplify them (1e-4 relative by 0.4 s)."""
     sy = get_system("double_pendulum")

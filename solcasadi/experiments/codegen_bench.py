@@ -82,7 +82,7 @@ _NOT_FLOPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_ASSIGN}
 def p_step_flops(problem, substeps: int) -> int:
     """Floating-point operations of one control update in C (``sol_update``: ``substeps`` RK4 steps of P,
     u, V and the stiffness bound), counted on the SX expansion of the generated function: every
-    SX instruction except inputs, outputs and constants (one per +, -, *, /, sin, fabs, ...)."""
+    SX instruction except inputs, outputs and constants (one per ``+``, ``-``, ``*``, ``/``, ``sin``, ``fabs``, ...)."""
     from ..codegen import controller_functions
     f = controller_functions(problem, substeps, "flops")["sol_update"].expand()
     return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_FLOPS)

@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 from ..exceptions import ParameterError
 from ..systems import SYSTEMS, get_system
 
-__all__ = ["reproduce", "PAPER_SECTION4", "PROTOTYPE"]
+__all__ = ["reproduce", "PAPER_SECTION4", "EARLIER"]
 
 #: What the paper's Section 4 states for each benchmark (it reports figures, not costs).
 PAPER_SECTION4 = {
@@ -65,8 +65,9 @@ PAPER_SECTION4 = {
     },
 }
 
-#: Costs a prototype measured (issue 3), pendulum from [3.27, 1.92], γ = 0.1, T = 10 s.
-PROTOTYPE = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
+#: Costs measured by an independent implementation that preceded this package (the
+#: reference the ≤ 1.02 target was set against), pendulum from [3.27, 1.92], γ = 0.1, T = 10 s.
+EARLIER = {"pendulum": {(3.27, 1.92): {"J*": 10.82, "sol": 10.89, "lqr": 12.24, "sol_online": 13.97}}}
 
 ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
@@ -298,8 +299,7 @@ def _compare_ratios(r):
     js, js1 = _jstar(r["optimum"]), _jstar(r["optimum_hold1"])
     r["ratios"] = {"sol": _ratio(r["sol"]["cost"], js), "sol_online": _ratio(r["sol_online"]["cost"], js),
                    "lqr": _ratio(r["lqr"]["cost"], js1), "lqr_vs_sol_hold_optimum": _ratio(r["lqr"]["cost"], js)}
-    proto = PROTOTYPE.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
-    r["prototype"] = proto
+    r["earlier"] = EARLIER.get(r["system"], {}).get(tuple(round(v, 6) for v in r["x0"]))
     return r
 
 
@@ -346,16 +346,16 @@ def _markdown(s, out) -> str:
         L += ["## LQR comparison (the paper's Fig. pend / pend1)", "",
               "J*₁: the optimum with the input held one sample (LQR's hold), the bound for J_LQR; "
               "J*: held `control_every` samples (SOL's hold), the bound for J_SOL. The paper shows these "
-              "runs as figures only; the prototype column is the prototype's measurement quoted in issue 3.", "",
+              "runs as figures only; the last column is an earlier, independent implementation's measurement.", "",
               "| x0 | J* | J*₁ | J_SOL learned | J_SOL online | J_LQR | J_SOL/J* | J_online/J* | J_LQR/J*₁ | "
-              "prototype (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "earlier implementation (J*, SOL, LQR, online) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in s["lqr_comparison"]:
-            q, p = r["ratios"], r["prototype"]
+            q, p = r["ratios"], r["earlier"]
             ptxt = "–" if not p else f"{p['J*']}, {p['sol']}, {p['lqr']}, {p['sol_online']}"
             L.append(f"| {r['system']} {r['x0']} | {_f(_jstar(r['optimum']))} | {_f(_jstar(r['optimum_hold1']))} | "
                      f"{_f(r['sol']['cost'])} | {_f(r['sol_online']['cost'])} | {_f(r['lqr']['cost'])} | "
                      f"{_f(q['sol'], 4)} | {_f(q['sol_online'], 4)} | {_f(q['lqr'], 4)} | {ptxt} |")
-        L += ["", "Target (issue 3): J_SOL/J* ≤ 1.02 for the learned controller from [3.27, 1.92].", ""]
+        L += ["", "Target: J_SOL/J* ≤ 1.02 for the learned controller from [3.27, 1.92].", ""]
     if s["table1"]:
         L += ["## Table 1 (full tables in [table1.md](table1.md))", "",
               "| system | ẋ | model max rel. diff | model ‖Δ‖/‖paper‖ | max abs(Ξ − Ξ_true) | V max rel. diff | "

@@ -1,6 +1,6 @@
 """Experiments on the benchmarks: learning runs with episodes, the LQR comparison, seed sweeps.
 
-Everything here returns plain dicts shaped like the JSON contract of DESIGN.md,
+Everything here returns plain dicts shaped like the JSON contract of docs/contract.md,
 so the CLI only prints them.
 """
 
@@ -240,7 +240,7 @@ def sweep(system: str, seeds: int = 20, first_seed: int = 0, episodes: int | Non
         # small, and a worker forked from a multi-threaded OpenBLAS starts two OpenBLAS
         # threads of its own that spin beside the main one (30 ms of CPU each in the
         # first seed, measured), which doubled each worker's first seed; a limit set
-        # in the worker after the fork came too late (docs/sweep_scaling.md).
+        # in the worker after the fork came too late (docs/notes/2026-12-16-sweep-scaling.md).
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)

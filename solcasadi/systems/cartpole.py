@@ -15,12 +15,12 @@ hanging position ±π, swing up to x_ref = 0 and stay.
 
 The angle is NOT wrapped into (−π, π]: x₁ = 0 is the target, x₁ = ±2π is not.
 Wrapping makes the measured state jump by 2π at the bottom, which breaks the
-finite-difference ẋ and the polynomial bases (a prototype holding the paper's own
-identified model fixed stayed hanging 4/4 with a wrapped angle, and swung up 10/10
-unwrapped).
+finite-difference ẋ and the polynomial bases (measured before this repository, with
+the paper's own identified model held fixed: hanging 4/4 with a wrapped angle, swung up
+10/10 unwrapped).
 
 Choices the paper leaves open, documented here (fixed for every seed; tuned on
-seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
+seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
 
 * γ = 0.1.
 * initial set: the union of the two boxes x₁ ∈ [π − 0.2, π + 0.2] and
@@ -32,11 +32,11 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
 * tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 30 s
   (on tuning seeds successful swing-ups entered the tolerance at 10–23 s).
-* input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5 in a prototype).
+* input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5).
 * episodes: up to 5 by default.  A later episode restarts from the same x₀ and
   keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
-  the swing-up happens while P is still growing from 0 (a prototype's lead; we
-  did not re-measure keeping P).
+  the swing-up happens while P is still growing from 0 (a P-ODE at 2× real time
+  swung up 0/12 tuning seeds in one episode; keeping P was not measured).
 * SOLSettings: h = 5 ms, control at 100 Hz, N_d = 2000, first fit after 200
   samples, exploration multisine of peak 10 for the first 2 s, λ = 0.05,
   midpoint-paired differences, ridge 1e-4 on the unit-norm columns of Θ.  Near
@@ -45,9 +45,9 @@ seeds 1000+; numbers in docs/benchmarks_lorenz_cartpole.md):
   (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
   seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
 
-Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``, on main): 19/20
+Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``, commit 1da2fd5): 19/20
 within 5 episodes, but only 5/20 in the first episode (44 % over 36 tuning seeds;
-ablations in docs/benchmarks_lorenz_cartpole.md).
+ablations in docs/notes/2026-12-16-lorenz-cartpole-tuning.md).
 """
 
 from __future__ import annotations

@@ -18,67 +18,64 @@ d₃ = 0.5, g = 9.8; Φ = {1, x, x²} (13 bases: 1, x₁..x₆,
 x₁²..x₆²; the squares only, as in the paper's identified model), Q = diag(15,15,15,1,1,1), R = 1.
 M⁻¹f is written with ``casadi.solve`` (no hand inversion).
 
-Two readings of the paper, documented
--------------------------------------
-* **Damping on the angular velocities.** The paper prints "−d₂θ₁, −d₃θ₂" in f.
-  Read literally that is a spring on the angles.  We read it as joint damping,
-  −d₂θ̇₁ and −d₃θ̇₂, like −d₁q̇ on the cart: the paper's own identified model
-  (eq. ``double_id``) has −0.598 x₅ in ẋ₅, a velocity term of the size this
-  reading gives: the true linearisation's ẋ₅ row is 19.6 θ₁ − 3.267 θ₂
-  + 1.667 q̇ − 0.5 θ̇₁ + 0.083 θ̇₂ (see :func:`linearization`).  Under the
-  literal (spring) reading the −0.5 θ̇₁ would vanish (only d₁q̇ would couple in)
-  and d₂, d₃ would only shift the θ coefficients.  The prototype notes
-  measured both readings to behave alike.
-* **Input gain.** With the stated masses the linearisation at the upright has
-  input coefficients ∂ẋ/∂u = [0, 0, 0, 0.1667, −0.1667, 0], computed by
-  ``casadi.jacobian`` in :func:`linearization`: M(0)⁻¹'s first column is
-  [1/m, −1/(m l₁), 0], so the pendulum masses drop out and the gain is ±1/m
-  with the cart mass m = 6.  The
-  paper's identified model has +5.013 u in ẋ₄ and −4.991 u in ẋ₅, about 30×
-  larger, while its A block is close to ours (16.72 θ₁ and −2.33 θ₂ in ẋ₅
-  against our 19.6 and −3.27; −4.57 θ₁ in ẋ₄ against −6.53), so the input
-  gain alone is off by ~30×: the paper's simulation probably scaled the input
-  differently from what it prints (changing the masses would change A too).
-  We keep the paper's stated parameters; the prototype measured that scaling
-  the input ×30 does not make the problem easier (0/6).
+Two readings of the paper
+-------------------------
+* **Damping on the angular velocities.** The paper prints "−d₂θ₁, −d₃θ₂" in f;
+  read literally that is a spring on the angles.  We read it as joint damping,
+  −d₂θ̇₁ and −d₃θ̇₂, like −d₁q̇ on the cart: the paper's identified model
+  (eq. ``double_id``) has −0.598 x₅ in ẋ₅, a rate term of the size this reading
+  gives (the true linearisation's ẋ₅ row is 19.6 θ₁ − 3.267 θ₂ + 1.667 q̇
+  − 0.5 θ̇₁ + 0.083 θ̇₂, see :func:`linearization`).
+* **Input gain.** With the stated masses ∂ẋ/∂u at the upright is
+  [0, 0, 0, 0.1667, −0.1667, 0] = ±1/m (``casadi.jacobian`` in
+  :func:`linearization`).  The paper's identified model has +5.013 u and
+  −4.991 u, about 30× larger, while its A block is close to ours (16.72 θ₁,
+  −2.33 θ₂ in ẋ₅ against 19.6, −3.27), so the paper probably scaled the input
+  differently from what it prints.  We keep the stated parameters; scaling the
+  input ×30 did not make the problem easier (0/6, measured before this repository).
 
 Choices the paper leaves open
 -----------------------------
-* γ = 0.1.
-* Initial set: q = 0, rates 0, θ₁, θ₂ uniform in ±0.1 rad (``angle_range``).
-* Domain D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10; leaving D ends the
-  episode (it keeps the data local, where {1, x, x²} can represent the plant).
-* Tolerance ‖x‖ < 0.05, held for at least the last second; episodes of 20 s.
-* Episodes: up to 10; later episodes keep the database and the model and
-  restart P from P₀ = 0 (``reset_P``), then the warm start runs again; the
-  exploration restarts with that episode's own multisine.
-* Input bound |u| ≤ 300 (applied to SOL and LQR alike).
-* Loop settings (:data:`SETTINGS`, found by ablations on seeds 100–135, never
-  the reported seeds; docs/double_pendulum.md has every measured variant):
-  sampling h = 1 ms with control, P and model updates every 10 samples
-  (100 Hz); midpoint differences; multisine exploration of peak 20 for the
-  first second of *every* episode, a different multisine per episode
-  (``explore_episodes``: without it episodes 2–10 had no excitation and an
-  episode ended by a bad model repeated identically); first fit after 200
-  samples; N_d = 5000; λ = 0.05; a ridge of 3·10⁻⁴ on the unit-norm columns
-  (it bounds the fit in the regressor's weak directions, q̇ + θ̇₁ and θ₁ with θ₂,
-  where plain least squares put large cancelling coefficients: 32/36 tuning
-  seeds regulated against 26/36 without); the fitted model restricted for the
-  whole run to the columns that keep it odd, f(−x, −u) = −f(x, u), as the plant is
-  about the upright (``early_model='odd'``: x in W, 1·u and x_i²·u in W_j; the
+* γ = 0.1.  Initial set: q = 0, rates 0, θ₁, θ₂ uniform in ±0.1 rad
+  (``angle_range``).  Domain D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10;
+  leaving D ends the episode (it keeps the data local, where {1, x, x²} can
+  represent the plant).  Tolerance ‖x‖ < 0.05 held for the last second;
+  episodes of 20 s (LQR itself needs ~15 s to bring the cart back).
+* Up to 10 episodes; a later episode keeps the database and the model, restarts
+  P from P₀ = 0 (``reset_P``) and runs the warm start and its own multisine again.
+* |u| ≤ 300, for SOL and LQR alike.
+
+Loop settings (:data:`SETTINGS`), each with the measurement behind it, on the
+tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19):
+
+* h = 1 ms, control, P and model updates every 10 samples (100 Hz); midpoint
+  differences; first fit after 200 samples; N_d = 5000; λ = 0.05.
+* Exploration: a multisine of peak 20 for the first second of *every* episode,
+  a different one per episode (``explore_episodes``): without it episodes 2–10
+  had no excitation and a failed episode repeated identically (seeds 100–111:
+  9/12 against 8/12, and no seed stuck).
+* Ridge 3·10⁻⁴ on the unit-norm columns: it bounds the fit in the regressor's
+  weak directions, q̇ + θ̇₁ and θ₁ with θ₂ (smallest singular value 6·10⁻⁶),
+  where plain least squares puts large cancelling coefficients: 32/36 against
+  26/36 without; 10⁻⁴ to 10⁻³ is a plateau, 10⁻² biases the model (5/12).
+* Model class odd about the upright for the whole run (``early_model='odd'``:
+  x in W, 1·u and x_i²·u in W_j), as the plant is, f(−x, −u) = −f(x, u).  The
   x_i²·u carry the input gain's change with the angles, the largest nonlinear
-  term; 34/36 tuning seeds against 32/36 for the linear columns {x, 1·u}; all
-  columns, x² and x·u too, made every fit worse); rows weighted by exp(−x̃ᵀQx̃/1.2²), in the
-  cost's metric (``weight_metric='Q'``: the Euclidean ‖x̃‖ is dominated by the
-  rates, in which the plant is nearly linear, and discarded the data of fast
-  episodes); P-ODE at 10× real time, and 5 s of P-ODE time integrated at the
-  current state when the first model appears and at each episode start
-  (``p_warm_time``).
-* Measured (seeds 0–19, ≤ 10 episodes): 20/20 regulated from ±0.05 rad, 18/20
-  from ±0.1, 8/20 from ±0.2, 2/20 from ±0.3 (LQR: 20, 20, 20, 18; with the
-  linear model: 20, 15, 7, 3; without the ridge either: 12, 8, 5, 4).  At ±0.1
-  over the 200 seeds 0–99 and 200–299: 168/200 (linear model: 153/200); see
-  docs/double_pendulum.md.
+  term: 34/36 against 32/36 for the linear columns {x, 1·u}; over 272 seeds run
+  with both, 31 wins against 14 (sign test p = 0.016).  All columns (x², x·u
+  too) made every fit worse.
+* Row weights exp(−x̃ᵀQx̃/1.2²), in the cost's metric (``weight_metric='Q'``):
+  the Euclidean ‖x̃‖ is dominated by the rates, in which the plant is nearly
+  linear, and discarded the data of fast episodes (seeds 100–111: 8/12 against
+  7/12, and the stuck seeds learn again).
+* P-ODE at 10× real time, and 5 s of P-ODE time at the current state when the
+  first model appears and at each episode start (``p_warm_time``).
+
+Measured on the reported seeds 0–19 (``solcasadi sweep double_pendulum --seeds
+20``): 18/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20); 20/20 from
+±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18).  Over seeds 0–99 and
+200–299: 168/200.  The tuning record is
+docs/notes/2026-12-16-double-pendulum-tuning.md.
 """
 
 from __future__ import annotations

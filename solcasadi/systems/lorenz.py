@@ -19,7 +19,7 @@ matches the shifted equations above to about 1e-6 relative, with no spurious ter
 (tests/test_lorenz_cartpole.py).
 
 Choices the paper leaves open, documented here (tuned on seeds 1000+, never per
-seed; numbers in docs/benchmarks_lorenz_cartpole.md):
+seed; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
 
 * γ = 0.1.
 * initial set [−40, 40]³ (the paper's); domain D = [−150, 150]² × [−100, 200]

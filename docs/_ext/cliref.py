@@ -1,0 +1,95 @@
+"""``.. solcasadi-cli::``: the command-line reference, written from the argparse parser.
+
+The page is generated at build time from :func:`solcasadi.cli._parser`, so it
+lists exactly the subcommands and flags the installed command accepts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from docutils import nodes
+from docutils.statemachine import StringList
+from sphinx.util.docutils import SphinxDirective
+from sphinx.util.nodes import nested_parse_with_titles
+
+
+def _parser() -> argparse.ArgumentParser:
+    from solcasadi import cli
+    return cli._parser()
+
+
+def _subcommands(p: argparse.ArgumentParser):
+    for act in p._actions:
+        if isinstance(act, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in act._choices_actions}
+            for name, sp in act.choices.items():
+                yield name, helps.get(name, ""), sp
+
+
+def _flag(act: argparse.Action) -> str:
+    if not act.option_strings:
+        return act.metavar or act.dest
+    names = ", ".join(act.option_strings)
+    if act.nargs == 0:
+        return names
+    mv = act.metavar or act.dest.upper()
+    if isinstance(mv, tuple):
+        mv = " ".join(mv)
+    if act.nargs in ("+", "*"):
+        mv = f"{mv} ..."
+    elif isinstance(act.nargs, int) and act.nargs > 1:
+        mv = " ".join([mv] * act.nargs)
+    return f"{names} {mv}"
+
+
+def _esc(text: str) -> str:
+    """Help text as literal reST text (``|u|`` would otherwise be a substitution)."""
+    for ch in "\\*`|_[]":
+        text = text.replace(ch, "\\" + ch)
+    return text
+
+
+def _rst(prog: str = "solcasadi") -> list[str]:
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"      # argparse wraps to the terminal; fix it for the page
+    try:
+        top = _parser()
+        lines = [f"``{prog} --help``::", ""]
+        lines += ["   " + ln for ln in top.format_help().splitlines()] + [""]
+        for name, short, sp in _subcommands(top):
+            title = f"{prog} {name}"
+            lines += [title, "-" * len(title), "", _esc((short or "").strip()) + ("." if short else ""), ""]
+            rows = [a for a in sp._actions if not isinstance(a, argparse._HelpAction)]
+            if rows:
+                lines += [".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
+                          "   * - argument", "     - meaning"]
+                for a in rows:
+                    text = (a.help or "").replace("%(default)s", str(a.default))
+                    if a.choices and not a.option_strings:
+                        text += f" ({', '.join(map(str, a.choices))})" if "one of" not in text else ""
+                    lines += [f"   * - ``{_flag(a)}``", f"     - {_esc(text) or ' '}"]
+                lines.append("")
+            lines += ["::", ""] + ["   " + ln for ln in sp.format_help().splitlines()] + [""]
+        return lines
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+
+
+class SolcasadiCLI(SphinxDirective):
+    has_content = False
+
+    def run(self):
+        node = nodes.section()
+        node.document = self.state.document
+        nested_parse_with_titles(self.state, StringList(_rst(), source="solcasadi.cli"), node)
+        return node.children
+
+
+def setup(app):
+    app.add_directive("solcasadi-cli", SolcasadiCLI)
+    return {"version": "1", "parallel_read_safe": True}
