@@ -26,6 +26,7 @@ extensions = [
     "numpydoc",
     "myst_parser",
     "cliref",
+    "settingsref",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
