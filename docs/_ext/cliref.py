@@ -67,6 +67,8 @@ def _rst(prog: str = "solcasadi") -> list[str]:
                           "   * - argument", "     - meaning"]
                 for a in rows:
                     text = (a.help or "").replace("%(default)s", str(a.default))
+                    if not text and a.option_strings and a.default not in (None, False, argparse.SUPPRESS):
+                        text = f"default {a.default}"
                     if a.choices and not a.option_strings:
                         text += f" ({', '.join(map(str, a.choices))})" if "one of" not in text else ""
                     lines += [f"   * - ``{_flag(a)}``", f"     - {_esc(text) or ' '}"]
