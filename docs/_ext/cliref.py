@@ -1,6 +1,6 @@
 """``.. solcasadi-cli::``: the command-line reference, written from the argparse parser.
 
-The page is generated at build time from :func:`solcasadi.cli._parser`, so it
+The page is generated at build time from the parser factory of :mod:`solcasadi.cli`, so it
 lists exactly the subcommands and flags the installed command accepts.
 """
 
@@ -17,7 +17,11 @@ from sphinx.util.nodes import nested_parse_with_titles
 
 def _parser() -> argparse.ArgumentParser:
     from solcasadi import cli
-    return cli._parser()
+    for name in ("_parser", "build_parser", "make_parser", "parser"):
+        make = getattr(cli, name, None)
+        if callable(make):
+            return make()
+    raise RuntimeError("solcasadi.cli has no parser factory (_parser, build_parser, make_parser or parser)")
 
 
 def _subcommands(p: argparse.ArgumentParser):
