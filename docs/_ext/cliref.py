@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 
 from docutils import nodes
 from docutils.statemachine import StringList
@@ -49,10 +50,40 @@ def _flag(act: argparse.Action) -> str:
 
 
 def _esc(text: str) -> str:
-    """Help text as literal reST text (``|u|`` would otherwise be a substitution)."""
+    """Help text as reST: markup characters escaped (``|u|`` would be a substitution),
+    flags such as ``--seed`` as literals (so they are not typeset as dashes)."""
     for ch in "\\*`|_[]":
         text = text.replace(ch, "\\" + ch)
+    return re.sub(r"(?<![\w-])(--?[A-Za-z][\w-]*)", r"``\1``", text)
+
+
+_UNDERLINE = "-~^"
+
+
+def _help_text(parser: argparse.ArgumentParser, a: argparse.Action) -> str:
+    text = parser._get_formatter()._expand_help(a) if a.help else ""   # %(default)s and the like
+    if not text and a.option_strings and a.default not in (None, False, argparse.SUPPRESS):
+        text = f"default {a.default}"
+    if a.choices and not a.option_strings and "one of" not in text:
+        text += f" (one of {', '.join(map(str, a.choices))})"
     return text
+
+
+def _command(title: str, short: str, sp: argparse.ArgumentParser, depth: int) -> list[str]:
+    lines = [title, _UNDERLINE[min(depth, len(_UNDERLINE) - 1)] * len(title), ""]
+    if short:
+        lines += [_esc(short.strip()) + ".", ""]
+    rows = [a for a in sp._actions if not isinstance(a, argparse._HelpAction)]
+    if rows:
+        lines += [".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
+                  "   * - argument", "     - meaning"]
+        for a in rows:
+            lines += [f"   * - ``{_flag(a)}``", f"     - {_esc(_help_text(sp, a)) or ' '}"]
+        lines.append("")
+    lines += ["::", ""] + ["   " + ln for ln in sp.format_help().splitlines()] + [""]
+    for name, sub_short, sub in _subcommands(sp):      # nested subcommands, if any
+        lines += _command(f"{title} {name}", sub_short, sub, depth + 1)
+    return lines
 
 
 def _rst(prog: str = "solcasadi") -> list[str]:
@@ -63,21 +94,7 @@ def _rst(prog: str = "solcasadi") -> list[str]:
         lines = [f"``{prog} --help``::", ""]
         lines += ["   " + ln for ln in top.format_help().splitlines()] + [""]
         for name, short, sp in _subcommands(top):
-            title = f"{prog} {name}"
-            lines += [title, "-" * len(title), "", _esc((short or "").strip()) + ("." if short else ""), ""]
-            rows = [a for a in sp._actions if not isinstance(a, argparse._HelpAction)]
-            if rows:
-                lines += [".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
-                          "   * - argument", "     - meaning"]
-                for a in rows:
-                    text = (a.help or "").replace("%(default)s", str(a.default))
-                    if not text and a.option_strings and a.default not in (None, False, argparse.SUPPRESS):
-                        text = f"default {a.default}"
-                    if a.choices and not a.option_strings:
-                        text += f" ({', '.join(map(str, a.choices))})" if "one of" not in text else ""
-                    lines += [f"   * - ``{_flag(a)}``", f"     - {_esc(text) or ' '}"]
-                lines.append("")
-            lines += ["::", ""] + ["   " + ln for ln in sp.format_help().splitlines()] + [""]
+            lines += _command(f"{prog} {name}", short, sp, 0)
         return lines
     finally:
         if old is None:
