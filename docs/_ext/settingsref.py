@@ -27,12 +27,31 @@ def _settings_class():
 
 
 def _descriptions(cls) -> dict[str, tuple[str, str]]:
-    """field -> (type text, description) from the numpydoc Attributes section."""
+    """field -> (type text, description).
+
+    From the numpydoc ``Attributes`` section of the class docstring; a field
+    documented in place instead (a ``#:`` comment or a string after it, or
+    ``metadata={"doc": ...}``) is read from there.
+    """
     doc = NumpyDocString(cls.__doc__ or "")
     out = {}
     for item in doc["Attributes"]:
         for name in item.name.split(","):
             out[name.strip()] = (item.type, " ".join(" ".join(item.desc).split()))
+    try:
+        from sphinx.pycode import ModuleAnalyzer
+        attr_docs = ModuleAnalyzer.for_module(cls.__module__).find_attr_docs()
+    except Exception:       # no source available: the docstring is all there is
+        attr_docs = {}
+    for f in dataclasses.fields(cls):
+        if out.get(f.name, ("", ""))[1]:
+            continue
+        text = f.metadata.get("doc") if f.metadata else None
+        lines = attr_docs.get((cls.__qualname__, f.name))
+        if not text and lines:
+            text = " ".join(" ".join(lines).split())
+        if text:
+            out[f.name] = ("", text)
     return out
 
 
