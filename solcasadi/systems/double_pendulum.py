@@ -52,8 +52,8 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   differences; first fit after 200 samples; N_d = 5000; λ = 0.05.
 * Exploration: a multisine of peak 20 for the first second of *every* episode,
   a different one per episode (``explore_episodes``): without it episodes 2–10
-  had no excitation and a failed episode repeated identically (seeds 100–111:
-  9/12 against 8/12, and no seed stuck).
+  had no excitation and a failed episode could repeat identically (seeds
+  100–111: 9/12 against 8/12 with the Q-metric row weights alone).
 * Ridge 3·10⁻⁴ on the unit-norm columns: it bounds the fit in the regressor's
   weak directions, q̇ + θ̇₁ and θ₁ with θ₂ (smallest singular value 6·10⁻⁶),
   where plain least squares puts large cancelling coefficients: 32/36 against
@@ -68,8 +68,9 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   the Euclidean ‖x̃‖ is dominated by the rates, in which the plant is nearly
   linear, and discarded the data of fast episodes (seeds 100–111: 8/12 against
   7/12, and the stuck seeds learn again).
-* P-ODE at 10× real time, and 5 s of P-ODE time at the current state when the
-  first model appears and at each episode start (``p_warm_time``).
+* P-ODE at 10× real time (20×: 30/36), and 5 s of P-ODE time at the current
+  state when the first model appears and at each episode start (``p_warm_time``;
+  2 s: 30/36; none at later episodes: 25/36).
 
 Measured on the reported seeds 0–19 (``solcasadi sweep double_pendulum --seeds
 20``): 18/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20); 20/20 from
