@@ -122,7 +122,7 @@ def _basis_pair_names(traj: Trajectory, p: int):
 
 
 def plot_learning(traj: Trajectory, path: str, title: str = "") -> str:
-    """The value V(t), the components of P(t), and the prediction error ‖ẋ − ΞΘ‖ (the paper's *_vpe figures).
+    """The value V(t), the components of P(t), and the prediction error ‖ẋ − ΞΘ‖ (the paper's ``*_vpe`` figures).
 
     Of the p(p+1)/2 components of P, the :data:`P_LABELLED` largest (by peak
     |P_ij| over the run) are drawn in colour and named by their pair of bases
