@@ -1,13 +1,13 @@
 """Save and load a learned SOL controller; export its weights as a C header.
 
 File format (``.npz``, one file, written by :func:`save`)
---------------------------------------------------------
+---------------------------------------------------------
 
 A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 
 ``header``
     A 0-d unicode array holding one JSON object:
-    ``format`` ("solcasadi-controller"), ``version`` (1), ``n``, ``m``, ``p``,
+    ``format`` ("solcasadi-controller"), ``version`` (:data:`VERSION`), ``n``, ``m``, ``p``,
     ``basis_names`` (list of p str), ``basis_monomials`` (list of p exponent
     lists or null), ``basis_function`` (the CasADi serialisation of the SX
     function x ↦ Φ(x), :meth:`casadi.Function.serialize`, so any expression the
@@ -19,10 +19,12 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``total_added``, ``updates``), ``episode`` and ``episode_started`` (the
     episode counter that picks each episode's multisine with
     ``explore_episodes``), ``noise_samples`` (with ``admit_noise``).
-``Q`` (n×n), ``R`` (m, the diagonal), ``x_ref`` (n), ``u_min``, ``u_max`` (m; ±inf when unbounded)
-``Xi`` (n × p(1+m)), ``P`` (p×p), ``P0`` (p×p)
-``db_theta`` (N_d × p(1+m)), ``db_xdot`` (N_d × n)
-    The database ring buffer as stored (rows beyond ``size`` are zero).
+``Q``, ``R``, ``x_ref``, ``u_min``, ``u_max``
+    Q (n×n), R (m, the diagonal), x_ref (n), the input bounds (m; ±inf when unbounded).
+``Xi``, ``P``, ``P0``
+    Ξ (n × p(1+m)), P and P₀ (p×p).
+``db_theta``, ``db_xdot``
+    Θ (N_d × p(1+m)) and Ẋ (N_d × n): the database ring buffer as stored (rows beyond ``size`` are zero).
 ``db_G``, ``db_B``
     Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
     bit-identical to an uninterrupted one).
@@ -34,19 +36,31 @@ restores Ξ, P and the database exactly, so learning resumes where it stopped
 (``ctrl.learning = True``) or the controller runs frozen (:func:`load` with
 ``frozen=True`` sets ``learning = adapt_P = False``).
 
+Format versions: 2 (this one) names the model class ``model_class`` and
+``model_class_until``.  A file of version 1 (or without a version) is migrated
+when loaded: ``early_model``/``early_samples`` become ``model_class``/
+``model_class_until`` (``early_samples`` 0 meant never restricted, 10⁹ the whole
+run), and the settings since removed (``prior_weight``, ``explore_floor``,
+``probe_time``, ``explore_amplitude_later``) are dropped when at their default
+value; at any other value the file is refused, since the controller would not
+behave as saved.  A file of a newer version is refused with the advice to
+upgrade solcasadi.
+
 C header (:func:`export_c_header`)
 ----------------------------------
 
-``static const double`` arrays, row-major (C order), printed with 17
-significant digits (round-trips exactly)::
+Constant arrays of ``double``, row-major (C order), printed with 17
+significant digits (round-trips exactly), from the template
+``solcasadi/codegen/templates/weights.h.in``:
 
-    #define SOL_N n            /* states */
-    #define SOL_M m            /* inputs */
-    #define SOL_P p            /* bases */
-    #define SOL_K p*(1+m)      /* regressor length */
-    SOL_XI[SOL_N * SOL_K]      /* Xi[i][k] at SOL_XI[i*SOL_K + k]: xdot_i = sum_k Xi[i][k] Theta_k */
-    SOL_PMAT[SOL_P * SOL_P]    /* P[i][j] at SOL_PMAT[i*SOL_P + j] */
-    SOL_X_REF[SOL_N], SOL_U_MIN[SOL_M], SOL_U_MAX[SOL_M], SOL_R[SOL_M], SOL_GAMMA
+``SOL_N``, ``SOL_M``, ``SOL_P``, ``SOL_K``
+    Macros: states n, inputs m, bases p, regressor length p(1+m).
+``SOL_XI`` (SOL_N × SOL_K)
+    Ξ[i][k] at ``SOL_XI[i*SOL_K + k]``: ẋ_i = Σ_k Ξ[i][k] Θ_k.
+``SOL_PMAT`` (SOL_P × SOL_P)
+    P[i][j] at ``SOL_PMAT[i*SOL_P + j]``.
+``SOL_X_REF`` (SOL_N), ``SOL_U_MIN``, ``SOL_U_MAX``, ``SOL_R`` (SOL_M), ``SOL_GAMMA``
+    Reference, input bounds (±HUGE_VAL when unbounded), diagonal of R, discount.
 
 Θ(x,u) = [Φ; Φu_1; ...; Φu_m] in the order of the bases named in a comment,
 evaluated at x − x_ref.
@@ -61,7 +75,9 @@ from dataclasses import fields
 import casadi as ca
 import numpy as np
 
+from . import __version__
 from .bases import Bases, state
+from .codegen.renderer import fill
 from .controller import SOLController, SOLSettings
 from .exceptions import ArgumentError, ParameterError
 from .problem import SOLProblem
@@ -69,7 +85,11 @@ from .problem import SOLProblem
 __all__ = ["save", "load", "export_c_header", "FORMAT", "VERSION"]
 
 FORMAT = "solcasadi-controller"
-VERSION = 1
+VERSION = 2
+
+#: Settings of format 1 that version 2 no longer has, with the value that made them inert.
+_REMOVED_IN_2 = {"prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None}
+_WHOLE_RUN_1 = 10 ** 9      # format 1's early_samples for "the whole run"
 
 
 def save(ctrl: SOLController, path: str) -> str:
@@ -124,14 +144,20 @@ def load(path: str, frozen: bool = False) -> SOLController:
     SOLController
         Ready for :meth:`SOLController.step` at the start of a new episode.
     """
+    path = os.fspath(path)
     try:
-        z = np.load(os.fspath(path), allow_pickle=False)
+        z = np.load(path, allow_pickle=False)
         header = json.loads(str(z["header"]))
     except (OSError, ValueError, KeyError) as e:
         raise ParameterError(f"{path!r} is not a solcasadi controller file ({e})") from None
-    if header.get("format") != FORMAT or header.get("version") != VERSION:
-        raise ParameterError(f"{path!r} has format {header.get('format')!r} v{header.get('version')!r}; "
-                             f"expected {FORMAT!r} v{VERSION}")
+    if header.get("format") != FORMAT:
+        raise ParameterError(f"{path!r} has format {header.get('format')!r}, not a {FORMAT!r} file of solcasadi.io.save")
+    version = header.get("version", 1)
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ParameterError(f"{path!r} has an invalid format version {version!r}")
+    if version > VERSION:
+        raise ParameterError(f"{path!r} is format version {version}, newer than this solcasadi "
+                             f"({__version__}) reads (up to {VERSION}): upgrade solcasadi to load it")
     n, m = int(header["n"]), int(header["m"])
     f = ca.Function.deserialize(header["basis_function"])
     exprs = f.call([state(n)])
@@ -142,8 +168,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     pr = SOLProblem(bases, m, z["Q"], z["R"], header["gamma"], z["x_ref"],
                     None if np.all(np.isneginf(u_min)) else u_min,
                     None if np.all(np.isposinf(u_max)) else u_max)
-    known = {fl.name for fl in fields(SOLSettings)}
-    settings = SOLSettings(**{k: v for k, v in header["settings"].items() if k in known})
+    settings = SOLSettings(**_settings_of(header["settings"], version, path))
     ctrl = SOLController(pr, settings, P0=z["P0"])
     idf, db = ctrl.identifier, ctrl.identifier.db
     idf.Xi = np.array(z["Xi"], dtype=float)
@@ -172,34 +197,56 @@ def load(path: str, frozen: bool = False) -> SOLController:
     return ctrl
 
 
-def _c_array(name: str, a: np.ndarray, comment: str) -> str:
-    vals = ", ".join(f"{v:.17g}" if np.isfinite(v) else ("HUGE_VAL" if v > 0 else "-HUGE_VAL")
+def _settings_of(saved: dict, version: int, path) -> dict:
+    """The SOLSettings keywords of a saved header, migrated from ``version`` to :data:`VERSION`."""
+    d = dict(saved)
+    if version < 2:
+        for name, inert in _REMOVED_IN_2.items():
+            v = d.pop(name, inert)
+            if v != inert:
+                raise ParameterError(
+                    f"{path!r} was saved with {name}={v!r}, a setting this solcasadi ({__version__}) no longer "
+                    f"has, so the controller would not behave as saved. Load it with the solcasadi that wrote "
+                    f"it, or drop the setting there (ctrl.settings = ctrl.settings.with_({name}={inert!r}), "
+                    f"then solcasadi.io.save) and load the new file here")
+        model, until = d.pop("early_model", "full"), d.pop("early_samples", 0)
+        if model == "full" or until == 0:           # early_samples 0: never restricted
+            d["model_class"], d["model_class_until"] = "full", None
+        else:
+            d["model_class"] = model
+            d["model_class_until"] = None if until >= _WHOLE_RUN_1 else until
+    known = {fl.name for fl in fields(SOLSettings)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ParameterError(f"{path!r} has settings {unknown} that SOLSettings does not know; "
+                             "it was written by another solcasadi: load it with that one")
+    return d
+
+
+def _c_values(a) -> str:
+    """Row-major values with 17 significant digits (round-trip exact); ±inf as math.h's ±HUGE_VAL."""
+    return ", ".join(f"{v:.17g}" if np.isfinite(v) else ("HUGE_VAL" if v > 0 else "-HUGE_VAL")
                      for v in np.asarray(a, float).ravel(order="C"))
-    return f"/* {comment} */\nstatic const double {name}[{np.asarray(a).size}] = {{{vals}}};\n"
 
 
 def export_c_header(ctrl: SOLController, path: str, guard: str = "SOL_WEIGHTS_H") -> str:
-    """Write Ξ, P and the problem constants as a C header (layout in the module docstring); returns the path."""
+    """Write Ξ, P and the problem constants as a C header (layout in the module docstring); returns the path.
+
+    The text is the template ``solcasadi/codegen/templates/weights.h.in``.
+    """
     if not isinstance(ctrl, SOLController):
         raise ArgumentError(f"ctrl must be a SOLController, got {type(ctrl).__name__}")
     pr = ctrl.problem
     theta_names = list(pr.bases.names) + [f"u{j + 1}" if nm == "1" else f"{nm}*u{j + 1}"
                                           for j in range(pr.m) for nm in pr.bases.names]
-    text = ["/* Generated by solcasadi.io.export_c_header: SOL weights, row-major, double. */",
-            f"#ifndef {guard}", f"#define {guard}", "#include <math.h>", "",
-            f"#define SOL_N {pr.n}", f"#define SOL_M {pr.m}", f"#define SOL_P {pr.p}", f"#define SOL_K {pr.K}",
-            f"#define SOL_GAMMA {pr.gamma:.17g}", "",
-            f"/* bases Phi (in x - x_ref): {', '.join(pr.bases.names)} */",
-            f"/* Theta = [{', '.join(theta_names)}] */", "",
-            _c_array("SOL_XI", ctrl.Xi, "Xi[i][k] at SOL_XI[i*SOL_K + k], shape SOL_N x SOL_K"),
-            _c_array("SOL_PMAT", ctrl.P, "P[i][j] at SOL_PMAT[i*SOL_P + j], shape SOL_P x SOL_P"),
-            _c_array("SOL_X_REF", pr.x_ref, "reference state, SOL_N"),
-            _c_array("SOL_U_MIN", pr.u_min, "input lower bounds, SOL_M (-HUGE_VAL: none)"),
-            _c_array("SOL_U_MAX", pr.u_max, "input upper bounds, SOL_M (HUGE_VAL: none)"),
-            _c_array("SOL_R", pr.r, "diagonal of R, SOL_M"),
-            f"#endif /* {guard} */", ""]
+    text = fill("weights.h.in", {
+        "GUARD": guard, "N": pr.n, "M": pr.m, "NP": pr.p, "K": pr.K, "GAMMA": f"{pr.gamma:.17g}",
+        "BASES": ", ".join(pr.bases.names), "THETA": ", ".join(theta_names),
+        "SIZE_XI": np.asarray(ctrl.Xi).size, "XI": _c_values(ctrl.Xi),
+        "SIZE_P": np.asarray(ctrl.P).size, "PMAT": _c_values(ctrl.P), "X_REF": _c_values(pr.x_ref),
+        "U_MIN": _c_values(pr.u_min), "U_MAX": _c_values(pr.u_max), "R": _c_values(pr.r)})
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, "w") as fh:
-        fh.write("\n".join(text))
+        fh.write(text)
     return path

@@ -13,20 +13,19 @@
  *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104774 reals, 17 pointers, 14 longs, 53 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838784 bytes with double on LP64 (x86-64, aarch64),
- *                 419688 with float.
+ *   memory: sizeof(cartpole_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with CARTPOLE_ND * (CARTPOLE_NK + CARTPOLE_NX) reals
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0001, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 10.0 for 2.0 s (seed 0),
- * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0
+ * saturation 'clip', model_class 'full' (model_class_until = None: the whole run), weight_sigma = 0.0
  * (metric 'euclid'), p_warm_time = 0.0 (p_warm_step = 0.02), explore_episodes = 0.
  *
- * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * Optional levers (as SOLController): model_class 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
- * while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * while fewer than model_class_until samples were admitted in total (None: the whole run); weight_sigma > 0
  * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
@@ -134,7 +133,7 @@ int cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const 
 
 /* One control update's P step with the current model s->Xi, as the CasADi cartpole_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int cartpole_sol_p_update(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* P, cartpole_real dt, long nsub,
                      cartpole_real* Pn, cartpole_real* u, cartpole_real* V, cartpole_real* rho);

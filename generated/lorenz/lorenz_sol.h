@@ -13,20 +13,19 @@
  *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO)
  *   LORENZ_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1379
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 16680 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(lorenz_sol_state) = 133920 bytes with double on LP64 (x86-64, aarch64),
- *                 67200 with float.
+ *   memory: sizeof(lorenz_sol_state) bytes, the whole controller (bench prints it); the database
+ *           dominates with LORENZ_ND * (LORENZ_NK + LORENZ_NX) reals
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.1, min_samples = 100, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
- * saturation 'clip', early_model 'full' (early_samples = 0), weight_sigma = 0.0
+ * saturation 'clip', model_class 'full' (model_class_until = None: the whole run), weight_sigma = 0.0
  * (metric 'euclid'), p_warm_time = 0.0 (p_warm_step = 0.02), explore_episodes = 0.
  *
- * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
+ * Optional levers (as SOLController): model_class 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
- * while fewer than early_samples samples were admitted in total; weight_sigma > 0
+ * while fewer than model_class_until samples were admitted in total (None: the whole run); weight_sigma > 0
  * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
@@ -134,7 +133,7 @@ int lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz
 
 /* One control update's P step with the current model s->Xi, as the CasADi lorenz_sol_update but with nsub
  * substeps: nsub RK4 steps of dt/nsub from the symmetric P (its upper triangle is read), then u (unsaturated),
- * V and the stiffness bound rho at Pn.  Calls the CasADi functions (p_step='casadi').
+ * V and the stiffness bound rho at Pn, by the CasADi p_rk4, control, value and p_stiffness.
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int lorenz_sol_p_update(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* P, lorenz_real dt, long nsub,
                      lorenz_real* Pn, lorenz_real* u, lorenz_real* V, lorenz_real* rho);

@@ -348,7 +348,7 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
                 episodes: int = 1):
     """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law.
 
-    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.runner.run_learning`,
+    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.experiments.runner.run_learning`,
     stopping at the first regulated one; the system's ``reset_P`` rule); the summary
     is of the last episode plus ``episodes_used``.
     """

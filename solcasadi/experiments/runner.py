@@ -142,8 +142,12 @@ def run_closed_loop(system: System | str, ctrl, x0, duration: float | None = Non
 def _simulate(system, ctrl, x0, duration, h, exact, progress, desc):
     bar, cb = _progress_bar(int(round(duration / h)), desc, progress)
     try:
-        return simulate(system.plant(), ctrl, x0, duration, h=h, domain=system.domain,
+        traj = simulate(system.plant(), ctrl, x0, duration, h=h, domain=system.domain,
                         exact_derivative=exact, progress=cb)
+        traj.info["state_labels"], traj.info["input_labels"] = system.labels()
+        if hasattr(ctrl, "problem"):
+            traj.info["basis_names"] = list(ctrl.problem.bases.names)
+        return traj
     finally:
         if bar is not None:
             bar.close()
@@ -423,7 +427,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         # small, and a worker forked from a multi-threaded OpenBLAS starts two OpenBLAS
         # threads of its own that spin beside the main one (30 ms of CPU each in the
         # first seed, measured), which doubled each worker's first seed; a limit set
-        # in the worker after the fork came too late (docs/sweep_scaling.md).
+        # in the worker after the fork came too late (docs/notes/2026-12-16-sweep-scaling.md).
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers, mp_context=_fork_context(key)) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)

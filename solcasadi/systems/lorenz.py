@@ -19,7 +19,7 @@ matches the shifted equations above to about 1e-6 relative, with no spurious ter
 (tests/test_lorenz_cartpole.py).
 
 Choices the paper leaves open, documented here (tuned on seeds 1000+, never per
-seed; numbers in docs/benchmarks_lorenz_cartpole.md):
+seed; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
 
 * γ = 0.1.
 * initial set [−40, 40]³ (the paper's); domain D = [−150, 150]² × [−100, 200]
@@ -74,4 +74,5 @@ def system() -> System:
         domain_low=np.array([-150.0, -150.0, -100.0]), domain_high=np.array([150.0, 150.0, 200.0]),
         tolerance=0.5, duration=10.0, episodes=1, settings=SETTINGS, reset_P=False,
         notes=__doc__, paper_x0=[],
+        state_names=(r"$x$", r"$y$", r"$z$"),
     )
