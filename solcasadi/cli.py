@@ -5,10 +5,10 @@ User errors (unknown system, malformed --x0, bad values) print one line
 
 SYSTEM is a benchmark name or ``FILE.py:NAME``, a user's file that defines a
 :class:`~solcasadi.System` (or a zero-argument function returning one) called
-NAME; a file that cannot give its system is a user error too.  ``robustness``
-and ``codegen-bench`` hand their arguments to
+NAME; a file that cannot give its system is a user error too.  The options of
+``robustness`` and ``codegen-bench`` are those of
 :mod:`solcasadi.experiments.robustness` and
-:mod:`solcasadi.experiments.codegen_bench`.
+:mod:`solcasadi.experiments.codegen_bench` (``add_arguments``/``run``).
 """
 
 from __future__ import annotations
@@ -79,12 +79,6 @@ def _system(s: str) -> str:
 _SYSTEM_HELP = f"a benchmark ({', '.join(SYSTEMS)}) or FILE.py:NAME, a System in a Python file"
 
 
-def _delegated():
-    """Subcommands whose options live in their experiment module: name -> that module's main."""
-    from .experiments import codegen_bench, robustness
-    return {"robustness": robustness.main, "codegen-bench": codegen_bench.main}
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse with the CLI's error contract: one line on stderr, exit status 2 (no usage block)."""
 
@@ -147,11 +141,12 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=_positive_int, help="processes (default: min(2, cores))")
     rp.add_argument("--json", action="store_true", help="print summary.json's path and wall time as JSON")
 
-    # parsed by their own modules (main() hands them everything after the command)
-    sub.add_parser("robustness", add_help=False,
-                   help="noise, plant faults and actuator limits: robustness {noise,fault,limits} ... (see -h)")
-    sub.add_parser("codegen-bench", add_help=False,
-                   help="size and speed of the generated C: codegen-bench [SYSTEM ...] [--p13] ... (see -h)")
+    # their options live beside the measurements they drive
+    from .experiments import codegen_bench, robustness
+    robustness.add_arguments(sub.add_parser("robustness", help="noise, plant faults and actuator limits",
+                                            description=robustness.DESCRIPTION))
+    codegen_bench.add_arguments(sub.add_parser("codegen-bench", help="size and speed of the generated C",
+                                               description=codegen_bench.DESCRIPTION))
     return p
 
 
@@ -319,6 +314,16 @@ def _cmd_codegen(a) -> int:
     return 0
 
 
+def _cmd_robustness(a) -> int:
+    from .experiments.robustness import run
+    return run(a)
+
+
+def _cmd_codegen_bench(a) -> int:
+    from .experiments.codegen_bench import run
+    return run(a)
+
+
 def _cmd_reproduce(a) -> int:
     from .experiments.reproduce import reproduce
     res = reproduce(a.out, a.systems, a.seed, a.workers, progress=not a.json)
@@ -331,15 +336,11 @@ def _cmd_reproduce(a) -> int:
 
 def main(argv=None) -> int:
     """Entry point of the ``solcasadi`` console script."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    delegated = bool(argv) and argv[0] in ("robustness", "codegen-bench")
-    if not delegated:
-        a = _parser().parse_args(argv)
+    a = _parser().parse_args(argv)
     try:
-        if delegated:
-            return _delegated()[argv[0]](argv[1:])
-        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep,
-                "bench": _cmd_bench, "codegen": _cmd_codegen, "reproduce": _cmd_reproduce}[a.command](a)
+        return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep, "bench": _cmd_bench,
+                "codegen": _cmd_codegen, "reproduce": _cmd_reproduce, "robustness": _cmd_robustness,
+                "codegen-bench": _cmd_codegen_bench}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2

@@ -21,7 +21,7 @@ def _inverted():
     return System(
         name="inverted", n=2, m=1,
         dynamics=lambda x, u: ca.vertcat(x[1], 9.81 * ca.sin(x[0]) - 0.5 * x[1] + 2.0 * u[0]),
-        make_bases=lambda: B.constant(2) + B.linear(2) + B.sin(2),
+        make_bases=lambda: B.constant(2) + B.linear(2) + B.sin(2, [0]),
         Q=np.eye(2), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(2),
         initial_low=np.array([-0.5, -0.5]), initial_high=np.array([0.5, 0.5]),
         domain_low=np.array([-3.2, -10.0]), domain_high=np.array([3.2, 10.0]),

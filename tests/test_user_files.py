@@ -33,7 +33,7 @@ def dynamics(x, u):
 def plant():
     return System(
         name="damped_pendulum", n=2, m=1, dynamics=dynamics,
-        make_bases=lambda: B.constant(2) + B.linear(2) + B.sin(2),
+        make_bases=lambda: B.constant(2) + B.linear(2) + B.sin(2, [0]),
         Q=np.eye(2), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(2),
         initial_low=np.array([-0.5, -0.5]), initial_high=np.array([0.5, 0.5]),
         domain_low=np.array([-3.2, -10.0]), domain_high=np.array([3.2, 10.0]),

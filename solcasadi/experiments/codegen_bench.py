@@ -36,12 +36,12 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..codegen import MAKEFILE_CFLAGS, render
+from ..codegen import MAKEFILE_CFLAGS, P_STEPS, render
 from ..controller import SOLSettings
 from ..problem import SOLProblem
 from ..simulate import Plant
 
-__all__ = ["measure", "p_step_flops", "main"]
+__all__ = ["measure", "p_step_flops", "add_arguments", "run", "main"]
 
 STRICT = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 #: The flags of the generated Makefile (ARCH: -march=native when the compiler accepts it).
@@ -161,17 +161,29 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi codegen-bench --help)\n")
 
 
-def main(argv=None) -> int:
-    """``solcasadi codegen-bench ...`` (the CLI hands this everything after ``codegen-bench``)."""
+DESCRIPTION = __doc__.split("\n\n")[0]
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``solcasadi codegen-bench`` on ``ap``."""
     from ..systems import SYSTEMS
-    ap = _Parser(prog="solcasadi codegen-bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
     ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
     ap.add_argument("--cflags", default=SHIPPED, help=f"compiler flags (default: the generated Makefile's, {SHIPPED!r})")
     ap.add_argument("--arch", default=None, help="ARCH flags (default: -march=native when gcc accepts it; '' for none)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of the bench per problem (median and range reported)")
-    ap.add_argument("--p-step", choices=("casadi", "loops"), default=None, help="the driver's P step (default: render's)")
-    a = ap.parse_args(argv)
+    ap.add_argument("--p-step", choices=P_STEPS, default=None, help="the driver's P step (default: render's)")
+    return ap
+
+
+def main(argv=None) -> int:
+    """``solcasadi codegen-bench ...`` as a function: parse ``argv`` and :func:`run`."""
+    return run(add_arguments(_Parser(prog="solcasadi codegen-bench", description=DESCRIPTION)).parse_args(argv))
+
+
+def run(a: argparse.Namespace) -> int:
+    """Measure the problems named by the options of :func:`add_arguments`; returns the exit code."""
+    from ..systems import SYSTEMS
     from ..codegen import unsupported_settings
     from ..systems import get_system
     jobs = []

@@ -41,7 +41,8 @@ from ..systems import SYSTEMS, System, get_system
 
 __all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
            "noise_sweep", "noise_table", "plot_noise",
-           "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "main"]
+           "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "add_arguments",
+           "run", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
 
@@ -457,13 +458,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi robustness --help)\n")
 
 
-def _parser():
-    p = _Parser(prog="solcasadi robustness",
-                description="Robustness measurements (noise, fault, actuator limits).")
-    sub = p.add_subparsers(dest="command", required=True)
-    for name in ("noise", "fault", "limits"):
-        q = sub.add_parser(name)
-        q.add_argument("system", choices=SYSTEMS, nargs="+" if name == "noise" else None)
+DESCRIPTION = "Robustness measurements (noise, fault, actuator limits)."
+
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``solcasadi robustness`` on ``p``: one subcommand per measurement."""
+    sub = p.add_subparsers(dest="measurement", required=True, metavar="MEASUREMENT")
+    for name, what in (("noise", "measurement noise against σ"), ("fault", "a plant fault mid-run"),
+                       ("limits", "actuator limits")):
+        q = sub.add_parser(name, help=what)
+        q.add_argument("system", choices=SYSTEMS, nargs="+" if name == "noise" else None, metavar="SYSTEM",
+                       help=f"one of {', '.join(SYSTEMS)}" + (" (one or more)" if name == "noise" else ""))
         q.add_argument("--seeds", type=int, default=20)
         q.add_argument("--first-seed", type=int, default=0)
         q.add_argument("--json", action="store_true")
@@ -484,14 +489,22 @@ def _parser():
     return p
 
 
+def _parser():
+    return add_arguments(_Parser(prog="solcasadi robustness", description=DESCRIPTION))
+
+
 def main(argv=None) -> int:
-    """``solcasadi robustness ...`` (the CLI hands this everything after ``robustness``)."""
-    a = _parser().parse_args(argv)
+    """``solcasadi robustness ...`` as a function: parse ``argv`` and :func:`run`."""
+    return run(_parser().parse_args(argv))
+
+
+def run(a: argparse.Namespace) -> int:
+    """Run the measurement ``a.measurement`` with the options of :func:`add_arguments`; returns the exit code."""
     if a.seeds < 1 or a.first_seed < 0:
         print("solcasadi: error: --seeds must be >= 1 and --first-seed >= 0", file=sys.stderr)
         return 2
     try:
-        if a.command == "noise":
+        if a.measurement == "noise":
             if any(sg < 0 or not np.isfinite(sg) for sg in a.sigmas):
                 raise ParameterError(f"--sigmas must be finite fractions >= 0, got {a.sigmas}")
             tag = "" if a.scale == "rms" else f"_{a.scale}"
@@ -507,7 +520,7 @@ def main(argv=None) -> int:
             if a.plot:
                 res["plots"].append(plot_noise(allres, os.path.join(a.plot, f"noise_{'_'.join(a.system)}{tag}.png")))
             lines = noise_table(allres).splitlines()
-        elif a.command == "fault":
+        elif a.measurement == "fault":
             res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
             if a.plot:
                 st = get_system(a.system).settings.with_(**FORGET_DEFAULTS)
