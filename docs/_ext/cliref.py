@@ -54,7 +54,8 @@ def _esc(text: str) -> str:
     flags such as ``--seed`` as literals (so they are not typeset as dashes)."""
     for ch in "\\*`|_[]":
         text = text.replace(ch, "\\" + ch)
-    return re.sub(r"(?<![\w-])(--?[A-Za-z][\w-]*)", r"``\1``", text)
+    # a flag's "=value" goes inside the literal: reST cannot end a literal just before "="
+    return re.sub(r"(?<![\w-])(--?[A-Za-z][\w-]*(?:=[^\s,;)'\"]*)?)", r"``\1``", text)
 
 
 _UNDERLINE = "-~^"
