@@ -137,7 +137,7 @@ def test_cli_codegen_on_a_user_file_compiles_and_matches_python(plant_file, tmp_
     J_c = float(csv[-1].split(",")[-1])
     # the same closed loop in Python: x0 of seed 0, exploration of seed 0, the system's duration
     res = run_learning(f"{plant_file}:plant", seed=0).result
-    assert J_c == pytest.approx(res["cost"], rel=1e-6)
+    assert J_c == pytest.approx(res["cost"], rel=1e-9)      # measured: 4e-14
 
 
 def test_python_functions_take_a_system_object(plant_file):
