@@ -33,7 +33,7 @@ The default settings (see :func:`default_settings`)
 ---------------------------------------------------
 Built for an episode that may end (terminate) within a second: exploration
 at 5 % of the action half-range for 1 s, the first fit after 2n+2 samples
-with the linear model class for the first 20n samples, P warmed up for 2 s of
+with the linear model class for the first 20n samples, P warmed up for 0.5 s of
 P-time when a model first appears, control and P at every sample.  Pendulum-v1
 keeps the settings that held it upright before (exploration 0.5, first fit
 after 20 samples, the full model from the start).  Every field can be
@@ -215,7 +215,7 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0) -> SOLSe
                        min_samples=2 * n + 2, derivative="midpoint",
                        explore_amplitude=0.05 * half, explore_time=1.0,
                        early_model="linear", early_samples=20 * n,
-                       p_substeps=4, p_warm_time=2.0, p_warm_step=0.05, seed=seed)
+                       p_substeps=4, p_warm_time=0.5, p_warm_step=0.05, seed=seed)
 
 
 def _settings(env, problem, h, seed, settings) -> SOLSettings:
@@ -247,6 +247,8 @@ class EpisodeRecord(dict):
     of the env's rewards; also ``return_``), ``success`` (the predicate's verdict),
     ``x`` (steps+1 × n states, angles wrapped), ``u`` (steps × m inputs applied),
     ``rewards``, ``step_time`` (wall seconds of each controller + env step),
+    ``step_cpu`` (CPU seconds of this thread in each step: the wall time less the
+    time the OS gave to other processes),
     ``p_resets`` (P resets to P₀ by the controller during the episode).
     """
 
@@ -297,9 +299,12 @@ class LearnResult:
         """Whether any episode succeeded."""
         return self.first_success is not None
 
-    def step_time_ratio(self) -> tuple[float, float]:
-        """(median, worst) wall time of one controller + env step, divided by h."""
-        t = np.concatenate([r["step_time"] for r in self.episodes]) if self.episodes else np.zeros(1)
+    def step_time_ratio(self, clock: str = "wall") -> tuple[float, float]:
+        """(median, worst) time of one controller + env step divided by h; ``clock`` 'wall' or 'cpu'."""
+        if clock not in ("wall", "cpu"):
+            raise ParameterError(f"clock must be 'wall' or 'cpu', got {clock!r}")
+        key = "step_time" if clock == "wall" else "step_cpu"
+        t = np.concatenate([r[key] for r in self.episodes]) if self.episodes else np.zeros(1)
         return float(np.median(t) / self.h), float(np.max(t) / self.h)
 
 
@@ -397,6 +402,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if problem.m != low.size:
             raise DimensionError(f"bases/R: the problem has {problem.m} inputs, the action space {low.size}")
         ctrl = SOLController(problem, _settings(env, problem, h, int(seed), settings))
+        _prepare(problem, ctrl.settings)
     else:
         if not isinstance(controller, SOLController):
             raise ArgumentError(f"controller must be a SOLController, got {type(controller).__name__}")
@@ -423,11 +429,11 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         ctrl.reset_episode(reset_P=reset_P and ep > 0)
         resets0 = ctrl.stats.p_resets
         x = _state(state_fn, env, n, angles)
-        xs, us, rs, ts = [x], [], [], []
+        xs, us, rs, ts, cs = [x], [], [], [], []
         terminated = truncated = False
         steps = 0
         while steps < limit:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             if len(xs) > 1 and angles and np.any(np.abs(xs[-1][angles] - xs[-2][angles]) > np.pi):
                 ctrl.break_derivative()          # an angle wrapped at ±π: no difference across the jump
             u = ctrl.step(xs[-1])
@@ -436,6 +442,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
                 observed["obs"] = obs
             x = _state(state_fn, env, n, angles)
             ts.append(time.perf_counter() - t0)
+            cs.append(time.thread_time() - c0)
             steps += 1
             xs.append(x)
             us.append(np.asarray(u, dtype=float).copy())
@@ -447,6 +454,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         rec = EpisodeRecord(episode=ep, seed=ep_seed, steps=steps, terminated=bool(terminated),
                             truncated=bool(truncated and not terminated), x=np.array(xs),
                             u=np.array(us).reshape(steps, -1), rewards=np.array(rs), step_time=np.array(ts),
+                            step_cpu=np.array(cs),
                             p_resets=ctrl.stats.p_resets - resets0)
         rec["return"] = float(np.sum(rs))
         rec["success"] = bool(judge(rec))
@@ -454,6 +462,16 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if stop_on_success and rec["success"]:
             break
     return LearnResult(records, ctrl, problem, ctrl.settings, h, state_fn, angles)
+
+
+def _prepare(problem: SOLProblem, s: SOLSettings) -> None:
+    """Build the finer P steppers a stiff update may need now, not at the first fit inside a step
+    (building one costs up to 0.1 s, more than a MuJoCo env's dt)."""
+    k = s.p_substeps
+    while k <= 16:
+        problem.stepper(k)
+        k *= 2
+    problem.stepper(1)
 
 
 def _state(state_fn, env, n, angles) -> np.ndarray:
