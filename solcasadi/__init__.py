@@ -11,6 +11,7 @@ from .controller import SOLController, SOLSettings
 from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
                          SolcasadiError, UnknownSystemError)
 from . import readable
+from . import gym  # noqa: E402  (gymnasium itself is imported only when an env is driven)
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
 from .systems import get_system
@@ -18,7 +19,7 @@ from .systems import get_system
 __version__ = "0.1.0"
 
 __all__ = [
-    "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
+    "bases", "readable", "gym", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
     "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
     "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
 ]

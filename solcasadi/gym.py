@@ -12,7 +12,10 @@ What is taken from the environment
   skip; Pendulum-v1: 0.05 s).  Without it, ``1/metadata['render_fps']`` with a
   warning; or pass ``h=``.
 * **the input bounds**: the ``Box`` action space's ``low``/``high`` (any
-  bounds, asymmetric ones included; the law is saturated at them).
+  bounds, asymmetric ones included; the law is saturated at them).  The
+  controller's u = 0 is the action ``u_rest``, by default the centre of the
+  action space (where ``RescaleAction`` keeps the env's zero); its bounds are
+  the action space's less ``u_rest``.
 * **the state**: a callable ``state(env) -> ndarray``.  Defaults: Pendulum-v1
   → [θ, θ̇] from ``env.unwrapped.state``; MuJoCo envs → ``concatenate(qpos,
   qvel)`` of ``env.unwrapped.data`` (the full simulator state, which is not
@@ -55,7 +58,7 @@ from .exceptions import ArgumentError, DimensionError, ParameterError
 from .problem import SOLProblem
 
 __all__ = ["learn", "LearnResult", "EpisodeRecord", "env_id", "default_state", "default_angles",
-           "default_problem", "default_settings", "default_success", "sample_period", "action_bounds",
+           "default_problem", "default_settings", "rest_action", "default_success", "sample_period", "action_bounds",
            "pendulum_v1_state", "mujoco_state", "wrap_angles"]
 
 
@@ -173,9 +176,38 @@ def default_success(env, h: float) -> Callable:
     return full_length
 
 
-def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, state_scale=None) -> SOLProblem:
-    """The SOL problem of an env with an n-dimensional state (choices in the module docstring)."""
+def rest_action(env, u_rest=None) -> np.ndarray:
+    """The action taken as the controller's u = 0: ``u_rest`` if given, else the centre of the
+    action space where both bounds are finite (0 where not).
+
+    The centre is where a wrapper that rescales a symmetric action space (``RescaleAction``)
+    keeps the env's own zero.
+    """
     low, high = action_bounds(env)
+    if u_rest is None:
+        return np.where(np.isfinite(low) & np.isfinite(high), 0.5 * (low + high), 0.0)
+    try:
+        a = np.array(u_rest, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"u_rest must be a numeric vector of {low.size} entries, got {u_rest!r}") from None
+    if a.size == 1 and low.size > 1:
+        a = np.full(low.size, a[0])
+    if a.shape != low.shape:
+        raise DimensionError(f"u_rest must have {low.size} entries (the action space's), got {a.size}")
+    if not np.all(np.isfinite(a)) or np.any(a < low) or np.any(a > high):
+        raise ParameterError(f"u_rest must lie inside the action space [{low}, {high}], got {a}")
+    return a
+
+
+def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, state_scale=None,
+                    u_rest=None) -> SOLProblem:
+    """The SOL problem of an env with an n-dimensional state (choices in the module docstring).
+
+    Its input is the action less ``rest_action(env, u_rest)``; its bounds are the action
+    space's, shifted by the same amount (asymmetric when the rest is off-centre).
+    """
+    low, high = action_bounds(env)
+    u0 = rest_action(env, u_rest)
     m = low.size
     fam = _family(env)
     if bases is None:
@@ -196,8 +228,8 @@ def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, stat
             R = 0.01 * np.ones(m)   # its reward's proportions (u weight 0.001) ×10, inside |u| ≤ 2
     if gamma is None:
         gamma = 0.1
-    u_min = np.where(np.isfinite(low), low, -np.inf)
-    u_max = np.where(np.isfinite(high), high, np.inf)
+    u_min = np.where(np.isfinite(low), low - u0, -np.inf)
+    u_max = np.where(np.isfinite(high), high - u0, np.inf)
     return SOLProblem(bases, m, Q=Q, R=R, gamma=gamma, u_min=u_min, u_max=u_max)
 
 
@@ -223,7 +255,7 @@ def _settings(env, problem, h, seed, settings) -> SOLSettings:
         base = default_settings(env, problem, h, seed)
         try:
             s = base.with_(**(settings or {}))
-        except TypeError as e:
+        except (TypeError, ValueError) as e:
             raise ParameterError(f"settings: {e}") from None
         if "seed" not in (settings or {}):
             s = s.with_(seed=seed)
@@ -273,6 +305,8 @@ class LearnResult:
     settings : SOLSettings
     h : float
         The env's sample period.
+    state, angles, u_rest :
+        The state callable, the wrapped state indices and the rest action used.
     """
 
     episodes: list
@@ -282,6 +316,7 @@ class LearnResult:
     h: float
     state: Callable = field(repr=False, default=None)
     angles: list = field(default_factory=list)
+    u_rest: np.ndarray = None
 
     @property
     def first_success(self) -> int | None:
@@ -323,7 +358,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
           bases=None, Q=None, R=None, gamma=None, state_scale=None, settings=None, h: float | None = None,
           reset_P: bool = False, reset_state: Callable | None = None, reset_options: dict | None = None,
           success: Callable | None = None, max_steps: int | None = None, stop_on_success: bool = False,
-          controller: SOLController | None = None) -> LearnResult:
+          u_rest=None, controller: SOLController | None = None) -> LearnResult:
     """Learn online to control ``env`` over ``episodes`` episodes.
 
     Parameters
@@ -359,6 +394,9 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         Cut an episode after this many steps (reported as truncated); default: the env's own limit.
     stop_on_success : bool
         Stop after the first successful episode.
+    u_rest : array_like, optional
+        The action that is the controller's u = 0 (default: :func:`rest_action`, the centre of
+        the action space); the controller's bounds are the action space's less u_rest.
     controller : SOLController, optional
         Continue with this controller (its problem and settings) instead of a new one.
 
@@ -398,7 +436,8 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
     angles = _as_indices("angles", default_angles(env) if angles is None else angles, n)
 
     if controller is None:
-        problem = default_problem(env, n, bases=bases, Q=Q, R=R, gamma=gamma, state_scale=state_scale)
+        problem = default_problem(env, n, bases=bases, Q=Q, R=R, gamma=gamma, state_scale=state_scale,
+                                  u_rest=u_rest)
         if problem.m != low.size:
             raise DimensionError(f"bases/R: the problem has {problem.m} inputs, the action space {low.size}")
         ctrl = SOLController(problem, _settings(env, problem, h, int(seed), settings))
@@ -413,6 +452,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if not np.isclose(ctrl.settings.h, h):
             raise ParameterError(f"controller.settings.h = {ctrl.settings.h:g} s but the env steps every {h:g} s")
     judge = success or default_success(env, h)
+    u0 = rest_action(env, u_rest)
     dtype = env.action_space.dtype
     limit = max_steps if max_steps is not None else (
         getattr(getattr(env, "spec", None), "max_episode_steps", None) or 10 ** 9)
@@ -436,7 +476,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
             t0, c0 = time.perf_counter(), time.thread_time()
             if len(xs) > 1 and angles and np.any(np.abs(xs[-1][angles] - xs[-2][angles]) > np.pi):
                 ctrl.break_derivative()          # an angle wrapped at ±π: no difference across the jump
-            u = ctrl.step(xs[-1])
+            u = u0 + ctrl.step(xs[-1])
             obs, r, terminated, truncated, _ = env.step(np.asarray(u, dtype=dtype))
             if observed is not None:
                 observed["obs"] = obs
@@ -461,7 +501,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         records.append(rec)
         if stop_on_success and rec["success"]:
             break
-    return LearnResult(records, ctrl, problem, ctrl.settings, h, state_fn, angles)
+    return LearnResult(records, ctrl, problem, ctrl.settings, h, state_fn, angles, u0)
 
 
 def _prepare(problem: SOLProblem, s: SOLSettings) -> None:
