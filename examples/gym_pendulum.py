@@ -1,10 +1,13 @@
-"""SOLController drives gymnasium's Pendulum-v1 from near upright, within its torque limit.
+"""SOL learns to hold gymnasium's Pendulum-v1 upright, from near upright, within its torque limit.
 
     PYTHONPATH=. python examples/gym_pendulum.py --seeds 10
 
-The controller only sees the observation [cos θ, sin θ, θ̇] (converted to
-[θ, θ̇]) and the reward is ignored; it learns the model online at the env's
-dt = 0.05 s, with |u| <= 2 (the env's action space).
+Everything comes from the env: the state [θ, θ̇] (``env.unwrapped.state``, θ
+wrapped to (−π, π]), the sample period dt = 0.05 s and the bounds |u| <= 2 of
+the action space.  The reward is ignored.  Each seed runs up to ``--episodes``
+episodes of 200 steps started at |θ|, |θ̇| <= ``--x-init``, ``--y-init``;
+the model, database and P carry over between episodes.  An episode counts as
+regulated when |θ| < 0.1 over its last second.
 """
 
 import argparse
@@ -12,27 +15,36 @@ import argparse
 import gymnasium as gym
 import numpy as np
 
-from solcasadi.gym_adapter import pendulum_v1_controller, pendulum_v1_state, run_episodes
+import solcasadi
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--x-init", type=float, default=0.1, help="reset |θ| bound (rad)")
-    ap.add_argument("--y-init", type=float, default=0.1, help="reset |θ̇| bound (rad/s)")
-    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--x-init", type=float, default=0.3, help="reset |θ| bound (rad)")
+    ap.add_argument("--y-init", type=float, default=0.3, help="reset |θ̇| bound (rad/s)")
     a = ap.parse_args()
     env = gym.make("Pendulum-v1")
-    ok = 0
-    for seed in range(a.seeds):
-        ctrl = pendulum_v1_controller(env, seed)
-        r = run_episodes(env, ctrl, pendulum_v1_state, episodes=a.episodes, seed=seed,
-                         options={"x_init": a.x_init, "y_init": a.y_init})
-        ok += r["success"]
-        print(f"seed {seed}: {'upright' if r['success'] else 'NOT upright'} after {r['episodes_used']} episode(s); "
-              f"returns {np.round(r['returns'], 1).tolist()}; peak |u| {r['peak_abs_u']:.2f}")
-    print(f"{ok}/{a.seeds} seeds held upright (‖x‖ < 0.05 over the last second of an episode)")
-    print("identified (last seed):", *ctrl.equations(), sep="\n  ")
+    ok, to_success, ratios = 0, [], []
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
+        r = solcasadi.gym.learn(env, episodes=a.episodes, seed=seed, stop_on_success=True,
+                                reset_options={"x_init": a.x_init, "y_init": a.y_init})
+        ok += r.success
+        if r.success:
+            to_success.append(r.steps_to_success)
+        med, worst = r.step_time_ratio()
+        ratios.append((med, worst))
+        print(f"seed {seed}: {'regulated' if r.success else 'NOT regulated'} in episode "
+              f"{'-' if r.first_success is None else r.first_success + 1} "
+              f"({r.steps_to_success} env steps); returns {[round(e['return'], 1) for e in r.episodes]}; "
+              f"peak |u| {max(np.abs(e.u).max() for e in r.episodes):.2f}; step/dt {med:.3f} median, {worst:.2f} worst")
+    print(f"{ok}/{a.seeds} seeds regulated (|θ| < 0.1 over the last second) within {a.episodes} episodes; "
+          f"median env steps to the first regulated episode {np.median(to_success) if to_success else '-'}")
+    rt = np.array(ratios)
+    print(f"wall time per step / dt: median {np.median(rt[:, 0]):.3f}, worst {rt[:, 1].max():.2f}")
+    print("identified (last seed):", *r.controller.equations(), sep="\n  ")
     env.close()
 
 

@@ -274,7 +274,7 @@ def _settings(env, problem, h, seed, settings) -> SOLSettings:
 class EpisodeRecord(dict):
     """One episode: a dict whose keys are also attributes (``rec.steps``, ``rec['return']``).
 
-    Keys: ``episode`` (0-based), ``seed``, ``steps``, ``terminated``, ``truncated``
+    Keys: ``episode`` (0-based), ``steps``, ``terminated``, ``truncated``
     (the env's time limit; reported apart from termination), ``return`` (the sum
     of the env's rewards; also ``return_``), ``success`` (the predicate's verdict),
     ``x`` (steps+1 × n states, angles wrapped), ``u`` (steps × m inputs applied),
@@ -368,7 +368,8 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
     episodes : int
         Episodes to run (fewer with ``stop_on_success``).
     seed : int
-        Seeds the env (episode k resets with seed + k), the exploration and ``reset_state``'s rng.
+        Seeds the env's first reset (later episodes continue the env's own random stream, so
+        runs with seeds S and S+1 share no episode), the exploration and ``reset_state``'s rng.
     state : callable(env) -> array, optional
         The controller's state (default: :func:`default_state`).
     angles : list of int, optional
@@ -459,9 +460,8 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
 
     records = []
     for ep in range(int(episodes)):
-        ep_seed = int(seed) + ep
-        if ep > 0:
-            obs, _ = env.reset(seed=ep_seed, options=reset_options)
+        if ep > 0:      # the env's own rng goes on from the first reset: seeds S and S+1 share no episode
+            obs, _ = env.reset(options=reset_options)
         if reset_state is not None:
             reset_state(env, np.random.default_rng([int(seed), ep]))
         if observed is not None:
@@ -491,7 +491,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
                 break
         if not (terminated or truncated):
             truncated = True                     # cut by max_steps
-        rec = EpisodeRecord(episode=ep, seed=ep_seed, steps=steps, terminated=bool(terminated),
+        rec = EpisodeRecord(episode=ep, steps=steps, terminated=bool(terminated),
                             truncated=bool(truncated and not terminated), x=np.array(xs),
                             u=np.array(us).reshape(steps, -1), rewards=np.array(rs), step_time=np.array(ts),
                             step_cpu=np.array(cs),
