@@ -25,12 +25,16 @@ def main():
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--x-init", type=float, default=0.3, help="reset |θ| bound (rad)")
     ap.add_argument("--y-init", type=float, default=0.3, help="reset |θ̇| bound (rad/s)")
+    ap.add_argument("--all-episodes", action="store_true", help="run every episode, not only up to the first success")
+    ap.add_argument("--evaluate", type=int, default=0,
+                    help="then freeze the learned model and report the mean return of this many new episodes")
     a = ap.parse_args()
+    reset = {"x_init": a.x_init, "y_init": a.y_init}
     env = gym.make("Pendulum-v1")
-    ok, to_success, ratios = 0, [], []
+    ok, to_success, ratios, evals = 0, [], [], []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r = solcasadi.gym.learn(env, episodes=a.episodes, seed=seed, stop_on_success=True,
-                                reset_options={"x_init": a.x_init, "y_init": a.y_init})
+        r = solcasadi.gym.learn(env, episodes=a.episodes, seed=seed, stop_on_success=not a.all_episodes,
+                                reset_options=reset)
         ok += r.success
         if r.success:
             to_success.append(r.steps_to_success)
@@ -40,8 +44,18 @@ def main():
               f"{'-' if r.first_success is None else r.first_success + 1} "
               f"({r.steps_to_success} env steps); returns {[round(e['return'], 1) for e in r.episodes]}; "
               f"peak |u| {max(np.abs(e.u).max() for e in r.episodes):.2f}; step/dt {med:.3f} median, {worst:.2f} worst")
+        if a.evaluate:
+            r.controller.learning = False            # the model is frozen; P still follows it
+            ev = solcasadi.gym.learn(env, episodes=a.evaluate, seed=10_000 + seed, reset_options=reset,
+                                     controller=r.controller)
+            evals.append(np.mean([e["return"] for e in ev.episodes]))
+            print(f"  frozen: returns {[round(e['return'], 1) for e in ev.episodes]}, "
+                  f"regulated {sum(e.success for e in ev.episodes)}/{a.evaluate}")
     print(f"{ok}/{a.seeds} seeds regulated (|θ| < 0.1 over the last second) within {a.episodes} episodes; "
           f"median env steps to the first regulated episode {np.median(to_success) if to_success else '-'}")
+    if evals:
+        print(f"frozen model, {a.evaluate} episodes per seed: mean return {np.mean(evals):.1f} "
+              f"(per seed {np.round(evals, 1).tolist()})")
     rt = np.array(ratios)
     print(f"wall time per step / dt: median {np.median(rt[:, 0]):.3f}, worst {rt[:, 1].max():.2f}")
     print("identified (last seed):", *r.controller.equations(), sep="\n  ")
