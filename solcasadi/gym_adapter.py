@@ -1,4 +1,7 @@
-"""Drive a gymnasium environment with SOLController through its public ``reset``/``step`` API.
+"""Drive gymnasium's Pendulum-v1 with SOLController through its public ``reset``/``step`` API.
+
+For any env with a Box action space, use :func:`solcasadi.gym.learn`; this
+module stays for code written against it.
 
 The controller sees only what the environment returns: an observation is
 turned into a state by a user function (``obs_to_state``), the sample period
