@@ -13,12 +13,13 @@ from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalErr
 from . import readable
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
+from .suggest import suggest_settings
 from .systems import get_system
 
 __version__ = "0.1.0"
 
 __all__ = [
     "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
-    "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
+    "simulate", "regulation", "get_system", "suggest_settings", "SolcasadiError", "DimensionError", "ParameterError",
     "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
 ]

@@ -505,6 +505,8 @@ class SOLController:
         """
         pr, s = self.problem, self.settings
         x = self._check_vector("x", x)
+        if self.stats.samples == 0 and self.learning:
+            self._refuse_if_never_acts()
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
@@ -556,6 +558,26 @@ class SOLController:
         self._t_total += s.h
         self.stats.samples += 1
         return self._u.copy()
+
+    def _refuse_if_never_acts(self) -> None:
+        """Raise if u ≡ 0 is certain: no model of the input gain (W_j = 0) and nothing else that moves u.
+
+        The law is linear in W_j, so with W_j = 0 it gives u = 0; the samples then
+        carry no information on W_j, which stays 0 for the whole run.
+        """
+        pr, s = self.problem, self.settings
+        explores = s.explore_amplitude > 0 and s.explore_time > 0
+        later = getattr(s, "explore_amplitude_later", None)
+        explores = explores or (s.explore_episodes and s.explore_time > 0 and bool(later))
+        explores = explores or getattr(s, "explore_floor", 0.0) > 0
+        explores = explores or (s.forget_tol > 0 and s.forget_explore > 0)
+        if explores or np.any(self.Xi[:, pr.p:]) or np.any(pr.saturate(np.zeros(pr.m))):
+            return
+        raise ParameterError(
+            f"explore_amplitude={s.explore_amplitude!r}, explore_time={s.explore_time!r}: without exploration "
+            "the input gain W_j starts at 0, so u = 0 at every step and W_j is never learned; set "
+            "explore_amplitude > 0 and explore_time > 0, e.g. settings from "
+            "solcasadi.suggest_settings(problem, h)")
 
     def _law_state(self, xt: np.ndarray) -> np.ndarray:
         """The state the law sees: xt, or its causal ``law_filter`` estimate once L samples are in."""

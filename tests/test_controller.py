@@ -30,17 +30,33 @@ def test_bad_state_is_refused_and_state_unchanged(pendulum, x, exc, match):
 
 
 def test_without_exploration_the_input_gain_is_never_learned(pendulum):
-    """The measured pitfall: W = 0 ⇒ u = 0 ⇒ Φu columns are zero; exploration fixes it."""
+    """The measured pitfall: W = 0 ⇒ u = 0 ⇒ Φu columns are zero.  Frozen at W_j = 0 the
+    controller never acts; a learning one refuses that setup, and exploration fixes it."""
     plant = pendulum.plant()
-    for amp, learned in ((0.0, False), (0.5, True)):
-        ctrl = pendulum.controller(settings=pendulum.settings.with_(explore_amplitude=amp))
-        tr = sc.simulate(plant, ctrl, [0.3, 0.0], 2.0, domain=pendulum.domain)
-        gain = ctrl.Xi[1, 5]            # coefficient of u in ẋ2 (true 40)
-        if learned:
-            assert gain == pytest.approx(40.0, rel=1e-2)
-        else:
-            assert gain == 0.0 and np.all(tr.u == 0.0)
+    silent = pendulum.controller(settings=pendulum.settings.with_(explore_amplitude=0.0))
+    silent.learning = False                     # frozen: the user's choice, run as asked
+    tr = sc.simulate(plant, silent, [0.3, 0.0], 0.5, domain=pendulum.domain)
+    assert np.all(tr.u == 0.0)
+    for field in ("explore_amplitude", "explore_time"):
+        ctrl = pendulum.controller(settings=pendulum.settings.with_(**{field: 0.0}))
+        with pytest.raises(sc.ParameterError, match=f"{field}=0.0.*suggest_settings"):
+            ctrl.step([0.3, 0.0])
+        assert ctrl.stats.samples == 0
+    ctrl = pendulum.controller(settings=pendulum.settings.with_(explore_amplitude=0.5))
+    sc.simulate(plant, ctrl, [0.3, 0.0], 2.0, domain=pendulum.domain)
+    assert ctrl.Xi[1, 5] == pytest.approx(40.0, rel=1e-2)   # coefficient of u in ẋ2 (true 40)
 
+
+def test_a_model_with_an_input_gain_needs_no_exploration(pendulum):
+    """Not refused when u ≡ 0 is not certain: W_j already nonzero (a loaded model), or bounds without 0."""
+    ctrl = pendulum.controller(settings=pendulum.settings.with_(explore_amplitude=0.0))
+    Xi = np.zeros_like(ctrl.Xi)
+    Xi[1, 5] = 40.0
+    ctrl.identifier.Xi = Xi
+    assert np.all(np.isfinite(ctrl.step([0.3, 0.0])))
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, np.eye(2), 1.0, u_min=0.5, u_max=1.0)
+    assert ctrl.step([0.3, 0.0]) is not None
+    assert sc.SOLController(pr, sc.SOLSettings()).step([0.1, 0.0])[0] == 0.5
 
 def test_stiff_model_never_gives_nonfinite_u_and_is_counted():
     pr = sc.SOLProblem(B.linear(2) + B.constant(2), 1, np.eye(2), 1.0)
@@ -207,8 +223,9 @@ def test_every_exploration_multisine_draws_from_the_explore_band():
 def test_row_weight_uses_the_chosen_metric(metric):
     Q = np.diag([4.0, 1.0])
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, 1.0)
-    plain = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5))
-    weighted = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, weight_sigma=0.5, weight_metric=metric))
+    plain = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, explore_amplitude=1.0, explore_time=1.0))
+    weighted = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, weight_sigma=0.5, weight_metric=metric,
+                                                  explore_amplitude=1.0, explore_time=1.0))
     xa, xb = np.array([0.2, -0.1]), np.array([0.22, -0.12])
     for c in (plain, weighted):
         c.step(xa)

@@ -90,7 +90,7 @@ def test_theta_is_phi_stacked_with_phi_times_u(x, u):
 @FAST
 @given(x=st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4))
 def test_controller_step_rejects_bad_measurements_with_a_message(x):
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10))
+    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     a = np.asarray(x, float)
     if a.shape == (2,) and np.all(np.isfinite(a)):
         u = ctrl.step(a)
@@ -104,7 +104,7 @@ def test_controller_step_rejects_bad_measurements_with_a_message(x):
 @given(scale=st.floats(1e100, 1e300))
 def test_overflowing_samples_never_poison_the_database(scale):
     """Θ of a huge state may overflow ΘᵀΘ; such a sample is refused, the model stays finite."""
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10))
+    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     rng = np.random.default_rng(0)
     for k in range(12):
         ctrl.step(rng.uniform(-1, 1, 2))
@@ -176,7 +176,7 @@ def test_database_normal_equations_match_its_rows(cap, adds, seed):
 @FAST
 @given(mag=st.floats(1e3, 1e150), seed=st.integers(0, 999), steps=st.integers(1, 6))
 def test_p_integration_with_huge_model_stays_finite_and_counted(mag, seed, steps):
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10))
+    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     rng = np.random.default_rng(seed)
     ctrl.identifier.Xi = mag * rng.normal(size=(2, PEND.K))
     ctrl.identifier.fits = 1

@@ -5,6 +5,8 @@ A :class:`System` bundles what the paper's Section 4 fixes for one example
 implicit, each documented per system: the discount γ, the initial set the
 seeded x₀ is drawn from, the domain D, the regulation tolerance, the run length,
 the number of episodes and the tuning of the online loop (:class:`SOLSettings`).
+A system written without settings gets :func:`solcasadi.suggest_settings` for
+its problem, sample period, bounds and time scale.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from ..bases import Bases
 from ..controller import SOLController, SOLSettings
+from ..exceptions import ParameterError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
 from ..problem import SOLProblem
@@ -52,13 +55,27 @@ class System:
         Run length in seconds.
     episodes : int
         Default number of learning episodes.
-    settings : SOLSettings
+    settings : SOLSettings or None
+        The tuning of the online loop.  None (the default): the suggested
+        settings of :func:`solcasadi.suggest_settings` for this system's
+        problem, ``h``, bounds, ``time_scale`` and ``episodes``, filled in at
+        construction (to re-derive them after changing one of those with
+        :func:`dataclasses.replace`, pass ``settings=None`` too).
     u_min, u_max : ndarray or None
         Input bounds (None: unbounded).
     reset_P : bool
         Whether later episodes restart P from P₀ (True) or keep it.
     notes : str
         Documentation of the choices above.
+    paper_x0 : list
+        The initial states the paper's figures start from (documentation, tests).
+    h : float or None
+        Sample period in seconds.  None (the default): ``settings.h`` when
+        settings are given, else τ/50 (5 ms at the default τ = 0.25 s).  Given
+        together with settings, it must equal ``settings.h``.
+    time_scale : float or None
+        A rough time constant of the plant in seconds, for the suggested
+        settings (None: :data:`solcasadi.suggest.DEFAULT_TIME_SCALE`).
     """
 
     name: str
@@ -77,12 +94,31 @@ class System:
     tolerance: float
     duration: float
     episodes: int = 1
-    settings: SOLSettings = field(default_factory=SOLSettings)
+    settings: SOLSettings | None = None
     u_min: np.ndarray | None = None
     u_max: np.ndarray | None = None
     reset_P: bool = True
     notes: str = ""
     paper_x0: list = field(default_factory=list)
+    h: float | None = None
+    time_scale: float | None = None
+
+    def __post_init__(self):
+        if self.settings is None:
+            from ..suggest import DEFAULT_TIME_SCALE, suggest_settings
+            tau = DEFAULT_TIME_SCALE if self.time_scale is None else self.time_scale
+            h = tau / 50.0 if self.h is None else self.h
+            self.settings = suggest_settings(self.problem(), h, time_scale=self.time_scale,
+                                             episodes=int(self.episodes))
+        elif not isinstance(self.settings, SOLSettings):
+            raise ParameterError(f"settings of system {self.name!r} must be a SOLSettings or None "
+                                 f"(suggested settings), got {type(self.settings).__name__}")
+        if self.h is None:
+            self.h = self.settings.h
+        elif self.h != self.settings.h:
+            raise ParameterError(f"h={self.h!r} of system {self.name!r} disagrees with settings.h="
+                                 f"{self.settings.h!r}; give one of them, or settings=None for the "
+                                 "suggested settings at this h")
 
     def f(self) -> ca.Function:
         """The true plant as a casadi.Function (x, u) -> ẋ."""

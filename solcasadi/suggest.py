@@ -1,0 +1,133 @@
+"""Suggested settings: working :class:`SOLSettings` derived from the problem, without hand tuning.
+
+:func:`suggest_settings` reads what every user has (the bases, the cost Q and R,
+the number of inputs, the sample period h) and, where the user has them, the
+input bounds and a rough time scale of the plant, and sets the fields of the
+online loop that otherwise need an expert: the exploration (amplitude and
+duration), the samples before the first fit, the database size, the sparsity
+threshold, the control rate and the P substeps.  Every rule is stated in the
+docstring of :func:`suggest_settings`, with the measurement behind it; the
+measurements are in docs/suggested_settings.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .controller import SOLSettings
+from .exceptions import ParameterError
+from .problem import SOLProblem
+
+__all__ = ["suggest_settings", "DEFAULT_TIME_SCALE"]
+
+#: The plant time constant assumed when none is given (s): the four benchmarks'
+#: open-loop time constants are 0.1–0.3 s (pendulum 1/3.95 s, cartpole √(L/g) = 0.29 s).
+DEFAULT_TIME_SCALE = 0.25
+
+
+def _positive(name, v):
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a positive number, got {v!r}") from None
+    if isinstance(v, bool) or not math.isfinite(f) or f <= 0:
+        raise ParameterError(f"{name} must be a finite number > 0, got {v!r}")
+    return f
+
+
+def _bound(name, v, m, default):
+    if v is None:
+        return np.full(m, default)
+    try:
+        a = np.array(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {m} numbers, got {v!r}") from None
+    if a.size == 1:
+        a = np.full(m, a[0])
+    if a.shape != (m,) or np.any(np.isnan(a)):
+        raise ParameterError(f"{name} must be {m} numbers (±inf: unbounded), got {v!r}")
+    return a
+
+
+def explore_amplitude(problem: SOLProblem, u_min=None, u_max=None) -> float:
+    """The exploration peak (rule 1 of :func:`suggest_settings`): the smallest over the inputs."""
+    m = problem.m
+    lo = _bound("u_min", problem.u_min if u_min is None else u_min, m, -np.inf)
+    hi = _bound("u_max", problem.u_max if u_max is None else u_max, m, np.inf)
+    if np.any(lo >= hi):
+        raise ParameterError(f"u_min must be below u_max, got u_min={lo}, u_max={hi}")
+    amp = np.sqrt(np.trace(problem.Q) / problem.r)      # R_j a² = tr Q: the cost of a unit state
+    span = hi - lo
+    bounded = np.isfinite(span)
+    amp[bounded] = np.minimum(amp[bounded], 0.25 * span[bounded])
+    return float(amp.min())
+
+
+def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
+                     time_scale: float | None = None, episodes: int = 1, **overrides) -> SOLSettings:
+    """Settings of the online loop derived from the problem, the sample period and, if known, bounds and time scale.
+
+    Parameters
+    ----------
+    problem : SOLProblem
+        Bases, cost and reference (n, m, p, K, Q, R and the bounds are read from it).
+    h : float
+        Sample period of the loop in seconds (the plant is sampled and u held at this period).
+    u_min, u_max : array_like, optional
+        Input bounds; default the problem's own (±inf or None: unbounded).
+    time_scale : float, optional
+        A rough time constant τ of the plant in seconds: the time in which an
+        open-loop deviation grows or decays by e (1/|λ| of its fastest mode, or
+        √(L/g) for a pendulum of length L).  Default :data:`DEFAULT_TIME_SCALE`.
+    episodes : int, optional
+        Number of episodes the user plans (default 1).
+    **overrides
+        Any :class:`SOLSettings` field, applied last.
+
+    Returns
+    -------
+    SOLSettings
+
+    Notes
+    -----
+    The rules (measurements: docs/suggested_settings.md):
+
+    1. **Exploration amplitude**, per input j: a_j = √(tr Q / R_j), the input
+       whose cost equals the cost of a unit deviation of every state; with
+       bounds, at most a quarter of the range u_max − u_min.  One peak serves
+       every input (:class:`SOLSettings` holds a scalar): the smallest a_j.
+    2. **Exploration duration** 4τ (1 s at the default τ; see rule 4), from the
+       controller's first step; with ``episodes > 1`` it restarts at every
+       episode with a multisine of its own (``explore_episodes``).
+    3. **Control rate**: an update every ``control_every`` = round(τ/(25 h))
+       samples (at least 1), i.e. 100 Hz at the default τ.
+    4. **Samples before the first fit**: 4 K (K = p(1+m) regressor columns), at
+       least 20, but no more than the samples of τ (the plant drifts with
+       u = exploration alone until then), and never fewer than 2 K; the
+       exploration lasts at least twice that long.
+    5. **Database size**: the larger of 20 K and the samples of 20τ (5 s at the
+       default τ), and at least the samples before the first fit.
+    6. **Threshold** λ = 0.05 (the value three of the four benchmarks use), the
+       derivative by midpoint-paired differences, no ridge.
+    7. **P substeps** 2 per control update: the controller raises them itself
+       when the stiffness bound of the P-ODE requires it.
+    """
+    if not isinstance(problem, SOLProblem):
+        raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
+    h = _positive("h", h)
+    tau = DEFAULT_TIME_SCALE if time_scale is None else _positive("time_scale", time_scale)
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ParameterError(f"episodes must be an integer >= 1, got {episodes!r}")
+    amp = explore_amplitude(problem, u_min, u_max)
+    K = problem.K
+    control_every = max(1, int(round(tau / 25.0 / h)))
+    min_samples = int(max(2 * K, min(max(20, 4 * K), round(tau / h))))
+    explore_time = max(4.0 * tau, 2.0 * min_samples * h)
+    capacity = int(max(20 * K, round(20.0 * tau / h), min_samples))
+    s = SOLSettings(h=h, control_every=control_every, threshold=0.05, capacity=capacity,
+                    min_samples=min_samples, derivative="midpoint", ridge=0.0, p_substeps=2,
+                    explore_amplitude=amp, explore_time=explore_time,
+                    explore_episodes=episodes > 1)
+    return s.with_(**overrides) if overrides else s
