@@ -14,12 +14,13 @@ from . import readable
 from . import gym  # noqa: E402  (gymnasium itself is imported only when an env is driven)
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
+from .suggest import suggest_settings
 from .systems import get_system
 
 __version__ = "0.1.0"
 
 __all__ = [
     "bases", "readable", "gym", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
-    "simulate", "regulation", "get_system", "SolcasadiError", "DimensionError", "ParameterError",
+    "simulate", "regulation", "get_system", "suggest_settings", "SolcasadiError", "DimensionError", "ParameterError",
     "ArgumentError", "BasisError", "UnknownSystemError", "NumericalError",
 ]
