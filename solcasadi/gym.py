@@ -34,12 +34,15 @@ The default problem (see :func:`default_problem`)
 
 The default settings (see :func:`default_settings`)
 ---------------------------------------------------
-Built for an episode that may end (terminate) within a second: exploration
-at 5 % of the action half-range for 1 s, the first fit after 2n+2 samples
-with the linear model class for the first 20n samples, P warmed up for 0.5 s of
-P-time when a model first appears, control and P at every sample.  Pendulum-v1
-keeps the settings that held it upright before (exploration 0.5, first fit
-after 20 samples, the full model from the start).  Every field can be
+:func:`solcasadi.suggest_settings` (problem, h, episodes) with the fields
+that an episode which may end (terminate) within a second needs changed:
+exploration at 5 % of the action half-range for 1 s (the suggested quarter
+of the range topples InvertedPendulum's pole), the first fit after 2n+2
+samples (the pole falls before 2K), the linear model class for the first 20n
+admitted samples (ten samples cannot fit the full class), P warmed up for
+0.5 s of P-time when a model first appears, 4 RK4 substeps.  Pendulum-v1
+keeps the settings that held it upright before (exploration 0.5 for 2 s,
+first fit after 20 samples, the full model from the start).  Every field can be
 overridden with ``settings={...}``.
 """
 
@@ -47,7 +50,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
@@ -56,6 +59,7 @@ from . import bases as B
 from .controller import SOLController, SOLSettings
 from .exceptions import ArgumentError, DimensionError, ParameterError
 from .problem import SOLProblem
+from .suggest import suggest_settings
 
 __all__ = ["learn", "LearnResult", "EpisodeRecord", "env_id", "default_state", "default_angles",
            "default_problem", "default_settings", "rest_action", "default_success", "sample_period", "action_bounds",
@@ -233,26 +237,32 @@ def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, stat
     return SOLProblem(bases, m, Q=Q, R=R, gamma=gamma, u_min=u_min, u_max=u_max)
 
 
-def default_settings(env, problem: SOLProblem, h: float, seed: int = 0) -> SOLSettings:
-    """The settings used when none are given (module docstring)."""
+def _linear_first(samples: int) -> dict:
+    """The linear model class for the first ``samples`` admitted samples, under the field names
+    this SOLSettings has (``model_class``/``model_class_until``, formerly ``early_model``/``early_samples``)."""
+    if "model_class" in {f.name for f in fields(SOLSettings)}:
+        return {"model_class": "linear", "model_class_until": samples}
+    return {"early_model": "linear", "early_samples": samples}
+
+
+def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes: int = 1) -> SOLSettings:
+    """:func:`solcasadi.suggest_settings` for the problem, with the fields an env needs changed
+    (module docstring): a MuJoCo env's episode can end before a fit from 2K samples."""
     low, high = action_bounds(env)
     half = 0.5 * (high - low)
     half = float(np.min(np.where(np.isfinite(half), half, 1.0)))
     n = problem.n
     if _family(env) == "pendulum":
-        return SOLSettings(h=h, control_every=1, threshold=0.05, capacity=200, min_samples=20,
-                           derivative="midpoint", explore_amplitude=0.5, explore_time=2.0,
-                           p_substeps=4, seed=seed)
-    return SOLSettings(h=h, control_every=1, threshold=0.05, capacity=max(200, 20 * problem.K),
-                       min_samples=2 * n + 2, derivative="midpoint",
-                       explore_amplitude=0.05 * half, explore_time=1.0,
-                       early_model="linear", early_samples=20 * n,
-                       p_substeps=4, p_warm_time=0.5, p_warm_step=0.05, seed=seed)
+        over = dict(min_samples=20, explore_amplitude=0.5, explore_time=2.0, p_substeps=4)
+    else:
+        over = dict(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
+                    p_substeps=4, p_warm_time=0.5, p_warm_step=0.05, **_linear_first(20 * n))
+    return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
 
 
-def _settings(env, problem, h, seed, settings) -> SOLSettings:
+def _settings(env, problem, h, seed, episodes, settings) -> SOLSettings:
     if settings is None or isinstance(settings, dict):
-        base = default_settings(env, problem, h, seed)
+        base = default_settings(env, problem, h, seed, episodes)
         try:
             s = base.with_(**(settings or {}))
         except (TypeError, ValueError) as e:
@@ -441,7 +451,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
                                   u_rest=u_rest)
         if problem.m != low.size:
             raise DimensionError(f"bases/R: the problem has {problem.m} inputs, the action space {low.size}")
-        ctrl = SOLController(problem, _settings(env, problem, h, int(seed), settings))
+        ctrl = SOLController(problem, _settings(env, problem, h, int(seed), int(episodes), settings))
         _prepare(problem, ctrl.settings)
     else:
         if not isinstance(controller, SOLController):
