@@ -81,7 +81,7 @@ def test_angles_are_wrapped_only_where_declared(pendulum):
 
 
 def test_asymmetric_bounds_of_a_rescaled_pendulum(pendulum):
-    env = RescaleAction(pendulum, min_action=0.0, max_action=4.0)    # action 2 is zero torque
+    env = RescaleAction(pendulum, min_action=np.float32(0.0), max_action=np.float32(4.0))    # action 2 is zero torque
     r = learn(env, episodes=2, seed=0, reset_options=NEAR_UP)
     np.testing.assert_allclose(r.u_rest, [2.0])
     np.testing.assert_allclose([r.problem.u_min[0], r.problem.u_max[0]], [-2.0, 2.0])
@@ -137,12 +137,26 @@ def test_termination_is_reported_apart_from_truncation(inverted):
 
 
 def test_asymmetric_bounds_of_a_rescaled_inverted_pendulum(inverted):
-    env = RescaleAction(inverted, min_action=-1.0, max_action=2.0)
+    env = RescaleAction(inverted, min_action=np.float32(-1.0), max_action=np.float32(2.0))
     r = learn(env, episodes=1, seed=0, max_steps=200)
     rec = r.episodes[0]
     np.testing.assert_allclose(r.u_rest, [0.5])               # the env's zero force
     assert rec.steps == 200 and not rec.terminated
     assert rec.u.min() >= -1.0 - 1e-6 and rec.u.max() <= 2.0 + 1e-6
+
+
+# --- an env with neither dt nor MuJoCo data ----------------------------------------------------------
+def test_an_env_without_dt_uses_render_fps_and_its_observation_as_the_state():
+    env = gym.make("MountainCarContinuous-v0")
+    with pytest.warns(UserWarning, match="no dt"):
+        r = learn(env, episodes=1, seed=0, max_steps=3)
+    assert r.h == pytest.approx(1.0 / env.metadata["render_fps"])
+    obs, _ = env.reset(seed=0)                    # the same first observation
+    np.testing.assert_allclose(r.episodes[0].x[0], obs)
+    assert r.angles == [] and r.problem.n == 2
+    r2 = learn(env, episodes=1, seed=0, max_steps=3, h=0.1)
+    assert r2.h == 0.1
+    env.close()
 
 
 # --- bad input ------------------------------------------------------------------------------------
