@@ -392,7 +392,8 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
     h : float, optional
         Override the env's sample period.
     reset_P : bool
-        Reset P to P₀ at the start of every episode after the first (default False: P carries over).
+        Reset P to P₀ at the start of every episode after the controller's first (default False:
+        P carries over; with ``controller`` given, its first episode here is reset too).
     reset_state : callable(env, rng), optional
         Called after each ``env.reset``; sets the initial state (e.g.
         ``env.unwrapped.set_state(qpos, qvel)`` or ``env.unwrapped.state = ...``).
@@ -476,7 +477,7 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
             reset_state(env, np.random.default_rng([int(seed), ep]))
         if observed is not None:
             observed["obs"] = obs
-        ctrl.reset_episode(reset_P=reset_P and ep > 0)
+        ctrl.reset_episode(reset_P=reset_P and ctrl.stats.samples > 0)   # not before its very first step
         resets0 = ctrl.stats.p_resets
         x = _state(state_fn, env, n, angles)
         xs, us, rs, ts, cs = [x], [], [], [], []

@@ -94,6 +94,21 @@ def test_asymmetric_bounds_of_a_rescaled_pendulum(pendulum):
     assert r0.success
 
 
+def test_reset_P_starts_an_episode_from_P0(pendulum):
+    def one_step_after(reset_P):
+        first = learn(pendulum, episodes=1, seed=0, reset_options=NEAR_UP)      # same seed: same controller
+        ctrl = first.controller
+        learned = ctrl.P.copy()
+        learn(pendulum, episodes=1, seed=1, reset_options=NEAR_UP, controller=ctrl, reset_P=reset_P, max_steps=1)
+        return np.linalg.norm(ctrl.P - ctrl.P0), np.linalg.norm(learned - ctrl.P0)
+
+    kept, learned = one_step_after(False)
+    reset, _ = one_step_after(True)
+    assert learned > 1.0
+    assert kept == pytest.approx(learned, rel=0.2)       # one more step of the P-ODE from where it was
+    assert reset < 0.2 * learned                         # one step of the P-ODE from P0
+
+
 # --- InvertedPendulum-v5 (MuJoCo) ---------------------------------------------------------------------
 def test_learn_balances_inverted_pendulum_in_its_first_episode(inverted):
     r = learn(inverted, episodes=1, seed=0, max_steps=300)
