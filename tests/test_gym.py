@@ -119,6 +119,9 @@ def test_learn_balances_inverted_pendulum_in_its_first_episode(inverted):
     assert np.all(np.abs(rec.u) <= 3.0 + 1e-6)
     assert not rec.success                                  # the default predicate wants the full 1000 steps
     assert r.controller.identifier.has_model
+    s = r.settings                                          # the linear model class first, under either name
+    assert getattr(s, "model_class", None) == "linear" or getattr(s, "early_model", None) == "linear"
+    assert s.min_samples == 10 and s.explore_amplitude == pytest.approx(0.15)
 
 
 def test_mujoco_state_is_qpos_then_qvel(inverted):
