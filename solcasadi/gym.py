@@ -30,7 +30,9 @@ The default problem (see :func:`default_problem`)
   Pendulum-v1 → {1, x, sin x} (its θ̈ is linear in sin θ and u);
 * Q = diag(1/s_i²) for state scales s (default 1; Pendulum-v1 s = (1, √10),
   the proportions of its reward θ² + 0.1θ̇²), R = 1/a² for the action
-  half-range a (full input at a unit-scale error), γ = 0.1.
+  half-range a (full input at a unit-scale error; Pendulum-v1 R = 0.01, its
+  reward's proportion ×10, which keeps the law inside |u| ≤ 2 near upright),
+  γ = 0.1.
 
 The default settings (see :func:`default_settings`)
 ---------------------------------------------------
@@ -42,8 +44,7 @@ samples (the pole falls before 2K), the linear model class for the first 20n
 admitted samples (ten samples cannot fit the full class), P warmed up for
 0.5 s of P-time when a model first appears, 4 RK4 substeps.  Pendulum-v1,
 whose episodes do not end early, takes the suggested settings as they are.
-Every field can be
-overridden with ``settings={...}``.
+Every field can be overridden with ``settings={...}``.
 """
 
 from __future__ import annotations
