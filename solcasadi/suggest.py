@@ -58,10 +58,10 @@ def explore_amplitude(problem: SOLProblem, u_min=None, u_max=None) -> float:
     hi = _bound("u_max", problem.u_max if u_max is None else u_max, m, np.inf)
     if np.any(lo >= hi):
         raise ParameterError(f"u_min must be below u_max, got u_min={lo}, u_max={hi}")
-    amp = np.sqrt(np.trace(problem.Q) / problem.r)      # R_j a² = tr Q: the cost of a unit state
+    amp = 0.5 * np.sqrt(np.trace(problem.Q) / problem.r)    # R_j (2a)² = tr Q: the cost of a unit state
     span = hi - lo
     bounded = np.isfinite(span)
-    amp[bounded] = np.minimum(amp[bounded], 0.25 * span[bounded])
+    amp[bounded] = np.minimum(amp[bounded], 0.125 * span[bounded])
     return float(amp.min())
 
 
@@ -92,27 +92,40 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
 
     Notes
     -----
-    The rules (measurements: docs/suggested_settings.md):
+    The rules (measurements: docs/suggested_settings.md; tuned on seeds
+    100–119 of six plants of examples/systems, reported on seeds 0–19):
 
-    1. **Exploration amplitude**, per input j: a_j = √(tr Q / R_j), the input
-       whose cost equals the cost of a unit deviation of every state; with
-       bounds, at most a quarter of the range u_max − u_min.  One peak serves
-       every input (:class:`SOLSettings` holds a scalar): the smallest a_j.
-    2. **Exploration duration** 4τ (1 s at the default τ; see rule 4), from the
-       controller's first step; with ``episodes > 1`` it restarts at every
+    1. **Exploration amplitude**, per input j: a_j = ½ √(tr Q / R_j), the
+       input whose cost R_j (2a_j)² equals the cost of a unit deviation of
+       every state; with bounds, at most an eighth of the range u_max − u_min
+       (a quarter of the half-range, the rest is left to the law).  One peak
+       serves every input (:class:`SOLSettings` holds a scalar): the smallest
+       a_j.  Measured (with rules 6 and 7): with √(tr Q / R_j) and a quarter
+       of the range the planar quadrotor left D on 6/20 seeds, halved on 0/20;
+       the ball and beam cost 4.9× the LQR, halved 2.1×.
+    2. **Samples before the first fit**: 2 K to 4 K (K = p(1+m) regressor
+       columns) and at least 20, but no more than the samples of τ/2 unless
+       2 K needs more.  Until the first fit u is the exploration alone, and an
+       unstable plant drifts: the cart-pendulum (τ = 0.17 s) regulated 17/20
+       with 50 samples (0.25 s), 20/20 with 2 K = 28 (and its cost fell from
+       50× to 10× the LQR's).
+    3. **Exploration duration** 4τ (1 s at the default τ), and at least twice
+       the time to the first fit; with ``episodes > 1`` it restarts at every
        episode with a multisine of its own (``explore_episodes``).
-    3. **Control rate**: an update every ``control_every`` = round(τ/(25 h))
-       samples (at least 1), i.e. 100 Hz at the default τ.
-    4. **Samples before the first fit**: 4 K (K = p(1+m) regressor columns), at
-       least 20, but no more than the samples of τ (the plant drifts with
-       u = exploration alone until then), and never fewer than 2 K; the
-       exploration lasts at least twice that long.
+    4. **Control rate**: an update every ``control_every`` = round(τ/(25 h))
+       samples (at least 1), i.e. 100 Hz at the default τ (the rate of all
+       four benchmarks).
     5. **Database size**: the larger of 20 K and the samples of 20τ (5 s at the
        default τ), and at least the samples before the first fit.
-    6. **Threshold** λ = 0.05 (the value three of the four benchmarks use), the
-       derivative by midpoint-paired differences, no ridge.
-    7. **P substeps** 2 per control update: the controller raises them itself
-       when the stiffness bound of the P-ODE requires it.
+    6. **Regression**: λ = 0.05 (three of the four benchmarks), midpoint-paired
+       differences, ridge 10⁻⁴ on the unit-norm columns (bases such as x and
+       sin x, 1 and cos x are nearly collinear near x_ref; the ball and beam
+       regulated 15/20 without, 20/20 with).
+    7. **P integration**: P-ODE at 10× real time (``p_speed``; P from P₀ = 0
+       must converge before an unstable plant drifts away: the cart-pendulum
+       regulated 5/20 at 1×, 15/20 at 10×; the Van der Pol oscillator, in
+       runs of 10 s, 8/20 and 14/20), 2 RK4 substeps per update (the controller raises them itself
+       when the stiffness bound of the P-ODE requires it).
     """
     if not isinstance(problem, SOLProblem):
         raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
@@ -123,11 +136,11 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
     amp = explore_amplitude(problem, u_min, u_max)
     K = problem.K
     control_every = max(1, int(round(tau / 25.0 / h)))
-    min_samples = int(max(2 * K, min(max(20, 4 * K), round(tau / h))))
+    min_samples = int(max(2 * K, min(max(20, 4 * K), round(0.5 * tau / h))))
     explore_time = max(4.0 * tau, 2.0 * min_samples * h)
     capacity = int(max(20 * K, round(20.0 * tau / h), min_samples))
     s = SOLSettings(h=h, control_every=control_every, threshold=0.05, capacity=capacity,
-                    min_samples=min_samples, derivative="midpoint", ridge=0.0, p_substeps=2,
-                    explore_amplitude=amp, explore_time=explore_time,
+                    min_samples=min_samples, derivative="midpoint", ridge=1e-4, p_substeps=2,
+                    p_speed=10.0, explore_amplitude=amp, explore_time=explore_time,
                     explore_episodes=episodes > 1)
     return s.with_(**overrides) if overrides else s

@@ -3,6 +3,8 @@
 ẋ₁ = x₂,  ẋ₂ = μ (1 − x₁²) x₂ − x₁ + u, μ = 1 (Khalil, *Nonlinear Systems*,
 §1.2.4).  Open loop every trajectory but the origin goes to the limit cycle of
 amplitude 2.  Bases {1, x} and every monomial of degree 3 (x₁³, x₁²x₂, x₁x₂², x₂³).
+Runs of 20 s (about three periods 2π/ω): with Q = I, R = 1 even the LQR needs
+4.3 s to bring |x₀| = 1.4 inside the tolerance (closed-loop decay 0.77/s).
 
     solcasadi sweep examples/systems/van_der_pol.py:system --seeds 20
 """
@@ -29,5 +31,5 @@ system = System(
     Q=np.diag([1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(2),
     initial_low=np.array([-1.5, -1.5]), initial_high=np.array([1.5, 1.5]),
     domain_low=np.array([-5.0, -10.0]), domain_high=np.array([5.0, 10.0]),
-    tolerance=0.05, duration=10.0,
+    tolerance=0.05, duration=20.0,
 )
