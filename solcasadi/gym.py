@@ -42,7 +42,9 @@ exploration at 5 % of the action half-range for 1 s (the suggested quarter
 of the range topples InvertedPendulum's pole), the first fit after 2n+2
 samples (the pole falls before 2K), the linear model class for the first 20n
 admitted samples (ten samples cannot fit the full class), P warmed up for
-0.5 s of P-time when a model first appears, 4 RK4 substeps.  Pendulum-v1,
+0.5 s of P-time when a model first appears, 4 RK4 substeps, P at real time
+(the suggested 10× costs InvertedPendulum 0.27 dt of CPU per step at the
+median, against 0.02) and no ridge.  Pendulum-v1,
 whose episodes do not end early, takes the suggested settings as they are.
 Every field can be overridden with ``settings={...}``.
 """
@@ -257,7 +259,8 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
         over = {}            # the suggested settings as they are (tuning seeds 0-9: 10/10, 9 in the first episode)
     else:
         over = dict(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
-                    p_substeps=4, p_warm_time=0.5, p_warm_step=0.05, **_linear_first(20 * n))
+                    p_substeps=4, p_speed=1.0, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05,
+                    **_linear_first(20 * n))
     return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
 
 
