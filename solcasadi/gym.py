@@ -42,10 +42,12 @@ exploration at 5 % of the action half-range for 1 s (the suggested quarter
 of the range topples InvertedPendulum's pole), the first fit after 2n+2
 samples (the pole falls before 2K), the linear model class for the first 20n
 admitted samples (ten samples cannot fit the full class), P warmed up for
-0.5 s of P-time when a model first appears, 4 RK4 substeps, P at real time
+0.5 s of P-time when a model first appears, 4 RK4 substeps and no ridge.
+For every env, P runs at real time, so that a step fits in the env's dt
 (the suggested 10× costs InvertedPendulum 0.27 dt of CPU per step at the
-median, against 0.02) and no ridge.  Pendulum-v1,
-whose episodes do not end early, takes the suggested settings as they are.
+median, against 0.02, and Pendulum-v1 2.9 dt on the step of its first fit).
+Pendulum-v1, whose episodes do not end early, takes the other suggested
+settings as they are.
 Every field can be overridden with ``settings={...}``.
 """
 
@@ -255,12 +257,10 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
     half = 0.5 * (high - low)
     half = float(np.min(np.where(np.isfinite(half), half, 1.0)))
     n = problem.n
-    if _family(env) == "pendulum":
-        over = {}            # the suggested settings as they are (tuning seeds 0-9: 10/10, 9 in the first episode)
-    else:
-        over = dict(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
-                    p_substeps=4, p_speed=1.0, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05,
-                    **_linear_first(20 * n))
+    over = dict(p_speed=1.0)      # a step must fit in the env's dt: faster P-time costs RK4 substeps
+    if _family(env) != "pendulum":
+        over.update(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
+                    p_substeps=4, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05, **_linear_first(20 * n))
     return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
 
 

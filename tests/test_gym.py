@@ -43,9 +43,9 @@ def test_learn_holds_pendulum_v1_upright_and_identifies_its_equation(pendulum):
     for rec in r.episodes:
         assert rec.steps == 200 and rec.truncated and not rec.terminated    # the time limit, not a failure
         assert np.all(np.abs(rec.u) <= 2.0 + 1e-9)
-    assert r.episodes[0].success, np.abs(r.episodes[0].x[-20:, 0]).max()
+    assert r.success and r.episodes[-1].success, [np.abs(e.x[-20:, 0]).max() for e in r.episodes]
     assert np.all(np.abs(r.episodes[-1].x[-20:, 0]) < 0.1)
-    assert r.steps_to_success == 200 and r.first_success == 0
+    assert r.steps_to_success == 200 * (r.first_success + 1)
     # the env's θ̈ = 15 sin θ + 3u (g = 10, m = l = 1), learned from the steps alone; within
     # |θ| <= 0.3, x1 and sin(x1) are nearly collinear, so their sum (the slope at upright) is what is pinned
     eq, names = r.controller.Xi[1], r.problem.bases.names
@@ -96,7 +96,7 @@ def test_asymmetric_bounds_of_a_rescaled_pendulum(pendulum):
 
 def test_reset_P_starts_an_episode_from_P0(pendulum):
     def one_step_after(reset_P):
-        first = learn(pendulum, episodes=1, seed=0, reset_options=NEAR_UP)      # same seed: same controller
+        first = learn(pendulum, episodes=2, seed=0, reset_options=NEAR_UP)      # same seed: same controller
         ctrl = first.controller
         learned = ctrl.P.copy()
         learn(pendulum, episodes=1, seed=1, reset_options=NEAR_UP, controller=ctrl, reset_P=reset_P, max_steps=1)
