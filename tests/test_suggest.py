@@ -34,7 +34,7 @@ def test_a_zoo_plant_without_settings_gets_the_suggested_ones(path):
     assert s.min_samples >= 2 * pr.K and s.capacity >= s.min_samples
     assert s.explore_time >= 2 * s.min_samples * s.h              # the first fit sees explored data
     if system.u_min is not None:
-        assert s.explore_amplitude <= 0.25 * float(np.min(system.u_max - system.u_min)) + 1e-12
+        assert s.explore_amplitude <= 0.125 * float(np.min(system.u_max - system.u_min)) + 1e-12
 
 
 @pytest.mark.parametrize("name", SYSTEMS)
@@ -42,9 +42,9 @@ def test_suggested_settings_are_valid_for_each_benchmark(name):
     system = get_system(name)
     pr = system.problem()
     s = sc.suggest_settings(pr, system.settings.h, episodes=system.episodes)
-    amp = np.sqrt(np.trace(pr.Q) / pr.r)
+    amp = 0.5 * np.sqrt(np.trace(pr.Q) / pr.r)
     if system.u_min is not None:
-        amp = np.minimum(amp, 0.25 * (system.u_max - system.u_min))
+        amp = np.minimum(amp, 0.125 * (system.u_max - system.u_min))
     assert s.explore_amplitude == pytest.approx(float(amp.min()))
     assert s.control_every == max(1, round(DEFAULT_TIME_SCALE / 25 / s.h))   # 100 Hz
     assert s.explore_episodes == (system.episodes > 1)
@@ -53,9 +53,9 @@ def test_suggested_settings_are_valid_for_each_benchmark(name):
 
 def test_bounds_time_scale_and_overrides():
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, np.diag([3.0, 1.0]), 0.25)
-    assert sc.suggest_settings(pr, 0.01).explore_amplitude == pytest.approx(4.0)      # √(4/0.25)
-    assert sc.suggest_settings(pr, 0.01, u_min=-1, u_max=1).explore_amplitude == pytest.approx(0.5)
-    assert sc.suggest_settings(pr, 0.01, u_min=-np.inf, u_max=np.inf).explore_amplitude == pytest.approx(4.0)
+    assert sc.suggest_settings(pr, 0.01).explore_amplitude == pytest.approx(2.0)      # ½√(4/0.25)
+    assert sc.suggest_settings(pr, 0.01, u_min=-1, u_max=1).explore_amplitude == pytest.approx(0.25)
+    assert sc.suggest_settings(pr, 0.01, u_min=-np.inf, u_max=np.inf).explore_amplitude == pytest.approx(2.0)
     slow = sc.suggest_settings(pr, 0.01, time_scale=2.0)
     assert slow.explore_time == pytest.approx(8.0) and slow.control_every == 8
     assert sc.suggest_settings(pr, 0.01, ridge=1e-4).ridge == 1e-4

@@ -4,7 +4,8 @@
 sweeps the plants of examples/systems/ (or the given ones) with the settings
 their ``System`` gets when it has none (:func:`solcasadi.suggest_settings`);
 ``... benchmarks`` sweeps the four benchmarks with their documented settings
-replaced by the suggested ones.  Each prints one JSON line per plant (the
+replaced by the suggested ones; ``--set FIELD=VALUE`` overrides one of the
+suggested settings (for ablations).  Each prints one JSON line per plant (the
 sweep report without the per-seed rows, plus the settings used).
 """
 
@@ -97,19 +98,23 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="override a suggested setting (benchmarks), e.g. --set explore_amplitude=20")
+                    help="override a suggested setting (a JSON value), e.g. --set explore_amplitude=20")
     a = ap.parse_args(argv)
+    over = {}
+    for item in a.set:
+        k, _, v = item.partition("=")
+        over[k] = json.loads(v)
     if a.what == "zoo":
         specs = a.targets or [str(p) for p in sorted(ZOO_DIR.glob("*.py"))]
         for spec in specs:
             system = load_system(spec)
+            if over:
+                system = dataclasses.replace(system, settings=system.settings.with_(**over))
             res = sweep_system(system, a.seeds or 20, a.first_seed, workers=a.workers)
-            print(json.dumps(_brief(res, system)), flush=True)
+            out = _brief(res, system)
+            out["overrides"] = over
+            print(json.dumps(out), flush=True)
     else:
-        over = {}
-        for item in a.set:
-            k, _, v = item.partition("=")
-            over[k] = json.loads(v)
         for name in a.targets or list(BENCHMARKS):
             seeds, episodes, _ = BENCHMARKS[name]
             system = suggested_benchmark(name, **over)
