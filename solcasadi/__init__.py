@@ -12,15 +12,18 @@ from . import bases
 from .bases import Bases
 from .controller import SOLController
 from .settings import SOLSettings
-from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError, ParameterError,
-                         SolcasadiError, SystemFileError, UnknownSystemError)
+from .exceptions import (ArgumentError, BasisError, BasisWarning, DimensionError, NumericalError,
+                         ParameterError, SolcasadiError, SystemFileError, UnknownSystemError)
 from . import readable
+from . import gym  # noqa: E402  (gymnasium itself is imported only when an env is driven)
 from .problem import SOLProblem
 from .simulate import Plant, Trajectory, regulation, simulate
+from .suggest import suggest_settings
 from .systems import System, get_system, load_system
 
 __all__ = [
-    "bases", "readable", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
-    "simulate", "regulation", "System", "get_system", "load_system", "SolcasadiError", "DimensionError",
-    "ParameterError", "ArgumentError", "BasisError", "UnknownSystemError", "SystemFileError", "NumericalError",
+    "bases", "readable", "gym", "Bases", "SOLProblem", "SOLController", "SOLSettings", "Plant", "Trajectory",
+    "simulate", "regulation", "System", "get_system", "load_system", "suggest_settings", "SolcasadiError",
+    "DimensionError", "ParameterError", "ArgumentError", "BasisError", "UnknownSystemError", "SystemFileError",
+    "NumericalError", "BasisWarning",
 ]
