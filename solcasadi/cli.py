@@ -142,7 +142,9 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", action="store_true", help="print summary.json's path and wall time as JSON")
 
     # their options live beside the measurements they drive
-    from .experiments import codegen_bench, robustness
+    from .experiments import codegen_bench, robustness, suggested
+    suggested.add_arguments(sub.add_parser("suggested", help="success rates with the suggested settings",
+                                           description=suggested.DESCRIPTION))
     robustness.add_arguments(sub.add_parser("robustness", help="noise, plant faults and actuator limits",
                                             description=robustness.DESCRIPTION))
     codegen_bench.add_arguments(sub.add_parser("codegen-bench", help="size and speed of the generated C",
@@ -319,6 +321,11 @@ def _cmd_robustness(a) -> int:
     return run(a)
 
 
+def _cmd_suggested(a) -> int:
+    from .experiments.suggested import run
+    return run(a)
+
+
 def _cmd_codegen_bench(a) -> int:
     from .experiments.codegen_bench import run
     return run(a)
@@ -340,7 +347,7 @@ def main(argv=None) -> int:
     try:
         return {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep, "bench": _cmd_bench,
                 "codegen": _cmd_codegen, "reproduce": _cmd_reproduce, "robustness": _cmd_robustness,
-                "codegen-bench": _cmd_codegen_bench}[a.command](a)
+                "codegen-bench": _cmd_codegen_bench, "suggested": _cmd_suggested}[a.command](a)
     except SolcasadiError as e:
         print(f"solcasadi: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2

@@ -324,11 +324,7 @@ class SOLController:
         carry no information on W_j, which stays 0 for the whole run.
         """
         pr, s = self.problem, self.settings
-        explores = s.explore_amplitude > 0 and s.explore_time > 0
-        later = getattr(s, "explore_amplitude_later", None)
-        explores = explores or (s.explore_episodes and s.explore_time > 0 and bool(later))
-        explores = explores or getattr(s, "explore_floor", 0.0) > 0
-        explores = explores or (s.forget_tol > 0 and s.forget_explore > 0)
+        explores = (s.explore_amplitude > 0 and s.explore_time > 0) or (s.forget_tol > 0 and s.forget_explore > 0)
         if explores or np.any(self.Xi[:, pr.p:]) or np.any(pr.saturate(np.zeros(pr.m))):
             return
         raise ParameterError(

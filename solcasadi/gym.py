@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -243,11 +243,8 @@ def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, stat
 
 
 def _linear_first(samples: int) -> dict:
-    """The linear model class for the first ``samples`` admitted samples, under the field names
-    this SOLSettings has (``model_class``/``model_class_until``, formerly ``early_model``/``early_samples``)."""
-    if "model_class" in {f.name for f in fields(SOLSettings)}:
-        return {"model_class": "linear", "model_class_until": samples}
-    return {"early_model": "linear", "early_samples": samples}
+    """The linear model class for the first ``samples`` admitted samples."""
+    return {"model_class": "linear", "model_class_until": samples}
 
 
 def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes: int = 1) -> SOLSettings:

@@ -11,7 +11,7 @@ from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.problem import SOLProblem
 from solcasadi.simulate import simulate
 from solcasadi.experiments.runner import trajectory_summary
-from solcasadi.systems import SYSTEMS, get_system
+from solcasadi.systems import get_system
 from solcasadi.systems import double_pendulum as dp
 
 

@@ -130,7 +130,7 @@ def test_noise_aware_admission_estimates_the_noise_and_skips_samples_it_explains
     st = PEND.settings.with_(derivative="smoothed", smooth_window=20, admit_noise=3.0, seed=0)
     sigma = np.array([0.004, 0.006])
     ctrl = SOLController(PEND.problem(), st)
-    tr = simulate(PEND.plant(), ctrl, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
+    simulate(PEND.plant(), ctrl, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
     sig_hat = 1.4826 * np.median(ctrl._d2[:ctrl._d2_n], axis=0) / np.sqrt(6.0)
     np.testing.assert_allclose(sig_hat, sigma, rtol=0.15)          # from the measurements alone
     nu = ctrl._noise_gain / st.h * np.linalg.norm(sig_hat)

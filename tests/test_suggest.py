@@ -9,7 +9,7 @@ import pytest
 import solcasadi as sc
 from solcasadi import bases as B
 from solcasadi.experiments.runner import run_learning
-from solcasadi.experiments.suggested import load_system
+from solcasadi import load_system
 from solcasadi.suggest import DEFAULT_TIME_SCALE
 from solcasadi.systems import SYSTEMS, System, get_system
 
@@ -17,7 +17,7 @@ ZOO = sorted((Path(__file__).resolve().parents[1] / "examples" / "systems").glob
 
 
 def test_the_zoo_has_five_plants_with_two_inputs_and_bounds_among_them():
-    systems = [load_system(str(p)) for p in ZOO]
+    systems = [load_system(f"{p}:system") for p in ZOO]
     assert len(systems) >= 5
     assert any(s.m >= 2 for s in systems)
     assert any(s.u_min is not None and np.all(np.isfinite(s.u_min)) for s in systems)
@@ -25,7 +25,7 @@ def test_the_zoo_has_five_plants_with_two_inputs_and_bounds_among_them():
 
 @pytest.mark.parametrize("path", ZOO, ids=[p.stem for p in ZOO])
 def test_a_zoo_plant_without_settings_gets_the_suggested_ones(path):
-    system = load_system(str(path))
+    system = load_system(f"{path}:system")
     pr = system.problem()
     s = system.settings
     expected = sc.suggest_settings(pr, system.h, time_scale=system.time_scale, episodes=system.episodes)
@@ -86,7 +86,7 @@ def test_without_exploration_a_learning_controller_refuses_to_start():
 
 
 def test_a_zoo_plant_is_regulated_with_the_suggested_settings():
-    system = load_system(str(ZOO[[p.stem for p in ZOO].index("van_der_pol")]))
+    system = load_system(f"{ZOO[[p.stem for p in ZOO].index('van_der_pol')]}:system")
     assert isinstance(system, System)
     for seed in (0, 1):
         res, _, _ = run_learning(system, seed=seed)

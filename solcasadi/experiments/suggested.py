@@ -1,6 +1,6 @@
 """Measurements of the suggested settings: the zoo of user plants and the benchmarks.
 
-``python -m solcasadi.experiments.suggested zoo [FILE.py:NAME ...] --seeds 20 --first-seed 0``
+``solcasadi suggested zoo [FILE.py:NAME ...] --seeds 20 --first-seed 0``
 sweeps the plants of examples/systems/ (or the given ones) with the settings
 their ``System`` gets when it has none (:func:`solcasadi.suggest_settings`);
 ``... benchmarks`` sweeps the four benchmarks with their documented settings
@@ -15,14 +15,15 @@ import argparse
 import dataclasses
 import importlib.util
 import json
-import sys
 from pathlib import Path
 
 from ..suggest import suggest_settings
-from ..systems import System, get_system
+from ..systems import System, get_system, load_system
 from . import runner
 
-__all__ = ["load_system", "sweep_system", "suggested_benchmark", "ZOO_DIR", "BENCHMARKS"]
+__all__ = ["sweep_system", "suggested_benchmark", "add_arguments", "run", "ZOO_DIR", "BENCHMARKS"]
+
+DESCRIPTION = "success rates with the suggested settings: the zoo of user plants, or the benchmarks"
 
 ZOO_DIR = Path(__file__).resolve().parents[2] / "examples" / "systems"
 
@@ -35,36 +36,10 @@ BENCHMARKS = {
 }
 
 
-def load_system(spec: str) -> System:
-    """``FILE.py:NAME`` (NAME default ``system``): a System, or a zero-argument callable returning one."""
-    path, _, name = spec.partition(":")
-    name = name or "system"
-    mod_name = f"_solcasadi_user_{Path(path).stem}"
-    spec_ = importlib.util.spec_from_file_location(mod_name, path)
-    mod = importlib.util.module_from_spec(spec_)
-    sys.modules[mod_name] = mod
-    spec_.loader.exec_module(mod)
-    obj = getattr(mod, name)
-    return obj if isinstance(obj, System) else obj()
-
-
 def sweep_system(system: System, seeds: int = 20, first_seed: int = 0, episodes=None, workers: int = 1,
                  progress=False) -> dict:
-    """:func:`solcasadi.experiments.runner.sweep` on a System object.
-
-    Registered in the sweep's per-process cache under its name first, so that
-    the sweep (which takes a name) runs this very object.
-    """
-    key = f"{system.name}@{id(system)}"
-    runner._SWEEP_SYSTEMS.pop(key, None)
-    problem, plant, make_plant = system.problem(), system.plant(), system.plant
-    system.problem = lambda: problem
-    system.plant = lambda native=None: plant if native is None else make_plant(native)
-    runner._SWEEP_SYSTEMS[key] = system
-    try:
-        res = runner.sweep(key, seeds, first_seed, episodes, None, workers, True, progress)
-    finally:
-        runner._SWEEP_SYSTEMS.pop(key, None)
+    """:func:`solcasadi.experiments.runner.sweep` of a System object, named by the system."""
+    res = runner.sweep(system, seeds, first_seed, episodes, None, workers, True, progress)
     res["system"] = system.name
     return res
 
@@ -90,22 +65,33 @@ def _brief(res: dict, system: System) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m solcasadi.experiments.suggested")
+def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``solcasadi suggested``."""
     ap.add_argument("what", choices=("zoo", "benchmarks"))
-    ap.add_argument("targets", nargs="*", help="FILE.py:NAME (zoo) or benchmark names")
-    ap.add_argument("--seeds", type=int, default=None)
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("targets", nargs="*", help="FILE.py:NAME (zoo; default: every file of examples/systems/) "
+                    "or benchmark names (default: all four)")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per plant (default: 20, or the benchmark's own)")
+    ap.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a suggested setting (a JSON value), e.g. --set explore_amplitude=20")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    """``solcasadi suggested ...`` as a function: parse ``argv`` and :func:`run`."""
+    return run(add_arguments(argparse.ArgumentParser(prog="solcasadi suggested", description=DESCRIPTION))
+               .parse_args(argv))
+
+
+def run(a: argparse.Namespace) -> int:
+    """Sweep the zoo or the benchmarks with the suggested settings (one JSON line each); the exit code."""
     over = {}
     for item in a.set:
         k, _, v = item.partition("=")
         over[k] = json.loads(v)
     if a.what == "zoo":
-        specs = a.targets or [str(p) for p in sorted(ZOO_DIR.glob("*.py"))]
+        specs = a.targets or [f"{p}:system" for p in sorted(ZOO_DIR.glob("*.py"))]
         for spec in specs:
             system = load_system(spec)
             if over:

@@ -11,7 +11,7 @@ the identified (A, B): a diagnostic computed offline from the true model, which
 never reaches the controller.  ``--dom`` narrows the angle limit of D.
 Tune only on seeds that are not reported (100+).
 """
-import sys, json, time, argparse
+import time, argparse
 import numpy as np
 from threadpoolctl import threadpool_limits
 from solcasadi.systems import double_pendulum as dp
