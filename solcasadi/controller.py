@@ -16,6 +16,7 @@ from .exploration import Multisine
 from .fastcall import FastFunction
 from .identify import DERIVATIVES, OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
 from .problem import SOLProblem
+from .pupdate import P_METHODS, PUpdate
 from .readable import equations, value_function
 
 __all__ = ["SOLSettings", "SOLController", "SATURATIONS", "early_columns", "episode_exploration"]
@@ -78,6 +79,12 @@ class SOLSettings:
         Identification always uses the raw measurements.
     p_substeps : int
         RK4 steps of P per control update (at least; more when the P-ODE is stiff).
+    p_method : {'rk4', 'exact'}
+        How P is advanced over a control update (:mod:`solcasadi.pupdate`):
+        ``rk4`` (default), RK4 substeps chosen from a stiffness bound, whose
+        cost grows with the stiffness; ``exact``, the exact solution of the
+        frozen-coefficient Riccati equation (Padé exponential of its
+        Hamiltonian plus doubling), whose cost grows with its logarithm.
     p_speed : float
         P-ODE time per real second (1: the paper; >1 integrates P faster than real time).
     p_limit : float
@@ -170,6 +177,7 @@ class SOLSettings:
     ridge: float = 0.0
     law_filter: int = 0
     p_substeps: int = 2
+    p_method: str = "rk4"
     p_speed: float = 1.0
     p_limit: float = 1e8
     explore_amplitude: float = 0.0
@@ -208,6 +216,7 @@ class SOLSettings:
             "ridge": self.ridge >= 0,
             "law_filter": isinstance(self.law_filter, int) and (self.law_filter == 0 or self.law_filter >= 2),
             "p_substeps": isinstance(self.p_substeps, int) and self.p_substeps >= 1,
+            "p_method": self.p_method in P_METHODS,
             "p_speed": self.p_speed > 0,
             "p_limit": self.p_limit > 0,
             "explore_amplitude": self.explore_amplitude >= 0,
@@ -242,6 +251,7 @@ class SOLSettings:
                 "invalid SOLSettings: " + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
                 + f" (derivative must be one of {DERIVATIVES}; saturation one of {SATURATIONS}; "
                   "early_model 'full', 'linear' or 'odd'; weight_metric 'euclid' or 'Q'; integers >= 1 for counts; "
+                  f"p_method one of {P_METHODS}; "
                   "min_samples <= capacity; explore_amplitude_later None or a finite number >= 0; "
                   "0 < explore_fmin <= explore_fmax, finite; others >= 0)")
 
@@ -274,24 +284,6 @@ class ControllerStats:
     p_resets: int = 0               # P updates that failed even then: P reset to P0
     nonfinite_u: int = 0            # control values replaced by 0 because not finite
     extra: dict = field(default_factory=dict)
-
-
-_RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
-_MAX_SUBSTEPS = 4096
-_UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
-
-
-def _plausible(P: np.ndarray, limit: float) -> bool:
-    """Whether an RK4 result of the P-ODE can be trusted.
-
-    From P₀ ⪰ 0 the forward P-ODE (a Riccati equation with Q̄ ⪰ 0) keeps P ⪰ 0,
-    so a negative diagonal entry means RK4 overshot on a stiff step even when
-    the result is finite and bounded (seen: 0 → 8000 → −1293 around P* = 2000).
-    """
-    if not np.isfinite(P).all():
-        return False
-    big = np.abs(P).max(initial=0.0)
-    return big <= limit and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
 
 
 def _basis_parity(problem: SOLProblem):
@@ -412,14 +404,11 @@ class SOLController:
         self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
         self._floor = None
-        # One compiled call per sample (derivative pairing, Θ, prediction error) and one
-        # per control update (all RK4 substeps of P, u, V and the stiffness bound).
+        # One compiled call per sample (derivative pairing, Θ, prediction error); the P
+        # update (solcasadi.pupdate) is one call per control update with the default RK4.
         self.native = native
         self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
-        self._update = FastFunction(problem.stepper(s.p_substeps), native)
-        self._finer: dict[int, FastFunction] = {}      # rare stiff updates: not worth compiling
-        self._one: FastFunction | None = None           # one substep, looped for very stiff updates
-        self._stiffness = FastFunction(problem.stiffness, native)
+        self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native)
         self._xdot_zero = np.zeros(problem.n)
         self.learning = True        # identification on; False freezes the model
         self.adapt_P = True         # P-ODE on; False freezes P
@@ -611,65 +600,23 @@ class SOLController:
     def _warm_start(self, xt: np.ndarray) -> None:
         """Integrate the P-ODE for ``p_warm_time`` at the current state, in updates of ``p_warm_step``.
 
-        Each update is an ordinary P update (stiffness-chosen RK4 substeps, the
-        plausibility check, a reset to P₀ if it still fails).
+        Each update is an ordinary P update (:meth:`solcasadi.pupdate.PUpdate.warm_start`:
+        the plausibility check, a reset to P₀ that stops the warm start).
         """
         s = self.settings
         self._warm_pending = False
-        n_steps = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))
-        dt = s.p_warm_time / n_steps
-        resets = self.stats.p_resets
-        for k in range(n_steps):
-            self.P, _, _ = self._advance_P(xt, self.identifier.Xi, dt, k == 0)
-            if self.stats.p_resets > resets:
-                self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
-                break
+        self.P, self._rho, stopped = self._pupdate.warm_start(xt, self.P, self.identifier.Xi, s.p_warm_time,
+                                                              s.p_warm_step, self.stats)
+        if stopped:
+            self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
         self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
 
     def _advance_P(self, xt, Xi, dt, model_changed):
-        """RK4 of the P-ODE over dt with enough substeps for stability; if still implausible, retry finer, else reset P.
-
-        The substeps come from the stiffness bound rho (``SOLProblem.stiffness``):
-        RK4 is stable for dt/n · rho ≤ 2.5.  rho is returned by each update for the
-        next one and recomputed when the model changes (an early model from few
-        samples can make the P-ODE very stiff).  Without this, RK4 at 10 ms can
-        overflow, or settle on a spurious fixed point of the RK4 map.
-        """
-        pr, s = self.problem, self.settings
-        if model_changed or self._rho is None:
-            self._rho = float(self._stiffness(xt, self.P, Xi)[0][0, 0])
-        n = s.p_substeps
-        need = dt * self._rho / _RK4_STABLE if np.isfinite(self._rho) else np.inf
-        while n < need and n < _MAX_SUBSTEPS:
-            n *= 2
-        if n > s.p_substeps:
-            self.stats.stiff_updates += 1
-        for attempt in range(4):
-            m = min(n * 4 ** attempt, _MAX_SUBSTEPS * 4)
-            if m == s.p_substeps:
-                Pn, u, V, rho = self._update(xt, self.P, Xi, dt)
-            elif m <= _UNROLL_MAX:
-                if m not in self._finer:
-                    self._finer[m] = FastFunction(pr.stepper(m))
-                Pn, u, V, rho = self._finer[m](xt, self.P, Xi, dt)
-            else:
-                # many substeps: loop one compiled substep instead of building a huge unrolled function
-                if self._one is None:
-                    self._one = FastFunction(pr.stepper(1), self.native)
-                Pn = self.P
-                for _ in range(m):
-                    Pn, u, V, rho = self._one(xt, Pn, Xi, dt / m)
-                    if not np.isfinite(Pn).all():
-                        break
-                    Pn = Pn.copy()
-            if _plausible(Pn, s.p_limit):
-                self._rho = float(rho[0, 0])
-                return Pn.copy(), u.ravel().copy(), float(V[0, 0])
-            self.stats.stiff_retries += 1
-        self.stats.p_resets += 1
-        P = self.P0.copy()
-        self._rho = None
-        return P, np.asarray(pr.control(xt, P, Xi)).ravel(), float(pr.value(xt, P))
+        """One P update by :class:`solcasadi.pupdate.PUpdate` (``p_method``); the stiffness bound
+        is kept for the next update and recomputed when the model changed."""
+        P, u, V, self._rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho,
+                                                    self.stats)
+        return P, u, V
 
     def _check_vector(self, name, v):
         n = self.problem.n

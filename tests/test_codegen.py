@@ -692,7 +692,7 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     import control
     from solcasadi import SOLSettings
     from solcasadi import bases as B
-    import solcasadi.controller as C
+    import solcasadi.pupdate as U
     pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
     st = SOLSettings(min_samples=5, capacity=10, p_substeps=1)
     Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
@@ -703,7 +703,7 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
     lib.shim_learning(state, 0)
     rejected = []
-    orig = C._plausible
+    orig = U.plausible
 
     def spy(P, limit):
         ok = orig(P, limit)
@@ -711,11 +711,11 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
             rejected.append(bool(np.isfinite(P).all() and np.abs(P).max() <= limit and np.diag(P).min() < 0))
         return ok
 
-    C._plausible = spy
+    U.plausible = spy
     try:
         counters, _ = _lockstep(lib, state, "stf", pr, ctrl, [0.5], 50)
     finally:
-        C._plausible = orig
+        U.plausible = orig
     assert counters[0] > 0, "the case must need more substeps than p_substeps"
     Acl, Bx = np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]])
     _, S, _ = control.lqr(Acl, Bx, np.eye(1), np.eye(1))

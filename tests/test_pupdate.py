@@ -1,0 +1,184 @@
+"""solcasadi.pupdate: the exact P update against fine-step RK4 and the ARE; the stiff cases."""
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+import solcasadi as sc
+from solcasadi import bases as B
+from solcasadi.fastcall import FastFunction
+from solcasadi.pupdate import PUpdate, exact_functions
+
+
+def _fine_rk4(pr, x, P, Xi, dt, hl=0.01):
+    """RK4 with substeps so fine that |λ h| <= hl on the stiffness bound (error ~ hl⁴, far below 1e-6)."""
+    rk4 = FastFunction(pr.rk4)
+    rho = float(pr.stiffness(x, P, Xi))
+    n = max(1, int(np.ceil(dt * max(rho, 1.0) / hl)))
+    for _ in range(n):
+        P = rk4(x, P, Xi, dt / n)[0].copy()
+    return P
+
+
+def _case(seed, p_scale=1.0):
+    rng = np.random.default_rng(seed)
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2) + B.sin(2), 1, np.diag([1.0, 2.0]), 0.5, gamma=0.1)
+    Xi = rng.normal(size=(2, pr.K))
+    x = rng.normal(size=2) * 0.5
+    L = rng.normal(size=(pr.p, pr.p))
+    return pr, x, p_scale * L @ L.T, Xi
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("dt", [0.01, 0.1, 1.0])
+def test_exact_agrees_with_fine_step_rk4(seed, dt):
+    pr, x, P, Xi = _case(seed, 0.1)
+    up = PUpdate(pr, "exact")
+    Pe, u, V, rho = up.advance(x, P, Xi, dt)
+    Pr = _fine_rk4(pr, x, P, Xi, dt)
+    assert np.abs(Pe - Pr).max() <= 1e-6 * np.abs(Pr).max()
+    # the outputs are those of sol_update at P_next
+    np.testing.assert_allclose(u, np.asarray(pr.control(x, Pe, Xi)).ravel(), rtol=1e-12, atol=1e-12)
+    assert V == pytest.approx(float(pr.value(x, Pe)), rel=1e-12)
+    assert rho == pytest.approx(float(pr.stiffness(x, Pe, Xi)), rel=1e-12)
+    if dt == 1.0:
+        assert up.last_work > 0              # the doubling path is exercised
+
+
+def test_exact_agrees_with_rk4_on_a_recorded_pendulum_run():
+    """Along a learning run of the pendulum benchmark: each recorded (x, Ξ, P) advanced by both."""
+    sy = sc.get_system("pendulum")
+    ctrl = sy.controller()
+    plant = sy.plant()
+    x = np.array(sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0), float)
+    pr = ctrl.problem
+    up = PUpdate(pr, "exact")
+    dt = sy.settings.control_every * sy.settings.h * sy.settings.p_speed
+    checked = 0
+    for k in range(600):
+        u = ctrl.step(x)
+        if k % 50 == 49 and ctrl.identifier.has_model:
+            xt = x - pr.x_ref
+            Pe = up.advance(xt, ctrl.P, ctrl.Xi, dt)[0]
+            Pr = _fine_rk4(pr, xt, ctrl.P, ctrl.Xi, dt)
+            assert np.abs(Pe - Pr).max() <= 1e-6 * np.abs(Pr).max(), k
+            checked += 1
+        x = np.asarray(plant.step(x, u, k * sy.settings.h, sy.settings.h)[0]).ravel()
+    assert checked >= 5
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.1])
+def test_exact_reaches_the_are_solution_of_a_linear_system(gamma):
+    """Φ = x, ẋ = A x + B u: the forward Riccati flow from P = 0 tends to the stabilising ARE solution of
+    (A − γ/2 I, B, Q, R); one exact update over a long interval gets there (many doublings), and so do
+    many short ones."""
+    A = np.array([[0.0, 1.0, 0.0], [3.0, -0.2, 1.0], [0.0, 0.0, -1.0]])
+    b = np.array([0.0, 1.0, 0.5])
+    Q, R = np.diag([1.0, 0.5, 2.0]), 2.0
+    pr = sc.SOLProblem(B.linear(3), 1, Q, R, gamma)
+    Xi = np.hstack([A, np.diag(b)])          # W = A (on x), W_1 = diag(b): g = G W_1 Φ = b ⊙ x
+    x = np.array([1.0, 1.0, 1.0])            # so that g = b
+    S = control.care(A - gamma / 2 * np.eye(3), b[:, None], Q, np.array([[R]]))[0]
+    up = PUpdate(pr, "exact")
+    P = up.advance(x, np.zeros((3, 3)), Xi, 200.0)[0]
+    assert up.last_work >= 8
+    np.testing.assert_allclose(P, S, rtol=1e-9, atol=1e-9 * np.abs(S).max())
+    P = np.zeros((3, 3))
+    for _ in range(3000):
+        P = up.advance(x, P, Xi, 0.01)[0]
+    np.testing.assert_allclose(P, S, rtol=1e-8, atol=1e-8 * np.abs(S).max())
+    np.testing.assert_allclose(P, sla.solve_continuous_are(A - gamma / 2 * np.eye(3), b[:, None], Q, [[R]]),
+                               rtol=1e-8)
+
+
+def test_exact_functions_match_a_scipy_matrix_exponential():
+    """Base + doublings + apply against P(dt) = (E21 + E22 P0)(E11 + E12 P0)⁻¹, E = scipy expm(H dt)."""
+    pr, x, P, Xi = _case(4, 0.1)
+    fs = exact_functions(pr)
+    G, W, g, _ = (np.asarray(a) for a in pr.terms(x, Xi))
+    A = G @ W - pr.gamma / 2 * np.eye(pr.p)
+    N = g @ np.diag(1 / pr.r) @ g.T
+    H = np.block([[-A, N], [pr.Qbar, A.T]])
+    dt = 0.7
+    E = sla.expm(H * dt)
+    p = pr.p
+    want = (E[p:, :p] + E[p:, p:] @ P) @ np.linalg.inv(E[:p, :p] + E[:p, p:] @ P)
+    Phi, Nh, Qh, s = fs["p_exact_base"](x, Xi, dt)
+    assert int(s) > 0
+    for _ in range(int(s)):
+        Phi, Nh, Qh = fs["p_double"](Phi, Nh, Qh)
+    got = np.asarray(fs["p_exact_apply"](x, P, Xi, Phi, Nh, Qh)[0])
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+
+def _frozen(settings, Xi, pr):
+    ctrl = sc.SOLController(pr, settings)
+    ctrl.identifier.Xi = np.array(Xi, float)
+    ctrl.learning = False
+    return ctrl
+
+
+def test_exact_stiff_fixed_point_in_one_step_per_update():
+    """The stiff case of tests/test_controller.py (ẋ = 1000 x + x u): the exact update reaches the true
+    fixed point with no stiff substeps, retries or resets."""
+    pr = sc.SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    ctrl = _frozen(sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_method="exact"),
+                   [[1000.0, 1.0]], pr)
+    for _ in range(50):
+        ctrl.step([0.5])
+    st = ctrl.stats
+    assert (st.stiff_updates, st.stiff_retries, st.p_resets) == (0, 0, 0)
+    _, S, _ = control.lqr(np.array([[1000.0]]), np.array([[0.5]]), np.eye(1), np.eye(1))
+    assert ctrl.P[0, 0] == pytest.approx(S[0, 0], rel=1e-9)
+
+
+def test_exact_negative_diagonal_case_needs_no_retry():
+    """ẋ = 1000 x u: RK4's first step from P = 0 overshoots to a negative diagonal; the exact flow
+    keeps P ⪰ 0 and lands on the ARE solution."""
+    pr = sc.SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    ctrl = _frozen(sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_method="exact"),
+                   [[0.0, 1000.0]], pr)
+    for _ in range(50):
+        ctrl.step([0.5])
+        assert ctrl.P[0, 0] >= 0
+    assert ctrl.stats.stiff_retries == 0 and ctrl.stats.p_resets == 0
+    _, S, _ = control.lqr(np.array([[0.0]]), np.array([[500.0]]), np.eye(1), np.eye(1))
+    assert ctrl.P[0, 0] == pytest.approx(S[0, 0], rel=1e-9)
+
+
+def test_exact_absurd_model_resets_and_never_gives_nonfinite_u():
+    """The absurd model of tests/test_controller.py (ẋ = 10⁵ x, no input gain): P truly grows like
+    e^{2·10⁵ t}; the exact update overflows past p_limit and resets P₀ (no retry: the flow is exact)."""
+    pr = sc.SOLProblem(B.linear(2) + B.constant(2), 1, np.eye(2), 1.0)
+    huge = np.zeros((2, pr.K))
+    huge[:, :2] = [[1e5, 0.0], [0.0, 1e5]]
+    ctrl = _frozen(sc.SOLSettings(min_samples=5, capacity=10, p_limit=1e6, p_method="exact"), huge, pr)
+    for _ in range(20):
+        u = ctrl.step([1.0, -1.0])
+        assert np.all(np.isfinite(u))
+        assert np.all(np.isfinite(ctrl.P)) and np.abs(ctrl.P).max() <= 1e6
+    assert ctrl.stats.p_resets > 0 and ctrl.stats.stiff_retries == 0
+
+
+def test_rk4_policy_of_the_module_is_the_controllers():
+    """PUpdate('rk4') gives bit for bit the controller's P along a stiff frozen run."""
+    pr = sc.SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    st = sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1)
+    ctrl = _frozen(st, [[1000.0, 1.0]], pr)
+    up = PUpdate(pr, "rk4", substeps=1, limit=st.p_limit)
+    P, rho = np.zeros((1, 1)), None
+    for k in range(20):
+        ctrl.step([0.5])
+        if k % st.control_every == 0:
+            P, _, _, rho = up.advance(np.array([0.5]), P, ctrl.Xi, st.control_every * st.h, rho)
+        assert np.array_equal(P, ctrl.P)
+    assert ctrl.stats.stiff_updates > 0
+
+
+def test_bad_method_is_refused():
+    pr = sc.SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    with pytest.raises(sc.ParameterError, match="p_method"):
+        PUpdate(pr, "euler")
+    with pytest.raises(sc.ParameterError, match="p_method"):
+        sc.SOLSettings(p_method="euler")
