@@ -751,3 +751,97 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
         assert np.abs(X[-1]).max() < 1e-3
     else:
         assert counters[1] > 0 and counters[2] > 0
+
+
+# --- p_method 'exact': the exact Riccati flow in C -------------------------------------------------
+@pytest.mark.parametrize("system", ["pendulum", "double_pendulum"])
+def test_driver_exact_p_step_equals_python(tmp_path, system):
+    """PREFIX_sol_p_exact equals the CasADi functions of solcasadi.pupdate (base, s doublings, apply) on
+    random symmetric P ⪰ 0 and random Xi, over short and long intervals (s = 0 and s > 0)."""
+    from solcasadi.pupdate import PUpdate
+    sy = get_system(system)
+    pr, st = sy.problem(), sy.settings.with_(p_method="exact")
+    generate(pr, str(tmp_path), st, prefix="pe")
+    lib = _shared_lib(tmp_path, "pe", "double* shim_xi_rw(pe_sol_state* s) { return s->Xi; }\n")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    lib.pe_sol_init(state)
+    rng = np.random.default_rng(7)
+    p, n, K, m = pr.p, pr.n, pr.K, pr.m
+    ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+    up = PUpdate(pr, "exact")
+    works = set()
+    for trial in range(4):
+        A = rng.normal(size=(p, p)) * 0.3
+        P = np.asfortranarray(A @ A.T)
+        Xi = rng.normal(size=(n, K)) * 0.5
+        x = rng.normal(size=n) * 0.3
+        np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
+        for dt in (0.01, 2.0):
+            ref = up.advance(x, P, Xi, dt)
+            works.add(up.last_work)
+            Pn, u, V, rho = np.zeros(p * p), np.zeros(m), ctypes.c_double(), ctypes.c_double()
+            assert lib.pe_sol_p_exact(state, ptr(x), ptr(P), ctypes.c_double(dt), ptr(Pn), ptr(u),
+                                      ctypes.byref(V), ctypes.byref(rho)) == 0
+            got = (Pn.reshape(p, p, order="F"), u, V.value, rho.value)
+            for name, g, r in zip(("P", "u", "V", "rho"), got, ref):
+                scale = max(np.abs(r).max(), 1e-300)
+                assert np.abs(np.asarray(g) - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial}, dt {dt})"
+    assert 0 in works and max(works) > 0
+
+
+@pytest.mark.parametrize("b, case", [(1000.0, "stiff_fixed_point"), (0.0, "negative_diagonal")])
+def test_exact_stiff_frozen_model_steps_match_python(tmp_path, b, case):
+    """The stiff frozen models above with p_method='exact': C and Python in lock step, no substeps, no
+    retries, no resets, and the true fixed point."""
+    import control
+    from solcasadi import SOLSettings
+    from solcasadi import bases as B
+    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_method="exact")
+    Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
+    ctrl = SOLController(pr, st)
+    ctrl.identifier.Xi = Xi.copy()
+    ctrl.learning = False
+    lib, state = _lockstep_lib(tmp_path, pr, st, "sxf")
+    np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
+    lib.shim_learning(state, 0)
+    counters, _ = _lockstep(lib, state, "sxf", pr, ctrl, [0.5], 50)
+    assert counters[:3] == [0, 0, 0]
+    _, S, _ = control.lqr(np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]]), np.eye(1), np.eye(1))
+    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(1,))
+    assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)
+
+
+@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets"])
+def test_exact_stiff_closed_loop_steps_match_python(tmp_path, case):
+    """The stiff closed loops above (learning on, ẋ₂ = −400x₁ − 40x₂ + g u) with p_method='exact': C and
+    Python in lock step; the exact flow takes no substeps and no retries."""
+    import casadi as ca
+    from solcasadi import Plant, SOLSettings
+    from solcasadi import bases as B
+    g, bs, T = (100.0, B.constant(2) + B.linear(2), 3.0) if case == "stiff_substeps" else (5000.0, B.linear(2), 1.2)
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
+    pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
+    st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     explore_amplitude=0.5, explore_time=2.0, seed=3, p_method="exact")
+    ctrl = SOLController(pr, st)
+    lib, state = _lockstep_lib(tmp_path, pr, st, "sxc")
+    counters, X = _lockstep(lib, state, "sxc", pr, ctrl, Plant(f, pr.Q, pr.R, pr.gamma), int(round(T / st.h)), st.h)
+    assert counters[0] == 0 and counters[1] == 0
+    if case == "stiff_substeps":
+        assert np.abs(X[-1]).max() < 1e-3
+
+
+def test_exact_closed_loop_matches_python(tmp_path):
+    """The pendulum benchmark's example with p_method='exact' against the Python closed loop."""
+    sy = get_system("pendulum")
+    pr, st = sy.problem(), sy.settings.with_(p_method="exact")
+    files = render(pr, st, prefix="px", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    assert "px_p_exact_base" in files["px_funcs.c"]
+    generate_files(files, tmp_path)
+    _make(tmp_path, "px_example")
+    tr, ctrl, _ = _compare_closed_loop(tmp_path / "px_example", sy, pr, st, sy.paper_x0[0])
+    assert regulation(tr, sy.x_ref, sy.tolerance)[0]

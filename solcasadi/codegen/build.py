@@ -12,7 +12,8 @@ from ..controller import SOLSettings
 from ..exceptions import ArgumentError, ParameterError
 from ..problem import SOLProblem
 from .context import P_STEPS, driver_context, plant_context
-from .functions import FUNCTIONS, casadi_sources, controller_functions, renamed_sx, work_sizes
+from .functions import (EXACT_FUNCTIONS, casadi_sources, controller_functions, function_names, renamed_sx,
+                        work_sizes)
 from .renderer import fill
 from .support import check_supported
 
@@ -92,9 +93,10 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"p_step must be one of {P_STEPS} (the C loops 'loops' were slower than CasADi's code "
                              f"with the shipped flags and were removed), got {p_step!r}")
 
-    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4)
-    files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in FUNCTIONS], avoid_stack)
-    vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in _DRIVER_CALLS]), P0, episodes)
+    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4, s.p_method)
+    files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in function_names(s.p_method)], avoid_stack)
+    calls = _DRIVER_CALLS + (EXACT_FUNCTIONS if s.p_method == "exact" else ())
+    vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)
     files[f"{prefix}_sol.c"] = fill("sol.c.in", vals)
 

@@ -106,6 +106,8 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     early = early_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
+    exact = s.p_method == "exact"
+    ex = (lambda name: piece(name, {"P": prefix, "UP": prefix.upper()}) + "\n" if exact else "")
     return {
         "P": prefix, "UP": prefix.upper(), "VERSION": VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
@@ -132,6 +134,10 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
         "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
         "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
+        # p_method 'exact': the exact update's C; nothing at all with the default 'rk4'
+        "EXACT_DOC": ex("pieces/p_exact_doc.h.in"), "EXACT_STATE": ex("pieces/p_exact_state.h.in"),
+        "EXACT_DECL": ex("pieces/p_exact_decl.h.in"), "EXACT_FUNCS": ex("pieces/p_exact.c.in"),
+        "EXACT_CALL": ex("pieces/p_exact_call.c.in"),
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
 

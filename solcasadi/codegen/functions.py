@@ -16,12 +16,21 @@ import tempfile
 import casadi as ca
 
 from ..problem import SOLProblem
+from ..pupdate import exact_functions
 from .renderer import piece
 
-__all__ = ["FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx", "casadi_sources", "work_sizes"]
+__all__ = ["FUNCTIONS", "EXACT_FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx",
+           "casadi_sources", "work_sizes", "function_names"]
 
 #: The CasADi functions generated for the controller, in file order.
 FUNCTIONS = ("phi", "dphi", "theta", "model", "p_rhs", "control", "value", "p_stiffness", "p_rk4", "sol_update")
+#: Added after them with ``p_method='exact'`` (:func:`solcasadi.pupdate.exact_functions`).
+EXACT_FUNCTIONS = ("p_exact_base", "p_double", "p_exact_apply")
+
+
+def function_names(p_method: str = "rk4") -> tuple[str, ...]:
+    """The short names of the generated CasADi functions for ``p_method``, in file order."""
+    return FUNCTIONS + (EXACT_FUNCTIONS if p_method == "exact" else ())
 
 # --- CasADi functions with prefixed names -----------------------------------------------
 def renamed_sx(f: ca.Function, name: str) -> ca.Function:
@@ -61,7 +70,7 @@ EXPAND_RK4_MAX_P = 8
 
 
 def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
-                         expand_rk4: bool | None = None) -> dict[str, ca.Function]:
+                         expand_rk4: bool | None = None, p_method: str = "rk4") -> dict[str, ca.Function]:
     """The controller's CasADi functions named ``prefix_<name>``, keyed by the short name.
 
     ``p_rhs`` is :func:`_symmetric_rhs` (P is symmetric on the controller's path).
@@ -69,6 +78,8 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
     operations as :class:`SOLProblem` (so they call one shared ``p_rhs`` in C);
     ``expand_rk4`` (default: p <= :data:`EXPAND_RK4_MAX_P`) expands the RK4 step to
     SX, which removes the call overhead for small p at 4x the code of one RHS.
+    With ``p_method='exact'`` also the exact update's functions of
+    :func:`solcasadi.pupdate.exact_functions` (the same MX functions the controller calls).
     """
     fs = {k: renamed_sx(getattr(problem, attr), f"{prefix}_{k}") for k, attr in
           (("phi", "phi"), ("dphi", "dphi"), ("theta", "theta"), ("model", "model"),
@@ -95,6 +106,8 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
         f"{prefix}_sol_update", [xm, Pm, Xim, dt],
         [Pn, fs["control"](xm, Pn, Xim), fs["value"](xm, Pn), fs["p_stiffness"](xm, Pn, Xim)],
         ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
+    if p_method == "exact":
+        fs.update(exact_functions(problem, f"{prefix}_"))
     return fs
 
 
