@@ -232,6 +232,9 @@ def _cmd_bench(a) -> int:
               f"{r['learning_run_wall_s']:.2f} s wall = {r['real_time_factor']:.0f}× real time")
         print(f"  online control update with identification: ×{r['speedup_vs_numpy']:.1f} vs numpy "
               f"(N_d = {r['identification_database_size']})")
+        print(f"  (f) peer (pysindy STLSQ refit + solve_ivp RK45 for P), N_d = {r['peer_database_size']}: "
+              f"{r['peer_online_update_us']:.0f} µs against ours {r['ours_online_update_alternated_us']:.1f} µs, "
+              f"alternated: ×{r['speedup_vs_peer']:.0f} vs peer")
     if "scaling" in res:
         sc = res["scaling"]
         print(f"scaling: SOL P update ~ p^{sc['sol_exponent_in_p']:.2f} = L^{sc['sol_exponent_in_L']:.2f}; "

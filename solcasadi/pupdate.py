@@ -37,9 +37,11 @@ G = ∂Φ/∂x, g_j = G W_j Φ.  Two ways of advancing it over dt are offered
         N_2h = N_h + Φ_h (I + N_h Q_h)⁻¹ N_h Φ_h'
         Q_2h = Q_h + Φ_h' Q_h (I + N_h Q_h)⁻¹ Φ_h.
 
-    The update takes h₀ = dt / 2ˢ with s the smallest integer ≥ 0 for which
-    ‖H h₀‖₁ ≤ 0.95 (θ₇ of Higham's scaling and squaring), gets exp(H h₀)
-    from the [7/7] Padé approximant, and doubles s times.  The doubling
+    The update balances H first (P̃ = cP has the Hamiltonian with blocks N/c
+    and cQ̄; c = √(‖N‖₁/‖Q̄‖₁), since a large input gain alone makes ‖N‖ ≫ ‖Q̄‖),
+    takes h₀ = dt / 2ˢ with s the smallest integer ≥ 0 for which
+    ‖H̃ h₀‖₁ ≤ 0.95 (θ₇ of Higham's scaling and squaring), gets exp(H̃ h₀)
+    from the [7/7] Padé approximant, scales the triple back and doubles s times.  The doubling
     never forms exp(H dt), whose blocks grow like e^{‖H‖ dt} and overflow on
     a stiff interval; Φ, N_h, Q_h stay bounded (N_h, Q_h ⪰ 0, so every
     matrix inverted is I plus a product of two positive semi-definite
@@ -81,6 +83,9 @@ PADE_THETA = 0.95
 _PADE_M = 7
 #: Doublings are capped here (‖H dt‖₁ ≤ 0.95 · 2⁶⁰): beyond, the model is not a model.
 MAX_DOUBLINGS = 60
+#: CasADi's linear solver of the exact update: of the plugins that generate C ('qr', 'ldl' for
+#: symmetric matrices, 'lsqr' iterative), the sparse QR.
+_LINSOL = "qr"
 
 
 def plausible(P: np.ndarray, limit: float) -> bool:
@@ -119,7 +124,7 @@ def _double(Phi, Nh, Qh):
     p = Phi.size1()
     I = ca.MX.eye(p)
     # one factorisation of I + N Q for Φ and N Φ' together; (I + N Q)⁻¹ N = N (I + Q N)⁻¹ (symmetric)
-    Z = ca.solve(I + ca.mtimes(Nh, Qh), ca.horzcat(Phi, ca.mtimes(Nh, Phi.T)), "qr")
+    Z = ca.solve(I + ca.mtimes(Nh, Qh), ca.horzcat(Phi, ca.mtimes(Nh, Phi.T)), _LINSOL)
     Z1, Z2 = Z[:, :p], Z[:, p:]
     return (ca.mtimes(Phi, Z1), _sym(Nh + ca.mtimes(Phi, Z2)), _sym(Qh + ca.mtimes(ca.mtimes(Phi.T, Qh), Z1)))
 
@@ -127,7 +132,7 @@ def _double(Phi, Nh, Qh):
 def _apply(Phi, Nh, Qh, P):
     # P(dt) = Q + Φ' P (I + N P)⁻¹ Φ
     p = Phi.size1()
-    Z = ca.solve(ca.MX.eye(p) + ca.mtimes(Nh, P), Phi, "qr")
+    Z = ca.solve(ca.MX.eye(p) + ca.mtimes(Nh, P), Phi, _LINSOL)
     return _sym(Qh + ca.mtimes(ca.mtimes(Phi.T, P), Z))
 
 
@@ -147,7 +152,14 @@ def exact_functions(problem, prefix: str = "") -> dict[str, ca.Function]:
     x, Xi, dt = ca.MX.sym("x", n), ca.MX.sym("Xi", n, K), ca.MX.sym("dt")
     G, W, g, phi = problem.terms(x, Xi)
     H = hamiltonian(problem, G, W, g) * dt
-    norm = ca.mmax(ca.sum1(ca.fabs(H)))                       # ‖H dt‖₁
+    # balance: with P = P̃/c the Hamiltonian of P̃ is D H D⁻¹, D = diag(I, cI), whose blocks are
+    # N/c and cQ̄; c = √(‖N‖₁/‖Q̄‖₁) minimises the norm the scaling s depends on (a large input
+    # gain makes ‖N‖ ≫ ‖Q̄‖ without any stiffness).  The triple is scaled back below.
+    nN, nQ = ca.mmax(ca.sum1(ca.fabs(H[:p, p:]))), ca.mmax(ca.sum1(ca.fabs(H[p:, :p])))
+    c = ca.if_else(ca.logic_and(nN > 0, nQ > 0), ca.sqrt(nN / (nQ + (nQ == 0))), 1.0)
+    D, Di = ca.diagcat(ca.MX.eye(p), c * ca.MX.eye(p)), ca.diagcat(ca.MX.eye(p), ca.MX.eye(p) / c)
+    H = ca.mtimes(ca.mtimes(D, H), Di)
+    norm = ca.mmax(ca.sum1(ca.fabs(H)))                       # ‖D H D⁻¹ dt‖₁
     s = ca.fmin(MAX_DOUBLINGS, ca.fmax(0, ca.ceil(ca.log(norm / PADE_THETA) / math.log(2.0))))
     M = H * 2 ** (-s)
     b = _pade_coefficients()
@@ -157,12 +169,13 @@ def exact_functions(problem, prefix: str = "") -> dict[str, ca.Function]:
     M6 = ca.mtimes(M4, M2)
     U = ca.mtimes(M, b[7] * M6 + b[5] * M4 + b[3] * M2 + b[1] * I2)
     V = b[6] * M6 + b[4] * M4 + b[2] * M2 + b[0] * I2
-    E = ca.solve(V - U, V + U, "qr")
+    E = ca.solve(V - U, V + U, _LINSOL)
     E11, E12, E21 = E[:p, :p], E[:p, p:], E[p:, :p]
     # Φ = E11⁻¹, N = E11⁻¹E12, Q = E21 E11⁻¹ = (E11⁻ᵀ E21')': one factorisation each side
-    Z = ca.solve(E11, ca.horzcat(ca.MX.eye(p), E12), "qr")
-    Qh = ca.solve(E11.T, E21.T, "qr").T
-    base = ca.Function(prefix + "p_exact_base", [x, Xi, dt], [Z[:, :p], _sym(Z[:, p:]), _sym(Qh), s],
+    Z = ca.solve(E11, ca.horzcat(ca.MX.eye(p), E12), _LINSOL)
+    Qh = ca.solve(E11.T, E21.T, _LINSOL).T
+    # the map of P̃ = cP is (Φ, N/c, cQ) in terms of P's triple (Φ, N, Q)
+    base = ca.Function(prefix + "p_exact_base", [x, Xi, dt], [Z[:, :p], _sym(Z[:, p:]) * c, _sym(Qh) / c, s],
                        ["x", "Xi", "dt"], ["Phi", "N", "Q", "s"])
     Phi, Nm, Qm = ca.MX.sym("Phi", p, p), ca.MX.sym("N", p, p), ca.MX.sym("Q", p, p)
     dbl = ca.Function(prefix + "p_double", [Phi, Nm, Qm], list(_double(Phi, Nm, Qm)),

@@ -64,5 +64,7 @@ def test_bench_json_contract(capsys):
     r = json.loads(capsys.readouterr().out)["systems"]["pendulum"]
     assert r["speedup_vs_numpy"] > 0 and r["control_update_us"] > 0
     assert r["max_rel_diff_vs_numpy"] < 1e-9       # ours and the numpy baseline compute the same update
+    assert r["speedup_vs_peer"] > 0 and r["peer_online_update_us"] > 0    # the peer's recipe, same run
+    assert r["peer_max_rel_diff_P"] < 1e-3          # RK45 at scipy's default tolerances, same P update
     if shutil.which("gcc") and shutil.which("make"):
         assert r["c_step_us"] > 0

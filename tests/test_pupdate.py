@@ -182,3 +182,34 @@ def test_bad_method_is_refused():
         PUpdate(pr, "euler")
     with pytest.raises(sc.ParameterError, match="p_method"):
         sc.SOLSettings(p_method="euler")
+
+
+def test_peer_baseline_refits_as_stlsq_and_steps_p_as_rk4():
+    """The bench's peer recipe (pysindy STLSQ + solve_ivp RK45) computes what ours computes: the same
+    sparse model from the same database, and P over one update close to fine-step RK4 (RK45 runs at
+    scipy's default rtol 1e-3)."""
+    from solcasadi.experiments.bench import PeerBaseline
+    from solcasadi.identify import Database, stlsq
+    sy = sc.get_system("lorenz")
+    pr, s = sy.problem(), sy.settings
+    rng = np.random.default_rng(0)
+    K, n = pr.K, pr.n
+    Xt = np.zeros((n, K))
+    Xt[0, 1], Xt[1, 2], Xt[2, K - 1] = 2.0, -1.5, 0.7
+    T = rng.normal(size=(300, K))
+    Y = T @ Xt.T + 1e-4 * rng.normal(size=(300, n))
+    peer = PeerBaseline(pr, s.threshold, s.ridge)
+    Xp = peer.refit(T, Y)
+    db = Database(K, n, 300)
+    for t, y in zip(T, Y):
+        db.add(t, y)
+    Xo = stlsq(db.G, db.B, s.threshold, s.ridge)
+    Xo = np.asarray(Xo[0] if isinstance(Xo, tuple) else Xo)
+    assert np.array_equal(Xp != 0, Xt != 0) and np.array_equal(Xo != 0, Xt != 0)
+    np.testing.assert_allclose(Xp, Xo, atol=1e-9)
+    x = rng.normal(size=n) * 0.3
+    L = rng.normal(size=(pr.p, pr.p)) * 0.1
+    P = L @ L.T
+    Pp = peer.update(x, P, Xt, 0.01)[0]
+    Pr = _fine_rk4(pr, x, P, Xt, 0.01)
+    assert np.abs(Pp - Pr).max() <= 1e-3 * np.abs(Pr).max()

@@ -10,14 +10,19 @@ For each benchmark system it measures medians of
 (d) identification per admitted sample and per refit, at N_d = 100, 300, 1000:
     ours (normal equations updated in O(K²), STLSQ on the K×K system) against a
     numpy refit of the whole database (least squares on N_d×K rows per STLSQ pass);
-(e) a whole learning run's real-time factor (simulated s per wall s).
+(e) a whole learning run's real-time factor (simulated s per wall s);
+(f) the peer's recipe on the same data, in the same run: sindy-rl's ``farsi2020``
+    controller, i.e. a pysindy STLSQ refit of the database plus scipy's
+    ``solve_ivp`` (RK45, its default tolerances) for P at every update
+    (:class:`PeerBaseline`), timed alternately with ours.
 
 Each is printed as a ratio against the numpy baseline of the same run: absolute
 times are noisy on shared machines.  ``speedup_vs_numpy`` compares one online
 control update, identification included: ours (one sample added + refit on the
 normal equations + compiled P step) against numpy (full refit + numpy P step).
 
-The numpy baseline lives here, not in the library.
+The numpy and peer baselines live here, not in the library.  :func:`p_update_study`
+measures the P-update methods of :mod:`solcasadi.pupdate` on recorded runs.
 """
 
 from __future__ import annotations
@@ -32,7 +37,8 @@ from ..fastcall import FastFunction, native_available
 from ..identify import Database, stlsq
 from ..systems import SYSTEMS, get_system
 
-__all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup"]
+__all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline", "record_p_updates",
+           "p_update_study"]
 
 
 def _median_time(fn, repeat: int, inner: int = 1) -> float:
@@ -90,6 +96,54 @@ class NumpyBaseline:
                 active = new
             Xi[i] = np.where(active, c, 0.0)
         return Xi
+
+
+def _alternating(fns, repeat: int, inner: int = 1) -> list[float]:
+    """Median seconds per call of each of ``fns``, their batches interleaved (A B A B ...) so that
+    a burst of load on a shared machine hits all of them alike."""
+    ts = [[] for _ in fns]
+    for _ in range(repeat):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(inner):
+                fn()
+            ts[k].append((time.perf_counter() - t0) / inner)
+    return [float(np.median(t)) for t in ts]
+
+
+class PeerBaseline:
+    """The peer's recipe (sindy-rl's ``Farsi2020Controller``): a pysindy STLSQ refit of the whole
+    database, then ``scipy.integrate.solve_ivp`` (RK45, default tolerances) of the P-ODE over dt with
+    its right-hand side in numpy (the peer's ``pDot``).  Φ and ∂Φ/∂x come from one CasADi call (the
+    peer lambdifies its library; the P-ODE stages dominate either way)."""
+
+    def __init__(self, problem, threshold: float, ridge: float = 0.0):
+        import pysindy as ps
+        self.pr = problem
+        self.np = NumpyBaseline(problem)
+        self.optimizer = ps.STLSQ(threshold=threshold, alpha=ridge, max_iter=20)
+
+    def refit(self, T, Y):
+        """Ξ (n × K) by pysindy's STLSQ on the database rows T (N × K), Y (N × n)."""
+        self.optimizer.fit(T, Y)
+        return self.optimizer.coef_
+
+    def update(self, x, P, Xi, dt):
+        from scipy.integrate import solve_ivp
+        pr, p, m = self.pr, self.pr.p, self.pr.m
+        phi, G = (np.asarray(a) for a in self.np.phi_G(x))
+        phi = phi.ravel()
+        W = Xi[:, :p]
+        S = sum(np.outer(Xi[:, p * (j + 1):p * (j + 2)] @ phi, Xi[:, p * (j + 1):p * (j + 2)] @ phi) / pr.r[j]
+                for j in range(m))
+
+        def rhs(t, y):
+            P = y.reshape(p, p)
+            return (pr.Qbar + P @ G @ W + W.T @ G.T @ P - pr.gamma * P - P @ G @ S @ G.T @ P).ravel()
+
+        P = solve_ivp(rhs, (0.0, dt), P.ravel()).y[:, -1].reshape(p, p)
+        u = np.array([-phi @ P @ G @ Xi[:, p * (j + 1):p * (j + 2)] @ phi / pr.r[j] for j in range(m)])
+        return P, u, phi @ P @ phi
 
 
 def _c_step_time(system_name: str) -> float | None:
@@ -150,6 +204,28 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
         ident[str(N)] = {"add_sample_us": add * 1e6, "refit_us": refit * 1e6, "numpy_full_refit_us": full * 1e6,
                          "refit_speedup": full / (add + refit)}
 
+    # (f) the peer's recipe against ours, alternated, on the same database and P data
+    peer = PeerBaseline(pr, s.threshold, s.ridge)
+    N = s.capacity
+    T = rng.normal(size=(N, K))
+    Y = T @ rng.normal(size=(K, n)) + 1e-3 * rng.normal(size=(N, n))
+    db = Database(K, n, N)
+    for t, y in zip(T, Y):
+        db.add(t, y)
+    row_t, row_y = T[0].copy(), Y[0].copy()
+
+    def ours_online():
+        db.add(row_t, row_y)
+        stlsq(db.G, db.B, s.threshold, s.ridge)
+        fast(x, P, Xi, dt)
+
+    def peer_online():
+        peer.refit(T, Y)
+        peer.update(x, P, Xi, dt)
+
+    t_ours, t_peer = _alternating([ours_online, peer_online], max(5, repeat // 3))
+    peer_P = peer.update(x, P, Xi, dt)[0]
+
     # (e) real-time factor of a whole learning run
     t0 = time.perf_counter()
     res, _, _ = run_learning(system, None, seed, episodes=1)
@@ -175,6 +251,11 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
         "learning_run_wall_s": wall,
         "learning_run_simulated_s": res["duration"],
         "real_time_factor": rtf,
+        "peer_database_size": N,
+        "ours_online_update_alternated_us": t_ours * 1e6,
+        "peer_online_update_us": t_peer * 1e6,
+        "speedup_vs_peer": t_peer / t_ours,
+        "peer_max_rel_diff_P": float(np.abs(peer_P - ours_P).max() / max(1.0, np.abs(ours_P).max())),
     }
     return out
 
@@ -319,3 +400,223 @@ def bench_all(systems=None, repeat: int = 30, progress: bool = False) -> dict:
         it = tqdm(names, desc="bench", unit="system", disable=None)
     with _one_blas_thread():
         return {"systems": {n: bench_system(n, repeat) for n in it}}
+
+
+# --- the P-update methods on recorded runs ------------------------------------------------------
+def record_p_updates(system, seed: int = 0, episodes: int | None = None, settings=None) -> list[dict]:
+    """Every P update of one learning run of ``system``: its inputs (x − x_ref, P, Ξ, dt and the
+    stiffness bound handed in) and the work the run's method did (RK4 substeps or doublings)."""
+    from ..pupdate import PUpdate
+    from .runner import run_learning
+    recs = []
+    orig = PUpdate.advance
+
+    def advance(self, xt, P, Xi, dt, rho=None, stats=None):
+        rec = {"x": np.array(xt, float), "P": np.array(P, float), "Xi": np.array(Xi, float), "dt": float(dt),
+               "rho": rho}
+        out = orig(self, xt, P, Xi, dt, rho, stats)
+        rec["work"], rec["reset"] = self.last_work, self.last_reset
+        recs.append(rec)
+        return out
+
+    PUpdate.advance = advance
+    try:
+        run_learning(system, None, seed, episodes, settings=settings)
+    finally:
+        PUpdate.advance = orig
+    return recs
+
+
+def _reference_P(pr, rec):
+    """P over dt by scipy's DOP853 at rtol 1e-13, atol 1e-15 (the accuracy reference)."""
+    from scipy.integrate import solve_ivp
+    x, Xi, p = rec["x"], rec["Xi"], pr.p
+    f = FastFunction(pr.rhs)
+    r = solve_ivp(lambda t, y: f(x, y.reshape(p, p, order="F"), Xi)[0].ravel(order="F"), (0.0, rec["dt"]),
+                  rec["P"].ravel(order="F"), method="DOP853", rtol=1e-13, atol=1e-15)
+    return r.y[:, -1].reshape(p, p, order="F")
+
+
+def _collocation(pr, degree: int = 3):
+    """An implicit candidate: CasADi's collocation integrator (Radau, one finite element over dt) of the
+    P-ODE with the fast_newton rootfinder; returns f(x, P, Xi, dt) -> P."""
+    import casadi as ca
+    p = pr.p
+    Pv, dt = ca.MX.sym("P", p * p), ca.MX.sym("dt")
+    x, Xi = ca.MX.sym("x", pr.n), ca.MX.sym("Xi", pr.n, pr.K)
+    G, W, g, _ = pr.terms(x, Xi)
+    rhs = pr.rhs_terms(ca.reshape(Pv, p, p), G, W, g)
+    dae = {"x": Pv, "p": ca.vertcat(x, ca.vec(Xi), dt), "ode": dt * ca.vec(rhs)}
+    F = ca.integrator("Pcol", "collocation", dae, 0.0, 1.0,
+                      {"number_of_finite_elements": 1, "interpolation_order": degree,
+                       "collocation_scheme": "radau", "rootfinder": "fast_newton"})
+    return lambda x_, P_, Xi_, dt_: np.asarray(
+        F(x0=P_.ravel(order="F"), p=np.concatenate([x_, Xi_.ravel(order="F"), [dt_]]))["xf"]).reshape(
+        p, p, order="F")
+
+
+def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
+                   accuracy_samples: int = 30, timing_samples: int = 30, repeat: int = 5,
+                   collocation_max_p: int = 13) -> dict:
+    """The P-update candidates side by side on the P updates of one recorded learning run per system.
+
+    For every recorded update: the work of ``rk4`` (substeps, retries included) and of ``exact``
+    (doublings).  On ``accuracy_samples`` updates (evenly spread, plus the stiffest):
+    max|P − P_ref| / max|P_ref| against :func:`_reference_P`, for rk4 (the policy), exact and
+    (p ≤ ``collocation_max_p``) CasADi collocation.  On ``timing_samples`` updates (evenly spread plus
+    the five with the most RK4 work, and the five with the most doublings): seconds per update of each
+    method, the minimum of ``repeat`` interleaved calls; reported as median and worst over those.
+    """
+    from ..pupdate import PUpdate
+    out = {}
+    for name in systems:
+        system = get_system(name)
+        pr, s = system.problem(), system.settings
+        recs = record_p_updates(system, seed)
+        rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
+        ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
+        w_rk4, w_ex = [], []
+        for r in recs:
+            rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
+            w_rk4.append(rk4.last_work)
+            ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
+            w_ex.append(ex.last_work)
+        w_rk4, w_ex = np.array(w_rk4), np.array(w_ex)
+        idx_even = np.unique(np.linspace(0, len(recs) - 1, accuracy_samples).astype(int))
+        stiff = np.argsort(-w_rk4, kind="stable")[:5]
+        acc_idx = np.unique(np.r_[idx_even, stiff])
+        col = _collocation(pr) if pr.p <= collocation_max_p else None
+        err = {"rk4": [], "exact": [], "collocation": []}
+        for i in acc_idx:
+            r = recs[i]
+            ref = _reference_P(pr, r)
+            sc = max(np.abs(ref).max(), 1e-300)
+            err["rk4"].append(np.abs(rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])[0] - ref).max() / sc)
+            err["exact"].append(np.abs(ex.advance(r["x"], r["P"], r["Xi"], r["dt"])[0] - ref).max() / sc)
+            if col is not None:
+                err["collocation"].append(np.abs(col(r["x"], r["P"], r["Xi"], r["dt"]) - ref).max() / sc)
+        t_idx = np.unique(np.r_[np.linspace(0, len(recs) - 1, timing_samples).astype(int), stiff,
+                                np.argsort(-w_ex, kind="stable")[:5]])
+        times = {"rk4": [], "exact": [], "collocation": []}
+        for i in t_idx:
+            r = recs[i]
+            fns = [lambda r=r: rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"]),
+                   lambda r=r: ex.advance(r["x"], r["P"], r["Xi"], r["dt"])]
+            if col is not None:
+                fns.append(lambda r=r: col(r["x"], r["P"], r["Xi"], r["dt"]))
+            best = [np.inf] * len(fns)
+            for _ in range(repeat):
+                for k, fn in enumerate(fns):
+                    t0 = time.perf_counter()
+                    fn()
+                    best[k] = min(best[k], time.perf_counter() - t0)
+            for k, key in enumerate(["rk4", "exact", "collocation"][:len(fns)]):
+                times[key].append(best[k])
+
+        def stat(v):
+            v = np.asarray(v, float)
+            return None if v.size == 0 else {"median": float(np.median(v)), "worst": float(v.max()),
+                                              "worst_over_median": float(v.max() / np.median(v))}
+
+        out[name] = {
+            "p": pr.p, "updates": len(recs), "run_resets": int(sum(r["reset"] for r in recs)),
+            "rk4_substeps": {"median": float(np.median(w_rk4)), "worst": int(w_rk4.max()),
+                             "updates_above_p_substeps": int(np.sum(w_rk4 > s.p_substeps))},
+            "exact_doublings": {"median": float(np.median(w_ex)), "worst": int(w_ex.max())},
+            "rel_error": {k: (None if not v else {"median": float(np.median(v)), "worst": float(np.max(v))})
+                          for k, v in err.items()},
+            "accuracy_updates": int(len(acc_idx)), "timing_updates": int(len(t_idx)),
+            "time_s": {k: stat(v) for k, v in times.items()},
+            "exact_over_rk4_time_median": float(np.median(np.array(times["exact"]) / np.array(times["rk4"]))),
+        }
+    return out
+
+
+_HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "@P@_sol.h"
+/* one recorded P update: argv[1] data file (x, P, Xi, dt, nsub as doubles), argv[2] 'rk4' or 'exact' */
+static @P@_sol_state s;
+int main(int argc, char** argv) {
+  double buf[@UP@_NX + @UP@_NP * @UP@_NP + @UP@_NX * @UP@_NK + 2], Pn[@UP@_NP * @UP@_NP], u[@UP@_NU], V, rho;
+  size_t k, nb = sizeof(buf) / sizeof(buf[0]);
+  FILE* f = fopen(argv[1], "rb");
+  if (argc < 3 || !f || fread(buf, sizeof(double), nb, f) != nb) return 2;
+  fclose(f);
+  @P@_sol_init(&s);
+  for (k = 0; k < @UP@_NX * @UP@_NK; ++k) s.Xi[k] = buf[@UP@_NX + @UP@_NP * @UP@_NP + k];
+  if (argv[2][0] == 'r')
+    return @P@_sol_p_update(&s, buf, buf + @UP@_NX, buf[nb - 2], (long)buf[nb - 1], Pn, u, &V, &rho);
+  return @P@_sol_p_exact(&s, buf, buf + @UP@_NX, buf[nb - 2], Pn, u, &V, &rho);
+}
+"""
+
+
+def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
+                            cc: str = "gcc", cflags: str = "-std=c99 -O3 -ffp-contract=fast") -> dict:
+    """Instructions (valgrind callgrind, inclusive) of one generated-C P update on recorded updates: for
+    rk4, the update with the median and the most RK4 work of the run (``PREFIX_sol_p_update`` with that many
+    substeps); for exact, the update with the median and the most doublings (``PREFIX_sol_p_exact``)."""
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+    from ..codegen import render
+    from ..pupdate import PUpdate
+    if shutil.which("valgrind") is None or shutil.which(cc) is None:
+        raise RuntimeError("p_update_c_instructions needs valgrind and a C compiler")
+    out = {}
+    for name in systems:
+        system = get_system(name)
+        pr, s = system.problem(), system.settings
+        recs = record_p_updates(system, seed)
+        rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
+        ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
+        w_rk4, w_ex = [], []
+        for r in recs:
+            rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
+            w_rk4.append(rk4.last_work)
+            ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
+            w_ex.append(ex.last_work)
+        w_rk4, w_ex = np.array(w_rk4), np.array(w_ex)
+
+        def median_index(w):
+            return int(np.argmin(np.abs(w - np.median(w))))
+
+        picks = {"rk4": (median_index(w_rk4), int(np.argmax(w_rk4))),
+                 "exact": (median_index(w_ex), int(np.argmax(w_ex)))}
+        from ..codegen.renderer import _AtTemplate
+        res = {}
+        with tempfile.TemporaryDirectory() as d:
+            files = render(pr, s.with_(p_method="exact"), prefix="pc")
+            for fn, text in files.items():
+                with open(os.path.join(d, fn), "w") as fh:
+                    fh.write(text)
+            with open(os.path.join(d, "harness.c"), "w") as fh:
+                fh.write(_AtTemplate(_HARNESS).substitute(P="pc", UP="PC"))
+            exe = os.path.join(d, "harness")
+            subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, "pc_sol.c"),
+                            os.path.join(d, "pc_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+            for method, (i_med, i_worst) in picks.items():
+                for label, i in (("median", i_med), ("worst", i_worst)):
+                    r = recs[i]
+                    work = int(w_rk4[i] if method == "rk4" else w_ex[i])
+                    data = np.concatenate([r["x"], r["P"].ravel(order="F"), r["Xi"].ravel(order="F"),
+                                           [r["dt"], max(work, 1)]])
+                    path = os.path.join(d, "rec.bin")
+                    data.astype(np.float64).tofile(path)
+                    fn = "pc_sol_p_update" if method == "rk4" else "pc_sol_p_exact"
+                    pr_ = subprocess.run(["valgrind", "--tool=callgrind", f"--toggle-collect={fn}",
+                                          "--callgrind-out-file=/dev/null", exe, path, method],
+                                         capture_output=True, text=True)
+                    m = re.search(r"Collected\s*:\s*(\d+)", pr_.stderr)
+                    res[f"{method}_{label}"] = {"update": i, "work": work,
+                                                "instructions": int(m.group(1)) if m else None}
+        for method in ("rk4", "exact"):
+            a, b = res[f"{method}_median"]["instructions"], res[f"{method}_worst"]["instructions"]
+            res[f"{method}_worst_over_median"] = None if not a or b is None else b / a
+        res["exact_over_rk4_median"] = res["exact_median"]["instructions"] / res["rk4_median"]["instructions"]
+        res["exact_worst_over_rk4_median"] = res["exact_worst"]["instructions"] / res["rk4_median"]["instructions"]
+        out[name] = res
+    return out
