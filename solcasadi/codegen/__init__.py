@@ -10,6 +10,9 @@ strings, written by :func:`generate`):
     and the control update ``sol_update``, each named ``PREFIX_<function>``
     (acados style).  The RK4 step is an MX function that *calls* the SX
     right-hand side four times, so the code grows with one RHS, not four.
+    With ``p_method='exact'`` also the exact P update of :mod:`solcasadi.pupdate`
+    (``p_exact_base``, ``p_double``, ``p_exact_apply``), which the driver then
+    calls instead of the RK4 substeps; the default output does not change.
 ``PREFIX_sol.h/.c``
     A hand-written-by-template C99 driver: ``PREFIX_sol_step`` does what
     :meth:`SOLController.step <solcasadi.controller.SOLController.step>` does

@@ -450,14 +450,19 @@ def _collocation(pr, degree: int = 3):
     F = ca.integrator("Pcol", "collocation", dae, 0.0, 1.0,
                       {"number_of_finite_elements": 1, "interpolation_order": degree,
                        "collocation_scheme": "radau", "rootfinder": "fast_newton"})
-    return lambda x_, P_, Xi_, dt_: np.asarray(
-        F(x0=P_.ravel(order="F"), p=np.concatenate([x_, Xi_.ravel(order="F"), [dt_]]))["xf"]).reshape(
-        p, p, order="F")
+
+    def step(x_, P_, Xi_, dt_):
+        try:
+            return np.asarray(F(x0=P_.ravel(order="F"), p=np.concatenate([x_, Xi_.ravel(order="F"), [dt_]]))["xf"]
+                              ).reshape(p, p, order="F")
+        except RuntimeError:            # the Newton iteration did not converge: no result
+            return np.full((p, p), np.nan)
+    return step
 
 
 def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
                    accuracy_samples: int = 30, timing_samples: int = 30, repeat: int = 5,
-                   collocation_max_p: int = 13) -> dict:
+                   collocation_max_p: int = 13, progress: bool = False) -> dict:
     """The P-update candidates side by side on the P updates of one recorded learning run per system.
 
     For every recorded update: the work of ``rk4`` (substeps, retries included) and of ``exact``
@@ -487,6 +492,7 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
         acc_idx = np.unique(np.r_[idx_even, stiff])
         col = _collocation(pr) if pr.p <= collocation_max_p else None
         err = {"rk4": [], "exact": [], "collocation": []}
+        col_failed = 0
         for i in acc_idx:
             r = recs[i]
             ref = _reference_P(pr, r)
@@ -494,7 +500,11 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
             err["rk4"].append(np.abs(rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])[0] - ref).max() / sc)
             err["exact"].append(np.abs(ex.advance(r["x"], r["P"], r["Xi"], r["dt"])[0] - ref).max() / sc)
             if col is not None:
-                err["collocation"].append(np.abs(col(r["x"], r["P"], r["Xi"], r["dt"]) - ref).max() / sc)
+                Pc = col(r["x"], r["P"], r["Xi"], r["dt"])
+                if np.isfinite(Pc).all():
+                    err["collocation"].append(np.abs(Pc - ref).max() / sc)
+                else:
+                    col_failed += 1
         t_idx = np.unique(np.r_[np.linspace(0, len(recs) - 1, timing_samples).astype(int), stiff,
                                 np.argsort(-w_ex, kind="stable")[:5]])
         times = {"rk4": [], "exact": [], "collocation": []}
@@ -526,31 +536,15 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
             "rel_error": {k: (None if not v else {"median": float(np.median(v)), "worst": float(np.max(v))})
                           for k, v in err.items()},
             "accuracy_updates": int(len(acc_idx)), "timing_updates": int(len(t_idx)),
+            "collocation_newton_failures": col_failed if col is not None else None,
             "time_s": {k: stat(v) for k, v in times.items()},
             "exact_over_rk4_time_median": float(np.median(np.array(times["exact"]) / np.array(times["rk4"]))),
         }
+        if progress:
+            print(name, out[name], flush=True)
     return out
 
 
-_HARNESS = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include "@P@_sol.h"
-/* one recorded P update: argv[1] data file (x, P, Xi, dt, nsub as doubles), argv[2] 'rk4' or 'exact' */
-static @P@_sol_state s;
-int main(int argc, char** argv) {
-  double buf[@UP@_NX + @UP@_NP * @UP@_NP + @UP@_NX * @UP@_NK + 2], Pn[@UP@_NP * @UP@_NP], u[@UP@_NU], V, rho;
-  size_t k, nb = sizeof(buf) / sizeof(buf[0]);
-  FILE* f = fopen(argv[1], "rb");
-  if (argc < 3 || !f || fread(buf, sizeof(double), nb, f) != nb) return 2;
-  fclose(f);
-  @P@_sol_init(&s);
-  for (k = 0; k < @UP@_NX * @UP@_NK; ++k) s.Xi[k] = buf[@UP@_NX + @UP@_NP * @UP@_NP + k];
-  if (argv[2][0] == 'r')
-    return @P@_sol_p_update(&s, buf, buf + @UP@_NX, buf[nb - 2], (long)buf[nb - 1], Pn, u, &V, &rho);
-  return @P@_sol_p_exact(&s, buf, buf + @UP@_NX, buf[nb - 2], Pn, u, &V, &rho);
-}
-"""
 
 
 def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
@@ -586,7 +580,7 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
 
         picks = {"rk4": (median_index(w_rk4), int(np.argmax(w_rk4))),
                  "exact": (median_index(w_ex), int(np.argmax(w_ex)))}
-        from ..codegen.renderer import _AtTemplate
+        from ..codegen.renderer import fill
         res = {}
         with tempfile.TemporaryDirectory() as d:
             files = render(pr, s.with_(p_method="exact"), prefix="pc")
@@ -594,7 +588,7 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
                 with open(os.path.join(d, fn), "w") as fh:
                     fh.write(text)
             with open(os.path.join(d, "harness.c"), "w") as fh:
-                fh.write(_AtTemplate(_HARNESS).substitute(P="pc", UP="PC"))
+                fh.write(fill("p_update_harness.c.in", {"P": "pc", "UP": "PC"}))
             exe = os.path.join(d, "harness")
             subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, "pc_sol.c"),
                             os.path.join(d, "pc_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
