@@ -90,7 +90,8 @@ class SOLSettings:
     p_limit : float
         An update that makes max|P| exceed this, or that is non-finite or has a
         negative diagonal entry (P must stay ⪰ 0), is rejected as stiff and redone
-        with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀.
+        with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀ (``p_method='exact'``:
+        reset at once, the exact flow has nothing to redo).
     explore_amplitude : float
         Peak of the multisine exploration added to u.
     explore_time : float
