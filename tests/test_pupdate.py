@@ -46,26 +46,31 @@ def test_exact_agrees_with_fine_step_rk4(seed, dt):
         assert up.last_work > 0              # the doubling path is exercised
 
 
-def test_exact_agrees_with_rk4_on_a_recorded_pendulum_run():
-    """Along a learning run of the pendulum benchmark: each recorded (x, Ξ, P) advanced by both."""
-    sy = sc.get_system("pendulum")
+@pytest.mark.parametrize("name", ["pendulum", "lorenz"])
+def test_exact_agrees_with_rk4_on_a_recorded_benchmark_run(name):
+    """Along a learning run of a benchmark (Lorenz's early models make the P-ODE stiff): every 50th
+    recorded (x, Ξ, P) advanced by the exact update and by fine-step RK4."""
+    sy = sc.get_system(name)
     ctrl = sy.controller()
     plant = sy.plant()
     x = np.array(sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0), float)
     pr = ctrl.problem
     up = PUpdate(pr, "exact")
     dt = sy.settings.control_every * sy.settings.h * sy.settings.p_speed
-    checked = 0
+    checked, stiff = 0, 0.0
     for k in range(600):
         u = ctrl.step(x)
-        if k % 50 == 49 and ctrl.identifier.has_model:
+        if k % 25 == 24 and ctrl.identifier.has_model:
             xt = x - pr.x_ref
             Pe = up.advance(xt, ctrl.P, ctrl.Xi, dt)[0]
             Pr = _fine_rk4(pr, xt, ctrl.P, ctrl.Xi, dt)
             assert np.abs(Pe - Pr).max() <= 1e-6 * np.abs(Pr).max(), k
             checked += 1
+            stiff = max(stiff, dt * float(pr.stiffness(xt, ctrl.P, ctrl.Xi)))
         x = np.asarray(plant.step(x, u, k * sy.settings.h, sy.settings.h)[0]).ravel()
-    assert checked >= 5
+    assert checked >= 10
+    if name == "lorenz":         # some checked updates are ones where RK4 needs more than p_substeps
+        assert stiff > 2.5 * sy.settings.p_substeps
 
 
 @pytest.mark.parametrize("gamma", [0.0, 0.1])
