@@ -17,7 +17,7 @@ import numpy as np
 
 from .exceptions import ArgumentError, ParameterError
 
-__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "GROUPS",
+__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "GROUPS",
            "FORMER_FIELDS"]
 
 #: How ẋ is obtained (:func:`solcasadi.identify.derivative_sample`): the midpoint
@@ -35,6 +35,10 @@ MODEL_CLASSES = ("full", "linear", "odd")
 
 #: Norms of the row weight exp(−d²/σ²): d² = ‖x̃‖², or x̃ᵀQx̃ (the cost's metric).
 WEIGHT_METRICS = ("euclid", "Q")
+
+#: How P is advanced over a control update (:mod:`solcasadi.pupdate`): RK4 substeps
+#: chosen from a stiffness bound, or the exact flow of the frozen-coefficient Riccati equation.
+P_METHODS = ("rk4", "exact")
 
 
 def _choices(values) -> str:
@@ -105,6 +109,7 @@ _RULES = {
     "p_limit": _number(lambda v: v > 0, "> 0"),
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
+    "p_method": _choice(P_METHODS),
     # input saturation
     "saturation": _choice(SATURATIONS),
 }
@@ -237,13 +242,20 @@ class SOLSettings:
     p_limit: float = 1e8
     """An update that makes max|P| exceed this, or that is non-finite or has a
     negative diagonal entry (P must stay ⪰ 0), is rejected as stiff and redone
-    with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀."""
+    with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀ (with
+    ``p_method='exact'`` it is reset at once: the exact flow has nothing to redo)."""
     p_warm_time: float = 0.0
     """When the first model appears (and at the start of a later episode whose P was
     reset), integrate the P-ODE this much P-time at the current state before
     computing u (0, the default: no warm start).  The double pendulum uses 5."""
     p_warm_step: float = 0.02
     """RK4 step of that warm start (with ``p_warm_time`` > 0)."""
+    p_method: str = "rk4"
+    """How P is advanced over a control update, one of ``P_METHODS``
+    (:mod:`solcasadi.pupdate`): ``'rk4'`` (the default), RK4 substeps chosen from
+    a stiffness bound, whose cost grows with the stiffness; ``'exact'``, the exact
+    solution of the frozen-coefficient Riccati equation (a Padé exponential of its
+    Hamiltonian, then doubling), whose cost grows with its logarithm."""
 
     # --- input saturation ----------------------------------------------------------------
     saturation: str = "clip"
@@ -323,7 +335,7 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step"),
+    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
     "input saturation": ("saturation",),
 }
 
@@ -354,8 +366,8 @@ Exploration
     the band ``explore_fmin`` .. ``explore_fmax`` (Hz), and ``forget_explore``
     after a forgetting.
 Integration of P
-    ``p_substeps``, ``p_speed``, ``p_limit``, and the warm start
-    ``p_warm_time``, ``p_warm_step``.
+    ``p_substeps``, ``p_speed``, ``p_limit``, the warm start
+    ``p_warm_time``, ``p_warm_step``, and ``p_method`` in %(P_METHODS)s.
 Input saturation
     ``saturation`` in %(SATURATIONS)s.
 
@@ -371,5 +383,5 @@ everywhere shipped.
 
 SOLSettings.__doc__ = _DOC % {k: _choices(v) for k, v in (
     ("MODEL_CLASSES", MODEL_CLASSES), ("WEIGHT_METRICS", WEIGHT_METRICS),
-    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS))}
+    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS))}
 
