@@ -397,7 +397,7 @@ class SOLController:
                                            s.admit_tol, s.admit_floor, s.ridge,
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
-                                           prior_weight=s.prior_weight)
+                                           prior_weight=s.prior_weight, **self._record_layout(native))
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs
@@ -429,6 +429,29 @@ class SOLController:
         self._t_total = 0.0
         self._warm_pending = False
         self.reset_episode()
+
+    def _record_layout(self, native: bool) -> dict:
+        """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
+        (n + m + n reals a sample instead of K + n); a smoothed derivative's Θ is a mean of
+        rows, not one Θ(x, u), so it keeps the rows."""
+        if self.settings.derivative == "smoothed":
+            return {}
+        self._theta_row = FastFunction(self.problem.theta, native)
+        return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
+
+    def _rebuild_row(self, record: np.ndarray) -> np.ndarray:
+        """Θ(x, u)·√w of a stored record (x, u): the bits the sample was admitted with."""
+        n = self.problem.n
+        theta = self._theta_row(record[:n], record[n:])[0].ravel().copy()
+        if self.settings.weight_sigma > 0:
+            theta = theta * float(np.sqrt(self._row_weight(record[:n])))
+        return theta
+
+    def _row_weight(self, xs: np.ndarray) -> float:
+        """Row weight exp(−‖x̃‖²/σ²) (or x̃ᵀQx̃/σ²) of a sample at the paired state xs."""
+        s = self.settings
+        d2 = xs @ self.problem.Q @ xs if s.weight_metric == "Q" else xs @ xs
+        return float(np.exp(-d2 / s.weight_sigma ** 2))
 
     def _early_columns(self):
         """The regressor mask of ``early_model`` (None: all columns)."""
@@ -525,14 +548,16 @@ class SOLController:
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
             if theta is not None:
-                w = 1.0
+                w, record = 1.0, None
+                xs = xt if s.derivative == "exact" else (    # the paired state (as sample_function)
+                    self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
                 if s.weight_sigma > 0:                       # row weight by closeness of the paired state
-                    xs = xt if s.derivative == "exact" else (
-                        self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
-                    d2 = xs @ pr.Q @ xs if s.weight_metric == "Q" else xs @ xs
-                    w = float(np.exp(-d2 / s.weight_sigma ** 2))
+                    w = self._row_weight(xs)
+                if self._smoother is None:
+                    record = np.r_[xs, self._u]              # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
+                                                             record=record)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:

@@ -147,18 +147,40 @@ class SmoothedDifference:
 
 
 class Database:
-    """A FIFO database of at most ``capacity`` regression samples (Θ row, ẋ row).
+    """A FIFO database of at most ``capacity`` regression samples.
 
     Keeps the normal equations ``G = ΘᵀΘ`` and ``B = ΘᵀẊ`` updated in O(K²) per
-    added or forgotten sample, recomputed from the stored rows every
+    added or forgotten sample, recomputed from the stored samples every
     ``capacity`` updates so rounding cannot drift.
+
+    Each sample is stored as a record z and its ẋ row.  With ``row=None`` the
+    record is the Θ row itself (K reals).  With a regressor ``row`` (z ↦ Θ row,
+    e.g. z = (x, u) and Θ(x, u)) the record is its argument (``width`` reals,
+    n + m for (x, u)), and the Θ row is rebuilt when it is needed again: to
+    forget the oldest sample and to recompute the normal equations.  Memory is
+    then N_d·(width + n) reals instead of N_d·(K + n), and, if ``row`` returns
+    the bits the sample was added with, every result is the same.
+
+    Parameters
+    ----------
+    K, n : int
+        Regressor and state dimensions.
+    capacity : int
+        N_d.
+    row : callable, optional
+        ``row(z) -> ndarray (K,)``, the Θ row of a record.
+    width : int, optional
+        Length of a record when ``row`` is given.
     """
 
-    def __init__(self, K: int, n: int, capacity: int):
+    def __init__(self, K: int, n: int, capacity: int, row=None, width: int | None = None):
         if capacity < 1:
             raise ParameterError(f"database capacity N_d must be >= 1, got {capacity}")
+        if row is not None and (width is None or int(width) < 1):
+            raise ParameterError(f"a database with a regressor row needs the record width >= 1, got {width!r}")
         self.K, self.n, self.capacity = K, n, int(capacity)
-        self.theta = np.zeros((self.capacity, K))
+        self.row, self.width = row, (K if row is None else int(width))
+        self.records = np.zeros((self.capacity, self.width))
         self.xdot = np.zeros((self.capacity, n))
         self.G = np.zeros((K, K))
         self.B = np.zeros((K, n))
@@ -169,19 +191,30 @@ class Database:
         self._updates = 0
         self.total_added = 0
 
-    def add(self, theta: np.ndarray, xdot: np.ndarray) -> None:
-        """Add one sample, forgetting the oldest when full."""
+    def theta(self, i: int) -> np.ndarray:
+        """The Θ row of slot ``i`` (rebuilt from its record when the database has a regressor)."""
+        if self.row is None:
+            return self.records[i]
+        return np.asarray(self.row(self.records[i]), dtype=float).reshape(self.K)
+
+    def add(self, theta: np.ndarray, xdot: np.ndarray, record: np.ndarray | None = None) -> None:
+        """Add one sample (Θ row, ẋ row and, with a regressor, the record Θ is rebuilt from);
+        forgets the oldest when full."""
+        if self.row is not None and record is None:
+            raise ParameterError("this database stores records of the regressor's arguments: "
+                                 "add(theta, xdot, record) needs the record")
         i = self._head
         if self.size == self.capacity:
-            old_t, old_y = self.theta[i], self.xdot[i]
+            old_t, old_y = self.theta(i), self.xdot[i]
             self.G -= np.multiply.outer(old_t, old_t, out=self._tG)
             self.B -= np.multiply.outer(old_t, old_y, out=self._tB)
         else:
             self.size += 1
-        self.theta[i] = theta
+        self.records[i] = theta if self.row is None else record
         self.xdot[i] = xdot
-        self.G += np.multiply.outer(self.theta[i], self.theta[i], out=self._tG)
-        self.B += np.multiply.outer(self.theta[i], self.xdot[i], out=self._tB)
+        theta = np.asarray(theta, dtype=float)
+        self.G += np.multiply.outer(theta, theta, out=self._tG)
+        self.B += np.multiply.outer(theta, self.xdot[i], out=self._tB)
         self._head = (i + 1) % self.capacity
         self.total_added += 1
         self._updates += 1
@@ -189,22 +222,32 @@ class Database:
             self.refresh()
 
     def refresh(self) -> None:
-        """Recompute the normal equations from the stored rows."""
-        T, Y = self.theta[:self.size], self.xdot[:self.size]
+        """Recompute the normal equations from the stored samples."""
+        T = self.records[:self.size] if self.row is None else self._theta_rows(np.arange(self.size))
+        Y = self.xdot[:self.size]
         self.G = T.T @ T
         self.B = T.T @ Y
         self._updates = 0
 
+    def _theta_rows(self, slots: np.ndarray) -> np.ndarray:
+        if self.row is None:
+            return self.records[slots]
+        T = np.empty((len(slots), self.K))
+        for r, i in enumerate(slots):
+            T[r] = self.theta(i)
+        return T
+
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         """(Θ, Ẋ) of the stored samples, oldest first."""
         if self.size < self.capacity:
-            return self.theta[:self.size].copy(), self.xdot[:self.size].copy()
-        order = np.r_[self._head:self.capacity, 0:self._head]
-        return self.theta[order].copy(), self.xdot[order].copy()
+            order = np.arange(self.size)
+        else:
+            order = np.r_[self._head:self.capacity, 0:self._head]
+        return self._theta_rows(order).copy(), self.xdot[order].copy()
 
     def clear(self) -> None:
         """Forget every sample."""
-        self.__init__(self.K, self.n, self.capacity)
+        self.__init__(self.K, self.n, self.capacity, self.row, None if self.row is None else self.width)
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
@@ -341,12 +384,17 @@ class OnlineIdentifier:
         When to switch from ``early_columns`` to all columns (0: never restricted).
     prior_weight : float
         Shrink each fit toward the previous Ξ (see :func:`stlsq`); 0 disables it.
+    row, width : optional
+        Store each sample as a record of ``width`` reals that ``row`` maps to its
+        (weighted) Θ row, instead of the row itself (see :class:`Database`);
+        :meth:`observe` then needs the record.
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
                  normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20,
-                 early_columns: np.ndarray | None = None, early_samples: int = 0, prior_weight: float = 0.0):
+                 early_columns: np.ndarray | None = None, early_samples: int = 0, prior_weight: float = 0.0,
+                 row=None, width: int | None = None):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -354,7 +402,7 @@ class OnlineIdentifier:
         if min_samples > capacity:
             raise ParameterError(f"min_samples ({min_samples}) cannot exceed the database size N_d ({capacity})")
         self.n, self.K = n, K
-        self.db = Database(K, n, capacity)
+        self.db = Database(K, n, capacity, row, width)
         self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
         self.min_samples = int(min_samples)
         self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)
@@ -384,7 +432,8 @@ class OnlineIdentifier:
         return self.fits > 0
 
     def observe(self, theta: np.ndarray, xdot: np.ndarray, weight: float = 1.0, *,
-                err: float | None = None, min_error: float = 0.0) -> tuple[bool, float]:
+                err: float | None = None, min_error: float = 0.0,
+                record: np.ndarray | None = None) -> tuple[bool, float]:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
 
         ``err`` may be passed when already computed (the compiled sample function does).
@@ -396,6 +445,8 @@ class OnlineIdentifier:
         counts in ``rejected_samples``, so the database stays finite.
         ``weight`` (> 0) scales the sample's row in the regression (weighted
         least squares: the row is stored times √weight); the default 1 is unweighted.
+        ``record``: what the database stores for this sample when it rebuilds rows
+        (its ``row(record)`` must equal Θ·√weight).
         """
         if not (np.all(np.abs(theta) < _SAMPLE_LIMIT) and np.all(np.abs(xdot) < _SAMPLE_LIMIT)):
             self.rejected_samples += 1
@@ -417,7 +468,7 @@ class OnlineIdentifier:
             if weight != 1.0:
                 sw = float(np.sqrt(weight))
                 theta, xdot = theta * sw, xdot * sw
-            self.db.add(theta, xdot)
+            self.db.add(theta, xdot, record)
             self._dirty = True
         return admit, err
 

@@ -21,8 +21,10 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``explore_episodes``), ``noise_samples`` (with ``admit_noise``).
 ``Q`` (n×n), ``R`` (m, the diagonal), ``x_ref`` (n), ``u_min``, ``u_max`` (m; ±inf when unbounded)
 ``Xi`` (n × p(1+m)), ``P`` (p×p), ``P0`` (p×p)
-``db_theta`` (N_d × p(1+m)), ``db_xdot`` (N_d × n)
-    The database ring buffer as stored (rows beyond ``size`` are zero).
+``db_records`` (N_d × (n+m), or N_d × p(1+m) with ``derivative='smoothed'``), ``db_xdot`` (N_d × n)
+    The database ring buffer as stored (rows beyond ``size`` are zero): per
+    sample the paired state x − x_ref and the held input, from which the
+    controller rebuilds the Θ row (the Θ row itself with a smoothed derivative).
 ``db_G``, ``db_B``
     Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
     bit-identical to an uninterrupted one).
@@ -103,7 +105,7 @@ def save(ctrl: SOLController, path: str) -> str:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     np.savez(path, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
              u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
-             db_theta=idf.db.theta, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
+             db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
              **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
     return path
 
@@ -151,7 +153,13 @@ def load(path: str, frozen: bool = False) -> SOLController:
     idf.rejected_fits = int(header["identifier"]["rejected_fits"])
     idf.forgets = int(header["identifier"].get("forgets", 0))
     idf.rejected_samples = int(header["identifier"].get("rejected_samples", 0))
-    db.theta[:] = z["db_theta"]
+    if "db_records" in z.files:
+        db.records[:] = z["db_records"]
+    elif db.row is None:                   # a file from before records: Θ rows, the same layout
+        db.records[:] = z["db_theta"]
+    else:
+        raise ParameterError(f"{path!r} stores the database as Θ rows, from which the (x, u) records "
+                             "this version keeps cannot be recovered")
     db.xdot[:] = z["db_xdot"]
     db.size, db._head = int(header["database"]["size"]), int(header["database"]["head"])
     db.total_added = int(header["database"]["total_added"])

@@ -216,7 +216,35 @@ def test_row_weight_uses_the_chosen_metric(metric):
     xs = 0.5 * (xa + xb)                                   # the midpoint pair's state
     d2 = xs @ Q @ xs if metric == "Q" else xs @ xs
     w = np.exp(-d2 / 0.5 ** 2)
-    assert weighted.identifier.db.theta[0] == pytest.approx(np.sqrt(w) * plain.identifier.db.theta[0], rel=1e-12)
+    assert weighted.identifier.db.theta(0) == pytest.approx(np.sqrt(w) * plain.identifier.db.theta(0), rel=1e-12)
     assert weighted.identifier.db.xdot[0] == pytest.approx(np.sqrt(w) * plain.identifier.db.xdot[0], rel=1e-12)
     with pytest.raises(sc.ParameterError, match="weight_metric"):
         sc.SOLSettings(weight_metric="mahalanobis")
+
+
+class _RowsController(sc.SOLController):
+    """The database layout before records: Θ rows stored as admitted."""
+
+    def _record_layout(self, native):
+        return {}
+
+
+@pytest.mark.parametrize("changes", [{}, {"weight_sigma": 0.8, "weight_metric": "Q"},
+                                     {"derivative": "backward"}])
+def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
+    # the database keeps (x, u) per sample and rebuilds Θ·√w for the FIFO downdate and
+    # the periodic recomputation: the run is the same as with the stored rows, to the bit
+    s = pendulum.settings.with_(capacity=40, admit_tol=0.0, **changes)    # admit all: many downdates
+    pr = pendulum.problem()
+    a, b = sc.SOLController(pr, s), _RowsController(pr, s)
+    assert a.identifier.db.records.shape == (40, pr.n + pr.m) and b.identifier.db.records.shape == (40, pr.K)
+    plant, x, t = pendulum.plant(), np.array(pendulum.sample_x0(2), float), 0.0
+    for _ in range(1500):
+        u = a.step(x)
+        np.testing.assert_array_equal(u, b.step(x))
+        x, _ = plant.advance(x, u, t, s.h)
+        t += s.h
+    assert a.identifier.db.total_added > 2 * 40                      # downdates and refreshes happened
+    np.testing.assert_array_equal(a.identifier.db.G, b.identifier.db.G)
+    np.testing.assert_array_equal(a.Xi, b.Xi)
+    np.testing.assert_array_equal(a.identifier.db.rows()[0], b.identifier.db.rows()[0])

@@ -131,3 +131,25 @@ def test_exact_needs_xdot():
         derivative_sample("exact", np.zeros(2), np.zeros(2), 0.005, None)
     with pytest.raises(sc.ParameterError, match="derivative must be one of"):
         derivative_sample("central", np.zeros(2), np.zeros(2), 0.005)
+
+
+def test_database_with_a_regressor_keeps_records_and_rebuilds_rows():
+    # records z = (x, u) of width 2, row Θ(z) = [1, x, u, x·u]: the same FIFO and normal
+    # equations as storing the rows, with 3 reals a sample kept instead of 6
+    def row(z):
+        return np.array([1.0, z[0], z[1], z[0] * z[1]])
+
+    rng = np.random.default_rng(1)
+    plain, rebuilt = Database(4, 2, 5), Database(4, 2, 5, row=row, width=2)
+    assert rebuilt.records.shape == (5, 2)
+    for _ in range(23):                               # > 4 capacities: downdates and refreshes
+        z, y = rng.normal(size=2), rng.normal(size=2)
+        plain.add(row(z), y)
+        rebuilt.add(row(z), y, z)
+        np.testing.assert_array_equal(rebuilt.G, plain.G)
+        np.testing.assert_array_equal(rebuilt.B, plain.B)
+    np.testing.assert_array_equal(rebuilt.rows()[0], plain.rows()[0])
+    with pytest.raises(sc.ParameterError, match="record"):
+        rebuilt.add(row(z), y)
+    with pytest.raises(sc.ParameterError, match="width"):
+        Database(4, 2, 5, row=row)
