@@ -409,8 +409,9 @@ def test_online_identification_matches_python(tmp_path):
     lib.shim_fits.restype = ctypes.c_long
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
+    theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
     ident = OnlineIdentifier(pr.n, pr.K, st.capacity, st.threshold, st.min_samples, st.admit_tol,
-                             st.admit_floor, st.ridge)
+                             st.admit_floor, st.ridge, row=theta_of, width=pr.n + pr.m)
     rng = np.random.default_rng(3)
     Xi_true = np.zeros((pr.n, pr.K))
     Xi_true[0, 2] = -1.0
@@ -423,10 +424,10 @@ def test_online_identification_matches_python(tmp_path):
         theta = np.asarray(pr.theta(x, u)).ravel()
         drift = 3.0 * np.sin(0.03 * k) * np.array([0.0, 1.0])        # a slowly changing model
         xdot = Xi_true @ theta + drift + 1e-3 * rng.normal(size=pr.n)
-        a_py, e_py = ident.observe(theta, xdot)
-        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p),
+        a_py, e_py = ident.observe(theta, xdot, record=np.r_[x, u])
+        a_c = lib.idt_sol_observe(state, x.ctypes.data_as(ctypes.c_void_p), u.ctypes.data_as(ctypes.c_void_p),
                                   xdot.ctypes.data_as(ctypes.c_void_p), ctypes.byref(err))
-        assert bool(a_c) == a_py and err.value == pytest.approx(e_py, rel=1e-9, abs=1e-12)
+        assert a_c in (0, 1) and bool(a_c) == a_py and err.value == pytest.approx(e_py, rel=1e-9, abs=1e-12)
         admitted_c.append(a_c)
         if k % 2 == 0:
             ident.fit()
@@ -449,14 +450,17 @@ def test_overflowing_samples_are_never_stored(tmp_path):
     lib.shim_rej.restype = ctypes.c_long
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
-    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10)
+    theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
+    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10, row=theta_of, width=pr.n + pr.m)
     err = ctypes.c_double()
-    good = np.ones(pr.K)
-    for theta, xdot in ((good, np.array([1e151, 0.0])), (np.r_[np.inf, good[1:]], np.zeros(2)),
-                        (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
-        a_py, e_py = ident.observe(theta, xdot)
-        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p), xdot.ctypes.data_as(ctypes.c_void_p),
-                                  ctypes.byref(err))
+    good, u = np.array([0.3, -0.2]), np.array([0.5])
+    for x, xdot in ((good, np.array([1e151, 0.0])), (np.array([np.inf, 0.0]), np.zeros(2)),
+                    (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
+        with np.errstate(invalid="ignore"):
+            theta = theta_of(np.r_[x, u])                  # Θ(inf) has inf and NaN entries
+        a_py, e_py = ident.observe(theta, xdot, record=np.r_[x, u])
+        a_c = lib.idt_sol_observe(state, x.ctypes.data_as(ctypes.c_void_p), u.ctypes.data_as(ctypes.c_void_p),
+                                  xdot.ctypes.data_as(ctypes.c_void_p), ctypes.byref(err))
         assert bool(a_c) == a_py and (err.value == e_py or err.value == pytest.approx(e_py))
     assert lib.shim_rej(state) == ident.rejected_samples == 3
     assert lib.shim_db_size(state) == ident.db.size == 1

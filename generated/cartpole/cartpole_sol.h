@@ -10,12 +10,12 @@
  *   CARTPOLE_NU  = 1     inputs m
  *   CARTPOLE_NP  = 21    bases p: 1, x1, x2, x3, x4, x1^2, x2^2, x3^2, x4^2, x1^3, x2^3, x3^3, x4^3, sin(x1), sin(x2), sin(x3), sin(x4), cos(x1), cos(x2), cos(x3), cos(x4)
  *   CARTPOLE_NK  = 42    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
- *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO)
+ *   CARTPOLE_ND  = 2000  database capacity N_d (samples kept, FIFO, each as x, u, xdot)
  *   CARTPOLE_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 3444
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 104774 reals, 17 pointers, 14 longs, 53 ints, 126 bytes;
- *                 sizeof(cartpole_sol_state) = 838784 bytes with double on LP64 (x86-64, aarch64),
- *                 419688 with float.
+ *   state memory: 30816 reals, 17 pointers, 14 longs, 53 ints, 126 bytes;
+ *                 sizeof(cartpole_sol_state) = 247120 bytes with double on LP64 (x86-64, aarch64),
+ *                 123856 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -27,7 +27,7 @@
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
  * while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * weighs each admitted row by sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
  * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
@@ -43,6 +43,12 @@
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
+ *
+ * Database (as identify.Database with a regressor): a sample is kept as its paired state
+ * xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift).
  *
  * Use
  *   cartpole_sol_state s;  cartpole_sol_init(&s);
@@ -90,8 +96,9 @@ typedef struct {
   cartpole_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   cartpole_real t;                        /* controller time since init, s */
   cartpole_real prev_x[CARTPOLE_NX];          /* previous x - x_ref */
-  cartpole_real db_theta[CARTPOLE_ND * CARTPOLE_NK]; /* database rows Theta (slot-major) */
-  cartpole_real db_xdot[CARTPOLE_ND * CARTPOLE_NX];  /* database rows xdot */
+  cartpole_real db_x[CARTPOLE_ND * CARTPOLE_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
+  cartpole_real db_u[CARTPOLE_ND * CARTPOLE_NU];    /* the input held over each sample */
+  cartpole_real db_xdot[CARTPOLE_ND * CARTPOLE_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
   cartpole_real G[CARTPOLE_NK * CARTPOLE_NK];      /* normal equations Theta'Theta */
   cartpole_real B[CARTPOLE_NK * CARTPOLE_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -103,6 +110,7 @@ typedef struct {
   cartpole_real A[CARTPOLE_NK * CARTPOLE_NK], EV[CARTPOLE_NK * CARTPOLE_NK], r[CARTPOLE_NK], c[CARTPOLE_NK], coef[CARTPOLE_NK];
   cartpole_real Xi_new[CARTPOLE_NX * CARTPOLE_NK];
   cartpole_real tw[CARTPOLE_NK], yw[CARTPOLE_NX];     /* a weighted row */
+  cartpole_real tr[CARTPOLE_NK];                  /* a row rebuilt from the database */
   const cartpole_real* arg[CARTPOLE_SZ_ARG];
   cartpole_real* res[CARTPOLE_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
@@ -140,11 +148,12 @@ int cartpole_sol_p_update(cartpole_sol_state* s, const cartpole_real* x, const c
                      cartpole_real* Pn, cartpole_real* u, cartpole_real* V, cartpole_real* rho);
 
 /* The identification pieces, for custom loops and tests. */
-/* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
-int cartpole_sol_observe(cartpole_sol_state* s, const cartpole_real* theta, const cartpole_real* xdot, cartpole_real* err);
-/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
-int cartpole_sol_observe_weighted(cartpole_sol_state* s, const cartpole_real* theta, const cartpole_real* xdot, cartpole_real w,
-                             cartpole_real* err);
+/* Offer a sample: its paired state xs = x - x_ref (n values), the input u held over it (m) and
+ * xdot (n); Theta(xs, u) and the row weight (weight_sigma) are formed inside, as in sol_step.
+ * Returns 1 if admitted, 0 if not, CARTPOLE_SOL_ERR_CASADI if Theta failed; *err = |xdot - Xi Theta|
+ * (infinite for a sample refused as not finite). As OnlineIdentifier.observe with its record (xs, u). */
+int cartpole_sol_observe(cartpole_sol_state* s, const cartpole_real* xs, const cartpole_real* u, const cartpole_real* xdot,
+                    cartpole_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int cartpole_sol_fit(cartpole_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);

@@ -10,12 +10,12 @@
  *   DOUBLE_PENDULUM_NU  = 1     inputs m
  *   DOUBLE_PENDULUM_NP  = 13    bases p: 1, x1, x2, x3, x4, x5, x6, x1^2, x2^2, x3^2, x4^2, x5^2, x6^2
  *   DOUBLE_PENDULUM_NK  = 26    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
- *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO)
+ *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO, each as x, u, xdot)
  *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1610
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 165638 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(double_pendulum_sol_state) = 1325584 bytes with double on LP64 (x86-64, aarch64),
- *                 663032 with float.
+ *   state memory: 70664 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
+ *                 sizeof(double_pendulum_sol_state) = 565792 bytes with double on LP64 (x86-64, aarch64),
+ *                 283136 with float.
  *
  * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -27,7 +27,7 @@
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
  * while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * weighs each admitted row by sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
  * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
@@ -43,6 +43,12 @@
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
+ *
+ * Database (as identify.Database with a regressor): a sample is kept as its paired state
+ * xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift).
  *
  * Use
  *   double_pendulum_sol_state s;  double_pendulum_sol_init(&s);
@@ -90,8 +96,9 @@ typedef struct {
   double_pendulum_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   double_pendulum_real t;                        /* controller time since init, s */
   double_pendulum_real prev_x[DOUBLE_PENDULUM_NX];          /* previous x - x_ref */
-  double_pendulum_real db_theta[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NK]; /* database rows Theta (slot-major) */
-  double_pendulum_real db_xdot[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX];  /* database rows xdot */
+  double_pendulum_real db_x[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
+  double_pendulum_real db_u[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NU];    /* the input held over each sample */
+  double_pendulum_real db_xdot[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
   double_pendulum_real G[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK];      /* normal equations Theta'Theta */
   double_pendulum_real B[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -103,6 +110,7 @@ typedef struct {
   double_pendulum_real A[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], EV[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], r[DOUBLE_PENDULUM_NK], c[DOUBLE_PENDULUM_NK], coef[DOUBLE_PENDULUM_NK];
   double_pendulum_real Xi_new[DOUBLE_PENDULUM_NX * DOUBLE_PENDULUM_NK];
   double_pendulum_real tw[DOUBLE_PENDULUM_NK], yw[DOUBLE_PENDULUM_NX];     /* a weighted row */
+  double_pendulum_real tr[DOUBLE_PENDULUM_NK];                  /* a row rebuilt from the database */
   const double_pendulum_real* arg[DOUBLE_PENDULUM_SZ_ARG];
   double_pendulum_real* res[DOUBLE_PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
@@ -140,11 +148,12 @@ int double_pendulum_sol_p_update(double_pendulum_sol_state* s, const double_pend
                      double_pendulum_real* Pn, double_pendulum_real* u, double_pendulum_real* V, double_pendulum_real* rho);
 
 /* The identification pieces, for custom loops and tests. */
-/* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
-int double_pendulum_sol_observe(double_pendulum_sol_state* s, const double_pendulum_real* theta, const double_pendulum_real* xdot, double_pendulum_real* err);
-/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
-int double_pendulum_sol_observe_weighted(double_pendulum_sol_state* s, const double_pendulum_real* theta, const double_pendulum_real* xdot, double_pendulum_real w,
-                             double_pendulum_real* err);
+/* Offer a sample: its paired state xs = x - x_ref (n values), the input u held over it (m) and
+ * xdot (n); Theta(xs, u) and the row weight (weight_sigma) are formed inside, as in sol_step.
+ * Returns 1 if admitted, 0 if not, DOUBLE_PENDULUM_SOL_ERR_CASADI if Theta failed; *err = |xdot - Xi Theta|
+ * (infinite for a sample refused as not finite). As OnlineIdentifier.observe with its record (xs, u). */
+int double_pendulum_sol_observe(double_pendulum_sol_state* s, const double_pendulum_real* xs, const double_pendulum_real* u, const double_pendulum_real* xdot,
+                    double_pendulum_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int double_pendulum_sol_fit(double_pendulum_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);

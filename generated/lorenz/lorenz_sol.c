@@ -442,42 +442,81 @@ int lorenz_sol_p_update(state* s, const real* x, const real* P, real dt, long ns
 #endif
 
 /* --- database and regression (identify.py) ---------------------------------------------- */
-static void db_refresh(state* s) {
-  int a, b, r, i;
-  for (a = 0; a < NK; ++a) {
-    for (b = a; b < NK; ++b) {
-      real acc = 0;
-      for (r = 0; r < s->db_size; ++r) acc += s->db_theta[r * NK + a] * s->db_theta[r * NK + b];
-      s->G[a + NK * b] = acc;
-      s->G[b + NK * a] = acc;
-    }
-    for (i = 0; i < NX; ++i) {
-      real acc = 0;
-      for (r = 0; r < s->db_size; ++r) acc += s->db_theta[r * NK + a] * s->db_xdot[r * NX + i];
-      s->B[a + NK * i] = acc;
-    }
+/* The row weight w = exp(-|xs|^2 / sigma^2) (or exp(-xs'Q xs / sigma^2)) of a sample at the paired
+ * state xs, as SOLController._row_weight; 1 without weight_sigma. */
+static real row_weight(const real* xs) {
+#if WEIGHT_ON
+  int i;
+  real q = 0;
+#if WEIGHT_Q
+  int k;
+  for (k = 0; k < NX; ++k) {
+    real qk = 0;
+    for (i = 0; i < NX; ++i) qk += xs[i] * Q_WEIGHT[i * NX + k];
+    q += qk * xs[k];
   }
-  s->db_updates = 0;
+#else
+  for (i = 0; i < NX; ++i) q += xs[i] * xs[i];
+#endif
+  return exp(-q / (real)WEIGHT_SIGMA2);
+#else
+  (void)xs;
+  return 1;
+#endif
 }
 
-static void db_add(state* s, const real* theta, const real* xdot) {
+/* The row Theta(xs, u) * sqrt(w) of the sample in slot, rebuilt from its (xs, u): the same operations,
+ * so the same bits, as when it was admitted. */
+static int db_row(state* s, int slot, real* t) {
+  const real* xs = s->db_x + slot * NX;
+  real w;
+  int j;
+  if (call_theta(s, xs, s->db_u + slot * NU, t)) return LORENZ_SOL_ERR_CASADI;
+  w = row_weight(xs);
+  if (w != 1) {
+    real sw = sqrt(w);
+    for (j = 0; j < NK; ++j) t[j] = t[j] * sw;
+  }
+  return 0;
+}
+
+/* G and B recomputed from the kept samples (identify.Database.refresh). */
+static int db_refresh(state* s) {
+  int a, b, r, i;
+  memset(s->G, 0, sizeof(real) * NK * NK);
+  memset(s->B, 0, sizeof(real) * NK * NX);
+  for (r = 0; r < s->db_size; ++r) {
+    const real* y = s->db_xdot + r * NX;
+    if (db_row(s, r, s->tr)) return LORENZ_SOL_ERR_CASADI;
+    for (b = 0; b < NK; ++b) for (a = 0; a <= b; ++a) s->G[a + NK * b] += s->tr[a] * s->tr[b];
+    for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] += s->tr[a] * y[i];
+  }
+  for (b = 0; b < NK; ++b) for (a = 0; a < b; ++a) s->G[b + NK * a] = s->G[a + NK * b];
+  s->db_updates = 0;
+  return 0;
+}
+
+/* Add the sample (its weighted row theta and xdot, kept as xs, u, xdot), forgetting the oldest when full. */
+static int db_add(state* s, const real* theta, const real* xdot, const real* xs, const real* u) {
   int a, b, i, slot = s->db_head;
   if (s->db_size == ND) {
-    const real* ot = s->db_theta + slot * NK;
     const real* oy = s->db_xdot + slot * NX;
-    for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] -= ot[a] * ot[b];
-    for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] -= ot[a] * oy[i];
+    if (db_row(s, slot, s->tr)) return LORENZ_SOL_ERR_CASADI;
+    for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] -= s->tr[a] * s->tr[b];
+    for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] -= s->tr[a] * oy[i];
   } else {
     s->db_size += 1;
   }
-  memcpy(s->db_theta + slot * NK, theta, sizeof(real) * NK);
+  memcpy(s->db_x + slot * NX, xs, sizeof(real) * NX);
+  memcpy(s->db_u + slot * NU, u, sizeof(real) * NU);
   memcpy(s->db_xdot + slot * NX, xdot, sizeof(real) * NX);
   for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] += theta[a] * theta[b];
   for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] += theta[a] * xdot[i];
   s->db_head = (slot + 1) % ND;
   s->db_total_added += 1;
   s->db_updates += 1;
-  if (s->db_updates >= ND) db_refresh(s);
+  if (s->db_updates >= ND) return db_refresh(s);
+  return 0;
 }
 
 static real norm2(const real* v, int n) {
@@ -487,9 +526,11 @@ static real norm2(const real* v, int n) {
   return sqrt(acc);
 }
 
-int lorenz_sol_observe_weighted(state* s, const real* theta, const real* xdot, real w, real* err) {
+int lorenz_sol_observe(state* s, const real* xs, const real* u, const real* xdot, real* err) {
   int i, j, admit;
-  real e = 0, ny;
+  real e = 0, ny, w;
+  const real* theta = s->theta;
+  if (call_theta(s, xs, u, s->theta)) return LORENZ_SOL_ERR_CASADI;
   /* a non-finite sample, or one whose square would overflow Theta'Theta, is never stored */
   for (j = 0; j < NK; ++j) if (!(fabs((double)theta[j]) < SAMPLE_LIMIT)) break;
   for (i = 0; i < NX && j == NK; ++i) if (!(fabs((double)xdot[i]) < SAMPLE_LIMIT)) break;
@@ -508,22 +549,21 @@ int lorenz_sol_observe_weighted(state* s, const real* theta, const real* xdot, r
   if (ny < (real)ADMIT_FLOOR) ny = (real)ADMIT_FLOOR;
   admit = s->db_size < MIN_SAMPLES || s->fits == 0 || e > (real)ADMIT_TOL * ny;
   if (admit) {
+    int rc;
+    w = row_weight(xs);
     if (w != 1) { /* the row times sqrt(w): weighted least squares on the same normal equations */
       real sw = sqrt(w);
       for (j = 0; j < NK; ++j) s->tw[j] = theta[j] * sw;
       for (i = 0; i < NX; ++i) s->yw[i] = xdot[i] * sw;
-      db_add(s, s->tw, s->yw);
+      rc = db_add(s, s->tw, s->yw, xs, u);
     } else {
-      db_add(s, theta, xdot);
+      rc = db_add(s, theta, xdot, xs, u);
     }
     s->dirty = 1;
+    if (rc) return rc;
   }
   if (err) *err = e;
   return admit;
-}
-
-int lorenz_sol_observe(state* s, const real* theta, const real* xdot, real* err) {
-  return lorenz_sol_observe_weighted(s, theta, xdot, 1, err);
 }
 
 /* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: fails on a pivot <= 0. */
@@ -825,7 +865,6 @@ void lorenz_sol_init(state* s) {
 
 int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
   int i, rc;
-  real w = 1;
   for (i = 0; i < NX; ++i) {
     if (!isfinite(x[i])) {
       memcpy(u, s->u, sizeof(real) * NU);
@@ -858,24 +897,7 @@ int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
         s->yd[i] = xdot[i];
       }
     }
-    if (call_theta(s, s->xs, s->u, s->theta)) return LORENZ_SOL_ERR_CASADI;
-#if WEIGHT_ON
-    { /* row weight by closeness of the paired state */
-      real q = 0;
-#if WEIGHT_Q
-      int k;
-      for (k = 0; k < NX; ++k) {
-        real qk = 0;
-        for (i = 0; i < NX; ++i) qk += s->xs[i] * Q_WEIGHT[i * NX + k];
-        q += qk * s->xs[k];
-      }
-#else
-      for (i = 0; i < NX; ++i) q += s->xs[i] * s->xs[i];
-#endif
-      w = exp(-q / (real)WEIGHT_SIGMA2);
-    }
-#endif
-    lorenz_sol_observe_weighted(s, s->theta, s->yd, w, &s->last_error);
+    if (lorenz_sol_observe(s, s->xs, s->u, s->yd, &s->last_error) < 0) return LORENZ_SOL_ERR_CASADI;
   }
   if (s->phase == 0) {
     int changed = 0;

@@ -10,12 +10,12 @@
  *   LORENZ_NU  = 1     inputs m
  *   LORENZ_NP  = 13    bases p: 1, x1, x2, x3, x1^2, x2^2, x3^2, x1^3, x2^3, x3^3, x1*x2, x1*x3, x2*x3
  *   LORENZ_NK  = 26    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
- *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO)
+ *   LORENZ_ND  = 400   database capacity N_d (samples kept, FIFO, each as x, u, xdot)
  *   LORENZ_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1379
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 16680 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(lorenz_sol_state) = 133920 bytes with double on LP64 (x86-64, aarch64),
- *                 67200 with float.
+ *   state memory: 7906 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
+ *                 sizeof(lorenz_sol_state) = 63728 bytes with double on LP64 (x86-64, aarch64),
+ *                 32104 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.1, min_samples = 100, admit_tol = 0.01,
@@ -27,7 +27,7 @@
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
  * while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * weighs each admitted row by sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
  * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
@@ -43,6 +43,12 @@
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
+ *
+ * Database (as identify.Database with a regressor): a sample is kept as its paired state
+ * xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift).
  *
  * Use
  *   lorenz_sol_state s;  lorenz_sol_init(&s);
@@ -90,8 +96,9 @@ typedef struct {
   lorenz_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   lorenz_real t;                        /* controller time since init, s */
   lorenz_real prev_x[LORENZ_NX];          /* previous x - x_ref */
-  lorenz_real db_theta[LORENZ_ND * LORENZ_NK]; /* database rows Theta (slot-major) */
-  lorenz_real db_xdot[LORENZ_ND * LORENZ_NX];  /* database rows xdot */
+  lorenz_real db_x[LORENZ_ND * LORENZ_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
+  lorenz_real db_u[LORENZ_ND * LORENZ_NU];    /* the input held over each sample */
+  lorenz_real db_xdot[LORENZ_ND * LORENZ_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
   lorenz_real G[LORENZ_NK * LORENZ_NK];      /* normal equations Theta'Theta */
   lorenz_real B[LORENZ_NK * LORENZ_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -103,6 +110,7 @@ typedef struct {
   lorenz_real A[LORENZ_NK * LORENZ_NK], EV[LORENZ_NK * LORENZ_NK], r[LORENZ_NK], c[LORENZ_NK], coef[LORENZ_NK];
   lorenz_real Xi_new[LORENZ_NX * LORENZ_NK];
   lorenz_real tw[LORENZ_NK], yw[LORENZ_NX];     /* a weighted row */
+  lorenz_real tr[LORENZ_NK];                  /* a row rebuilt from the database */
   const lorenz_real* arg[LORENZ_SZ_ARG];
   lorenz_real* res[LORENZ_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
@@ -140,11 +148,12 @@ int lorenz_sol_p_update(lorenz_sol_state* s, const lorenz_real* x, const lorenz_
                      lorenz_real* Pn, lorenz_real* u, lorenz_real* V, lorenz_real* rho);
 
 /* The identification pieces, for custom loops and tests. */
-/* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
-int lorenz_sol_observe(lorenz_sol_state* s, const lorenz_real* theta, const lorenz_real* xdot, lorenz_real* err);
-/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
-int lorenz_sol_observe_weighted(lorenz_sol_state* s, const lorenz_real* theta, const lorenz_real* xdot, lorenz_real w,
-                             lorenz_real* err);
+/* Offer a sample: its paired state xs = x - x_ref (n values), the input u held over it (m) and
+ * xdot (n); Theta(xs, u) and the row weight (weight_sigma) are formed inside, as in sol_step.
+ * Returns 1 if admitted, 0 if not, LORENZ_SOL_ERR_CASADI if Theta failed; *err = |xdot - Xi Theta|
+ * (infinite for a sample refused as not finite). As OnlineIdentifier.observe with its record (xs, u). */
+int lorenz_sol_observe(lorenz_sol_state* s, const lorenz_real* xs, const lorenz_real* u, const lorenz_real* xdot,
+                    lorenz_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int lorenz_sol_fit(lorenz_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);

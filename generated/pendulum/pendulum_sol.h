@@ -10,12 +10,12 @@
  *   PENDULUM_NU  = 1     inputs m
  *   PENDULUM_NP  = 5     bases p: 1, x1, x2, sin(x1), sin(x2)
  *   PENDULUM_NK  = 10    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
- *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO)
+ *   PENDULUM_ND  = 200   database capacity N_d (samples kept, FIFO, each as x, u, xdot)
  *   PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 8, 5, 1, 193
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 3225 reals, 13 pointers, 14 longs, 21 ints, 30 bytes;
- *                 sizeof(pendulum_sol_state) = 26136 bytes with double on LP64 (x86-64, aarch64),
- *                 13240 with float.
+ *   state memory: 1835 reals, 13 pointers, 14 longs, 21 ints, 30 bytes;
+ *                 sizeof(pendulum_sol_state) = 15016 bytes with double on LP64 (x86-64, aarch64),
+ *                 7680 with float.
  *
  * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
  * derivative 'midpoint', lambda = 0.05, min_samples = 20, admit_tol = 0.01,
@@ -27,7 +27,7 @@
  * Optional levers (as SOLController): early_model 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
  * while fewer than early_samples samples were admitted in total; weight_sigma > 0
- * stores each admitted row times sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
+ * weighs each admitted row by sqrt(w), w = exp(-|xs|^2 / sigma^2), xs the sample's state
  * (weight_metric 'Q': exp(-xs'Q xs / sigma^2));
  * explore_episodes restarts the exploration at each later episode (time counted from the
  * episode's start) with that episode's own multisine, drawn as SOLController draws it (seed
@@ -43,6 +43,12 @@
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
+ *
+ * Database (as identify.Database with a regressor): a sample is kept as its paired state
+ * xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift).
  *
  * Use
  *   pendulum_sol_state s;  pendulum_sol_init(&s);
@@ -90,8 +96,9 @@ typedef struct {
   pendulum_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   pendulum_real t;                        /* controller time since init, s */
   pendulum_real prev_x[PENDULUM_NX];          /* previous x - x_ref */
-  pendulum_real db_theta[PENDULUM_ND * PENDULUM_NK]; /* database rows Theta (slot-major) */
-  pendulum_real db_xdot[PENDULUM_ND * PENDULUM_NX];  /* database rows xdot */
+  pendulum_real db_x[PENDULUM_ND * PENDULUM_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
+  pendulum_real db_u[PENDULUM_ND * PENDULUM_NU];    /* the input held over each sample */
+  pendulum_real db_xdot[PENDULUM_ND * PENDULUM_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
   pendulum_real G[PENDULUM_NK * PENDULUM_NK];      /* normal equations Theta'Theta */
   pendulum_real B[PENDULUM_NK * PENDULUM_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -103,6 +110,7 @@ typedef struct {
   pendulum_real A[PENDULUM_NK * PENDULUM_NK], EV[PENDULUM_NK * PENDULUM_NK], r[PENDULUM_NK], c[PENDULUM_NK], coef[PENDULUM_NK];
   pendulum_real Xi_new[PENDULUM_NX * PENDULUM_NK];
   pendulum_real tw[PENDULUM_NK], yw[PENDULUM_NX];     /* a weighted row */
+  pendulum_real tr[PENDULUM_NK];                  /* a row rebuilt from the database */
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
@@ -140,11 +148,12 @@ int pendulum_sol_p_update(pendulum_sol_state* s, const pendulum_real* x, const p
                      pendulum_real* Pn, pendulum_real* u, pendulum_real* V, pendulum_real* rho);
 
 /* The identification pieces, for custom loops and tests. */
-/* Offer a sample (Theta row, xdot); returns 1 if admitted; *err = |xdot - Xi Theta|. */
-int pendulum_sol_observe(pendulum_sol_state* s, const pendulum_real* theta, const pendulum_real* xdot, pendulum_real* err);
-/* The same with a row weight w > 0 (stored times sqrt(w) if admitted; OnlineIdentifier.observe). */
-int pendulum_sol_observe_weighted(pendulum_sol_state* s, const pendulum_real* theta, const pendulum_real* xdot, pendulum_real w,
-                             pendulum_real* err);
+/* Offer a sample: its paired state xs = x - x_ref (n values), the input u held over it (m) and
+ * xdot (n); Theta(xs, u) and the row weight (weight_sigma) are formed inside, as in sol_step.
+ * Returns 1 if admitted, 0 if not, PENDULUM_SOL_ERR_CASADI if Theta failed; *err = |xdot - Xi Theta|
+ * (infinite for a sample refused as not finite). As OnlineIdentifier.observe with its record (xs, u). */
+int pendulum_sol_observe(pendulum_sol_state* s, const pendulum_real* xs, const pendulum_real* u, const pendulum_real* xdot,
+                    pendulum_real* err);
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int pendulum_sol_fit(pendulum_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);

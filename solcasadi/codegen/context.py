@@ -130,8 +130,8 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
 
     wk = work
     counts = dict(
-        nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
-               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n),
+        nreal=(p * p + n * K + m + 4 + n + Nd * (n + m + n) + K * K + K * n + wk["w"] + 2 * p * p + m + 1
+               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n + K),
         nptr=wk["arg"] + wk["res"], nlong=14, nint=wk["iw"] + 10 + K, nchar=3 * K)
     if loops:
         counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
