@@ -18,6 +18,7 @@ from solcasadi.codegen import FUNCTIONS, generate, render, render_system
 from solcasadi.exceptions import ArgumentError, ParameterError, UnknownSystemError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.simulate import regulation, simulate
+from solcasadi.runner import run_learning
 from solcasadi.systems import SYSTEMS, get_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -827,3 +828,41 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
         assert np.abs(X[-1]).max() < 1e-3
     else:
         assert counters[1] > 0 and counters[2] > 0
+
+
+# --- the example's seeded starts and episodes ----------------------------------------------------
+def test_example_seed_draws_python_x0(pendulum_dir):
+    """`--seed k` draws x0 as System.sample_x0(k) (numpy's SeedSequence + PCG64), bit for bit,
+    also for a seed of more than 32 bits."""
+    sy = get_system("pendulum")
+    for seed in (0, 7, 19, 123456, 5_000_000_000):
+        r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--seed", str(seed), "--duration", "0.005"],
+                           check=True, capture_output=True, text=True)
+        row = np.genfromtxt(io.StringIO(r.stdout), delimiter=",", names=True)
+        x0 = np.array([row["x1"][0], row["x2"][0]])
+        np.testing.assert_array_equal(x0, sy.sample_x0(seed))
+    r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--bogus"], capture_output=True, text=True)
+    assert r.returncode == 2 and "usage" in r.stderr
+
+
+def test_example_episodes_and_regulation_match_run_learning(tmp_path):
+    """`--seed k --episodes E` is runner.run_learning's trial for seed k (sources generated with seed k):
+    the same regulated outcome, episodes used, counters and cost.  3 s episodes: the first is not
+    regulated, so a later one (database and model kept, P reset) decides."""
+    sy = get_system("pendulum")
+    seed = 1
+    generate_files(render_system("pendulum", seed=seed), tmp_path)
+    _make(tmp_path, "pendulum_example", opt="-O2")
+    res, ctrl, _ = run_learning(sy, None, seed, episodes=4, duration=3.0)
+    r = subprocess.run([str(tmp_path / "pendulum_example"), "-q", "--seed", str(seed), "--episodes", "4",
+                        "--duration", "3"], check=True, capture_output=True, text=True)
+    s = _summary(r.stderr)
+    assert res["episodes_used"] == 2 and res["regulated"]
+    assert (int(s["regulated"]), int(s["episodes"]), s["stop"]) == (int(res["regulated"]), res["episodes_used"],
+                                                                   res["stop"])
+    if res["regulated"]:
+        assert float(s["time_to_regulate"]) == pytest.approx(res["time_to_regulate"], abs=1e-9)
+    assert float(s["J"]) == pytest.approx(res["cost"], rel=1e-6)
+    c = res["controller"]
+    assert (int(s["fits"]), int(s["admitted"]), int(s["control_updates"])) == \
+        (c["fits"], c["samples_admitted"], c["control_updates"])

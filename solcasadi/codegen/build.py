@@ -31,7 +31,8 @@ def _check_prefix(prefix):
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
            x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False,
-           expand_rk4: bool | None = None, p_step: str | None = None, episodes: int = 16) -> dict[str, str]:
+           expand_rk4: bool | None = None, p_step: str | None = None, episodes: int = 16,
+           tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
     Parameters
@@ -63,6 +64,13 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         With ``settings.explore_episodes``, the number of episodes whose own
         multisine is baked in (default 16; :func:`render_system` uses the
         system's episode count); later episodes run without exploration.
+    tolerance : float, optional
+        The example's regulation test (‖x − x_ref‖ below it for the last second, as
+        :func:`~solcasadi.simulate.regulation`), reported in its ``-q`` summary.
+    initial_set : (lower, upper), optional
+        The box the example's ``--seed k`` draws x0 from, as ``System.sample_x0(k)``.
+    reset_P : bool
+        Whether the example's later episodes (``--episodes``) restart P from P0.
     p_step : {'loops', 'casadi'}, optional
         How the driver advances P: ``loops`` runs the RK4 stages as C loops over the
         per-update terms G, W, g (G's sparsity baked in, W's zeros skipped, fixed-length
@@ -111,7 +119,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         files.update(casadi_sources(f"{prefix}_plant", [pstep] + ([pxdot] if pxdot is not None else []),
                                     avoid_stack))
         x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
-        vals = plant_context(vals, pstep, pxdot, x0, duration, domain)
+        vals = plant_context(vals, pstep, pxdot, x0, duration, domain, tolerance, initial_set, reset_P)
         files["main.c"] = fill("main.c.in", vals)
         files["bench.c"] = fill("bench.c.in", vals)
     files["Makefile"] = fill("Makefile.in", vals)
@@ -131,7 +139,8 @@ def render_system(system, seed: int = 0, avoid_stack: bool = False) -> dict[str,
         raise ParameterError(f"seed must be an int >= 0, got {seed!r}")
     x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
     return render(sy.problem(), sy.settings.with_(seed=int(seed)), prefix=sy.name, plant=sy.plant(),
-                  x0=x0, duration=sy.duration, domain=sy.domain, avoid_stack=avoid_stack, episodes=sy.episodes)
+                  x0=x0, duration=sy.duration, domain=sy.domain, avoid_stack=avoid_stack, episodes=sy.episodes,
+                  tolerance=sy.tolerance, initial_set=(sy.initial_low, sy.initial_high), reset_P=sy.reset_P)
 
 
 def _write(files: dict[str, str], out_dir: str) -> list[str]:

@@ -191,10 +191,13 @@ def _state_bytes(nreal, nptr, nlong, nint, nchar, real_size):
 
 
 # --- the example and the benchmark with a plant ------------------------------------------------
-def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain) -> dict:
+def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain,
+                  tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict:
     """``vals`` (:func:`driver_context`) plus the placeholders of ``main.c.in``, ``bench.c.in`` and the
     Makefile's plant rules; ``pstep`` is the plant's CasADi RK4 step, ``pxdot`` its ẋ = f(x, u) when the
-    controller measures the derivative exactly (else None)."""
+    controller measures the derivative exactly (else None).  ``tolerance`` (regulation test),
+    ``initial_set`` ((low, high), the box ``--seed`` draws x0 from) and ``reset_P`` (P at a later
+    episode) are the example's, as :class:`~solcasadi.systems.base.System` has them."""
     prefix = vals["P"]
     exact = pxdot is not None
     if domain is not None:
@@ -206,7 +209,19 @@ def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, dom
         dom, dom_check = "", ""
     sz = (lambda f: {k: max(1, int(getattr(f, f"sz_{k}")())) for k in ("arg", "res", "iw", "w")})
     pl = sz(pstep)
+    n = len(x0)
+    if initial_set is not None:
+        init_lo, init_hi = (np.asarray(d, float).reshape(n) for d in initial_set)
+    else:
+        init_lo = init_hi = np.zeros(n)
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
+        raise ParameterError(f"tolerance must be a finite number > 0, got {tolerance!r}")
     pv = dict(vals, X0=c_array(x0), DURATION=c_literal(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
+              TOL=c_literal(-1.0 if tolerance is None else tolerance),
+              TOL_DOC="(none)" if tolerance is None else repr(float(tolerance)), HOLD=c_literal(1.0),
+              RESET_P=int(bool(reset_P)), HAS_INIT=int(initial_set is not None),
+              INIT_LOW=c_array(init_lo), INIT_HIGH=c_array(init_hi),
+              U_PREV_RESET=piece("pieces/u_prev_reset.c.in") if exact else "",
               BENCH_DOMAIN=piece("pieces/bench_domain.c.in") if domain is not None else "",
               XD_DECL=piece("pieces/xdot_decl.c.in", {"P": prefix}) if exact else "",
               STEP_CALL=piece("pieces/step_call_xdot.c.in" if exact else "pieces/step_call.c.in", {"P": prefix}),
