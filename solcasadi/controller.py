@@ -156,6 +156,19 @@ class SOLSettings:
         episodes', the floor's and the one after a forgetting) draws its
         frequencies; need 0 < ``explore_fmin`` <= ``explore_fmax`` (defaults
         0.2 and 5, the band of :class:`solcasadi.exploration.Multisine`).
+    decay_samples : int
+        0 (the default): the database is a FIFO of ``capacity`` samples (the
+        paper's).  N > 0: no samples are stored; the normal equations are
+        exponentially weighted, each admitted sample multiplying the earlier
+        ones' weight by 1 − 1/N (see :class:`solcasadi.identify.Database`):
+        memory O(K²) instead of O(``capacity``·(2n + m)), for a target with
+        little RAM.
+    sample_every : int
+        Offer only every ``sample_every``-th derivative sample (counted over the
+        controller's life) to the identifier (1, the default: all).  At a fast
+        sampling rate neighbouring samples carry nearly the same information, so
+        a database of ``capacity`` samples then spans ``sample_every`` times the
+        history in the same memory.
     """
 
     h: float = 0.005
@@ -194,6 +207,8 @@ class SOLSettings:
     explore_amplitude_later: float | None = None
     explore_fmin: float = 0.2
     explore_fmax: float = 5.0
+    sample_every: int = 1
+    decay_samples: int = 0
 
     def __post_init__(self):
         checks = {
@@ -202,6 +217,8 @@ class SOLSettings:
             "threshold": self.threshold >= 0,
             "capacity": isinstance(self.capacity, int) and self.capacity >= 1,
             "min_samples": isinstance(self.min_samples, int) and 1 <= self.min_samples <= self.capacity,
+            "sample_every": isinstance(self.sample_every, int) and self.sample_every >= 1,
+            "decay_samples": isinstance(self.decay_samples, int) and self.decay_samples >= 0,
             "derivative": self.derivative in DERIVATIVES,
             "admit_tol": self.admit_tol >= 0,
             "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
@@ -397,7 +414,8 @@ class SOLController:
                                            s.admit_tol, s.admit_floor, s.ridge,
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
-                                           prior_weight=s.prior_weight, **self._record_layout(native))
+                                           prior_weight=s.prior_weight, decay_samples=s.decay_samples,
+                                           **self._record_layout(native))
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs
@@ -434,7 +452,7 @@ class SOLController:
         """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
         (n + m + n reals a sample instead of K + n); a smoothed derivative's Θ is a mean of
         rows, not one Θ(x, u), so it keeps the rows."""
-        if self.settings.derivative == "smoothed":
+        if self.settings.derivative == "smoothed" or self.settings.decay_samples:
             return {}
         self._theta_row = FastFunction(self.problem.theta, native)
         return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
@@ -547,7 +565,7 @@ class SOLController:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
-            if theta is not None:
+            if theta is not None and self.stats.samples % s.sample_every == 0:
                 w, record = 1.0, None
                 xs = xt if s.derivative == "exact" else (    # the paired state (as sample_function)
                     self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))

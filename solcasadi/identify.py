@@ -171,17 +171,28 @@ class Database:
         ``row(z) -> ndarray (K,)``, the Θ row of a record.
     width : int, optional
         Length of a record when ``row`` is given.
+    decay_samples : int
+        0 (the default): the FIFO above.  N > 0: no sample is stored; the
+        normal equations are exponentially weighted, G ← β G + θθᵀ and
+        B ← β B + θẋᵀ with β = 1 − 1/N per added sample, so a sample's weight
+        falls to 1/e after N more (``capacity`` then only caps ``size``).
     """
 
-    def __init__(self, K: int, n: int, capacity: int, row=None, width: int | None = None):
+    def __init__(self, K: int, n: int, capacity: int, row=None, width: int | None = None,
+                 decay_samples: int = 0):
         if capacity < 1:
             raise ParameterError(f"database capacity N_d must be >= 1, got {capacity}")
         if row is not None and (width is None or int(width) < 1):
             raise ParameterError(f"a database with a regressor row needs the record width >= 1, got {width!r}")
+        if isinstance(decay_samples, bool) or not isinstance(decay_samples, (int, np.integer)) or decay_samples < 0:
+            raise ParameterError(f"decay_samples must be an int >= 0, got {decay_samples!r}")
         self.K, self.n, self.capacity = K, n, int(capacity)
         self.row, self.width = row, (K if row is None else int(width))
-        self.records = np.zeros((self.capacity, self.width))
-        self.xdot = np.zeros((self.capacity, n))
+        self.decay_samples = int(decay_samples)
+        self._beta = 1.0 - 1.0 / self.decay_samples if self.decay_samples else 1.0
+        kept = 0 if self.decay_samples else self.capacity
+        self.records = np.zeros((kept, self.width))
+        self.xdot = np.zeros((kept, n))
         self.G = np.zeros((K, K))
         self.B = np.zeros((K, n))
         self._tG = np.empty((K, K))
@@ -200,6 +211,15 @@ class Database:
     def add(self, theta: np.ndarray, xdot: np.ndarray, record: np.ndarray | None = None) -> None:
         """Add one sample (Θ row, ẋ row and, with a regressor, the record Θ is rebuilt from);
         forgets the oldest when full."""
+        if self.decay_samples:                 # exponentially weighted: nothing stored
+            theta = np.asarray(theta, dtype=float)
+            self.G *= self._beta
+            self.B *= self._beta
+            self.G += np.multiply.outer(theta, theta, out=self._tG)
+            self.B += np.multiply.outer(theta, np.asarray(xdot, dtype=float), out=self._tB)
+            self.size = min(self.size + 1, self.capacity)
+            self.total_added += 1
+            return
         if self.row is not None and record is None:
             raise ParameterError("this database stores records of the regressor's arguments: "
                                  "add(theta, xdot, record) needs the record")
@@ -222,7 +242,9 @@ class Database:
             self.refresh()
 
     def refresh(self) -> None:
-        """Recompute the normal equations from the stored samples."""
+        """Recompute the normal equations from the stored samples (nothing to do when exponentially weighted)."""
+        if self.decay_samples:
+            return
         T = self.records[:self.size] if self.row is None else self._theta_rows(np.arange(self.size))
         Y = self.xdot[:self.size]
         self.G = T.T @ T
@@ -238,7 +260,9 @@ class Database:
         return T
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """(Θ, Ẋ) of the stored samples, oldest first."""
+        """(Θ, Ẋ) of the stored samples, oldest first (none when exponentially weighted)."""
+        if self.decay_samples:
+            return np.zeros((0, self.K)), np.zeros((0, self.n))
         if self.size < self.capacity:
             order = np.arange(self.size)
         else:
@@ -247,7 +271,8 @@ class Database:
 
     def clear(self) -> None:
         """Forget every sample."""
-        self.__init__(self.K, self.n, self.capacity, self.row, None if self.row is None else self.width)
+        self.__init__(self.K, self.n, self.capacity, self.row, None if self.row is None else self.width,
+                      self.decay_samples)
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
@@ -388,13 +413,15 @@ class OnlineIdentifier:
         Store each sample as a record of ``width`` reals that ``row`` maps to its
         (weighted) Θ row, instead of the row itself (see :class:`Database`);
         :meth:`observe` then needs the record.
+    decay_samples : int
+        Exponentially weighted normal equations instead of the FIFO (see :class:`Database`).
     """
 
     def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
                  admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
                  normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20,
                  early_columns: np.ndarray | None = None, early_samples: int = 0, prior_weight: float = 0.0,
-                 row=None, width: int | None = None):
+                 row=None, width: int | None = None, decay_samples: int = 0):
         if threshold < 0:
             raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
         if min_samples < 1:
@@ -402,7 +429,7 @@ class OnlineIdentifier:
         if min_samples > capacity:
             raise ParameterError(f"min_samples ({min_samples}) cannot exceed the database size N_d ({capacity})")
         self.n, self.K = n, K
-        self.db = Database(K, n, capacity, row, width)
+        self.db = Database(K, n, capacity, row, width, decay_samples)
         self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
         self.min_samples = int(min_samples)
         self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)

@@ -866,3 +866,18 @@ def test_example_episodes_and_regulation_match_run_learning(tmp_path):
     c = res["controller"]
     assert (int(s["fits"]), int(s["admitted"]), int(s["control_updates"])) == \
         (c["fits"], c["samples_admitted"], c["control_updates"])
+
+
+@pytest.mark.parametrize("changes", [{"decay_samples": 150, "admit_tol": 0.0, "weight_sigma": 1.0},
+                                     {"sample_every": 3}])
+def test_database_options_closed_loop_matches_python(tmp_path, changes):
+    """The memory options in C as in Python: exponentially weighted normal equations (no rows kept)
+    and offering every k-th sample; the same closed loop, fits and admissions."""
+    sy = get_system("pendulum")
+    pr, st = sy.problem(), sy.settings.with_(**changes)
+    generate(pr, str(tmp_path), st, prefix="pm", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    if "decay_samples" in changes:
+        assert "db_x[" not in (tmp_path / "pm_sol.h").read_text()          # no sample is stored
+    _make(tmp_path, "pm_example")
+    tr, ctrl, _ = _compare_closed_loop(tmp_path / "pm_example", sy, pr, st, sy.paper_x0[0])
+    assert ctrl.identifier.db.total_added > (300 if "decay_samples" in changes else 0)

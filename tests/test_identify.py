@@ -153,3 +153,19 @@ def test_database_with_a_regressor_keeps_records_and_rebuilds_rows():
         rebuilt.add(row(z), y)
     with pytest.raises(sc.ParameterError, match="width"):
         Database(4, 2, 5, row=row)
+
+
+def test_exponentially_weighted_database_stores_nothing():
+    # decay_samples N: G = Σ β^age θθᵀ with β = 1 − 1/N, and no rows are kept
+    rng = np.random.default_rng(2)
+    db = Database(3, 2, 10, decay_samples=4)
+    T, Y = rng.normal(size=(25, 3)), rng.normal(size=(25, 2))
+    for t, y in zip(T, Y):
+        db.add(t, y)
+    w = (1 - 1 / 4) ** np.arange(24, -1, -1)
+    np.testing.assert_allclose(db.G, (T * w[:, None]).T @ T, rtol=1e-12)
+    np.testing.assert_allclose(db.B, (T * w[:, None]).T @ Y, rtol=1e-12)
+    assert db.records.size == db.xdot.size == 0 and db.size == 10 and db.total_added == 25
+    assert db.rows()[0].shape == (0, 3)
+    with pytest.raises(sc.ParameterError, match="decay_samples"):
+        Database(3, 2, 10, decay_samples=-1)

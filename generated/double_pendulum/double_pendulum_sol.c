@@ -19,6 +19,9 @@ typedef double_pendulum_sol_state state;
 #define CONTROL_EVERY 10
 #define DT_CONTROL 0.1 /* control_every * h * p_speed */
 #define MIN_SAMPLES 200
+#define DECAY_ON 0 /* decay_samples > 0: exponentially weighted normal equations, no rows */
+#define DECAY_BETA 1.0 /* 1 - 1/decay_samples */
+#define SAMPLE_EVERY 1 /* sample_every: every this many samples (counted over the life) is offered */
 #define THRESHOLD 0.05
 #define ADMIT_TOL 0.01
 #define ADMIT_FLOOR 0.001
@@ -489,6 +492,18 @@ static real row_weight(const real* xs) {
 #endif
 }
 
+#if DECAY_ON
+/* Exponentially weighted normal equations (identify.Database with decay_samples): nothing stored. */
+static int db_add(state* s, const real* theta, const real* xdot, const real* xs, const real* u) {
+  int a, b, i;
+  (void)xs; (void)u;
+  for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] = s->G[a + NK * b] * (real)DECAY_BETA + theta[a] * theta[b];
+  for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] = s->B[a + NK * i] * (real)DECAY_BETA + theta[a] * xdot[i];
+  if (s->db_size < ND) s->db_size += 1;
+  s->db_total_added += 1;
+  return 0;
+}
+#else
 /* The row Theta(xs, u) * sqrt(w) of the sample in slot, rebuilt from its (xs, u): the same operations,
  * so the same bits, as when it was admitted. */
 static int db_row(state* s, int slot, real* t) {
@@ -542,6 +557,7 @@ static int db_add(state* s, const real* theta, const real* xdot, const real* xs,
   if (s->db_updates >= ND) return db_refresh(s);
   return 0;
 }
+#endif
 
 static real norm2(const real* v, int n) {
   int i;
@@ -908,7 +924,7 @@ int double_pendulum_sol_step_xdot(state* s, const real* x, const real* xdot, rea
     return DOUBLE_PENDULUM_SOL_ERR_XDOT;
   }
   for (i = 0; i < NX; ++i) s->xt[i] = x[i] - X_REF[i];
-  if (s->has_prev && s->learning) {
+  if (s->has_prev && s->learning && s->samples % SAMPLE_EVERY == 0) {
     for (i = 0; i < NX; ++i) {
       if (DERIVATIVE == 0) {
         s->xs[i] = (real)0.5 * (s->prev_x[i] + s->xt[i]);

@@ -18,7 +18,7 @@
  *                 283136 with float.
  *
  * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
- * derivative 'midpoint', lambda = 0.05, min_samples = 200, admit_tol = 0.01,
+ * derivative 'midpoint', sample_every = 1, lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0003, p_substeps = 2, p_speed = 10.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
  * saturation 'clip', early_model 'odd' (early_samples = 1000000000), weight_sigma = 1.2
@@ -44,8 +44,8 @@
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
  *
- * Database (as identify.Database with a regressor): a sample is kept as its paired state
- * xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Database: as identify.Database with a regressor: a sample is kept as its paired
+ * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
  * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
  * forget it when the FIFO is full and to recompute G and B from the kept samples every
  * N_d admissions (so the O(K^2) updates cannot drift).

@@ -103,6 +103,17 @@ def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
     return clip, saturate
 
 
+_DB_DOC_FIFO = """as identify.Database with a regressor: a sample is kept as its paired
+ * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift)."""
+_DB_DOC_DECAY = """exponentially weighted normal equations (decay_samples = {N}): no sample
+ * is stored; each admitted one updates G <- beta G + theta theta', B <- beta B + theta xdot',
+ * beta = 1 - 1/{N}, so a sample's weight falls to 1/e after {N} more; db_size counts the
+ * admitted samples, capped at N_d."""
+
+
 # --- the driver ------------------------------------------------------------------------------
 def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: dict, work: dict,
                    P0: np.ndarray, episodes: int, p_step: str) -> dict:
@@ -130,7 +141,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
 
     wk = work
     counts = dict(
-        nreal=(p * p + n * K + m + 4 + n + Nd * (n + m + n) + K * K + K * n + wk["w"] + 2 * p * p + m + 1
+        nreal=(p * p + n * K + m + 4 + n + (0 if s.decay_samples else Nd * (n + m + n)) + K * K + K * n + wk["w"] + 2 * p * p + m + 1
                + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n + K),
         nptr=wk["arg"] + wk["res"], nlong=14, nint=wk["iw"] + 10 + K, nchar=3 * K)
     if loops:
@@ -148,7 +159,11 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
         "BYTES_F": _state_bytes(real_size=4, **counts),
         "H": lit(s.h), "CE": s.control_every, "DT": lit(s.control_every * s.h * s.p_speed),
         "DERIV": s.derivative, "DERIV_ID": {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative],
-        "THR": lit(s.threshold), "MINS": s.min_samples,
+        "THR": lit(s.threshold), "MINS": s.min_samples, "SEVERY": s.sample_every,
+        "DECAY_ON": int(s.decay_samples > 0),
+        "DECAY_BETA": lit(1.0 - 1.0 / s.decay_samples if s.decay_samples else 1.0),
+        "DB_MEMBERS": "" if s.decay_samples else fill("pieces/db_members.h.in", {"P": prefix, "UP": prefix.upper()}),
+        "DB_DOC": (_DB_DOC_DECAY.format(N=s.decay_samples) if s.decay_samples else _DB_DOC_FIFO),
         "ATOL": lit(s.admit_tol), "AFLOOR": lit(s.admit_floor), "RIDGE": lit(s.ridge),
         "SUBS": s.p_substeps, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
         "EAMP": ", ".join(lit(a) for a in ms.amplitude), "ETIME": lit(ms.duration), "SEED": s.seed,

@@ -17,7 +17,8 @@ C_SATURATIONS = ("clip", "tanh")
 _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "derivative", "admit_tol",
              "admit_floor", "ridge", "p_substeps", "p_speed", "p_limit", "explore_amplitude", "explore_time",
              "seed", "saturation", "early_model", "early_samples", "weight_sigma", "weight_metric", "p_warm_time",
-             "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax"}
+             "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax", "sample_every",
+             "decay_samples"}
 
 
 def unsupported_settings(settings: SOLSettings) -> list[str]:
