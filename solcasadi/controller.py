@@ -295,6 +295,11 @@ class ControllerStats:
 
 _RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 _MAX_SUBSTEPS = 4096
+#: A derivative sample's rounding: (x_k − x_{k−1})/h carries up to about 2·eps·|x|/h per state
+#: (x and x − x_ref each rounded); twice that is the error below which a sample is not admitted.
+#: In double it is ~1e-15·|x|/h, far under admit_tol·admit_floor; in the generated C's float
+#: build (eps 1.2e-7) it keeps the rounding noise of a plant at rest out of the database.
+_ROUNDING_FLOOR = 4.0
 _UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
 
 
@@ -551,6 +556,7 @@ class SOLController:
         xt = x - pr.x_ref
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
         if s.law_filter:
             self._law_buf.append(xt)
             if len(self._law_buf) > s.law_filter:

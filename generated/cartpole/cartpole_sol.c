@@ -19,6 +19,7 @@ typedef cartpole_sol_state state;
 #define CONTROL_EVERY 2
 #define DT_CONTROL 0.01 /* control_every * h * p_speed */
 #define MIN_SAMPLES 200
+#define ROUNDING_FLOOR 4.0 /* controller._ROUNDING_FLOOR */
 #define DECAY_ON 0 /* decay_samples > 0: exponentially weighted normal equations, no rows */
 #define DECAY_BETA 1.0 /* 1 - 1/decay_samples */
 #define SAMPLE_EVERY 1 /* sample_every: every this many samples (counted over the life) is offered */
@@ -697,7 +698,9 @@ static real norm2(const real* v, int n) {
   return sqrt(acc);
 }
 
-int cartpole_sol_observe(state* s, const real* xs, const real* u, const real* xdot, real* err) {
+/* observe with a floor: once a model exists and MIN_SAMPLES are kept, a sample is admitted only if
+ * its error also exceeds min_error (OnlineIdentifier.observe's min_error). */
+static int observe_floor(state* s, const real* xs, const real* u, const real* xdot, real min_error, real* err) {
   int i, j, admit;
   real e = 0, ny, w;
   const real* theta = s->theta;
@@ -718,7 +721,8 @@ int cartpole_sol_observe(state* s, const real* xs, const real* u, const real* xd
   e = norm2(s->r, NX);
   ny = norm2(xdot, NX);
   if (ny < (real)ADMIT_FLOOR) ny = (real)ADMIT_FLOOR;
-  admit = s->db_size < MIN_SAMPLES || s->fits == 0 || e > (real)ADMIT_TOL * ny;
+  ny = (real)ADMIT_TOL * ny;
+  admit = s->db_size < MIN_SAMPLES || s->fits == 0 || e > (ny > min_error ? ny : min_error);
   if (admit) {
     int rc;
     w = row_weight(xs);
@@ -735,6 +739,10 @@ int cartpole_sol_observe(state* s, const real* xs, const real* u, const real* xd
   }
   if (err) *err = e;
   return admit;
+}
+
+int cartpole_sol_observe(state* s, const real* xs, const real* u, const real* xdot, real* err) {
+  return observe_floor(s, xs, u, xdot, 0, err);
 }
 
 /* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: fails on a pivot <= 0. */
@@ -1068,7 +1076,10 @@ int cartpole_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
         s->yd[i] = xdot[i];
       }
     }
-    if (cartpole_sol_observe(s, s->xs, s->u, s->yd, &s->last_error) < 0) return CARTPOLE_SOL_ERR_CASADI;
+    { /* the rounding of the derivative sample, 4 eps |x| / h (controller._ROUNDING_FLOOR) */
+      real rfloor = (real)ROUNDING_FLOOR * REAL_EPS * norm2(x, NX) / (real)H_SAMPLE;
+      if (observe_floor(s, s->xs, s->u, s->yd, rfloor, &s->last_error) < 0) return CARTPOLE_SOL_ERR_CASADI;
+    }
   }
   if (s->phase == 0) {
     int changed = 0;
