@@ -41,7 +41,7 @@ ap.add_argument("--episodes", type=int, default=10)
 ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
 a = ap.parse_args()
 
-S = dp.SETTINGS.with_(**parse_set(a.set))
+S = dp.SETTINGS.with_(**{"decay_samples": 0, **parse_set(a.set)})   # the FIFO: its rows are read below
 sysm = dp.system(0.1, S)
 pr = sysm.problem()
 A0, B0 = dp.linearization()

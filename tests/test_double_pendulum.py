@@ -170,7 +170,7 @@ def test_early_model_odd_identifies_an_input_gain_that_varies_with_the_state():
         ident = SOLController(pr, SOLSettings(early_model=model, early_samples=10 ** 9, threshold=0.01,
                                              admit_tol=0.0, min_samples=50, capacity=1000)).identifier
         for x, u, y in zip(X, U, Y):
-            ident.observe(np.asarray(pr.theta(x, u)).ravel(), y)
+            ident.observe(np.asarray(pr.theta(x, u)).ravel(), y, record=np.r_[x, u])
         assert ident.fit()
         fits[model] = {nm: ident.Xi[1, k] for k, nm in enumerate(names)}
         assert np.all(ident.Xi[:, ~ident.early_columns] == 0)

@@ -20,8 +20,8 @@ typedef double_pendulum_sol_state state;
 #define DT_CONTROL 0.1 /* control_every * h * p_speed */
 #define MIN_SAMPLES 200
 #define ROUNDING_FLOOR 4.0 /* controller._ROUNDING_FLOOR */
-#define DECAY_ON 0 /* decay_samples > 0: exponentially weighted normal equations, no rows */
-#define DECAY_BETA 1.0 /* 1 - 1/decay_samples */
+#define DECAY_ON 1 /* decay_samples > 0: exponentially weighted normal equations, no rows */
+#define DECAY_BETA 0.9998 /* 1 - 1/decay_samples */
 #define SAMPLE_EVERY 1 /* sample_every: every this many samples (counted over the life) is offered */
 #define THRESHOLD 0.05
 #define ADMIT_TOL 0.01

@@ -13,9 +13,9 @@
  *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO, each as x, u, xdot)
  *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1610
  *                  work of the CasADi functions (max over the ones the driver calls)
- *   state memory: 70664 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
- *                 sizeof(double_pendulum_sol_state) = 565792 bytes with double on LP64 (x86-64, aarch64),
- *                 283136 with float.
+ *   state memory: 5664 reals, 17 pointers, 14 longs, 37 ints, 78 bytes;
+ *                 sizeof(double_pendulum_sol_state) = 45792 bytes with double on LP64 (x86-64, aarch64),
+ *                 23136 with float.
  *
  * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
  * derivative 'midpoint', sample_every = 1, lambda = 0.05, min_samples = 200, admit_tol = 0.01,
@@ -44,11 +44,10 @@
  * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
  * stiff_retries, p_resets.
  *
- * Database: as identify.Database with a regressor: a sample is kept as its paired
- * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
- * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
- * forget it when the FIFO is full and to recompute G and B from the kept samples every
- * N_d admissions (so the O(K^2) updates cannot drift).
+ * Database: exponentially weighted normal equations (decay_samples = 5000): no sample
+ * is stored; each admitted one updates G <- beta G + theta theta', B <- beta B + theta xdot',
+ * beta = 1 - 1/5000, so a sample's weight falls to 1/e after 5000 more; db_size counts the
+ * admitted samples, capped at N_d.
  *
  * Use
  *   double_pendulum_sol_state s;  double_pendulum_sol_init(&s);
@@ -96,9 +95,6 @@ typedef struct {
   double_pendulum_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   double_pendulum_real t;                        /* controller time since init, s */
   double_pendulum_real prev_x[DOUBLE_PENDULUM_NX];          /* previous x - x_ref */
-  double_pendulum_real db_x[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
-  double_pendulum_real db_u[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NU];    /* the input held over each sample */
-  double_pendulum_real db_xdot[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
   double_pendulum_real G[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK];      /* normal equations Theta'Theta */
   double_pendulum_real B[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */

@@ -60,7 +60,10 @@ Choices the paper leaves open
   first second of *every* episode, a different multisine per episode
   (``explore_episodes``: without it episodes 2–10 had no excitation and an
   episode ended by a bad model repeated identically); first fit after 200
-  samples; N_d = 5000; λ = 0.05; a ridge of 3·10⁻⁴ on the unit-norm columns
+  samples; exponentially weighted normal equations with a memory of 5000
+  samples instead of a FIFO of N_d = 5000 rows (``decay_samples=5000``: no
+  sample is stored, so the generated C's state is 23 kB in float instead of
+  283 kB; 67/72 tuning seeds regulated, as with the FIFO); λ = 0.05; a ridge of 3·10⁻⁴ on the unit-norm columns
   (it bounds the fit in the regressor's weak directions, q̇ + θ̇₁ and θ₁ with θ₂,
   where plain least squares put large cancelling coefficients: 32/36 tuning
   seeds regulated against 26/36 without); the fitted model restricted for the
@@ -101,7 +104,7 @@ SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
                        early_model="odd", early_samples=10 ** 9, weight_sigma=1.2, weight_metric="Q",
-                       explore_episodes=True, ridge=3e-4)
+                       explore_episodes=True, ridge=3e-4, decay_samples=5000)
 
 
 def mass_matrix(y):
