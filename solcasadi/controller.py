@@ -556,7 +556,8 @@ class SOLController:
         xt = x - pr.x_ref
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
-        floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
+        with np.errstate(over="ignore"):            # |x| near the double's limit: an infinite floor
+            floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
         if s.law_filter:
             self._law_buf.append(xt)
             if len(self._law_buf) > s.law_filter:
