@@ -22,6 +22,7 @@ from .settings import SATURATIONS, SOLSettings
 
 __all__ = ["SOLSettings", "SOLController", "SATURATIONS", "model_class_columns", "episode_exploration"]
 
+
 @dataclass
 class ControllerStats:
     """Counters of what the controller had to do."""
@@ -33,6 +34,13 @@ class ControllerStats:
     p_resets: int = 0               # P updates that failed even then: P reset to P0
     nonfinite_u: int = 0            # control values replaced by 0 because not finite
     extra: dict = field(default_factory=dict)
+
+
+#: A derivative sample's rounding: (x_k − x_{k−1})/h carries up to about 2·eps·|x|/h per state
+#: (x and x − x_ref each rounded); twice that is the error below which a sample is not admitted.
+#: In double it is ~1e-15·|x|/h, far under admit_tol·admit_floor; in the generated C's float
+#: build (eps 1.2e-7) it keeps the rounding noise of a plant at rest out of the database.
+_ROUNDING_FLOOR = 4.0
 
 
 def _basis_parity(problem: SOLProblem):
@@ -143,7 +151,8 @@ class SOLController:
                                            s.admit_tol, s.admit_floor, s.ridge,
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            columns=model_class_columns(problem, s),
-                                           columns_until=s.model_class_until)
+                                           columns_until=s.model_class_until, decay_samples=s.decay_samples,
+                                           **self._record_layout(native))
         if problem.input_gain_vanishes():
             raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
                              f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "
@@ -176,6 +185,29 @@ class SOLController:
         self._t_total = 0.0
         self._warm_pending = False
         self.reset_episode()
+
+    def _record_layout(self, native: bool) -> dict:
+        """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
+        (n + m + n reals a sample instead of K + n); a smoothed derivative's Θ is a mean of
+        rows, not one Θ(x, u), so it keeps the rows."""
+        if self.settings.derivative == "smoothed" or self.settings.decay_samples:
+            return {}
+        self._theta_row = FastFunction(self.problem.theta, native)
+        return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
+
+    def _rebuild_row(self, record: np.ndarray) -> np.ndarray:
+        """Θ(x, u)·√w of a stored record (x, u): the bits the sample was admitted with."""
+        n = self.problem.n
+        theta = self._theta_row(record[:n], record[n:])[0].ravel().copy()
+        if self.settings.weight_sigma > 0:
+            theta = theta * float(np.sqrt(self._row_weight(record[:n])))
+        return theta
+
+    def _row_weight(self, xs: np.ndarray) -> float:
+        """Row weight exp(−‖x̃‖²/σ²) (or x̃ᵀQx̃/σ²) of a sample at the paired state xs."""
+        s = self.settings
+        d2 = xs @ self.problem.Q @ xs if s.weight_metric == "Q" else xs @ xs
+        return float(np.exp(-d2 / s.weight_sigma ** 2))
 
     # --- run-time API ---------------------------------------------------------
     @property
@@ -253,6 +285,8 @@ class SOLController:
         xt = x - pr.x_ref
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        with np.errstate(over="ignore"):            # |x| near the double's limit: an infinite floor
+            floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
         if s.law_filter:
             self._law_buf.append(xt)
             if len(self._law_buf) > s.law_filter:
@@ -267,15 +301,17 @@ class SOLController:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
-            if theta is not None:
-                w = 1.0
+            if theta is not None and self.stats.samples % s.sample_every == 0:
+                w, record = 1.0, None
+                xs = xt if s.derivative == "exact" else (    # the paired state (as sample_function)
+                    self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
                 if s.weight_sigma > 0:                       # row weight by closeness of the paired state
-                    xs = xt if s.derivative == "exact" else (
-                        self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
-                    d2 = xs @ pr.Q @ xs if s.weight_metric == "Q" else xs @ xs
-                    w = float(np.exp(-d2 / s.weight_sigma ** 2))
+                    w = self._row_weight(xs)
+                if self._smoother is None:
+                    record = np.r_[xs, self._u]              # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
+                                                             record=record)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:

@@ -188,12 +188,13 @@ class SOLProblem:
         return r
 
     def _warn_collinear(self):
-        for a, b, gap in collinear_bases(self.bases):
-            warnings.warn(f"bases: {a!r} and {b!r} are numerically collinear near x_ref "
-                          f"(1 - |cos| = {gap:.1e} over |x - x_ref| <= {COLLINEAR_RADIUS}); their "
-                          f"coefficients are poorly determined by data near the reference. Drop one, "
-                          f"or keep both if the plant needs them far from it",
-                          BasisWarning, stacklevel=3)
+        pairs = collinear_bases(self.bases)
+        if pairs:
+            named = ", ".join(f"{a!r} and {b!r} ({gap:.0e})" for a, b, gap in pairs)
+            warnings.warn(f"bases: numerically collinear near x_ref (1 - |cos| over |x - x_ref| <= "
+                          f"{COLLINEAR_RADIUS}): {named}; their coefficients are poorly determined by data "
+                          f"near the reference. Drop one of a pair, or keep both if the plant needs them "
+                          f"far from it", BasisWarning, stacklevel=3)
 
     def input_gain_vanishes(self) -> bool:
         """True when every basis is 0 at the reference (Φ(x_ref) = 0).

@@ -91,6 +91,8 @@ _RULES = {
     "weight_metric": _choice(WEIGHT_METRICS),
     "forget_tol": _number(lambda v: v >= 0, ">= 0"),
     "forget_after": _count(lambda v: v >= 1, ">= 1"),
+    "decay_samples": _count(lambda v: v >= 0, ">= 0"),
+    "sample_every": _count(lambda v: v >= 1, ">= 1"),
     # derivative
     "derivative": _choice(DERIVATIVES),
     "smooth_window": _count(lambda v: v >= 1, ">= 1"),
@@ -196,6 +198,19 @@ class SOLSettings:
     database is cleared and refills (see :class:`solcasadi.identify.OnlineIdentifier`)."""
     forget_after: int = 20
     """Consecutive large errors that trigger forgetting (with ``forget_tol`` > 0)."""
+    decay_samples: int = 0
+    """0 (the default): the database is a FIFO of ``capacity`` samples, each kept
+    as (x, u, ẋ) and its Θ row rebuilt when needed (the paper's database).  N > 0:
+    no samples are stored; the normal equations are exponentially weighted, each
+    admitted sample multiplying the earlier ones' weight by 1 − 1/N (see
+    :class:`solcasadi.identify.Database`): memory O(K²) instead of
+    O(``capacity``·(2n + m)), for a target with little RAM.  The double pendulum
+    uses 5000."""
+    sample_every: int = 1
+    """Offer only every ``sample_every``-th derivative sample (counted over the
+    controller's life) to the identifier (1, the default: all).  At a fast sampling
+    rate neighbouring samples carry nearly the same information, so a database of
+    ``capacity`` samples then spans ``sample_every`` times the history."""
 
     # --- derivative estimate -------------------------------------------------------------
     derivative: str = "midpoint"
@@ -331,7 +346,8 @@ GROUPS = {
     "timing and control loop": ("h", "control_every", "law_filter"),
     "identification (online SINDy)": ("threshold", "capacity", "min_samples", "admit_tol", "admit_floor",
                                       "admit_noise", "ridge", "model_class", "model_class_until",
-                                      "weight_sigma", "weight_metric", "forget_tol", "forget_after"),
+                                      "weight_sigma", "weight_metric", "forget_tol", "forget_after",
+                                      "decay_samples", "sample_every"),
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
@@ -357,7 +373,9 @@ Identification (online SINDy)
     the model class ``model_class`` in %(MODEL_CLASSES)s for
     ``model_class_until`` admitted samples (None: the whole run), the row
     weights ``weight_sigma`` with ``weight_metric`` in %(WEIGHT_METRICS)s, and
-    forgetting ``forget_tol``, ``forget_after``.
+    forgetting ``forget_tol``, ``forget_after``, the database's memory
+    ``decay_samples`` (0: a FIFO of samples; N: exponentially weighted normal
+    equations) and ``sample_every``.
 Derivative estimate
     ``derivative`` in %(DERIVATIVES)s, with ``smooth_window`` and
     ``smooth_order`` for ``'smoothed'``.

@@ -18,6 +18,7 @@ from solcasadi.codegen import FUNCTIONS, generate, render, render_system, state_
 from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.simulate import regulation, simulate
+from solcasadi.experiments.runner import run_learning
 from solcasadi.systems import get_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -396,8 +397,9 @@ def test_online_identification_matches_python(tmp_path):
     lib.shim_fits.restype = ctypes.c_long
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
+    theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
     ident = OnlineIdentifier(pr.n, pr.K, st.capacity, st.threshold, st.min_samples, st.admit_tol,
-                             st.admit_floor, st.ridge)
+                             st.admit_floor, st.ridge, row=theta_of, width=pr.n + pr.m)
     rng = np.random.default_rng(3)
     Xi_true = np.zeros((pr.n, pr.K))
     Xi_true[0, 2] = -1.0
@@ -410,10 +412,10 @@ def test_online_identification_matches_python(tmp_path):
         theta = np.asarray(pr.theta(x, u)).ravel()
         drift = 3.0 * np.sin(0.03 * k) * np.array([0.0, 1.0])        # a slowly changing model
         xdot = Xi_true @ theta + drift + 1e-3 * rng.normal(size=pr.n)
-        a_py, e_py = ident.observe(theta, xdot)
-        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p),
+        a_py, e_py = ident.observe(theta, xdot, record=np.r_[x, u])
+        a_c = lib.idt_sol_observe(state, x.ctypes.data_as(ctypes.c_void_p), u.ctypes.data_as(ctypes.c_void_p),
                                   xdot.ctypes.data_as(ctypes.c_void_p), ctypes.byref(err))
-        assert bool(a_c) == a_py and err.value == pytest.approx(e_py, rel=1e-9, abs=1e-12)
+        assert a_c in (0, 1) and bool(a_c) == a_py and err.value == pytest.approx(e_py, rel=1e-9, abs=1e-12)
         admitted_c.append(a_c)
         if k % 2 == 0:
             ident.fit()
@@ -436,14 +438,17 @@ def test_overflowing_samples_are_never_stored(tmp_path):
     lib.shim_rej.restype = ctypes.c_long
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
-    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10)
+    theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
+    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10, row=theta_of, width=pr.n + pr.m)
     err = ctypes.c_double()
-    good = np.ones(pr.K)
-    for theta, xdot in ((good, np.array([1e151, 0.0])), (np.r_[np.inf, good[1:]], np.zeros(2)),
-                        (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
-        a_py, e_py = ident.observe(theta, xdot)
-        a_c = lib.idt_sol_observe(state, theta.ctypes.data_as(ctypes.c_void_p), xdot.ctypes.data_as(ctypes.c_void_p),
-                                  ctypes.byref(err))
+    good, u = np.array([0.3, -0.2]), np.array([0.5])
+    for x, xdot in ((good, np.array([1e151, 0.0])), (np.array([np.inf, 0.0]), np.zeros(2)),
+                    (good, np.array([np.nan, 0.0])), (good, np.array([1.0, 2.0]))):
+        with np.errstate(invalid="ignore"):
+            theta = theta_of(np.r_[x, u])                  # Θ(inf) has inf and NaN entries
+        a_py, e_py = ident.observe(theta, xdot, record=np.r_[x, u])
+        a_c = lib.idt_sol_observe(state, x.ctypes.data_as(ctypes.c_void_p), u.ctypes.data_as(ctypes.c_void_p),
+                                  xdot.ctypes.data_as(ctypes.c_void_p), ctypes.byref(err))
         assert bool(a_c) == a_py and (err.value == e_py or err.value == pytest.approx(e_py))
     assert lib.shim_rej(state) == ident.rejected_samples == 3
     assert lib.shim_db_size(state) == ident.db.size == 1
@@ -802,9 +807,9 @@ def test_exact_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     import control
     from solcasadi import SOLSettings
     from solcasadi import bases as B
-    pr = SOLProblem(B.linear(1), 1, np.eye(1), 1.0)
+    pr = SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)     # Φ = {x, 1}, as above
     st = SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_method="exact")
-    Xi = np.array([[b, 1.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 1000.0]])
+    Xi = np.array([[b, 0.0, 1.0, 0.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 0.0, 1000.0, 0.0]])
     ctrl = SOLController(pr, st)
     ctrl.identifier.Xi = Xi.copy()
     ctrl.learning = False
@@ -813,9 +818,10 @@ def test_exact_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     lib.shim_learning(state, 0)
     counters, _ = _lockstep(lib, state, "sxf", pr, ctrl, [0.5], 50)
     assert counters[:3] == [0, 0, 0]
-    _, S, _ = control.lqr(np.array([[Xi[0, 0]]]), np.array([[Xi[0, 1] * 0.5]]), np.eye(1), np.eye(1))
-    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(1,))
+    _, S, _ = control.lqr(np.array([[Xi[0, 0]]]), np.array([[Xi[0, 2] * 0.5]]), np.eye(1), np.eye(1))
+    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(4,))
     assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)
+    assert not Pc[1:].any()
 
 
 @pytest.mark.parametrize("case", ["stiff_substeps"])
@@ -871,3 +877,56 @@ def test_exact_reset_frozen_model_matches_python(tmp_path):
     lib.shim_learning(state, 0)
     counters, _ = _lockstep(lib, state, "sxr", pr, ctrl, [1.0, -1.0], 20)
     assert counters[0] == counters[1] == 0 and counters[2] == 10
+
+
+# --- the example's seeded starts and episodes ----------------------------------------------------
+def test_example_seed_draws_python_x0(pendulum_dir):
+    """`--seed k` draws x0 as System.sample_x0(k) (numpy's SeedSequence + PCG64), bit for bit,
+    also for a seed of more than 32 bits."""
+    sy = get_system("pendulum")
+    for seed in (0, 7, 19, 123456, 5_000_000_000):
+        r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--seed", str(seed), "--duration", "0.005"],
+                           check=True, capture_output=True, text=True)
+        row = np.genfromtxt(io.StringIO(r.stdout), delimiter=",", names=True)
+        x0 = np.array([row["x1"][0], row["x2"][0]])
+        np.testing.assert_array_equal(x0, sy.sample_x0(seed))
+    r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--bogus"], capture_output=True, text=True)
+    assert r.returncode == 2 and "usage" in r.stderr
+
+
+def test_example_episodes_and_regulation_match_run_learning(tmp_path):
+    """`--seed k --episodes E` is runner.run_learning's trial for seed k (sources generated with seed k):
+    the same regulated outcome, episodes used, counters and cost.  3 s episodes: the first is not
+    regulated, so a later one (database and model kept, P reset) decides."""
+    sy = get_system("pendulum")
+    seed = 1
+    generate_files(render_system("pendulum", seed=seed), tmp_path)
+    _make(tmp_path, "pendulum_example", opt="-O2")
+    res, ctrl, _ = run_learning(sy, None, seed, episodes=4, duration=3.0)
+    r = subprocess.run([str(tmp_path / "pendulum_example"), "-q", "--seed", str(seed), "--episodes", "4",
+                        "--duration", "3"], check=True, capture_output=True, text=True)
+    s = _summary(r.stderr)
+    assert res["episodes_used"] == 2 and res["regulated"]
+    assert (int(s["regulated"]), int(s["episodes"]), s["stop"]) == (int(res["regulated"]), res["episodes_used"],
+                                                                   res["stop"])
+    if res["regulated"]:
+        assert float(s["time_to_regulate"]) == pytest.approx(res["time_to_regulate"], abs=1e-9)
+    assert float(s["J"]) == pytest.approx(res["cost"], rel=1e-6)
+    c = res["controller"]
+    assert (int(s["fits"]), int(s["admitted"]), int(s["control_updates"])) == \
+        (c["fits"], c["samples_admitted"], c["control_updates"])
+
+
+@pytest.mark.parametrize("changes", [{"decay_samples": 150, "admit_tol": 0.0, "weight_sigma": 1.0},
+                                     {"sample_every": 3}])
+def test_database_options_closed_loop_matches_python(tmp_path, changes):
+    """The memory options in C as in Python: exponentially weighted normal equations (no rows kept)
+    and offering every k-th sample; the same closed loop, fits and admissions."""
+    sy = get_system("pendulum")
+    pr, st = sy.problem(), sy.settings.with_(**changes)
+    generate(pr, str(tmp_path), st, prefix="pm", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    if "decay_samples" in changes:
+        assert "db_x[" not in (tmp_path / "pm_sol.h").read_text()          # no sample is stored
+    _make(tmp_path, "pm_example")
+    tr, ctrl, _ = _compare_closed_loop(tmp_path / "pm_example", sy, pr, st, sy.paper_x0[0])
+    assert ctrl.identifier.db.total_added > (300 if "decay_samples" in changes else 0)

@@ -49,7 +49,11 @@ Loop settings (:data:`SETTINGS`), each with the measurement behind it, on the
 tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19):
 
 * h = 1 ms, control, P and model updates every 10 samples (100 Hz); midpoint
-  differences; first fit after 200 samples; N_d = 5000; λ = 0.05.
+  differences; first fit after 200 samples; λ = 0.05.
+* Exponentially weighted normal equations with a memory of 5000 samples instead
+  of a FIFO of N_d = 5000 samples (``decay_samples=5000``): nothing is stored, so
+  the generated C's state is 23 kB in float instead of 283 kB; 67/72 tuning seeds
+  regulated, as with the FIFO.
 * Exploration: a multisine of peak 20 for the first second of *every* episode,
   a different one per episode (``explore_episodes``): without it episodes 2–10
   had no excitation and a failed episode could repeat identically (seeds
@@ -99,7 +103,7 @@ SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0,
                        model_class="odd", weight_sigma=1.2, weight_metric="Q",
-                       explore_episodes=True, ridge=3e-4)
+                       explore_episodes=True, ridge=3e-4, decay_samples=5000)
 
 
 def mass_matrix(y):
