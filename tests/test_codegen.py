@@ -111,8 +111,10 @@ def _measured_size(files, real):
     """state_size, checked against the arrays the struct must hold at least (database, normal equations, P, Xi)."""
     pr, st = get_system("pendulum").problem(), get_system("pendulum").settings
     size = state_size(files, real, cc="gcc")
-    n, p, K, Nd = pr.n, pr.p, pr.K, st.capacity
-    arrays = Nd * (K + n) + K * K + K * n + p * p + n * K
+    n, m, p, K, Nd = pr.n, pr.m, pr.p, pr.K, st.capacity
+    # the database keeps (x - x_ref, u, xdot) per sample (Theta rows are rebuilt), beside the
+    # normal equations
+    arrays = Nd * (n + m + n) + K * K + K * n + p * p + n * K
     assert size >= arrays * (8 if real == "double" else 4)
     return size
 
@@ -821,7 +823,7 @@ def test_exact_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     _, S, _ = control.lqr(np.array([[Xi[0, 0]]]), np.array([[Xi[0, 2] * 0.5]]), np.eye(1), np.eye(1))
     Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(4,))
     assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)
-    assert not Pc[1:].any()
+    assert np.abs(Pc[1:]).max() <= 1e-15 * Pc[0]      # the exact flow's solves leave rounding there
 
 
 @pytest.mark.parametrize("case", ["stiff_substeps"])
