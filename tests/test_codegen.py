@@ -42,7 +42,8 @@ def _shared_lib(d, prefix, extra_c=""):
                     f"double* shim_xi({prefix}_sol_state* s) {{ return s->Xi; }}\n"
                     f"long shim_fits({prefix}_sol_state* s) {{ return s->fits; }}\n"
                     f"int shim_db_size({prefix}_sol_state* s) {{ return s->db_size; }}\n" + extra_c)
-    srcs = [str(d / f) for f in sorted(os.listdir(d)) if f.endswith(".c") and f not in ("main.c", "bench.c")]
+    srcs = [str(d / f) for f in sorted(os.listdir(d)) if f.endswith(".c") and f not in ("main.c", "bench.c")
+            and not f.startswith("cortex_m_")]
     lib = d / "lib.so"
     subprocess.run(["gcc", *STRICT, "-O1", "-fPIC", "-shared", *srcs, "-o", str(lib), "-lm"],
                    check=True, capture_output=True, text=True)
@@ -536,7 +537,7 @@ def test_generated_folders_up_to_date():
             continue
         assert os.path.isdir(d), f"generated/{name} is missing; run `solcasadi codegen {name} --out generated/{name}`"
         files = render_system(name)
-        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
+        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h", ".ld")) or f == "Makefile"}
         assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
         for fname, text in files.items():
             with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:

@@ -20,6 +20,10 @@ __all__ = ["render", "render_system", "generate", "generate_system"]
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 #: The CasADi functions whose work the driver's arrays must hold.
+#: Shipped with an example: start-up code, linker script, timing wrapper and state-size probe of
+#: the Makefile's Cortex-M targets (``make qemu-m4``, ``qemu-m7``, ``qemu-m4-time``, ``arm-size``).
+CORTEX_M_FILES = ("cortex_m_startup.c", "cortex_m.ld", "cortex_m_time.c", "cortex_m_size.c")
+
 _DRIVER_CALLS = ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update", "p_terms")
 
 
@@ -46,7 +50,8 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         C name prefix: functions are ``prefix_phi``, ..., the driver ``prefix_sol_step``.
     plant : solcasadi.simulate.Plant, optional
         With a plant, also the plant's RK4 step in C, an example ``main.c`` that runs
-        the closed loop and prints CSV, a ``bench.c`` and their Makefile targets.
+        the closed loop and prints CSV, a ``bench.c`` and their Makefile targets, and
+        the files of the Cortex-M targets (:data:`CORTEX_M_FILES`; see docs/embedded.md).
     x0 : array_like, optional
         Default initial state of the example (default zeros).
     duration : float
@@ -114,6 +119,10 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         vals = plant_context(vals, pstep, pxdot, x0, duration, domain)
         files["main.c"] = fill("main.c.in", vals)
         files["bench.c"] = fill("bench.c.in", vals)
+        # the Cortex-M targets of the Makefile (make qemu-m4, qemu-m7, ...): start-up, memory map,
+        # the timing wrapper and a static state for its size
+        for f in CORTEX_M_FILES:
+            files[f] = fill(f + ".in", vals)
     files["Makefile"] = fill("Makefile.in", vals)
     return dict(sorted(files.items()))
 

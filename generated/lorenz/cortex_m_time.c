@@ -1,0 +1,124 @@
+/* cortex_m_time.c: time and stack of each lorenz_sol_step call of the example, on a Cortex-M.
+ *
+ * Linked with -Wl,--wrap=lorenz_sol_step,--wrap=lorenz_sol_step_xdot, main.c's calls land in
+ * the wrappers below.  Each call is timed with SysTick (a core peripheral of every Cortex-M),
+ * and its stack use is measured: the STACK_PROBE bytes below the caller's stack pointer are
+ * filled with a pattern before the call and searched for the lowest overwritten word after it.
+ * At exit one line on stderr gives the median and the worst ticks per call (over all calls:
+ * identification refits and control updates included), the worst call's sample, and the stack.
+ *
+ * Under QEMU with -icount shift=0 the virtual clock advances 1 ns per instruction and the
+ * mps2 boards' SysTick runs at 25 MHz: one tick is 40 instructions (TICK_UNITS 40), so the
+ * numbers count instructions, not cycles, to within 40.  On a board whose SysTick runs at the
+ * core clock, build with -DTICK_UNITS=1 -DTICK_NAME=cycles -DCLOCK_HZ=<core clock> to count cycles.
+ */
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "lorenz_sol.h"
+
+#ifndef TICK_UNITS
+#define TICK_UNITS 40           /* instructions per SysTick tick: 40 ns of 25 MHz, 1 ns per instruction */
+#endif
+#ifndef TICK_NAME
+#define TICK_NAME "instructions"
+#endif
+#ifndef CLOCK_HZ
+#define CLOCK_HZ 168e6          /* the conversion to time: one instruction (or cycle) per clock */
+#endif
+#ifndef TIME_MAX_STEPS
+#define TIME_MAX_STEPS 65536    /* calls kept for the median; the worst case covers all calls */
+#endif
+#ifndef STACK_PROBE
+#define STACK_PROBE 65536       /* bytes painted below the caller's stack pointer */
+#endif
+#define PATTERN 0xA5C3E187u
+
+#define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
+#define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
+#define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
+
+static const double H_S = 0.005, CONTROL_EVERY = 2;
+
+int __real_lorenz_sol_step(lorenz_sol_state* s, const lorenz_real* x, lorenz_real* u);
+int __real_lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* xdot, lorenz_real* u);
+int __wrap_lorenz_sol_step(lorenz_sol_state* s, const lorenz_real* x, lorenz_real* u);
+int __wrap_lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* xdot, lorenz_real* u);
+void SysTick_Handler(void);
+
+static volatile uint32_t wraps;      /* SysTick periods of 2^24 ticks */
+static uint32_t ticks[TIME_MAX_STEPS];
+static long calls, worst_call, fit_calls;
+static uint32_t worst, worst_nofit;
+static int worst_fit;
+static uint32_t stack_used, stack_full;
+
+void SysTick_Handler(void) { wraps = wraps + 1; }
+
+static uint64_t now(void) {
+  uint32_t w, v;
+  do { w = wraps; v = SYST_CVR; } while (w != wraps);
+  return ((uint64_t)w << 24) + (0xFFFFFFu - v);
+}
+
+static int cmp_u32(const void* a, const void* b) {
+  uint32_t x = *(const uint32_t*)a, y = *(const uint32_t*)b;
+  return (x > y) - (x < y);
+}
+
+static void report(void) {
+  long n = calls < TIME_MAX_STEPS ? calls : TIME_MAX_STEPS;
+  double med, per_us = TICK_UNITS / (CLOCK_HZ * 1e-6);
+  if (n == 0) return;
+  qsort(ticks, (size_t)n, sizeof(ticks[0]), cmp_u32);
+  med = n % 2 ? (double)ticks[n / 2] : 0.5 * ((double)ticks[n / 2 - 1] + (double)ticks[n / 2]);
+  fprintf(stderr, "sol_step %s: median=%.0f worst=%.0f worst_without_fit=%.0f (calls=%ld fits=%ld, worst at sample %ld%s)"
+          " | at %.0f MHz: median %.1f us, worst %.1f us; sample period %.3g ms, control period %.3g ms"
+          " | stack %lu bytes%s\n",
+          TICK_NAME, med * TICK_UNITS, (double)worst * TICK_UNITS, (double)worst_nofit * TICK_UNITS, calls, fit_calls,
+          worst_call, worst_fit ? " with a fit" : "", CLOCK_HZ * 1e-6, med * per_us, worst * per_us,
+          H_S * 1e3, H_S * CONTROL_EVERY * 1e3, (unsigned long)stack_used, stack_full ? " (probe full: more)" : "");
+}
+
+/* Paint the probe, run the call, time it, find the stack's low-water mark. */
+#define MEASURED(call)                                                                   \
+  do {                                                                                   \
+    uint32_t sp, *lo, *p;                                                                \
+    uint64_t t0, t1;                                                                     \
+    long fits0 = s->fits;                                                                \
+    if (calls == 0) {                                                                    \
+      SYST_RVR = 0xFFFFFFu; SYST_CVR = 0; SYST_CSR = 7; /* core clock, interrupt, on */ \
+      atexit(report);                                                                    \
+    }                                                                                    \
+    __asm__ volatile ("mov %0, sp" : "=r"(sp));                                        \
+    lo = (uint32_t*)(uintptr_t)(sp - STACK_PROBE);                                       \
+    for (p = lo; p < (uint32_t*)(uintptr_t)sp; ++p) *(volatile uint32_t*)p = PATTERN;   \
+    t0 = now();                                                                          \
+    rc = call;                                                                           \
+    t1 = now();                                                                          \
+    for (p = lo; p < (uint32_t*)(uintptr_t)sp && *(volatile uint32_t*)p == PATTERN; ++p) {} \
+    if ((uint32_t)((uintptr_t)sp - (uintptr_t)p) > stack_used) stack_used = (uint32_t)((uintptr_t)sp - (uintptr_t)p); \
+    if (p == lo) stack_full = 1;                                                         \
+    record((uint32_t)(t1 - t0), s->fits != fits0);                                       \
+  } while (0)
+
+static void record(uint32_t t, int fit) {
+  if (calls < TIME_MAX_STEPS) ticks[calls] = t;
+  if (t > worst) { worst = t; worst_call = calls; worst_fit = fit; }
+  if (!fit && t > worst_nofit) worst_nofit = t;
+  fit_calls += fit;
+  ++calls;
+}
+
+int __wrap_lorenz_sol_step(lorenz_sol_state* s, const lorenz_real* x, lorenz_real* u) {
+  int rc;
+  MEASURED(__real_lorenz_sol_step(s, x, u));
+  return rc;
+}
+
+int __wrap_lorenz_sol_step_xdot(lorenz_sol_state* s, const lorenz_real* x, const lorenz_real* xdot, lorenz_real* u) {
+  int rc;
+  MEASURED(__real_lorenz_sol_step_xdot(s, x, xdot, u));
+  return rc;
+}
