@@ -21,6 +21,10 @@ from solcasadi.systems import get_system
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOOLS = ("gcc", "make", "arm-none-eabi-gcc", "arm-none-eabi-nm", "qemu-system-arm")
 MISSING = [t for t in TOOLS if shutil.which(t) is None]
+if "arm-none-eabi-gcc" not in MISSING and not os.path.isfile(subprocess.run(
+        ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard",
+         "-print-file-name=librdimon.a"], capture_output=True, text=True).stdout.strip()):
+    MISSING.append("newlib's librdimon.a")
 
 pytestmark = pytest.mark.skipif(
     bool(MISSING), reason=f"{', '.join(MISSING)} not found: the Cortex-M targets need the Debian packages "
