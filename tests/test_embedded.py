@@ -35,7 +35,7 @@ HOST_CFLAGS = "CFLAGS=-std=c99 -O1 -ffp-contract=off -Wall -Wextra -Werror -peda
 #: The target builds at -O1 as well: quicker to compile, the same IEEE arithmetic as -O3.
 ARM_CFLAGS = "ARM_CFLAGS=-std=c99 -O1 -ffp-contract=off -Wall -Wextra -Werror -pedantic"
 #: Run lengths (s) that keep QEMU quick and still cover fits, stiff P updates and, for the
-#: double pendulum, the first episode restart; None is the example's full run.
+#: double pendulum, the P warm start at the first fit; None is the example's full run.
 DURATION = {"pendulum": None, "lorenz": None, "cartpole": 3.0, "double_pendulum": 2.5}
 COUNTERS = ("samples", "fits", "db", "admitted", "rejected_samples", "control_updates", "stiff_updates",
             "stiff_retries", "p_resets", "nonfinite_u", "warm_starts")

@@ -49,7 +49,7 @@ static int semihost(int op, void* arg) {
 #define SYS_EXIT 0x18
 #define MAX_ARGS 32
 
-static char cmdline[256];
+static char cmdline[1024];
 static char* argv_buf[MAX_ARGS + 1];
 
 /* argv from the semihosting command line: QEMU passes "-kernel file" and "-append args"
@@ -60,7 +60,10 @@ static int read_args(void) {
   char* c = cmdline;
   blk.buf = cmdline;
   blk.len = (int)sizeof(cmdline) - 1;
-  if (semihost(SYS_GET_CMDLINE, &blk) != 0) blk.len = 0;
+  if (semihost(SYS_GET_CMDLINE, &blk) != 0) {   /* longer than the buffer: say so, not run without it */
+    semihost(SYS_WRITE0, "the semihosting command line is longer than 1023 bytes\n");
+    exit(2);
+  }
   cmdline[blk.len] = 0;
   while (*c && argc < MAX_ARGS) {
     while (*c == ' ') *c++ = 0;
@@ -68,7 +71,7 @@ static int read_args(void) {
     argv_buf[argc++] = c;
     while (*c && *c != ' ') ++c;
   }
-  if (argc == 0) argv_buf[argc++] = cmdline;   /* argv[0] = "" */
+  if (argc == 0) argv_buf[argc++] = cmdline;   /* no command line: argv[0] = "" */
   argv_buf[argc] = 0;
   return argc;
 }
