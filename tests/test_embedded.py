@@ -127,10 +127,11 @@ def test_time_target_and_stack_bound(tmp_path):
     shutil.copytree(os.path.join(ROOT, "generated", "pendulum"), d)
     r = _make(d, ARM_CFLAGS, "QEMU_ARGS=-q 2.0", "qemu-m4-time")
     assert _summary(r.stderr)["samples"] == "400"
-    m = re.search(r"sol_step instructions: median=(\d+) worst=(\d+) .*calls=(\d+).* stack (\d+) bytes", r.stderr)
+    m = re.search(r"sol_step instructions: median=(\d+) p99=(\d+) worst=(\d+) .*calls=(\d+).* stack (\d+) bytes",
+                  r.stderr)
     assert m, r.stderr
-    median, worst, calls, stack = (int(v) for v in m.groups())
-    assert calls == 400 and 0 < median <= worst
+    median, p99, worst, calls, stack = (int(v) for v in m.groups())
+    assert calls == 400 and 0 < median <= p99 <= worst
     dis = subprocess.run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", str(d / "pendulum_m4_time.elf")],
                          capture_output=True, text=True, check=True).stdout
     bound = worst_stack_elf(dis, "pendulum_sol_step")

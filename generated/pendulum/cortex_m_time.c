@@ -4,8 +4,9 @@
  * the wrappers below.  Each call is timed with SysTick (a core peripheral of every Cortex-M),
  * and its stack use is measured: the STACK_PROBE bytes below the caller's stack pointer are
  * filled with a pattern before the call and searched for the lowest overwritten word after it.
- * At exit one line on stderr gives the median and the worst ticks per call (over all calls:
- * identification refits and control updates included), the worst call's sample, and the stack.
+ * At exit one line on stderr gives the median, the 99th percentile and the worst per call (over
+ * all calls: identification refits and control updates included), the worst call's sample, how
+ * many calls take longer than the sample period h at CLOCK_HZ, and the deepest stack.
  *
  * Under QEMU with -icount shift=0 the virtual clock advances 1 ns per instruction and the
  * mps2 boards' SysTick runs at 25 MHz: one tick is 40 instructions (TICK_UNITS 40), so the
@@ -49,7 +50,7 @@ void SysTick_Handler(void);
 
 static volatile uint32_t wraps;      /* SysTick periods of 2^24 ticks */
 static uint32_t ticks[TIME_MAX_STEPS];
-static long calls, worst_call, fit_calls;
+static long calls, worst_call, fit_calls, over_h;   /* over_h: calls longer than h at CLOCK_HZ */
 static uint32_t worst, worst_nofit;
 static int worst_fit;
 static uint32_t stack_used, stack_full;
@@ -69,16 +70,18 @@ static int cmp_u32(const void* a, const void* b) {
 
 static void report(void) {
   long n = calls < TIME_MAX_STEPS ? calls : TIME_MAX_STEPS;
-  double med, per_us = TICK_UNITS / (CLOCK_HZ * 1e-6);
+  double med, p99, per_us = TICK_UNITS / (CLOCK_HZ * 1e-6);
   if (n == 0) return;
   qsort(ticks, (size_t)n, sizeof(ticks[0]), cmp_u32);
   med = n % 2 ? (double)ticks[n / 2] : 0.5 * ((double)ticks[n / 2 - 1] + (double)ticks[n / 2]);
-  fprintf(stderr, "sol_step %s: median=%.0f worst=%.0f worst_without_fit=%.0f (calls=%ld fits=%ld, worst at sample %ld%s)"
-          " | at %.0f MHz: median %.1f us, worst %.1f us; sample period %.3g ms, control period %.3g ms"
-          " | stack %lu bytes%s\n",
-          TICK_NAME, med * TICK_UNITS, (double)worst * TICK_UNITS, (double)worst_nofit * TICK_UNITS, calls, fit_calls,
-          worst_call, worst_fit ? " with a fit" : "", CLOCK_HZ * 1e-6, med * per_us, worst * per_us,
-          H_S * 1e3, H_S * CONTROL_EVERY * 1e3, (unsigned long)stack_used, stack_full ? " (probe full: more)" : "");
+  p99 = (double)ticks[(n * 99 - 1) / 100];      /* the smallest value >= 99 % of the calls */
+  fprintf(stderr, "sol_step %s: median=%.0f p99=%.0f worst=%.0f worst_without_fit=%.0f"
+          " (calls=%ld fits=%ld, worst at sample %ld%s)"
+          " | at %.0f MHz: median %.1f us, worst %.1f us; sample period %.3g ms (%ld calls longer),"
+          " control period %.3g ms | stack %lu bytes%s\n",
+          TICK_NAME, med * TICK_UNITS, p99 * TICK_UNITS, (double)worst * TICK_UNITS, (double)worst_nofit * TICK_UNITS,
+          calls, fit_calls, worst_call, worst_fit ? " with a fit" : "", CLOCK_HZ * 1e-6, med * per_us, worst * per_us,
+          H_S * 1e3, over_h, H_S * CONTROL_EVERY * 1e3, (unsigned long)stack_used, stack_full ? " (probe full: more)" : "");
 }
 
 /* Paint the probe, run the call, time it, find the stack's low-water mark. */
@@ -108,6 +111,7 @@ static void record(uint32_t t, int fit) {
   if (t > worst) { worst = t; worst_call = calls; worst_fit = fit; }
   if (!fit && t > worst_nofit) worst_nofit = t;
   fit_calls += fit;
+  over_h += (double)t * TICK_UNITS > H_S * CLOCK_HZ;
   ++calls;
 }
 
