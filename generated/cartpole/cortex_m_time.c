@@ -1,17 +1,19 @@
 /* cortex_m_time.c: time and stack of each cartpole_sol_step call of the example, on a Cortex-M.
  *
  * Linked with -Wl,--wrap=cartpole_sol_step,--wrap=cartpole_sol_step_xdot, main.c's calls land in
- * the wrappers below.  Each call is timed with SysTick (a core peripheral of every Cortex-M),
- * and its stack use is measured: the STACK_PROBE bytes below the caller's stack pointer are
- * filled with a pattern before the call and searched for the lowest overwritten word after it.
- * At exit one line on stderr gives the median, the 99th percentile and the worst per call (over
- * all calls: identification refits and control updates included), the worst call's sample, how
- * many calls take longer than the sample period h at CLOCK_HZ, and the deepest stack.
+ * the wrappers below.  Each call is timed with a free-running 32-bit counter, and its stack
+ * use is measured: the STACK_PROBE bytes below the caller's stack pointer are filled with a
+ * pattern before the call and searched for the lowest overwritten word after it.  No interrupt
+ * runs meanwhile, so the stack is the call's own.  At exit one line on stderr gives the median,
+ * the 99th percentile and the worst per call (over all calls: identification refits and
+ * control updates included), the worst call's sample, how many calls take longer than the
+ * sample period h at CLOCK_HZ, and the deepest stack.
  *
- * Under QEMU with -icount shift=0 the virtual clock advances 1 ns per instruction and the
- * mps2 boards' SysTick runs at 25 MHz: one tick is 40 instructions (TICK_UNITS 40), so the
- * numbers count instructions, not cycles, to within 40.  On a board whose SysTick runs at the
- * core clock, build with -DTICK_UNITS=1 -DTICK_NAME=cycles -DCLOCK_HZ=<core clock> to count cycles.
+ * The counter: under QEMU, the CMSDK APB timer 0 of the mps2 boards (0x40000000), at their
+ * 25 MHz peripheral clock.  With -icount shift=0 the virtual clock advances 1 ns per
+ * instruction, so one tick is 40 instructions (TICK_UNITS 40): the numbers count
+ * instructions, not cycles, to within 40.  On a board, build with -DUSE_DWT: the DWT cycle
+ * counter (which QEMU does not model) counts cycles; set CLOCK_HZ to the core clock.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -19,10 +21,21 @@
 
 #include "cartpole_sol.h"
 
-#ifndef TICK_UNITS
-#define TICK_UNITS 40           /* instructions per SysTick tick: 40 ns of 25 MHz, 1 ns per instruction */
-#endif
-#ifndef TICK_NAME
+#ifdef USE_DWT
+#define DEMCR (*(volatile uint32_t*)0xE000EDFCu)
+#define DWT_CTRL (*(volatile uint32_t*)0xE0001000u)
+#define DWT_CYCCNT (*(volatile uint32_t*)0xE0001004u)
+static void timer_start(void) { DEMCR |= 1u << 24; DWT_CYCCNT = 0; DWT_CTRL |= 1u; }
+static uint32_t now(void) { return DWT_CYCCNT; }
+#define TICK_UNITS 1
+#define TICK_NAME "cycles"
+#else
+#define T0_CTRL (*(volatile uint32_t*)0x40000000u)
+#define T0_VALUE (*(volatile uint32_t*)0x40000004u)
+#define T0_RELOAD (*(volatile uint32_t*)0x40000008u)
+static void timer_start(void) { T0_RELOAD = 0xFFFFFFFFu; T0_VALUE = 0xFFFFFFFFu; T0_CTRL = 1u; }
+static uint32_t now(void) { return 0xFFFFFFFFu - T0_VALUE; }  /* counts down: elapsed ticks */
+#define TICK_UNITS 40           /* instructions per tick: 40 ns of 25 MHz at 1 ns per instruction */
 #define TICK_NAME "instructions"
 #endif
 #ifndef CLOCK_HZ
@@ -36,32 +49,18 @@
 #endif
 #define PATTERN 0xA5C3E187u
 
-#define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
-#define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
-#define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
-
 static const double H_S = 0.005, CONTROL_EVERY = 2;
 
 int __real_cartpole_sol_step(cartpole_sol_state* s, const cartpole_real* x, cartpole_real* u);
 int __real_cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* xdot, cartpole_real* u);
 int __wrap_cartpole_sol_step(cartpole_sol_state* s, const cartpole_real* x, cartpole_real* u);
 int __wrap_cartpole_sol_step_xdot(cartpole_sol_state* s, const cartpole_real* x, const cartpole_real* xdot, cartpole_real* u);
-void SysTick_Handler(void);
 
-static volatile uint32_t wraps;      /* SysTick periods of 2^24 ticks */
 static uint32_t ticks[TIME_MAX_STEPS];
 static long calls, worst_call, fit_calls, over_h;   /* over_h: calls longer than h at CLOCK_HZ */
 static uint32_t worst, worst_nofit;
 static int worst_fit;
 static uint32_t stack_used, stack_full;
-
-void SysTick_Handler(void) { wraps = wraps + 1; }
-
-static uint64_t now(void) {
-  uint32_t w, v;
-  do { w = wraps; v = SYST_CVR; } while (w != wraps);
-  return ((uint64_t)w << 24) + (0xFFFFFFu - v);
-}
 
 static int cmp_u32(const void* a, const void* b) {
   uint32_t x = *(const uint32_t*)a, y = *(const uint32_t*)b;
@@ -88,10 +87,10 @@ static void report(void) {
 #define MEASURED(call)                                                                   \
   do {                                                                                   \
     uint32_t sp, *lo, *p;                                                                \
-    uint64_t t0, t1;                                                                     \
+    uint32_t t0, t1;                                                                     \
     long fits0 = s->fits;                                                                \
     if (calls == 0) {                                                                    \
-      SYST_RVR = 0xFFFFFFu; SYST_CVR = 0; SYST_CSR = 7; /* core clock, interrupt, on */ \
+      timer_start();                                                                     \
       atexit(report);                                                                    \
     }                                                                                    \
     __asm__ volatile ("mov %0, sp" : "=r"(sp));                                        \
@@ -103,7 +102,7 @@ static void report(void) {
     for (p = lo; p < (uint32_t*)(uintptr_t)sp && *(volatile uint32_t*)p == PATTERN; ++p) {} \
     if ((uint32_t)((uintptr_t)sp - (uintptr_t)p) > stack_used) stack_used = (uint32_t)((uintptr_t)sp - (uintptr_t)p); \
     if (p == lo) stack_full = 1;                                                         \
-    record((uint32_t)(t1 - t0), s->fits != fits0);                                       \
+    record(t1 - t0, s->fits != fits0);  /* modulo 2^32: right for calls under 2^32 ticks */ \
   } while (0)
 
 static void record(uint32_t t, int fit) {

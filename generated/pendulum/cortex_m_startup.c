@@ -20,7 +20,7 @@ int main(int argc, char** argv);
 
 void Reset_Handler(void);
 void Fault_Handler(void);
-void SysTick_Handler(void) __attribute__((weak, alias("Fault_Handler")));  /* cortex_m_time.c has one */
+void SysTick_Handler(void) __attribute__((weak, alias("Fault_Handler")));  /* yours: the sample timer */
 void _init(void);
 void _fini(void);
 
