@@ -156,6 +156,19 @@ class SOLSettings:
         episodes', the floor's and the one after a forgetting) draws its
         frequencies; need 0 < ``explore_fmin`` <= ``explore_fmax`` (defaults
         0.2 and 5, the band of :class:`solcasadi.exploration.Multisine`).
+    decay_samples : int
+        0 (the default): the database is a FIFO of ``capacity`` samples (the
+        paper's).  N > 0: no samples are stored; the normal equations are
+        exponentially weighted, each admitted sample multiplying the earlier
+        ones' weight by 1 − 1/N (see :class:`solcasadi.identify.Database`):
+        memory O(K²) instead of O(``capacity``·(2n + m)), for a target with
+        little RAM.
+    sample_every : int
+        Offer only every ``sample_every``-th derivative sample (counted over the
+        controller's life) to the identifier (1, the default: all).  At a fast
+        sampling rate neighbouring samples carry nearly the same information, so
+        a database of ``capacity`` samples then spans ``sample_every`` times the
+        history in the same memory.
     """
 
     h: float = 0.005
@@ -194,6 +207,8 @@ class SOLSettings:
     explore_amplitude_later: float | None = None
     explore_fmin: float = 0.2
     explore_fmax: float = 5.0
+    sample_every: int = 1
+    decay_samples: int = 0
 
     def __post_init__(self):
         checks = {
@@ -202,6 +217,8 @@ class SOLSettings:
             "threshold": self.threshold >= 0,
             "capacity": isinstance(self.capacity, int) and self.capacity >= 1,
             "min_samples": isinstance(self.min_samples, int) and 1 <= self.min_samples <= self.capacity,
+            "sample_every": isinstance(self.sample_every, int) and self.sample_every >= 1,
+            "decay_samples": isinstance(self.decay_samples, int) and self.decay_samples >= 0,
             "derivative": self.derivative in DERIVATIVES,
             "admit_tol": self.admit_tol >= 0,
             "admit_noise": self.admit_noise >= 0 and (self.admit_noise == 0 or self.derivative != "exact"),
@@ -278,6 +295,11 @@ class ControllerStats:
 
 _RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 _MAX_SUBSTEPS = 4096
+#: A derivative sample's rounding: (x_k − x_{k−1})/h carries up to about 2·eps·|x|/h per state
+#: (x and x − x_ref each rounded); twice that is the error below which a sample is not admitted.
+#: In double it is ~1e-15·|x|/h, far under admit_tol·admit_floor; in the generated C's float
+#: build (eps 1.2e-7) it keeps the rounding noise of a plant at rest out of the database.
+_ROUNDING_FLOOR = 4.0
 _UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
 
 
@@ -397,7 +419,8 @@ class SOLController:
                                            s.admit_tol, s.admit_floor, s.ridge,
                                            forget_tol=s.forget_tol, forget_after=s.forget_after,
                                            early_columns=self._early_columns(), early_samples=s.early_samples,
-                                           prior_weight=s.prior_weight)
+                                           prior_weight=s.prior_weight, decay_samples=s.decay_samples,
+                                           **self._record_layout(native))
         self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
         if s.law_filter:
             from scipy.signal import savgol_coeffs
@@ -429,6 +452,29 @@ class SOLController:
         self._t_total = 0.0
         self._warm_pending = False
         self.reset_episode()
+
+    def _record_layout(self, native: bool) -> dict:
+        """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
+        (n + m + n reals a sample instead of K + n); a smoothed derivative's Θ is a mean of
+        rows, not one Θ(x, u), so it keeps the rows."""
+        if self.settings.derivative == "smoothed" or self.settings.decay_samples:
+            return {}
+        self._theta_row = FastFunction(self.problem.theta, native)
+        return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
+
+    def _rebuild_row(self, record: np.ndarray) -> np.ndarray:
+        """Θ(x, u)·√w of a stored record (x, u): the bits the sample was admitted with."""
+        n = self.problem.n
+        theta = self._theta_row(record[:n], record[n:])[0].ravel().copy()
+        if self.settings.weight_sigma > 0:
+            theta = theta * float(np.sqrt(self._row_weight(record[:n])))
+        return theta
+
+    def _row_weight(self, xs: np.ndarray) -> float:
+        """Row weight exp(−‖x̃‖²/σ²) (or x̃ᵀQx̃/σ²) of a sample at the paired state xs."""
+        s = self.settings
+        d2 = xs @ self.problem.Q @ xs if s.weight_metric == "Q" else xs @ xs
+        return float(np.exp(-d2 / s.weight_sigma ** 2))
 
     def _early_columns(self):
         """The regressor mask of ``early_model`` (None: all columns)."""
@@ -510,6 +556,7 @@ class SOLController:
         xt = x - pr.x_ref
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
         if s.law_filter:
             self._law_buf.append(xt)
             if len(self._law_buf) > s.law_filter:
@@ -524,15 +571,17 @@ class SOLController:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
-            if theta is not None:
-                w = 1.0
+            if theta is not None and self.stats.samples % s.sample_every == 0:
+                w, record = 1.0, None
+                xs = xt if s.derivative == "exact" else (    # the paired state (as sample_function)
+                    self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
                 if s.weight_sigma > 0:                       # row weight by closeness of the paired state
-                    xs = xt if s.derivative == "exact" else (
-                        self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
-                    d2 = xs @ pr.Q @ xs if s.weight_metric == "Q" else xs @ xs
-                    w = float(np.exp(-d2 / s.weight_sigma ** 2))
+                    w = self._row_weight(xs)
+                if self._smoother is None:
+                    record = np.r_[xs, self._u]              # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor)
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
+                                                             record=record)
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:

@@ -103,6 +103,17 @@ def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
     return clip, saturate
 
 
+_DB_DOC_FIFO = """as identify.Database with a regressor: a sample is kept as its paired
+ * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
+ * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
+ * forget it when the FIFO is full and to recompute G and B from the kept samples every
+ * N_d admissions (so the O(K^2) updates cannot drift)."""
+_DB_DOC_DECAY = """exponentially weighted normal equations (decay_samples = {N}): no sample
+ * is stored; each admitted one updates G <- beta G + theta theta', B <- beta B + theta xdot',
+ * beta = 1 - 1/{N}, so a sample's weight falls to 1/e after {N} more; db_size counts the
+ * admitted samples, capped at N_d."""
+
+
 # --- the driver ------------------------------------------------------------------------------
 def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: dict, work: dict,
                    P0: np.ndarray, episodes: int, p_step: str) -> dict:
@@ -130,8 +141,8 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
 
     wk = work
     counts = dict(
-        nreal=(p * p + n * K + m + 4 + n + Nd * K + Nd * n + K * K + K * n + wk["w"] + 2 * p * p + m + 1
-               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n),
+        nreal=(p * p + n * K + m + 4 + n + (0 if s.decay_samples else Nd * (n + m + n)) + K * K + K * n + wk["w"] + 2 * p * p + m + 1
+               + 3 * n + K + K * K + K * n + K + 2 * K * K + 3 * K + n * K + K + n + K),
         nptr=wk["arg"] + wk["res"], nlong=14, nint=wk["iw"] + 10 + K, nchar=3 * K)
     if loops:
         counts["nreal"] += nnzG + p * m + ld * m + p + 4 * ld * p + ld * ld + ld * n + ld * m
@@ -148,7 +159,11 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, fs: 
         "BYTES_F": _state_bytes(real_size=4, **counts),
         "H": lit(s.h), "CE": s.control_every, "DT": lit(s.control_every * s.h * s.p_speed),
         "DERIV": s.derivative, "DERIV_ID": {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative],
-        "THR": lit(s.threshold), "MINS": s.min_samples,
+        "THR": lit(s.threshold), "MINS": s.min_samples, "SEVERY": s.sample_every,
+        "DECAY_ON": int(s.decay_samples > 0),
+        "DECAY_BETA": lit(1.0 - 1.0 / s.decay_samples if s.decay_samples else 1.0),
+        "DB_MEMBERS": "" if s.decay_samples else fill("pieces/db_members.h.in", {"P": prefix, "UP": prefix.upper()}),
+        "DB_DOC": (_DB_DOC_DECAY.format(N=s.decay_samples) if s.decay_samples else _DB_DOC_FIFO),
         "ATOL": lit(s.admit_tol), "AFLOOR": lit(s.admit_floor), "RIDGE": lit(s.ridge),
         "SUBS": s.p_substeps, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
         "EAMP": ", ".join(lit(a) for a in ms.amplitude), "ETIME": lit(ms.duration), "SEED": s.seed,
@@ -191,10 +206,13 @@ def _state_bytes(nreal, nptr, nlong, nint, nchar, real_size):
 
 
 # --- the example and the benchmark with a plant ------------------------------------------------
-def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain) -> dict:
+def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain,
+                  tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict:
     """``vals`` (:func:`driver_context`) plus the placeholders of ``main.c.in``, ``bench.c.in`` and the
     Makefile's plant rules; ``pstep`` is the plant's CasADi RK4 step, ``pxdot`` its ẋ = f(x, u) when the
-    controller measures the derivative exactly (else None)."""
+    controller measures the derivative exactly (else None).  ``tolerance`` (regulation test),
+    ``initial_set`` ((low, high), the box ``--seed`` draws x0 from) and ``reset_P`` (P at a later
+    episode) are the example's, as :class:`~solcasadi.systems.base.System` has them."""
     prefix = vals["P"]
     exact = pxdot is not None
     if domain is not None:
@@ -206,7 +224,19 @@ def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, dom
         dom, dom_check = "", ""
     sz = (lambda f: {k: max(1, int(getattr(f, f"sz_{k}")())) for k in ("arg", "res", "iw", "w")})
     pl = sz(pstep)
+    n = len(x0)
+    if initial_set is not None:
+        init_lo, init_hi = (np.asarray(d, float).reshape(n) for d in initial_set)
+    else:
+        init_lo = init_hi = np.zeros(n)
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
+        raise ParameterError(f"tolerance must be a finite number > 0, got {tolerance!r}")
     pv = dict(vals, X0=c_array(x0), DURATION=c_literal(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
+              TOL=c_literal(-1.0 if tolerance is None else tolerance),
+              TOL_DOC="(none)" if tolerance is None else repr(float(tolerance)), HOLD=c_literal(1.0),
+              RESET_P=int(bool(reset_P)), HAS_INIT=int(initial_set is not None),
+              INIT_LOW=c_array(init_lo), INIT_HIGH=c_array(init_hi),
+              U_PREV_RESET=piece("pieces/u_prev_reset.c.in") if exact else "",
               BENCH_DOMAIN=piece("pieces/bench_domain.c.in") if domain is not None else "",
               XD_DECL=piece("pieces/xdot_decl.c.in", {"P": prefix}) if exact else "",
               STEP_CALL=piece("pieces/step_call_xdot.c.in" if exact else "pieces/step_call.c.in", {"P": prefix}),
