@@ -16,7 +16,6 @@ import pytest
 from solcasadi import Plant, SOLProblem, SOLSettings
 from solcasadi import bases as B
 from solcasadi.codegen import generate
-from solcasadi.systems import get_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOOLS = ("gcc", "make", "arm-none-eabi-gcc", "arm-none-eabi-nm", "qemu-system-arm")
@@ -34,11 +33,13 @@ pytestmark = pytest.mark.skipif(
 HOST_CFLAGS = "CFLAGS=-std=c99 -O1 -ffp-contract=off -Wall -Wextra -Werror -pedantic"
 #: The target builds at -O1 as well: quicker to compile, the same IEEE arithmetic as -O3.
 ARM_CFLAGS = "ARM_CFLAGS=-std=c99 -O1 -ffp-contract=off -Wall -Wextra -Werror -pedantic"
-#: Run lengths (s) that keep QEMU quick and still cover fits, stiff P updates and, for the
-#: double pendulum, the P warm start at the first fit; None is the example's full run.
-DURATION = {"pendulum": None, "lorenz": None, "cartpole": 3.0, "double_pendulum": 2.5}
+#: main's arguments per benchmark: run lengths that keep QEMU quick and still cover fits, stiff P
+#: updates and, for the double pendulum, the P warm start at the first fit; a seeded start
+#: (--seed, drawn in main as System.sample_x0) for Lorenz; the example's defaults for the pendulum.
+ARGS = {"pendulum": [], "lorenz": ["--seed", "2"], "cartpole": ["--duration", "3.0"],
+        "double_pendulum": ["--duration", "2.5"]}
 COUNTERS = ("samples", "fits", "db", "admitted", "rejected_samples", "control_updates", "stiff_updates",
-            "stiff_retries", "p_resets", "nonfinite_u", "warm_starts")
+            "stiff_retries", "p_resets", "nonfinite_u", "warm_starts", "regulated", "episodes", "seed")
 
 
 def _summary(text):
@@ -60,26 +61,21 @@ def _host(d, prefix, real, args):
     return _summary(r.stderr)
 
 
-def _regulated(s, x_ref, tol):
-    x = np.array([float(v) for v in s["x"].split(",")])
-    return s["stop"] == "timeout" and bool(np.linalg.norm(x - x_ref) < tol)
-
-
-def _same_run(target, host, x_ref, tol, label):
+def _same_run(target, host, label):
+    """Stop reason, regulated (main's simulate.regulation), every counter; J to 1e-4 relative."""
     assert target["stop"] == host["stop"], f"{label}: stop {target['stop']} on the target, {host['stop']} on the host"
-    assert _regulated(target, x_ref, tol) == _regulated(host, x_ref, tol), f"{label}: regulated differs"
     for k in COUNTERS:
         assert target[k] == host[k], f"{label}: {k} = {target[k]} on the target, {host[k]} on the host"
     Jt, Jh = float(target["J"]), float(host["J"])
     assert abs(Jt - Jh) <= 1e-4 * abs(Jh), f"{label}: J = {Jt!r} on the target, {Jh!r} on the host"
 
 
-def _check_folder(d, prefix, args, x_ref, tol):
+def _check_folder(d, prefix, args):
     qargs = "QEMU_ARGS=" + " ".join(args)
     for real, target in (("float", "qemu-m4"), ("double", "qemu-m7")):
         host = _host(d, prefix, real, args)
         on_target = _summary(_make(d, ARM_CFLAGS, qargs, target).stderr)
-        _same_run(on_target, host, x_ref, tol, f"{prefix} {target}")
+        _same_run(on_target, host, f"{prefix} {target}")
     return on_target
 
 
@@ -87,12 +83,12 @@ def _check_folder(d, prefix, args, x_ref, tol):
 def test_benchmark_on_cortex_m_matches_host(tmp_path, name):
     """generated/NAME under QEMU: the M4F float line is the host float build's, the M7 double line the
     host double build's (stop, regulated, every counter; J to 1e-4 relative)."""
-    sy = get_system(name)
     d = tmp_path / name
     shutil.copytree(os.path.join(ROOT, "generated", name), d)
-    args = ["-q"] + ([] if DURATION[name] is None else [repr(DURATION[name])])
-    s = _check_folder(d, name, args, sy.x_ref, sy.tolerance)
+    s = _check_folder(d, name, ["-q"] + ARGS[name])
     assert int(s["fits"]) > 0 and int(s["control_updates"]) > 0
+    if "--seed" in ARGS[name]:      # the seed reached main through the semihosting command line
+        assert s["seed"] == ARGS[name][ARGS[name].index("--seed") + 1]
 
 
 def _user_problem():
@@ -114,7 +110,7 @@ def test_user_problem_on_cortex_m_matches_host(tmp_path):
     """A problem rendered in the test (not a benchmark) gets the same Cortex-M targets and the same lines."""
     pr, st, plant = _user_problem()
     generate(pr, str(tmp_path), st, prefix="myctrl", plant=plant, x0=[0.5, 0.0, 0.3], duration=6.0)
-    s = _check_folder(tmp_path, "myctrl", ["-q"], pr.x_ref, 0.05)
+    s = _check_folder(tmp_path, "myctrl", ["-q", "--x0", "0.4", "0.1", "0.2"])
     assert int(s["fits"]) > 0
 
 
@@ -125,7 +121,7 @@ def test_time_target_and_stack_bound(tmp_path):
     from solcasadi.codegen.stack import worst_stack, worst_stack_elf
     d = tmp_path / "pendulum"
     shutil.copytree(os.path.join(ROOT, "generated", "pendulum"), d)
-    r = _make(d, ARM_CFLAGS, "QEMU_ARGS=-q 2.0", "qemu-m4-time")
+    r = _make(d, ARM_CFLAGS, "QEMU_ARGS=-q --duration 2.0", "qemu-m4-time")
     assert _summary(r.stderr)["samples"] == "400"
     m = re.search(r"sol_step instructions: median=(\d+) p99=(\d+) worst=(\d+) .*calls=(\d+).* stack (\d+) bytes",
                   r.stderr)
