@@ -51,7 +51,7 @@ bench: cartpole_bench
 #   make qemu-m7-time   (median, worst) and its stack, from cortex_m_time.c
 #   make arm-size       the state's bytes in float and double (arm-none-eabi-nm -S), code size,
 #                       and the largest stack frames (-fstack-usage)
-#   make qemu-m4 QEMU_ARGS="-q 2"   main's arguments (default -q), given to QEMU as -append:
+#   make qemu-m4 QEMU_ARGS="-q --seed 3"   main's arguments (default -q), given to QEMU as -append:
 #                       the start-up code reads them with semihosting's SYS_GET_CMDLINE
 # Start-up (vector table, FPU on, .data, .bss, semihosting) is cortex_m_startup.c; the memory
 # map is cortex_m.ld.  -ffp-contract=off: no FMA, as the host's portable build (make ARCH=),
