@@ -43,7 +43,8 @@ def _shared_lib(d, prefix, extra_c=""):
                     f"double* shim_xi({prefix}_sol_state* s) {{ return s->Xi; }}\n"
                     f"long shim_fits({prefix}_sol_state* s) {{ return s->fits; }}\n"
                     f"int shim_db_size({prefix}_sol_state* s) {{ return s->db_size; }}\n" + extra_c)
-    srcs = [str(d / f) for f in sorted(os.listdir(d)) if f.endswith(".c") and f not in ("main.c", "bench.c")]
+    srcs = [str(d / f) for f in sorted(os.listdir(d)) if f.endswith(".c") and f not in ("main.c", "bench.c")
+            and not f.startswith("cortex_m_")]
     lib = d / "lib.so"
     subprocess.run(["gcc", *STRICT, "-O1", "-fPIC", "-shared", *srcs, "-o", str(lib), "-lm"],
                    check=True, capture_output=True, text=True)

@@ -73,7 +73,7 @@ def test_generated_folders_up_to_date():
             continue
         assert os.path.isdir(d), f"generated/{name} is missing; run `solcasadi codegen {name} --out generated/{name}`"
         files = render_system(name)
-        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h")) or f == "Makefile"}
+        on_disk = {f for f in os.listdir(d) if f.endswith((".c", ".h", ".ld")) or f == "Makefile"}
         assert on_disk == set(files), f"generated/{name}: stale or missing files; rerun `solcasadi codegen {name}`"
         for fname, text in files.items():
             with open(os.path.join(d, fname), encoding="utf-8", newline="") as fh:
