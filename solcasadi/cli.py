@@ -223,8 +223,9 @@ def _cmd_compare(a) -> int:
         r = res[key]
         t = f"{r['time_to_regulate']:.2f} s" if r["regulated"] else "not regulated"
         print(f"  {label:<19} J = {_cost(r):>8}   {t}")
-    print(f"  J_SOL/J_LQR = {_ratio(res['cost_ratio_vs_lqr'])} (learned), "
-          f"{_ratio(res['online_cost_ratio_vs_lqr'])} (online trial); n/c: a run not regulated")
+    ratios = (res["cost_ratio_vs_lqr"], res["online_cost_ratio_vs_lqr"])
+    print(f"  J_SOL/J_LQR = {_ratio(ratios[0])} (learned), {_ratio(ratios[1])} (online trial)"
+          + ("; n/c: a run not regulated, whose cost is not comparable" if None in ratios else ""))
     print("  identified model:")
     for eq in res["identified"]:
         print(f"    {eq}")
