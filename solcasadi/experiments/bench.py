@@ -427,6 +427,25 @@ def record_p_updates(system, seed: int = 0, episodes: int | None = None, setting
     return recs
 
 
+def _recorded_work(name: str, seed: int):
+    """A benchmark's recorded P updates (:func:`record_p_updates`) replayed through the rk4 and the
+    exact :class:`~solcasadi.pupdate.PUpdate`: (system, problem, settings, records, rk4, exact,
+    RK4 substeps per update, doublings per update)."""
+    from ..pupdate import PUpdate
+    system = get_system(name)
+    pr, s = system.problem(), system.settings
+    recs = record_p_updates(system, seed)
+    rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
+    ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
+    w_rk4, w_ex = [], []
+    for r in recs:
+        rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
+        w_rk4.append(rk4.last_work)
+        ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
+        w_ex.append(ex.last_work)
+    return system, pr, s, recs, rk4, ex, np.array(w_rk4), np.array(w_ex)
+
+
 def _reference_P(pr, rec):
     """P over dt by scipy's DOP853 at rtol 1e-13, atol 1e-15 (the accuracy reference)."""
     from scipy.integrate import solve_ivp
@@ -472,21 +491,9 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
     the five with the most RK4 work, and the five with the most doublings): seconds per update of each
     method, the minimum of ``repeat`` interleaved calls; reported as median and worst over those.
     """
-    from ..pupdate import PUpdate
     out = {}
     for name in systems:
-        system = get_system(name)
-        pr, s = system.problem(), system.settings
-        recs = record_p_updates(system, seed)
-        rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
-        ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
-        w_rk4, w_ex = [], []
-        for r in recs:
-            rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
-            w_rk4.append(rk4.last_work)
-            ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
-            w_ex.append(ex.last_work)
-        w_rk4, w_ex = np.array(w_rk4), np.array(w_ex)
+        system, pr, s, recs, rk4, ex, w_rk4, w_ex = _recorded_work(name, seed)
         idx_even = np.unique(np.linspace(0, len(recs) - 1, accuracy_samples).astype(int))
         stiff = np.argsort(-w_rk4, kind="stable")[:5]
         acc_idx = np.unique(np.r_[idx_even, stiff])
@@ -557,23 +564,11 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
     import subprocess
     import tempfile
     from ..codegen import render
-    from ..pupdate import PUpdate
     if shutil.which("valgrind") is None or shutil.which(cc) is None:
         raise RuntimeError("p_update_c_instructions needs valgrind and a C compiler")
     out = {}
     for name in systems:
-        system = get_system(name)
-        pr, s = system.problem(), system.settings
-        recs = record_p_updates(system, seed)
-        rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
-        ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
-        w_rk4, w_ex = [], []
-        for r in recs:
-            rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
-            w_rk4.append(rk4.last_work)
-            ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
-            w_ex.append(ex.last_work)
-        w_rk4, w_ex = np.array(w_rk4), np.array(w_ex)
+        system, pr, s, recs, rk4, ex, w_rk4, w_ex = _recorded_work(name, seed)
 
         def median_index(w):
             return int(np.argmin(np.abs(w - np.median(w))))
