@@ -77,10 +77,12 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   2 s: 30/36; none at later episodes: 25/36).
 
 Measured on the reported seeds 0–19 (``solcasadi sweep double_pendulum --seeds
-20``): 18/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20); 20/20 from
-±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18).  Over seeds 0–99 and
-200–299: 168/200.  The tuning record is
-docs/notes/2026-12-16-double-pendulum-tuning.md.
+20``): 19/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20), and 35/40 on
+the fresh seeds 300–339.  With the FIFO of 5000 samples these settings replaced:
+18/20; 20/20 from ±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18); over
+seeds 0–99 and 200–299, 168/200.  The tuning records are
+docs/notes/2026-12-16-double-pendulum-tuning.md and
+docs/notes/2026-12-16-embedded-memory.md.
 """
 
 from __future__ import annotations
