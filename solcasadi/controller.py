@@ -303,8 +303,7 @@ class SOLController:
                 err = None                                   # of the smoothed pair: computed in observe
             if theta is not None and self.stats.samples % s.sample_every == 0:
                 w, record = 1.0, None
-                xs = xt if s.derivative == "exact" else (    # the paired state (as sample_function)
-                    self._prev_x if s.derivative == "backward" else 0.5 * (self._prev_x + xt))
+                xs = derivative_sample(s.derivative, self._prev_x, xt, s.h, xdot)[0]   # the paired state
                 if s.weight_sigma > 0:                       # row weight by closeness of the paired state
                     w = self._row_weight(xs)
                 if self._smoother is None:

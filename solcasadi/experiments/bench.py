@@ -35,6 +35,7 @@ import numpy as np
 
 from ..fastcall import FastFunction, native_available
 from ..identify import Database, stlsq
+from ..settings import P_METHODS
 from ..systems import SYSTEMS, get_system
 
 __all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline", "record_p_updates",
@@ -602,7 +603,7 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
                     m = re.search(r"Collected\s*:\s*(\d+)", pr_.stderr)
                     res[f"{method}_{label}"] = {"update": i, "work": work,
                                                 "instructions": int(m.group(1)) if m else None}
-        for method in ("rk4", "exact"):
+        for method in P_METHODS:
             a, b = res[f"{method}_median"]["instructions"], res[f"{method}_worst"]["instructions"]
             res[f"{method}_worst_over_median"] = None if not a or b is None else b / a
         res["exact_over_rk4_median"] = res["exact_median"]["instructions"] / res["rk4_median"]["instructions"]

@@ -33,7 +33,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..controller import SOLController, SOLSettings
+from ..controller import SOLController
+from ..settings import SATURATIONS, SOLSettings
 from ..exceptions import ParameterError, SolcasadiError
 from .runner import run_episodes
 from ..simulate import Plant, regulation, simulate
@@ -373,7 +374,7 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
     return out, ctrl, traj
 
 
-def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturations=("clip", "tanh"),
+def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturations=SATURATIONS,
                  duration: float | None = None, progress=False, episodes: int = 1) -> dict:
     """Success rate against the input bound, for each saturated law."""
     s = _system(system)
@@ -484,7 +485,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
             q.add_argument("--duration", type=float, default=15.0)
         if name == "limits":
             q.add_argument("--bound", type=float, nargs="+", required=True)
-            q.add_argument("--saturation", nargs="+", choices=("clip", "tanh"), default=["clip", "tanh"])
+            q.add_argument("--saturation", nargs="+", choices=SATURATIONS, default=list(SATURATIONS))
             q.add_argument("--episodes", type=int, default=1)
     return p
 
