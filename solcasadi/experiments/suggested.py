@@ -60,8 +60,7 @@ def _brief(res: dict, system: System) -> dict:
                        if k in ("h", "control_every", "threshold", "capacity", "min_samples", "ridge",
                                 "p_substeps", "explore_amplitude", "explore_time", "explore_episodes")}
     out["times"] = [r["time_to_regulate"] for r in res["runs"]]
-    out["ratios"] = [r["cost"] / r["lqr_cost"] if r["regulated"] and r.get("lqr_regulated") else None
-                     for r in res["runs"]]
+    out["ratios"] = [r.get("cost_ratio_vs_lqr") for r in res["runs"]]    # None: not comparable
     return out
 
 
