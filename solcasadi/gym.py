@@ -242,11 +242,6 @@ def default_problem(env, n: int, *, bases=None, Q=None, R=None, gamma=None, stat
     return SOLProblem(bases, m, Q=Q, R=R, gamma=gamma, u_min=u_min, u_max=u_max)
 
 
-def _linear_first(samples: int) -> dict:
-    """The linear model class for the first ``samples`` admitted samples."""
-    return {"model_class": "linear", "model_class_until": samples}
-
-
 def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes: int = 1) -> SOLSettings:
     """:func:`solcasadi.suggest_settings` for the problem, with the fields an env needs changed
     (module docstring): a MuJoCo env's episode can end before a fit from 2K samples."""
@@ -257,7 +252,8 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
     over = dict(p_speed=1.0)      # a step must fit in the env's dt: faster P-time costs RK4 substeps
     if _family(env) != "pendulum":
         over.update(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
-                    p_substeps=4, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05, **_linear_first(20 * n))
+                    p_substeps=4, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05,
+                    model_class="linear", model_class_until=20 * n)
     return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
 
 
