@@ -30,6 +30,7 @@ class ControllerStats:
     samples: int = 0
     control_updates: int = 0
     stiff_updates: int = 0          # P updates that needed more RK4 substeps than p_substeps
+    capped_updates: int = 0         # P updates whose P-time p_max_substeps capped (stiff interval)
     stiff_retries: int = 0          # P updates redone with smaller steps after an implausible result
     p_resets: int = 0               # P updates that failed even then: P reset to P0
     nonfinite_u: int = 0            # control values replaced by 0 because not finite
@@ -174,7 +175,7 @@ class SOLController:
         # update (solcasadi.pupdate) is one call per control update with the default RK4.
         self.native = native
         self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
-        self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native)
+        self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native, s.p_max_substeps)
         self._xdot_zero = np.zeros(problem.n)
         self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
@@ -442,7 +443,7 @@ class SOLController:
             "fits": self.identifier.fits, "rejected_fits": self.identifier.rejected_fits,
             "rejected_samples": self.identifier.rejected_samples,
             "database_size": self.identifier.db.size, "samples_admitted": self.identifier.db.total_added,
-            "stiff_updates": st.stiff_updates, "stiff_retries": st.stiff_retries, "p_resets": st.p_resets,
+            "stiff_updates": st.stiff_updates, "capped_updates": st.capped_updates, "stiff_retries": st.stiff_retries, "p_resets": st.p_resets,
             "nonfinite_u": st.nonfinite_u, "forgets": self.identifier.forgets,
         }
 

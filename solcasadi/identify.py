@@ -150,8 +150,10 @@ class Database:
     """A FIFO database of at most ``capacity`` regression samples.
 
     Keeps the normal equations ``G = ΘᵀΘ`` and ``B = ΘᵀẊ`` updated in O(K²) per
-    added or forgotten sample, recomputed from the stored samples every
-    ``capacity`` updates so rounding cannot drift.
+    added or forgotten sample.  So that rounding cannot drift, a second pair is
+    summed from the added samples alone (no downdates) and replaces G, B every
+    ``capacity`` additions, when it holds exactly the stored samples: the cost of
+    that refresh is spread over the additions, no sample is rebuilt for it.
 
     Each sample is stored as a record z and its ẋ row.  With ``row=None`` the
     record is the Θ row itself (K reals).  With a regressor ``row`` (z ↦ Θ row,
@@ -197,6 +199,8 @@ class Database:
         self.B = np.zeros((K, n))
         self._tG = np.empty((K, K))
         self._tB = np.empty((K, n))
+        self._G2 = np.zeros((0, 0) if self.decay_samples else (K, K))   # sums of the samples added since
+        self._B2 = np.zeros((0, 0) if self.decay_samples else (K, n))   # the last refresh (FIFO only)
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -233,16 +237,29 @@ class Database:
         self.records[i] = theta if self.row is None else record
         self.xdot[i] = xdot
         theta = np.asarray(theta, dtype=float)
-        self.G += np.multiply.outer(theta, theta, out=self._tG)
-        self.B += np.multiply.outer(theta, self.xdot[i], out=self._tB)
+        tt = np.multiply.outer(theta, theta, out=self._tG)
+        self.G += tt
+        self._G2 += tt
+        ty = np.multiply.outer(theta, self.xdot[i], out=self._tB)
+        self.B += ty
+        self._B2 += ty
         self._head = (i + 1) % self.capacity
         self.total_added += 1
         self._updates += 1
         if self._updates >= self.capacity:
-            self.refresh()
+            # the last `capacity` additions are exactly the stored samples: their sums, free of downdates
+            self.G, self._G2 = self._G2, self.G
+            self.B, self._B2 = self._B2, self.B
+            self._G2.fill(0.0)
+            self._B2.fill(0.0)
+            self._updates = 0
 
     def refresh(self) -> None:
-        """Recompute the normal equations from the stored samples (nothing to do when exponentially weighted)."""
+        """Recompute the normal equations from the stored samples (nothing to do when exponentially weighted).
+
+        Additions refresh them by themselves (see the class docstring); this is for
+        a database whose sums are not trusted, e.g. loaded from a file without them.
+        """
         if self.decay_samples:
             return
         T = self.records[:self.size] if self.row is None else self._theta_rows(np.arange(self.size))
@@ -250,6 +267,21 @@ class Database:
         self.G = T.T @ T
         self.B = T.T @ Y
         self._updates = 0
+        self._G2 = np.zeros_like(self.G)
+        self._B2 = np.zeros_like(self.B)
+
+    def rebuild_refresh_sums(self) -> None:
+        """Sum again, oldest first, the samples added since the last refresh (for a database
+        restored from a file that does not carry those sums)."""
+        if self.decay_samples:
+            return
+        self._G2 = np.zeros((self.K, self.K))
+        self._B2 = np.zeros((self.K, self.n))
+        for j in range(self._updates, 0, -1):
+            i = (self._head - j) % self.capacity
+            t = self.theta(i)
+            self._G2 += np.multiply.outer(t, t)
+            self._B2 += np.multiply.outer(t, self.xdot[i])
 
     def _theta_rows(self, slots: np.ndarray) -> np.ndarray:
         if self.row is None:

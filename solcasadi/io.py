@@ -126,6 +126,7 @@ def save(ctrl: SOLController, path: str) -> str:
     np.savez(path, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
              u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
              db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
+             db_G2=idf.db._G2, db_B2=idf.db._B2,
              **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
     return path
 
@@ -190,6 +191,10 @@ def load(path: str, frozen: bool = False) -> SOLController:
     db.total_added = int(header["database"]["total_added"])
     db.G, db.B = np.array(z["db_G"], dtype=float), np.array(z["db_B"], dtype=float)   # as accumulated: exact resume
     db._updates = int(header["database"]["updates"])
+    if "db_G2" in z.files and z["db_G2"].shape == db._G2.shape:
+        db._G2, db._B2 = np.array(z["db_G2"], dtype=float), np.array(z["db_B2"], dtype=float)
+    else:                                  # an older file: the refresh sums from the stored samples
+        db.rebuild_refresh_sums()
     ctrl.P = np.array(z["P"], dtype=float)
     ctrl._t_total = float(header["t_total"])
     for k, v in header["stats"].items():

@@ -216,10 +216,14 @@ class PUpdate:
     """
 
     def __init__(self, problem, method: str = "rk4", substeps: int = 2, limit: float = 1e8, P0=None,
-                 native: bool = False):
+                 native: bool = False, max_substeps: int | None = None):
         if method not in P_METHODS:
             raise ParameterError(f"method (p_method) must be one of {P_METHODS}, got {method!r}")
+        if max_substeps is not None and int(max_substeps) < int(substeps):
+            raise ParameterError(f"max_substeps (p_max_substeps) must be >= substeps (p_substeps) = {substeps}, "
+                                 f"got {max_substeps}")
         self.problem, self.method, self.substeps, self.limit = problem, method, int(substeps), float(limit)
+        self.max_substeps = None if max_substeps is None else int(max_substeps)
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
         self.native = native
         self.last_work = 0
@@ -252,8 +256,11 @@ class PUpdate:
         counters ``stiff_updates``, ``stiff_retries``, ``p_resets``, incremented here.
         """
         self.last_reset = False
+        self.last_tau = dt
         if self.method == "exact":
             return self._advance_exact(xt, P, Xi, dt, stats)
+        if self.max_substeps is not None:
+            return self._advance_budget(xt, P, Xi, dt, rho, stats)
         return self._advance_rk4(xt, P, Xi, dt, rho, stats)
 
     def _reset(self, xt, Xi, stats):
@@ -274,6 +281,44 @@ class PUpdate:
         if plausible(Pn, self.limit):
             return Pn.copy(), u.ravel().copy(), float(V[0, 0]), float(rho[0, 0])
         return self._reset(xt, Xi, stats)
+
+    def _advance_budget(self, xt, P, Xi, dt, rho, stats):
+        """RK4 of at most ``max_substeps`` substeps: where stability asks for more, P-time is capped.
+
+        n = p_substeps, doubled while dt/n · ρ > 2.5 and n < max_substeps (then
+        n = max_substeps).  If even n substeps are unstable over dt, P advances
+        over τ = n · 2.5/ρ < dt only: the stiff interval integrates less P-time,
+        at a bounded cost.  An implausible result is redone once over τ/4 with the
+        same n; if that fails too, P is reset to P₀.
+        """
+        if rho is None:
+            rho = self.stiffness(xt, P, Xi)
+        n, B = self.substeps, self.max_substeps
+        need = dt * rho / RK4_STABLE if np.isfinite(rho) else np.inf
+        while n < need and n < B:
+            n = min(2 * n, B)
+        tau = dt if n >= need else (n * RK4_STABLE / rho if np.isfinite(rho) and rho > 0 else 0.0)
+        if n > self.substeps:
+            self._count(stats, "stiff_updates")
+        if tau < dt:
+            self._count(stats, "capped_updates")
+        self.last_work = 0
+        for attempt in range(2):
+            self.last_work += n
+            Pn, u, V, rho_n = self._stepper(n)(xt, P, Xi, tau)
+            if plausible(Pn, self.limit):
+                self.last_tau = tau
+                return Pn.copy(), u.ravel().copy(), float(V[0, 0]), float(rho_n[0, 0])
+            self._count(stats, "stiff_retries")
+            tau = tau / 4
+        return self._reset(xt, Xi, stats)
+
+    def _stepper(self, m):
+        if m == self.substeps:
+            return self._update
+        if m not in self._finer:
+            self._finer[m] = FastFunction(self.problem.stepper(m), self.native)
+        return self._finer[m]
 
     def _advance_rk4(self, xt, P, Xi, dt, rho, stats):
         """RK4 over dt with enough substeps for stability; if still implausible, retry finer, else reset P.

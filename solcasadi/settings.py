@@ -107,6 +107,8 @@ _RULES = {
     "forget_explore": _number(lambda v: v >= 0, ">= 0"),
     # P integration
     "p_substeps": _count(lambda v: v >= 1, ">= 1"),
+    "p_max_substeps": (lambda v: v is None or _is_int(v), "None or an integer",
+                       lambda v: v is None or v >= 1, "None or an integer >= 1"),
     "p_speed": _number(lambda v: v > 0, "> 0"),
     "p_limit": _number(lambda v: v > 0, "> 0"),
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
@@ -124,6 +126,8 @@ _CROSS = [
      "0 with derivative='exact' (no noise to estimate)"),
     ("smooth_order", ("smooth_window",), lambda s: s.smooth_order <= max(2, s.smooth_window),
      "<= smooth_window ({s.smooth_window}) when above 2"),
+    ("p_max_substeps", ("p_substeps",), lambda s: s.p_max_substeps is None or s.p_max_substeps >= s.p_substeps,
+     ">= p_substeps ({s.p_substeps}) or None"),
     ("explore_fmax", ("explore_fmin",), lambda s: s.explore_fmax >= s.explore_fmin, ">= explore_fmin ({s.explore_fmin})"),
 ]
 
@@ -251,6 +255,12 @@ class SOLSettings:
     # --- integration of P ----------------------------------------------------------------
     p_substeps: int = 2
     """RK4 steps of P per control update (at least; more when the P-ODE is stiff)."""
+    p_max_substeps: int | None = None
+    """The most RK4 steps one P update may take (``p_method='rk4'``), which bounds its
+    cost. Where stability needs more, the update integrates only the P-time those
+    steps reach stably (n · 2.5/ρ, ρ the stiffness bound) instead of the whole
+    interval; an implausible result is redone once over a quarter of that, then P is
+    reset to P₀. None: no bound (up to 4096 steps, retried at 4×, 16×, 64×)."""
     p_speed: float = 1.0
     """P-ODE time per real second (1: the paper; > 1 integrates P faster than real
     time).  The double pendulum uses 10."""
@@ -351,7 +361,7 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
+    "integration of P": ("p_substeps", "p_max_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
     "input saturation": ("saturation",),
 }
 

@@ -99,7 +99,7 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=
     s = _summary(_run_example(exe, x0, duration, quiet=True))
     py = dict(ctrl.summary(), warm_starts=ctrl.stats.extra.get("warm_starts", 0))
     for k, ck in (("fits", "fits"), ("samples_admitted", "admitted"), ("rejected_samples", "rejected_samples"),
-                  ("stiff_updates", "stiff_updates"),
+                  ("stiff_updates", "stiff_updates"), ("capped_updates", "capped_updates"),
                   ("stiff_retries", "stiff_retries"),
                   ("p_resets", "p_resets"), ("nonfinite_u", "nonfinite_u"), ("control_updates", "control_updates"),
                   ("warm_starts", "warm_starts")):
@@ -281,13 +281,19 @@ def test_closed_loop_matches_python(pendulum_dir):
         assert regulation(tr, sy.x_ref, sy.tolerance)[0]
 
 
-@pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative"])
+@pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative",
+                                     "capped_P_time", "unbounded_substeps"])
 def test_closed_loop_variants_match_python(tmp_path, variant):
-    """Paths the default run does not take: P retries and resets to P0, active input bounds, and the
-    measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does)."""
+    """Paths the default run does not take: P retries and resets to P0, active input bounds, the
+    measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does), and
+    both RK4 policies on stiff updates (p_speed 100 makes the pendulum's P-ODE stiff)."""
     sy = get_system("pendulum")
     if variant == "stiff_retries_and_resets":
         pr, st = sy.problem(), sy.settings.with_(p_limit=1.0)
+    elif variant == "capped_P_time":
+        pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=4)
+    elif variant == "unbounded_substeps":
+        pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=None)
     elif variant == "exact_derivative":
         pr, st = sy.problem(), sy.settings.with_(derivative="exact")
     else:
@@ -298,6 +304,10 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
     tr, ctrl, _ = _compare_closed_loop(tmp_path / "pv_example", sy, pr, st, sy.paper_x0[0])
     if variant == "stiff_retries_and_resets":
         assert ctrl.stats.stiff_retries > 0 and ctrl.stats.p_resets > 0
+    elif variant == "capped_P_time":
+        assert ctrl.stats.capped_updates > 0 and ctrl.stats.p_resets == 0
+    elif variant == "unbounded_substeps":
+        assert ctrl.stats.stiff_updates > 0 and ctrl.stats.capped_updates == 0
     elif variant == "saturated":
         assert np.abs(tr.u).max() == pytest.approx(0.2)
 

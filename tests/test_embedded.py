@@ -38,7 +38,7 @@ ARM_CFLAGS = "ARM_CFLAGS=-std=c99 -O1 -ffp-contract=off -Wall -Wextra -Werror -p
 #: (--seed, drawn in main as System.sample_x0) for Lorenz; the example's defaults for the pendulum.
 ARGS = {"pendulum": [], "lorenz": ["--seed", "2"], "cartpole": ["--duration", "3.0"],
         "double_pendulum": ["--duration", "2.5"]}
-COUNTERS = ("samples", "fits", "db", "admitted", "rejected_samples", "control_updates", "stiff_updates",
+COUNTERS = ("samples", "fits", "db", "admitted", "rejected_samples", "control_updates", "stiff_updates", "capped_updates",
             "stiff_retries", "p_resets", "nonfinite_u", "warm_starts", "regulated", "episodes", "seed")
 
 

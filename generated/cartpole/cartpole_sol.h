@@ -40,14 +40,17 @@
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
  * update (recomputed after a model change or a reset); a result that is non-finite, has
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
- * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
- * stiff_retries, p_resets.
+ * (at most 16384), and if all fail P is reset to P0.  With p_max_substeps (here 0; 0: none)
+ * n is at most that, and where stability needs more the update integrates only the P-time
+ * tau = n * 2.5 / rho < dt those steps reach stably, redone once over tau / 4 if implausible.
+ * Counters: stiff_updates (n > p_substeps), capped_updates (tau < dt), stiff_retries, p_resets.
  *
  * Database: as identify.Database with a regressor: a sample is kept as its paired
  * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
  * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
- * forget it when the FIFO is full and to recompute G and B from the kept samples every
- * N_d admissions (so the O(K^2) updates cannot drift).
+ * forget it when the FIFO is full.  A second pair G2, B2 sums the admitted rows with no
+ * downdate and replaces G, B every N_d admissions, when it holds exactly the kept samples (so the
+ * O(K^2) updates cannot drift, and no call pays for recomputing them).
  *
  * Use
  *   cartpole_sol_state s;  cartpole_sol_init(&s);
@@ -98,6 +101,8 @@ typedef struct {
   cartpole_real db_x[CARTPOLE_ND * CARTPOLE_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
   cartpole_real db_u[CARTPOLE_ND * CARTPOLE_NU];    /* the input held over each sample */
   cartpole_real db_xdot[CARTPOLE_ND * CARTPOLE_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
+  cartpole_real G2[CARTPOLE_NK * CARTPOLE_NK];     /* G and B summed over the admissions since the last refresh: */
+  cartpole_real B2[CARTPOLE_NK * CARTPOLE_NX];     /* after N_d of them, exactly the kept samples' */
   cartpole_real G[CARTPOLE_NK * CARTPOLE_NK];      /* normal equations Theta'Theta */
   cartpole_real B[CARTPOLE_NK * CARTPOLE_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -105,7 +110,7 @@ typedef struct {
   cartpole_real Pa[CARTPOLE_NP * CARTPOLE_NP], Pb[CARTPOLE_NP * CARTPOLE_NP];
   cartpole_real ua[CARTPOLE_NU], va;
   cartpole_real xt[CARTPOLE_NX], xs[CARTPOLE_NX], yd[CARTPOLE_NX], theta[CARTPOLE_NK];
-  cartpole_real Gs[CARTPOLE_NK * CARTPOLE_NK], Bs[CARTPOLE_NK * CARTPOLE_NX], ds[CARTPOLE_NK];
+  cartpole_real Bs[CARTPOLE_NK * CARTPOLE_NX], ds[CARTPOLE_NK];
   cartpole_real A[CARTPOLE_NK * CARTPOLE_NK], EV[CARTPOLE_NK * CARTPOLE_NK], r[CARTPOLE_NK], c[CARTPOLE_NK], coef[CARTPOLE_NK];
   cartpole_real Xi_new[CARTPOLE_NX * CARTPOLE_NK];
   cartpole_real tw[CARTPOLE_NK], yw[CARTPOLE_NX];     /* a weighted row */
@@ -113,7 +118,7 @@ typedef struct {
   const cartpole_real* arg[CARTPOLE_SZ_ARG];
   cartpole_real* res[CARTPOLE_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
-  long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */

@@ -40,8 +40,10 @@
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
  * update (recomputed after a model change or a reset); a result that is non-finite, has
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
- * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
- * stiff_retries, p_resets.
+ * (at most 16384), and if all fail P is reset to P0.  With p_max_substeps (here 0; 0: none)
+ * n is at most that, and where stability needs more the update integrates only the P-time
+ * tau = n * 2.5 / rho < dt those steps reach stably, redone once over tau / 4 if implausible.
+ * Counters: stiff_updates (n > p_substeps), capped_updates (tau < dt), stiff_retries, p_resets.
  *
  * Database: exponentially weighted normal equations (decay_samples = 5000): no sample
  * is stored; each admitted one updates G <- beta G + theta theta', B <- beta B + theta xdot',
@@ -101,7 +103,7 @@ typedef struct {
   double_pendulum_real Pa[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP], Pb[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP];
   double_pendulum_real ua[DOUBLE_PENDULUM_NU], va;
   double_pendulum_real xt[DOUBLE_PENDULUM_NX], xs[DOUBLE_PENDULUM_NX], yd[DOUBLE_PENDULUM_NX], theta[DOUBLE_PENDULUM_NK];
-  double_pendulum_real Gs[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], Bs[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX], ds[DOUBLE_PENDULUM_NK];
+  double_pendulum_real Bs[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX], ds[DOUBLE_PENDULUM_NK];
   double_pendulum_real A[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], EV[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], r[DOUBLE_PENDULUM_NK], c[DOUBLE_PENDULUM_NK], coef[DOUBLE_PENDULUM_NK];
   double_pendulum_real Xi_new[DOUBLE_PENDULUM_NX * DOUBLE_PENDULUM_NK];
   double_pendulum_real tw[DOUBLE_PENDULUM_NK], yw[DOUBLE_PENDULUM_NX];     /* a weighted row */
@@ -109,7 +111,7 @@ typedef struct {
   const double_pendulum_real* arg[DOUBLE_PENDULUM_SZ_ARG];
   double_pendulum_real* res[DOUBLE_PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
-  long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */

@@ -243,9 +243,9 @@ int main(int argc, char** argv) {
   if (quiet) {
     fprintf(stderr, "stop=%s samples=%ld J=%.17g x=", stop, k_end, (double)J);
     for (i = 0; i < NX; ++i) fprintf(stderr, "%s%.17g", i ? "," : "", (double)x[i]);
-    fprintf(stderr, " fits=%ld db=%d admitted=%ld rejected_samples=%ld control_updates=%ld stiff_updates=%ld stiff_retries=%ld p_resets=%ld"
+    fprintf(stderr, " fits=%ld db=%d admitted=%ld rejected_samples=%ld control_updates=%ld stiff_updates=%ld capped_updates=%ld stiff_retries=%ld p_resets=%ld"
             " nonfinite_u=%ld warm_starts=%ld",
-            ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.rejected_samples, ctrl.control_updates, ctrl.stiff_updates, ctrl.stiff_retries,
+            ctrl.fits, ctrl.db_size, ctrl.db_total_added, ctrl.rejected_samples, ctrl.control_updates, ctrl.stiff_updates, ctrl.capped_updates, ctrl.stiff_retries,
             ctrl.p_resets,
             ctrl.nonfinite_u, ctrl.warm_starts);
     fprintf(stderr, " regulated=%d time_to_regulate=%.17g episodes=%d seed=%lld\n",

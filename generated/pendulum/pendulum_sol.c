@@ -31,6 +31,7 @@ typedef pendulum_sol_state state;
 #define P_LIMIT 100000000.0
 #define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */
 #define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
+#define P_MAX_SUBSTEPS 0 /* p_max_substeps: the most RK4 steps of one P update (0: no bound) */
 #define MAX_ITER 20
 #define SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
 #define DERIVATIVE 0 /* 0 midpoint, 1 backward, 2 exact */
@@ -220,22 +221,6 @@ static int db_row(state* s, int slot, real* t) {
   return 0;
 }
 
-/* G and B recomputed from the kept samples (identify.Database.refresh). */
-static int db_refresh(state* s) {
-  int a, b, r, i;
-  memset(s->G, 0, sizeof(real) * NK * NK);
-  memset(s->B, 0, sizeof(real) * NK * NX);
-  for (r = 0; r < s->db_size; ++r) {
-    const real* y = s->db_xdot + r * NX;
-    if (db_row(s, r, s->tr)) return PENDULUM_SOL_ERR_CASADI;
-    for (b = 0; b < NK; ++b) for (a = 0; a <= b; ++a) s->G[a + NK * b] += s->tr[a] * s->tr[b];
-    for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] += s->tr[a] * y[i];
-  }
-  for (b = 0; b < NK; ++b) for (a = 0; a < b; ++a) s->G[b + NK * a] = s->G[a + NK * b];
-  s->db_updates = 0;
-  return 0;
-}
-
 /* Add the sample (its weighted row theta and xdot, kept as xs, u, xdot), forgetting the oldest when full. */
 static int db_add(state* s, const real* theta, const real* xdot, const real* xs, const real* u) {
   int a, b, i, slot = s->db_head;
@@ -250,12 +235,30 @@ static int db_add(state* s, const real* theta, const real* xdot, const real* xs,
   memcpy(s->db_x + slot * NX, xs, sizeof(real) * NX);
   memcpy(s->db_u + slot * NU, u, sizeof(real) * NU);
   memcpy(s->db_xdot + slot * NX, xdot, sizeof(real) * NX);
-  for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] += theta[a] * theta[b];
-  for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] += theta[a] * xdot[i];
+  for (b = 0; b < NK; ++b) {
+    for (a = 0; a < NK; ++a) {
+      real t = theta[a] * theta[b];
+      s->G[a + NK * b] += t;
+      s->G2[a + NK * b] += t;
+    }
+  }
+  for (i = 0; i < NX; ++i) {
+    for (a = 0; a < NK; ++a) {
+      real t = theta[a] * xdot[i];
+      s->B[a + NK * i] += t;
+      s->B2[a + NK * i] += t;
+    }
+  }
   s->db_head = (slot + 1) % ND;
   s->db_total_added += 1;
   s->db_updates += 1;
-  if (s->db_updates >= ND) return db_refresh(s);
+  if (s->db_updates >= ND) { /* identify.Database.add: the last N_d admissions are the kept samples */
+    memcpy(s->G, s->G2, sizeof(real) * NK * NK);
+    memcpy(s->B, s->B2, sizeof(real) * NK * NX);
+    memset(s->G2, 0, sizeof(real) * NK * NK);
+    memset(s->B2, 0, sizeof(real) * NK * NX);
+    s->db_updates = 0;
+  }
   return 0;
 }
 #endif
@@ -385,15 +388,27 @@ static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
   }
 }
 
-/* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
-static void solve_active(state* s, int na, int out) {
-  int a, b, k;
+/* A = Gs[idx, idx] (+ ridge I), Gs = G / (ds ds') the normalised Gram (formed here, not stored).
+ * It returns s->A for the caller to use: gcc 12.2 at -O1 and above dropped the calls of a void
+ * form of this function (A then held stale values). */
+static real* active_gram(state* s, const real* G, int na) {
+  int a, b;
   real* A = s->A;
   for (b = 0; b < na; ++b) {
-    for (a = 0; a < na; ++a) A[a + na * b] = s->Gs[s->idx[a] + NK * s->idx[b]];
-    s->r[b] = s->Bs[s->idx[b] + NK * out];
+    for (a = 0; a < na; ++a) {
+      int i = s->idx[a], j = s->idx[b];
+      A[a + na * b] = G[i + NK * j] / (s->ds[i] * s->ds[j]);
+    }
   }
   if (RIDGE > 0) for (a = 0; a < na; ++a) A[a + na * a] += (real)RIDGE;
+  return A;
+}
+
+/* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
+static void solve_active(state* s, const real* G, int na, int out) {
+  int a, b, k;
+  real* A = active_gram(s, G, na);
+  for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
   if (cholesky(A, na) == 0) {
     for (a = 0; a < na; ++a) { /* U'y = r */
       real acc = s->r[a];
@@ -406,10 +421,7 @@ static void solve_active(state* s, int na, int out) {
       s->coef[a] = acc / A[a + na * a];
     }
   } else {
-    for (b = 0; b < na; ++b) {
-      for (a = 0; a < na; ++a) A[a + na * b] = s->Gs[s->idx[a] + NK * s->idx[b]];
-    }
-    if (RIDGE > 0) for (a = 0; a < na; ++a) A[a + na * a] += (real)RIDGE;
+    A = active_gram(s, G, na);
     minnorm_solve(A, s->EV, na, s->r, s->coef);
   }
   for (a = 0; a < NK; ++a) s->c[a] = 0;
@@ -429,7 +441,6 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
     if (!s->usable[j]) s->ds[j] = 1;
   }
   for (j = 0; j < NK; ++j) {
-    for (i = 0; i < NK; ++i) s->Gs[i + NK * j] = G[i + NK * j] / (s->ds[i] * s->ds[j]);
     for (i = 0; i < NX; ++i) s->Bs[j + NK * i] = B[j + NK * i] / s->ds[j];
   }
   for (i = 0; i < NX; ++i) {
@@ -439,7 +450,7 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
       na = 0;
       for (j = 0; j < NK; ++j) if (s->active[j]) s->idx[na++] = j;
       if (na > 0) {
-        solve_active(s, na, i);
+        solve_active(s, G, na, i);
       } else {
         for (j = 0; j < NK; ++j) s->c[j] = 0;
       }
@@ -494,8 +505,34 @@ static int p_ok(const real* P) {
   return dmin >= (real)(-1e-9) * (big > 1 ? big : 1);
 }
 
+/* One try of m RK4 substeps over dt from s->P into *Pn, with u, V (s->va) and rho at the result. */
+static int rk4_try(state* s, const real* xt, long m, real dt, real** Pn, real* u, real* rho_n) {
+  int rc;
+  if (m == P_SUBSTEPS) {
+    rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, rho_n);
+    *Pn = s->Pa;
+  } else {
+    rc = call_rk4_steps(s, xt, m, dt, Pn);
+    rc |= call_control_value(s, xt, *Pn, u, &s->va);
+    rc |= call_stiffness(s, xt, *Pn, rho_n);
+  }
+  return rc;
+}
+
+static int reset_P(state* s, const real* xt, real* u) {
+  int rc;
+  s->p_resets += 1;
+  memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+  s->rho_valid = 0;
+  rc = call_control_value(s, xt, s->P, u, &s->va);
+  s->V = s->va;
+  return rc ? PENDULUM_SOL_ERR_CASADI : 0;
+}
+
 /* RK4 of the P-ODE over dt with n substeps chosen from the stiffness bound rho (RK4 stable for
- * dt/n rho <= 2.5); if the result is implausible retry 4x, 16x, 64x finer, else P = P0. */
+ * dt/n rho <= 2.5).  Without a bound (P_MAX_SUBSTEPS 0): if the result is implausible retry 4x,
+ * 16x, 64x finer, else P = P0.  With one (PUpdate._advance_budget): n <= P_MAX_SUBSTEPS, over
+ * the P-time tau those steps reach stably (tau < dt on a stiff interval), one retry over tau/4. */
 static int advance_P(state* s, const real* xt, real dt, int model_changed, real* u) {
   int attempt, rc;
   long n = P_SUBSTEPS, m;
@@ -506,19 +543,39 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
     s->rho_valid = 1;
   }
   need = dt * s->rho / (real)RK4_STABLE;
+#if P_MAX_SUBSTEPS > 0
+  {
+    real tau = dt;
+    int enough;
+    while ((!isfinite(s->rho) || (real)n < need) && n < P_MAX_SUBSTEPS) {
+      n *= 2;
+      if (n > P_MAX_SUBSTEPS) n = P_MAX_SUBSTEPS;
+    }
+    enough = isfinite(s->rho) && (real)n >= need;
+    if (!enough) tau = (isfinite(s->rho) && s->rho > 0) ? (real)n * (real)RK4_STABLE / s->rho : 0;
+    if (n > P_SUBSTEPS) s->stiff_updates += 1;
+    if (tau < dt) s->capped_updates += 1;
+    for (attempt = 0; attempt < 2; ++attempt) {
+      if (rk4_try(s, xt, n, tau, &Pn, u, &rho_n)) return PENDULUM_SOL_ERR_CASADI;
+      if (p_ok(Pn)) {
+        memcpy(s->P, Pn, sizeof(real) * NP * NP);
+        s->V = s->va;
+        s->rho = rho_n;
+        return 0;
+      }
+      s->stiff_retries += 1;
+      tau = tau / 4;
+    }
+    (void)m; (void)rc;
+    return reset_P(s, xt, u);
+  }
+#else
   while ((!isfinite(s->rho) || (real)n < need) && n < MAX_SUBSTEPS) n *= 2;
   if (n > P_SUBSTEPS) s->stiff_updates += 1;
   m = n;
   for (attempt = 0; attempt < 4; ++attempt) {
     if (m > 4 * MAX_SUBSTEPS) m = 4 * MAX_SUBSTEPS;
-    if (m == P_SUBSTEPS) {
-      rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, &rho_n);
-      Pn = s->Pa;
-    } else {
-      rc = call_rk4_steps(s, xt, m, dt, &Pn);
-      rc |= call_control_value(s, xt, Pn, u, &s->va);
-      rc |= call_stiffness(s, xt, Pn, &rho_n);
-    }
+    rc = rk4_try(s, xt, m, dt, &Pn, u, &rho_n);
     if (rc) return PENDULUM_SOL_ERR_CASADI;
     if (p_ok(Pn)) {
       memcpy(s->P, Pn, sizeof(real) * NP * NP);
@@ -529,12 +586,8 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
     s->stiff_retries += 1;
     m *= 4;
   }
-  s->p_resets += 1;
-  memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
-  s->rho_valid = 0;
-  rc = call_control_value(s, xt, s->P, u, &s->va);
-  s->V = s->va;
-  return rc ? PENDULUM_SOL_ERR_CASADI : 0;
+  return reset_P(s, xt, u);
+#endif
 }
 
 /* controller._warm_start: WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */

@@ -40,14 +40,17 @@
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
  * update (recomputed after a model change or a reset); a result that is non-finite, has
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
- * (at most 16384), and if all fail P is reset to P0.  Counters: stiff_updates (n > p_substeps),
- * stiff_retries, p_resets.
+ * (at most 16384), and if all fail P is reset to P0.  With p_max_substeps (here 0; 0: none)
+ * n is at most that, and where stability needs more the update integrates only the P-time
+ * tau = n * 2.5 / rho < dt those steps reach stably, redone once over tau / 4 if implausible.
+ * Counters: stiff_updates (n > p_substeps), capped_updates (tau < dt), stiff_retries, p_resets.
  *
  * Database: as identify.Database with a regressor: a sample is kept as its paired
  * state xs = x - x_ref, the input u held over it and xdot (n + m + n reals, not the K + n of a
  * Theta row); its row Theta(xs, u) (times sqrt(w)) is rebuilt from them, bit for bit, to
- * forget it when the FIFO is full and to recompute G and B from the kept samples every
- * N_d admissions (so the O(K^2) updates cannot drift).
+ * forget it when the FIFO is full.  A second pair G2, B2 sums the admitted rows with no
+ * downdate and replaces G, B every N_d admissions, when it holds exactly the kept samples (so the
+ * O(K^2) updates cannot drift, and no call pays for recomputing them).
  *
  * Use
  *   pendulum_sol_state s;  pendulum_sol_init(&s);
@@ -98,6 +101,8 @@ typedef struct {
   pendulum_real db_x[PENDULUM_ND * PENDULUM_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
   pendulum_real db_u[PENDULUM_ND * PENDULUM_NU];    /* the input held over each sample */
   pendulum_real db_xdot[PENDULUM_ND * PENDULUM_NX]; /* xdot per sample (times sqrt(w) with weight_sigma) */
+  pendulum_real G2[PENDULUM_NK * PENDULUM_NK];     /* G and B summed over the admissions since the last refresh: */
+  pendulum_real B2[PENDULUM_NK * PENDULUM_NX];     /* after N_d of them, exactly the kept samples' */
   pendulum_real G[PENDULUM_NK * PENDULUM_NK];      /* normal equations Theta'Theta */
   pendulum_real B[PENDULUM_NK * PENDULUM_NX];      /* Theta'Xdot, column i = output i */
   /* work (no state is kept here between calls) */
@@ -105,7 +110,7 @@ typedef struct {
   pendulum_real Pa[PENDULUM_NP * PENDULUM_NP], Pb[PENDULUM_NP * PENDULUM_NP];
   pendulum_real ua[PENDULUM_NU], va;
   pendulum_real xt[PENDULUM_NX], xs[PENDULUM_NX], yd[PENDULUM_NX], theta[PENDULUM_NK];
-  pendulum_real Gs[PENDULUM_NK * PENDULUM_NK], Bs[PENDULUM_NK * PENDULUM_NX], ds[PENDULUM_NK];
+  pendulum_real Bs[PENDULUM_NK * PENDULUM_NX], ds[PENDULUM_NK];
   pendulum_real A[PENDULUM_NK * PENDULUM_NK], EV[PENDULUM_NK * PENDULUM_NK], r[PENDULUM_NK], c[PENDULUM_NK], coef[PENDULUM_NK];
   pendulum_real Xi_new[PENDULUM_NX * PENDULUM_NK];
   pendulum_real tw[PENDULUM_NK], yw[PENDULUM_NX];     /* a weighted row */
@@ -113,7 +118,7 @@ typedef struct {
   const pendulum_real* arg[PENDULUM_SZ_ARG];
   pendulum_real* res[PENDULUM_SZ_RES];
   long db_total_added, fits, rejected_fits, rejected_samples;
-  long samples, control_updates, stiff_updates, stiff_retries, p_resets, nonfinite_u;
+  long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */

@@ -122,7 +122,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "DB_DOC": (fill("pieces/db_doc_decay.h.in", {"N": s.decay_samples}) if s.decay_samples
                    else fill("pieces/db_doc_fifo.h.in", {})),
         "ATOL": lit(s.admit_tol), "AFLOOR": lit(s.admit_floor), "RIDGE": lit(s.ridge),
-        "SUBS": s.p_substeps, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
+        "SUBS": s.p_substeps, "MAXSUBS": s.p_max_substeps or 0, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
         "EAMP": ", ".join(lit(a) for a in ms.amplitude), "ETIME": lit(ms.duration), "SEED": s.seed,
         "EXPLORE_ON": explore_on, "NSINES": ms.freqs.shape[1],
         "EAMP_ARR": c_array(ms.amplitude),

@@ -16,7 +16,7 @@ __all__ = ["unsupported_settings", "check_supported", "C_DERIVATIVES", "C_SATURA
 C_DERIVATIVES = tuple(d for d in DERIVATIVES if d != "smoothed")
 C_SATURATIONS = SATURATIONS
 _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "derivative", "admit_tol",
-             "admit_floor", "ridge", "p_substeps", "p_method", "p_speed", "p_limit", "explore_amplitude", "explore_time",
+             "admit_floor", "ridge", "p_substeps", "p_max_substeps", "p_method", "p_speed", "p_limit", "explore_amplitude", "explore_time",
              "seed", "saturation", "model_class", "model_class_until", "weight_sigma", "weight_metric", "p_warm_time",
              "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax", "sample_every",
              "decay_samples"}

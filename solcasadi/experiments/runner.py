@@ -356,12 +356,17 @@ def _sweep_system(spec) -> tuple[str, System]:
     return key, system
 
 
+#: The controller's P-update counters kept per seed of a sweep (``runs[i]["p_updates"]``).
+_P_COUNTERS = ("stiff_updates", "capped_updates", "stiff_retries", "p_resets")
+
+
 def _sweep_one(args):
     spec, seed, episodes, duration, with_lqr = args
     _, system = _sweep_system(spec)
     res, _, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
                                 "episodes_used", "peak_abs_u", "stop", "wall_time")}
+    row["p_updates"] = {k: res["controller"][k] for k in _P_COUNTERS}
     if with_lqr:
         tr = simulate(system.plant(), system.lqr(), res["x0"], duration or system.duration,
                       h=system.settings.h, domain=system.domain)
