@@ -185,6 +185,7 @@ class SOLController:
         self._rho = None            # stiffness bound of the P-ODE from the last update
         self._t_total = 0.0
         self._warm_pending = False
+        self._model_changed = False  # a fit since the last control update (its P update recomputes ρ)
         self.reset_episode()
 
     def _record_layout(self, native: bool) -> dict:
@@ -315,17 +316,20 @@ class SOLController:
                 if self.identifier.forgets > forgets and s.forget_explore > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
-            changed = False
-            if self.learning:
-                first = not self.identifier.has_model
-                changed = self.identifier.fit()
-                if changed and first and s.p_warm_time > 0:
-                    self._warm_pending = True
+            changed, self._model_changed = self._model_changed, False
             xl = self._law_state(xt)
             if self._warm_pending and self.adapt_P:
                 self._warm_start(xl)
                 changed = True          # P moved a long way: refresh the stiffness bound
             self._control_update(xl, changed)
+        if self.learning and (self._k + 1) % s.control_every == 0:
+            # the fit for the next control update, on the samples so far: at the sample before it, so
+            # that one call does not pay for both the fit and the P update (control_every > 1)
+            first = not self.identifier.has_model
+            if self.identifier.fit():
+                self._model_changed = True
+                if first and s.p_warm_time > 0:
+                    self._warm_pending = True
         self._prev_x2, self._prev_x = self._prev_x, xt
         self._u_before = u_held
         self._k += 1

@@ -528,12 +528,15 @@ def test_valgrind_double_pendulum_no_errors_no_heap(tmp_path):
 @pytest.mark.parametrize("name", ["lorenz", "cartpole"])
 def test_benchmark_closed_loop_matches_python(tmp_path, name):
     """The committed generated/NAME, built with the strict flags, runs the same 10 s closed loop as
-    Python (states to 1e-6, same fits, admissions, stiff updates, retries, resets)."""
+    Python (states to 1e-6, u to 1e-6 relative to max|u|, same fits, admissions, stiff updates,
+    retries, resets)."""
     sy = get_system(name)
     shutil.copytree(os.path.join(ROOT, "generated", name), tmp_path / name)
     _make(tmp_path / name, f"{name}_example")
     x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
-    _, ctrl, _ = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0)
+    tr, ctrl, dx = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0,
+                                        u_relative=True)
+    print(f"{name}: states within {dx:.2g}, max|u| = {np.abs(tr.u).max():.3g}")
     assert ctrl.stats.stiff_updates > 0          # both benchmarks take the stiffness-chosen substeps
 
 

@@ -218,3 +218,44 @@ def test_peer_baseline_refits_as_stlsq_and_steps_p_as_rk4():
     Pp = peer.update(x, P, Xt, 0.01)[0]
     Pr = _fine_rk4(pr, x, P, Xt, 0.01)
     assert np.abs(Pp - Pr).max() <= 1e-3 * np.abs(Pr).max()
+
+
+# --- the bounded RK4 policy (p_max_substeps) ---------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bounded_rk4_equals_the_unbounded_one_where_no_bound_bites(seed):
+    pr, x, P, Xi = _case(seed, 0.1)
+    dt = 0.01
+    rho = float(pr.stiffness(x, P, Xi))
+    assert dt * rho / 2.5 <= 2                            # 2 substeps are stable: the bound is not reached
+    a = PUpdate(pr, "rk4", 2).advance(x, P, Xi, dt, rho)
+    b = PUpdate(pr, "rk4", 2, max_substeps=8).advance(x, P, Xi, dt, rho)
+    np.testing.assert_array_equal(a[0], b[0])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bounded_rk4_caps_cost_and_p_time_on_a_stiff_interval(seed):
+    """Over an interval needing 64 stable substeps the unbounded policy takes them; the bounded one
+    takes 8 and integrates the P-time τ = 8 · 2.5/ρ: the unbounded policy's update over τ, a P ⪰ 0."""
+    pr, x, P, Xi = _case(seed, 0.1)
+    rho = float(pr.stiffness(x, P, Xi))
+    dt = 64 * 2.5 / rho
+    free = PUpdate(pr, "rk4", 2)
+    free.advance(x, P, Xi, dt, rho)
+    assert free.last_work > 8
+    st = sc.controller.ControllerStats()
+    up = PUpdate(pr, "rk4", 2, max_substeps=8)
+    Pn = up.advance(x, P, Xi, dt, rho, st)[0]
+    assert up.last_work == 8 and st.capped_updates == 1 and st.p_resets == 0
+    tau = 8 * 2.5 / rho
+    assert up.last_tau == pytest.approx(tau, rel=1e-15) and tau < dt
+    np.testing.assert_array_equal(Pn, free.advance(x, P, Xi, tau, rho)[0])
+    assert free.last_work == 8
+    assert np.linalg.eigvalsh(Pn).min() > 0
+
+
+def test_bounded_rk4_below_p_substeps_is_refused():
+    pr, x, P, Xi = _case(0)
+    with pytest.raises(sc.ParameterError, match="max_substeps"):
+        PUpdate(pr, "rk4", 4, max_substeps=2)
+    with pytest.raises(ValueError, match=r"p_max_substeps must be >= p_substeps \(4\)"):
+        sc.SOLSettings(p_substeps=4, p_max_substeps=2)

@@ -16,7 +16,8 @@
  *   memory: sizeof(cartpole_sol_state) bytes, the whole controller (bench prints it); the database
  *           dominates with CARTPOLE_ND * (CARTPOLE_NK + CARTPOLE_NX) reals
  *
- * Settings baked in: h = 0.005 s, control (P, model) update every 2 samples,
+ * Settings baked in: h = 0.005 s, control (P) update every 2 samples, the model refit at the
+ * sample before each (so that no call does both),
  * derivative 'midpoint', sample_every = 1, lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0001, p_substeps = 2, p_speed = 1.0,
  * p_limit = 100000000.0, exploration amplitude 10.0 for 2.0 s (seed 0),
@@ -124,7 +125,7 @@ typedef struct {
   /* 4-byte members */
   casadi_int iw[CARTPOLE_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;
-  int db_size, db_head, db_updates, dirty, warm_pending;
+  int db_size, db_head, db_updates, dirty, warm_pending, model_changed;
   int idx[CARTPOLE_NK];
   /* bytes */
   unsigned char usable[CARTPOLE_NK], active[CARTPOLE_NK], new_active[CARTPOLE_NK];

@@ -16,7 +16,8 @@
  *   memory: sizeof(double_pendulum_sol_state) bytes, the whole controller (bench prints it); the database
  *           dominates with DOUBLE_PENDULUM_ND * (DOUBLE_PENDULUM_NK + DOUBLE_PENDULUM_NX) reals
  *
- * Settings baked in: h = 0.001 s, control (P, model) update every 10 samples,
+ * Settings baked in: h = 0.001 s, control (P) update every 10 samples, the model refit at the
+ * sample before each (so that no call does both),
  * derivative 'midpoint', sample_every = 1, lambda = 0.05, min_samples = 200, admit_tol = 0.01,
  * admit_floor = 0.001, ridge = 0.0003, p_substeps = 2, p_speed = 10.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
@@ -117,7 +118,7 @@ typedef struct {
   /* 4-byte members */
   casadi_int iw[DOUBLE_PENDULUM_SZ_IW];
   int has_prev, phase, learning, adapt_P, rho_valid;
-  int db_size, db_head, db_updates, dirty, warm_pending;
+  int db_size, db_head, db_updates, dirty, warm_pending, model_changed;
   int idx[DOUBLE_PENDULUM_NK];
   /* bytes */
   unsigned char usable[DOUBLE_PENDULUM_NK], active[DOUBLE_PENDULUM_NK], new_active[DOUBLE_PENDULUM_NK];

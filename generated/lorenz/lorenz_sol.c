@@ -738,12 +738,8 @@ int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
     }
   }
   if (s->phase == 0) {
-    int changed = 0;
-    if (s->learning) {
-      int first = s->fits == 0;
-      changed = lorenz_sol_fit(s);
-      if (changed && first && WARM_ON) s->warm_pending = 1;
-    }
+    int changed = s->model_changed;
+    s->model_changed = 0;
     if (s->warm_pending && s->adapt_P) {
       rc = warm_start(s, s->xt);
       if (rc) return rc;
@@ -751,6 +747,15 @@ int lorenz_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
     }
     rc = control_update(s, s->xt, changed);
     if (rc) return rc;
+  }
+  if (s->learning && s->phase == CONTROL_EVERY - 1) {
+    /* the fit for the next control update, at the sample before it: no call pays for both
+     * the fit and the P update (with control_every > 1) */
+    int first = s->fits == 0;
+    if (lorenz_sol_fit(s)) {
+      s->model_changed = 1;
+      if (first && WARM_ON) s->warm_pending = 1;
+    }
   }
   memcpy(s->prev_x, s->xt, sizeof(real) * NX);
   s->has_prev = 1;
