@@ -94,6 +94,10 @@ def collinear_bases(bases: Bases, radius: float = COLLINEAR_RADIUS, tol: float =
     return pairs
 
 
+#: Balancing steps of the stiffness bound (:meth:`SOLProblem._rho`).
+_BALANCE = 4
+
+
 class SOLProblem:
     """Bases, cost and reference of a SOL control problem, with its symbolic functions.
 
@@ -260,8 +264,9 @@ class SOLProblem:
         self.control = ca.Function("control", [xm, Pm, Xim], [self._control(Pm, g_, phi_)],
                                    ["x", "P", "Xi"], ["u"])
         # Stiffness bound of the P-ODE at (x, P): its Jacobian is X ↦ X A_c + A_c' X with
-        # A_c = M − N P − γ/2 I, whose eigenvalues are bounded by 2‖A_c‖_∞.  RK4 is stable
-        # for dt · bound ≲ 2.5 (see controller).
+        # A_c = M − N P − γ/2 I, whose eigenvalues λ_i + λ_j are bounded by 2‖D⁻¹A_c D‖_∞ for
+        # any positive diagonal D; D balances |A_c| (see _rho).  RK4 is stable for
+        # dt · bound ≲ 2.5 (see solcasadi.pupdate).
         self.stiffness = ca.Function("p_stiffness", [xm, Pm, Xim], [self._rho(Pm, *T_)],
                                      ["x", "P", "Xi"], ["rho"])
         dt = ca.MX.sym("dt")
@@ -278,7 +283,17 @@ class SOLProblem:
         # A_c = G W − N P − γ/2 I with N P = g R⁻¹ (P g)'
         Ac = ca.mtimes(G, W) - ca.mtimes(g, ca.mtimes(ca.diag(ca.DM(1.0 / self.r)), ca.mtimes(P, g).T)) \
             - self.gamma / 2 * ca.MX.eye(self.p)
-        return 2 * ca.mmax(ca.sum2(ca.fabs(Ac)))
+        # 2‖D⁻¹A_c D‖_∞ ≥ 2 max|λ(A_c)| for every positive diagonal D.  The bases' scales make the
+        # plain ‖A_c‖_∞ loose (63× the spectral radius at the median of the double pendulum's
+        # updates); _BALANCE simultaneous balancing steps of |A_c| (each row's off-diagonal sum
+        # made the geometric mean of it and its column's) bring that to 6.6×.
+        M = ca.fabs(Ac)
+        dg = ca.diag(M)
+        for _ in range(_BALANCE):
+            r, c = ca.sum2(M) - dg, ca.sum1(M).T - dg
+            f = ca.if_else(ca.logic_and(r > 0, c > 0), ca.sqrt(c / (r + (r <= 0))), 1.0)
+            M = M * ca.mtimes(f, (1.0 / f).T)
+        return 2 * ca.mmax(ca.sum2(M))
 
     def _rk4(self, P, T, dt):
         k1 = self.rhs_terms(P, *T)

@@ -224,6 +224,8 @@ class PUpdate:
                                  f"got {max_substeps}")
         self.problem, self.method, self.substeps, self.limit = problem, method, int(substeps), float(limit)
         self.max_substeps = None if max_substeps is None else int(max_substeps)
+        #: Whether one update's cost is bounded by ``max_substeps`` (rk4 with a bound).
+        self.bounded = method == "rk4" and self.max_substeps is not None
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
         self.native = native
         self.last_work = 0

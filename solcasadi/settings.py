@@ -255,19 +255,21 @@ class SOLSettings:
     # --- integration of P ----------------------------------------------------------------
     p_substeps: int = 2
     """RK4 steps of P per control update (at least; more when the P-ODE is stiff)."""
-    p_max_substeps: int | None = None
+    p_max_substeps: int | None = 8
     """The most RK4 steps one P update may take (``p_method='rk4'``), which bounds its
     cost. Where stability needs more, the update integrates only the P-time those
     steps reach stably (n · 2.5/ρ, ρ the stiffness bound) instead of the whole
     interval; an implausible result is redone once over a quarter of that, then P is
-    reset to P₀. None: no bound (up to 4096 steps, retried at 4×, 16×, 64×)."""
+    reset to P₀. The warm start (``p_warm_time``) is then spread over the next
+    control updates. None: no bound (up to 4096 steps, retried at 4×, 16×, 64×)."""
     p_speed: float = 1.0
     """P-ODE time per real second (1: the paper; > 1 integrates P faster than real
     time).  The double pendulum uses 10."""
     p_limit: float = 1e8
     """An update that makes max|P| exceed this, or that is non-finite or has a
     negative diagonal entry (P must stay ⪰ 0), is rejected as stiff and redone
-    with 4×, 16×, 64× the RK4 steps; if all fail, P is reset to P₀ (with
+    (with ``p_max_substeps``: once, over a quarter of the P-time; without: with 4×,
+    16×, 64× the RK4 steps); if that fails, P is reset to P₀ (with
     ``p_method='exact'`` it is reset at once: the exact flow has nothing to redo)."""
     p_warm_time: float = 0.0
     """When the first model appears (and at the start of a later episode whose P was

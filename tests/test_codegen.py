@@ -714,7 +714,7 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     # Φ = {x, 1}: the constant basis carries the input gain's constant part (0 here); P's x-x
     # entry follows the scalar Riccati ODE of Φ = x exactly, the others stay 0
     pr = SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)
-    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1)
+    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_max_substeps=None)   # the unbounded policy
     Xi = np.array([[b, 0.0, 1.0, 0.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 0.0, 1000.0, 0.0]])
     ctrl = SOLController(pr, st)
     ctrl.identifier.Xi = Xi.copy()
@@ -747,18 +747,19 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
         assert counters[2] == 0
 
 
-@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets"])
+@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets", "bounded"])
 def test_stiff_closed_loop_steps_match_python(tmp_path, case):
     """Learning on, a fast plant ẋ₂ = −400x₁ − 40x₂ + g u (the bound 2‖A_c‖∞ ≳ 900/s at dt = 10 ms).
     ``stiff_substeps``: g = 100 and bases {1, x}, which represent the plant; nearly every update takes doubled substeps, and the
     loop regulates.  ``retries_and_resets``: bases {x} (no constant: g u is not representable) and
     g = 5000; the early models overflow RK4 even at the bound's substeps (retries) and twice all four
     attempts fail (P reset to P₀).  1.2 s: later the normal equations of that case lose precision in
-    the FIFO downdates (Python and C alike, differently) and the runs part."""
+    the FIFO downdates (Python and C alike, differently) and the runs part.  ``bounded``: the
+    stiff_substeps plant with p_max_substeps = 2, whose updates cover less P-time."""
     import casadi as ca
     from solcasadi import Plant, SOLSettings
     from solcasadi import bases as B
-    g, bs, T = (100.0, B.constant(2) + B.linear(2), 3.0) if case == "stiff_substeps" else (5000.0, B.linear(2), 1.2)
+    g, bs, T = (5000.0, B.linear(2), 1.2) if case == "retries_and_resets" else (100.0, B.constant(2) + B.linear(2), 3.0)
     xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
     pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
@@ -767,12 +768,15 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
         # this case wants exactly such a model, for the paths it drives the P update down
         pr.input_gain_vanishes = lambda: False
     st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     p_max_substeps=2 if case == "bounded" else None,
                      explore_amplitude=0.5, explore_time=2.0, seed=3)
     ctrl = SOLController(pr, st)
     lib, state = _lockstep_lib(tmp_path, pr, st, "stc")
     counters, X = _lockstep(lib, state, "stc", pr, ctrl, Plant(f, pr.Q, pr.R, pr.gamma), int(round(T / st.h)), st.h)
     assert counters[0] > 0
-    if case == "stiff_substeps":
+    if case == "bounded":
+        assert ctrl.stats.capped_updates > 0
+    if case != "retries_and_resets":
         assert np.abs(X[-1]).max() < 1e-3
     else:
         assert counters[1] > 0 and counters[2] > 0
@@ -850,11 +854,12 @@ def test_exact_stiff_closed_loop_steps_match_python(tmp_path, case):
     import casadi as ca
     from solcasadi import Plant, SOLSettings
     from solcasadi import bases as B
-    g, bs, T = (100.0, B.constant(2) + B.linear(2), 3.0) if case == "stiff_substeps" else (5000.0, B.linear(2), 1.2)
+    g, bs, T = (5000.0, B.linear(2), 1.2) if case == "retries_and_resets" else (100.0, B.constant(2) + B.linear(2), 3.0)
     xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
     pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
     st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     p_max_substeps=None,   # the unbounded policy (the bounded one: test_closed_loop_variants_*)
                      explore_amplitude=0.5, explore_time=2.0, seed=3, p_method="exact")
     ctrl = SOLController(pr, st)
     lib, state = _lockstep_lib(tmp_path, pr, st, "sxc")

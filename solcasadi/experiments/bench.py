@@ -35,7 +35,7 @@ import numpy as np
 
 from ..fastcall import FastFunction, native_available
 from ..identify import Database, stlsq
-from ..settings import P_METHODS
+from ..settings import P_METHODS, SOLSettings
 from ..systems import SYSTEMS, get_system
 
 __all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline", "record_p_updates",
@@ -428,23 +428,32 @@ def record_p_updates(system, seed: int = 0, episodes: int | None = None, setting
     return recs
 
 
+#: The bound of the bounded RK4 candidate where a system's settings have none (the default's).
+_BOUND = SOLSettings.p_max_substeps or 8
+
+
 def _recorded_work(name: str, seed: int):
-    """A benchmark's recorded P updates (:func:`record_p_updates`) replayed through the rk4 and the
-    exact :class:`~solcasadi.pupdate.PUpdate`: (system, problem, settings, records, rk4, exact,
-    RK4 substeps per update, doublings per update)."""
+    """A benchmark's recorded P updates (:func:`record_p_updates`, a run with its own settings)
+    replayed through the unbounded rk4, the bounded rk4 (``p_max_substeps``) and the exact
+    :class:`~solcasadi.pupdate.PUpdate`: (system, problem, settings, records, rk4, exact,
+    RK4 substeps per update, doublings per update, bounded, its substeps per update)."""
     from ..pupdate import PUpdate
     system = get_system(name)
     pr, s = system.problem(), system.settings
     recs = record_p_updates(system, seed)
     rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
     ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
-    w_rk4, w_ex = [], []
+    bd = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available(),
+                 max_substeps=s.p_max_substeps or max(_BOUND, s.p_substeps))
+    w_rk4, w_ex, w_bd = [], [], []
     for r in recs:
         rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
         w_rk4.append(rk4.last_work)
         ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
         w_ex.append(ex.last_work)
-    return system, pr, s, recs, rk4, ex, np.array(w_rk4), np.array(w_ex)
+        bd.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
+        w_bd.append(bd.last_work)
+    return system, pr, s, recs, rk4, ex, np.array(w_rk4), np.array(w_ex), bd, np.array(w_bd)
 
 
 def _reference_P(pr, rec):
@@ -494,7 +503,7 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
     """
     out = {}
     for name in systems:
-        system, pr, s, recs, rk4, ex, w_rk4, w_ex = _recorded_work(name, seed)
+        system, pr, s, recs, rk4, ex, w_rk4, w_ex, bd, w_bd = _recorded_work(name, seed)
         idx_even = np.unique(np.linspace(0, len(recs) - 1, accuracy_samples).astype(int))
         stiff = np.argsort(-w_rk4, kind="stable")[:5]
         acc_idx = np.unique(np.r_[idx_even, stiff])
@@ -515,11 +524,12 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
                     col_failed += 1
         t_idx = np.unique(np.r_[np.linspace(0, len(recs) - 1, timing_samples).astype(int), stiff,
                                 np.argsort(-w_ex, kind="stable")[:5]])
-        times = {"rk4": [], "exact": [], "collocation": []}
+        times = {"rk4": [], "exact": [], "bounded": [], "collocation": []}
         for i in t_idx:
             r = recs[i]
             fns = [lambda r=r: rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"]),
-                   lambda r=r: ex.advance(r["x"], r["P"], r["Xi"], r["dt"])]
+                   lambda r=r: ex.advance(r["x"], r["P"], r["Xi"], r["dt"]),
+                   lambda r=r: bd.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])]
             if col is not None:
                 fns.append(lambda r=r: col(r["x"], r["P"], r["Xi"], r["dt"]))
             best = [np.inf] * len(fns)
@@ -528,7 +538,7 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
                     t0 = time.perf_counter()
                     fn()
                     best[k] = min(best[k], time.perf_counter() - t0)
-            for k, key in enumerate(["rk4", "exact", "collocation"][:len(fns)]):
+            for k, key in enumerate(["rk4", "exact", "bounded", "collocation"][:len(fns)]):
                 times[key].append(best[k])
 
         def stat(v):
@@ -541,6 +551,8 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
             "rk4_substeps": {"median": float(np.median(w_rk4)), "worst": int(w_rk4.max()),
                              "updates_above_p_substeps": int(np.sum(w_rk4 > s.p_substeps))},
             "exact_doublings": {"median": float(np.median(w_ex)), "worst": int(w_ex.max())},
+            "bounded_substeps": {"median": float(np.median(w_bd)), "worst": int(w_bd.max()),
+                                 "bound": bd.max_substeps},
             "rel_error": {k: (None if not v else {"median": float(np.median(v)), "worst": float(np.max(v))})
                           for k, v in err.items()},
             "accuracy_updates": int(len(acc_idx)), "timing_updates": int(len(t_idx)),
@@ -569,13 +581,14 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
         raise RuntimeError("p_update_c_instructions needs valgrind and a C compiler")
     out = {}
     for name in systems:
-        system, pr, s, recs, rk4, ex, w_rk4, w_ex = _recorded_work(name, seed)
+        system, pr, s, recs, rk4, ex, w_rk4, w_ex, bd, w_bd = _recorded_work(name, seed)
 
         def median_index(w):
             return int(np.argmin(np.abs(w - np.median(w))))
 
         picks = {"rk4": (median_index(w_rk4), int(np.argmax(w_rk4))),
-                 "exact": (median_index(w_ex), int(np.argmax(w_ex)))}
+                 "exact": (median_index(w_ex), int(np.argmax(w_ex))),
+                 "bounded": (median_index(w_bd), int(np.argmax(w_bd)))}
         from ..codegen.renderer import fill
         res = {}
         with tempfile.TemporaryDirectory() as d:
@@ -591,19 +604,22 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
             for method, (i_med, i_worst) in picks.items():
                 for label, i in (("median", i_med), ("worst", i_worst)):
                     r = recs[i]
-                    work = int(w_rk4[i] if method == "rk4" else w_ex[i])
+                    work = int({"rk4": w_rk4, "exact": w_ex, "bounded": w_bd}[method][i])
                     data = np.concatenate([r["x"], r["P"].ravel(order="F"), r["Xi"].ravel(order="F"),
                                            [r["dt"], max(work, 1)]])
                     path = os.path.join(d, "rec.bin")
                     data.astype(np.float64).tofile(path)
-                    fn = "pc_sol_p_update" if method == "rk4" else "pc_sol_p_exact"
+                    # the bounded update is RK4 with its (at most p_max_substeps) substeps: the cost
+                    # does not depend on the P-time it covers
+                    fn = "pc_sol_p_exact" if method == "exact" else "pc_sol_p_update"
                     pr_ = subprocess.run(["valgrind", "--tool=callgrind", f"--toggle-collect={fn}",
-                                          "--callgrind-out-file=/dev/null", exe, path, method],
+                                          "--callgrind-out-file=/dev/null", exe, path,
+                                          "exact" if method == "exact" else "rk4"],
                                          capture_output=True, text=True)
                     m = re.search(r"Collected\s*:\s*(\d+)", pr_.stderr)
                     res[f"{method}_{label}"] = {"update": i, "work": work,
                                                 "instructions": int(m.group(1)) if m else None}
-        for method in P_METHODS:
+        for method in (*P_METHODS, "bounded"):
             a, b = res[f"{method}_median"]["instructions"], res[f"{method}_worst"]["instructions"]
             res[f"{method}_worst_over_median"] = None if not a or b is None else b / a
         res["exact_over_rk4_median"] = res["exact_median"]["instructions"] / res["rk4_median"]["instructions"]
