@@ -24,6 +24,24 @@ extern "C" {
 #define casadi_real double
 #endif
 
+/* solcasadi: a float build (casadi_real float) calls the float forms of the exactly rounded math
+ * functions. On a Cortex-M4F, whose FPU has no double, sqrt(x) of a float would run in the
+ * soft-float library, hundreds of instructions each; sqrtf is one instruction, with the same
+ * result. sin, cos, exp, ... stay double: their float forms differ between C libraries in the
+ * last bit, and a float build must give the same digits on the host and on the target. */
+#define SOLCASADI_REAL_IS_float 1
+#define SOLCASADI_CAT(a, b) a##b
+#define SOLCASADI_XCAT(a, b) SOLCASADI_CAT(a, b)
+#if SOLCASADI_XCAT(SOLCASADI_REAL_IS_, casadi_real)
+#define sqrt sqrtf
+#define fabs fabsf
+#define fmin fminf
+#define fmax fmaxf
+#define floor floorf
+#define ceil ceilf
+#define copysign copysignf
+#endif
+
 #ifndef casadi_int
 #define casadi_int int
 #endif

@@ -14,6 +14,13 @@
 typedef cartpole_real real;
 typedef cartpole_sol_state state;
 
+/* A float build calls sqrtf and fabsf: a Cortex-M4F's FPU has no double, and sqrt(x) of a float
+ * would run in the soft-float library; both are exactly rounded, so the result is the same.
+ * sin and exp stay double: their float forms differ between C libraries in the last bit, and a
+ * float build gives the same digits on the host and on the target. (Decided at compile time.) */
+#define SQRT(v) (sizeof(real) == sizeof(float) ? (real)sqrtf((float)(v)) : (real)sqrt((double)(v)))
+#define FABS(v) (sizeof(real) == sizeof(float) ? (real)fabsf((float)(v)) : (real)fabs((double)(v)))
+
 /* Settings baked at generation time (see the header). */
 #define H_SAMPLE 0.005
 #define CONTROL_EVERY 2
@@ -326,7 +333,7 @@ static int db_row(state* s, int slot, real* t) {
   if (call_theta(s, xs, s->db_u + slot * NU, t)) return CARTPOLE_SOL_ERR_CASADI;
   w = row_weight(xs);
   if (w != 1) {
-    real sw = sqrt(w);
+    real sw = SQRT(w);
     for (j = 0; j < NK; ++j) t[j] = t[j] * sw;
   }
   return 0;
@@ -378,7 +385,7 @@ static real norm2(const real* v, int n) {
   int i;
   real acc = 0;
   for (i = 0; i < n; ++i) acc += v[i] * v[i];
-  return sqrt(acc);
+  return SQRT(acc);
 }
 
 /* observe with a floor: once a model exists and MIN_SAMPLES are kept, a sample is admitted only if
@@ -410,7 +417,7 @@ static int observe_floor(state* s, const real* xs, const real* u, const real* xd
     int rc;
     w = row_weight(xs);
     if (w != 1) { /* the row times sqrt(w): weighted least squares on the same normal equations */
-      real sw = sqrt(w);
+      real sw = SQRT(w);
       for (j = 0; j < NK; ++j) s->tw[j] = theta[j] * sw;
       for (i = 0; i < NX; ++i) s->yw[i] = xdot[i] * sw;
       rc = db_add(s, s->tw, s->yw, xs, u);
@@ -435,7 +442,7 @@ static int cholesky(real* A, int n) {
     real ajj = A[j + n * j];
     for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
     if (!(ajj > 0)) return 1;
-    ajj = sqrt(ajj);
+    ajj = SQRT(ajj);
     A[j + n * j] = ajj;
     for (i = j + 1; i < n; ++i) {
       real aji = A[j + n * i];
@@ -467,8 +474,8 @@ static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
         real apq = A[p + n * q], th, t, c, sn;
         if (apq == 0) continue;
         th = (A[q + n * q] - A[p + n * p]) / (2 * apq);
-        t = (th >= 0 ? 1 : -1) / (fabs(th) + sqrt(th * th + 1));
-        c = 1 / sqrt(t * t + 1);
+        t = (th >= 0 ? 1 : -1) / (FABS(th) + SQRT(th * th + 1));
+        c = 1 / SQRT(t * t + 1);
         sn = t * c;
         for (k = 0; k < n; ++k) { /* columns p, q */
           real akp = A[k + n * p], akq = A[k + n * q];
@@ -488,12 +495,12 @@ static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
       }
     }
   }
-  for (k = 0; k < n; ++k) if (fabs(A[k + n * k]) > lmax) lmax = fabs(A[k + n * k]);
+  for (k = 0; k < n; ++k) if (FABS(A[k + n * k]) > lmax) lmax = FABS(A[k + n * k]);
   cutoff = REAL_EPS * (real)n * lmax;
   for (p = 0; p < n; ++p) x[p] = 0;
   for (k = 0; k < n; ++k) {
     real lk = A[k + n * k], vb = 0;
-    if (!(fabs(lk) > cutoff)) continue;
+    if (!(FABS(lk) > cutoff)) continue;
     for (p = 0; p < n; ++p) vb += V[p + n * k] * b[p];
     for (p = 0; p < n; ++p) x[p] += V[p + n * k] * (vb / lk);
   }
@@ -544,7 +551,7 @@ void cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const un
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
     real g = G[j + NK * j];
-    s->ds[j] = sqrt(g > 0 ? g : 0);
+    s->ds[j] = SQRT(g > 0 ? g : 0);
     if (s->ds[j] > dmax) dmax = s->ds[j];
   }
   for (j = 0; j < NK; ++j) {
@@ -567,7 +574,7 @@ void cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const un
       }
       for (j = 0; j < NK; ++j) {
         s->coef[j] = s->c[j] / s->ds[j];
-        s->new_active[j] = s->active[j] && fabs(s->coef[j]) >= (real)THRESHOLD;
+        s->new_active[j] = s->active[j] && FABS(s->coef[j]) >= (real)THRESHOLD;
         if (s->new_active[j] != s->active[j]) same = 0;
       }
       if (same) break;
@@ -609,7 +616,7 @@ static int p_ok(const real* P) {
   real big = 0, dmin = 0;
   for (k = 0; k < NP * NP; ++k) {
     if (!isfinite(P[k])) return 0;
-    if (fabs(P[k]) > big) big = fabs(P[k]);
+    if (FABS(P[k]) > big) big = FABS(P[k]);
   }
   if (big > (real)P_LIMIT) return 0;
   for (k = 0; k < NP; ++k) if (P[k + NP * k] < dmin) dmin = P[k + NP * k];

@@ -154,8 +154,18 @@ def casadi_sources(name: str, functions, avoid_stack: bool) -> dict[str, str]:
         for ext in ("c", "h"):
             with open(os.path.join(d, f"{name}.{ext}"), encoding="utf-8") as fh:
                 out[f"{name}.{ext}"] = fh.read()
-    out[f"{name}.c"] = _void_unused_params(out[f"{name}.c"])
+    out[f"{name}.c"] = _float_math(_void_unused_params(out[f"{name}.c"]))
     return out
+
+
+def _float_math(text: str) -> str:
+    """Insert, after CasADi's casadi_real default (its exact lines: a template piece), the float
+    math mapping of a float build."""
+    from .renderer import fill, template_text
+    default = template_text("pieces/casadi_real_default.c.in")
+    if text.count(default) != 1:
+        raise RuntimeError("CasADi's generated C no longer has the casadi_real default this code expects")
+    return text.replace(default, default + fill("pieces/float_math.c.in", {}))
 
 
 def work_sizes(fs) -> dict[str, int]:
