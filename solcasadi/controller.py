@@ -186,7 +186,6 @@ class SOLController:
         self._t_total = 0.0
         self._warm_pending = False
         self._model_changed = False  # a fit since the last control update (its P update recomputes ρ)
-        self._warm_debt = 0.0        # warm-start P-time still to integrate (bounded updates)
         self.reset_episode()
 
     def _record_layout(self, native: bool) -> dict:
@@ -398,45 +397,24 @@ class SOLController:
         return e
 
     def _warm_start(self, xt: np.ndarray) -> None:
-        """Integrate the P-ODE for ``p_warm_time`` more than the control updates ask.
+        """Integrate the P-ODE for ``p_warm_time`` at the current state, in updates of ``p_warm_step``.
 
-        With a bound on the update's cost (``p_max_substeps``) the warm P-time is
-        added to the intervals of the next control updates, each covering of it what
-        its bounded update reaches stably, so no call does more than one update.
-        Otherwise it is integrated here at the current state, in ordinary updates of
-        ``p_warm_step`` (:meth:`solcasadi.pupdate.PUpdate.warm_start`).  Either way a
-        reset to P₀ stops it.
+        Each update is an ordinary P update (:meth:`solcasadi.pupdate.PUpdate.warm_start`:
+        the plausibility check, a reset to P₀ that stops the warm start).
         """
         s = self.settings
         self._warm_pending = False
-        self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
-        if self._pupdate.bounded:
-            self._warm_debt = float(s.p_warm_time)
-            return
         self.P, self._rho, stopped = self._pupdate.warm_start(xt, self.P, self.identifier.Xi, s.p_warm_time,
                                                               s.p_warm_step, self.stats)
         if stopped:
-            self._warm_stopped()
-
-    def _warm_stopped(self) -> None:
-        self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
+            self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
+        self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
 
     def _advance_P(self, xt, Xi, dt, model_changed):
-        """One P update by :class:`solcasadi.pupdate.PUpdate` (``p_method``) over dt plus the warm
-        P-time still owed; the stiffness bound is kept for the next update and recomputed when the
-        model changed."""
-        debt = self._warm_debt
-        up = self._pupdate
-        P, u, V, self._rho = up.advance(xt, self.P, Xi, dt + debt, None if model_changed else self._rho,
-                                        self.stats)
-        if debt > 0:
-            if up.last_reset:
-                self._warm_debt = 0.0
-                self._warm_stopped()
-            elif up.last_tau < dt + debt:          # capped: what it covered beyond dt pays the warm time
-                self._warm_debt = debt - max(0.0, up.last_tau - dt)
-            else:
-                self._warm_debt = 0.0
+        """One P update by :class:`solcasadi.pupdate.PUpdate` (``p_method``); the stiffness bound
+        is kept for the next update and recomputed when the model changed."""
+        P, u, V, self._rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho,
+                                                    self.stats)
         return P, u, V
 
     def _check_vector(self, name, v):

@@ -11,11 +11,17 @@ G = ∂Φ/∂x, g_j = G W_j Φ.  Two ways of advancing it over dt are offered
 
 ``'rk4'`` (the default)
     RK4 substeps of the P-ODE.  The number of substeps comes from the
-    stiffness bound ρ = 2‖A − N P‖∞ of the previous update (RK4 is stable for
-    dt/n · ρ ≤ 2.5), doubled up to 4096; an implausible result (non-finite,
-    max|P| above ``p_limit``, a negative diagonal entry) is redone with 4×,
-    16×, 64× the substeps, and if all fail P is reset to P₀.  Its cost grows
-    linearly with the stiffness.
+    stiffness bound ρ of the previous update, 2‖D⁻¹A_c D‖∞ with A_c = A − N P
+    and D a balancing of |A_c| (RK4 is stable for dt/n · ρ ≤ 2.5), doubled from
+    ``p_substeps``.  With ``p_max_substeps`` (the default, 8) the doubling stops
+    there; if that is not enough for dt, the update integrates only the P-time
+    τ = n · 2.5/ρ those steps cover stably, and an implausible result
+    (non-finite, max|P| above ``p_limit``, a negative diagonal entry) is redone
+    once over τ/4 before P is reset to P₀: the cost of one update is at most
+    2 · ``p_max_substeps`` RK4 steps whatever the stiffness, and a stiff
+    interval integrates less P-time.  Without the bound (None) the substeps
+    double up to 4096, an implausible result is redone with 4×, 16×, 64× the
+    substeps, and the cost grows linearly with the stiffness.
 
 ``'exact'``
     The exact solution of the constant-coefficient equation.  With

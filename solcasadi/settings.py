@@ -260,8 +260,7 @@ class SOLSettings:
     cost. Where stability needs more, the update integrates only the P-time those
     steps reach stably (n · 2.5/ρ, ρ the stiffness bound) instead of the whole
     interval; an implausible result is redone once over a quarter of that, then P is
-    reset to P₀. The warm start (``p_warm_time``) is then spread over the next
-    control updates. None: no bound (up to 4096 steps, retried at 4×, 16×, 64×)."""
+    reset to P₀. None: no bound (up to 4096 steps, retried at 4×, 16×, 64×)."""
     p_speed: float = 1.0
     """P-ODE time per real second (1: the paper; > 1 integrates P faster than real
     time).  The double pendulum uses 10."""

@@ -55,7 +55,6 @@ typedef double_pendulum_sol_state state;
 #define WARM_ON 1
 #define WARM_STEPS 250 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.02 /* p_warm_time / WARM_STEPS */
-#define WARM_TIME 5.0 /* p_warm_time */
 
 static const real X_REF[NX] = {
   0.0, 0.0, 0.0, 0.0,
@@ -615,7 +614,6 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   long n = P_SUBSTEPS, m;
   real* Pn;
   real rho_n = 0, need;
-  s->last_tau = dt;
   if (model_changed || !s->rho_valid) {
     if (call_stiffness(s, xt, s->P, &s->rho)) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
     s->rho_valid = 1;
@@ -639,7 +637,6 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
         memcpy(s->P, Pn, sizeof(real) * NP * NP);
         s->V = s->va;
         s->rho = rho_n;
-        s->last_tau = tau;
         return 0;
       }
       s->stiff_retries += 1;
@@ -669,18 +666,11 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
 #endif
 }
 
-/* controller._warm_start: with P_MAX_SUBSTEPS, WARM_TIME of P-time owed to the next control updates
- * (control_update); else WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */
+/* controller._warm_start: WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */
 static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
   int rc;
   s->warm_pending = 0;
-  if (P_MAX_SUBSTEPS > 0) {
-    s->warm_debt = (real)WARM_TIME;
-    s->warm_starts += 1;
-    (void)k; (void)resets; (void)rc; (void)xt;
-    return 0;
-  }
   for (k = 0; k < WARM_STEPS; ++k) {
     rc = advance_P(s, xt, (real)WARM_DT, k == 0, s->ua);
     if (rc) return rc;
@@ -697,20 +687,7 @@ static int control_update(state* s, const real* xt, int model_changed) {
   int j, rc = 0, finite = 1;
   real e[NU];
   if (s->adapt_P) {
-    real debt = s->warm_debt; /* warm P-time still owed (controller._advance_P) */
-    long resets = s->p_resets;
-    rc = advance_P(s, xt, (real)DT_CONTROL + debt, model_changed, s->ua);
-    if (debt > 0) {
-      if (s->p_resets > resets) {
-        s->warm_debt = 0;
-        s->warm_start_stopped += 1;
-      } else if (s->last_tau < (real)DT_CONTROL + debt) {
-        real beyond = s->last_tau - (real)DT_CONTROL;
-        s->warm_debt = debt - (beyond > 0 ? beyond : 0);
-      } else {
-        s->warm_debt = 0;
-      }
-    }
+    rc = advance_P(s, xt, (real)DT_CONTROL, model_changed, s->ua);
   } else {
     rc = call_control_value(s, xt, s->P, s->ua, &s->va);
     s->V = s->va;

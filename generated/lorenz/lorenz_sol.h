@@ -35,9 +35,7 @@
  * those run without exploration (SOLController keeps drawing new ones);
  * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
  * updates of p_warm_time / 1, at the first accepted fit and at the start of an episode
- * whose P was reset (if a model exists), stopping early if P is reset to P0; with p_max_substeps
- * that P-time is instead added to the next control updates' intervals, each covering of it what
- * its bounded update reaches (no call does more than one P update).
+ * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
  * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
@@ -98,8 +96,6 @@ typedef struct {
   lorenz_real u[LORENZ_NU];               /* input held since the last control update */
   lorenz_real V;                        /* V(x) = Phi' P Phi at the last control update */
   lorenz_real rho;                      /* stiffness bound of the P-ODE from the last update (if rho_valid) */
-  lorenz_real warm_debt;                /* warm-start P-time still owed to the control updates (p_max_substeps) */
-  lorenz_real last_tau;                 /* P-time the last P update covered */
   lorenz_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   lorenz_real t;                        /* controller time since init, s */
   lorenz_real prev_x[LORENZ_NX];          /* previous x - x_ref */
