@@ -17,6 +17,7 @@ from .fastcall import FastFunction
 from .identify import OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
 from .problem import SOLProblem
 from .pupdate import PUpdate
+from .sampled import SampledUpdate
 from .readable import equations, value_function
 from .settings import SATURATIONS, SOLSettings
 
@@ -174,7 +175,10 @@ class SOLController:
         # update (solcasadi.pupdate) is one call per control update with the default RK4.
         self.native = native
         self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
-        self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native)
+        if s.law == "sampled":     # same calls as PUpdate, plus the law at a given P
+            self._pupdate = SampledUpdate(problem, s.control_every * s.h, s.p_limit, self.P0, native)
+        else:
+            self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native)
         self._xdot_zero = np.zeros(problem.n)
         self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
@@ -363,7 +367,7 @@ class SOLController:
             P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P
-            u = np.asarray(pr.control(xt, P, Xi)).ravel()
+            u = np.asarray(self._law(xt, P, Xi)).ravel()
             V = float(pr.value(xt, P))
         self.P, self.V = P, V
         u = self._saturate(u + self._exploration())
@@ -372,6 +376,12 @@ class SOLController:
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
         self.stats.control_updates += 1
+
+    def _law(self, xt, P, Xi):
+        """The control law at a given P (``law``): −R⁻¹g'PΦ, or the sampled form's −K(P)Φ."""
+        if self.settings.law == "sampled":
+            return self._pupdate.control(xt, P, Xi)
+        return self.problem.control(xt, P, Xi)
 
     def _k_started(self) -> bool:
         # True once this episode took a step (reset_episode before the first step is not a new episode)

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .controller import SOLController
-from .exceptions import ArgumentError, DimensionError
+from .exceptions import ArgumentError, DimensionError, ParameterError
 
 __all__ = ["model_function", "control_function", "value_function_casadi", "model_iosys", "closed_loop_iosys",
            "latex"]
@@ -61,6 +61,9 @@ def _saturated(pr, ctrl, u):
 def control_function(ctrl: SOLController, name: str = "sol_control") -> ca.Function:
     """The frozen feedback x -> u = sat(−R⁻¹ Φ'P ∂Φ/∂x W_j Φ) with the current P and Ξ (no exploration)."""
     pr = _check(ctrl)
+    if ctrl.settings.law != "continuous":
+        raise ParameterError(f"control_function: the controller's law={ctrl.settings.law!r}; only the "
+                             "continuous law −R⁻¹g'PΦ is exported as a CasADi function")
     x = ca.SX.sym("x", pr.n)
     u = pr.control(x - ca.DM(pr.x_ref), ca.DM(ctrl.P), ca.DM(ctrl.Xi))
     return ca.Function(name, [x], [_saturated(pr, ctrl, u)], ["x"], ["u"])

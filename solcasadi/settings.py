@@ -17,8 +17,8 @@ import numpy as np
 
 from .exceptions import ArgumentError, ParameterError
 
-__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "GROUPS",
-           "FORMER_FIELDS"]
+__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "LAWS",
+           "GROUPS", "FORMER_FIELDS"]
 
 #: How ẋ is obtained (:func:`solcasadi.identify.derivative_sample`): the midpoint
 #: pairing of a difference, the paper's backward pairing, a measured ẋ, or a
@@ -39,6 +39,11 @@ WEIGHT_METRICS = ("euclid", "Q")
 #: How P is advanced over a control update (:mod:`solcasadi.pupdate`): RK4 substeps
 #: chosen from a stiffness bound, or the exact flow of the frozen-coefficient Riccati equation.
 P_METHODS = ("rk4", "exact")
+
+#: The form of the P update and the control law: the continuous-time P-ODE and
+#: u = −R⁻¹g'PΦ (the paper), or the sampled-data form of the zero-order-hold model
+#: over the control interval (:mod:`solcasadi.sampled`).
+LAWS = ("continuous", "sampled")
 
 
 def _choices(values) -> str:
@@ -112,6 +117,7 @@ _RULES = {
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
     "p_method": _choice(P_METHODS),
+    "law": _choice(LAWS),
     # input saturation
     "saturation": _choice(SATURATIONS),
 }
@@ -271,6 +277,18 @@ class SOLSettings:
     a stiffness bound, whose cost grows with the stiffness; ``'exact'``, the exact
     solution of the frozen-coefficient Riccati equation (a Padé exponential of its
     Hamiltonian, then doubling), whose cost grows with its logarithm."""
+    law: str = "continuous"
+    """The form of the P update and the control law, one of ``LAWS``:
+    ``'continuous'`` (the default, the paper's), the P-ODE over each control
+    interval (by ``p_method``) and u = −R⁻¹g'PΦ held until the next update;
+    ``'sampled'``, the sampled-data form (:mod:`solcasadi.sampled`): the
+    identified model discretised exactly over the hold T = ``control_every``·h
+    (zero-order hold, with the cost's exact integrals), P advanced by the
+    discrete Riccati difference equation (``p_speed`` iterations per interval;
+    ``p_method`` and ``p_substeps`` unused) and the discrete LQR law
+    u = −(R_d + B_d'PB_d)⁻¹(B_d'PA_d + M_d')Φ.  For sample periods that are not
+    small against the closed loop's time constants.  Python only: the
+    generated C refuses it."""
 
     # --- input saturation ----------------------------------------------------------------
     saturation: str = "clip"
@@ -351,7 +369,8 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
+    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method",
+                         "law"),
     "input saturation": ("saturation",),
 }
 
@@ -385,7 +404,8 @@ Exploration
     after a forgetting.
 Integration of P
     ``p_substeps``, ``p_speed``, ``p_limit``, the warm start
-    ``p_warm_time``, ``p_warm_step``, and ``p_method`` in %(P_METHODS)s.
+    ``p_warm_time``, ``p_warm_step``, ``p_method`` in %(P_METHODS)s, and the
+    form of the update and the law ``law`` in %(LAWS)s.
 Input saturation
     ``saturation`` in %(SATURATIONS)s.
 
@@ -401,5 +421,5 @@ everywhere shipped.
 
 SOLSettings.__doc__ = _DOC % {k: _choices(v) for k, v in (
     ("MODEL_CLASSES", MODEL_CLASSES), ("WEIGHT_METRICS", WEIGHT_METRICS),
-    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS))}
+    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS), ("LAWS", LAWS))}
 

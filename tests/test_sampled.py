@@ -1,0 +1,152 @@
+"""solcasadi.sampled: the ZOH problem against python-control and scipy, the law, the setting."""
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import quad_vec
+
+import solcasadi as sc
+from solcasadi import bases as B
+from solcasadi.sampled import SampledUpdate, riccati_step, zoh_problem
+
+A = np.array([[0.0, 1.0], [3.0, -0.4]])      # an unstable plant (eigenvalues ≈ 1.54, −1.94)
+Bu = np.array([[0.0], [2.0]])
+Q = np.diag([1.0, 0.1])
+R = 0.5
+
+
+def _linear_case(gamma=0.0):
+    """Bases {1, x}: Φ = (1, x), so A₀ = G W = blkdiag(0, A) and g = G W₁ Φ = (0, B)."""
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, R, gamma=gamma)
+    assert pr.bases.names == ["1", "x1", "x2"]
+    Xi = np.zeros((2, pr.K))
+    Xi[:, 1:3] = A              # W on x
+    Xi[:, 3] = Bu[:, 0]         # W₁ on the constant basis
+    return pr, Xi
+
+
+def _van_loan_by_quadrature(F, Wc, T):
+    return quad_vec(lambda t: sla.expm(F.T * t) @ Wc @ sla.expm(F * t), 0.0, T, epsabs=1e-13, epsrel=1e-12)[0]
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.3])
+@pytest.mark.parametrize("T", [0.01, 0.05, 0.3])
+def test_zoh_problem_is_c2d_and_the_cost_integral(gamma, T):
+    Ad, Bd, Qd, Rd, Md = zoh_problem(A, Bu, Q, np.array([[R]]), gamma, T)
+    # the transition: python-control's ZOH at γ = 0; with a discount, exp((A − γ/2 I)T)
+    if gamma == 0:
+        sysd = control.c2d(control.ss(A, Bu, np.eye(2), 0), T, method="zoh")
+        np.testing.assert_allclose(Ad, sysd.A, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(Bd, sysd.B, rtol=1e-12, atol=1e-14)
+    else:
+        np.testing.assert_allclose(Ad, sla.expm((A - gamma / 2 * np.eye(2)) * T), rtol=1e-12)
+    F = np.block([[A - gamma / 2 * np.eye(2), Bu], [np.zeros((1, 2)), -gamma / 2 * np.ones((1, 1))]])
+    Wd = _van_loan_by_quadrature(F, sla.block_diag(Q, R), T)
+    np.testing.assert_allclose(np.block([[Qd, Md], [Md.T, Rd]]), Wd, rtol=1e-9, atol=1e-14)
+    assert np.abs(Md).max() > 0               # the held input's cross weight is there
+
+
+@pytest.mark.parametrize("T", [0.02, 0.05, 0.2])
+def test_sampled_update_converges_to_dlqr_of_the_zoh_plant(T):
+    """For a linear plant the sampled law at convergence is dlqr on control.c2d's ZOH plant
+    with the ZOH cost, and P the fixed point of solve_discrete_are."""
+    pr, Xi = _linear_case()
+    up = SampledUpdate(pr, T)
+    x = np.array([0.3, -0.2])
+    P = np.zeros((pr.p, pr.p))
+    for _ in range(200):
+        P, u, V, _ = up.advance(x, P, Xi, 10 * T)          # p_speed 10: ten iterations a call
+    assert up.last_work == 10
+    sysd = control.c2d(control.ss(A, Bu, np.eye(2), 0), T, method="zoh")
+    _, _, Qd, Rd, Md = zoh_problem(A, Bu, Q, np.array([[R]]), 0.0, T)
+    K, S, _ = control.dlqr(sysd.A, sysd.B, Qd, Rd, Md)
+    np.testing.assert_allclose(P[1:, 1:], S, rtol=1e-8)
+    np.testing.assert_allclose(P[0], 0.0, atol=1e-12)     # the constant basis costs nothing
+    np.testing.assert_allclose(u, -K @ x, rtol=1e-8)
+    X = sla.solve_discrete_are(sysd.A, sysd.B, Qd, Rd, s=Md)
+    np.testing.assert_allclose(P[1:, 1:], X, rtol=1e-8)
+    np.testing.assert_allclose(up.control(x, P, Xi), u, rtol=1e-12)
+    # and it differs from the continuous LQR of the same Q, R (what the hold costs)
+    Kc, _, _ = control.lqr(A, Bu, Q, R)
+    assert np.abs(K - Kc).max() > 1e-3 * np.abs(Kc).max()
+
+
+def test_discount_is_the_fixed_point_of_the_scaled_problem():
+    pr, Xi = _linear_case(gamma=0.4)
+    T = 0.05
+    up = SampledUpdate(pr, T)
+    Ad, Bd, Qd, Rd, Md, phi = up.matrices(np.zeros(2), Xi)
+    P = np.zeros((pr.p, pr.p))
+    for _ in range(3000):
+        P = riccati_step(P, Ad, Bd, Qd, Rd, Md)
+    X = sla.solve_discrete_are(Ad[1:, 1:], Bd[1:], Qd[1:, 1:], Rd, s=Md[1:])
+    np.testing.assert_allclose(P[1:, 1:], X, rtol=1e-8)
+    np.testing.assert_allclose(Ad[1:, 1:], sla.expm((A - 0.2 * np.eye(2)) * T), rtol=1e-12)
+    assert Ad[0, 0] == pytest.approx(np.exp(-0.2 * T), rel=1e-12)
+
+
+def test_fractional_p_speed_iterates_every_other_interval():
+    pr, Xi = _linear_case()
+    up = SampledUpdate(pr, 0.05)
+    P = np.zeros((pr.p, pr.p))
+    work = []
+    for _ in range(4):
+        P, *_ = up.advance(np.zeros(2), P, Xi, 0.025)
+        work.append(up.last_work)
+    assert work == [0, 1, 0, 1]
+
+
+def test_controller_with_sampled_law_regulates_a_learned_linear_plant():
+    """SOLController(law='sampled') learns the unstable plant from its samples at h = 0.05
+    and regulates it, and its law is −K(P)Φ with the learned model."""
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, R, gamma=0.1)
+    s = sc.SOLSettings(h=0.05, control_every=1, min_samples=10, explore_amplitude=0.3, explore_time=1.0,
+                       p_speed=10.0, law="sampled", derivative="midpoint", threshold=0.01)
+    ctrl = sc.SOLController(pr, s)
+    sysd = control.c2d(control.ss(A, Bu, np.eye(2), 0), s.h, method="zoh")
+    x = np.array([0.2, 0.0])
+    for _ in range(400):
+        u = ctrl.step(x)
+        x = sysd.A @ x + sysd.B @ u
+    assert np.linalg.norm(x) < 1e-3
+    xt = np.array([0.1, 0.05])
+    np.testing.assert_allclose(ctrl._law(xt, ctrl.P, ctrl.Xi), ctrl._pupdate.control(xt, ctrl.P, ctrl.Xi))
+    assert not np.allclose(ctrl._law(xt, ctrl.P, ctrl.Xi), np.asarray(pr.control(xt, ctrl.P, ctrl.Xi)).ravel())
+
+
+def test_default_law_is_continuous_and_unchanged():
+    assert sc.SOLSettings().law == "continuous"
+    pr, _ = _linear_case()
+    ctrl = sc.SOLController(pr, sc.SOLSettings(explore_amplitude=0.1, explore_time=1.0))
+    assert type(ctrl._pupdate).__name__ == "PUpdate"
+
+
+@pytest.mark.parametrize("bad, exc", [("discrete", sc.ParameterError), (1, sc.ArgumentError), (None, sc.ArgumentError)])
+def test_bad_law_is_refused_naming_the_field(bad, exc):
+    with pytest.raises(exc, match="law must be"):
+        sc.SOLSettings(law=bad)
+
+
+def test_codegen_and_casadi_export_refuse_the_sampled_law():
+    from solcasadi.codegen.support import check_supported
+    from solcasadi.interop import control_function
+    with pytest.raises(sc.ParameterError, match="law='sampled'"):
+        check_supported(sc.SOLSettings(law="sampled"))
+    pr, _ = _linear_case()
+    ctrl = sc.SOLController(pr, sc.SOLSettings(law="sampled", explore_amplitude=0.1, explore_time=1.0))
+    with pytest.raises(sc.ParameterError, match="law='sampled'"):
+        control_function(ctrl)
+
+
+def test_implausible_update_resets_P():
+    pr, Xi = _linear_case()
+    up = SampledUpdate(pr, 0.05, limit=1.0)         # P* exceeds 1: the update is refused
+    P = np.zeros((pr.p, pr.p))
+
+    class Stats:
+        p_resets = 0
+    st = Stats()
+    for _ in range(50):
+        P, *_ = up.advance(np.zeros(2), P, Xi, 0.5, stats=st)
+    assert st.p_resets > 0 and up.last_reset
