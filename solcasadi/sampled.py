@@ -7,9 +7,7 @@ time constants (MuJoCo's envs step every 20–50 ms) the held input is not the
 input the continuous design assumed.  ``SOLSettings(law='sampled')`` designs
 for the hold instead.
 
-Derivation
-----------
-Over one interval the state x and the model Ξ are held (as for the P-ODE),
+Derivation.  Over one interval the state x and the model Ξ are held (as for the P-ODE),
 and the lifted model is linear in (Φ, u)::
 
     Φ̇ = G ẋ = G (W Φ + Σ_j W_j Φ u_j) ≈ A₀ Φ + g u,   A₀ = G W,  g_j = G W_j Φ,
