@@ -1,4 +1,4 @@
-"""SOL learns to balance gymnasium's InvertedDoublePendulum-v5 (MuJoCo) online, with the sampled-data law.
+"""SOL learns to balance gymnasium's InvertedDoublePendulum-v5 (MuJoCo) online, from the env's steps alone.
 
     PYTHONPATH=. python examples/gym_inverted_double_pendulum.py --seeds 10
 
@@ -11,14 +11,16 @@ bounds |u| <= 1 its action space's; the reward is ignored.  An episode ends
 seed succeeds with its first 1000-step episode.  The pole falls in about nine
 steps without control, so the first episodes only gather data.
 
-Two settings differ from ``solcasadi.gym.learn``'s defaults:
+No settings are passed: these are ``solcasadi.gym.learn``'s defaults for a
+MuJoCo env.  Two of them were added for this env (chosen on its seeds 0–4,
+checked on InvertedPendulum-v5 too; docs/notes/2026-12-16-sampled-data.md):
 
 * ``law='sampled'``: at 50 ms the law must be designed for the hold
   (:mod:`solcasadi.sampled`); the continuous law held over 50 ms is unstable
   on this plant even with its exact linearisation as the model;
 * ``weight_sigma=0.5``: the falls reach 1.3 rad and 6 rad/s before the episode
   ends, where a linear model fitted to all samples alike is far from the
-  plant's linearisation; the row weight exp(−‖x‖²/0.25) fits the samples near
+  plant's linearisation; the row weight exp(−x̃ᵀQx̃/0.25) fits the samples near
   upright.
 """
 
@@ -29,9 +31,6 @@ import numpy as np
 
 import solcasadi
 
-SETTINGS = {"law": "sampled", "weight_sigma": 0.5}
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
@@ -41,7 +40,7 @@ def main():
     env = gym.make("InvertedDoublePendulum-v5")
     ok, to_success, ratios = 0, [], []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r = solcasadi.gym.learn(env, episodes=a.episodes, seed=seed, stop_on_success=True, settings=SETTINGS)
+        r = solcasadi.gym.learn(env, episodes=a.episodes, seed=seed, stop_on_success=True)
         ok += r.success
         if r.success:
             to_success.append(r.steps_to_success)

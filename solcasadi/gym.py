@@ -40,9 +40,14 @@ The default settings (see :func:`default_settings`)
 that an episode which may end (terminate) within a second needs changed:
 exploration at 5 % of the action half-range for 1 s (the suggested quarter
 of the range topples InvertedPendulum's pole), the first fit after 2n+2
-samples (the pole falls before 2K), the linear model class for the first 20n
-admitted samples (ten samples cannot fit the full class), P warmed up for
-0.5 s of P-time when a model first appears, 4 RK4 substeps and no ridge.
+samples (the pole falls before 2K), the linear model class for the whole
+run (ten samples cannot fit the full class, and a plant held at rest gives
+no data for it later), P warmed up for 0.5 s of P-time when a model first
+appears, 4 RK4 substeps, no ridge, the sampled-data law of
+:mod:`solcasadi.sampled` (``law='sampled'``: MuJoCo's 20–50 ms steps are
+coarse against a balancing loop) and the rows weighted by
+exp(−x̃ᵀQx̃/0.25) (``weight_sigma=0.5``, ``weight_metric='Q'``: an episode
+ends far from the reference, where the linear model does not hold).
 For every env, P runs at real time, so that a step fits in the env's dt
 (the suggested 10× costs InvertedPendulum 0.27 dt of CPU per step at the
 median, against 0.02, and Pendulum-v1 2.9 dt on the step of its first fit).
@@ -253,7 +258,8 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
     if _family(env) != "pendulum":
         over.update(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
                     p_substeps=4, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05,
-                    model_class="linear", model_class_until=20 * n)
+                    model_class="linear", model_class_until=None,
+                    law="sampled", weight_sigma=0.5, weight_metric="Q")
     return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
 
 
