@@ -62,11 +62,23 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import expm
+from threadpoolctl import ThreadpoolController
 
 from .fastcall import FastFunction
 from .pupdate import plausible
 
 __all__ = ["SampledUpdate", "zoh_problem", "riccati_step", "sampled_gain"]
+
+_THREADS = None
+
+
+def _one_blas_thread():
+    """A context with BLAS on one thread: on matrices this small (28 × 28 for p = 13) OpenBLAS's
+    threads cost 8 ms of CPU per expm on a loaded machine, against 0.03 ms on one thread."""
+    global _THREADS
+    if _THREADS is None:
+        _THREADS = ThreadpoolController()
+    return _THREADS.limit(limits=1, user_api="blas")
 
 
 def zoh_problem(A0, g, Qbar, R, gamma: float, T: float):
@@ -155,10 +167,15 @@ class SampledUpdate:
 
     def control(self, xt, P, Xi) -> np.ndarray:
         """u = −K(P)Φ(x), unsaturated."""
-        Ad, Bd, _, Rd, Md, phi = self.matrices(xt, Xi)
-        return -sampled_gain(P, Ad, Bd, Rd, Md) @ phi
+        with _one_blas_thread():
+            Ad, Bd, _, Rd, Md, phi = self.matrices(xt, Xi)
+            return -sampled_gain(P, Ad, Bd, Rd, Md) @ phi
 
     def _iterate(self, xt, P, Xi, k, stats):
+        with _one_blas_thread():
+            return self._iterate_here(xt, P, Xi, k, stats)
+
+    def _iterate_here(self, xt, P, Xi, k, stats):
         self.last_reset = False
         self.last_work = k
         Ad, Bd, Qd, Rd, Md, phi = self.matrices(xt, Xi)
