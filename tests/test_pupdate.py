@@ -167,11 +167,11 @@ def test_exact_absurd_model_resets_and_never_gives_nonfinite_u():
 
 
 def test_rk4_policy_of_the_module_is_the_controllers():
-    """PUpdate('rk4') gives bit for bit the controller's P along a stiff frozen run."""
+    """PUpdate('rk4') gives bit for bit the controller's P along a stiff frozen run (default bound)."""
     pr = sc.SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)   # Φ = {x, 1}: P's x-x entry is Φ = x's
     st = sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1)
     ctrl = _frozen(st, [[1000.0, 0.0, 1.0, 0.0]], pr)
-    up = PUpdate(pr, "rk4", substeps=1, limit=st.p_limit)
+    up = PUpdate(pr, "rk4", substeps=1, limit=st.p_limit, max_substeps=st.p_max_substeps)
     P, rho = np.zeros((2, 2)), None
     for k in range(20):
         ctrl.step([0.5])
