@@ -112,6 +112,7 @@ _RULES = {
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
     "p_method": _choice(P_METHODS),
+    "p_wait_model": (lambda v: isinstance(v, (bool, np.bool_)), "a bool", lambda v: True, "True or False"),
     # input saturation
     "saturation": _choice(SATURATIONS),
 }
@@ -271,6 +272,13 @@ class SOLSettings:
     a stiffness bound, whose cost grows with the stiffness; ``'exact'``, the exact
     solution of the frozen-coefficient Riccati equation (a Padé exponential of its
     Hamiltonian, then doubling), whose cost grows with its logarithm."""
+    p_wait_model: bool = False
+    """Hold P at P₀ until the first model (the law then gives its P₀ value plus the
+    exploration), and start the P-ODE with it.  False (the default): the P-ODE runs
+    from the first step; before the first fit W = 0 and g = 0, so P grows as
+    Q̄(1 − e^{−γt})/γ, a head start set by ``min_samples`` that no model stands
+    behind.  The cartpole's one-episode settings use True
+    (:data:`solcasadi.systems.cartpole.ONE_EPISODE_SETTINGS`).  Not in the generated C."""
 
     # --- input saturation ----------------------------------------------------------------
     saturation: str = "clip"
@@ -351,7 +359,8 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
+    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method",
+                         "p_wait_model"),
     "input saturation": ("saturation",),
 }
 
@@ -385,7 +394,8 @@ Exploration
     after a forgetting.
 Integration of P
     ``p_substeps``, ``p_speed``, ``p_limit``, the warm start
-    ``p_warm_time``, ``p_warm_step``, and ``p_method`` in %(P_METHODS)s.
+    ``p_warm_time``, ``p_warm_step``, ``p_method`` in %(P_METHODS)s, and
+    ``p_wait_model`` (P held at P₀ until the first model).
 Input saturation
     ``saturation`` in %(SATURATIONS)s.
 

@@ -217,3 +217,26 @@ def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
     np.testing.assert_array_equal(a.identifier.db.G, b.identifier.db.G)
     np.testing.assert_array_equal(a.Xi, b.Xi)
     np.testing.assert_array_equal(a.identifier.db.rows()[0], b.identifier.db.rows()[0])
+
+
+def test_p_wait_model_holds_P_at_P0_until_the_first_model(pendulum):
+    """With p_wait_model P stays P₀ until the first fit, then the P-ODE starts;
+    without it P grows from the first step."""
+    s = pendulum.settings.with_(min_samples=40, p_speed=1.0)
+    for wait in (False, True):
+        ctrl = pendulum.controller(settings=s.with_(p_wait_model=wait))
+        k, before_model = 0, []
+        while not ctrl.identifier.has_model:
+            t = k * s.h
+            ctrl.step([0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)])   # a swinging state, enough to fit
+            before_model.append(bool(np.any(ctrl.P != 0)))
+            k += 1
+        assert any(before_model[:-1]) is (not wait)
+        P_at_fit = ctrl.P.copy()
+        for _ in range(s.control_every):
+            t = k * s.h
+            ctrl.step([0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)])
+            k += 1
+        assert np.any(ctrl.P != P_at_fit)          # the P-ODE runs once the model is there
+    with pytest.raises(sc.ArgumentError, match="^p_wait_model must be a bool"):
+        sc.SOLSettings(p_wait_model=1)

@@ -1,0 +1,134 @@
+"""Cartpole swing-up in one episode: the success rate of settings variants on a range of seeds.
+
+    PYTHONPATH=. python tools/tuning/cartpole_one_episode.py --seeds 20 --first-seed 0 \\
+        --set ridge=1e-3 --set ridge=1e-3,min_samples=100 --out results.jsonl
+
+Each ``--set`` is one variant, ``key=value[,key=value...]`` applied as
+``SETTINGS.with_(...)`` to the cartpole's settings (``--set none``: the settings
+as they are).  Every variant runs ``--episodes`` episodes (default 1) of
+``--duration`` seconds (default 30) per seed, one process.  One line of JSON per
+variant goes to ``--out`` (appended) and a one-line summary to stdout:
+regulated count, the regulated seeds, and the stop reasons of the failures
+(``timeout`` ending at the wrong upright x₁ ≈ ±2π is counted apart).
+"""
+
+import argparse
+import json
+import time
+
+import dataclasses
+
+import numpy as np
+
+from solcasadi.controller import SOLController
+from solcasadi.experiments.runner import run_learning
+from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
+
+#: Keys of ``--set`` that are not SOLSettings fields: ``gamma`` (the system's
+#: discount), ``hold`` (seconds from the controller's start during which P stays P₀
+#: and the P-ODE does not run; the law then gives u = 0 plus the exploration).
+SYSTEM_KEYS = ("gamma", "hold")
+
+
+class _HeldController(SOLController):
+    hold = 0.0
+
+    def _advance_P(self, xt, Xi, dt, model_changed):
+        if self._t_total < self.hold:
+            pr = self.problem
+            return self.P0.copy(), np.asarray(pr.control(xt, self.P0, Xi)).ravel(), 0.0
+        return super()._advance_P(xt, Xi, dt, model_changed)
+
+
+@dataclasses.dataclass
+class _Variant(CartpoleSystem):
+    hold: float = 0.0
+
+    def controller(self, seed=0, settings=None, problem=None, native=None):
+        ctrl = super().controller(seed, settings, problem, native)
+        if self.hold > 0:
+            ctrl.__class__ = _HeldController
+            ctrl.hold = self.hold
+        return ctrl
+
+
+def variant_system(changes):
+    """The cartpole with the system-level keys of ``changes`` applied; the rest returned as settings changes."""
+    sys_changes = {k: changes.pop(k) for k in SYSTEM_KEYS if k in changes}
+    base = system()
+    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+    fields["hold"] = sys_changes.pop("hold", 0.0)
+    fields.update(sys_changes)
+    return _Variant(**fields), changes
+
+
+def parse_set(text):
+    """``"key=value,key=value"`` → dict, values read as None, bool, int, float or else str."""
+    out = {}
+    if text in ("", "none"):
+        return out
+    for kv in text.split(","):
+        k, v = kv.split("=", 1)
+        if v in ("True", "False"):
+            out[k] = v == "True"
+            continue
+        if v == "None":
+            out[k] = None
+            continue
+        for cast in (int, float):
+            try:
+                v = cast(v)
+                break
+            except ValueError:
+                pass
+        out[k] = v
+    return out
+
+
+def failure(res):
+    """How a run that did not regulate ended: its stop reason, or where it hovered at the end."""
+    if res["stop"] != "timeout":
+        return res["stop"]
+    x1 = res["final_state"][0]
+    if abs(abs(x1) - 2 * np.pi) < 0.5:
+        return "upright_2pi"
+    if abs(abs(x1) - np.pi) < 1.0:
+        return "hanging"
+    return "timeout"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=1)
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--set", action="append", default=None, metavar="KEY=VALUE[,KEY=VALUE]")
+    ap.add_argument("--out")
+    a = ap.parse_args()
+    for spec in a.set or ["none"]:
+        sysm, changes = variant_system(parse_set(spec))
+        settings = SETTINGS.with_(**changes)
+        t0 = time.perf_counter()
+        rows = []
+        for seed in range(a.first_seed, a.first_seed + a.seeds):
+            res = run_learning(sysm, None, seed, episodes=a.episodes, duration=a.duration, settings=settings)[0]
+            rows.append({"seed": seed, "regulated": res["regulated"], "episodes_used": res["episodes_used"],
+                         "t_reg": res["time_to_regulate"], "end": None if res["regulated"] else failure(res),
+                         "p_resets": res["controller"]["p_resets"]})
+        ok = [r["seed"] for r in rows if r["regulated"]]
+        ends = {}
+        for r in rows:
+            if r["end"]:
+                ends[r["end"]] = ends.get(r["end"], 0) + 1
+        line = {"set": spec, "seeds": [a.first_seed, a.first_seed + a.seeds - 1], "episodes": a.episodes,
+                "duration": a.duration, "regulated": len(ok), "n": len(rows), "ok": ok, "fail_ends": ends,
+                "wall": round(time.perf_counter() - t0, 1), "rows": rows}
+        print(f"{spec:50s} {len(ok):2d}/{len(rows)}  ends={ends}  ok={ok}  ({line['wall']} s)", flush=True)
+        if a.out:
+            with open(a.out, "a") as f:
+                f.write(json.dumps(line) + "\n")
+
+
+if __name__ == "__main__":
+    main()
