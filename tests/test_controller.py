@@ -219,24 +219,31 @@ def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
     np.testing.assert_array_equal(a.identifier.db.rows()[0], b.identifier.db.rows()[0])
 
 
-def test_p_wait_model_holds_P_at_P0_until_the_first_model(pendulum):
-    """With p_wait_model P stays P₀ until the first fit, then the P-ODE starts;
-    without it P grows from the first step."""
-    s = pendulum.settings.with_(min_samples=40, p_speed=1.0)
-    for wait in (False, True):
-        ctrl = pendulum.controller(settings=s.with_(p_wait_model=wait))
-        k, before_model = 0, []
-        while not ctrl.identifier.has_model:
-            t = k * s.h
-            ctrl.step([0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)])   # a swinging state, enough to fit
-            before_model.append(bool(np.any(ctrl.P != 0)))
-            k += 1
-        assert any(before_model[:-1]) is (not wait)
-        P_at_fit = ctrl.P.copy()
-        for _ in range(s.control_every):
-            t = k * s.h
-            ctrl.step([0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)])
-            k += 1
-        assert np.any(ctrl.P != P_at_fit)          # the P-ODE runs once the model is there
-    with pytest.raises(sc.ArgumentError, match="^p_wait_model must be a bool"):
-        sc.SOLSettings(p_wait_model=1)
+def _swing(k, h):
+    t = k * h
+    return [0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)]      # a swinging state, enough to fit a model
+
+
+@pytest.mark.parametrize("start", ["step", "model", "explored"])
+def test_p_start_holds_P_at_P0_until_it_starts(pendulum, start):
+    """P stays P₀ (u the exploration alone) until p_start's moment, then the P-ODE runs:
+    'step' from the first step, 'model' from the first fit, 'explored' from the end of
+    the exploration window (here after the first fit)."""
+    s = pendulum.settings.with_(min_samples=40, p_speed=1.0, explore_time=0.5, p_start=start)
+    ctrl = pendulum.controller(settings=s)
+    moved, fitted_at = [], None
+    for k in range(int(0.8 / s.h)):
+        ctrl.step(_swing(k, s.h))
+        moved.append(bool(np.any(ctrl.P != 0)))
+        if fitted_at is None and ctrl.identifier.has_model:
+            fitted_at = k
+    first_move = moved.index(True)
+    assert fitted_at is not None and 0 < fitted_at < 0.5 / s.h
+    expected = {"step": 0, "model": fitted_at, "explored": int(np.ceil(0.5 / s.h))}[start]
+    assert abs(first_move - expected) <= s.control_every
+    assert all(moved[first_move:])
+
+
+def test_p_start_is_validated_by_name():
+    with pytest.raises(sc.ParameterError, match="^p_start must be one of"):
+        sc.SOLSettings(p_start="later")
