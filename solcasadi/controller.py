@@ -359,7 +359,7 @@ class SOLController:
         pr, s = self.problem, self.settings
         dt = s.control_every * s.h * s.p_speed
         Xi = self.identifier.Xi
-        if self.adapt_P and self._p_started():
+        if self.adapt_P:
             P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P
@@ -372,15 +372,6 @@ class SOLController:
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
         self.stats.control_updates += 1
-
-    def _p_started(self) -> bool:
-        """Whether the P-ODE runs yet (``p_start``): P stays P₀ before."""
-        s = self.settings
-        if s.p_start == "step":
-            return True
-        if not self.identifier.has_model:
-            return False
-        return s.p_start == "model" or self._t_total >= s.explore_time
 
     def _k_started(self) -> bool:
         # True once this episode took a step (reset_episode before the first step is not a new episode)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .exceptions import ArgumentError, ParameterError
 
-__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "P_STARTS", "GROUPS",
+__all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "GROUPS",
            "FORMER_FIELDS"]
 
 #: How ẋ is obtained (:func:`solcasadi.identify.derivative_sample`): the midpoint
@@ -39,10 +39,6 @@ WEIGHT_METRICS = ("euclid", "Q")
 #: How P is advanced over a control update (:mod:`solcasadi.pupdate`): RK4 substeps
 #: chosen from a stiffness bound, or the exact flow of the frozen-coefficient Riccati equation.
 P_METHODS = ("rk4", "exact")
-
-#: When the P-ODE starts in a controller's life (P is P₀ until then): at the first
-#: step, at the first model, or at the end of the first exploration window.
-P_STARTS = ("step", "model", "explored")
 
 
 def _choices(values) -> str:
@@ -116,7 +112,6 @@ _RULES = {
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
     "p_method": _choice(P_METHODS),
-    "p_start": _choice(P_STARTS),
     # input saturation
     "saturation": _choice(SATURATIONS),
 }
@@ -276,17 +271,6 @@ class SOLSettings:
     a stiffness bound, whose cost grows with the stiffness; ``'exact'``, the exact
     solution of the frozen-coefficient Riccati equation (a Padé exponential of its
     Hamiltonian, then doubling), whose cost grows with its logarithm."""
-    p_start: str = "step"
-    """When the P-ODE starts, one of ``P_STARTS``; until then P stays P₀ and the law
-    gives its P₀ value (u = 0 for P₀ = 0) plus the exploration.  ``'step'`` (the
-    default): at the first step; before the first fit W = 0 and g = 0, so P grows as
-    Q̄(1 − e^{−γt})/γ, a head start that no model stands behind.  ``'model'``: at
-    the first model.  ``'explored'``: at the end of the first exploration window
-    (``explore_time`` of the controller's life, and not before the first model), so
-    the exploration alone drives the plant while the first model forms.  Later
-    episodes are not affected.  The cartpole's one-episode settings use
-    ``'explored'`` (:data:`solcasadi.systems.cartpole.ONE_EPISODE_SETTINGS`).  The
-    generated C implements ``'step'`` only."""
 
     # --- input saturation ----------------------------------------------------------------
     saturation: str = "clip"
@@ -367,8 +351,7 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method",
-                         "p_start"),
+    "integration of P": ("p_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step", "p_method"),
     "input saturation": ("saturation",),
 }
 
@@ -402,8 +385,7 @@ Exploration
     after a forgetting.
 Integration of P
     ``p_substeps``, ``p_speed``, ``p_limit``, the warm start
-    ``p_warm_time``, ``p_warm_step``, ``p_method`` in %(P_METHODS)s, and
-    ``p_start`` in %(P_STARTS)s (when the P-ODE starts).
+    ``p_warm_time``, ``p_warm_step``, and ``p_method`` in %(P_METHODS)s.
 Input saturation
     ``saturation`` in %(SATURATIONS)s.
 
@@ -419,6 +401,5 @@ everywhere shipped.
 
 SOLSettings.__doc__ = _DOC % {k: _choices(v) for k, v in (
     ("MODEL_CLASSES", MODEL_CLASSES), ("WEIGHT_METRICS", WEIGHT_METRICS),
-    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS),
-    ("P_STARTS", P_STARTS))}
+    ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS))}
 

@@ -217,33 +217,3 @@ def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
     np.testing.assert_array_equal(a.identifier.db.G, b.identifier.db.G)
     np.testing.assert_array_equal(a.Xi, b.Xi)
     np.testing.assert_array_equal(a.identifier.db.rows()[0], b.identifier.db.rows()[0])
-
-
-def _swing(k, h):
-    t = k * h
-    return [0.3 * np.sin(2 * t), 0.6 * np.cos(2 * t)]      # a swinging state, enough to fit a model
-
-
-@pytest.mark.parametrize("start", ["step", "model", "explored"])
-def test_p_start_holds_P_at_P0_until_it_starts(pendulum, start):
-    """P stays P₀ (u the exploration alone) until p_start's moment, then the P-ODE runs:
-    'step' from the first step, 'model' from the first fit, 'explored' from the end of
-    the exploration window (here after the first fit)."""
-    s = pendulum.settings.with_(min_samples=40, p_speed=1.0, explore_time=0.5, p_start=start)
-    ctrl = pendulum.controller(settings=s)
-    moved, fitted_at = [], None
-    for k in range(int(0.8 / s.h)):
-        ctrl.step(_swing(k, s.h))
-        moved.append(bool(np.any(ctrl.P != 0)))
-        if fitted_at is None and ctrl.identifier.has_model:
-            fitted_at = k
-    first_move = moved.index(True)
-    assert fitted_at is not None and 0 < fitted_at < 0.5 / s.h
-    expected = {"step": 0, "model": fitted_at, "explored": int(np.ceil(0.5 / s.h))}[start]
-    assert abs(first_move - expected) <= s.control_every
-    assert all(moved[first_move:])
-
-
-def test_p_start_is_validated_by_name():
-    with pytest.raises(sc.ParameterError, match="^p_start must be one of"):
-        sc.SOLSettings(p_start="later")

@@ -8,15 +8,17 @@ Each ``--set`` is one variant, ``key=value[,key=value...]`` applied as
 as they are).  Every variant runs ``--episodes`` episodes (default 1) of
 ``--duration`` seconds (default 30) per seed, one process.  One line of JSON per
 variant goes to ``--out`` (appended) and a one-line summary to stdout:
-regulated count, the regulated seeds, and the stop reasons of the failures
-(``timeout`` ending at the wrong upright x₁ ≈ ±2π is counted apart).
+regulated count, the regulated seeds, and how the failures ended: ``domain``
+(left D: spun past |x₁| = 3π or the cart past 10 m), ``upright_2pi`` (held at
+the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (anything
+else at 30 s).  Besides the SOLSettings fields, ``--set`` takes ``gamma`` and
+``hold`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
+import dataclasses
 import json
 import time
-
-import dataclasses
 
 import numpy as np
 
@@ -26,7 +28,9 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 
 #: Keys of ``--set`` that are not SOLSettings fields: ``gamma`` (the system's
 #: discount), ``hold`` (seconds from the controller's start during which P stays P₀
-#: and the P-ODE does not run; the law then gives u = 0 plus the exploration).
+#: and the P-ODE does not run; the law then gives u = 0 plus the exploration, so
+#: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
+#: the first model forms).
 SYSTEM_KEYS = ("gamma", "hold")
 
 
