@@ -48,12 +48,12 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
 Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``, commit 1da2fd5): 19/20
 within 5 episodes, but only 5/20 in the first episode (44 % over 36 tuning seeds;
 ablations in docs/notes/2026-12-16-lorenz-cartpole-tuning.md).  The first-episode rate
-varies widely between blocks of 20 seeds: 15/20 on seeds 500–519 and 11/20 on 520–539
-(commit 937d567, ``tools/tuning/cartpole_one_episode.py --set none``), 31/60 over the
-three blocks.  None of the levers tried for a one-episode swing-up (P held at 0
+varies widely between blocks of 20 seeds: 15/20 on seeds 500–519, 11/20 on 520–539
+and 9/20 on 540–559 (commit 937d567, ``tools/tuning/cartpole_one_episode.py --set none``),
+40/80 over the four blocks.  None of the levers tried for a one-episode swing-up (P held at 0
 through the exploration, a wider exploration, ridge, the first fit's size, a warm
-start of P, γ) stood out of that spread: the best on seeds 0–19 (14/20) regulated
-21/40 on seeds 500–539, where these settings regulated 26/40
+start of P, γ, N_d) stood out of that spread: the best on seeds 0–19 (14/20) regulated
+30/60 on seeds 500–559, where these settings regulated 35/60
 (docs/notes/2026-12-16-cartpole-one-episode.md).
 """
 
