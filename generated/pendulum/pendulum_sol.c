@@ -413,10 +413,22 @@ static real* active_gram(state* s, const real* G, int na) {
 
 /* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
 static void solve_active(state* s, const real* G, int na, int out) {
-  int a, b, k;
+  int a, b, k, failed;
   real* A = active_gram(s, G, na);
   for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  if (cholesky(A, na) == 0) {
+  failed = cholesky(A, na);
+  /* In float the Gram's rounding (eps times the samples summed) can exceed the ridge and make the
+   * normalised Gram indefinite. Retry with a diagonal shift of 10, 100, 1000 n eps before the
+   * eigendecomposition, whose sweeps cost about 10^8 instructions at K = 42 on a Cortex-M4F.
+   * (A double build goes straight to it, as numpy's lstsq.) */
+  for (k = 0; failed && sizeof(real) == sizeof(float) && k < 3; ++k) {
+    real shift = (real)na * REAL_EPS * (k == 0 ? 10 : k == 1 ? 100 : 1000);
+    A = active_gram(s, G, na);
+    for (a = 0; a < na; ++a) A[a + na * a] += shift;
+    failed = cholesky(A, na);
+    s->shifted_solves += 1;
+  }
+  if (!failed) {
     for (a = 0; a < na; ++a) { /* U'y = r */
       real acc = s->r[a];
       for (k = 0; k < a; ++k) acc -= A[k + na * a] * s->coef[k];

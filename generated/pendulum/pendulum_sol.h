@@ -38,7 +38,7 @@
  * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while
- * n < dt * rho / 2.5 (at most 4096), rho the stiffness bound p_stiffness from the previous
+ * n < dt * rho / 2.5 (at most 4096), rho the (balanced) stiffness bound p_stiffness from the previous
  * update (recomputed after a model change or a reset); a result that is non-finite, has
  * max|P| > p_limit or a negative diagonal entry is redone with 4x, 16x, 64x the substeps
  * (at most 16384), and if all fail P is reset to P0.  With p_max_substeps (here 8; 0: none)
@@ -121,6 +121,7 @@ typedef struct {
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
+  long shifted_solves;                /* float: regression solves retried with a diagonal shift */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */
   casadi_int iw[PENDULUM_SZ_IW];
