@@ -72,13 +72,19 @@ __all__ = ["SampledUpdate", "zoh_problem", "riccati_step", "sampled_gain"]
 _THREADS = None
 
 
-def _one_blas_thread():
-    """A context with BLAS on one thread: on matrices this small (28 × 28 for p = 13) OpenBLAS's
-    threads cost 8 ms of CPU per expm on a loaded machine, against 0.03 ms on one thread."""
+def _threads() -> ThreadpoolController:
+    """The process's threadpool controller, made once (its inspection of the loaded libraries
+    takes milliseconds: the controller makes it at construction, not in its first update)."""
     global _THREADS
     if _THREADS is None:
         _THREADS = ThreadpoolController()
-    return _THREADS.limit(limits=1, user_api="blas")
+    return _THREADS
+
+
+def _one_blas_thread():
+    """A context with BLAS on one thread: on matrices this small (28 × 28 for p = 13) OpenBLAS's
+    threads cost 8 ms of CPU per expm on a loaded machine, against 0.03 ms on one thread."""
+    return _threads().limit(limits=1, user_api="blas")
 
 
 def zoh_problem(A0, g, Qbar, R, gamma: float, T: float):
@@ -155,6 +161,12 @@ class SampledUpdate:
         self.problem, self.T, self.limit = problem, float(T), float(limit)
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
         self._terms = FastFunction(problem.terms, native)
+        # the first call of scipy's expm and of the thread limit set things up (~1 ms): done here,
+        # so that no update pays for it
+        with _one_blas_thread():
+            Ad, Bd, Qd, Rd, Md = zoh_problem(np.zeros((problem.p, problem.p)), np.zeros((problem.p, problem.m)),
+                                             problem.Qbar, problem.R, problem.gamma, self.T)
+            riccati_step(self.P0, Ad, Bd, Qd, Rd, Md)
         self._credit = 0.0          # fractional iterations carried to the next interval
         self.last_work = 0          # Riccati iterations of the last update
         self.last_reset = False
