@@ -412,23 +412,11 @@ static real* active_gram(state* s, const real* G, int na) {
 }
 
 /* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
-static void solve_active(state* s, const real* G, int na, int out) {
-  int a, b, k, failed;
+static int solve_active(state* s, const real* G, int na, int out) {
+  int a, b, k;
   real* A = active_gram(s, G, na);
   for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  failed = cholesky(A, na);
-  /* In float the Gram's rounding (eps times the samples summed) can exceed the ridge and make the
-   * normalised Gram indefinite. Retry with a diagonal shift of 10, 100, 1000 n eps before the
-   * eigendecomposition, whose sweeps cost about 10^8 instructions at K = 42 on a Cortex-M4F.
-   * (A double build goes straight to it, as numpy's lstsq.) */
-  for (k = 0; failed && sizeof(real) == sizeof(float) && k < 3; ++k) {
-    real shift = (real)na * REAL_EPS * (k == 0 ? 10 : k == 1 ? 100 : 1000);
-    A = active_gram(s, G, na);
-    for (a = 0; a < na; ++a) A[a + na * a] += shift;
-    failed = cholesky(A, na);
-    s->shifted_solves += 1;
-  }
-  if (!failed) {
+  if (cholesky(A, na) == 0) {
     for (a = 0; a < na; ++a) { /* U'y = r */
       real acc = s->r[a];
       for (k = 0; k < a; ++k) acc -= A[k + na * a] * s->coef[k];
@@ -439,15 +427,22 @@ static void solve_active(state* s, const real* G, int na, int out) {
       for (k = a + 1; k < na; ++k) acc -= A[a + na * k] * s->coef[k];
       s->coef[a] = acc / A[a + na * a];
     }
-  } else {
+  } else if (sizeof(real) == sizeof(float)) {
+    /* Not positive definite in float: the FIFO's downdates cancel (a basis large in the samples
+     * forgotten, small in those kept) and the Gram is not worth solving; the fit is refused and
+     * the model kept until the drift-free refresh. (The eigendecomposition would cost about 10^8
+     * instructions at K = 42 on a Cortex-M4F.) */
+    return 1;
+  } else {                                   /* double: numpy's lstsq, the minimum-norm answer */
     A = active_gram(s, G, na);
     minnorm_solve(A, s->EV, na, s->r, s->coef);
   }
   for (a = 0; a < NK; ++a) s->c[a] = 0;
   for (a = 0; a < na; ++a) s->c[s->idx[a]] = s->coef[a];
+  return 0;
 }
 
-void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
+int pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
   int i, j, it, na;
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
@@ -469,7 +464,7 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
       na = 0;
       for (j = 0; j < NK; ++j) if (s->active[j]) s->idx[na++] = j;
       if (na > 0) {
-        solve_active(s, G, na, i);
+        if (solve_active(s, G, na, i)) return 1;
       } else {
         for (j = 0; j < NK; ++j) s->c[j] = 0;
       }
@@ -483,10 +478,11 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
     }
     for (j = 0; j < NK; ++j) Xi[i + NX * j] = s->active[j] ? s->coef[j] : 0;
   }
+  return 0;
 }
 
-void pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
-  pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
+int pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+  return pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
 }
 
 int pendulum_sol_fit(state* s) {
@@ -494,10 +490,13 @@ int pendulum_sol_fit(state* s) {
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
 #if EARLY_ON
-  pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new);
+  if (pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new)) {
 #else
-  pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new);
+  if (pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new)) {
 #endif
+    s->rejected_fits += 1;
+    return 0;
+  }
   for (k = 0; k < NX * NK; ++k) {
     if (!isfinite(s->Xi_new[k])) {
       s->rejected_fits += 1;
