@@ -53,13 +53,24 @@ def _basis_parity(problem: SOLProblem):
 
 
 def model_class_columns(problem: SOLProblem, settings: SOLSettings):
-    """The regressor mask of ``settings.model_class`` for ``problem`` (None for 'full').
+    """The regressor mask of ``settings.model_class`` for ``problem`` (None: every column).
 
     'linear': the columns x_i of W and 1·u_j of W_j (the linear model ẋ = A x + Σ b_j u_j).
     'odd': the columns of W whose basis is odd in x, and of W_j whose basis is even
     (so φ·u_j is odd in (x, u)): the model class of a plant with f(−x, −u) = −f(x, u).
+    'full': every column.  With the problem's ``invariant_states`` every class also
+    leaves out the columns (in W and every W_j) whose basis depends on one of those
+    states, so the model cannot put weight on a state the plant ignores.
     Shared by :class:`SOLController` and the generated C (:mod:`solcasadi.codegen`).
     """
+    mask = _class_columns(problem, settings)
+    if not problem.invariant_states:
+        return mask
+    keep = np.tile(~problem.invariant_bases(), 1 + problem.m)
+    return keep if mask is None else mask & keep
+
+
+def _class_columns(problem: SOLProblem, settings: SOLSettings):
     if settings.model_class == "full":
         return None
     pr = problem
@@ -82,8 +93,6 @@ def model_class_columns(problem: SOLProblem, settings: SOLSettings):
     for j in range(pr.m):
         mask[pr.p * (j + 1) + c] = True                 # 1·u_j in W_j
     return mask
-
-
 
 
 def _band_multisine(m: int, s: SOLSettings, amplitude, duration: float, seed) -> Multisine:

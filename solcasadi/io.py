@@ -11,7 +11,8 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``basis_names`` (list of p str), ``basis_monomials`` (list of p exponent
     lists or null), ``basis_function`` (the CasADi serialisation of the SX
     function x ↦ Φ(x), :meth:`casadi.Function.serialize`, so any expression the
-    user wrote survives), ``gamma``, ``settings`` (the :class:`SOLSettings`
+    user wrote survives), ``gamma``, ``invariant_states`` (list of state indices;
+    absent in older files: none), ``settings`` (the :class:`SOLSettings`
     fields), ``stats`` (controller counters), ``t_total`` (seconds the
     controller has run, which positions the exploration signal), ``learning``
     and ``adapt_P`` flags, ``identifier`` (``fits``, ``rejected_fits``,
@@ -108,7 +109,7 @@ def save(ctrl: SOLController, path: str) -> str:
         "basis_names": list(b.names),
         "basis_monomials": [list(mo) if mo is not None else None for mo in b.monomials],
         "basis_function": ca.Function("phi", [b.x], b.exprs).serialize(),
-        "gamma": pr.gamma, "settings": ctrl.settings.as_dict(),
+        "gamma": pr.gamma, "invariant_states": list(pr.invariant_states), "settings": ctrl.settings.as_dict(),
         "stats": {f.name: getattr(ctrl.stats, f.name) for f in fields(ctrl.stats) if f.name != "extra"},
         "t_total": ctrl._t_total, "learning": bool(ctrl.learning), "adapt_P": bool(ctrl.adapt_P),
         # episodes pick their own multisine (explore_episodes); an episode under way ends at load
@@ -169,7 +170,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     u_min, u_max = z["u_min"], z["u_max"]
     pr = SOLProblem(bases, m, z["Q"], z["R"], header["gamma"], z["x_ref"],
                     None if np.all(np.isneginf(u_min)) else u_min,
-                    None if np.all(np.isposinf(u_max)) else u_max)
+                    None if np.all(np.isposinf(u_max)) else u_max, header.get("invariant_states", ()))
     settings = SOLSettings(**_settings_of(header["settings"], version, path))
     ctrl = SOLController(pr, settings, P0=z["P0"])
     idf, db = ctrl.identifier, ctrl.identifier.db

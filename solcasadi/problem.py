@@ -114,11 +114,19 @@ class SOLProblem:
         Reference state (default 0); all functions work in x − x_ref.
     u_min, u_max : array_like, shape (m,), optional
         Input bounds, applied by saturating the control law (default unbounded).
+    invariant_states : sequence of int, optional
+        Indices of the states the plant's dynamics do not depend on (default none):
+        shifting such a state leaves ẋ unchanged, as the cart's position on a level
+        track.  The identification then leaves out every regressor column whose
+        basis depends on one of them (:func:`solcasadi.controller.model_class_columns`);
+        the cost and the value function keep them.
 
     Attributes
     ----------
     n, m, p, K : int
         State, input, basis and regressor (p(1+m)) dimensions.
+    invariant_states : tuple of int
+        The ``invariant_states`` given, sorted.
     Qbar : ndarray, shape (p, p)
         Q placed on the rows/columns of the linear bases.
     phi, dphi, theta, model, rhs, control, value, rk4 : casadi.Function
@@ -126,7 +134,7 @@ class SOLProblem:
     """
 
     def __init__(self, bases: Bases, m: int, Q, R, gamma: float = 0.0, x_ref=None,
-                 u_min=None, u_max=None):
+                 u_min=None, u_max=None, invariant_states=()):
         if not isinstance(bases, Bases):
             raise ArgumentError(f"bases must be a solcasadi Bases, got {type(bases).__name__}")
         if isinstance(m, bool) or not isinstance(m, Integral) or m < 1:
@@ -153,6 +161,7 @@ class SOLProblem:
         if np.any(self.u_min >= self.u_max):
             raise ParameterError(f"u_min must be below u_max, got u_min={self.u_min}, u_max={self.u_max}")
 
+        self.invariant_states = self._check_invariant(invariant_states)
         self.linear_indices = bases.linear_indices()
         self.Qbar = np.zeros((p, p))
         li = np.array(self.linear_indices)
@@ -161,6 +170,23 @@ class SOLProblem:
         self._warn_collinear()
 
     # --- validation ---------------------------------------------------------
+    def _check_invariant(self, states) -> tuple:
+        try:
+            idx = list(states)
+        except TypeError:
+            raise ArgumentError(f"invariant_states must be a sequence of state indices, got {states!r}") from None
+        if any(isinstance(i, bool) or not isinstance(i, Integral) or not 0 <= i < self.n for i in idx):
+            raise ParameterError(f"invariant_states must be state indices in 0..{self.n - 1}, got {states!r}")
+        if len(set(idx)) != len(idx):
+            raise ParameterError(f"invariant_states must not repeat an index, got {states!r}")
+        return tuple(sorted(int(i) for i in idx))
+
+    def invariant_bases(self) -> np.ndarray:
+        """Boolean mask over the bases: True where φ depends on one of ``invariant_states``."""
+        x = ca.vertsplit(self.bases.x)
+        return np.array([any(ca.depends_on(e, x[k]) for k in self.invariant_states)
+                         for e in self.bases.exprs], dtype=bool)
+
     def _check_R(self, R):
         m = self.m
         try:

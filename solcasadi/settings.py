@@ -183,7 +183,8 @@ class SOLSettings:
     model_class_until: int | None = None
     """How long ``model_class`` holds: None (the default) for the whole run; an
     integer N: until N samples were admitted (counted over all episodes), then
-    every column is fitted.  Ignored with ``model_class='full'``."""
+    every column is fitted.  Ignored with ``model_class='full'``, unless the
+    problem has ``invariant_states``, whose columns it then also frees."""
     weight_sigma: float = 0.0
     """Row weight exp(−d²/σ²) of each sample in the regression, σ = ``weight_sigma``,
     favouring data near the reference (0, the default: unweighted).  The double

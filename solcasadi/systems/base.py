@@ -80,6 +80,10 @@ class System:
     time_scale : float or None
         A rough time constant of the plant in seconds, for the suggested
         settings (None: :data:`solcasadi.suggest.DEFAULT_TIME_SCALE`).
+    invariant_states : tuple of int
+        States the dynamics do not depend on, passed to :class:`SOLProblem`
+        (the identification leaves out the columns of bases that depend on them;
+        default none).
     """
 
     name: str
@@ -110,6 +114,7 @@ class System:
     input_units: tuple | None = None
     h: float | None = None
     time_scale: float | None = None
+    invariant_states: tuple = ()
 
     def labels(self) -> tuple[list[str], list[str]]:
         """Axis labels of the states and inputs, e.g. ``θ [rad]`` (names and units where given)."""
@@ -148,7 +153,7 @@ class System:
     def problem(self) -> SOLProblem:
         """The SOL problem with the paper's bases, Q, R and this system's γ, x_ref and bounds."""
         return SOLProblem(self.make_bases(), self.m, self.Q, self.R, self.gamma, self.x_ref,
-                          self.u_min, self.u_max)
+                          self.u_min, self.u_max, self.invariant_states)
 
     def plant(self, native: bool | None = None) -> Plant:
         """The true plant with this system's cost, for simulation (native code if a compiler is there)."""
