@@ -574,7 +574,8 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
     lib.double_pendulum_sol_init(state)
     ctrl = SOLController(pr, st)
     lo, hi = sy.domain
-    x, uc, p = sy.sample_x0(0), np.zeros(1), pr.p
+    # from sample_x0(0) the first episode now regulates; from sample_x0(1) it leaves D at 0.64 s
+    x, uc, p = sy.sample_x0(1), np.zeros(1), pr.p
     restart_at, worst, u_scale = None, 0.0, 1.0
     for k in range(3000):
         u = ctrl.step(x)
@@ -599,7 +600,7 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
             lib.double_pendulum_sol_reset_episode(state, 1)
         elif restart_at is not None and k >= restart_at + 300:
             break
-    assert restart_at is not None, "the first episode was expected to leave D (seed 0 falls at ~0.6 s)"
+    assert restart_at is not None, "the first episode was expected to leave D (x0 of seed 1 falls at ~0.64 s)"
     assert ctrl.stats.extra["warm_starts"] == 2 and ctrl.stats.stiff_updates > 0
     assert worst > 0      # not bit-identical (the ill-conditioned fits), and the check would see it
 

@@ -117,8 +117,14 @@ def test_columns_hold_until_columns_until_or_for_the_whole_run():
         OnlineIdentifier(2, 5, 100, 0.0, 10, columns=cols, columns_until=0)
 
 
+def _dp_problem_all_states():
+    """The double pendulum's problem without its invariant cart position (the classes' own masks)."""
+    s = dp.system()
+    return SOLProblem(dp.make_bases(), 1, s.Q, s.R, s.gamma)
+
+
 def test_model_class_linear_mask_on_the_double_pendulum():
-    pr = dp.system().problem()
+    pr = _dp_problem_all_states()
     c = SOLController(pr, SOLSettings(model_class="linear", model_class_until=10))
     mask = c.identifier.columns
     assert c.identifier.columns_until == 10
@@ -131,7 +137,7 @@ def test_model_class_linear_mask_on_the_double_pendulum():
 
 def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     # {1, x, x²} on the double pendulum: x_i in W, 1·u and x_i²·u in W_j (odd in (x, u))
-    pr = dp.system().problem()
+    pr = _dp_problem_all_states()
     mask = SOLController(pr, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
     names = pr.bases.names
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
@@ -198,3 +204,15 @@ def test_warm_start_converges_to_the_riccati_solution():
     np.testing.assert_allclose(c.P[1:, 1:], P_are, rtol=1e-6)
     np.testing.assert_allclose(c.P[0], 0.0, atol=1e-12)
     assert c.stats.extra["warm_starts"] == 1
+
+
+def test_the_cart_position_is_declared_invariant_and_the_plant_ignores_it():
+    import casadi as ca
+    s = dp.system()
+    assert s.invariant_states == (0,) and s.problem().invariant_states == (0,)
+    x, u = ca.SX.sym("x", 6), ca.SX.sym("u", 1)
+    assert not ca.depends_on(dp.dynamics(x, u), x[0]) and ca.depends_on(dp.dynamics(x, u), x[3])
+    mask = SOLController(s.problem(), s.settings).identifier.columns
+    names = s.problem().bases.names
+    p = len(names)
+    assert not mask[names.index("x1")] and not mask[p + names.index("x1^2")]

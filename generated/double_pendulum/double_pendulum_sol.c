@@ -97,8 +97,8 @@ static const real P_INIT[NP * NP] = {
   0.0};
 #if EARLY_ON
 static const unsigned char EARLY_COLS[NK] = {
-  0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0,
-  0, 0, 0, 0, 1, 1, 1, 1, 1, 1}; /* controller.model_class_columns */
+  0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0,
+  0, 0, 0, 0, 0, 1, 1, 1, 1, 1}; /* controller.model_class_columns */
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {

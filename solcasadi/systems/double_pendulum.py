@@ -161,7 +161,7 @@ def system(angle_range: float = 0.1, settings: SOLSettings | None = None) -> Sys
         initial_low=lo, initial_high=hi, domain_low=-dom, domain_high=dom,
         tolerance=0.05, duration=20.0, episodes=10,
         settings=settings or SETTINGS, u_min=np.array([-300.0]), u_max=np.array([300.0]),
-        reset_P=True, notes=__doc__,
+        reset_P=True, notes=__doc__, invariant_states=(0,),
         state_names=(r"$q$", r"$\theta_1$", r"$\theta_2$", r"$\dot q$", r"$\dot\theta_1$",
                      r"$\dot\theta_2$"), state_units=("m", "rad", "rad", "m/s", "rad/s", "rad/s"),
         input_names=("force",), input_units=("N",),
