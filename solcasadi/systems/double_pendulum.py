@@ -44,6 +44,14 @@ Choices the paper leaves open
 * Up to 10 episodes; a later episode keeps the database and the model, restarts
   P from P₀ = 0 (``reset_P``) and runs the warm start and its own multisine again.
 * |u| ≤ 300, for SOL and LQR alike.
+* The cart position is declared invariant (``invariant_states=(0,)``): the
+  plant does not depend on q (``casadi.depends_on``), so the regression leaves
+  out x₁ and x₁²·u.  Every episode restarts from the same x₀, so q moves with
+  the angles, and a fit with a q column put the plant's nonlinear residual on
+  it (seed 1 at ±0.2 rad: −1.69 q and −4.54 q in ẋ₅, ẋ₆, both truly 0).  Seeds
+  0–19 within 5 episodes: ±0.2 rad 15/20 against 8/20, ±0.3 rad 8/20 against
+  3/20, ±0.1 rad 20/20 (8 in the first episode).  Record:
+  docs/notes/2026-12-16-double-pendulum-wide.md.
 
 Loop settings (:data:`SETTINGS`), each with the measurement behind it, on the
 tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19):
