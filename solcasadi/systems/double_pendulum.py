@@ -84,13 +84,18 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   state when the first model appears and at each episode start (``p_warm_time``;
   2 s: 30/36; none at later episodes: 25/36).
 
-Measured on the reported seeds 0–19 (``solcasadi sweep double_pendulum --seeds
-20``): 19/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20), and 35/40 on
-the fresh seeds 300–339.  With the FIFO of 5000 samples these settings replaced:
+Measured with the invariant cart position (within 5 episodes; LQR in brackets):
+on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
+from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
+(``solcasadi sweep double_pendulum --seeds 20``; the wider ranges with
+tools/tuning/double_pendulum_sweep.py).  Before it, on seeds 0–19: 19/20
+regulated within 10 episodes from ±0.1 rad, 35/40 on the seeds 300–339, and within
+5 episodes 8/20 from ±0.2 and 3/20 from ±0.3.  With the FIFO of 5000 samples these settings replaced:
 18/20; 20/20 from ±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18); over
 seeds 0–99 and 200–299, 168/200.  The tuning records are
-docs/notes/2026-12-16-double-pendulum-tuning.md and
-docs/notes/2026-12-16-embedded-memory.md.
+docs/notes/2026-12-16-double-pendulum-tuning.md,
+docs/notes/2026-12-16-embedded-memory.md and
+docs/notes/2026-12-16-double-pendulum-wide.md.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ episode, the relative error of the identified A against the true linearisation
 and the largest real part of eig(A − B·K_model), K_model the LQR gain designed on
 the identified (A, B): a diagnostic computed offline from the true model, which
 never reaches the controller.  ``--dom`` narrows the angle limit of D.
+``--invariant-states I ...`` replaces the system's invariant states (no index: none, the
+model class before the cart position was declared invariant); ``--keep-P`` lets later
+episodes keep P; ``--extra-bases`` adds odd cubic bases to Φ (a probe, slow).
 Tune only on seeds that are not reported (100+).
 """
 import time, argparse
