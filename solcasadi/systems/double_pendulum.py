@@ -44,6 +44,14 @@ Choices the paper leaves open
 * Up to 10 episodes; a later episode keeps the database and the model, restarts
   P from P₀ = 0 (``reset_P``) and runs the warm start and its own multisine again.
 * |u| ≤ 300, for SOL and LQR alike.
+* The cart position is declared invariant (``invariant_states=(0,)``): the
+  plant does not depend on q (``casadi.depends_on``), so the regression leaves
+  out x₁ and x₁²·u.  Every episode restarts from the same x₀, so q moves with
+  the angles, and a fit with a q column put the plant's nonlinear residual on
+  it (seed 1 at ±0.2 rad: −1.69 q and −4.54 q in ẋ₅, ẋ₆, both truly 0).  Seeds
+  0–19 within 5 episodes: ±0.2 rad 15/20 against 8/20, ±0.3 rad 8/20 against
+  3/20, ±0.1 rad 20/20 (8 in the first episode).  Record:
+  docs/notes/2026-12-16-double-pendulum-wide.md.
 
 Loop settings (:data:`SETTINGS`), each with the measurement behind it, on the
 tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19):
@@ -76,13 +84,18 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   state when the first model appears and at each episode start (``p_warm_time``;
   2 s: 30/36; none at later episodes: 25/36).
 
-Measured on the reported seeds 0–19 (``solcasadi sweep double_pendulum --seeds
-20``): 19/20 regulated within 10 episodes from ±0.1 rad (LQR 20/20), and 35/40 on
-the fresh seeds 300–339.  With the FIFO of 5000 samples these settings replaced:
+Measured with the invariant cart position (within 5 episodes; LQR in brackets):
+on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
+from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
+(``solcasadi sweep double_pendulum --seeds 20``; the wider ranges with
+tools/tuning/double_pendulum_sweep.py).  Before it, on seeds 0–19: 19/20
+regulated within 10 episodes from ±0.1 rad, 35/40 on the seeds 300–339, and within
+5 episodes 8/20 from ±0.2 and 3/20 from ±0.3.  With the FIFO of 5000 samples these settings replaced:
 18/20; 20/20 from ±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18); over
 seeds 0–99 and 200–299, 168/200.  The tuning records are
-docs/notes/2026-12-16-double-pendulum-tuning.md and
-docs/notes/2026-12-16-embedded-memory.md.
+docs/notes/2026-12-16-double-pendulum-tuning.md,
+docs/notes/2026-12-16-embedded-memory.md and
+docs/notes/2026-12-16-double-pendulum-wide.md.
 """
 
 from __future__ import annotations
@@ -161,7 +174,7 @@ def system(angle_range: float = 0.1, settings: SOLSettings | None = None) -> Sys
         initial_low=lo, initial_high=hi, domain_low=-dom, domain_high=dom,
         tolerance=0.05, duration=20.0, episodes=10,
         settings=settings or SETTINGS, u_min=np.array([-300.0]), u_max=np.array([300.0]),
-        reset_P=True, notes=__doc__,
+        reset_P=True, notes=__doc__, invariant_states=(0,),
         state_names=(r"$q$", r"$\theta_1$", r"$\theta_2$", r"$\dot q$", r"$\dot\theta_1$",
                      r"$\dot\theta_2$"), state_units=("m", "rad", "rad", "m/s", "rad/s", "rad/s"),
         input_names=("force",), input_units=("N",),
