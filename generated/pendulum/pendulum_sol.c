@@ -342,6 +342,31 @@ static int cholesky(real* A, int n) {
   return 0;
 }
 
+/* Cholesky of the normalised Gram (unit diagonal plus ridge) that skips a column whose pivot is not
+ * above n eps: its row of U is left 0 (the solves give its coefficient 0), as if the column were
+ * not in the active set. Returns the number of columns skipped. */
+static int cholesky_skip(real* A, int n) {
+  int i, j, k, skipped = 0;
+  real tol = (real)n * REAL_EPS;
+  for (j = 0; j < n; ++j) {
+    real ajj = A[j + n * j];
+    for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
+    if (!(ajj > tol)) {
+      for (i = j; i < n; ++i) A[j + n * i] = 0;
+      skipped += 1;
+      continue;
+    }
+    ajj = SQRT(ajj);
+    A[j + n * j] = ajj;
+    for (i = j + 1; i < n; ++i) {
+      real aji = A[j + n * i];
+      for (k = 0; k < j; ++k) aji -= A[k + n * j] * A[k + n * i];
+      A[j + n * i] = aji / ajj;
+    }
+  }
+  return skipped;
+}
+
 /* Minimum-norm solution of the symmetric system A x = b (numpy.linalg.lstsq, rcond = eps * n):
  * cyclic Jacobi eigendecomposition A = V diag(l) V', x = sum over |l_k| > cutoff of v_k (v_k'b) / l_k.
  * A is destroyed; V is n x n work. */
@@ -412,37 +437,35 @@ static real* active_gram(state* s, const real* G, int na) {
 }
 
 /* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
-static int solve_active(state* s, const real* G, int na, int out) {
-  int a, b, k;
+static void solve_active(state* s, const real* G, int na, int out) {
+  int a, b, k, ok;
   real* A = active_gram(s, G, na);
   for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  if (cholesky(A, na) == 0) {
-    for (a = 0; a < na; ++a) { /* U'y = r */
+  /* float: the pivot-skipping Cholesky, a least-squares answer on the columns it keeps (the
+   * eigendecomposition would cost about 10^8 instructions at K = 42 on a Cortex-M4F, and in
+   * float the cartpole's Gram needs it every few fits). double: Cholesky, else numpy's lstsq,
+   * the minimum-norm answer. */
+  ok = sizeof(real) == sizeof(float) ? (cholesky_skip(A, na), 1) : cholesky(A, na) == 0;
+  if (ok) {
+    for (a = 0; a < na; ++a) { /* U'y = r (a skipped column: 0) */
       real acc = s->r[a];
       for (k = 0; k < a; ++k) acc -= A[k + na * a] * s->coef[k];
-      s->coef[a] = acc / A[a + na * a];
+      s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
     }
     for (a = na - 1; a >= 0; --a) { /* U c = y */
       real acc = s->coef[a];
       for (k = a + 1; k < na; ++k) acc -= A[a + na * k] * s->coef[k];
-      s->coef[a] = acc / A[a + na * a];
+      s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
     }
-  } else if (sizeof(real) == sizeof(float)) {
-    /* Not positive definite in float: the FIFO's downdates cancel (a basis large in the samples
-     * forgotten, small in those kept) and the Gram is not worth solving; the fit is refused and
-     * the model kept until the drift-free refresh. (The eigendecomposition would cost about 10^8
-     * instructions at K = 42 on a Cortex-M4F.) */
-    return 1;
-  } else {                                   /* double: numpy's lstsq, the minimum-norm answer */
+  } else {
     A = active_gram(s, G, na);
     minnorm_solve(A, s->EV, na, s->r, s->coef);
   }
   for (a = 0; a < NK; ++a) s->c[a] = 0;
   for (a = 0; a < na; ++a) s->c[s->idx[a]] = s->coef[a];
-  return 0;
 }
 
-int pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
+void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
   int i, j, it, na;
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
@@ -464,7 +487,7 @@ int pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const uns
       na = 0;
       for (j = 0; j < NK; ++j) if (s->active[j]) s->idx[na++] = j;
       if (na > 0) {
-        if (solve_active(s, G, na, i)) return 1;
+        solve_active(s, G, na, i);
       } else {
         for (j = 0; j < NK; ++j) s->c[j] = 0;
       }
@@ -478,11 +501,10 @@ int pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const uns
     }
     for (j = 0; j < NK; ++j) Xi[i + NX * j] = s->active[j] ? s->coef[j] : 0;
   }
-  return 0;
 }
 
-int pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
-  return pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
+void pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+  pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
 }
 
 int pendulum_sol_fit(state* s) {
@@ -490,13 +512,10 @@ int pendulum_sol_fit(state* s) {
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
 #if EARLY_ON
-  if (pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new)) {
+  pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new);
 #else
-  if (pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new)) {
+  pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new);
 #endif
-    s->rejected_fits += 1;
-    return 0;
-  }
   for (k = 0; k < NX * NK; ++k) {
     if (!isfinite(s->Xi_new[k])) {
       s->rejected_fits += 1;
