@@ -162,11 +162,12 @@ int cartpole_sol_observe(cartpole_sol_state* s, const cartpole_real* xs, const c
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int cartpole_sol_fit(cartpole_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
- * uses the work arrays of s (G, B, Xi must not alias them). */
-void cartpole_sol_stlsq(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, cartpole_real* Xi);
+ * uses the work arrays of s (G, B, Xi must not alias them). Returns 0, or 1 in a float build whose
+ * Gram is not positive semi-definite beyond rounding (Xi is then incomplete: sol_fit keeps the model). */
+int cartpole_sol_stlsq(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, cartpole_real* Xi);
 /* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
-void cartpole_sol_stlsq_columns(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, const unsigned char* columns,
-                           cartpole_real* Xi);
+int cartpole_sol_stlsq_columns(cartpole_sol_state* s, const cartpole_real* G, const cartpole_real* B, const unsigned char* columns,
+                          cartpole_real* Xi);
 
 #ifdef __cplusplus
 }

@@ -155,11 +155,12 @@ int double_pendulum_sol_observe(double_pendulum_sol_state* s, const double_pendu
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int double_pendulum_sol_fit(double_pendulum_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
- * uses the work arrays of s (G, B, Xi must not alias them). */
-void double_pendulum_sol_stlsq(double_pendulum_sol_state* s, const double_pendulum_real* G, const double_pendulum_real* B, double_pendulum_real* Xi);
+ * uses the work arrays of s (G, B, Xi must not alias them). Returns 0, or 1 in a float build whose
+ * Gram is not positive semi-definite beyond rounding (Xi is then incomplete: sol_fit keeps the model). */
+int double_pendulum_sol_stlsq(double_pendulum_sol_state* s, const double_pendulum_real* G, const double_pendulum_real* B, double_pendulum_real* Xi);
 /* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
-void double_pendulum_sol_stlsq_columns(double_pendulum_sol_state* s, const double_pendulum_real* G, const double_pendulum_real* B, const unsigned char* columns,
-                           double_pendulum_real* Xi);
+int double_pendulum_sol_stlsq_columns(double_pendulum_sol_state* s, const double_pendulum_real* G, const double_pendulum_real* B, const unsigned char* columns,
+                          double_pendulum_real* Xi);
 
 #ifdef __cplusplus
 }

@@ -162,11 +162,12 @@ int lorenz_sol_observe(lorenz_sol_state* s, const lorenz_real* xs, const lorenz_
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int lorenz_sol_fit(lorenz_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
- * uses the work arrays of s (G, B, Xi must not alias them). */
-void lorenz_sol_stlsq(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, lorenz_real* Xi);
+ * uses the work arrays of s (G, B, Xi must not alias them). Returns 0, or 1 in a float build whose
+ * Gram is not positive semi-definite beyond rounding (Xi is then incomplete: sol_fit keeps the model). */
+int lorenz_sol_stlsq(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, lorenz_real* Xi);
 /* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
-void lorenz_sol_stlsq_columns(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, const unsigned char* columns,
-                           lorenz_real* Xi);
+int lorenz_sol_stlsq_columns(lorenz_sol_state* s, const lorenz_real* G, const lorenz_real* B, const unsigned char* columns,
+                          lorenz_real* Xi);
 
 #ifdef __cplusplus
 }

@@ -342,15 +342,17 @@ static int cholesky(real* A, int n) {
   return 0;
 }
 
-/* Cholesky of the normalised Gram (unit diagonal plus ridge) that skips a column whose pivot is not
- * above n eps: its row of U is left 0 (the solves give its coefficient 0), as if the column were
- * not in the active set. Returns the number of columns skipped. */
+/* Cholesky of the normalised Gram (unit diagonal plus ridge) that skips a column whose pivot is
+ * within n eps of 0: its row of U is left 0 (the solves give its coefficient 0), as if the column
+ * were not in the active set. Returns the number of columns skipped, or -1 if a pivot is below
+ * -n eps: the Gram is not positive semi-definite beyond rounding. */
 static int cholesky_skip(real* A, int n) {
   int i, j, k, skipped = 0;
   real tol = (real)n * REAL_EPS;
   for (j = 0; j < n; ++j) {
     real ajj = A[j + n * j];
     for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
+    if (!(ajj >= -tol)) return -1;
     if (!(ajj > tol)) {
       for (i = j; i < n; ++i) A[j + n * i] = 0;
       skipped += 1;
@@ -437,15 +439,21 @@ static real* active_gram(state* s, const real* G, int na) {
 }
 
 /* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
-static void solve_active(state* s, const real* G, int na, int out) {
+static int solve_active(state* s, const real* G, int na, int out) {
   int a, b, k, ok;
   real* A = active_gram(s, G, na);
   for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  /* float: the pivot-skipping Cholesky, a least-squares answer on the columns it keeps (the
-   * eigendecomposition would cost about 10^8 instructions at K = 42 on a Cortex-M4F, and in
-   * float the cartpole's Gram needs it every few fits). double: Cholesky, else numpy's lstsq,
-   * the minimum-norm answer. */
-  ok = sizeof(real) == sizeof(float) ? (cholesky_skip(A, na), 1) : cholesky(A, na) == 0;
+  /* float: the pivot-skipping Cholesky, a least-squares answer on the columns it keeps; a Gram
+   * that is not positive semi-definite (the FIFO's downdates cancel when a basis was large in the
+   * samples forgotten and is small in those kept) is refused (returns 1: sol_fit keeps the model
+   * until the drift-free refresh). The eigendecomposition would cost about 10^8 instructions at
+   * K = 42 on a Cortex-M4F. double: Cholesky, else numpy's lstsq, the minimum-norm answer. */
+  if (sizeof(real) == sizeof(float)) {
+    if (cholesky_skip(A, na) < 0) return 1;
+    ok = 1;
+  } else {
+    ok = cholesky(A, na) == 0;
+  }
   if (ok) {
     for (a = 0; a < na; ++a) { /* U'y = r (a skipped column: 0) */
       real acc = s->r[a];
@@ -463,9 +471,10 @@ static void solve_active(state* s, const real* G, int na, int out) {
   }
   for (a = 0; a < NK; ++a) s->c[a] = 0;
   for (a = 0; a < na; ++a) s->c[s->idx[a]] = s->coef[a];
+  return 0;
 }
 
-void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
+int pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
   int i, j, it, na;
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
@@ -487,7 +496,7 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
       na = 0;
       for (j = 0; j < NK; ++j) if (s->active[j]) s->idx[na++] = j;
       if (na > 0) {
-        solve_active(s, G, na, i);
+        if (solve_active(s, G, na, i)) return 1;
       } else {
         for (j = 0; j < NK; ++j) s->c[j] = 0;
       }
@@ -501,10 +510,11 @@ void pendulum_sol_stlsq_columns(state* s, const real* G, const real* B, const un
     }
     for (j = 0; j < NK; ++j) Xi[i + NX * j] = s->active[j] ? s->coef[j] : 0;
   }
+  return 0;
 }
 
-void pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
-  pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
+int pendulum_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+  return pendulum_sol_stlsq_columns(s, G, B, 0, Xi);
 }
 
 int pendulum_sol_fit(state* s) {
@@ -512,10 +522,13 @@ int pendulum_sol_fit(state* s) {
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
 #if EARLY_ON
-  pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new);
+  if (pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new)) {
 #else
-  pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new);
+  if (pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new)) {
 #endif
+    s->rejected_fits += 1;   /* float: a Gram not positive semi-definite (solve_active) */
+    return 0;
+  }
   for (k = 0; k < NX * NK; ++k) {
     if (!isfinite(s->Xi_new[k])) {
       s->rejected_fits += 1;

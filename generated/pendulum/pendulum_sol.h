@@ -162,11 +162,12 @@ int pendulum_sol_observe(pendulum_sol_state* s, const pendulum_real* xs, const p
 /* Refit Xi if samples were admitted since the last fit; returns 1 if the model changed. */
 int pendulum_sol_fit(pendulum_sol_state* s);
 /* STLSQ on normal equations G (K x K), B (K x n, column i = output i) into Xi (n x K, column-major);
- * uses the work arrays of s (G, B, Xi must not alias them). */
-void pendulum_sol_stlsq(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, pendulum_real* Xi);
+ * uses the work arrays of s (G, B, Xi must not alias them). Returns 0, or 1 in a float build whose
+ * Gram is not positive semi-definite beyond rounding (Xi is then incomplete: sol_fit keeps the model). */
+int pendulum_sol_stlsq(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, pendulum_real* Xi);
 /* The same fitting only the columns with columns[j] != 0 (the others are 0; identify.stlsq(columns=)). */
-void pendulum_sol_stlsq_columns(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, const unsigned char* columns,
-                           pendulum_real* Xi);
+int pendulum_sol_stlsq_columns(pendulum_sol_state* s, const pendulum_real* G, const pendulum_real* B, const unsigned char* columns,
+                          pendulum_real* Xi);
 
 #ifdef __cplusplus
 }
