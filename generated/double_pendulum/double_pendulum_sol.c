@@ -53,8 +53,8 @@ typedef double_pendulum_sol_state state;
 #define WEIGHT_SIGMA2 1.44 /* weight_sigma ** 2 */
 #define WEIGHT_Q 1 /* weight_metric 'Q': the distance is xs' Q xs */
 #define WARM_ON 1
-#define WARM_STEPS 250 /* max(1, ceil(p_warm_time / p_warm_step)) */
-#define WARM_DT 0.02 /* p_warm_time / WARM_STEPS */
+#define WARM_STEPS 2 /* max(1, ceil(p_warm_time / p_warm_step)) */
+#define WARM_DT 2.5 /* p_warm_time / WARM_STEPS */
 
 static const real X_REF[NX] = {
   0.0, 0.0, 0.0, 0.0,

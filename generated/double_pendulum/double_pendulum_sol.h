@@ -22,7 +22,7 @@
  * admit_floor = 0.001, ridge = 0.0003, p_substeps = 2, p_speed = 10.0,
  * p_limit = 100000000.0, exploration amplitude 20.0 for 1.0 s (seed 0),
  * saturation 'clip', model_class 'odd' (model_class_until = None: the whole run), weight_sigma = 1.2
- * (metric 'Q'), p_warm_time = 5.0 (p_warm_step = 0.02), explore_episodes = 1.
+ * (metric 'Q'), p_warm_time = 5.0 (p_warm_step = 2.5), explore_episodes = 1.
  *
  * Optional levers (as SOLController): model_class 'linear' fits only the columns x_i of W and
  * 1*u_j of W_j ('odd': the columns of the odd bases in W and of the even bases times u_j in W_j)
@@ -34,7 +34,7 @@
  * [seed, episode]); DOUBLE_PENDULUM_EXPLORE_EPISODES = 10 of them are baked in, and episodes after
  * those run without exploration (SOLController keeps drawing new ones);
  * p_warm_time > 0 integrates the P-ODE for p_warm_time at the current state, in ordinary P
- * updates of p_warm_time / 250, at the first accepted fit and at the start of an episode
+ * updates of p_warm_time / 2, at the first accepted fit and at the start of an episode
  * whose P was reset (if a model exists), stopping early if P is reset to P0.
  *
  * P update (as SOLController._advance_P): RK4 substeps n = p_substeps, doubled while

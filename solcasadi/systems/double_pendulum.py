@@ -82,7 +82,11 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   7/12, and the stuck seeds learn again).
 * P-ODE at 10× real time (20×: 30/36), and 5 s of P-ODE time at the current
   state when the first model appears and at each episode start (``p_warm_time``;
-  2 s: 30/36; none at later episodes: 25/36).
+  2 s: 30/36; none at later episodes: 25/36), in two updates of 2.5 s
+  (``p_warm_step``), each at most 8 RK4 steps (``p_max_substeps``), so that the
+  warm start's call costs 0.77 M instructions on a Cortex-M4F (0.02 s steps, 250
+  updates: 22.9 M): 20/20 on seeds 0–19 and on 300–319, as with 0.25 s and
+  1 s (docs/notes/2026-12-16-bounded-step.md).
 
 Measured with the invariant cart position (within 5 episodes; LQR in brackets):
 on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
@@ -116,7 +120,7 @@ G = 9.8
 #: The default tuning of the online loop (fixed for the system, never per seed).
 SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
-                       p_substeps=2, p_speed=10.0, p_warm_time=5.0,
+                       p_substeps=2, p_speed=10.0, p_warm_time=5.0, p_warm_step=2.5,
                        model_class="odd", weight_sigma=1.2, weight_metric="Q",
                        explore_episodes=True, ridge=3e-4, decay_samples=5000)
 
