@@ -40,6 +40,8 @@ typedef pendulum_sol_state state;
 #define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
 #define P_MAX_SUBSTEPS 8 /* p_max_substeps: the most RK4 steps of one P update (0: no bound) */
 #define MAX_ITER 20
+#define FLOAT_MINNORM_MAX 12 /* float: the minimum-norm fallback up to this many columns (about 1e6
+                                instructions at its 60 sweeps on a Cortex-M4F; see solve_active) */
 #define SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
 #define DERIVATIVE 0 /* 0 midpoint, 1 backward, 2 exact */
 #define EXPLORE_ON 1
@@ -443,12 +445,13 @@ static int solve_active(state* s, const real* G, int na, int out) {
   int a, b, k, ok;
   real* A = active_gram(s, G, na);
   for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  /* float: the pivot-skipping Cholesky, a least-squares answer on the columns it keeps; a Gram
-   * that is not positive semi-definite (the FIFO's downdates cancel when a basis was large in the
-   * samples forgotten and is small in those kept) is refused (returns 1: sol_fit keeps the model
-   * until the drift-free refresh). The eigendecomposition would cost about 10^8 instructions at
-   * K = 42 on a Cortex-M4F. double: Cholesky, else numpy's lstsq, the minimum-norm answer. */
-  if (sizeof(real) == sizeof(float)) {
+  /* double, and float with at most FLOAT_MINNORM_MAX columns: Cholesky, else numpy's lstsq, the
+   * minimum-norm answer. float with more: the eigendecomposition would cost up to 10^8
+   * instructions (K = 42) on a Cortex-M4F, so the pivot-skipping Cholesky, a least-squares answer
+   * on the columns it keeps; a Gram that is not positive semi-definite (the FIFO's downdates
+   * cancel when a basis was large in the samples forgotten and small in those kept) is refused
+   * (returns 1: sol_fit keeps the model until the drift-free refresh). */
+  if (sizeof(real) == sizeof(float) && na > FLOAT_MINNORM_MAX) {
     if (cholesky_skip(A, na) < 0) return 1;
     ok = 1;
   } else {
