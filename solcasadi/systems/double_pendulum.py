@@ -88,7 +88,10 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   updates: 22.9 M): 20/20 on seeds 0–19 and on 300–319, as with 0.25 s and
   1 s (docs/notes/2026-12-16-bounded-step.md).
 
-Measured with the invariant cart position (within 5 episodes; LQR in brackets):
+With the bounded P update of solcasadi 0.3.0 (``p_max_substeps``, ``p_warm_step=2.5``):
+20/20 on seeds 0–19, 38/40 within 5 episodes on 600–639 (39/40 within 10), and from
+±0.2 / ±0.3 rad 27/40 / 14/40 there (docs/notes/2026-12-16-bounded-step.md).
+Measured with the invariant cart position before it (within 5 episodes; LQR in brackets):
 on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
 from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
 (``solcasadi sweep double_pendulum --seeds 20``; the wider ranges with
