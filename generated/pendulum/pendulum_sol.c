@@ -587,49 +587,28 @@ static int reset_P(state* s, const real* xt, real* u) {
  * 16x, 64x finer, else P = P0.  With one (PUpdate._advance_budget): n <= P_MAX_SUBSTEPS, over
  * the P-time tau those steps reach stably (tau < dt on a stiff interval), one retry over tau/4. */
 static int advance_P(state* s, const real* xt, real dt, int model_changed, real* u) {
-  int attempt, rc;
-  long n = P_SUBSTEPS, m;
+  const long cap = P_MAX_SUBSTEPS > 0 ? P_MAX_SUBSTEPS : MAX_SUBSTEPS;
+  const int attempts = P_MAX_SUBSTEPS > 0 ? 2 : 4;
+  int attempt;
+  long n = P_SUBSTEPS;
   real* Pn;
-  real rho_n = 0, need;
+  real rho_n = 0, need, tau = dt;
   if (model_changed || !s->rho_valid) {
     if (call_stiffness(s, xt, s->P, &s->rho)) return PENDULUM_SOL_ERR_CASADI;
     s->rho_valid = 1;
   }
   need = dt * s->rho / (real)RK4_STABLE;
-#if P_MAX_SUBSTEPS > 0
-  {
-    real tau = dt;
-    int enough;
-    while ((!isfinite(s->rho) || (real)n < need) && n < P_MAX_SUBSTEPS) {
-      n *= 2;
-      if (n > P_MAX_SUBSTEPS) n = P_MAX_SUBSTEPS;
-    }
-    enough = isfinite(s->rho) && (real)n >= need;
-    if (!enough) tau = (isfinite(s->rho) && s->rho > 0) ? (real)n * (real)RK4_STABLE / s->rho : 0;
-    if (n > P_SUBSTEPS) s->stiff_updates += 1;
-    if (tau < dt) s->capped_updates += 1;
-    for (attempt = 0; attempt < 2; ++attempt) {
-      if (rk4_try(s, xt, n, tau, &Pn, u, &rho_n)) return PENDULUM_SOL_ERR_CASADI;
-      if (p_ok(Pn)) {
-        memcpy(s->P, Pn, sizeof(real) * NP * NP);
-        s->V = s->va;
-        s->rho = rho_n;
-        return 0;
-      }
-      s->stiff_retries += 1;
-      tau = tau / 4;
-    }
-    (void)m; (void)rc;
-    return reset_P(s, xt, u);
+  while ((!isfinite(s->rho) || (real)n < need) && n < cap) {
+    n *= 2;
+    if (P_MAX_SUBSTEPS > 0 && n > cap) n = cap;
   }
-#else
-  while ((!isfinite(s->rho) || (real)n < need) && n < MAX_SUBSTEPS) n *= 2;
+  /* bounded and still not enough for dt: the P-time the n steps cover stably */
+  if (P_MAX_SUBSTEPS > 0 && !(isfinite(s->rho) && (real)n >= need))
+    tau = (isfinite(s->rho) && s->rho > 0) ? (real)n * (real)RK4_STABLE / s->rho : 0;
   if (n > P_SUBSTEPS) s->stiff_updates += 1;
-  m = n;
-  for (attempt = 0; attempt < 4; ++attempt) {
-    if (m > 4 * MAX_SUBSTEPS) m = 4 * MAX_SUBSTEPS;
-    rc = rk4_try(s, xt, m, dt, &Pn, u, &rho_n);
-    if (rc) return PENDULUM_SOL_ERR_CASADI;
+  if (tau < dt) s->capped_updates += 1;
+  for (attempt = 0; attempt < attempts; ++attempt) {
+    if (rk4_try(s, xt, n, tau, &Pn, u, &rho_n)) return PENDULUM_SOL_ERR_CASADI;
     if (p_ok(Pn)) {
       memcpy(s->P, Pn, sizeof(real) * NP * NP);
       s->V = s->va;
@@ -637,10 +616,14 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
       return 0;
     }
     s->stiff_retries += 1;
-    m *= 4;
+    if (P_MAX_SUBSTEPS > 0) {
+      tau = tau / 4;                 /* bounded: the same steps over a quarter of the P-time */
+    } else {
+      n *= 4;                        /* unbounded: 4x the substeps, at most 4 MAX_SUBSTEPS */
+      if (n > 4 * MAX_SUBSTEPS) n = 4 * MAX_SUBSTEPS;
+    }
   }
   return reset_P(s, xt, u);
-#endif
 }
 
 /* controller._warm_start: WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */
