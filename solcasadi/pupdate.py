@@ -212,6 +212,8 @@ class PUpdate:
         The P a failed update resets to.
     native : bool
         Compile the functions to native code (see :class:`~solcasadi.fastcall.FastFunction`).
+    max_substeps : int, optional
+        ``p_max_substeps``: the most RK4 substeps of one update (None: no bound).
 
     Attributes
     ----------
@@ -219,6 +221,8 @@ class PUpdate:
         RK4 substeps (summed over the attempts) or doublings of the last update.
     last_reset : bool
         Whether the last update reset P to P₀.
+    last_tau : float
+        P-time the last update covered: dt, or less where ``max_substeps`` capped it.
     """
 
     def __init__(self, problem, method: str = "rk4", substeps: int = 2, limit: float = 1e8, P0=None,
@@ -230,8 +234,6 @@ class PUpdate:
                                  f"got {max_substeps}")
         self.problem, self.method, self.substeps, self.limit = problem, method, int(substeps), float(limit)
         self.max_substeps = None if max_substeps is None else int(max_substeps)
-        #: Whether one update's cost is bounded by ``max_substeps`` (rk4 with a bound).
-        self.bounded = method == "rk4" and self.max_substeps is not None
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
         self.native = native
         self.last_work = 0
