@@ -326,38 +326,20 @@ int pendulum_sol_observe(state* s, const real* xs, const real* u, const real* xd
   return observe_floor(s, xs, u, xdot, 0, err);
 }
 
-/* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: fails on a pivot <= 0. */
-static int cholesky(real* A, int n) {
+/* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: returns 1 on a pivot
+ * <= 0.  With skip (for the normalised Gram, unit diagonal plus ridge) a pivot within n eps of 0
+ * leaves its row of U 0 instead (the solves give that column's coefficient 0, as if it were not
+ * in the active set), and only a pivot below -n eps fails: the Gram is not positive
+ * semi-definite beyond rounding. */
+static int cholesky(real* A, int n, int skip) {
   int i, j, k;
+  real tol = skip ? (real)n * REAL_EPS : 0;
   for (j = 0; j < n; ++j) {
     real ajj = A[j + n * j];
     for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
-    if (!(ajj > 0)) return 1;
-    ajj = SQRT(ajj);
-    A[j + n * j] = ajj;
-    for (i = j + 1; i < n; ++i) {
-      real aji = A[j + n * i];
-      for (k = 0; k < j; ++k) aji -= A[k + n * j] * A[k + n * i];
-      A[j + n * i] = aji / ajj;
-    }
-  }
-  return 0;
-}
-
-/* Cholesky of the normalised Gram (unit diagonal plus ridge) that skips a column whose pivot is
- * within n eps of 0: its row of U is left 0 (the solves give its coefficient 0), as if the column
- * were not in the active set. Returns the number of columns skipped, or -1 if a pivot is below
- * -n eps: the Gram is not positive semi-definite beyond rounding. */
-static int cholesky_skip(real* A, int n) {
-  int i, j, k, skipped = 0;
-  real tol = (real)n * REAL_EPS;
-  for (j = 0; j < n; ++j) {
-    real ajj = A[j + n * j];
-    for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
-    if (!(ajj >= -tol)) return -1;
-    if (!(ajj > tol)) {
+    if (!(skip ? ajj >= -tol : ajj > 0)) return 1;
+    if (!(ajj > tol)) {              /* only with skip: a pivot within rounding of 0 */
       for (i = j; i < n; ++i) A[j + n * i] = 0;
-      skipped += 1;
       continue;
     }
     ajj = SQRT(ajj);
@@ -368,7 +350,7 @@ static int cholesky_skip(real* A, int n) {
       A[j + n * i] = aji / ajj;
     }
   }
-  return skipped;
+  return 0;
 }
 
 /* Minimum-norm solution of the symmetric system A x = b (numpy.linalg.lstsq, rcond = eps * n):
@@ -452,10 +434,10 @@ static int solve_active(state* s, const real* G, int na, int out) {
    * cancel when a basis was large in the samples forgotten and small in those kept) is refused
    * (returns 1: sol_fit keeps the model until the drift-free refresh). */
   if (sizeof(real) == sizeof(float) && na > FLOAT_MINNORM_MAX) {
-    if (cholesky_skip(A, na) < 0) return 1;
+    if (cholesky(A, na, 1)) return 1;
     ok = 1;
   } else {
-    ok = cholesky(A, na) == 0;
+    ok = cholesky(A, na, 0) == 0;
   }
   if (ok) {
     for (a = 0; a < na; ++a) { /* U'y = r (a skipped column: 0) */
