@@ -14,6 +14,7 @@ NAME; a file that cannot give its system is a user error too.  The options of
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -76,6 +77,24 @@ def _system(s: str) -> str:
     raise argparse.ArgumentTypeError(f"invalid choice: {s!r} (choose from {', '.join(SYSTEMS)}, or FILE.py:NAME)")
 
 
+def _setting(s: str) -> tuple:
+    """``FIELD=VALUE`` of ``--set`` (:func:`solcasadi.settings.parse_assignment`)."""
+    from .settings import parse_assignment
+    try:
+        return parse_assignment(s)
+    except SolcasadiError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+_SET_HELP = ("change one field of the system's SOLSettings, e.g. --set ridge=1e-3 (repeatable; "
+             "the fields: docs/settings.md)")
+
+
+def _add_set(parser) -> None:
+    parser.add_argument("--set", type=_setting, action="append", default=[], metavar="FIELD=VALUE",
+                        help=_SET_HELP)
+
+
 _SYSTEM_HELP = f"a benchmark ({', '.join(SYSTEMS)}) or FILE.py:NAME, a System in a Python file"
 
 
@@ -99,6 +118,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--exact-derivative", action="store_true", help="identify from the exact ẋ, not differences")
     r.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_set(r)
 
     c = sub.add_parser("compare-lqr", help="SOL and LQR from the same x0 (the paper's Fig. pend/pend1)")
     c.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
@@ -107,6 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--duration", type=_positive_float)
     c.add_argument("--plot", metavar="DIR")
     c.add_argument("--json", action="store_true")
+    _add_set(c)
 
     s = sub.add_parser("sweep", help="success rate over seeded starts")
     s.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
@@ -119,6 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a dask.distributed cluster at ADDRESS (needs the dask extra)")
     s.add_argument("--json", action="store_true")
+    _add_set(s)
 
     b = sub.add_parser("bench", help="speed of the online loop, as ratios against plain numpy")
     b.add_argument("--systems", nargs="+", choices=SYSTEMS, metavar="SYSTEM", help="default: all")
@@ -132,6 +154,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("system", type=_system, metavar="SYSTEM", help=_SYSTEM_HELP)
     g.add_argument("--out", metavar="DIR", help="output folder (default generated/NAME, NAME the system's name)")
     g.add_argument("--seed", type=_seed, default=0, help="seed of the exploration baked into the C (default 0)")
+    _add_set(g)
 
     rp = sub.add_parser("reproduce", help="every Section-4 result into a directory, with summary.md")
     rp.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -172,14 +195,19 @@ def _print_run(res: dict) -> None:
     print(f"  {res['value_function']}")
 
 
-def _load(spec):
+def _load(spec, changes=()):
+    """The system of SYSTEM, with the ``--set`` changes applied to a copy of its settings."""
     from .systems import load_system
-    return load_system(spec)
+    system = load_system(spec)
+    if changes:
+        system = copy.copy(system)
+        system.settings = system.settings.with_(**dict(changes))
+    return system
 
 
 def _cmd_run(a) -> int:
     from .experiments.runner import run_learning
-    system = _load(a.system)
+    system = _load(a.system, a.set)
     res, ctrl, traj = run_learning(system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
                                    progress=not a.json)
     if a.plot:
@@ -200,7 +228,7 @@ def _cmd_run(a) -> int:
 
 def _cmd_compare(a) -> int:
     from .experiments.runner import compare_lqr
-    res, trajs = compare_lqr(_load(a.system), a.x0, a.seed, a.duration, progress=not a.json)
+    res, trajs = compare_lqr(_load(a.system, a.set), a.x0, a.seed, a.duration, progress=not a.json)
     if a.plot:
         from .plots import plot_comparison, plot_learning
         tag = "_".join(f"{v:g}" for v in res["x0"])
@@ -237,13 +265,16 @@ def _cmd_compare(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .experiments.runner import sweep
-    res = sweep(_load(a.system), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
+    res = sweep(_load(a.system, a.set), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
                 with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
+    if a.set:
+        res["set"] = dict(a.set)        # the settings changed from the system's (also named in the text)
     if a.json:
         print(json.dumps(res))
         return 0
     print(f"{res['system']}: {res['regulated']}/{res['seeds']} regulated "
-          f"({100 * res['success_rate']:.0f}%), seeds {a.first_seed}..{a.first_seed + a.seeds - 1}")
+          f"({100 * res['success_rate']:.0f}%), seeds {a.first_seed}..{a.first_seed + a.seeds - 1}"
+          + (f", with {', '.join(f'{k}={v!r}' for k, v in a.set)}" if a.set else ""))
     if res["median_time_to_regulate"] is not None:
         print(f"  median time to regulate {res['median_time_to_regulate']:.2f} s")
     if res["lqr_success_rate"] is not None:
@@ -313,7 +344,7 @@ def _cmd_bench(a) -> int:
 
 def _cmd_codegen(a) -> int:
     from .codegen import generate_system
-    system = _load(a.system)
+    system = _load(a.system, a.set)
     out = a.out or os.path.join("generated", system.name)
     for path in generate_system(system, out, seed=a.seed):
         print(f"wrote {path}")

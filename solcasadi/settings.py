@@ -9,7 +9,9 @@ and the code generator all read them from here.
 
 from __future__ import annotations
 
+import ast
 import functools
+import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
@@ -18,7 +20,7 @@ import numpy as np
 from .exceptions import ArgumentError, ParameterError
 
 __all__ = ["SOLSettings", "DERIVATIVES", "SATURATIONS", "MODEL_CLASSES", "WEIGHT_METRICS", "P_METHODS", "LAWS",
-           "GROUPS", "FORMER_FIELDS"]
+           "GROUPS", "FORMER_FIELDS", "parse_assignment"]
 
 #: How ẋ is obtained (:func:`solcasadi.identify.derivative_sample`): the midpoint
 #: pairing of a difference, the paper's backward pairing, a measured ẋ, or a
@@ -436,3 +438,27 @@ SOLSettings.__doc__ = _DOC % {k: _choices(v) for k, v in (
     ("MODEL_CLASSES", MODEL_CLASSES), ("WEIGHT_METRICS", WEIGHT_METRICS),
     ("DERIVATIVES", DERIVATIVES), ("SATURATIONS", SATURATIONS), ("P_METHODS", P_METHODS), ("LAWS", LAWS))}
 
+
+def parse_assignment(text: str) -> tuple:
+    """``"FIELD=VALUE"`` → (FIELD, value), as the command line's ``--set`` reads it.
+
+    VALUE is read as JSON (``20``, ``true``, ``null``, ``"odd"``), else as a Python
+    literal (``1e-3``, ``True``, ``None``, ``(0, 1)``), else as the text itself
+    (``law=sampled``).  Whether FIELD is a :class:`SOLSettings` field and VALUE fits
+    it is checked by :meth:`SOLSettings.with_`.
+
+    Raises
+    ------
+    ParameterError
+        If ``text`` is not FIELD=VALUE with FIELD a Python name.
+    """
+    key, eq, raw = str(text).partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not eq or not key.isidentifier():
+        raise ParameterError(f"{text!r} is not FIELD=VALUE (e.g. --set ridge=1e-3)")
+    for read in (json.loads, ast.literal_eval):
+        try:
+            return key, read(raw)
+        except (ValueError, SyntaxError):
+            pass
+    return key, raw

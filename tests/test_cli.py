@@ -47,6 +47,27 @@ def test_compare_lqr_any_system_x0_from_the_seed(capsys):
     assert {"lqr", "sol", "sol_online"} <= set(res) and len(res["lqr"]["gain"]) == 1
 
 
+def test_set_changes_the_settings_of_the_run(capsys):
+    argv = ["run", "pendulum", "--seed", "3", "--duration", "2", "--json"]
+    assert main(argv) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert main(argv + ["--set", "ridge=1e-3", "--set", "law=sampled", "--set", "model_class_until=None"]) == 0
+    changed = json.loads(capsys.readouterr().out)
+    assert plain["settings"]["ridge"] != 1e-3 and plain["settings"]["law"] == "continuous"
+    assert changed["settings"]["ridge"] == 1e-3 and changed["settings"]["law"] == "sampled"
+    assert changed["settings"]["model_class_until"] is None
+    assert {k: v for k, v in changed["settings"].items() if k not in ("ridge", "law", "model_class_until")} == \
+        {k: v for k, v in plain["settings"].items() if k not in ("ridge", "law", "model_class_until")}
+    assert changed["cost"] != plain["cost"]
+
+
+def test_sweep_set_is_reported(capsys):
+    assert main(["sweep", "pendulum", "--seeds", "2", "--workers", "1", "--no-lqr", "--duration", "2",
+                 "--set", "ridge=1e-3", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["set"] == {"ridge": 1e-3} and len(res["runs"]) == 2
+
+
 def test_robustness_and_codegen_bench_are_subcommands(capsys):
     with pytest.raises(SystemExit) as e:
         main(["robustness", "--help"])
@@ -69,6 +90,10 @@ def test_robustness_and_codegen_bench_are_subcommands(capsys):
     (["robustness", "noise", "nosuch"], "invalid choice: 'nosuch'"),
     (["codegen-bench", "nosuch"], "unknown system 'nosuch'"),
     (["sweep", "pendulum", "--seeds", "0"], "must be >= 1"),
+    (["sweep", "pendulum", "--set", "ridge"], "'ridge' is not FIELD=VALUE"),
+    (["run", "pendulum", "--set", "ridg=1e-3"], "unknown SOLSettings field(s) ['ridg']"),
+    (["run", "pendulum", "--set", "ridge=-1"], "ridge must be a finite number >= 0, got -1"),
+    (["codegen", "pendulum", "--set", "law=nosuch"], "law must be"),
 ])
 def test_user_errors_one_line_no_traceback(argv, fragment):
     p = subprocess.run([sys.executable, "-m", "solcasadi.cli", *argv], capture_output=True, text=True, timeout=120)

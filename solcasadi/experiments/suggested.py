@@ -17,6 +17,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+from ..settings import parse_assignment
 from ..suggest import suggest_settings
 from ..systems import System, get_system, load_system
 from . import runner
@@ -73,7 +74,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="override a suggested setting (a JSON value), e.g. --set explore_amplitude=20")
+                    help="override a suggested setting (VALUE read as by run --set), e.g. --set explore_amplitude=20")
     return ap
 
 
@@ -85,10 +86,7 @@ def main(argv=None) -> int:
 
 def run(a: argparse.Namespace) -> int:
     """Sweep the zoo or the benchmarks with the suggested settings (one JSON line each); the exit code."""
-    over = {}
-    for item in a.set:
-        k, _, v = item.partition("=")
-        over[k] = json.loads(v)
+    over = dict(parse_assignment(item) for item in a.set)
     if a.what == "zoo":
         specs = a.targets or [f"{p}:system" for p in sorted(ZOO_DIR.glob("*.py"))]
         for spec in specs:
