@@ -88,3 +88,22 @@ def test_saved_controller_keeps_its_invariant_states(tmp_path):
     loaded = sio.load(sio.save(ctrl, tmp_path / "dp"))
     assert loaded.problem.invariant_states == (0,)
     np.testing.assert_array_equal(loaded.identifier.columns, ctrl.identifier.columns)
+
+
+@pytest.mark.parametrize("name", ["cartpole", "double_pendulum"])
+def test_shipped_invariant_states_are_true_of_the_plant(name):
+    # a declaration the plant does not satisfy would silently drop columns the true model needs
+    import casadi as ca
+    from solcasadi.systems import get_system
+    s = get_system(name)
+    assert s.invariant_states
+    x, u = ca.SX.sym("x", s.n), ca.SX.sym("u", s.m)
+    f = s.dynamics(x, u)
+    for k in range(s.n):
+        assert ca.depends_on(f, x[k]) == (k not in s.invariant_states), (name, k)
+
+
+def test_cartpole_model_leaves_out_the_cart_position():
+    from solcasadi.systems import get_system
+    pr = get_system("cartpole").problem()
+    assert _chosen(pr, pr.invariant_bases()) == ["x3", "x3^2", "x3^3", "sin(x3)", "cos(x3)"]

@@ -49,7 +49,7 @@ typedef cartpole_sol_state state;
 #define N_SINES 5
 #define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (explore_episodes) */
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
-#define EARLY_ON 0 /* model_class 'linear' or 'odd' */
+#define EARLY_ON 1 /* model_class 'linear' or 'odd' */
 #define EARLY_SAMPLES -1LL /* model_class_until; -1: the whole run */
 #define WEIGHT_ON 0
 #define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */
@@ -174,9 +174,9 @@ static const real P_INIT[NP * NP] = {
   0.0};
 #if EARLY_ON
 static const unsigned char EARLY_COLS[NK] = {
-  0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-  0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-  0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.model_class_columns */
+  1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 0,
+  1, 1, 1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1,
+  0, 1, 1, 1, 0, 1, 1, 1, 0, 1}; /* controller.model_class_columns */
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {

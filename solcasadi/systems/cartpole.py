@@ -116,5 +116,5 @@ def system() -> System:
         u_min=np.array([-50.0]), u_max=np.array([50.0]), reset_P=True,
         state_names=(r"$\theta$", r"$\dot\theta$", r"$x$", r"$\dot x$"), state_units=("rad", "rad/s", "m", "m/s"),
         input_names=("force",), input_units=("N",),
-        notes=__doc__, paper_x0=[],
+        notes=__doc__, paper_x0=[], invariant_states=(2,),
     )
