@@ -11,8 +11,8 @@ variant goes to ``--out`` (appended) and a one-line summary to stdout:
 regulated count, the regulated seeds, and how the failures ended: ``domain``
 (left D: spun past |x₁| = 3π or the cart past 10 m), ``upright_2pi`` (held at
 the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (anything
-else at 30 s).  Besides the SOLSettings fields, ``--set`` takes ``gamma`` and
-``hold`` (:data:`SYSTEM_KEYS`).
+else at 30 s).  Besides the SOLSettings fields, ``--set`` takes ``gamma``,
+``hold`` and ``invariant_states`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
@@ -24,14 +24,16 @@ import numpy as np
 
 from solcasadi.controller import SOLController
 from solcasadi.experiments.runner import run_learning
+from solcasadi.settings import parse_assignment
 from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 
 #: Keys of ``--set`` that are not SOLSettings fields: ``gamma`` (the system's
 #: discount), ``hold`` (seconds from the controller's start during which P stays P₀
 #: and the P-ODE does not run; the law then gives u = 0 plus the exploration, so
 #: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
-#: the first model forms).
-SYSTEM_KEYS = ("gamma", "hold")
+#: the first model forms), ``invariant_states`` (the system's, as state indices joined
+#: by ``+``; ``none``: no state declared invariant, the model class before 887cd28).
+SYSTEM_KEYS = ("gamma", "hold", "invariant_states")
 
 
 class _HeldController(SOLController):
@@ -62,31 +64,18 @@ def variant_system(changes):
     base = system()
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
     fields["hold"] = sys_changes.pop("hold", 0.0)
+    if "invariant_states" in sys_changes:
+        v = sys_changes["invariant_states"]
+        sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
     fields.update(sys_changes)
     return _Variant(**fields), changes
 
 
 def parse_set(text):
-    """``"key=value,key=value"`` → dict, values read as None, bool, int, float or else str."""
-    out = {}
+    """``"key=value,key=value"`` → dict, each value read as the command line's ``--set`` reads it."""
     if text in ("", "none"):
-        return out
-    for kv in text.split(","):
-        k, v = kv.split("=", 1)
-        if v in ("True", "False"):
-            out[k] = v == "True"
-            continue
-        if v == "None":
-            out[k] = None
-            continue
-        for cast in (int, float):
-            try:
-                v = cast(v)
-                break
-            except ValueError:
-                pass
-        out[k] = v
-    return out
+        return {}
+    return dict(parse_assignment(kv) for kv in text.split(","))
 
 
 def failure(res):

@@ -17,26 +17,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from solcasadi.experiments.runner import run_learning, trajectory_summary
+from solcasadi.settings import parse_assignment
 from solcasadi.simulate import simulate
 from solcasadi.systems.double_pendulum import SETTINGS, system
 
 
 def parse_set(pairs):
-    """``["key=value", ...]`` → dict, values read as bool, int, float or else str."""
-    out = {}
-    for kv in pairs:
-        k, v = kv.split("=", 1)
-        if v in ("True", "False"):
-            out[k] = v == "True"
-            continue
-        for cast in (int, float):
-            try:
-                v = cast(v)
-                break
-            except ValueError:
-                pass
-        out[k] = v
-    return out
+    """``["key=value", ...]`` → dict, each read as the command line's ``--set`` reads it."""
+    return dict(parse_assignment(kv) for kv in pairs)
 
 
 def main():
