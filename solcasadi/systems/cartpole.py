@@ -45,15 +45,22 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
   (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
   seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
 
-Measured on seeds 0..19 (``solcasadi sweep cartpole --seeds 20``, commit 1da2fd5): 19/20
-within 5 episodes, but only 5/20 in the first episode (44 % over 36 tuning seeds;
-ablations in docs/notes/2026-12-16-lorenz-cartpole-tuning.md).  The first-episode rate
-varies widely between blocks of 20 seeds: 15/20 on seeds 500–519, 11/20 on 520–539
-and 9/20 on 540–559 (commit 937d567, ``tools/tuning/cartpole_one_episode.py --set none``),
-40/80 over the four blocks.  None of the levers tried for a one-episode swing-up (P held at 0
+* The cart position is declared invariant (``invariant_states=(2,)``): on a level
+  track the plant does not depend on x₃ (``casadi.depends_on``), so the fits leave
+  out the five bases x₃, x₃², x₃³, sin x₃, cos x₃ in W and in W₁ (the value function
+  keeps them).  In one 30 s episode this lifts the swing-up from 38/100 to 53/100 on
+  seeds 0–99 and from 48/100 to 58/100 on seeds 500–599; the spin-outs past 3π fall
+  from 34 and 31 to 8 and 6 (``tools/tuning/cartpole_one_episode.py --seeds 100
+  --set none --set invariant_states=none``).
+
+Measured with these settings (solcasadi 0.3.0 and the invariant cart position):
+``solcasadi sweep cartpole --seeds 20`` regulates 20/20 within 5 episodes, 13 in the
+first (median 1 episode, 12.3 s); seeds 300–319: 20/20, 8 in the first.  One episode
+of 30 s regulates 111/200 (seeds 0–99 and 500–599).  Most of the rest (68 of 89) is
+held at the wrong upright x₁ = ±2π: the swing goes up on the side away from 0 and the
+law catches it there.  The levers tried for a one-episode swing-up (P held at 0
 through the exploration, a wider exploration, ridge, the first fit's size, a warm
-start of P, γ, N_d) stood out of that spread: the best on seeds 0–19 (14/20) regulated
-30/60 on seeds 500–559, where these settings regulated 35/60
+start of P, γ, N_d, the odd model class) stayed within the seed-to-seed spread
 (docs/notes/2026-12-16-cartpole-one-episode.md).
 """
 
