@@ -78,12 +78,18 @@ from .fastcall import FastFunction
 from .settings import P_METHODS
 
 __all__ = ["PUpdate", "plausible", "exact_functions", "hamiltonian", "RK4_STABLE",
-           "MAX_SUBSTEPS", "PADE_THETA", "MAX_DOUBLINGS"]
+           "MAX_SUBSTEPS", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR"]
 
 #: The ways of advancing P (``SOLSettings.p_method``).
 RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 MAX_SUBSTEPS = 4096
 _UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
+#: A warm start takes at most this many times its ceil(p_warm_time / p_warm_step) updates, to
+#: make up the P-time that capped updates did not cover (the generated C has the same bound).
+WARM_UPDATES_FACTOR = 4
+#: The warm start has covered p_warm_time when it is within this relative distance of it
+#: (float sums of the covered P-time stop there too).
+WARM_COVERED_RTOL = 1e-6
 #: ‖H h₀‖₁ bound of the [7/7] Padé approximant (Higham 2005, θ₇ for double precision).
 PADE_THETA = 0.95
 _PADE_M = 7
@@ -223,6 +229,8 @@ class PUpdate:
         Whether the last update reset P to P₀.
     last_tau : float
         P-time the last update covered: dt, or less where ``max_substeps`` capped it.
+    last_warm_time : float
+        P-time the last :meth:`warm_start` that was not stopped covered.
     """
 
     def __init__(self, problem, method: str = "rk4", substeps: int = 2, limit: float = 1e8, P0=None,
@@ -238,6 +246,7 @@ class PUpdate:
         self.native = native
         self.last_work = 0
         self.last_reset = False
+        self.last_warm_time = 0.0
         self._stiffness = FastFunction(problem.stiffness, native)
         if method == "rk4":
             self._update = FastFunction(problem.stepper(self.substeps), native)
@@ -376,14 +385,24 @@ class PUpdate:
     def warm_start(self, xt, P, Xi, total: float, step: float, stats=None):
         """``total`` P-time at (x, Ξ) in ordinary updates of at most ``step``: returns (P, rho, stopped).
 
-        The first update recomputes the stiffness bound; a reset to P₀ stops the
-        warm start (stopped True).
+        The updates go on until they have covered ``total``: a bounded update on a
+        stiff interval covers less P-time than it was asked (``last_tau``), and the
+        warm start makes that up with further updates, at most
+        :data:`WARM_UPDATES_FACTOR` times the ``ceil(total/step)`` it needs without
+        capping.  The first update recomputes the stiffness bound; a reset to P₀
+        stops the warm start (stopped True).
         """
         n_steps = max(1, int(np.ceil(total / step)))
         dt = total / n_steps
-        rho = None
-        for _ in range(n_steps):
-            P, _, _, rho = self.advance(xt, P, Xi, dt, rho, stats)
+        rho, done = None, 0.0
+        for _ in range(WARM_UPDATES_FACTOR * n_steps):
+            if done >= total * (1 - WARM_COVERED_RTOL):
+                break
+            # the nominal dt while it fits (an uncapped warm start is n_steps updates of dt exactly)
+            h = dt if done + dt <= total * (1 + WARM_COVERED_RTOL) else total - done
+            P, _, _, rho = self.advance(xt, P, Xi, h, rho, stats)
             if self.last_reset:
                 return P, rho, True
+            done += self.last_tau
+        self.last_warm_time = done
         return P, rho, False

@@ -282,9 +282,13 @@ class SOLSettings:
     p_warm_time: float = 0.0
     """When the first model appears (and at the start of a later episode whose P was
     reset), integrate the P-ODE this much P-time at the current state before
-    computing u (0, the default: no warm start).  The double pendulum uses 5."""
+    computing u (0, the default: no warm start).  Where ``p_max_substeps`` caps
+    an update's P-time, further updates make it up, at most
+    ``solcasadi.pupdate.WARM_UPDATES_FACTOR`` (4) times ceil(``p_warm_time`` /
+    ``p_warm_step``) in all.  The double pendulum uses 5."""
     p_warm_step: float = 0.02
-    """RK4 step of that warm start (with ``p_warm_time`` > 0)."""
+    """P-time of each update of that warm start (with ``p_warm_time`` > 0): the
+    warm start is ceil(``p_warm_time`` / ``p_warm_step``) ordinary P updates."""
     p_method: str = "rk4"
     """How P is advanced over a control update, one of ``P_METHODS``
     (:mod:`solcasadi.pupdate`): ``'rk4'`` (the default), RK4 substeps chosen from

@@ -282,7 +282,7 @@ def test_closed_loop_matches_python(pendulum_dir):
 
 
 @pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative",
-                                     "capped_P_time", "unbounded_substeps"])
+                                     "capped_P_time", "unbounded_substeps", "capped_warm_start"])
 def test_closed_loop_variants_match_python(tmp_path, variant):
     """Paths the default run does not take: P retries and resets to P0, active input bounds, the
     measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does), and
@@ -292,6 +292,8 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
         pr, st = sy.problem(), sy.settings.with_(p_limit=1.0)
     elif variant == "capped_P_time":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=4)
+    elif variant == "capped_warm_start":     # warm updates capped: further updates make up the P-time
+        pr, st = sy.problem(), sy.settings.with_(p_warm_time=1.0, p_warm_step=0.5, p_max_substeps=8)
     elif variant == "unbounded_substeps":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=None)
     elif variant == "exact_derivative":
@@ -308,6 +310,9 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
         assert ctrl.stats.capped_updates > 0 and ctrl.stats.p_resets == 0
     elif variant == "unbounded_substeps":
         assert ctrl.stats.stiff_updates > 0 and ctrl.stats.capped_updates == 0
+    elif variant == "capped_warm_start":
+        assert ctrl.stats.extra["warm_starts"] == 1 and ctrl.stats.capped_updates > 0
+        assert ctrl._pupdate.last_warm_time == pytest.approx(1.0, rel=1e-6)
     elif variant == "saturated":
         assert np.abs(tr.u).max() == pytest.approx(0.2)
 
@@ -533,7 +538,8 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
     sy = get_system(name)
     shutil.copytree(os.path.join(ROOT, "generated", name), tmp_path / name)
     _make(tmp_path / name, f"{name}_example")
-    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+    # the cartpole from seed 4's start: its first 10 s take stiffness-chosen substeps (seed 0's do not)
+    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(4)
     tr, ctrl, dx = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0,
                                         u_relative=True)
     print(f"{name}: states within {dx:.2g}, max|u| = {np.abs(tr.u).max():.3g}")

@@ -143,7 +143,9 @@ def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
     assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"] + [f"x{i}^2*u" for i in range(1, 7)]
     # parity is read off the bases numerically: sin and x³ are odd, cos even, x² even
-    pc = get_system("cartpole").problem()
+    sc = get_system("cartpole")
+    sc.invariant_states = ()            # every state's bases, so that both parities of each appear
+    pc = sc.problem()
     mc = SOLController(pc, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
     nc = pc.bases.names
     w = [nc[i] for i in np.flatnonzero(mc[:pc.p])]

@@ -259,3 +259,54 @@ def test_bounded_rk4_below_p_substeps_is_refused():
         PUpdate(pr, "rk4", 4, max_substeps=2)
     with pytest.raises(ValueError, match=r"p_max_substeps must be >= p_substeps \(4\)"):
         sc.SOLSettings(p_substeps=4, p_max_substeps=2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_warm_start_covers_its_p_time_where_updates_are_capped(seed):
+    """A warm start of T in updates of T/2 on a stiff case: each bounded update covers τ < T/2, and
+    further updates make up the rest, so the warm start ends where one unbounded flow over T does."""
+    pr, x, P, Xi = _case(seed, 0.1)
+    rho = float(pr.stiffness(x, P, Xi))
+    T = 24 * 2.5 / rho                                   # 8 capped substeps cover 8 · 2.5/ρ = T/3
+    up = PUpdate(pr, "rk4", 2, max_substeps=8)
+    calls = []
+    advance = up.advance
+    up.advance = lambda *a, **k: (calls.append(a[3]), advance(*a, **k))[1]
+    st = sc.controller.ControllerStats()
+    Pw, _, stopped = up.warm_start(x, P, Xi, T, T / 2, st)
+    assert not stopped and st.p_resets == 0
+    assert len(calls) > 2 and st.capped_updates >= 1        # more than ceil(T / (T/2)) = 2 updates
+    assert up.last_warm_time == pytest.approx(T, rel=1e-6)
+    assert sum(calls) >= T and max(calls) <= T / 2 * (1 + 1e-12)
+    Pf = _fine_rk4(pr, x, P, Xi, T)                      # the flow over T
+    scale = np.abs(Pf).max()
+    assert np.abs(Pw - Pf).max() < 2e-3 * scale          # (the RK4 error of stable, coarse substeps)
+    assert np.abs(_fine_rk4(pr, x, P, Xi, 2 * T / 3) - Pf).max() > 0.1 * scale   # what 2 capped updates reach
+
+
+def test_warm_start_without_capping_is_the_nominal_updates():
+    pr, x, P, Xi = _case(0, 0.1)
+    rho = float(pr.stiffness(x, P, Xi))
+    T = 1.0 / rho                                        # every update well inside 2 stable substeps
+    a, b = PUpdate(pr, "rk4", 2, max_substeps=8), PUpdate(pr, "rk4", 2)
+    Pa = a.warm_start(x, P, Xi, T, T / 4)[0]
+    Pb = P
+    rho_b = None
+    for _ in range(4):
+        Pb, _, _, rho_b = b.advance(x, Pb, Xi, T / 4, rho_b)
+    np.testing.assert_array_equal(Pa, Pb)
+    assert a.last_warm_time == pytest.approx(T, rel=1e-12)
+
+
+def test_warm_start_stops_at_its_update_limit():
+    from solcasadi.pupdate import WARM_UPDATES_FACTOR
+    pr, x, P, Xi = _case(1, 0.1)
+    rho = float(pr.stiffness(x, P, Xi))
+    T = 1000 * 2.5 / rho                                 # far more than the limit's updates can cover
+    up = PUpdate(pr, "rk4", 2, max_substeps=8)
+    calls = []
+    advance = up.advance
+    up.advance = lambda *a, **k: (calls.append(a[3]), advance(*a, **k))[1]
+    _, _, stopped = up.warm_start(x, P, Xi, T, T / 2)
+    assert not stopped and len(calls) == 2 * WARM_UPDATES_FACTOR
+    assert up.last_warm_time < T / 10

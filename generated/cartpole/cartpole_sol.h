@@ -109,7 +109,7 @@ typedef struct {
   /* work (no state is kept here between calls) */
   cartpole_real w[CARTPOLE_SZ_W];
   cartpole_real Pa[CARTPOLE_NP * CARTPOLE_NP], Pb[CARTPOLE_NP * CARTPOLE_NP];
-  cartpole_real ua[CARTPOLE_NU], va;
+  cartpole_real ua[CARTPOLE_NU], va, tau;   /* tau: the P-time the last P update covered */
   cartpole_real xt[CARTPOLE_NX], xs[CARTPOLE_NX], yd[CARTPOLE_NX], theta[CARTPOLE_NK];
   cartpole_real Bs[CARTPOLE_NK * CARTPOLE_NX], ds[CARTPOLE_NK];
   cartpole_real A[CARTPOLE_NK * CARTPOLE_NK], EV[CARTPOLE_NK * CARTPOLE_NK], r[CARTPOLE_NK], c[CARTPOLE_NK], coef[CARTPOLE_NK];

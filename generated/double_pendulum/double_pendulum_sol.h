@@ -102,7 +102,7 @@ typedef struct {
   /* work (no state is kept here between calls) */
   double_pendulum_real w[DOUBLE_PENDULUM_SZ_W];
   double_pendulum_real Pa[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP], Pb[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP];
-  double_pendulum_real ua[DOUBLE_PENDULUM_NU], va;
+  double_pendulum_real ua[DOUBLE_PENDULUM_NU], va, tau;   /* tau: the P-time the last P update covered */
   double_pendulum_real xt[DOUBLE_PENDULUM_NX], xs[DOUBLE_PENDULUM_NX], yd[DOUBLE_PENDULUM_NX], theta[DOUBLE_PENDULUM_NK];
   double_pendulum_real Bs[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX], ds[DOUBLE_PENDULUM_NK];
   double_pendulum_real A[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], EV[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NK], r[DOUBLE_PENDULUM_NK], c[DOUBLE_PENDULUM_NK], coef[DOUBLE_PENDULUM_NK];

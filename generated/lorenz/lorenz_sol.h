@@ -109,7 +109,7 @@ typedef struct {
   /* work (no state is kept here between calls) */
   lorenz_real w[LORENZ_SZ_W];
   lorenz_real Pa[LORENZ_NP * LORENZ_NP], Pb[LORENZ_NP * LORENZ_NP];
-  lorenz_real ua[LORENZ_NU], va;
+  lorenz_real ua[LORENZ_NU], va, tau;   /* tau: the P-time the last P update covered */
   lorenz_real xt[LORENZ_NX], xs[LORENZ_NX], yd[LORENZ_NX], theta[LORENZ_NK];
   lorenz_real Bs[LORENZ_NK * LORENZ_NX], ds[LORENZ_NK];
   lorenz_real A[LORENZ_NK * LORENZ_NK], EV[LORENZ_NK * LORENZ_NK], r[LORENZ_NK], c[LORENZ_NK], coef[LORENZ_NK];

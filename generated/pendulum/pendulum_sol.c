@@ -57,6 +57,9 @@ typedef pendulum_sol_state state;
 #define WARM_ON 0
 #define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
+#define WARM_TIME 0.0 /* p_warm_time */
+#define WARM_MAX 4 /* pupdate.WARM_UPDATES_FACTOR * WARM_STEPS: updates at most */
+#define WARM_RTOL 1e-06 /* pupdate.WARM_COVERED_RTOL */
 
 static const real X_REF[NX] = {
   0.0, 0.0};
@@ -575,6 +578,7 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   long n = P_SUBSTEPS;
   real* Pn;
   real rho_n = 0, need, tau = dt;
+  s->tau = dt;
   if (model_changed || !s->rho_valid) {
     if (call_stiffness(s, xt, s->P, &s->rho)) return PENDULUM_SOL_ERR_CASADI;
     s->rho_valid = 1;
@@ -595,6 +599,7 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
       memcpy(s->P, Pn, sizeof(real) * NP * NP);
       s->V = s->va;
       s->rho = rho_n;
+      s->tau = tau;
       return 0;
     }
     s->stiff_retries += 1;
@@ -608,18 +613,23 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   return reset_P(s, xt, u);
 }
 
-/* controller._warm_start: WARM_STEPS ordinary P updates of WARM_DT at xt, stopped by a reset to P0. */
+/* PUpdate.warm_start: ordinary P updates of at most WARM_DT at xt until they have covered
+ * p_warm_time (a capped update covers less, s->tau), at most WARM_MAX; a reset to P0 stops it. */
 static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
+  real done = 0, h;
   int rc;
   s->warm_pending = 0;
-  for (k = 0; k < WARM_STEPS; ++k) {
-    rc = advance_P(s, xt, (real)WARM_DT, k == 0, s->ua);
+  for (k = 0; k < WARM_MAX && done < (real)WARM_TIME * (1 - (real)WARM_RTOL); ++k) {
+    /* the nominal WARM_DT while it fits (uncapped: WARM_STEPS updates of WARM_DT exactly) */
+    h = done + (real)WARM_DT <= (real)WARM_TIME * (1 + (real)WARM_RTOL) ? (real)WARM_DT : (real)WARM_TIME - done;
+    rc = advance_P(s, xt, h, k == 0, s->ua);
     if (rc) return rc;
     if (s->p_resets > resets) {
       s->warm_start_stopped += 1;
       break;
     }
+    done += s->tau;
   }
   s->warm_starts += 1;
   return 0;

@@ -109,7 +109,7 @@ typedef struct {
   /* work (no state is kept here between calls) */
   pendulum_real w[PENDULUM_SZ_W];
   pendulum_real Pa[PENDULUM_NP * PENDULUM_NP], Pb[PENDULUM_NP * PENDULUM_NP];
-  pendulum_real ua[PENDULUM_NU], va;
+  pendulum_real ua[PENDULUM_NU], va, tau;   /* tau: the P-time the last P update covered */
   pendulum_real xt[PENDULUM_NX], xs[PENDULUM_NX], yd[PENDULUM_NX], theta[PENDULUM_NK];
   pendulum_real Bs[PENDULUM_NK * PENDULUM_NX], ds[PENDULUM_NK];
   pendulum_real A[PENDULUM_NK * PENDULUM_NK], EV[PENDULUM_NK * PENDULUM_NK], r[PENDULUM_NK], c[PENDULUM_NK], coef[PENDULUM_NK];

@@ -15,6 +15,7 @@ from .. import __version__
 from ..controller import SOLSettings, episode_exploration, model_class_columns
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
+from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from .renderer import fill, piece
 
 __all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
@@ -142,6 +143,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
         "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
         "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
+        "WARMMAX": WARM_UPDATES_FACTOR * n_warm, "WARMRTOL": lit(WARM_COVERED_RTOL),
         # p_method 'exact': the exact update's C; nothing at all with the default 'rk4'
         "EXACT_DOC": ex("pieces/p_exact_doc.h.in"), "EXACT_STATE": ex("pieces/p_exact_state.h.in"),
         "EXACT_DECL": ex("pieces/p_exact_decl.h.in"), "EXACT_FUNCS": ex("pieces/p_exact.c.in"),
