@@ -86,7 +86,9 @@ MAX_SUBSTEPS = 4096
 _UNROLL_MAX = 16         # above this many substeps, loop a single-substep function
 #: A warm start takes at most this many times its ceil(p_warm_time / p_warm_step) updates, to
 #: make up the P-time that capped updates did not cover (the generated C has the same bound).
-WARM_UPDATES_FACTOR = 4
+#: 2 keeps the double pendulum's warm-start step within its 10 ms control period on a 168 MHz
+#: Cortex-M4F (8.5 ms; 4 took 16.3 ms for the same regulation rates on tuning seeds).
+WARM_UPDATES_FACTOR = 2
 #: The warm start has covered p_warm_time when it is within this relative distance of it
 #: (float sums of the covered P-time stop there too).
 WARM_COVERED_RTOL = 1e-6

@@ -284,7 +284,7 @@ class SOLSettings:
     reset), integrate the P-ODE this much P-time at the current state before
     computing u (0, the default: no warm start).  Where ``p_max_substeps`` caps
     an update's P-time, further updates make it up, at most
-    ``solcasadi.pupdate.WARM_UPDATES_FACTOR`` (4) times ceil(``p_warm_time`` /
+    ``solcasadi.pupdate.WARM_UPDATES_FACTOR`` (2) times ceil(``p_warm_time`` /
     ``p_warm_step``) in all.  The double pendulum uses 5."""
     p_warm_step: float = 0.02
     """P-time of each update of that warm start (with ``p_warm_time`` > 0): the

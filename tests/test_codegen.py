@@ -293,7 +293,7 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
     elif variant == "capped_P_time":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=4)
     elif variant == "capped_warm_start":     # warm updates capped: further updates make up the P-time
-        pr, st = sy.problem(), sy.settings.with_(p_warm_time=1.0, p_warm_step=0.5, p_max_substeps=8)
+        pr, st = sy.problem(), sy.settings.with_(p_warm_time=1.0, p_warm_step=0.25, p_max_substeps=8)
     elif variant == "unbounded_substeps":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=None)
     elif variant == "exact_derivative":

@@ -58,7 +58,7 @@ typedef lorenz_sol_state state;
 #define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
 #define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
 #define WARM_TIME 0.0 /* p_warm_time */
-#define WARM_MAX 4 /* pupdate.WARM_UPDATES_FACTOR * WARM_STEPS: updates at most */
+#define WARM_MAX 2 /* pupdate.WARM_UPDATES_FACTOR * WARM_STEPS: updates at most */
 #define WARM_RTOL 1e-06 /* pupdate.WARM_COVERED_RTOL */
 
 static const real X_REF[NX] = {
