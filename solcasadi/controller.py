@@ -378,7 +378,7 @@ class SOLController:
         pr, s = self.problem, self.settings
         dt = s.control_every * s.h * s.p_speed
         Xi = self.identifier.Xi
-        if self.adapt_P:
+        if self.adapt_P and not (s.p_from_model and not self.identifier.has_model):
             P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P

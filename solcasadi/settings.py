@@ -118,6 +118,7 @@ _RULES = {
                        lambda v: v is None or v >= 1, "None or an integer >= 1"),
     "p_speed": _number(lambda v: v > 0, "> 0"),
     "p_limit": _number(lambda v: v > 0, "> 0"),
+    "p_from_model": (lambda v: isinstance(v, (bool, np.bool_)), "a bool", lambda v: True, "True or False"),
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
     "p_method": _choice(P_METHODS),
@@ -279,6 +280,15 @@ class SOLSettings:
     (with ``p_max_substeps``: once, over a quarter of the P-time; without: with 4×,
     16×, 64× the RK4 steps); if that fails, P is reset to P₀ (with
     ``p_method='exact'`` it is reset at once: the exact flow has nothing to redo)."""
+    p_from_model: bool = False
+    """Hold P at P₀ until the first model is fitted (True), instead of integrating the
+    P-ODE from the first step (False, the default: the paper's loop).  Before the first
+    fit the model is Ξ = 0, so the P-ODE only accumulates the cost (P ≈ Q̄·t) and the law
+    gives u = 0 either way; what changes is the P the first model meets.  Under a stiff
+    first model a bounded update (``p_max_substeps``) cannot move that stale P far, and
+    the law then gives an input far too large: Lorenz with the suggested settings left D
+    on 13 of 20 seeds (peak |u| 5.9·10⁴), 20/20 with this on.  The suggested settings
+    (:func:`solcasadi.suggest_settings`) turn it on."""
     p_warm_time: float = 0.0
     """When the first model appears (and at the start of a later episode whose P was
     reset), integrate the P-ODE this much P-time at the current state before
@@ -387,7 +397,8 @@ GROUPS = {
     "derivative estimate": ("derivative", "smooth_window", "smooth_order"),
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
-    "integration of P": ("p_substeps", "p_max_substeps", "p_speed", "p_limit", "p_warm_time", "p_warm_step",
+    "integration of P": ("p_substeps", "p_max_substeps", "p_speed", "p_limit", "p_from_model", "p_warm_time",
+                         "p_warm_step",
                          "p_method", "law"),
     "input saturation": ("saturation",),
 }
@@ -422,8 +433,8 @@ Exploration
     after a forgetting.
 Integration of P
     ``p_substeps``, the bound ``p_max_substeps`` on one update's RK4 steps,
-    ``p_speed``, ``p_limit``, the warm start
-    ``p_warm_time``, ``p_warm_step``, ``p_method`` in %(P_METHODS)s, and the
+    ``p_speed``, ``p_limit``, ``p_from_model`` (P held at P₀ until the first
+    model), the warm start ``p_warm_time``, ``p_warm_step``, ``p_method`` in %(P_METHODS)s, and the
     form of the update and the law ``law`` in %(LAWS)s.
 Input saturation
     ``saturation`` in %(SATURATIONS)s.

@@ -125,7 +125,10 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
        must converge before an unstable plant drifts away: the cart-pendulum
        regulated 5/20 at 1×, 15/20 at 10×; the Van der Pol oscillator, in
        runs of 10 s, 8/20 and 14/20), 2 RK4 substeps per update (the controller raises them itself
-       when the stiffness bound of the P-ODE requires it).
+       when the stiffness bound of the P-ODE requires it), and P held at P₀ until the
+       first model (``p_from_model``: at 10× a P grown without a model met Lorenz's
+       stiff first model with inputs of 10⁴–10⁵ and left D on 13/20 seeds; with it 20/20;
+       the pendulum 50/50 and the six zoo plants as without it).
     """
     if not isinstance(problem, SOLProblem):
         raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
@@ -141,6 +144,6 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
     capacity = int(max(20 * K, round(20.0 * tau / h), min_samples))
     s = SOLSettings(h=h, control_every=control_every, threshold=0.05, capacity=capacity,
                     min_samples=min_samples, derivative="midpoint", ridge=1e-4, p_substeps=2,
-                    p_speed=10.0, explore_amplitude=amp, explore_time=explore_time,
+                    p_speed=10.0, p_from_model=True, explore_amplitude=amp, explore_time=explore_time,
                     explore_episodes=episodes > 1)
     return s.with_(**overrides) if overrides else s

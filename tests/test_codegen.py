@@ -282,7 +282,8 @@ def test_closed_loop_matches_python(pendulum_dir):
 
 
 @pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative",
-                                     "capped_P_time", "unbounded_substeps", "capped_warm_start"])
+                                     "capped_P_time", "unbounded_substeps", "capped_warm_start",
+                                     "p_from_model"])
 def test_closed_loop_variants_match_python(tmp_path, variant):
     """Paths the default run does not take: P retries and resets to P0, active input bounds, the
     measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does), and
@@ -296,6 +297,8 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
         pr, st = sy.problem(), sy.settings.with_(p_warm_time=1.0, p_warm_step=0.25, p_max_substeps=8)
     elif variant == "unbounded_substeps":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=None)
+    elif variant == "p_from_model":          # P held at P0 until the first fit
+        pr, st = sy.problem(), sy.settings.with_(p_from_model=True)
     elif variant == "exact_derivative":
         pr, st = sy.problem(), sy.settings.with_(derivative="exact")
     else:

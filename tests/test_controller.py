@@ -217,3 +217,28 @@ def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
     np.testing.assert_array_equal(a.identifier.db.G, b.identifier.db.G)
     np.testing.assert_array_equal(a.Xi, b.Xi)
     np.testing.assert_array_equal(a.identifier.db.rows()[0], b.identifier.db.rows()[0])
+
+
+@pytest.mark.parametrize("hold", [False, True])
+def test_p_from_model_holds_P_until_the_first_fit(hold):
+    from solcasadi.experiments.runner import run_closed_loop
+    sy = sc.get_system("pendulum")
+    st = sy.settings.with_(p_from_model=hold)
+    x0 = sy.paper_x0[0]
+    early = sy.controller(0, st)
+    run_closed_loop(sy, early, x0, (st.min_samples - 5) * st.h)     # stops before the first fit
+    assert not early.identifier.has_model and early.stats.control_updates > 0
+    if hold:
+        assert np.abs(early.P).max() == 0.0            # P₀ = 0 held
+    else:
+        assert np.abs(early.P).max() > 0.0             # the paper's loop: P grew with the zero model
+    later = sy.controller(0, st)
+    run_closed_loop(sy, later, x0, (st.min_samples + 4 * st.control_every) * st.h)
+    assert later.identifier.has_model and np.abs(later.P).max() > 0.0   # and grows once there is one
+
+
+def test_suggested_settings_hold_P_until_the_first_model():
+    from solcasadi.systems import get_system
+    pr = get_system("lorenz").problem()
+    assert sc.suggest_settings(pr, 0.005).p_from_model is True
+    assert sc.SOLSettings().p_from_model is False
