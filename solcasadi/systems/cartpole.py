@@ -53,7 +53,7 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
   from 34 and 31 to 8 and 6 (``tools/tuning/cartpole_one_episode.py --seeds 100
   --set none --set invariant_states=none``).
 
-Measured with these settings (solcasadi 0.3.0 and the invariant cart position):
+Measured with these settings (solcasadi 0.4.0):
 ``solcasadi sweep cartpole --seeds 20`` regulates 20/20 within 5 episodes, 13 in the
 first (median 1 episode, 12.3 s); seeds 300–319: 20/20, 8 in the first.  One episode
 of 30 s regulates 111/200 (seeds 0–99 and 500–599).  Most of the rest (68 of 89) is

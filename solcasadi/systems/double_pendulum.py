@@ -82,16 +82,22 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   7/12, and the stuck seeds learn again).
 * P-ODE at 10× real time (20×: 30/36), and 5 s of P-ODE time at the current
   state when the first model appears and at each episode start (``p_warm_time``;
-  2 s: 30/36; none at later episodes: 25/36), in two updates of 2.5 s
-  (``p_warm_step``), each at most 8 RK4 steps (``p_max_substeps``), so that the
-  warm start's call costs 0.77 M instructions on a Cortex-M4F (0.02 s steps, 250
-  updates: 22.9 M): 20/20 on seeds 0–19 and on 300–319, as with 0.25 s and
-  1 s (docs/notes/2026-12-16-bounded-step.md).
+  2 s: 30/36; none at later episodes: 25/36), in updates of 2.5 s
+  (``p_warm_step``), each at most 8 RK4 steps (``p_max_substeps``; 0.02 s steps,
+  250 updates, cost 22.9 M instructions on a Cortex-M4F: docs/notes/2026-12-16-bounded-step.md).
+  Where a stiff update covers less P-time, further updates make it up, at most four in
+  all (``solcasadi.pupdate.WARM_UPDATES_FACTOR``), so that the warm start's call
+  costs 1.43 M instructions on a Cortex-M4F (8.5 ms at 168 MHz).  Without that rule
+  (solcasadi 0.3.0) the warm start covered 1.5–2.3 s of its 5 s; with it, ±0.2 rad
+  regulates 46/60 tuning seeds (20–79) against 42/60
+  (docs/notes/2026-12-16-double-pendulum-wide.md).
 
-With the bounded P update of solcasadi 0.3.0 (``p_max_substeps``, ``p_warm_step=2.5``):
-20/20 on seeds 0–19, 38/40 within 5 episodes on 600–639 (39/40 within 10), and from
-±0.2 / ±0.3 rad 27/40 / 14/40 there (docs/notes/2026-12-16-bounded-step.md).
-Measured with the invariant cart position before it (within 5 episodes; LQR in brackets):
+Measured at 780f511 (within 5 episodes unless said; LQR in brackets): on seeds 0–19,
+20/20 within 10 episodes (7 in the first, none needs more than 3); on the fresh seeds
+600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40) and 14/40 from ±0.3 (35); on
+640–719, 60/80 from ±0.2 (80) and 37/80 from ±0.3 (73).  solcasadi 0.3.0 on the same
+seeds: 38/40 from ±0.1 rad on 600–639; from ±0.2 27/40 and 59/80, from ±0.3 14/40 and 35/80.
+Measured with the invariant cart position before 0.3.0 (within 5 episodes; LQR in brackets):
 on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
 from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
 (``solcasadi sweep double_pendulum --seeds 20``; the wider ranges with
