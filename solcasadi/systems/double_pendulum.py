@@ -97,6 +97,8 @@ Measured at 780f511 (within 5 episodes unless said; LQR in brackets): on seeds 0
 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40) and 14/40 from ±0.3 (35); on
 640–719, 60/80 from ±0.2 (80) and 37/80 from ±0.3 (73).  solcasadi 0.3.0 on the same
 seeds: 38/40 from ±0.1 rad on 600–639; from ±0.2 27/40 and 59/80, from ±0.3 14/40 and 35/80.
+With ``law='sampled'`` (Python only; the generated C has no sampled-data law) the same
+fresh seeds give 97/120 from ±0.2 rad and 54/120 from ±0.3.
 Measured with the invariant cart position before 0.3.0 (within 5 episodes; LQR in brackets):
 on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
 from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
