@@ -31,6 +31,7 @@ import numpy as np
 
 import solcasadi
 
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)

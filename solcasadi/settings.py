@@ -78,6 +78,10 @@ def _choice(values):
     return (lambda v: isinstance(v, str), "a str", lambda v: v in values, f"one of {_choices(values)}")
 
 
+#: the rule of a True/False field
+_FLAG = (lambda v: isinstance(v, (bool, np.bool_)), "a bool", lambda v: True, "True or False")
+
+
 _RULES = {
     # control loop
     "h": _number(lambda v: v > 0, "> 0"),
@@ -108,7 +112,7 @@ _RULES = {
     "explore_amplitude": _number(lambda v: v >= 0, ">= 0"),
     "explore_time": _number(lambda v: v >= 0, ">= 0"),
     "seed": _count(lambda v: v >= 0, ">= 0"),
-    "explore_episodes": (lambda v: isinstance(v, (bool, np.bool_)), "a bool", lambda v: True, "True or False"),
+    "explore_episodes": _FLAG,
     "explore_fmin": _number(lambda v: v > 0, "> 0"),
     "explore_fmax": _number(lambda v: v > 0, "> 0"),
     "forget_explore": _number(lambda v: v >= 0, ">= 0"),
@@ -118,7 +122,7 @@ _RULES = {
                        lambda v: v is None or v >= 1, "None or an integer >= 1"),
     "p_speed": _number(lambda v: v > 0, "> 0"),
     "p_limit": _number(lambda v: v > 0, "> 0"),
-    "p_from_model": (lambda v: isinstance(v, (bool, np.bool_)), "a bool", lambda v: True, "True or False"),
+    "p_from_model": _FLAG,
     "p_warm_time": _number(lambda v: v >= 0, ">= 0"),
     "p_warm_step": _number(lambda v: v > 0, "> 0"),
     "p_method": _choice(P_METHODS),
@@ -398,8 +402,7 @@ GROUPS = {
     "exploration": ("explore_amplitude", "explore_time", "seed", "explore_episodes", "explore_fmin",
                     "explore_fmax", "forget_explore"),
     "integration of P": ("p_substeps", "p_max_substeps", "p_speed", "p_limit", "p_from_model", "p_warm_time",
-                         "p_warm_step",
-                         "p_method", "law"),
+                         "p_warm_step", "p_method", "law"),
     "input saturation": ("saturation",),
 }
 

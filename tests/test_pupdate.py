@@ -261,6 +261,13 @@ def test_bounded_rk4_below_p_substeps_is_refused():
         sc.SOLSettings(p_substeps=4, p_max_substeps=2)
 
 
+def _record_intervals(up):
+    """The dt of every ``up.advance`` call from now on (the list fills as the calls are made)."""
+    calls, advance = [], up.advance
+    up.advance = lambda *a, **k: (calls.append(a[3]), advance(*a, **k))[1]
+    return calls
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_warm_start_covers_its_p_time_where_updates_are_capped(seed):
     """A warm start of T in updates of T/2 on a stiff case: each bounded update covers τ < T/2, and
@@ -269,9 +276,7 @@ def test_warm_start_covers_its_p_time_where_updates_are_capped(seed):
     rho = float(pr.stiffness(x, P, Xi))
     T = 24 * 2.5 / rho                                   # 8 capped substeps cover 8 · 2.5/ρ = T/3
     up = PUpdate(pr, "rk4", 2, max_substeps=8)
-    calls = []
-    advance = up.advance
-    up.advance = lambda *a, **k: (calls.append(a[3]), advance(*a, **k))[1]
+    calls = _record_intervals(up)
     st = sc.controller.ControllerStats()
     Pw, _, stopped = up.warm_start(x, P, Xi, T, T / 2, st)
     assert not stopped and st.p_resets == 0
@@ -304,9 +309,7 @@ def test_warm_start_stops_at_its_update_limit():
     rho = float(pr.stiffness(x, P, Xi))
     T = 1000 * 2.5 / rho                                 # far more than the limit's updates can cover
     up = PUpdate(pr, "rk4", 2, max_substeps=8)
-    calls = []
-    advance = up.advance
-    up.advance = lambda *a, **k: (calls.append(a[3]), advance(*a, **k))[1]
+    calls = _record_intervals(up)
     _, _, stopped = up.warm_start(x, P, Xi, T, T / 2)
     assert not stopped and len(calls) == 2 * WARM_UPDATES_FACTOR
     assert up.last_warm_time < T / 10

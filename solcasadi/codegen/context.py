@@ -141,7 +141,8 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "EARLY_COLS": c_int_array(early if early is not None else np.zeros(K, bool)),
         "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
-        "P_FROM_MODEL": int(s.p_from_model), "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
+        "P_FROM_MODEL": int(s.p_from_model),
+        "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
         "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
         "WARMMAX": WARM_UPDATES_FACTOR * n_warm, "WARMRTOL": lit(WARM_COVERED_RTOL),
         # p_method 'exact': the exact update's C; nothing at all with the default 'rk4'
