@@ -87,27 +87,18 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   250 updates, cost 22.9 M instructions on a Cortex-M4F: docs/notes/2026-12-16-bounded-step.md).
   Where a stiff update covers less P-time, further updates make it up, at most four in
   all (``solcasadi.pupdate.WARM_UPDATES_FACTOR``), so that the warm start's call
-  costs 1.43 M instructions on a Cortex-M4F (8.5 ms at 168 MHz).  Without that rule
-  (solcasadi 0.3.0) the warm start covered 1.5–2.3 s of its 5 s; with it, ±0.2 rad
-  regulates 46/60 tuning seeds (20–79) against 42/60
+  costs 1.43 M instructions on a Cortex-M4F (8.5 ms at 168 MHz); ±0.2 rad, tuning
+  seeds 20–79: 46/60 with it, 42/60 with the two updates alone
   (docs/notes/2026-12-16-double-pendulum-wide.md).
 
 Measured at 780f511 (within 5 episodes unless said; LQR in brackets): on seeds 0–19,
-20/20 within 10 episodes (7 in the first, none needs more than 3); on the fresh seeds
-600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40) and 14/40 from ±0.3 (35); on
-640–719, 60/80 from ±0.2 (80) and 37/80 from ±0.3 (73).  solcasadi 0.3.0 on the same
-seeds: 38/40 from ±0.1 rad on 600–639; from ±0.2 27/40 and 59/80, from ±0.3 14/40 and 35/80.
-With ``law='sampled'`` (Python only; the generated C has no sampled-data law) the same
-fresh seeds give 97/120 from ±0.2 rad and 54/120 from ±0.3.
-Measured with the invariant cart position before 0.3.0 (within 5 episodes; LQR in brackets):
-on the fresh seeds 600–639, 40/40 from ±0.1 rad (40), 30/40 from ±0.2 (40), 16/40
-from ±0.3 (35); on seeds 0–19, 20/20, 15/20 (20) and 8/20 (18)
-(``solcasadi sweep double_pendulum --seeds 20``; the wider ranges with
-tools/tuning/double_pendulum_sweep.py).  Before it, on seeds 0–19: 19/20
-regulated within 10 episodes from ±0.1 rad, 35/40 on the seeds 300–339, and within
-5 episodes 8/20 from ±0.2 and 3/20 from ±0.3.  With the FIFO of 5000 samples these settings replaced:
-18/20; 20/20 from ±0.05, 8/20 from ±0.2, 2/20 from ±0.3 (LQR 20, 20, 18); over
-seeds 0–99 and 200–299, 168/200.  The tuning records are
+20/20 within 10 episodes (7 in the first, none needs more than 3); on seeds 0–99 and
+200–299 from ±0.1 rad, 199/200; on the fresh seeds 600–639, 40/40 from ±0.1 rad (40),
+30/40 from ±0.2 (40) and 14/40 from ±0.3 (35); on 640–719, 60/80 from ±0.2 (80) and
+37/80 from ±0.3 (73) (``solcasadi sweep double_pendulum --seeds 20``; the wider ranges
+with tools/tuning/double_pendulum_sweep.py).  With ``law='sampled'`` (Python only; the
+generated C has no sampled-data law) the same fresh seeds give 97/120 from ±0.2 rad and
+54/120 from ±0.3.  Earlier measurements and the tuning records:
 docs/notes/2026-12-16-double-pendulum-tuning.md,
 docs/notes/2026-12-16-embedded-memory.md and
 docs/notes/2026-12-16-double-pendulum-wide.md.
