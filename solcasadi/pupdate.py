@@ -77,7 +77,8 @@ from .exceptions import ParameterError
 from .fastcall import FastFunction
 from .settings import P_METHODS
 
-__all__ = ["PUpdate", "plausible", "exact_functions", "hamiltonian", "RK4_STABLE",
+__all__ = ["PUpdate", "plausible", "exact_functions", "hamiltonian", "pade_exp", "scaling_exponent",
+           "double_map", "apply_map", "RK4_STABLE",
            "MAX_SUBSTEPS", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR"]
 
 #: The ways of advancing P (``SOLSettings.p_method``).
@@ -122,6 +123,25 @@ def _pade_coefficients(m: int = _PADE_M) -> list[float]:
     return [f(2 * m - k) * f(m) / (f(2 * m) * f(k) * f(m - k)) for k in range(m + 1)]
 
 
+def scaling_exponent(M):
+    """s of scaling and squaring (MX): the least integer in [0, :data:`MAX_DOUBLINGS`] with
+    ‖M‖₁ / 2ˢ ≤ :data:`PADE_THETA` (a float holding an integer)."""
+    norm = ca.mmax(ca.sum1(ca.fabs(M)))
+    return ca.fmin(MAX_DOUBLINGS, ca.fmax(0, ca.ceil(ca.log(norm / PADE_THETA) / math.log(2.0))))
+
+
+def pade_exp(M):
+    """exp(M) from the [7/7] Padé approximant (MX), accurate to double rounding for ‖M‖₁ ≤ :data:`PADE_THETA`."""
+    b = _pade_coefficients()
+    I = ca.MX.eye(M.size1())
+    M2 = ca.mtimes(M, M)
+    M4 = ca.mtimes(M2, M2)
+    M6 = ca.mtimes(M4, M2)
+    U = ca.mtimes(M, b[7] * M6 + b[5] * M4 + b[3] * M2 + b[1] * I)
+    V = b[6] * M6 + b[4] * M4 + b[2] * M2 + b[0] * I
+    return ca.solve(V - U, V + U, _LINSOL)
+
+
 def hamiltonian(problem, G, W, g):
     """H = [[−A, N], [Q̄, A']] (MX) from the per-update terms of :attr:`SOLProblem.terms`."""
     p = problem.p
@@ -134,7 +154,8 @@ def _sym(M):
     return 0.5 * (M + M.T)
 
 
-def _double(Phi, Nh, Qh):
+def double_map(Phi, Nh, Qh):
+    """The triple (Φ, N, Q) of the map P ↦ Q + Φ'P(I + NP)⁻¹Φ composed with itself (MX; module docstring)."""
     p = Phi.size1()
     I = ca.MX.eye(p)
     # one factorisation of I + N Q for Φ and N Φ' together; (I + N Q)⁻¹ N = N (I + Q N)⁻¹ (symmetric)
@@ -143,8 +164,8 @@ def _double(Phi, Nh, Qh):
     return (ca.mtimes(Phi, Z1), _sym(Nh + ca.mtimes(Phi, Z2)), _sym(Qh + ca.mtimes(ca.mtimes(Phi.T, Qh), Z1)))
 
 
-def _apply(Phi, Nh, Qh, P):
-    # P(dt) = Q + Φ' P (I + N P)⁻¹ Φ
+def apply_map(Phi, Nh, Qh, P):
+    """The map of the triple (Φ, N, Q) at P: Q + Φ'P(I + NP)⁻¹Φ, symmetrised (MX)."""
     p = Phi.size1()
     Z = ca.solve(ca.MX.eye(p) + ca.mtimes(Nh, P), Phi, _LINSOL)
     return _sym(Qh + ca.mtimes(ca.mtimes(Phi.T, P), Z))
@@ -173,17 +194,8 @@ def exact_functions(problem, prefix: str = "") -> dict[str, ca.Function]:
     c = ca.if_else(ca.logic_and(nN > 0, nQ > 0), ca.sqrt(nN / (nQ + (nQ == 0))), 1.0)
     D, Di = ca.diagcat(ca.MX.eye(p), c * ca.MX.eye(p)), ca.diagcat(ca.MX.eye(p), ca.MX.eye(p) / c)
     H = ca.mtimes(ca.mtimes(D, H), Di)
-    norm = ca.mmax(ca.sum1(ca.fabs(H)))                       # ‖D H D⁻¹ dt‖₁
-    s = ca.fmin(MAX_DOUBLINGS, ca.fmax(0, ca.ceil(ca.log(norm / PADE_THETA) / math.log(2.0))))
-    M = H * 2 ** (-s)
-    b = _pade_coefficients()
-    I2 = ca.MX.eye(2 * p)
-    M2 = ca.mtimes(M, M)
-    M4 = ca.mtimes(M2, M2)
-    M6 = ca.mtimes(M4, M2)
-    U = ca.mtimes(M, b[7] * M6 + b[5] * M4 + b[3] * M2 + b[1] * I2)
-    V = b[6] * M6 + b[4] * M4 + b[2] * M2 + b[0] * I2
-    E = ca.solve(V - U, V + U, _LINSOL)
+    s = scaling_exponent(H)                                   # from ‖D H D⁻¹ dt‖₁
+    E = pade_exp(H * 2 ** (-s))
     E11, E12, E21 = E[:p, :p], E[:p, p:], E[p:, :p]
     # Φ = E11⁻¹, N = E11⁻¹E12, Q = E21 E11⁻¹ = (E11⁻ᵀ E21')': one factorisation each side
     Z = ca.solve(E11, ca.horzcat(ca.MX.eye(p), E12), _LINSOL)
@@ -192,10 +204,10 @@ def exact_functions(problem, prefix: str = "") -> dict[str, ca.Function]:
     base = ca.Function(prefix + "p_exact_base", [x, Xi, dt], [Z[:, :p], _sym(Z[:, p:]) * c, _sym(Qh) / c, s],
                        ["x", "Xi", "dt"], ["Phi", "N", "Q", "s"])
     Phi, Nm, Qm = ca.MX.sym("Phi", p, p), ca.MX.sym("N", p, p), ca.MX.sym("Q", p, p)
-    dbl = ca.Function(prefix + "p_double", [Phi, Nm, Qm], list(_double(Phi, Nm, Qm)),
+    dbl = ca.Function(prefix + "p_double", [Phi, Nm, Qm], list(double_map(Phi, Nm, Qm)),
                       ["Phi", "N", "Q"], ["Phi2", "N2", "Q2"])
     P = ca.MX.sym("P", p, p)
-    Pn = _apply(Phi, Nm, Qm, P)
+    Pn = apply_map(Phi, Nm, Qm, P)
     V_ = ca.dot(phi, ca.mtimes(Pn, phi))
     apply = ca.Function(prefix + "p_exact_apply", [x, P, Xi, Phi, Nm, Qm],
                         [Pn, problem._control(Pn, g, phi), V_, problem._rho(Pn, G, W, g)],

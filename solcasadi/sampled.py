@@ -50,41 +50,132 @@ P-time of an interval over T; a fraction accumulates: 0.5 iterates every
 other interval), and a warm start of ``p_warm_time`` iterates
 round(p_warm_time/T) times.
 
-The exponentials are computed by :func:`scipy.linalg.expm` on the numpy
-values of A and g (Python only: the generated C does not implement this
-law, and :func:`solcasadi.codegen.render` refuses ``law='sampled'``).
+Computation.  Eliminating the cross weight (Ã = A_d − B_d R_d⁻¹M_d',
+Q̃ = Q̄_d − M_d R_d⁻¹M_d' ⪰ 0, N = B_d R_d⁻¹B_d' ⪰ 0) writes one iteration
+as the map of :mod:`solcasadi.pupdate`'s exact flow::
+
+    P ← Q̃ + Ã'P(I + NP)⁻¹Ã,
+
+so k iterations are the k-th power of the triple (Ã, N, Q̃): by its binary
+digits, with the doubling step of the structure-preserving doubling algorithm
+(:func:`solcasadi.pupdate.double_map`), log₂k doublings and one application
+per set bit.  A 5 s warm start at T = 10 ms (500 iterations) costs 9
+doublings and 6 applications instead of 500 steps.
+
+The exponential of the 2(p+m) × 2(p+m) Van Loan matrix is the [7/7] Padé
+approximant with scaling and squaring (:func:`solcasadi.pupdate.pade_exp`);
+the cost block Q̄, R is first scaled by a power of two c (exact in floating
+point) so that it does not raise the number of squarings on its own.  All of
+it is CasADi MX (:func:`sampled_functions`), which generates plain C: the
+controller and the generated C (``law='sampled'``) call the same functions.
+:func:`zoh_problem` (scipy's ``expm``) and :func:`riccati_step` are the
+reference forms the tests hold these functions to.
+
 An update whose result fails :func:`solcasadi.pupdate.plausible` (non-finite,
-past ``p_limit``, a negative diagonal entry), or whose R_d + B_d'PB_d is
-singular, resets P to P₀ as the continuous update does.
+past ``p_limit``, a negative diagonal entry), or whose u is not finite,
+resets P to P₀ as the continuous update does.
 """
 
 from __future__ import annotations
 
+import math
+
+import casadi as ca
 import numpy as np
 from scipy.linalg import expm
-from threadpoolctl import ThreadpoolController
 
 from .fastcall import FastFunction
-from .pupdate import plausible
+from .pupdate import _LINSOL, PADE_THETA, apply_map, double_map, pade_exp, plausible, scaling_exponent
 
-__all__ = ["SampledUpdate", "zoh_problem", "riccati_step", "sampled_gain"]
+__all__ = ["SampledUpdate", "sampled_functions", "SAMPLED_FUNCTIONS", "power_bits", "zoh_problem",
+           "riccati_step", "sampled_gain"]
 
-_THREADS = None
-
-
-def _threads() -> ThreadpoolController:
-    """The process's threadpool controller, made once (its inspection of the loaded libraries
-    takes milliseconds: the controller makes it at construction, not in its first update)."""
-    global _THREADS
-    if _THREADS is None:
-        _THREADS = ThreadpoolController()
-    return _THREADS
+#: The CasADi functions of the sampled-data law, in the generated C's file order.
+SAMPLED_FUNCTIONS = ("sd_base", "sd_square", "sd_triple", "sd_double", "sd_apply", "sd_law")
 
 
-def _one_blas_thread():
-    """A context with BLAS on one thread: on matrices this small (28 × 28 for p = 13) OpenBLAS's
-    threads cost 8 ms of CPU per expm on a loaded machine, against 0.03 ms on one thread."""
-    return _threads().limit(limits=1, user_api="blas")
+def power_bits(k: int):
+    """The binary digits of k ≥ 0, lowest first (the doublings and applications of a k-th power)."""
+    return [int(b) for b in reversed(format(int(k), "b"))] if k > 0 else []
+
+
+def sampled_functions(problem, T: float, prefix: str = "") -> dict[str, ca.Function]:
+    """The CasADi functions (MX, each generating plain C) of the sampled-data law over the hold T.
+
+    ``sd_base(x, Xi) -> (E, s, c)``: E = exp(H̃ T/2ˢ), H̃ the Van Loan matrix
+    [[−F', blkdiag(Q̄, R)/c], [0, F]] (module docstring) with its cost block
+    scaled by the power of two c, and s the number of squarings;
+    ``sd_square(E) -> E2 = E E``;
+    ``sd_triple(E, c) -> (Phi, N, Q, L)``: from the squared E, the triple (Ã, N, Q̃)
+    of one Riccati iteration and L = (A_d, B_d, Q̄_d, R_d, M_d) stacked column-major;
+    ``sd_double(Phi, N, Q) -> (Phi2, N2, Q2)``: the triple of two iterations;
+    ``sd_apply(P, Phi, N, Q) -> P_next``: the triple's map at P;
+    ``sd_law(x, P, L) -> (u, V)``: u = −K(P)Φ(x) and V = Φ'PΦ.
+    Names are ``prefix + name``.
+    """
+    n, p, m, K = problem.n, problem.p, problem.m, problem.K
+    q = p + m
+    T = float(T)
+    x, Xi = ca.MX.sym("x", n), ca.MX.sym("Xi", n, K)
+    G, W, g, _ = problem.terms(x, Xi)
+    hg = 0.5 * problem.gamma
+    F = ca.vertcat(ca.horzcat(ca.mtimes(G, W) - hg * ca.MX.eye(p), g),
+                   ca.horzcat(ca.MX(m, p), -hg * ca.MX.eye(m))) * T
+    Wc = np.zeros((q, q))
+    Wc[:p, :p], Wc[p:, p:] = problem.Qbar, problem.R
+    Wc *= T
+    # c = 2^k ≥ 1 brings ‖Wc T‖₁/c down to at most max(‖F T‖₁, θ/2): the cost weights alone then do not
+    # add squarings (exp(D H D⁻¹) = D exp(H) D⁻¹ with D = diag(I, I/c): E₁₂ is scaled back by c)
+    nW = float(np.abs(Wc).sum(axis=0).max())
+    nF = ca.mmax(ca.sum1(ca.fabs(F)))
+    ratio = nW / ca.fmax(nF, 0.5 * PADE_THETA)
+    c = ca.if_else(ratio > 1, 2 ** ca.ceil(ca.log(ratio) / math.log(2.0)), 1.0)
+    H = ca.vertcat(ca.horzcat(-F.T, ca.DM(Wc) / c), ca.horzcat(ca.MX(q, q), F))
+    s = scaling_exponent(H)
+    base = ca.Function(prefix + "sd_base", [x, Xi], [pade_exp(H * 2 ** (-s)), s, c], ["x", "Xi"], ["E", "s", "c"])
+
+    E = ca.MX.sym("E", 2 * q, 2 * q)
+    square = ca.Function(prefix + "sd_square", [E], [ca.mtimes(E, E)], ["E"], ["E2"])
+
+    cs = ca.MX.sym("c")
+    Ez = E[q:, q:]                                   # exp(F T)
+    Wd = ca.mtimes(Ez.T, E[:q, q:] * cs)
+    Wd = 0.5 * (Wd + Wd.T)
+    Ad, Bd, Qd, Md, Rd = Ez[:p, :p], Ez[:p, p:], Wd[:p, :p], Wd[:p, p:], Wd[p:, p:]
+    RiM = ca.solve(Rd, ca.horzcat(Md.T, Bd.T), _LINSOL)        # R_d⁻¹ [M_d', B_d']
+    Phi = Ad - ca.mtimes(Bd, RiM[:, :p])
+    Nt = ca.mtimes(Bd, RiM[:, p:])
+    Qt = Qd - ca.mtimes(Md, RiM[:, :p])
+    L = ca.vertcat(ca.vec(Ad), ca.vec(Bd), ca.vec(Qd), ca.vec(Rd), ca.vec(Md))
+    triple = ca.Function(prefix + "sd_triple", [E, cs], [Phi, 0.5 * (Nt + Nt.T), 0.5 * (Qt + Qt.T), L],
+                         ["E", "c"], ["Phi", "N", "Q", "L"])
+
+    Pm, Nm, Qm, Phm = (ca.MX.sym(k, p, p) for k in ("P", "N", "Q", "Phi"))
+    dbl = ca.Function(prefix + "sd_double", [Phm, Nm, Qm], list(double_map(Phm, Nm, Qm)),
+                      ["Phi", "N", "Q"], ["Phi2", "N2", "Q2"])
+    apply = ca.Function(prefix + "sd_apply", [Pm, Phm, Nm, Qm], [apply_map(Phm, Nm, Qm, Pm)],
+                        ["P", "Phi", "N", "Q"], ["P_next"])
+
+    Lm = ca.MX.sym("L", L.size1())
+    Ad_, Bd_, _, Rd_, Md_ = _unpack(Lm, p, m)
+    phi = problem.phi(x)
+    PB = ca.mtimes(Pm, Bd_)
+    Kg = ca.solve(Rd_ + ca.mtimes(Bd_.T, PB), ca.mtimes(PB.T, Ad_) + Md_.T, _LINSOL)
+    law = ca.Function(prefix + "sd_law", [x, Pm, Lm], [-ca.mtimes(Kg, phi), ca.dot(phi, ca.mtimes(Pm, phi))],
+                      ["x", "P", "L"], ["u", "V"])
+    return {"sd_base": base, "sd_square": square, "sd_triple": triple, "sd_double": dbl, "sd_apply": apply,
+            "sd_law": law}
+
+
+def _unpack(L, p: int, m: int):
+    """(A_d, B_d, Q̄_d, R_d, M_d) from the stacked L of ``sd_triple`` (MX or numpy, column-major)."""
+    shapes = ((p, p), (p, m), (p, p), (m, m), (p, m))
+    out, k = [], 0
+    for r, c in shapes:
+        blk = L[k:k + r * c]
+        out.append(ca.reshape(blk, r, c) if isinstance(L, ca.MX) else np.reshape(blk, (r, c), order="F"))
+        k += r * c
+    return out
 
 
 def zoh_problem(A0, g, Qbar, R, gamma: float, T: float):
@@ -138,6 +229,8 @@ def riccati_step(P, Ad, Bd, Qd, Rd, Md):
     return 0.5 * (Pn + Pn.T)
 
 
+
+
 class SampledUpdate:
     """The P update and the law of ``SOLSettings(law='sampled')`` (module docstring).
 
@@ -154,57 +247,73 @@ class SampledUpdate:
     P0 : ndarray, shape (p, p)
         The P a failed update resets to.
     native : bool
-        Compile the CasADi terms (G, W, g, Φ) to native code.
+        Compile the CasADi functions to native code.
+
+    Attributes
+    ----------
+    last_work : int
+        Riccati iterations of the last update.
+    last_reset : bool
+        Whether the last update reset P to P₀.
     """
 
     def __init__(self, problem, T: float, limit: float = 1e8, P0=None, native: bool = False):
         self.problem, self.T, self.limit = problem, float(T), float(limit)
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
-        self._terms = FastFunction(problem.terms, native)
-        # the first call of scipy's expm and of the thread limit set things up (~1 ms): done here,
-        # so that no update pays for it
-        with _one_blas_thread():
-            Ad, Bd, Qd, Rd, Md = zoh_problem(np.zeros((problem.p, problem.p)), np.zeros((problem.p, problem.m)),
-                                             problem.Qbar, problem.R, problem.gamma, self.T)
-            riccati_step(self.P0, Ad, Bd, Qd, Rd, Md)
+        fs = sampled_functions(problem, self.T)
+        self._f = {k: FastFunction(fs[k], native) for k in SAMPLED_FUNCTIONS}
         self._credit = 0.0          # fractional iterations carried to the next interval
-        self.last_work = 0          # Riccati iterations of the last update
+        self.last_work = 0
         self.last_reset = False
+
+    def _zoh(self, xt, Xi):
+        """The triple (Ã, N, Q̃) and the stacked L at the held (x − x_ref, Ξ)."""
+        f = self._f
+        E, s, c = f["sd_base"](xt, Xi)
+        E, k, c = E.copy(), int(s[0, 0]) if np.isfinite(s[0, 0]) else 0, float(c[0, 0])
+        for _ in range(k):
+            E = f["sd_square"](E).copy()
+        return tuple(a.copy() for a in f["sd_triple"](E, c))
 
     def matrices(self, xt, Xi):
         """(A_d, B_d, Q̄_d, R_d, M_d, Φ) at the held (x − x_ref, Ξ)."""
+        L = self._zoh(xt, Xi)[3].ravel()
         pr = self.problem
-        G, W, g, phi = (np.array(a, dtype=float) for a in self._terms(xt, Xi))
-        return (*zoh_problem(G @ W, g.reshape(pr.p, pr.m), pr.Qbar, pr.R, pr.gamma, self.T), phi.ravel())
+        return (*_unpack(L, pr.p, pr.m), np.asarray(pr.phi(xt), float).ravel())
+
+    def _power(self, P, triple, k):
+        """The k-th iterate of the triple's map from P (:func:`power_bits`)."""
+        f = self._f
+        Phi, N, Q = triple
+        bits = power_bits(k)
+        for i, b in enumerate(bits):
+            if b:
+                P = f["sd_apply"](P, Phi, N, Q)[0].copy()
+            if i + 1 < len(bits):
+                Phi, N, Q = (a.copy() for a in f["sd_double"](Phi, N, Q))
+        return P
+
+    def _law(self, xt, P, L):
+        u, V = self._f["sd_law"](xt, P, L)
+        return u.ravel().copy(), float(V[0, 0])
 
     def control(self, xt, P, Xi) -> np.ndarray:
         """u = −K(P)Φ(x), unsaturated."""
-        with _one_blas_thread():
-            Ad, Bd, _, Rd, Md, phi = self.matrices(xt, Xi)
-            return -sampled_gain(P, Ad, Bd, Rd, Md) @ phi
+        return self._law(xt, P, self._zoh(xt, Xi)[3])[0]
 
     def _iterate(self, xt, P, Xi, k, stats):
-        with _one_blas_thread():
-            return self._iterate_here(xt, P, Xi, k, stats)
-
-    def _iterate_here(self, xt, P, Xi, k, stats):
         self.last_reset = False
         self.last_work = k
-        Ad, Bd, Qd, Rd, Md, phi = self.matrices(xt, Xi)
-        try:
-            with np.errstate(all="ignore"):
-                for _ in range(k):
-                    P = riccati_step(P, Ad, Bd, Qd, Rd, Md)
-                u = -sampled_gain(P, Ad, Bd, Rd, Md) @ phi
-        except np.linalg.LinAlgError:
-            P = np.full_like(P, np.nan)
+        *triple, L = self._zoh(xt, Xi)
+        P = self._power(np.asarray(P, float), triple, k)
+        u, V = self._law(xt, P, L)
         if not (plausible(P, self.limit) and np.isfinite(u).all()):
             if stats is not None:
                 stats.p_resets += 1
             self.last_reset = True
             P = self.P0.copy()
-            u = -sampled_gain(P, Ad, Bd, Rd, Md) @ phi
-        return P, u, float(phi @ P @ phi)
+            u, V = self._law(xt, P, L)
+        return P, u, V
 
     def advance(self, xt, P, Xi, dt, rho=None, stats=None):
         """dt/T Riccati iterations at the held (x, Ξ): returns (P_next, u, V, None).

@@ -8,7 +8,7 @@ from scipy.integrate import quad_vec
 
 import solcasadi as sc
 from solcasadi import bases as B
-from solcasadi.sampled import SampledUpdate, riccati_step, zoh_problem
+from solcasadi.sampled import SampledUpdate, riccati_step, sampled_gain, zoh_problem
 
 A = np.array([[0.0, 1.0], [3.0, -0.4]])      # an unstable plant (eigenvalues ≈ 1.54, −1.94)
 Bu = np.array([[0.0], [2.0]])
@@ -150,3 +150,65 @@ def test_implausible_update_resets_P():
     for _ in range(50):
         P, *_ = up.advance(np.zeros(2), P, Xi, 0.5, stats=st)
     assert st.p_resets > 0 and up.last_reset
+
+
+# --- the CasADi functions (what the controller and the generated C call) against the references ---
+def _dp_case(seed=0, scale=1.0):
+    """The double pendulum's problem with a random model Ξ and a random held state."""
+    from solcasadi.systems import get_system
+    pr = get_system("double_pendulum").problem()
+    rng = np.random.default_rng(seed)
+    Xi = scale * rng.normal(size=(pr.n, pr.K)) * (rng.random((pr.n, pr.K)) < 0.3)
+    return pr, Xi, 0.1 * rng.normal(size=pr.n)
+
+
+@pytest.mark.parametrize("T, scale, seed", [(0.01, 1.0, 0), (0.05, 1.0, 1), (0.01, 30.0, 2), (0.2, 3.0, 3)])
+def test_casadi_zoh_equals_scipy_expm(T, scale, seed):
+    """sd_base, the squarings and sd_triple give zoh_problem's (scipy.linalg.expm) matrices to 1e-11
+    relative, on the double pendulum's bases with random models (scale 30: ‖F T‖₁ ≈ 10², 8 squarings)."""
+    pr, Xi, x = _dp_case(seed, scale)
+    up = SampledUpdate(pr, T)
+    mine = up.matrices(x, Xi)[:5]
+    G, W, g, _ = (np.array(a, float) for a in pr.terms(x, Xi))
+    ref = zoh_problem(G @ W, g.reshape(pr.p, pr.m), pr.Qbar, pr.R, pr.gamma, T)
+    for name, a, b in zip(("Ad", "Bd", "Qd", "Rd", "Md"), mine, ref):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max(), err_msg=name)
+
+
+def test_cost_weights_do_not_add_squarings():
+    """The power-of-two scaling of the cost block: without a model (F = 0) and with Q̄ ~ 1e6, the
+    base needs no squaring, and the integral is still Q̄T, RT exactly up to rounding."""
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, 1e6 * np.eye(2), 1e3)
+    up = SampledUpdate(pr, 0.05)
+    _, s, c = up._f["sd_base"](np.zeros(2), np.zeros((2, pr.K)))
+    assert s[0, 0] == 0 and c[0, 0] > 1 and np.log2(c[0, 0]) == int(np.log2(c[0, 0]))
+    Ad, Bd, Qd, Rd, Md, _ = up.matrices(np.zeros(2), np.zeros((2, pr.K)))
+    np.testing.assert_allclose(Qd, pr.Qbar * 0.05, rtol=1e-14)
+    np.testing.assert_allclose(Rd, pr.R * 0.05, rtol=1e-14)
+    assert np.abs(Md).max() == 0 and np.array_equal(Ad, np.eye(pr.p))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 10, 37, 500])
+def test_power_by_doubling_equals_sequential_riccati_steps(k):
+    """k iterations by the triple's binary powers (what advance and warm_start do) against k steps of
+    riccati_step on the same matrices, to 1e-9 relative to max|P|, from P = 0 and from a P ⪰ 0."""
+    pr, Xi, x = _dp_case(4)
+    up = SampledUpdate(pr, 0.01)
+    Ad, Bd, Qd, Rd, Md, _ = up.matrices(x, Xi)
+    rng = np.random.default_rng(5)
+    R0 = rng.normal(size=(pr.p, pr.p))
+    for P0 in (np.zeros((pr.p, pr.p)), R0 @ R0.T):
+        ref = P0.copy()
+        for _ in range(k):
+            ref = riccati_step(ref, Ad, Bd, Qd, Rd, Md)
+        P, u, V, _ = SampledUpdate(pr, 0.01).advance(x, P0, Xi, k * 0.01)
+        np.testing.assert_allclose(P, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        phi = np.asarray(pr.phi(x), float).ravel()
+        np.testing.assert_allclose(u, -sampled_gain(ref, Ad, Bd, Rd, Md) @ phi, rtol=1e-8)
+        assert V == pytest.approx(phi @ ref @ phi, rel=1e-9)
+
+
+def test_power_bits():
+    from solcasadi.sampled import power_bits
+    assert power_bits(0) == [] and power_bits(1) == [1] and power_bits(10) == [0, 1, 0, 1]
+    assert sum(b << i for i, b in enumerate(power_bits(500))) == 500
