@@ -130,8 +130,11 @@ def scaling_exponent(M):
     return ca.fmin(MAX_DOUBLINGS, ca.fmax(0, ca.ceil(ca.log(norm / PADE_THETA) / math.log(2.0))))
 
 
-def pade_exp(M):
-    """exp(M) from the [7/7] Padé approximant (MX), accurate to double rounding for ‖M‖₁ ≤ :data:`PADE_THETA`."""
+def pade_exp(M, columns=None):
+    """exp(M) from the [7/7] Padé approximant (MX), accurate to double rounding for ‖M‖₁ ≤ :data:`PADE_THETA`.
+
+    ``columns`` (a slice): only those columns of exp(M), by solving for them alone.
+    """
     b = _pade_coefficients()
     I = ca.MX.eye(M.size1())
     M2 = ca.mtimes(M, M)
@@ -139,7 +142,8 @@ def pade_exp(M):
     M6 = ca.mtimes(M4, M2)
     U = ca.mtimes(M, b[7] * M6 + b[5] * M4 + b[3] * M2 + b[1] * I)
     V = b[6] * M6 + b[4] * M4 + b[2] * M2 + b[0] * I
-    return ca.solve(V - U, V + U, _LINSOL)
+    Y = V + U
+    return ca.solve(V - U, Y if columns is None else Y[:, columns], _LINSOL)
 
 
 def hamiltonian(problem, G, W, g):

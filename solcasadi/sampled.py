@@ -56,18 +56,23 @@ as the map of :mod:`solcasadi.pupdate`'s exact flow::
 
     P ← Q̃ + Ã'P(I + NP)⁻¹Ã,
 
-so k iterations are the k-th power of the triple (Ã, N, Q̃): by its binary
-digits, with the doubling step of the structure-preserving doubling algorithm
-(:func:`solcasadi.pupdate.double_map`), log₂k doublings and one application
-per set bit.  A 5 s warm start at T = 10 ms (500 iterations) costs 9
-doublings and 6 applications instead of 500 steps.
+so k iterations are the k-th power of the triple (Ã, N, Q̃).  An update takes
+its k iterations one by one while k ≤ :data:`STEPWISE_MAX` (each a few p × p
+products and an m × m solve); more (a warm start) go by k's binary digits,
+with the doubling step of the structure-preserving doubling algorithm
+(:func:`solcasadi.pupdate.double_map`): log₂k doublings and one application
+per set bit, each with a p × p solve.  A 5 s warm start at T = 10 ms (500
+iterations) costs 9 doublings and 6 applications instead of 500 steps.
 
-The exponential of the 2(p+m) × 2(p+m) Van Loan matrix is the [7/7] Padé
-approximant with scaling and squaring (:func:`solcasadi.pupdate.pade_exp`);
-the cost block Q̄, R is first scaled by a power of two c (exact in floating
-point) so that it does not raise the number of squarings on its own.  All of
-it is CasADi MX (:func:`sampled_functions`), which generates plain C: the
-controller and the generated C (``law='sampled'``) call the same functions.
+The ZOH matrices come from the [7/7] Padé approximant
+(:func:`solcasadi.pupdate.pade_exp`) of the 2(p+m) × 2(p+m) Van Loan matrix
+over τ = T/2ˢ, of which only the right block column [E₁₂; E₂₂] is solved for;
+its cost block is first scaled by a power of two c (exact in floating point) so
+that Q̄, R alone do not raise s.  That gives Φ(τ) = exp(Fτ) and the integral
+W(τ) = E₂₂'E₁₂, and s doublings Φ(2τ) = Φ(τ)², W(2τ) = W(τ) + Φ(τ)'W(τ)Φ(τ)
+(the squaring of the Van Loan exponential, on (p+m) × (p+m) blocks) reach T.
+All of it is CasADi MX (:func:`sampled_functions`), which generates plain C:
+the controller and the generated C (``law='sampled'``) call the same functions.
 :func:`zoh_problem` (scipy's ``expm``) and :func:`riccati_step` are the
 reference forms the tests hold these functions to.
 
@@ -91,7 +96,10 @@ __all__ = ["SampledUpdate", "sampled_functions", "SAMPLED_FUNCTIONS", "power_bit
            "riccati_step", "sampled_gain"]
 
 #: The CasADi functions of the sampled-data law, in the generated C's file order.
-SAMPLED_FUNCTIONS = ("sd_base", "sd_square", "sd_triple", "sd_double", "sd_apply", "sd_law")
+SAMPLED_FUNCTIONS = ("sd_base", "sd_square", "sd_triple", "sd_step", "sd_double", "sd_apply", "sd_law")
+#: Up to this many iterations an update takes them one by one (sd_step: no p × p solve); more, as the
+#: binary powers of the triple (a warm start).  See :meth:`SampledUpdate.iterate`.
+STEPWISE_MAX = 16
 
 
 def power_bits(k: int):
@@ -102,13 +110,16 @@ def power_bits(k: int):
 def sampled_functions(problem, T: float, prefix: str = "") -> dict[str, ca.Function]:
     """The CasADi functions (MX, each generating plain C) of the sampled-data law over the hold T.
 
-    ``sd_base(x, Xi) -> (E, s, c)``: E = exp(H̃ T/2ˢ), H̃ the Van Loan matrix
-    [[−F', blkdiag(Q̄, R)/c], [0, F]] (module docstring) with its cost block
-    scaled by the power of two c, and s the number of squarings;
-    ``sd_square(E) -> E2 = E E``;
-    ``sd_triple(E, c) -> (Phi, N, Q, L)``: from the squared E, the triple (Ã, N, Q̃)
-    of one Riccati iteration and L = (A_d, B_d, Q̄_d, R_d, M_d) stacked column-major;
-    ``sd_double(Phi, N, Q) -> (Phi2, N2, Q2)``: the triple of two iterations;
+    ``sd_base(x, Xi) -> (E, W, s)``: over τ = T/2ˢ, E = Φ = exp(F τ) and
+    W = ∫₀^τ exp(F't) blkdiag(Q̄, R) exp(F t) dt, read from the right block column of the
+    [7/7] Padé approximant of the Van Loan matrix [[−F', blkdiag(Q̄, R)], [0, F]] τ, whose
+    cost block is scaled by a power of two while it is formed (module docstring), and s
+    the number of squarings;
+    ``sd_square(E, W) -> (E2, W2)``: with E = Φ, the same over 2τ: Φ² and W + Φ'WΦ;
+    ``sd_triple(E, W) -> (Phi, N, Q, L)``: from E = Φ and W over T, the triple (Ã, N, Q̃) of one Riccati
+    iteration and L = (A_d, B_d, Q̄_d, R_d, M_d) stacked column-major;
+    ``sd_step(P, L) -> P_next``: one Riccati iteration (:func:`riccati_step`);
+    ``sd_double(Phi, N, Q) -> (Phi2, N2, Q2)``: the triple of twice the iterations;
     ``sd_apply(P, Phi, N, Q) -> P_next``: the triple's map at P;
     ``sd_law(x, P, L) -> (u, V)``: u = −K(P)Φ(x) and V = Φ'PΦ.
     Names are ``prefix + name``.
@@ -132,39 +143,41 @@ def sampled_functions(problem, T: float, prefix: str = "") -> dict[str, ca.Funct
     c = ca.if_else(ratio > 1, 2 ** ca.ceil(ca.log(ratio) / math.log(2.0)), 1.0)
     H = ca.vertcat(ca.horzcat(-F.T, ca.DM(Wc) / c), ca.horzcat(ca.MX(q, q), F))
     s = scaling_exponent(H)
-    base = ca.Function(prefix + "sd_base", [x, Xi], [pade_exp(H * 2 ** (-s)), s, c], ["x", "Xi"], ["E", "s", "c"])
+    Er = pade_exp(H * 2 ** (-s), columns=slice(q, 2 * q))     # [E₁₂; E₂₂]: exp(−F'τ) is not needed
+    Ez = Er[q:, :]
+    Wd = ca.mtimes(Ez.T, Er[:q, :]) * c
+    base = ca.Function(prefix + "sd_base", [x, Xi], [Ez, 0.5 * (Wd + Wd.T), s], ["x", "Xi"], ["E", "W", "s"])
 
-    E = ca.MX.sym("E", 2 * q, 2 * q)
-    square = ca.Function(prefix + "sd_square", [E], [ca.mtimes(E, E)], ["E"], ["E2"])
+    Fm, Wm = ca.MX.sym("E", q, q), ca.MX.sym("W", q, q)
+    W2 = Wm + ca.mtimes(ca.mtimes(Fm.T, Wm), Fm)
+    square = ca.Function(prefix + "sd_square", [Fm, Wm], [ca.mtimes(Fm, Fm), 0.5 * (W2 + W2.T)],
+                         ["E", "W"], ["E2", "W2"])
 
-    cs = ca.MX.sym("c")
-    Ez = E[q:, q:]                                   # exp(F T)
-    Wd = ca.mtimes(Ez.T, E[:q, q:] * cs)
-    Wd = 0.5 * (Wd + Wd.T)
-    Ad, Bd, Qd, Md, Rd = Ez[:p, :p], Ez[:p, p:], Wd[:p, :p], Wd[:p, p:], Wd[p:, p:]
+    Ad, Bd, Qd, Md, Rd = Fm[:p, :p], Fm[:p, p:], Wm[:p, :p], Wm[:p, p:], Wm[p:, p:]
     RiM = ca.solve(Rd, ca.horzcat(Md.T, Bd.T), _LINSOL)        # R_d⁻¹ [M_d', B_d']
     Phi = Ad - ca.mtimes(Bd, RiM[:, :p])
     Nt = ca.mtimes(Bd, RiM[:, p:])
     Qt = Qd - ca.mtimes(Md, RiM[:, :p])
     L = ca.vertcat(ca.vec(Ad), ca.vec(Bd), ca.vec(Qd), ca.vec(Rd), ca.vec(Md))
-    triple = ca.Function(prefix + "sd_triple", [E, cs], [Phi, 0.5 * (Nt + Nt.T), 0.5 * (Qt + Qt.T), L],
-                         ["E", "c"], ["Phi", "N", "Q", "L"])
+    triple = ca.Function(prefix + "sd_triple", [Fm, Wm], [Phi, 0.5 * (Nt + Nt.T), 0.5 * (Qt + Qt.T), L],
+                         ["E", "W"], ["Phi", "N", "Q", "L"])
 
     Pm, Nm, Qm, Phm = (ca.MX.sym(k, p, p) for k in ("P", "N", "Q", "Phi"))
+    Lm = ca.MX.sym("L", L.size1())
+    Ad_, Bd_, Qd_, Rd_, Md_ = _unpack(Lm, p, m)
+    PB = ca.mtimes(Pm, Bd_)
+    Kg = ca.solve(Rd_ + ca.mtimes(Bd_.T, PB), ca.mtimes(PB.T, Ad_) + Md_.T, _LINSOL)      # K(P), m x p
+    Pn = Qd_ + ca.mtimes(Ad_.T, ca.mtimes(Pm, Ad_)) - ca.mtimes(ca.mtimes(Ad_.T, PB) + Md_, Kg)
+    step = ca.Function(prefix + "sd_step", [Pm, Lm], [0.5 * (Pn + Pn.T)], ["P", "L"], ["P_next"])
     dbl = ca.Function(prefix + "sd_double", [Phm, Nm, Qm], list(double_map(Phm, Nm, Qm)),
                       ["Phi", "N", "Q"], ["Phi2", "N2", "Q2"])
     apply = ca.Function(prefix + "sd_apply", [Pm, Phm, Nm, Qm], [apply_map(Phm, Nm, Qm, Pm)],
                         ["P", "Phi", "N", "Q"], ["P_next"])
-
-    Lm = ca.MX.sym("L", L.size1())
-    Ad_, Bd_, _, Rd_, Md_ = _unpack(Lm, p, m)
     phi = problem.phi(x)
-    PB = ca.mtimes(Pm, Bd_)
-    Kg = ca.solve(Rd_ + ca.mtimes(Bd_.T, PB), ca.mtimes(PB.T, Ad_) + Md_.T, _LINSOL)
     law = ca.Function(prefix + "sd_law", [x, Pm, Lm], [-ca.mtimes(Kg, phi), ca.dot(phi, ca.mtimes(Pm, phi))],
                       ["x", "P", "L"], ["u", "V"])
-    return {"sd_base": base, "sd_square": square, "sd_triple": triple, "sd_double": dbl, "sd_apply": apply,
-            "sd_law": law}
+    return {"sd_base": base, "sd_square": square, "sd_triple": triple, "sd_step": step, "sd_double": dbl,
+            "sd_apply": apply, "sd_law": law}
 
 
 def _unpack(L, p: int, m: int):
@@ -269,11 +282,11 @@ class SampledUpdate:
     def _zoh(self, xt, Xi):
         """The triple (Ã, N, Q̃) and the stacked L at the held (x − x_ref, Ξ)."""
         f = self._f
-        E, s, c = f["sd_base"](xt, Xi)
-        E, k, c = E.copy(), int(s[0, 0]) if np.isfinite(s[0, 0]) else 0, float(c[0, 0])
+        Phi, W, s = f["sd_base"](xt, Xi)
+        Phi, W, k = Phi.copy(), W.copy(), int(s[0, 0]) if np.isfinite(s[0, 0]) else 0
         for _ in range(k):
-            E = f["sd_square"](E).copy()
-        return tuple(a.copy() for a in f["sd_triple"](E, c))
+            Phi, W = (a.copy() for a in f["sd_square"](Phi, W))
+        return tuple(a.copy() for a in f["sd_triple"](Phi, W))
 
     def matrices(self, xt, Xi):
         """(A_d, B_d, Q̄_d, R_d, M_d, Φ) at the held (x − x_ref, Ξ)."""
@@ -281,9 +294,16 @@ class SampledUpdate:
         pr = self.problem
         return (*_unpack(L, pr.p, pr.m), np.asarray(pr.phi(xt), float).ravel())
 
-    def _power(self, P, triple, k):
-        """The k-th iterate of the triple's map from P (:func:`power_bits`)."""
+    def iterate(self, P, triple, L, k):
+        """k Riccati iterations from P: one by one up to :data:`STEPWISE_MAX` (each a product of
+        p × p matrices and an m × m solve), else as the k-th power of the triple by its binary
+        digits (:func:`power_bits`: log₂k doublings, one application per set bit, each with a
+        p × p solve)."""
         f = self._f
+        if k <= STEPWISE_MAX:
+            for _ in range(k):
+                P = f["sd_step"](P, L)[0].copy()
+            return P
         Phi, N, Q = triple
         bits = power_bits(k)
         for i, b in enumerate(bits):
@@ -305,7 +325,7 @@ class SampledUpdate:
         self.last_reset = False
         self.last_work = k
         *triple, L = self._zoh(xt, Xi)
-        P = self._power(np.asarray(P, float), triple, k)
+        P = self.iterate(np.asarray(P, float), triple, L, k)
         u, V = self._law(xt, P, L)
         if not (plausible(P, self.limit) and np.isfinite(u).all()):
             if stats is not None:

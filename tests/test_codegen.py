@@ -793,6 +793,22 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
 
 
 # --- p_method 'exact': the exact Riccati flow in C -------------------------------------------------
+def _p_step_lib(tmp_path, pr, st, prefix):
+    """The driver alone as a shared library with a shim writing Xi, and an initialised state."""
+    generate(pr, str(tmp_path), st, prefix=prefix)
+    lib = _shared_lib(tmp_path, prefix, f"double* shim_xi_rw({prefix}_sol_state* s) {{ return s->Xi; }}\n")
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
+    state = ctypes.create_string_buffer(lib.shim_size() + 64)
+    getattr(lib, f"{prefix}_sol_init")(state)
+    return lib, state
+
+
+def _ptr(a):
+    """A numpy array as a C pointer."""
+    return a.ctypes.data_as(ctypes.c_void_p)
+
+
 @pytest.mark.parametrize("system", ["pendulum", "double_pendulum"])
 def test_driver_exact_p_step_equals_python(tmp_path, system):
     """PREFIX_sol_p_exact equals the CasADi functions of solcasadi.pupdate (base, s doublings, apply) on
@@ -800,15 +816,9 @@ def test_driver_exact_p_step_equals_python(tmp_path, system):
     from solcasadi.pupdate import PUpdate
     sy = get_system(system)
     pr, st = sy.problem(), sy.settings.with_(p_method="exact")
-    generate(pr, str(tmp_path), st, prefix="pe")
-    lib = _shared_lib(tmp_path, "pe", "double* shim_xi_rw(pe_sol_state* s) { return s->Xi; }\n")
-    lib.shim_size.restype = ctypes.c_size_t
-    lib.shim_xi_rw.restype = ctypes.POINTER(ctypes.c_double)
-    state = ctypes.create_string_buffer(lib.shim_size() + 64)
-    lib.pe_sol_init(state)
+    lib, state = _p_step_lib(tmp_path, pr, st, "pe")
     rng = np.random.default_rng(7)
     p, n, K, m = pr.p, pr.n, pr.K, pr.m
-    ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
     up = PUpdate(pr, "exact")
     works = set()
     for trial in range(4):
@@ -821,7 +831,7 @@ def test_driver_exact_p_step_equals_python(tmp_path, system):
             ref = up.advance(x, P, Xi, dt)
             works.add(up.last_work)
             Pn, u, V, rho = np.zeros(p * p), np.zeros(m), ctypes.c_double(), ctypes.c_double()
-            assert lib.pe_sol_p_exact(state, ptr(x), ptr(P), ctypes.c_double(dt), ptr(Pn), ptr(u),
+            assert lib.pe_sol_p_exact(state, _ptr(x), _ptr(P), ctypes.c_double(dt), _ptr(Pn), _ptr(u),
                                       ctypes.byref(V), ctypes.byref(rho)) == 0
             got = (Pn.reshape(p, p, order="F"), u, V.value, rho.value)
             for name, g, r in zip(("P", "u", "V", "rho"), got, ref):
@@ -961,3 +971,59 @@ def test_database_options_closed_loop_matches_python(tmp_path, changes):
     _make(tmp_path, "pm_example")
     tr, ctrl, _ = _compare_closed_loop(tmp_path / "pm_example", sy, pr, st, sy.paper_x0[0])
     assert ctrl.identifier.db.total_added > (300 if "decay_samples" in changes else 0)
+
+
+# --- law 'sampled': the sampled-data law in C ----------------------------------------------------
+@pytest.mark.parametrize("system", ["pendulum", "double_pendulum"])
+def test_driver_sampled_p_step_equals_python(tmp_path, system):
+    """PREFIX_sol_p_sampled equals solcasadi.sampled.SampledUpdate (the same CasADi functions) on random
+    P ⪰ 0 and random Xi, for k = 0, 1, 10 (one by one), 17 and 500 (binary powers) iterations, with
+    models whose ZOH needs no squaring and some."""
+    from solcasadi.sampled import STEPWISE_MAX, SampledUpdate
+    sy = get_system(system)
+    pr, st = sy.problem(), sy.settings.with_(law="sampled")
+    lib, state = _p_step_lib(tmp_path, pr, st, "ps")
+    rng = np.random.default_rng(8)
+    p, n, K, m = pr.p, pr.n, pr.K, pr.m
+    up = SampledUpdate(pr, st.control_every * st.h)
+    squarings = set()
+    for trial in range(4):
+        A = rng.normal(size=(p, p)) * 0.3
+        P = np.asfortranarray(A @ A.T)
+        Xi = rng.normal(size=(n, K)) * (0.5 if trial < 2 else 20.0)
+        x = rng.normal(size=n) * 0.3
+        squarings.add(int(up._f["sd_base"](x, Xi)[2][0, 0]))
+        np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
+        *triple, L = up._zoh(x, Xi)
+        for k in (0, 1, 10, STEPWISE_MAX + 1, 500):
+            Pr = up.iterate(P.copy(), triple, L, k)
+            ur, Vr = up._law(x, Pr, L)
+            Pn, u, V = np.zeros(p * p), np.zeros(m), ctypes.c_double()
+            assert lib.ps_sol_p_sampled(state, _ptr(x), _ptr(P), ctypes.c_long(k), _ptr(Pn), _ptr(u), ctypes.byref(V)) == 0
+            for name, g, r in zip(("P", "u", "V"), (Pn.reshape(p, p, order="F"), u, V.value), (Pr, ur, Vr)):
+                scale = max(np.abs(r).max(), 1e-300)
+                assert np.abs(np.asarray(g) - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial}, k {k})"
+    assert 0 in squarings and max(squarings) > 0
+
+
+@pytest.mark.parametrize("variant", ["plain", "warm_start", "resets", "p_from_model", "half_speed"])
+def test_sampled_law_closed_loop_matches_python(tmp_path, variant):
+    """The pendulum's example with law='sampled' against the Python closed loop (states to 1e-6, the
+    counters equal): as shipped, with a warm start (one call of 200 iterations: binary powers), with
+    p_limit low enough that updates reset P to P0, with P held until the first fit, and with
+    p_speed 0.5 (an iteration every other update).  The float build compiles with -Werror too."""
+    sy = get_system("pendulum")
+    pr = sy.problem()
+    st = sy.settings.with_(law="sampled", **{"plain": {}, "warm_start": {"p_warm_time": 2.0, "p_speed": 5.0},
+                                              "resets": {"p_limit": 1.0}, "p_from_model": {"p_from_model": True},
+                                              "half_speed": {"p_speed": 0.5}}[variant])
+    generate(pr, str(tmp_path), st, prefix="pq", plant=sy.plant(), duration=10.0, domain=sy.domain)
+    _make(tmp_path, "pq_example")
+    tr, ctrl, _ = _compare_closed_loop(tmp_path / "pq_example", sy, pr, st, sy.paper_x0[0])
+    if variant == "resets":
+        assert ctrl.stats.p_resets > 0
+    elif variant == "warm_start":
+        assert ctrl.stats.extra["warm_starts"] >= 1 and ctrl._pupdate.last_work in (200, 5)
+    elif variant == "plain":
+        _make(tmp_path, "clean")
+        _make(tmp_path, "pq_example", real="float")

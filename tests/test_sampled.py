@@ -128,11 +128,10 @@ def test_bad_law_is_refused_naming_the_field(bad, exc):
         sc.SOLSettings(law=bad)
 
 
-def test_codegen_and_casadi_export_refuse_the_sampled_law():
-    from solcasadi.codegen.support import check_supported
+def test_codegen_implements_and_casadi_export_refuses_the_sampled_law():
+    from solcasadi.codegen.support import unsupported_settings
     from solcasadi.interop import control_function
-    with pytest.raises(sc.ParameterError, match="law='sampled'"):
-        check_supported(sc.SOLSettings(law="sampled"))
+    assert unsupported_settings(sc.SOLSettings(law="sampled")) == []
     pr, _ = _linear_case()
     ctrl = sc.SOLController(pr, sc.SOLSettings(law="sampled", explore_amplitude=0.1, explore_time=1.0))
     with pytest.raises(sc.ParameterError, match="law='sampled'"):
@@ -177,21 +176,21 @@ def test_casadi_zoh_equals_scipy_expm(T, scale, seed):
 
 def test_cost_weights_do_not_add_squarings():
     """The power-of-two scaling of the cost block: without a model (F = 0) and with Q̄ ~ 1e6, the
-    base needs no squaring, and the integral is still Q̄T, RT exactly up to rounding."""
+    base needs no squaring, and the integral is still Q̄T, RT up to rounding."""
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, 1e6 * np.eye(2), 1e3)
     up = SampledUpdate(pr, 0.05)
-    _, s, c = up._f["sd_base"](np.zeros(2), np.zeros((2, pr.K)))
-    assert s[0, 0] == 0 and c[0, 0] > 1 and np.log2(c[0, 0]) == int(np.log2(c[0, 0]))
+    _, _, s = up._f["sd_base"](np.zeros(2), np.zeros((2, pr.K)))
+    assert s[0, 0] == 0
     Ad, Bd, Qd, Rd, Md, _ = up.matrices(np.zeros(2), np.zeros((2, pr.K)))
     np.testing.assert_allclose(Qd, pr.Qbar * 0.05, rtol=1e-14)
     np.testing.assert_allclose(Rd, pr.R * 0.05, rtol=1e-14)
     assert np.abs(Md).max() == 0 and np.array_equal(Ad, np.eye(pr.p))
 
 
-@pytest.mark.parametrize("k", [1, 2, 3, 10, 37, 500])
+@pytest.mark.parametrize("k", [1, 2, 3, 10, 16, 17, 37, 500])
 def test_power_by_doubling_equals_sequential_riccati_steps(k):
-    """k iterations by the triple's binary powers (what advance and warm_start do) against k steps of
-    riccati_step on the same matrices, to 1e-9 relative to max|P|, from P = 0 and from a P ⪰ 0."""
+    """k iterations as advance takes them (one by one up to STEPWISE_MAX = 16, else by the triple's
+    binary powers) against k steps of riccati_step on the same matrices, to 1e-9 relative to max|P|, from P = 0 and from a P ⪰ 0."""
     pr, Xi, x = _dp_case(4)
     up = SampledUpdate(pr, 0.01)
     Ad, Bd, Qd, Rd, Md, _ = up.matrices(x, Xi)

@@ -14,6 +14,7 @@ from ..problem import SOLProblem
 from .context import P_STEPS, driver_context, plant_context
 from .functions import (EXACT_FUNCTIONS, casadi_sources, controller_functions, function_names, renamed_sx,
                         work_sizes)
+from ..sampled import SAMPLED_FUNCTIONS
 from .renderer import fill
 from .support import check_supported
 
@@ -106,9 +107,12 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"p_step must be one of {P_STEPS} (the C loops 'loops' were slower than CasADi's code "
                              f"with the shipped flags and were removed), got {p_step!r}")
 
-    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4, s.p_method)
-    files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in function_names(s.p_method)], avoid_stack)
-    calls = _DRIVER_CALLS + (EXACT_FUNCTIONS if s.p_method == "exact" else ())
+    sampled = s.law == "sampled"
+    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4, "rk4" if sampled else s.p_method,
+                              s.control_every * s.h if sampled else None)
+    names = function_names(s.p_method, s.law)
+    files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in names], avoid_stack)
+    calls = _DRIVER_CALLS + tuple(k for k in names if k in EXACT_FUNCTIONS + SAMPLED_FUNCTIONS)
     vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)
     files[f"{prefix}_sol.c"] = fill("sol.c.in", vals)

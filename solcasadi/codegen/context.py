@@ -16,6 +16,7 @@ from ..controller import SOLSettings, episode_exploration, model_class_columns
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
+from ..sampled import STEPWISE_MAX
 from .renderer import fill, piece
 
 __all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
@@ -107,8 +108,15 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     early = model_class_columns(problem, s)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
-    exact = s.p_method == "exact"
+    exact = s.p_method == "exact" and s.law != "sampled"
     ex = (lambda name: piece(name, {"P": prefix, "UP": prefix.upper()}) + "\n" if exact else "")
+    sampled = s.law == "sampled"
+    T = s.control_every * s.h                                    # as SOLController's SampledUpdate
+    sd_vals = {"P": prefix, "UP": prefix.upper(), "T_HOLD": lit(T), "NE": p + m, "SD_STEPWISE": STEPWISE_MAX,
+               "NL": 2 * p * p + 2 * p * m + m * m,
+               "SD_ITERS": lit(s.control_every * s.h * s.p_speed / T),
+               "SD_WARM": max(1, int(round(s.p_warm_time / T)))}
+    sd = (lambda name: piece(name, sd_vals) + "\n" if sampled else "")
     return {
         "P": prefix, "UP": prefix.upper(), "VERSION": VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
@@ -149,6 +157,12 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "EXACT_DOC": ex("pieces/p_exact_doc.h.in"), "EXACT_STATE": ex("pieces/p_exact_state.h.in"),
         "EXACT_DECL": ex("pieces/p_exact_decl.h.in"), "EXACT_FUNCS": ex("pieces/p_exact.c.in"),
         "EXACT_CALL": ex("pieces/p_exact_call.c.in"),
+        # law 'sampled': the sampled-data law's C (solcasadi.sampled); nothing with 'continuous'
+        "SD_DOC": sd("pieces/sd_doc.h.in"), "SD_SIZES": sd("pieces/sd_sizes.h.in"),
+        "SD_STATE": sd("pieces/sd_state.h.in"), "SD_DECL": sd("pieces/sd_decl.h.in"),
+        "SD_FUNCS": sd("pieces/sd_funcs.c.in"), "SD_PROTO": sd("pieces/sd_proto.c.in"),
+        "SD_CALL": sd("pieces/sd_call.c.in"), "SD_WARM_CALL": sd("pieces/sd_warm_call.c.in"),
+        "SD_LAW_CALL": sd("pieces/sd_law_call.c.in"),
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
 

@@ -17,6 +17,7 @@ import casadi as ca
 
 from ..problem import SOLProblem
 from ..pupdate import exact_functions
+from ..sampled import SAMPLED_FUNCTIONS, sampled_functions
 from .renderer import piece
 
 __all__ = ["FUNCTIONS", "EXACT_FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx",
@@ -28,8 +29,10 @@ FUNCTIONS = ("phi", "dphi", "theta", "model", "p_rhs", "control", "value", "p_st
 EXACT_FUNCTIONS = ("p_exact_base", "p_double", "p_exact_apply")
 
 
-def function_names(p_method: str = "rk4") -> tuple[str, ...]:
-    """The short names of the generated CasADi functions for ``p_method``, in file order."""
+def function_names(p_method: str = "rk4", law: str = "continuous") -> tuple[str, ...]:
+    """The short names of the generated CasADi functions for ``p_method`` and ``law``, in file order."""
+    if law == "sampled":
+        return FUNCTIONS + SAMPLED_FUNCTIONS
     return FUNCTIONS + (EXACT_FUNCTIONS if p_method == "exact" else ())
 
 # --- CasADi functions with prefixed names -----------------------------------------------
@@ -70,7 +73,8 @@ EXPAND_RK4_MAX_P = 8
 
 
 def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
-                         expand_rk4: bool | None = None, p_method: str = "rk4") -> dict[str, ca.Function]:
+                         expand_rk4: bool | None = None, p_method: str = "rk4",
+                         hold: float | None = None) -> dict[str, ca.Function]:
     """The controller's CasADi functions named ``prefix_<name>``, keyed by the short name.
 
     ``p_rhs`` is :func:`_symmetric_rhs` (P is symmetric on the controller's path).
@@ -80,6 +84,8 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
     SX, which removes the call overhead for small p at 4x the code of one RHS.
     With ``p_method='exact'`` also the exact update's functions of
     :func:`solcasadi.pupdate.exact_functions` (the same MX functions the controller calls).
+    With ``hold`` (the hold interval T of ``law='sampled'``) also the sampled-data law's
+    functions of :func:`solcasadi.sampled.sampled_functions`.
     """
     fs = {k: renamed_sx(getattr(problem, attr), f"{prefix}_{k}") for k, attr in
           (("phi", "phi"), ("dphi", "dphi"), ("theta", "theta"), ("model", "model"),
@@ -108,6 +114,8 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
         ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
     if p_method == "exact":
         fs.update(exact_functions(problem, f"{prefix}_"))
+    if hold is not None:
+        fs.update(sampled_functions(problem, hold, f"{prefix}_"))
     return fs
 
 

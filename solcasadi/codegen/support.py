@@ -19,7 +19,7 @@ _C_FIELDS = {"h", "control_every", "threshold", "capacity", "min_samples", "deri
              "admit_floor", "ridge", "p_substeps", "p_max_substeps", "p_method", "p_speed", "p_limit", "explore_amplitude", "explore_time",
              "seed", "saturation", "model_class", "model_class_until", "weight_sigma", "weight_metric", "p_warm_time",
              "p_warm_step", "explore_episodes", "explore_fmin", "explore_fmax", "sample_every",
-             "decay_samples", "p_from_model"}
+             "decay_samples", "p_from_model", "law"}
 
 
 def unsupported_settings(settings: SOLSettings) -> list[str]:
