@@ -17,6 +17,7 @@ from solcasadi import SOLController, SOLProblem
 from solcasadi.codegen import FUNCTIONS, generate, render, render_system, state_size
 from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
+from solcasadi.sampled import SampledUpdate
 from solcasadi.simulate import regulation, simulate
 from solcasadi.experiments.runner import run_learning
 from solcasadi.systems import get_system
@@ -562,7 +563,7 @@ def test_double_pendulum_closed_loop_matches_python(tmp_path):
     _, ctrl, _ = _compare_closed_loop(tmp_path / "dp" / "double_pendulum_example", sy, sy.problem(), sy.settings,
                                       sy.sample_x0(0), duration=0.5, u_relative=True)
     assert ctrl.stats.extra.get("warm_starts") == 1 and ctrl.identifier.fits >= 3   # first fit + refits
-    assert ctrl.stats.stiff_updates > 0
+    assert isinstance(ctrl._pupdate, SampledUpdate)      # the double pendulum ships the sampled-data law
 
 
 _DP_SHIM = """
@@ -623,7 +624,7 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
         elif restart_at is not None and k >= restart_at + 300:
             break
     assert restart_at is not None, "the first episode was expected to leave D (x0 of seed 1 falls at ~0.64 s)"
-    assert ctrl.stats.extra["warm_starts"] == 2 and ctrl.stats.stiff_updates > 0
+    assert ctrl.stats.extra["warm_starts"] == 2 and isinstance(ctrl._pupdate, SampledUpdate)
     assert worst > 0      # not bit-identical (the ill-conditioned fits), and the check would see it
 
 
@@ -815,7 +816,7 @@ def test_driver_exact_p_step_equals_python(tmp_path, system):
     random symmetric P ⪰ 0 and random Xi, over short and long intervals (s = 0 and s > 0)."""
     from solcasadi.pupdate import PUpdate
     sy = get_system(system)
-    pr, st = sy.problem(), sy.settings.with_(p_method="exact")
+    pr, st = sy.problem(), sy.settings.with_(p_method="exact", law="continuous")
     lib, state = _p_step_lib(tmp_path, pr, st, "pe")
     rng = np.random.default_rng(7)
     p, n, K, m = pr.p, pr.n, pr.K, pr.m

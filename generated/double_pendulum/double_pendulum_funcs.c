@@ -47,9 +47,23 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
+#define casadi_c0 CASADI_PREFIX(c0)
+#define casadi_c1 CASADI_PREFIX(c1)
+#define casadi_clear CASADI_PREFIX(clear)
 #define casadi_copy CASADI_PREFIX(copy)
+#define casadi_densify CASADI_PREFIX(densify)
+#define casadi_dot CASADI_PREFIX(dot)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
+#define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -59,15 +73,59 @@ extern "C" {
 #define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
+#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_fmax CASADI_PREFIX(fmax)
+#define casadi_fmin CASADI_PREFIX(fmin)
+#define casadi_house CASADI_PREFIX(house)
+#define casadi_if_else CASADI_PREFIX(if_else)
+#define casadi_mmax CASADI_PREFIX(mmax)
+#define casadi_mtimes CASADI_PREFIX(mtimes)
+#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
+#define casadi_mtimes_dense_sparse CASADI_PREFIX(mtimes_dense_sparse)
+#define casadi_project CASADI_PREFIX(project)
+#define casadi_qr CASADI_PREFIX(qr)
+#define casadi_qr_colcomb CASADI_PREFIX(qr_colcomb)
+#define casadi_qr_mv CASADI_PREFIX(qr_mv)
+#define casadi_qr_singular CASADI_PREFIX(qr_singular)
+#define casadi_qr_solve CASADI_PREFIX(qr_solve)
+#define casadi_qr_trs CASADI_PREFIX(qr_trs)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
+#define casadi_s10 CASADI_PREFIX(s10)
+#define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
+#define casadi_s13 CASADI_PREFIX(s13)
+#define casadi_s14 CASADI_PREFIX(s14)
+#define casadi_s15 CASADI_PREFIX(s15)
+#define casadi_s16 CASADI_PREFIX(s16)
+#define casadi_s17 CASADI_PREFIX(s17)
+#define casadi_s18 CASADI_PREFIX(s18)
+#define casadi_s19 CASADI_PREFIX(s19)
 #define casadi_s2 CASADI_PREFIX(s2)
+#define casadi_s20 CASADI_PREFIX(s20)
+#define casadi_s21 CASADI_PREFIX(s21)
+#define casadi_s22 CASADI_PREFIX(s22)
+#define casadi_s23 CASADI_PREFIX(s23)
+#define casadi_s24 CASADI_PREFIX(s24)
+#define casadi_s25 CASADI_PREFIX(s25)
+#define casadi_s26 CASADI_PREFIX(s26)
+#define casadi_s27 CASADI_PREFIX(s27)
+#define casadi_s28 CASADI_PREFIX(s28)
+#define casadi_s29 CASADI_PREFIX(s29)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s30 CASADI_PREFIX(s30)
+#define casadi_s31 CASADI_PREFIX(s31)
+#define casadi_s32 CASADI_PREFIX(s32)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
+#define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
+#define casadi_scal CASADI_PREFIX(scal)
 #define casadi_sq CASADI_PREFIX(sq)
+#define casadi_trans CASADI_PREFIX(trans)
+#define casadi_vfmax CASADI_PREFIX(vfmax)
 #define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
@@ -116,6 +174,361 @@ void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   }
 }
 
+void casadi_clear(casadi_real* x, casadi_int n) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
+  casadi_int ncol_x, ncol_y, ncol_z, cc;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  ncol_z = sp_z[1];
+  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
+  if (tr) {
+    for (cc=0; cc<ncol_z; ++cc) {
+      casadi_int kk;
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        w[row_y[kk]] = y[kk];
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_z[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          z[kk] += x[kk1] * w[row_x[kk1]];
+        }
+      }
+    }
+  } else {
+    for (cc=0; cc<ncol_y; ++cc) {
+      casadi_int kk;
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        w[row_z[kk]] = z[kk];
+      }
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_y[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          w[row_x[kk1]] += x[kk1]*y[kk];
+        }
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        z[kk] = w[row_z[kk]];
+      }
+    }
+  }
+}
+
+void casadi_project(const casadi_real* x, const casadi_int* sp_x, casadi_real* y, const casadi_int* sp_y, casadi_real* w) {
+  casadi_int ncol_x, ncol_y, i, el;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  for (i=0; i<ncol_x; ++i) {
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) w[row_y[el]] = 0;
+    for (el=colind_x[i]; el<colind_x[i+1]; ++el) w[row_x[el]] = x[el];
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) y[el] = w[row_y[el]];
+  }
+}
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
+void casadi_trans(const casadi_real* x, const casadi_int* sp_x, casadi_real* y,
+    const casadi_int* sp_y, casadi_int* tmp) {
+  casadi_int ncol_x, nnz_x, ncol_y, k;
+  const casadi_int* row_x, *colind_y;
+  ncol_x = sp_x[1];
+  nnz_x = sp_x[2 + ncol_x];
+  row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2;
+  for (k=0; k<ncol_y; ++k) tmp[k] = colind_y[k];
+  for (k=0; k<nnz_x; ++k) {
+    y[tmp[row_x[k]]++] = x[k];
+  }
+}
+
+void casadi_mtimes_dense_sparse(const casadi_real* x, casadi_int nrow_x,
+    const casadi_real* y, const casadi_int* sp_y, casadi_real* z) {
+  casadi_int j, kk, i, ncol_y;
+  const casadi_int *colind_y, *row_y;
+  ncol_y = sp_y[1];
+  colind_y = sp_y + 2;
+  row_y = sp_y + 2 + ncol_y + 1;
+  for (j = 0; j < ncol_y; ++j) {
+    casadi_real* zj = z + j * nrow_x;
+    for (kk = colind_y[j]; kk < colind_y[j + 1]; ++kk) {
+      casadi_int rr = row_y[kk];
+      casadi_real yk = y[kk];
+      const casadi_real* x_col = x + rr * nrow_x;
+      for (i = 0; i < nrow_x; ++i) zj[i] += x_col[i] * yk;
+    }
+  }
+}
+
+casadi_real casadi_vfmax(const casadi_real* x, casadi_int n, casadi_real r) {
+  casadi_int i;
+  for (i=0; i<n; ++i) r = casadi_fmax(r, x[i]);
+  return r;
+}
+
+#ifndef casadi_inf
+  #define casadi_inf INFINITY
+#endif
+
+casadi_real casadi_mmax(const casadi_real* x, casadi_int n, casadi_int is_dense) {
+  casadi_real r = is_dense ? -casadi_inf : 0;
+  if (!x) return r;
+  return casadi_vfmax(x, n, r);
+}
+
+casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x<y ? x : y;
+#else
+  return fmin(x, y);
+#endif
+}
+
+#define CASADI_CAST(x,y) ((x) y)
+
+void casadi_densify(const casadi_real* x, const casadi_int* sp_x, casadi_real* y, casadi_int tr) {
+  casadi_int nrow_x, ncol_x, i, el;
+  const casadi_int *colind_x, *row_x;
+  if (!y) return;
+  nrow_x = sp_x[0]; ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x+ncol_x+3;
+  casadi_clear(y, nrow_x*ncol_x);
+  if (!x) return;
+  if (tr) {
+    for (i=0; i<ncol_x; ++i) {
+      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
+        y[i + row_x[el]*ncol_x] = CASADI_CAST(casadi_real, *x++);
+      }
+    }
+  } else {
+    for (i=0; i<ncol_x; ++i) {
+      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
+        y[row_x[el]] = CASADI_CAST(casadi_real, *x++);
+      }
+      y += nrow_x;
+    }
+  }
+}
+
+casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) { return c!=0 ? x : y;}
+
+void casadi_scal(casadi_int n, casadi_real alpha, casadi_real* x) {
+  casadi_int i;
+  if (!x) return;
+  for (i=0; i<n; ++i) *x++ *= alpha;
+}
+
+casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
+  casadi_int i;
+  casadi_real r = 0;
+  for (i=0; i<n; ++i) r += *x++ * *y++;
+  return r;
+}
+
+casadi_real casadi_house(casadi_real* v, casadi_real* beta, casadi_int nv) {
+  casadi_int i;
+  casadi_real v0, sigma, s, sigma_is_zero, v0_nonpos;
+  v0 = v[0];
+  sigma=0;
+  for (i=1; i<nv; ++i) sigma += v[i]*v[i];
+  s = sqrt(v0*v0 + sigma);
+  sigma_is_zero = sigma==0;
+  v0_nonpos = v0<=0;
+  v[0] = casadi_if_else(sigma_is_zero, 1,
+                 casadi_if_else(v0_nonpos, v0-s, -sigma/(v0+s)));
+  *beta = casadi_if_else(sigma_is_zero, 2*v0_nonpos, -1/(s*v[0]));
+  return s;
+}
+void casadi_qr(const casadi_int* sp_a, const casadi_real* nz_a, casadi_real* x,
+               const casadi_int* sp_v, casadi_real* nz_v, const casadi_int* sp_r, casadi_real* nz_r, casadi_real* beta,
+               const casadi_int* prinv, const casadi_int* pc) {
+   casadi_int ncol, nrow, r, c, k, k1;
+   casadi_real alpha;
+   const casadi_int *a_colind, *a_row, *v_colind, *v_row, *r_colind, *r_row;
+   ncol = sp_a[1];
+   a_colind=sp_a+2; a_row=sp_a+2+ncol+1;
+   nrow = sp_v[0];
+   v_colind=sp_v+2; v_row=sp_v+2+ncol+1;
+   r_colind=sp_r+2; r_row=sp_r+2+ncol+1;
+   for (r=0; r<nrow; ++r) x[r] = 0;
+   for (c=0; c<ncol; ++c) {
+     for (k=a_colind[pc[c]]; k<a_colind[pc[c]+1]; ++k) x[prinv[a_row[k]]] = nz_a[k];
+     for (k=r_colind[c]; k<r_colind[c+1] && (r=r_row[k])<c; ++k) {
+       alpha = 0;
+       for (k1=v_colind[r]; k1<v_colind[r+1]; ++k1) alpha += nz_v[k1]*x[v_row[k1]];
+       alpha *= beta[r];
+       for (k1=v_colind[r]; k1<v_colind[r+1]; ++k1) x[v_row[k1]] -= alpha*nz_v[k1];
+       *nz_r++ = x[r];
+       x[r] = 0;
+     }
+     for (k=v_colind[c]; k<v_colind[c+1]; ++k) {
+       nz_v[k] = x[v_row[k]];
+       x[v_row[k]] = 0;
+     }
+     *nz_r++ = casadi_house(nz_v + v_colind[c], beta + c, v_colind[c+1] - v_colind[c]);
+   }
+ }
+void casadi_qr_mv(const casadi_int* sp_v, const casadi_real* v, const casadi_real* beta, casadi_real* x,
+                  casadi_int tr) {
+  casadi_int ncol, c, c1, k;
+  casadi_real alpha;
+  const casadi_int *colind, *row;
+  ncol=sp_v[1];
+  colind=sp_v+2; row=sp_v+2+ncol+1;
+  for (c1=0; c1<ncol; ++c1) {
+    c = tr ? c1 : ncol-1-c1;
+    alpha=0;
+    for (k=colind[c]; k<colind[c+1]; ++k) alpha += v[k]*x[row[k]];
+    alpha *= beta[c];
+    for (k=colind[c]; k<colind[c+1]; ++k) x[row[k]] -= alpha*v[k];
+  }
+}
+void casadi_qr_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+  casadi_int ncol, r, c, k;
+  const casadi_int *colind, *row;
+  ncol=sp_r[1];
+  colind=sp_r+2; row=sp_r+2+ncol+1;
+  if (tr) {
+    for (c=0; c<ncol; ++c) {
+      for (k=colind[c]; k<colind[c+1]; ++k) {
+        r = row[k];
+        if (r==c) {
+          x[c] /= nz_r[k];
+        } else {
+          x[c] -= nz_r[k]*x[r];
+        }
+      }
+    }
+  } else {
+    for (c=ncol-1; c>=0; --c) {
+      for (k=colind[c+1]-1; k>=colind[c]; --k) {
+        r=row[k];
+        if (r==c) {
+          x[r] /= nz_r[k];
+        } else {
+          x[r] -= nz_r[k]*x[c];
+        }
+      }
+    }
+  }
+}
+void casadi_qr_solve(casadi_real* x, casadi_int nrhs, casadi_int tr,
+                     const casadi_int* sp_v, const casadi_real* v, const casadi_int* sp_r, const casadi_real* r,
+                     const casadi_real* beta, const casadi_int* prinv, const casadi_int* pc, casadi_real* w) {
+  casadi_int k, c, nrow_ext, ncol;
+  nrow_ext = sp_v[0]; ncol = sp_v[1];
+  for (k=0; k<nrhs; ++k) {
+    if (tr) {
+      for (c=0; c<ncol; ++c) w[c] = x[pc[c]];
+      casadi_qr_trs(sp_r, r, w, 1);
+      casadi_qr_mv(sp_v, v, beta, w, 0);
+      for (c=0; c<ncol; ++c) x[c] = w[prinv[c]];
+    } else {
+      for (c=0; c<nrow_ext; ++c) w[c] = 0;
+      for (c=0; c<ncol; ++c) w[prinv[c]] = x[c];
+      casadi_qr_mv(sp_v, v, beta, w, 1);
+      casadi_qr_trs(sp_r, r, w, 0);
+      for (c=0; c<ncol; ++c) x[pc[c]] = w[c];
+    }
+    x += ncol;
+  }
+}
+casadi_int casadi_qr_singular(casadi_real* rmin, casadi_int* irmin, const casadi_real* nz_r,
+                             const casadi_int* sp_r, const casadi_int* pc, casadi_real eps) {
+  casadi_real rd, rd_min;
+  casadi_int ncol, c, nullity;
+  const casadi_int* r_colind;
+  nullity = 0;
+  rd_min = 0;
+  ncol = sp_r[1];
+  r_colind = sp_r + 2;
+  for (c=0; c<ncol; ++c) {
+    rd = fabs(nz_r[r_colind[c+1]-1]);
+    if (rd<eps) nullity++;
+    if (c==0 || rd < rd_min) {
+      rd_min = rd;
+      if (rmin) *rmin = rd;
+      if (irmin) *irmin = pc[c];
+    }
+  }
+  return nullity;
+}
+void casadi_qr_colcomb(casadi_real* v, const casadi_real* nz_r, const casadi_int* sp_r,
+                       const casadi_int* pc, casadi_real eps, casadi_int ind) {
+  casadi_int ncol, r, c, k;
+  const casadi_int *r_colind, *r_row;
+  ncol = sp_r[1];
+  r_colind = sp_r + 2;
+  r_row = r_colind + ncol + 1;
+  for (c=0; c<ncol; ++c) {
+    if (fabs(nz_r[r_colind[c+1]-1])<eps && 0==ind--) {
+      ind = c;
+      break;
+    }
+  }
+  casadi_clear(v, ncol);
+  v[pc[ind]] = 1.;
+  for (k=r_colind[ind]; k<r_colind[ind+1]-1; ++k) {
+    v[pc[r_row[k]]] = -nz_r[k];
+  }
+  for (c=ind-1; c>=0; --c) {
+    for (k=r_colind[c+1]-1; k>=r_colind[c]; --k) {
+      r=r_row[k];
+      if (r==c) {
+        if (fabs(nz_r[k])<eps) {
+          v[pc[r]] = 0;
+        } else {
+          v[pc[r]] /= nz_r[k];
+        }
+      } else {
+        v[pc[r]] -= nz_r[k]*v[pc[c]];
+      }
+    }
+  }
+  casadi_scal(ncol, 1./sqrt(casadi_dot(ncol, v, v)), v);
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void double_pendulum_funcs_casadi_version(int* major, int* minor, int* patch) {
   *major = 3;
@@ -135,8 +548,729 @@ static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {26, 1, 1};
 static const casadi_int casadi_s5[3] = {6, 26, 1};
 static const casadi_int casadi_s6[3] = {13, 13, 1};
+static const casadi_int casadi_s7[172] = 
+  {13, 13, 0, 12, 24, 36, 48, 60,
+  72, 84, 96, 108, 120, 132, 144, 156,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12};
+static const casadi_int casadi_s8[94] = 
+  {6, 13, 0, 6, 12, 18, 24, 30,
+  36, 42, 48, 54, 60, 66, 72, 78,
+  0, 1, 2, 3, 4, 5, 0, 1,
+  2, 3, 4, 5, 0, 1, 2, 3,
+  4, 5, 0, 1, 2, 3, 4, 5,
+  0, 1, 2, 3, 4, 5, 0, 1,
+  2, 3, 4, 5, 0, 1, 2, 3,
+  4, 5, 0, 1, 2, 3, 4, 5,
+  0, 1, 2, 3, 4, 5, 0, 1,
+  2, 3, 4, 5, 0, 1, 2, 3,
+  4, 5, 0, 1, 2, 3, 4, 5,
+  0, 1, 2, 3, 4, 5};
+static const casadi_int casadi_s9[173] = 
+  {13, 13, 0, 13, 25, 37, 49, 61,
+  73, 85, 97, 109, 121, 133, 145, 157,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12};
+static const casadi_int casadi_s10[29] = 
+  {13, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12};
+static const casadi_int casadi_s11[185] = 
+  {14, 13, 0, 1, 15, 29, 43, 57,
+  71, 85, 99, 113, 127, 141, 155, 169,
+  0, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13};
+static const casadi_int casadi_s12[186] = 
+  {13, 14, 0, 13, 25, 37, 49, 61,
+  73, 85, 97, 109, 121, 133, 145, 157,
+  169, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12};
+static const casadi_int casadi_s13[187] = 
+  {14, 14, 0, 13, 25, 37, 49, 61,
+  73, 85, 97, 109, 121, 133, 145, 157,
+  170, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13};
+static const casadi_int casadi_s14[187] = 
+  {14, 14, 0, 1, 15, 29, 43, 57,
+  71, 85, 99, 113, 127, 141, 155, 169,
+  170, 0, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 13};
+static const casadi_int casadi_s15[383] = 
+  {28, 14, 0, 27, 53, 79, 105, 131,
+  157, 183, 209, 235, 261, 287, 313, 339,
+  366, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 14, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 27};
+static const casadi_int casadi_s16[397] = 
+  {14, 28, 0, 1, 15, 29, 43, 57,
+  71, 85, 99, 113, 127, 141, 155, 169,
+  170, 184, 198, 212, 226, 240, 254, 268,
+  282, 296, 310, 324, 338, 352, 366, 0,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13};
+static const casadi_int casadi_s17[187] = 
+  {28, 14, 0, 1, 15, 29, 43, 57,
+  71, 85, 99, 113, 127, 141, 155, 169,
+  170, 14, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 27};
+static const casadi_int casadi_s18[201] = 
+  {14, 28, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 13, 25, 37, 49, 61, 73, 85,
+  97, 109, 121, 133, 145, 157, 170, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13};
+static const casadi_int casadi_s19[567] = 
+  {28, 28, 0, 1, 15, 29, 43, 57,
+  71, 85, 99, 113, 127, 141, 155, 169,
+  170, 197, 223, 249, 275, 301, 327, 353,
+  379, 405, 431, 457, 483, 509, 536, 0,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  13, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 14,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 27};
+static const casadi_int casadi_s20[567] = 
+  {28, 28, 0, 27, 53, 79, 105, 131,
+  157, 183, 209, 235, 261, 287, 313, 339,
+  366, 367, 381, 395, 409, 423, 437, 451,
+  465, 479, 493, 507, 521, 535, 536, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 14,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 27, 14, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27, 14, 15, 16, 17,
+  18, 19, 20, 21, 22, 23, 24, 25,
+  26, 27, 14, 15, 16, 17, 18, 19,
+  20, 21, 22, 23, 24, 25, 26, 27,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 27};
+static const casadi_int casadi_s21[59] = 
+  {28, 28, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 27, 28, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 14, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 27};
+static const casadi_int casadi_s22[383] = 
+  {28, 14, 0, 27, 53, 79, 105, 131,
+  157, 183, 209, 235, 261, 287, 313, 339,
+  366, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 14,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 15, 16,
+  17, 18, 19, 20, 21, 22, 23, 24,
+  25, 26, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 27};
+static const casadi_int casadi_s23[28] = 
+  {0, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 1, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27};
+static const casadi_int casadi_s24[28] = 
+  {0, 13, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27};
+static const casadi_int casadi_s25[203] = 
+  {28, 28, 0, 1, 2, 14, 25, 35,
+  44, 52, 59, 65, 70, 74, 77, 79,
+  80, 93, 105, 116, 126, 135, 143, 150,
+  156, 161, 165, 168, 170, 171, 172, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 6, 7, 8, 9, 10,
+  11, 12, 13, 7, 8, 9, 10, 11,
+  12, 13, 8, 9, 10, 11, 12, 13,
+  9, 10, 11, 12, 13, 10, 11, 12,
+  13, 11, 12, 13, 12, 13, 13, 14,
+  15, 16, 17, 18, 19, 20, 21, 22,
+  23, 24, 25, 26, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 17, 18, 19, 20, 21,
+  22, 23, 24, 25, 26, 18, 19, 20,
+  21, 22, 23, 24, 25, 26, 19, 20,
+  21, 22, 23, 24, 25, 26, 20, 21,
+  22, 23, 24, 25, 26, 21, 22, 23,
+  24, 25, 26, 22, 23, 24, 25, 26,
+  23, 24, 25, 26, 24, 25, 26, 25,
+  26, 26, 27};
+static const casadi_int casadi_s26[436] = 
+  {28, 28, 0, 1, 2, 5, 9, 14,
+  20, 27, 35, 44, 54, 65, 77, 90,
+  104, 119, 135, 152, 170, 189, 209, 230,
+  252, 275, 299, 324, 350, 377, 405, 0,
+  1, 0, 1, 2, 0, 1, 2, 3,
+  0, 1, 2, 3, 4, 0, 1, 2,
+  3, 4, 5, 0, 1, 2, 3, 4,
+  5, 6, 0, 1, 2, 3, 4, 5,
+  6, 7, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 14, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 14, 15, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 13, 14, 15, 16, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 13, 14, 15, 16,
+  17, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 13, 14,
+  15, 16, 17, 18, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 13, 14, 15, 16, 17, 18, 19,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 14, 15,
+  16, 17, 18, 19, 20, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 14, 15, 16, 17, 18,
+  19, 20, 21, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 14, 15, 16, 17, 18, 19, 20,
+  21, 22, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 13,
+  14, 15, 16, 17, 18, 19, 20, 21,
+  22, 23, 24, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  13, 14, 15, 16, 17, 18, 19, 20,
+  21, 22, 23, 24, 25, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 13, 14, 15, 16, 17, 18,
+  19, 20, 21, 22, 23, 24, 25, 26,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 13, 14, 15,
+  16, 17, 18, 19, 20, 21, 22, 23,
+  24, 25, 26, 27};
+static const casadi_int casadi_s27[3] = {14, 14, 1};
+static const casadi_int casadi_s28[3] = {365, 1, 1};
+static const casadi_int casadi_s29[13] = 
+  {0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12};
+static const casadi_int casadi_s30[185] = 
+  {13, 13, 0, 13, 26, 39, 52, 65,
+  78, 91, 104, 117, 130, 143, 156, 169,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 0, 1, 2, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12, 0, 1, 2, 3, 4,
+  5, 6, 7, 8, 9, 10, 11, 12,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 10,
+  11, 12, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12};
+static const casadi_int casadi_s31[107] = 
+  {13, 13, 0, 13, 25, 36, 46, 55,
+  63, 70, 76, 81, 85, 88, 90, 91,
+  0, 1, 2, 3, 4, 5, 6, 7,
+  8, 9, 10, 11, 12, 1, 2, 3,
+  4, 5, 6, 7, 8, 9, 10, 11,
+  12, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 11, 12, 3, 4, 5, 6,
+  7, 8, 9, 10, 11, 12, 4, 5,
+  6, 7, 8, 9, 10, 11, 12, 5,
+  6, 7, 8, 9, 10, 11, 12, 6,
+  7, 8, 9, 10, 11, 12, 7, 8,
+  9, 10, 11, 12, 8, 9, 10, 11,
+  12, 9, 10, 11, 12, 10, 11, 12,
+  11, 12, 12};
+static const casadi_int casadi_s32[107] = 
+  {13, 13, 0, 1, 3, 6, 10, 15,
+  21, 28, 36, 45, 55, 66, 78, 91,
+  0, 0, 1, 0, 1, 2, 0, 1,
+  2, 3, 0, 1, 2, 3, 4, 0,
+  1, 2, 3, 4, 5, 0, 1, 2,
+  3, 4, 5, 6, 0, 1, 2, 3,
+  4, 5, 6, 7, 0, 1, 2, 3,
+  4, 5, 6, 7, 8, 0, 1, 2,
+  3, 4, 5, 6, 7, 8, 9, 0,
+  1, 2, 3, 4, 5, 6, 7, 8,
+  9, 10, 0, 1, 2, 3, 4, 5,
+  6, 7, 8, 9, 10, 11, 0, 1,
+  2, 3, 4, 5, 6, 7, 8, 9,
+  10, 11, 12};
 
-static const casadi_real casadi_zeros[169] = 
+static const casadi_real casadi_c0[196] = 
+  {0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 1.4999999999999999e-01,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 1.4999999999999999e-01, 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 1.4999999999999999e-01, 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 1.0000000000000000e-02, 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 1.0000000000000000e-02, 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 1.0000000000000000e-02, 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 1.0000000000000000e-02};
+static const casadi_real casadi_c1[169] = 
+  {1., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 1., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 1., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 1., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  1., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 1., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 1., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 1., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  1., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 1., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 1., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  0., 0., 1., 0., 0., 0., 0., 0.,
+  0., 0., 0., 0., 0., 0., 0., 0.,
+  1.};
+
+static const casadi_real casadi_zeros[365] = 
   {0.};
 
 /* double_pendulum_phi:(x[6])->(phi[13]) */
@@ -10643,6 +11777,1766 @@ CASADI_SYMBOL_EXPORT int double_pendulum_sol_update_work_bytes(casadi_int *sz_ar
   if (sz_res) *sz_res = 6*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 1452*sizeof(casadi_real);
+  return 0;
+}
+
+/* p_terms:(x[6],Xi[6x26])->(G[13x6,12nz],W[6x13],g[13x1,12nz],phi[13]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25;
+  a00=1.;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=(2.*a01);
+  if (res[0]!=0) res[0][1]=a02;
+  if (res[0]!=0) res[0][2]=a00;
+  a03=arg[0]? arg[0][1] : 0;
+  a04=(2.*a03);
+  if (res[0]!=0) res[0][3]=a04;
+  if (res[0]!=0) res[0][4]=a00;
+  a05=arg[0]? arg[0][2] : 0;
+  a06=(2.*a05);
+  if (res[0]!=0) res[0][5]=a06;
+  if (res[0]!=0) res[0][6]=a00;
+  a07=arg[0]? arg[0][3] : 0;
+  a08=(2.*a07);
+  if (res[0]!=0) res[0][7]=a08;
+  if (res[0]!=0) res[0][8]=a00;
+  a09=arg[0]? arg[0][4] : 0;
+  a10=(2.*a09);
+  if (res[0]!=0) res[0][9]=a10;
+  if (res[0]!=0) res[0][10]=a00;
+  a11=arg[0]? arg[0][5] : 0;
+  a12=(2.*a11);
+  if (res[0]!=0) res[0][11]=a12;
+  a13=arg[1]? arg[1][0] : 0;
+  if (res[1]!=0) res[1][0]=a13;
+  a13=arg[1]? arg[1][1] : 0;
+  if (res[1]!=0) res[1][1]=a13;
+  a13=arg[1]? arg[1][2] : 0;
+  if (res[1]!=0) res[1][2]=a13;
+  a13=arg[1]? arg[1][3] : 0;
+  if (res[1]!=0) res[1][3]=a13;
+  a13=arg[1]? arg[1][4] : 0;
+  if (res[1]!=0) res[1][4]=a13;
+  a13=arg[1]? arg[1][5] : 0;
+  if (res[1]!=0) res[1][5]=a13;
+  a13=arg[1]? arg[1][6] : 0;
+  if (res[1]!=0) res[1][6]=a13;
+  a13=arg[1]? arg[1][7] : 0;
+  if (res[1]!=0) res[1][7]=a13;
+  a13=arg[1]? arg[1][8] : 0;
+  if (res[1]!=0) res[1][8]=a13;
+  a13=arg[1]? arg[1][9] : 0;
+  if (res[1]!=0) res[1][9]=a13;
+  a13=arg[1]? arg[1][10] : 0;
+  if (res[1]!=0) res[1][10]=a13;
+  a13=arg[1]? arg[1][11] : 0;
+  if (res[1]!=0) res[1][11]=a13;
+  a13=arg[1]? arg[1][12] : 0;
+  if (res[1]!=0) res[1][12]=a13;
+  a13=arg[1]? arg[1][13] : 0;
+  if (res[1]!=0) res[1][13]=a13;
+  a13=arg[1]? arg[1][14] : 0;
+  if (res[1]!=0) res[1][14]=a13;
+  a13=arg[1]? arg[1][15] : 0;
+  if (res[1]!=0) res[1][15]=a13;
+  a13=arg[1]? arg[1][16] : 0;
+  if (res[1]!=0) res[1][16]=a13;
+  a13=arg[1]? arg[1][17] : 0;
+  if (res[1]!=0) res[1][17]=a13;
+  a13=arg[1]? arg[1][18] : 0;
+  if (res[1]!=0) res[1][18]=a13;
+  a13=arg[1]? arg[1][19] : 0;
+  if (res[1]!=0) res[1][19]=a13;
+  a13=arg[1]? arg[1][20] : 0;
+  if (res[1]!=0) res[1][20]=a13;
+  a13=arg[1]? arg[1][21] : 0;
+  if (res[1]!=0) res[1][21]=a13;
+  a13=arg[1]? arg[1][22] : 0;
+  if (res[1]!=0) res[1][22]=a13;
+  a13=arg[1]? arg[1][23] : 0;
+  if (res[1]!=0) res[1][23]=a13;
+  a13=arg[1]? arg[1][24] : 0;
+  if (res[1]!=0) res[1][24]=a13;
+  a13=arg[1]? arg[1][25] : 0;
+  if (res[1]!=0) res[1][25]=a13;
+  a13=arg[1]? arg[1][26] : 0;
+  if (res[1]!=0) res[1][26]=a13;
+  a13=arg[1]? arg[1][27] : 0;
+  if (res[1]!=0) res[1][27]=a13;
+  a13=arg[1]? arg[1][28] : 0;
+  if (res[1]!=0) res[1][28]=a13;
+  a13=arg[1]? arg[1][29] : 0;
+  if (res[1]!=0) res[1][29]=a13;
+  a13=arg[1]? arg[1][30] : 0;
+  if (res[1]!=0) res[1][30]=a13;
+  a13=arg[1]? arg[1][31] : 0;
+  if (res[1]!=0) res[1][31]=a13;
+  a13=arg[1]? arg[1][32] : 0;
+  if (res[1]!=0) res[1][32]=a13;
+  a13=arg[1]? arg[1][33] : 0;
+  if (res[1]!=0) res[1][33]=a13;
+  a13=arg[1]? arg[1][34] : 0;
+  if (res[1]!=0) res[1][34]=a13;
+  a13=arg[1]? arg[1][35] : 0;
+  if (res[1]!=0) res[1][35]=a13;
+  a13=arg[1]? arg[1][36] : 0;
+  if (res[1]!=0) res[1][36]=a13;
+  a13=arg[1]? arg[1][37] : 0;
+  if (res[1]!=0) res[1][37]=a13;
+  a13=arg[1]? arg[1][38] : 0;
+  if (res[1]!=0) res[1][38]=a13;
+  a13=arg[1]? arg[1][39] : 0;
+  if (res[1]!=0) res[1][39]=a13;
+  a13=arg[1]? arg[1][40] : 0;
+  if (res[1]!=0) res[1][40]=a13;
+  a13=arg[1]? arg[1][41] : 0;
+  if (res[1]!=0) res[1][41]=a13;
+  a13=arg[1]? arg[1][42] : 0;
+  if (res[1]!=0) res[1][42]=a13;
+  a13=arg[1]? arg[1][43] : 0;
+  if (res[1]!=0) res[1][43]=a13;
+  a13=arg[1]? arg[1][44] : 0;
+  if (res[1]!=0) res[1][44]=a13;
+  a13=arg[1]? arg[1][45] : 0;
+  if (res[1]!=0) res[1][45]=a13;
+  a13=arg[1]? arg[1][46] : 0;
+  if (res[1]!=0) res[1][46]=a13;
+  a13=arg[1]? arg[1][47] : 0;
+  if (res[1]!=0) res[1][47]=a13;
+  a13=arg[1]? arg[1][48] : 0;
+  if (res[1]!=0) res[1][48]=a13;
+  a13=arg[1]? arg[1][49] : 0;
+  if (res[1]!=0) res[1][49]=a13;
+  a13=arg[1]? arg[1][50] : 0;
+  if (res[1]!=0) res[1][50]=a13;
+  a13=arg[1]? arg[1][51] : 0;
+  if (res[1]!=0) res[1][51]=a13;
+  a13=arg[1]? arg[1][52] : 0;
+  if (res[1]!=0) res[1][52]=a13;
+  a13=arg[1]? arg[1][53] : 0;
+  if (res[1]!=0) res[1][53]=a13;
+  a13=arg[1]? arg[1][54] : 0;
+  if (res[1]!=0) res[1][54]=a13;
+  a13=arg[1]? arg[1][55] : 0;
+  if (res[1]!=0) res[1][55]=a13;
+  a13=arg[1]? arg[1][56] : 0;
+  if (res[1]!=0) res[1][56]=a13;
+  a13=arg[1]? arg[1][57] : 0;
+  if (res[1]!=0) res[1][57]=a13;
+  a13=arg[1]? arg[1][58] : 0;
+  if (res[1]!=0) res[1][58]=a13;
+  a13=arg[1]? arg[1][59] : 0;
+  if (res[1]!=0) res[1][59]=a13;
+  a13=arg[1]? arg[1][60] : 0;
+  if (res[1]!=0) res[1][60]=a13;
+  a13=arg[1]? arg[1][61] : 0;
+  if (res[1]!=0) res[1][61]=a13;
+  a13=arg[1]? arg[1][62] : 0;
+  if (res[1]!=0) res[1][62]=a13;
+  a13=arg[1]? arg[1][63] : 0;
+  if (res[1]!=0) res[1][63]=a13;
+  a13=arg[1]? arg[1][64] : 0;
+  if (res[1]!=0) res[1][64]=a13;
+  a13=arg[1]? arg[1][65] : 0;
+  if (res[1]!=0) res[1][65]=a13;
+  a13=arg[1]? arg[1][66] : 0;
+  if (res[1]!=0) res[1][66]=a13;
+  a13=arg[1]? arg[1][67] : 0;
+  if (res[1]!=0) res[1][67]=a13;
+  a13=arg[1]? arg[1][68] : 0;
+  if (res[1]!=0) res[1][68]=a13;
+  a13=arg[1]? arg[1][69] : 0;
+  if (res[1]!=0) res[1][69]=a13;
+  a13=arg[1]? arg[1][70] : 0;
+  if (res[1]!=0) res[1][70]=a13;
+  a13=arg[1]? arg[1][71] : 0;
+  if (res[1]!=0) res[1][71]=a13;
+  a13=arg[1]? arg[1][72] : 0;
+  if (res[1]!=0) res[1][72]=a13;
+  a13=arg[1]? arg[1][73] : 0;
+  if (res[1]!=0) res[1][73]=a13;
+  a13=arg[1]? arg[1][74] : 0;
+  if (res[1]!=0) res[1][74]=a13;
+  a13=arg[1]? arg[1][75] : 0;
+  if (res[1]!=0) res[1][75]=a13;
+  a13=arg[1]? arg[1][76] : 0;
+  if (res[1]!=0) res[1][76]=a13;
+  a13=arg[1]? arg[1][77] : 0;
+  if (res[1]!=0) res[1][77]=a13;
+  a13=arg[1]? arg[1][78] : 0;
+  a14=arg[1]? arg[1][84] : 0;
+  a14=(a14*a01);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][90] : 0;
+  a14=(a14*a03);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][96] : 0;
+  a14=(a14*a05);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][102] : 0;
+  a14=(a14*a07);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][108] : 0;
+  a14=(a14*a09);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][114] : 0;
+  a14=(a14*a11);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][120] : 0;
+  a15=casadi_sq(a01);
+  a14=(a14*a15);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][126] : 0;
+  a16=casadi_sq(a03);
+  a14=(a14*a16);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][132] : 0;
+  a17=casadi_sq(a05);
+  a14=(a14*a17);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][138] : 0;
+  a18=casadi_sq(a07);
+  a14=(a14*a18);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][144] : 0;
+  a19=casadi_sq(a09);
+  a14=(a14*a19);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][150] : 0;
+  a20=casadi_sq(a11);
+  a14=(a14*a20);
+  a13=(a13+a14);
+  if (res[2]!=0) res[2][0]=a13;
+  a14=arg[1]? arg[1][79] : 0;
+  a21=arg[1]? arg[1][85] : 0;
+  a21=(a21*a01);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][91] : 0;
+  a21=(a21*a03);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][97] : 0;
+  a21=(a21*a05);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][103] : 0;
+  a21=(a21*a07);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][109] : 0;
+  a21=(a21*a09);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][115] : 0;
+  a21=(a21*a11);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][121] : 0;
+  a21=(a21*a15);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][127] : 0;
+  a21=(a21*a16);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][133] : 0;
+  a21=(a21*a17);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][139] : 0;
+  a21=(a21*a18);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][145] : 0;
+  a21=(a21*a19);
+  a14=(a14+a21);
+  a21=arg[1]? arg[1][151] : 0;
+  a21=(a21*a20);
+  a14=(a14+a21);
+  if (res[2]!=0) res[2][1]=a14;
+  a21=arg[1]? arg[1][80] : 0;
+  a22=arg[1]? arg[1][86] : 0;
+  a22=(a22*a01);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][92] : 0;
+  a22=(a22*a03);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][98] : 0;
+  a22=(a22*a05);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][104] : 0;
+  a22=(a22*a07);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][110] : 0;
+  a22=(a22*a09);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][116] : 0;
+  a22=(a22*a11);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][122] : 0;
+  a22=(a22*a15);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][128] : 0;
+  a22=(a22*a16);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][134] : 0;
+  a22=(a22*a17);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][140] : 0;
+  a22=(a22*a18);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][146] : 0;
+  a22=(a22*a19);
+  a21=(a21+a22);
+  a22=arg[1]? arg[1][152] : 0;
+  a22=(a22*a20);
+  a21=(a21+a22);
+  if (res[2]!=0) res[2][2]=a21;
+  a22=arg[1]? arg[1][81] : 0;
+  a23=arg[1]? arg[1][87] : 0;
+  a23=(a23*a01);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][93] : 0;
+  a23=(a23*a03);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][99] : 0;
+  a23=(a23*a05);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][105] : 0;
+  a23=(a23*a07);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][111] : 0;
+  a23=(a23*a09);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][117] : 0;
+  a23=(a23*a11);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][123] : 0;
+  a23=(a23*a15);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][129] : 0;
+  a23=(a23*a16);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][135] : 0;
+  a23=(a23*a17);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][141] : 0;
+  a23=(a23*a18);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][147] : 0;
+  a23=(a23*a19);
+  a22=(a22+a23);
+  a23=arg[1]? arg[1][153] : 0;
+  a23=(a23*a20);
+  a22=(a22+a23);
+  if (res[2]!=0) res[2][3]=a22;
+  a23=arg[1]? arg[1][82] : 0;
+  a24=arg[1]? arg[1][88] : 0;
+  a24=(a24*a01);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][94] : 0;
+  a24=(a24*a03);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][100] : 0;
+  a24=(a24*a05);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][106] : 0;
+  a24=(a24*a07);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][112] : 0;
+  a24=(a24*a09);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][118] : 0;
+  a24=(a24*a11);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][124] : 0;
+  a24=(a24*a15);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][130] : 0;
+  a24=(a24*a16);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][136] : 0;
+  a24=(a24*a17);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][142] : 0;
+  a24=(a24*a18);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][148] : 0;
+  a24=(a24*a19);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][154] : 0;
+  a24=(a24*a20);
+  a23=(a23+a24);
+  if (res[2]!=0) res[2][4]=a23;
+  a24=arg[1]? arg[1][83] : 0;
+  a25=arg[1]? arg[1][89] : 0;
+  a25=(a25*a01);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][95] : 0;
+  a25=(a25*a03);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][101] : 0;
+  a25=(a25*a05);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][107] : 0;
+  a25=(a25*a07);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][113] : 0;
+  a25=(a25*a09);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][119] : 0;
+  a25=(a25*a11);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][125] : 0;
+  a25=(a25*a15);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][131] : 0;
+  a25=(a25*a16);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][137] : 0;
+  a25=(a25*a17);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][143] : 0;
+  a25=(a25*a18);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][149] : 0;
+  a25=(a25*a19);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][155] : 0;
+  a25=(a25*a20);
+  a24=(a24+a25);
+  if (res[2]!=0) res[2][5]=a24;
+  a02=(a02*a13);
+  if (res[2]!=0) res[2][6]=a02;
+  a04=(a04*a14);
+  if (res[2]!=0) res[2][7]=a04;
+  a06=(a06*a21);
+  if (res[2]!=0) res[2][8]=a06;
+  a08=(a08*a22);
+  if (res[2]!=0) res[2][9]=a08;
+  a10=(a10*a23);
+  if (res[2]!=0) res[2][10]=a10;
+  a12=(a12*a24);
+  if (res[2]!=0) res[2][11]=a12;
+  if (res[3]!=0) res[3][0]=a00;
+  if (res[3]!=0) res[3][1]=a01;
+  if (res[3]!=0) res[3][2]=a03;
+  if (res[3]!=0) res[3][3]=a05;
+  if (res[3]!=0) res[3][4]=a07;
+  if (res[3]!=0) res[3][5]=a09;
+  if (res[3]!=0) res[3][6]=a11;
+  if (res[3]!=0) res[3][7]=a15;
+  if (res[3]!=0) res[3][8]=a16;
+  if (res[3]!=0) res[3][9]=a17;
+  if (res[3]!=0) res[3][10]=a18;
+  if (res[3]!=0) res[3][11]=a19;
+  if (res[3]!=0) res[3][12]=a20;
+  return 0;
+}
+
+/* double_pendulum_sd_base:(x[6],Xi[6x26])->(E[14x14],W[14x14],s) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)mem;
+  casadi_int i, j;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+3, *rr, w00, *w01=w+661, *w02=w+1197, *w03=w+1733, w04, *w05=w+2269;
+  casadi_real *w06=w+2425, *w08=w+2431, *w09=w+2443, *w10=w+2521, *w11=w+2533, *w12=w+2690, *w13=w+2703, *w14=w+2860, *w15=w+3029, w17, w18, *w19=w+3198;
+  casadi_real *w20=w+3368, *w21=w+3538, *w22=w+3734, *w23=w+3748, *w24=w+3762, w25, *w26=w+3932, *w27=w+4298, *w28=w+4664, *w29=w+5200, *w30=w+5736, *w31=w+5764;
+  casadi_real w32, w33, *w34=w+5792, *w35=w+6328, *w36=w+6720, *w37=w+6916;
+  const casadi_real **arg1=arg+2, *cr, *cs, *ct, *ss, *wr07, *wr21;
+  /* #0: @0 = 3.2375e-06 */
+  w00 = 3.2375032375032376e-06;
+  /* #1: @1 = zeros(28x28,536nz) */
+  casadi_clear(w01, 536);
+  /* #2: @2 = zeros(28x28,536nz) */
+  casadi_clear(w02, 536);
+  /* #3: @3 = zeros(28x28,536nz) */
+  casadi_clear(w03, 536);
+  /* #4: @4 = 0.01 */
+  w04 = 1.0000000000000000e-02;
+  /* #5: @5 = zeros(13x13,156nz) */
+  casadi_clear(w05, 156);
+  /* #6: @6 = input[0][0] */
+  casadi_copy(arg[0], 6, w06);
+  /* #7: @7 = input[1][0] */
+  wr07 = arg[1] ? arg[1] : casadi_zeros;
+  /* #8: {@8, @9, @10, NULL} = p_terms(@6, @7) */
+  arg1[0]=w06;
+  arg1[1]=wr07;
+  res1[0]=w08;
+  res1[1]=w09;
+  res1[2]=w10;
+  res1[3]=0;
+  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @5 = mac(@8,@9,@5) */
+  casadi_mtimes(w08, casadi_s2, w09, casadi_s8, w05, casadi_s7, w, 0);
+  /* #10: @11 = project(@5) */
+  casadi_project(w05, casadi_s7, w11, casadi_s9, w);
+  /* #11: @12 = all_0.05(13x13,13nz) */
+  casadi_fill(w12, 13, 5.0000000000000003e-02);
+  /* #12: @13 = project(@12) */
+  casadi_project(w12, casadi_s10, w13, casadi_s9, w);
+  /* #13: @11 = (@11-@13) */
+  for (i=0, rr=w11, cs=w13; i<157; ++i) (*rr++) -= (*cs++);
+  /* #14: @14 = horzcat(@11, @10) */
+  rr=w14;
+  for (i=0, cs=w11; i<157; ++i) *rr++ = *cs++;
+  for (i=0, cs=w10; i<12; ++i) *rr++ = *cs++;
+  /* #15: @15 = @14' */
+  casadi_trans(w14,casadi_s12, w15, casadi_s11, iw);
+  /* #16: @16 = zeros(1x13,0nz) */
+  /* #17: @17 = -0.05 */
+  w17 = -5.0000000000000003e-02;
+  /* #18: @18 = horzcat(@16, @17) */
+  rr=(&w18);
+  *rr++ = w17;
+  /* #19: @18 = @18' */
+  /* #20: @19 = horzcat(@15, @18) */
+  rr=w19;
+  for (i=0, cs=w15; i<169; ++i) *rr++ = *cs++;
+  *rr++ = w18;
+  /* #21: @20 = @19' */
+  casadi_trans(w19,casadi_s14, w20, casadi_s13, iw);
+  /* #22: @20 = (@4*@20) */
+  for (i=0, rr=w20, cs=w20; i<170; ++i) (*rr++)  = (w04*(*cs++));
+  /* #23: @19 = @20' */
+  casadi_trans(w20,casadi_s13, w19, casadi_s14, iw);
+  /* #24: @19 = (-@19) */
+  for (i=0, rr=w19, cs=w19; i<170; ++i) *rr++ = (- *cs++ );
+  /* #25: @21 = 
+  [[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0.15, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0.15, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0.15, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0.01, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0.01, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0.01, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.01]] */
+  wr21 = casadi_c0;
+  /* #26: @4 = 1 */
+  w04 = 1.;
+  /* #27: @18 = 0.15 */
+  w18 = 1.4999999999999999e-01;
+  /* #28: @17 = 0.475 */
+  w17 = 4.7499999999999998e-01;
+  /* #29: @22 = zeros(1x14) */
+  casadi_clear(w22, 14);
+  /* #30: @23 = ones(1x14) */
+  casadi_fill(w23, 14, 1.);
+  /* #31: @24 = fabs(@20) */
+  for (i=0, rr=w24, cs=w20; i<170; ++i) *rr++ = casadi_fabs( *cs++ );
+  /* #32: @22 = mac(@23,@24,@22) */
+  casadi_mtimes_dense_sparse(w23, 1, w24, casadi_s13, w22);
+  /* #33: @25 = max(@22) */
+  w25 = casadi_mmax(w22, 14, 1);
+  /* #34: @17 = fmax(@17,@25) */
+  w17  = casadi_fmax(w17,w25);
+  /* #35: @18 = (@18/@17) */
+  w18 /= w17;
+  /* #36: @4 = (@4<@18) */
+  w04  = (w04<w18);
+  /* #37: @17 = 2 */
+  w17 = 2.;
+  /* #38: @18 = log(@18) */
+  w18 = log( w18 );
+  /* #39: @25 = 0.693147 */
+  w25 = 6.9314718055994529e-01;
+  /* #40: @18 = (@18/@25) */
+  w18 /= w25;
+  /* #41: @18 = ceil(@18) */
+  w18 = ceil( w18 );
+  /* #42: @17 = pow(@17,@18) */
+  w17  = pow(w17,w18);
+  /* #43: @17 = (@4?@17:0) */
+  w17  = (w04?w17:0);
+  /* #44: @4 = (!@4) */
+  w04 = (! w04 );
+  /* #45: @18 = 1 */
+  w18 = 1.;
+  /* #46: @4 = (@4?@18:0) */
+  w04  = (w04?w18:0);
+  /* #47: @17 = (@17+@4) */
+  w17 += w04;
+  /* #48: @21 = (@21/@17) */
+  for (i=0, rr=w21, cr=wr21; i<196; ++i) (*rr++)  = ((*cr++)/w17);
+  /* #49: @26 = horzcat(@19, @21) */
+  rr=w26;
+  for (i=0, cs=w19; i<170; ++i) *rr++ = *cs++;
+  for (i=0, cs=w21; i<196; ++i) *rr++ = *cs++;
+  /* #50: @27 = @26' */
+  casadi_trans(w26,casadi_s16, w27, casadi_s15, iw);
+  /* #51: @16 = zeros(14x14,0nz) */
+  /* #52: @19 = horzcat(@16, @20) */
+  rr=w19;
+  for (i=0, cs=w20; i<170; ++i) *rr++ = *cs++;
+  /* #53: @20 = @19' */
+  casadi_trans(w19,casadi_s18, w20, casadi_s17, iw);
+  /* #54: @28 = horzcat(@27, @20) */
+  rr=w28;
+  for (i=0, cs=w27; i<366; ++i) *rr++ = *cs++;
+  for (i=0, cs=w20; i<170; ++i) *rr++ = *cs++;
+  /* #55: @29 = @28' */
+  casadi_trans(w28,casadi_s20, w29, casadi_s19, iw);
+  /* #56: @4 = 2 */
+  w04 = 2.;
+  /* #57: @18 = 60 */
+  w18 = 60.;
+  /* #58: @25 = 0 */
+  w25 = 0.;
+  /* #59: @30 = zeros(1x28) */
+  casadi_clear(w30, 28);
+  /* #60: @31 = ones(1x28) */
+  casadi_fill(w31, 28, 1.);
+  /* #61: @28 = fabs(@29) */
+  for (i=0, rr=w28, cs=w29; i<536; ++i) *rr++ = casadi_fabs( *cs++ );
+  /* #62: @30 = mac(@31,@28,@30) */
+  casadi_mtimes_dense_sparse(w31, 1, w28, casadi_s19, w30);
+  /* #63: @32 = max(@30) */
+  w32 = casadi_mmax(w30, 28, 1);
+  /* #64: @33 = 0.95 */
+  w33 = 9.4999999999999996e-01;
+  /* #65: @32 = (@32/@33) */
+  w32 /= w33;
+  /* #66: @32 = log(@32) */
+  w32 = log( w32 );
+  /* #67: @33 = 0.693147 */
+  w33 = 6.9314718055994529e-01;
+  /* #68: @32 = (@32/@33) */
+  w32 /= w33;
+  /* #69: @32 = ceil(@32) */
+  w32 = ceil( w32 );
+  /* #70: @25 = fmax(@25,@32) */
+  w25  = casadi_fmax(w25,w32);
+  /* #71: @18 = fmin(@18,@25) */
+  w18  = casadi_fmin(w18,w25);
+  /* #72: @25 = (-@18) */
+  w25 = (- w18 );
+  /* #73: @4 = pow(@4,@25) */
+  w04  = pow(w04,w25);
+  /* #74: @29 = (@29*@4) */
+  for (i=0, rr=w29; i<536; ++i) (*rr++) *= w04;
+  /* #75: @3 = mac(@29,@29,@3) */
+  casadi_mtimes(w29, casadi_s19, w29, casadi_s19, w03, casadi_s19, w, 0);
+  /* #76: @2 = mac(@3,@3,@2) */
+  casadi_mtimes(w03, casadi_s19, w03, casadi_s19, w02, casadi_s19, w, 0);
+  /* #77: @1 = mac(@2,@3,@1) */
+  casadi_mtimes(w02, casadi_s19, w03, casadi_s19, w01, casadi_s19, w, 0);
+  /* #78: @28 = (@0*@1) */
+  for (i=0, rr=w28, cs=w01; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #79: @0 = 0.00145688 */
+  w00 = 1.4568764568764570e-03;
+  /* #80: @34 = (@0*@2) */
+  for (i=0, rr=w34, cs=w02; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #81: @28 = (@28+@34) */
+  for (i=0, rr=w28, cs=w34; i<536; ++i) (*rr++) += (*cs++);
+  /* #82: @0 = 0.115385 */
+  w00 = 1.1538461538461539e-01;
+  /* #83: @34 = (@0*@3) */
+  for (i=0, rr=w34, cs=w03; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #84: @28 = (@28+@34) */
+  for (i=0, rr=w28, cs=w34; i<536; ++i) (*rr++) += (*cs++);
+  /* #85: @30 = ones(28x28,28nz) */
+  casadi_fill(w30, 28, 1.);
+  /* #86: @34 = project(@30) */
+  casadi_project(w30, casadi_s21, w34, casadi_s19, w);
+  /* #87: @28 = (@28+@34) */
+  for (i=0, rr=w28, cs=w34; i<536; ++i) (*rr++) += (*cs++);
+  /* #88: @34 = zeros(28x28,536nz) */
+  casadi_clear(w34, 536);
+  /* #89: @0 = 5.78126e-08 */
+  w00 = 5.7812557812557810e-08;
+  /* #90: @1 = (@0*@1) */
+  for (i=0, rr=w01, cs=w01; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #91: @0 = 8.74126e-05 */
+  w00 = 8.7412587412587413e-05;
+  /* #92: @2 = (@0*@2) */
+  for (i=0, rr=w02, cs=w02; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #93: @1 = (@1+@2) */
+  for (i=0, rr=w01, cs=w02; i<536; ++i) (*rr++) += (*cs++);
+  /* #94: @0 = 0.0160256 */
+  w00 = 1.6025641025641024e-02;
+  /* #95: @3 = (@0*@3) */
+  for (i=0, rr=w03, cs=w03; i<536; ++i) (*rr++)  = (w00*(*cs++));
+  /* #96: @1 = (@1+@3) */
+  for (i=0, rr=w01, cs=w03; i<536; ++i) (*rr++) += (*cs++);
+  /* #97: @30 = all_0.5(28x28,28nz) */
+  casadi_fill(w30, 28, 5.0000000000000000e-01);
+  /* #98: @3 = project(@30) */
+  casadi_project(w30, casadi_s21, w03, casadi_s19, w);
+  /* #99: @1 = (@1+@3) */
+  for (i=0, rr=w01, cs=w03; i<536; ++i) (*rr++) += (*cs++);
+  /* #100: @34 = mac(@29,@1,@34) */
+  casadi_mtimes(w29, casadi_s19, w01, casadi_s19, w34, casadi_s19, w, 0);
+  /* #101: @29 = (@28+@34) */
+  for (i=0, rr=w29, cr=w28, cs=w34; i<536; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #102: @27 = @29[170:536] */
+  for (rr=w27, cs=w29+170; cs!=w29+536; cs+=1) *rr++ = *cs;
+  /* #103: @35 = dense(@27) */
+  casadi_densify(w27, casadi_s22, w35, 0);
+  /* #104: @28 = (@28-@34) */
+  for (i=0, rr=w28, cs=w34; i<536; ++i) (*rr++) -= (*cs++);
+  /* #105: @35 = (@28\@35) */
+  rr = w35;
+  ss = w28;
+  qr_v = w;
+  qr_r = w+172;
+  qr_beta = w+577;
+  qr_w = w+605;
+  casadi_qr(casadi_s19, ss, qr_w, casadi_s25, qr_v, casadi_s26, qr_r, qr_beta, casadi_s23, casadi_s24);
+  casadi_qr_solve(rr, 14, 0, casadi_s25, qr_v, casadi_s26, qr_r, qr_beta, casadi_s23, casadi_s24, qr_w);
+  /* #106: @21 = @35[:392:28;14:28] */
+  for (rr=w21, cs=w35+0; cs!=w35+392; cs+=28) for (ct=cs+14; ct!=cs+28; ct+=1) *rr++ = *ct;
+  /* #107: output[0][0] = @21 */
+  casadi_copy(w21, 196, res[0]);
+  /* #108: @0 = 0.5 */
+  w00 = 5.0000000000000000e-01;
+  /* #109: @36 = zeros(14x14) */
+  casadi_clear(w36, 196);
+  /* #110: @37 = @21' */
+  for (i=0, rr=w37, cs=w21; i<14; ++i) for (j=0; j<14; ++j) rr[i+j*14] = *cs++;
+  /* #111: @21 = @35[:392:28;:14] */
+  for (rr=w21, cs=w35+0; cs!=w35+392; cs+=28) for (ct=cs+0; ct!=cs+14; ct+=1) *rr++ = *ct;
+  /* #112: @36 = mac(@37,@21,@36) */
+  casadi_mtimes_dense(w37, 14, 14, w21, 14, w36, 0);
+  /* #113: @36 = (@36*@17) */
+  for (i=0, rr=w36; i<196; ++i) (*rr++) *= w17;
+  /* #114: @37 = @36' */
+  for (i=0, rr=w37, cs=w36; i<14; ++i) for (j=0; j<14; ++j) rr[i+j*14] = *cs++;
+  /* #115: @36 = (@36+@37) */
+  for (i=0, rr=w36, cs=w37; i<196; ++i) (*rr++) += (*cs++);
+  /* #116: @36 = (@0*@36) */
+  for (i=0, rr=w36, cs=w36; i<196; ++i) (*rr++)  = (w00*(*cs++));
+  /* #117: output[1][0] = @36 */
+  casadi_copy(w36, 196, res[1]);
+  /* #118: output[2][0] = @18 */
+  if (res[2]) res[2][0] = w18;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_base(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_base_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_base_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_base_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_base_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_base_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_base_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_base_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_base_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "Xi";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_base_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "E";
+    case 1: return "W";
+    case 2: return "s";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_base_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_base_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s27;
+    case 2: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_base_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 7;
+  if (sz_iw) *sz_iw = 29;
+  if (sz_w) *sz_w = 7112;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_base_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 7*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 29*sizeof(casadi_int);
+  if (sz_w) *sz_w = 7112*sizeof(casadi_real);
+  return 0;
+}
+
+/* double_pendulum_sd_square:(E[14x14],W[14x14])->(E2[14x14],W2[14x14]) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, *w0=w+14, w2, *w3=w+210, *w4=w+406, *w5=w+602;
+  const casadi_real *cr, *cs, *wr0, *wr1;
+  /* #0: @0 = zeros(14x14) */
+  casadi_clear(w0, 196);
+  /* #1: @1 = input[0][0] */
+  wr1 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @0 = mac(@1,@1,@0) */
+  casadi_mtimes_dense(wr1, 14, 14, wr1, 14, w0, 0);
+  /* #3: output[0][0] = @0 */
+  casadi_copy(w0, 196, res[0]);
+  /* #4: @2 = 0.5 */
+  w2 = 5.0000000000000000e-01;
+  /* #5: @0 = input[1][0] */
+  wr0 = arg[1] ? arg[1] : casadi_zeros;
+  /* #6: @3 = zeros(14x14) */
+  casadi_clear(w3, 196);
+  /* #7: @4 = zeros(14x14) */
+  casadi_clear(w4, 196);
+  /* #8: @5 = @1' */
+  for (i=0, rr=w5, cs=wr1; i<14; ++i) for (j=0; j<14; ++j) rr[i+j*14] = *cs++;
+  /* #9: @4 = mac(@5,@0,@4) */
+  casadi_mtimes_dense(w5, 14, 14, wr0, 14, w4, 0);
+  /* #10: @3 = mac(@4,@1,@3) */
+  casadi_mtimes_dense(w4, 14, 14, wr1, 14, w3, 0);
+  /* #11: @0 = (@0+@3) */
+  for (i=0, rr=w0, cr=wr0, cs=w3; i<196; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #12: @3 = @0' */
+  for (i=0, rr=w3, cs=w0; i<14; ++i) for (j=0; j<14; ++j) rr[i+j*14] = *cs++;
+  /* #13: @0 = (@0+@3) */
+  for (i=0, rr=w0, cs=w3; i<196; ++i) (*rr++) += (*cs++);
+  /* #14: @0 = (@2*@0) */
+  for (i=0, rr=w0, cs=w0; i<196; ++i) (*rr++)  = (w2*(*cs++));
+  /* #15: output[1][0] = @0 */
+  casadi_copy(w0, 196, res[1]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_square(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f12(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_square_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_square_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_square_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_square_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_square_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_square_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_square_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_square_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "E";
+    case 1: return "W";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_square_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "E2";
+    case 1: return "W2";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_square_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s27;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_square_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s27;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_square_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 798;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_square_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 798*sizeof(casadi_real);
+  return 0;
+}
+
+/* double_pendulum_sd_triple:(E[14x14],W[14x14])->(Phi[13x13],N[13x13],Q[13x13],L[365]) */
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, *w01=w+13, *w02=w+182, *w05=w+351, *w07=w+364, w08, w09, *w10=w+390, *w11=w+559;
+  const casadi_real *cr, *cs, *ct, *wr00, *wr03, *wr04, *wr05, *wr06;
+  /* #0: @0 = input[0][0] */
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = @0[:182:14;:13] */
+  for (rr=w01, cs=wr00+0; cs!=wr00+182; cs+=14) for (ct=cs+0; ct!=cs+13; ct+=1) *rr++ = *ct;
+  /* #2: @2 = zeros(13x13) */
+  casadi_clear(w02, 169);
+  /* #3: @3 = @0[182:195] */
+  wr03 = wr00+182;
+  /* #4: @0 = input[1][0] */
+  wr00 = arg[1] ? arg[1] : casadi_zeros;
+  /* #5: @4 = @0[182:195] */
+  wr04 = wr00+182;
+  /* #6: @5 = @4' */
+  wr05 = wr04;
+  /* #7: @6 = @3' */
+  wr06 = wr03;
+  /* #8: @7 = horzcat(@5, @6) */
+  rr=w07;
+  for (i=0, cs=wr05; i<13; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr06; i<13; ++i) *rr++ = *cs++;
+  /* #9: @8 = @0[195] */
+  w08 = wr00[195];
+  /* #10: @7 = (@7/@8) */
+  for (i=0, rr=w07; i<26; ++i) (*rr++) /= w08;
+  /* #11: @5 = @7[:13] */
+  for (rr=w05, cs=w07+0; cs!=w07+13; cs+=1) *rr++ = *cs;
+  /* #12: @2 = mac(@3,@5,@2) */
+  casadi_mtimes_dense(wr03, 13, 1, w05, 13, w02, 0);
+  /* #13: @2 = (@1-@2) */
+  for (i=0, rr=w02, cr=w01, cs=w02; i<169; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #14: output[0][0] = @2 */
+  casadi_copy(w02, 169, res[0]);
+  /* #15: @9 = 0.5 */
+  w09 = 5.0000000000000000e-01;
+  /* #16: @2 = zeros(13x13) */
+  casadi_clear(w02, 169);
+  /* #17: @5 = @7[13:26] */
+  for (rr=w05, cs=w07+13; cs!=w07+26; cs+=1) *rr++ = *cs;
+  /* #18: @2 = mac(@3,@5,@2) */
+  casadi_mtimes_dense(wr03, 13, 1, w05, 13, w02, 0);
+  /* #19: @10 = @2' */
+  for (i=0, rr=w10, cs=w02; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #20: @2 = (@2+@10) */
+  for (i=0, rr=w02, cs=w10; i<169; ++i) (*rr++) += (*cs++);
+  /* #21: @2 = (@9*@2) */
+  for (i=0, rr=w02, cs=w02; i<169; ++i) (*rr++)  = (w09*(*cs++));
+  /* #22: output[1][0] = @2 */
+  casadi_copy(w02, 169, res[1]);
+  /* #23: @9 = 0.5 */
+  w09 = 5.0000000000000000e-01;
+  /* #24: @2 = @0[:182:14;:13] */
+  for (rr=w02, cs=wr00+0; cs!=wr00+182; cs+=14) for (ct=cs+0; ct!=cs+13; ct+=1) *rr++ = *ct;
+  /* #25: @10 = zeros(13x13) */
+  casadi_clear(w10, 169);
+  /* #26: @5 = @7[:13] */
+  for (rr=w05, cs=w07+0; cs!=w07+13; cs+=1) *rr++ = *cs;
+  /* #27: @10 = mac(@4,@5,@10) */
+  casadi_mtimes_dense(wr04, 13, 1, w05, 13, w10, 0);
+  /* #28: @10 = (@2-@10) */
+  for (i=0, rr=w10, cr=w02, cs=w10; i<169; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #29: @11 = @10' */
+  for (i=0, rr=w11, cs=w10; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #30: @10 = (@10+@11) */
+  for (i=0, rr=w10, cs=w11; i<169; ++i) (*rr++) += (*cs++);
+  /* #31: @10 = (@9*@10) */
+  for (i=0, rr=w10, cs=w10; i<169; ++i) (*rr++)  = (w09*(*cs++));
+  /* #32: output[2][0] = @10 */
+  casadi_copy(w10, 169, res[2]);
+  /* #33: output[3][0] = @1 */
+  casadi_copy(w01, 169, res[3]);
+  /* #34: output[3][1] = @3 */
+  if (res[3]) casadi_copy(wr03, 13, res[3]+169);
+  /* #35: output[3][2] = @2 */
+  if (res[3]) casadi_copy(w02, 169, res[3]+182);
+  /* #36: output[3][3] = @8 */
+  if (res[3]) res[3][351] = w08;
+  /* #37: output[3][4] = @4 */
+  if (res[3]) casadi_copy(wr04, 13, res[3]+352);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_triple(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_triple_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_triple_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_triple_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_triple_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_triple_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_triple_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_triple_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_triple_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "E";
+    case 1: return "W";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_triple_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Phi";
+    case 1: return "N";
+    case 2: return "Q";
+    case 3: return "L";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_triple_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s27;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_triple_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
+    case 2: return casadi_s6;
+    case 3: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_triple_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 728;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_triple_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 728*sizeof(casadi_real);
+  return 0;
+}
+
+/* double_pendulum_sd_step:(P[13x13],L[365])->(P_next[13x13]) */
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, w00, *w02=w+13, *w03=w+182, *w05=w+351, *w06=w+520, *w08=w+689, *w09=w+702, *w12=w+715, *w13=w+728, w14, w15;
+  const casadi_real *cr, *cs, *wr01, *wr02, *wr04, *wr07, *wr10, *wr11;
+  /* #0: @0 = 0.5 */
+  w00 = 5.0000000000000000e-01;
+  /* #1: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #2: @2 = @1[182:351] */
+  wr02 = wr01+182;
+  /* #3: @2 = reshape(@2) */
+  /* #4: @3 = zeros(13x13) */
+  casadi_clear(w03, 169);
+  /* #5: @4 = @1[:169] */
+  wr04 = wr01+0;
+  /* #6: @4 = reshape(@4) */
+  /* #7: @5 = @4' */
+  for (i=0, rr=w05, cs=wr04; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #8: @6 = zeros(13x13) */
+  casadi_clear(w06, 169);
+  /* #9: @7 = input[0][0] */
+  wr07 = arg[0] ? arg[0] : casadi_zeros;
+  /* #10: @6 = mac(@7,@4,@6) */
+  casadi_mtimes_dense(wr07, 13, 13, wr04, 13, w06, 0);
+  /* #11: @3 = mac(@5,@6,@3) */
+  casadi_mtimes_dense(w05, 13, 13, w06, 13, w03, 0);
+  /* #12: @2 = (@2+@3) */
+  for (i=0, rr=w02, cr=wr02, cs=w03; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #13: @3 = zeros(13x13) */
+  casadi_clear(w03, 169);
+  /* #14: @8 = zeros(13x1) */
+  casadi_clear(w08, 13);
+  /* #15: @5 = @4' */
+  for (i=0, rr=w05, cs=wr04; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #16: @9 = zeros(13x1) */
+  casadi_clear(w09, 13);
+  /* #17: @10 = @1[169:182] */
+  wr10 = wr01+169;
+  /* #18: @9 = mac(@7,@10,@9) */
+  casadi_mtimes_dense(wr07, 13, 13, wr10, 1, w09, 0);
+  /* #19: @8 = mac(@5,@9,@8) */
+  casadi_mtimes_dense(w05, 13, 13, w09, 1, w08, 0);
+  /* #20: @11 = @1[352:365] */
+  wr11 = wr01+352;
+  /* #21: @8 = (@8+@11) */
+  for (i=0, rr=w08, cs=wr11; i<13; ++i) (*rr++) += (*cs++);
+  /* #22: @12 = zeros(1x13) */
+  casadi_clear(w12, 13);
+  /* #23: @13 = @9' */
+  casadi_copy(w09, 13, w13);
+  /* #24: @12 = mac(@13,@4,@12) */
+  casadi_mtimes_dense(w13, 1, 13, wr04, 13, w12, 0);
+  /* #25: @11 = @11' */
+  /* #26: @12 = (@12+@11) */
+  for (i=0, rr=w12, cs=wr11; i<13; ++i) (*rr++) += (*cs++);
+  /* #27: @14 = @1[351] */
+  w14 = wr01[351];
+  /* #28: @15 = 0 */
+  w15 = 0.;
+  /* #29: @10 = @10' */
+  /* #30: @15 = mac(@10,@9,@15) */
+  casadi_mtimes_dense(wr10, 1, 13, w09, 1, (&w15), 0);
+  /* #31: @14 = (@14+@15) */
+  w14 += w15;
+  /* #32: @12 = (@12/@14) */
+  for (i=0, rr=w12; i<13; ++i) (*rr++) /= w14;
+  /* #33: @3 = mac(@8,@12,@3) */
+  casadi_mtimes_dense(w08, 13, 1, w12, 13, w03, 0);
+  /* #34: @2 = (@2-@3) */
+  for (i=0, rr=w02, cs=w03; i<169; ++i) (*rr++) -= (*cs++);
+  /* #35: @3 = @2' */
+  for (i=0, rr=w03, cs=w02; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #36: @2 = (@2+@3) */
+  for (i=0, rr=w02, cs=w03; i<169; ++i) (*rr++) += (*cs++);
+  /* #37: @2 = (@0*@2) */
+  for (i=0, rr=w02, cs=w02; i<169; ++i) (*rr++)  = (w00*(*cs++));
+  /* #38: output[0][0] = @2 */
+  casadi_copy(w02, 169, res[0]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f14(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_step_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_step_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_step_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_step_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_step_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_step_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_step_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "P";
+    case 1: return "L";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "P_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 741;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 741*sizeof(casadi_real);
+  return 0;
+}
+
+/* double_pendulum_sd_double:(Phi[13x13],N[13x13],Q[13x13])->(Phi2[13x13],N2[13x13],Q2[13x13]) */
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)mem;
+  casadi_int i, j;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, *rr, *w0=w+221, *w2=w+390, *w3=w+559, *w4=w+728, *w5=w+897, *w6=w+1235, w7;
+  const casadi_real *cr, *cs, *ss, *wr1, *wr2, *wr3, *wr6;
+  /* #0: @0 = zeros(13x13) */
+  casadi_clear(w0, 169);
+  /* #1: @1 = input[0][0] */
+  wr1 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = zeros(13x13) */
+  casadi_clear(w2, 169);
+  /* #3: @3 = input[1][0] */
+  wr3 = arg[1] ? arg[1] : casadi_zeros;
+  /* #4: @4 = @1' */
+  for (i=0, rr=w4, cs=wr1; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #5: @2 = mac(@3,@4,@2) */
+  casadi_mtimes_dense(wr3, 13, 13, w4, 13, w2, 0);
+  /* #6: @5 = horzcat(@1, @2) */
+  rr=w5;
+  for (i=0, cs=wr1; i<169; ++i) *rr++ = *cs++;
+  for (i=0, cs=w2; i<169; ++i) *rr++ = *cs++;
+  /* #7: @2 = 
+  [[1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1]] */
+  wr2 = casadi_c1;
+  /* #8: @4 = zeros(13x13) */
+  casadi_clear(w4, 169);
+  /* #9: @6 = input[2][0] */
+  wr6 = arg[2] ? arg[2] : casadi_zeros;
+  /* #10: @4 = mac(@3,@6,@4) */
+  casadi_mtimes_dense(wr3, 13, 13, wr6, 13, w4, 0);
+  /* #11: @2 = (@2+@4) */
+  for (i=0, rr=w2, cr=wr2, cs=w4; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #12: @5 = (@2\@5) */
+  rr = w5;
+  ss = w2;
+  qr_v = w;
+  qr_r = w+91;
+  qr_beta = w+182;
+  qr_w = w+195;
+  casadi_qr(casadi_s30, ss, qr_w, casadi_s31, qr_v, casadi_s32, qr_r, qr_beta, casadi_s29, casadi_s29);
+  casadi_qr_solve(rr, 26, 0, casadi_s31, qr_v, casadi_s32, qr_r, qr_beta, casadi_s29, casadi_s29, qr_w);
+  /* #13: @2 = @5[:169] */
+  for (rr=w2, cs=w5+0; cs!=w5+169; cs+=1) *rr++ = *cs;
+  /* #14: @0 = mac(@1,@2,@0) */
+  casadi_mtimes_dense(wr1, 13, 13, w2, 13, w0, 0);
+  /* #15: output[0][0] = @0 */
+  casadi_copy(w0, 169, res[0]);
+  /* #16: @7 = 0.5 */
+  w7 = 5.0000000000000000e-01;
+  /* #17: @0 = zeros(13x13) */
+  casadi_clear(w0, 169);
+  /* #18: @4 = @5[169:338] */
+  for (rr=w4, cs=w5+169; cs!=w5+338; cs+=1) *rr++ = *cs;
+  /* #19: @0 = mac(@1,@4,@0) */
+  casadi_mtimes_dense(wr1, 13, 13, w4, 13, w0, 0);
+  /* #20: @3 = (@3+@0) */
+  for (i=0, rr=w3, cr=wr3, cs=w0; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #21: @0 = @3' */
+  for (i=0, rr=w0, cs=w3; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #22: @3 = (@3+@0) */
+  for (i=0, rr=w3, cs=w0; i<169; ++i) (*rr++) += (*cs++);
+  /* #23: @3 = (@7*@3) */
+  for (i=0, rr=w3, cs=w3; i<169; ++i) (*rr++)  = (w7*(*cs++));
+  /* #24: output[1][0] = @3 */
+  casadi_copy(w3, 169, res[1]);
+  /* #25: @7 = 0.5 */
+  w7 = 5.0000000000000000e-01;
+  /* #26: @3 = zeros(13x13) */
+  casadi_clear(w3, 169);
+  /* #27: @0 = zeros(13x13) */
+  casadi_clear(w0, 169);
+  /* #28: @4 = @1' */
+  for (i=0, rr=w4, cs=wr1; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #29: @0 = mac(@4,@6,@0) */
+  casadi_mtimes_dense(w4, 13, 13, wr6, 13, w0, 0);
+  /* #30: @3 = mac(@0,@2,@3) */
+  casadi_mtimes_dense(w0, 13, 13, w2, 13, w3, 0);
+  /* #31: @6 = (@6+@3) */
+  for (i=0, rr=w6, cr=wr6, cs=w3; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #32: @3 = @6' */
+  for (i=0, rr=w3, cs=w6; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #33: @6 = (@6+@3) */
+  for (i=0, rr=w6, cs=w3; i<169; ++i) (*rr++) += (*cs++);
+  /* #34: @6 = (@7*@6) */
+  for (i=0, rr=w6, cs=w6; i<169; ++i) (*rr++)  = (w7*(*cs++));
+  /* #35: output[2][0] = @6 */
+  casadi_copy(w6, 169, res[2]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_double(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f15(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_double_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_double_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_double_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_double_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_double_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_double_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_double_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_double_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "Phi";
+    case 1: return "N";
+    case 2: return "Q";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_double_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Phi2";
+    case 1: return "N2";
+    case 2: return "Q2";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_double_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
+    case 2: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_double_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
+    case 2: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_double_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 1404;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_double_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 1404*sizeof(casadi_real);
+  return 0;
+}
+
+/* double_pendulum_sd_apply:(P[13x13],Phi[13x13],N[13x13],Q[13x13])->(P_next[13x13]) */
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)mem;
+  casadi_int i, j;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, *rr, w0, *w1=w+221, *w2=w+390, *w3=w+559, *w4=w+728, *w5=w+897, *w7=w+1066;
+  const casadi_real *cr, *cs, *ss, *wr1, *wr4, *wr5, *wr6, *wr8;
+  /* #0: @0 = 0.5 */
+  w0 = 5.0000000000000000e-01;
+  /* #1: @1 = input[3][0] */
+  wr1 = arg[3] ? arg[3] : casadi_zeros;
+  /* #2: @2 = zeros(13x13) */
+  casadi_clear(w2, 169);
+  /* #3: @3 = zeros(13x13) */
+  casadi_clear(w3, 169);
+  /* #4: @4 = input[1][0] */
+  wr4 = arg[1] ? arg[1] : casadi_zeros;
+  /* #5: @5 = @4' */
+  for (i=0, rr=w5, cs=wr4; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #6: @6 = input[0][0] */
+  wr6 = arg[0] ? arg[0] : casadi_zeros;
+  /* #7: @3 = mac(@5,@6,@3) */
+  casadi_mtimes_dense(w5, 13, 13, wr6, 13, w3, 0);
+  /* #8: @5 = 
+  [[1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0], 
+   [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1]] */
+  wr5 = casadi_c1;
+  /* #9: @7 = zeros(13x13) */
+  casadi_clear(w7, 169);
+  /* #10: @8 = input[2][0] */
+  wr8 = arg[2] ? arg[2] : casadi_zeros;
+  /* #11: @7 = mac(@8,@6,@7) */
+  casadi_mtimes_dense(wr8, 13, 13, wr6, 13, w7, 0);
+  /* #12: @5 = (@5+@7) */
+  for (i=0, rr=w5, cr=wr5, cs=w7; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #13: @4 = (@5\@4) */
+  rr = w4;
+  ss = w5;
+  casadi_copy(wr4, 169, rr);
+  qr_v = w;
+  qr_r = w+91;
+  qr_beta = w+182;
+  qr_w = w+195;
+  casadi_qr(casadi_s30, ss, qr_w, casadi_s31, qr_v, casadi_s32, qr_r, qr_beta, casadi_s29, casadi_s29);
+  casadi_qr_solve(rr, 13, 0, casadi_s31, qr_v, casadi_s32, qr_r, qr_beta, casadi_s29, casadi_s29, qr_w);
+  /* #14: @2 = mac(@3,@4,@2) */
+  casadi_mtimes_dense(w3, 13, 13, w4, 13, w2, 0);
+  /* #15: @1 = (@1+@2) */
+  for (i=0, rr=w1, cr=wr1, cs=w2; i<169; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #16: @2 = @1' */
+  for (i=0, rr=w2, cs=w1; i<13; ++i) for (j=0; j<13; ++j) rr[i+j*13] = *cs++;
+  /* #17: @1 = (@1+@2) */
+  for (i=0, rr=w1, cs=w2; i<169; ++i) (*rr++) += (*cs++);
+  /* #18: @1 = (@0*@1) */
+  for (i=0, rr=w1, cs=w1; i<169; ++i) (*rr++)  = (w0*(*cs++));
+  /* #19: output[0][0] = @1 */
+  casadi_copy(w1, 169, res[0]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_apply(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f16(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_apply_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_apply_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_apply_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_apply_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_apply_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_apply_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_apply_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_apply_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "P";
+    case 1: return "Phi";
+    case 2: return "N";
+    case 3: return "Q";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_apply_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "P_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_apply_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
+    case 2: return casadi_s6;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_apply_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_apply_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 1235;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_apply_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 1235*sizeof(casadi_real);
+  return 0;
+}
+
+/* phi:(x[6])->(phi[13]) */
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=1.;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[0]? arg[0][0] : 0;
+  if (res[0]!=0) res[0][1]=a0;
+  a1=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][2]=a1;
+  a2=arg[0]? arg[0][2] : 0;
+  if (res[0]!=0) res[0][3]=a2;
+  a3=arg[0]? arg[0][3] : 0;
+  if (res[0]!=0) res[0][4]=a3;
+  a4=arg[0]? arg[0][4] : 0;
+  if (res[0]!=0) res[0][5]=a4;
+  a5=arg[0]? arg[0][5] : 0;
+  if (res[0]!=0) res[0][6]=a5;
+  a0=casadi_sq(a0);
+  if (res[0]!=0) res[0][7]=a0;
+  a1=casadi_sq(a1);
+  if (res[0]!=0) res[0][8]=a1;
+  a2=casadi_sq(a2);
+  if (res[0]!=0) res[0][9]=a2;
+  a3=casadi_sq(a3);
+  if (res[0]!=0) res[0][10]=a3;
+  a4=casadi_sq(a4);
+  if (res[0]!=0) res[0][11]=a4;
+  a5=casadi_sq(a5);
+  if (res[0]!=0) res[0][12]=a5;
+  return 0;
+}
+
+/* double_pendulum_sd_law:(x[6],P[13x13],L[365])->(u,V) */
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)mem;
+  casadi_int i;
+  casadi_real **res1=res+2, *rr, w00, *w01=w+13, *w02=w+26, *w05=w+39, *w06=w+52, w08, w09, *w10=w+65;
+  const casadi_real **arg1=arg+3, *cs, *wr03, *wr04, *wr05, *wr06, *wr07;
+  /* #0: @0 = 0 */
+  w00 = 0.;
+  /* #1: @1 = zeros(1x13) */
+  casadi_clear(w01, 13);
+  /* #2: @2 = zeros(13x1) */
+  casadi_clear(w02, 13);
+  /* #3: @3 = input[1][0] */
+  wr03 = arg[1] ? arg[1] : casadi_zeros;
+  /* #4: @4 = input[2][0] */
+  wr04 = arg[2] ? arg[2] : casadi_zeros;
+  /* #5: @5 = @4[169:182] */
+  wr05 = wr04+169;
+  /* #6: @2 = mac(@3,@5,@2) */
+  casadi_mtimes_dense(wr03, 13, 13, wr05, 1, w02, 0);
+  /* #7: @6 = @2' */
+  casadi_copy(w02, 13, w06);
+  /* #8: @7 = @4[:169] */
+  wr07 = wr04+0;
+  /* #9: @7 = reshape(@7) */
+  /* #10: @1 = mac(@6,@7,@1) */
+  casadi_mtimes_dense(w06, 1, 13, wr07, 13, w01, 0);
+  /* #11: @6 = @4[352:365] */
+  wr06 = wr04+352;
+  /* #12: @6 = @6' */
+  /* #13: @1 = (@1+@6) */
+  for (i=0, rr=w01, cs=wr06; i<13; ++i) (*rr++) += (*cs++);
+  /* #14: @8 = @4[351] */
+  w08 = wr04[351];
+  /* #15: @9 = 0 */
+  w09 = 0.;
+  /* #16: @5 = @5' */
+  /* #17: @9 = mac(@5,@2,@9) */
+  casadi_mtimes_dense(wr05, 1, 13, w02, 1, (&w09), 0);
+  /* #18: @8 = (@8+@9) */
+  w08 += w09;
+  /* #19: @1 = (@1/@8) */
+  for (i=0, rr=w01; i<13; ++i) (*rr++) /= w08;
+  /* #20: @10 = input[0][0] */
+  casadi_copy(arg[0], 6, w10);
+  /* #21: @5 = phi(@10) */
+  arg1[0]=w10;
+  res1[0]=w05;
+  if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
+  /* #22: @0 = mac(@1,@5,@0) */
+  casadi_mtimes_dense(w01, 1, 13, w05, 1, (&w00), 0);
+  /* #23: @0 = (-@0) */
+  w00 = (- w00 );
+  /* #24: output[0][0] = @0 */
+  if (res[0]) res[0][0] = w00;
+  /* #25: @1 = zeros(13x1) */
+  casadi_clear(w01, 13);
+  /* #26: @1 = mac(@3,@5,@1) */
+  casadi_mtimes_dense(wr03, 13, 13, w05, 1, w01, 0);
+  /* #27: @0 = dot(@5, @1) */
+  w00 = casadi_dot(13, w05, w01);
+  /* #28: output[1][0] = @0 */
+  if (res[1]) res[1][0] = w00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f17(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_law_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_law_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_law_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void double_pendulum_sd_law_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_law_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int double_pendulum_sd_law_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real double_pendulum_sd_law_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_law_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "P";
+    case 2: return "L";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* double_pendulum_sd_law_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "V";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_law_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s6;
+    case 2: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* double_pendulum_sd_law_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 71;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int double_pendulum_sd_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 71*sizeof(casadi_real);
   return 0;
 }
 

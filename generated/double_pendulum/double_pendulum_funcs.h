@@ -197,6 +197,132 @@ int double_pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define double_pendulum_sol_update_SZ_RES 6
 #define double_pendulum_sol_update_SZ_IW 0
 #define double_pendulum_sol_update_SZ_W 1452
+int double_pendulum_sd_base(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_base_checkout(void);
+void double_pendulum_sd_base_release(int mem);
+void double_pendulum_sd_base_incref(void);
+void double_pendulum_sd_base_decref(void);
+casadi_int double_pendulum_sd_base_n_in(void);
+casadi_int double_pendulum_sd_base_n_out(void);
+casadi_real double_pendulum_sd_base_default_in(casadi_int i);
+const char* double_pendulum_sd_base_name_in(casadi_int i);
+const char* double_pendulum_sd_base_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_base_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_base_sparsity_out(casadi_int i);
+int double_pendulum_sd_base_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_base_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_base_SZ_ARG 5
+#define double_pendulum_sd_base_SZ_RES 7
+#define double_pendulum_sd_base_SZ_IW 29
+#define double_pendulum_sd_base_SZ_W 7112
+int double_pendulum_sd_square(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_square_checkout(void);
+void double_pendulum_sd_square_release(int mem);
+void double_pendulum_sd_square_incref(void);
+void double_pendulum_sd_square_decref(void);
+casadi_int double_pendulum_sd_square_n_in(void);
+casadi_int double_pendulum_sd_square_n_out(void);
+casadi_real double_pendulum_sd_square_default_in(casadi_int i);
+const char* double_pendulum_sd_square_name_in(casadi_int i);
+const char* double_pendulum_sd_square_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_square_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_square_sparsity_out(casadi_int i);
+int double_pendulum_sd_square_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_square_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_square_SZ_ARG 5
+#define double_pendulum_sd_square_SZ_RES 3
+#define double_pendulum_sd_square_SZ_IW 0
+#define double_pendulum_sd_square_SZ_W 798
+int double_pendulum_sd_triple(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_triple_checkout(void);
+void double_pendulum_sd_triple_release(int mem);
+void double_pendulum_sd_triple_incref(void);
+void double_pendulum_sd_triple_decref(void);
+casadi_int double_pendulum_sd_triple_n_in(void);
+casadi_int double_pendulum_sd_triple_n_out(void);
+casadi_real double_pendulum_sd_triple_default_in(casadi_int i);
+const char* double_pendulum_sd_triple_name_in(casadi_int i);
+const char* double_pendulum_sd_triple_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_triple_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_triple_sparsity_out(casadi_int i);
+int double_pendulum_sd_triple_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_triple_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_triple_SZ_ARG 5
+#define double_pendulum_sd_triple_SZ_RES 5
+#define double_pendulum_sd_triple_SZ_IW 0
+#define double_pendulum_sd_triple_SZ_W 728
+int double_pendulum_sd_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_step_checkout(void);
+void double_pendulum_sd_step_release(int mem);
+void double_pendulum_sd_step_incref(void);
+void double_pendulum_sd_step_decref(void);
+casadi_int double_pendulum_sd_step_n_in(void);
+casadi_int double_pendulum_sd_step_n_out(void);
+casadi_real double_pendulum_sd_step_default_in(casadi_int i);
+const char* double_pendulum_sd_step_name_in(casadi_int i);
+const char* double_pendulum_sd_step_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_step_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_step_sparsity_out(casadi_int i);
+int double_pendulum_sd_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_step_SZ_ARG 5
+#define double_pendulum_sd_step_SZ_RES 2
+#define double_pendulum_sd_step_SZ_IW 0
+#define double_pendulum_sd_step_SZ_W 741
+int double_pendulum_sd_double(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_double_checkout(void);
+void double_pendulum_sd_double_release(int mem);
+void double_pendulum_sd_double_incref(void);
+void double_pendulum_sd_double_decref(void);
+casadi_int double_pendulum_sd_double_n_in(void);
+casadi_int double_pendulum_sd_double_n_out(void);
+casadi_real double_pendulum_sd_double_default_in(casadi_int i);
+const char* double_pendulum_sd_double_name_in(casadi_int i);
+const char* double_pendulum_sd_double_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_double_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_double_sparsity_out(casadi_int i);
+int double_pendulum_sd_double_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_double_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_double_SZ_ARG 6
+#define double_pendulum_sd_double_SZ_RES 4
+#define double_pendulum_sd_double_SZ_IW 0
+#define double_pendulum_sd_double_SZ_W 1404
+int double_pendulum_sd_apply(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_apply_checkout(void);
+void double_pendulum_sd_apply_release(int mem);
+void double_pendulum_sd_apply_incref(void);
+void double_pendulum_sd_apply_decref(void);
+casadi_int double_pendulum_sd_apply_n_in(void);
+casadi_int double_pendulum_sd_apply_n_out(void);
+casadi_real double_pendulum_sd_apply_default_in(casadi_int i);
+const char* double_pendulum_sd_apply_name_in(casadi_int i);
+const char* double_pendulum_sd_apply_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_apply_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_apply_sparsity_out(casadi_int i);
+int double_pendulum_sd_apply_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_apply_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_apply_SZ_ARG 7
+#define double_pendulum_sd_apply_SZ_RES 2
+#define double_pendulum_sd_apply_SZ_IW 0
+#define double_pendulum_sd_apply_SZ_W 1235
+int double_pendulum_sd_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int double_pendulum_sd_law_checkout(void);
+void double_pendulum_sd_law_release(int mem);
+void double_pendulum_sd_law_incref(void);
+void double_pendulum_sd_law_decref(void);
+casadi_int double_pendulum_sd_law_n_in(void);
+casadi_int double_pendulum_sd_law_n_out(void);
+casadi_real double_pendulum_sd_law_default_in(casadi_int i);
+const char* double_pendulum_sd_law_name_in(casadi_int i);
+const char* double_pendulum_sd_law_name_out(casadi_int i);
+const casadi_int* double_pendulum_sd_law_sparsity_in(casadi_int i);
+const casadi_int* double_pendulum_sd_law_sparsity_out(casadi_int i);
+int double_pendulum_sd_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int double_pendulum_sd_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define double_pendulum_sd_law_SZ_ARG 6
+#define double_pendulum_sd_law_SZ_RES 3
+#define double_pendulum_sd_law_SZ_IW 0
+#define double_pendulum_sd_law_SZ_W 71
 void double_pendulum_funcs_casadi_version(int* major, int* minor, int* patch);
 int double_pendulum_funcs_casadi_int_size(void);
 int double_pendulum_funcs_casadi_real_size(void);

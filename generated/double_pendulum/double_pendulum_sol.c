@@ -613,6 +613,119 @@ static int p_ok(const real* P) {
   return dmin >= (real)(-1e-9) * (big > 1 ? big : 1);
 }
 
+#define SD_ITERS 10.0 /* Riccati iterations per control update: control_every h p_speed / T */
+#define SD_WARM 500L /* iterations of a warm start: max(1, round(p_warm_time / T)) */
+#define SD_STEPWISE 16 /* sampled.STEPWISE_MAX: up to this many iterations one by one */
+#define NE DOUBLE_PENDULUM_NE
+
+/* law 'sampled' (solcasadi.sampled.SampledUpdate). sd_zoh: (Phi, W) over T / 2^ns from sd_base, squared
+ * ns times (ping-pong between Ea and Eb, each Phi then W), then the triple of one Riccati iteration
+ * into Ta and the ZOH matrices into Ls. */
+static int sd_zoh(state* s, const real* x) {
+  long k, ns;
+  int rc;
+  real sd = 0, *a = s->Ea, *b = s->Eb, *t;
+  s->arg[0] = x; s->arg[1] = s->Xi; s->res[0] = a; s->res[1] = a + NE * NE; s->res[2] = &sd;
+  rc = double_pendulum_sd_base(s->arg, s->res, s->iw, s->w, 0);
+  ns = isfinite(sd) ? (long)sd : 0;
+  for (k = 0; k < ns; ++k) {
+    s->arg[0] = a; s->arg[1] = a + NE * NE; s->res[0] = b; s->res[1] = b + NE * NE;
+    rc |= double_pendulum_sd_square(s->arg, s->res, s->iw, s->w, 0);
+    t = a; a = b; b = t;
+  }
+  s->arg[0] = a; s->arg[1] = a + NE * NE;
+  s->res[0] = s->Ta; s->res[1] = s->Ta + NP * NP; s->res[2] = s->Ta + 2 * NP * NP; s->res[3] = s->Ls;
+  return rc | double_pendulum_sd_triple(s->arg, s->res, s->iw, s->w, 0);
+}
+
+/* u and V at P with the ZOH matrices in s->Ls. */
+static int sd_law(state* s, const real* x, const real* P, real* u, real* V) {
+  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Ls; s->res[0] = u; s->res[1] = V;
+  return double_pendulum_sd_law(s->arg, s->res, s->iw, s->w, 0);
+}
+
+/* Pn := k Riccati iterations from P (SampledUpdate.iterate): up to SD_STEPWISE one by one (sd_step), else
+ * by k's binary digits (lowest first): apply the triple of 2^i iterations where digit i is set, double it
+ * between digits.  Ta is overwritten. */
+static int sd_iterations(state* s, long k, const real* P, real* Pn) {
+  int rc = 0;
+  real *a = s->Ta, *b = s->Tb, *t;
+  memcpy(Pn, P, sizeof(real) * NP * NP);
+  if (k <= SD_STEPWISE) {
+    for (; k > 0; --k) {
+      s->arg[0] = Pn; s->arg[1] = s->Ls; s->res[0] = s->Pb;
+      rc |= double_pendulum_sd_step(s->arg, s->res, s->iw, s->w, 0);
+      memcpy(Pn, s->Pb, sizeof(real) * NP * NP);
+    }
+    return rc;
+  }
+  while (k > 0) {
+    if (k & 1) {
+      s->arg[0] = Pn; s->arg[1] = a; s->arg[2] = a + NP * NP; s->arg[3] = a + 2 * NP * NP; s->res[0] = s->Pb;
+      rc |= double_pendulum_sd_apply(s->arg, s->res, s->iw, s->w, 0);
+      memcpy(Pn, s->Pb, sizeof(real) * NP * NP);
+    }
+    k >>= 1;
+    if (k > 0) {
+      s->arg[0] = a; s->arg[1] = a + NP * NP; s->arg[2] = a + 2 * NP * NP;
+      s->res[0] = b; s->res[1] = b + NP * NP; s->res[2] = b + 2 * NP * NP;
+      rc |= double_pendulum_sd_double(s->arg, s->res, s->iw, s->w, 0);
+      t = a; a = b; b = t;
+    }
+  }
+  return rc;
+}
+
+int double_pendulum_sol_p_sampled(state* s, const real* x, const real* P, long k, real* Pn, real* u, real* V) {
+  int rc = sd_zoh(s, x);
+  rc |= sd_iterations(s, k, P, Pn);
+  return rc | sd_law(s, x, Pn, u, V);
+}
+
+/* SampledUpdate._iterate: k iterations from s->P at xt; an implausible P (or a non-finite u) is reset
+ * to P0, with u at P0. */
+static int sd_iterate(state* s, const real* xt, long k, real* u) {
+  int j, finite = 1;
+  if (double_pendulum_sol_p_sampled(s, xt, s->P, k, s->Pa, u, &s->va)) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
+  for (j = 0; j < NU; ++j) if (!isfinite(u[j])) finite = 0;
+  if (finite && p_ok(s->Pa)) {
+    memcpy(s->P, s->Pa, sizeof(real) * NP * NP);
+  } else {
+    s->p_resets += 1;
+    memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+    if (sd_law(s, xt, s->P, u, &s->va)) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
+  }
+  s->V = s->va;
+  return 0;
+}
+
+/* SampledUpdate.advance: SD_ITERS iterations per control update, the fraction carried over. */
+static int advance_P_sampled(state* s, const real* xt, real* u) {
+  long k;
+  s->sd_credit += SD_ITERS;
+  k = (long)floor(s->sd_credit + 1e-9);
+  s->sd_credit -= (double)k;
+  return sd_iterate(s, xt, k, u);
+}
+
+/* SampledUpdate.warm_start: SD_WARM iterations at once; a reset to P0 stops it. */
+static int warm_start_sampled(state* s, const real* xt) {
+  long resets = s->p_resets;
+  int rc;
+  s->warm_pending = 0;
+  rc = sd_iterate(s, xt, SD_WARM, s->ua);
+  if (rc) return rc;
+  if (s->p_resets > resets) s->warm_start_stopped += 1;
+  s->warm_starts += 1;
+  return 0;
+}
+
+/* The law at a given P (SOLController._law with law 'sampled'): u = -K(P) Phi(x) and V. */
+static int sd_control_value(state* s, const real* x, const real* P, real* u, real* V) {
+  if (sd_zoh(s, x)) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
+  return sd_law(s, x, P, u, V);
+}
+
 /* One try of m RK4 substeps over dt from s->P into *Pn, with u, V (s->va) and rho at the result. */
 static int rk4_try(state* s, const real* xt, long m, real dt, real** Pn, real* u, real* rho_n) {
   int rc;
@@ -649,6 +762,7 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
   real* Pn;
   real rho_n = 0, need, tau = dt;
   s->tau = dt;
+  return advance_P_sampled(s, xt, u); /* law sampled */
   if (model_changed || !s->rho_valid) {
     if (call_stiffness(s, xt, s->P, &s->rho)) return DOUBLE_PENDULUM_SOL_ERR_CASADI;
     s->rho_valid = 1;
@@ -689,6 +803,7 @@ static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
   real done = 0, h;
   int rc;
+  return warm_start_sampled(s, xt); /* law sampled */
   s->warm_pending = 0;
   for (k = 0; k < WARM_MAX && done < (real)WARM_TIME * (1 - (real)WARM_RTOL); ++k) {
     /* the nominal WARM_DT while it fits (uncapped: WARM_STEPS updates of WARM_DT exactly) */
@@ -711,7 +826,7 @@ static int control_update(state* s, const real* xt, int model_changed) {
   if (s->adapt_P && !(P_FROM_MODEL && s->fits == 0)) {
     rc = advance_P(s, xt, (real)DT_CONTROL, model_changed, s->ua);
   } else {
-    rc = call_control_value(s, xt, s->P, s->ua, &s->va);
+    rc = sd_control_value(s, xt, s->P, s->ua, &s->va);
     s->V = s->va;
   }
   if (rc) return DOUBLE_PENDULUM_SOL_ERR_CASADI;

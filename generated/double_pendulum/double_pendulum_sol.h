@@ -11,7 +11,7 @@
  *   DOUBLE_PENDULUM_NP  = 13    bases p: 1, x1, x2, x3, x4, x5, x6, x1^2, x2^2, x3^2, x4^2, x5^2, x6^2
  *   DOUBLE_PENDULUM_NK  = 26    regressor entries K = p(1+m), Theta = [Phi; Phi*u_1; ...; Phi*u_m]
  *   DOUBLE_PENDULUM_ND  = 5000  database capacity N_d (samples kept, FIFO, each as x, u, xdot)
- *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 6, 1, 1610
+ *   DOUBLE_PENDULUM_SZ_ARG, _SZ_RES, _SZ_IW, _SZ_W = 11, 7, 29, 7275
  *                  work of the CasADi functions (max over the ones the driver calls)
  *   memory: sizeof(double_pendulum_sol_state) bytes, the whole controller (bench prints it); the database
  *           dominates with DOUBLE_PENDULUM_ND * (DOUBLE_PENDULUM_NK + DOUBLE_PENDULUM_NX) reals
@@ -45,6 +45,13 @@
  * n is at most that, and where stability needs more the update integrates only the P-time
  * tau = n * 2.5 / rho < dt those steps reach stably, redone once over tau / 4 if implausible.
  * Counters: stiff_updates (n > p_substeps), capped_updates (tau < dt), stiff_retries, p_resets.
+ * law 'sampled' (solcasadi.sampled): the control law and the P update are those of the zero-order-hold
+ * model over the hold T = 0.01 s: the transition and the cost integral over T / 2^s from the [7/7]
+ * Pade approximant of the Van Loan matrix, doubled s times, give the ZOH problem (A_d, B_d, Q_d, R_d,
+ * M_d); P takes 10.0 discrete Riccati iterations per control update (a fraction carries over;
+ * up to 16 one by one, more by the binary powers of the iteration's triple) and
+ * u = -K(P) Phi(x); a warm start is 500 iterations at once; an implausible P is reset to P0.
+ * No substeps, no retries (stiff_updates, capped_updates and stiff_retries stay 0).
  *
  * Database: exponentially weighted normal equations (decay_samples = 5000): no sample
  * is stored; each admitted one updates G <- beta G + theta theta', B <- beta B + theta xdot',
@@ -77,9 +84,11 @@ typedef casadi_real double_pendulum_real;
 #define DOUBLE_PENDULUM_NK 26
 #define DOUBLE_PENDULUM_ND 5000
 #define DOUBLE_PENDULUM_SZ_ARG 11
-#define DOUBLE_PENDULUM_SZ_RES 6
-#define DOUBLE_PENDULUM_SZ_IW 1
-#define DOUBLE_PENDULUM_SZ_W 1610
+#define DOUBLE_PENDULUM_SZ_RES 7
+#define DOUBLE_PENDULUM_SZ_IW 29
+#define DOUBLE_PENDULUM_SZ_W 7275
+#define DOUBLE_PENDULUM_NE 14 /* law sampled: p + m, the side of Phi and W */
+#define DOUBLE_PENDULUM_NL 365 /* law sampled: entries of A_d, B_d, Q_d, R_d, M_d */
 
 /* Return codes of double_pendulum_sol_step */
 #define DOUBLE_PENDULUM_SOL_OK 0
@@ -102,6 +111,10 @@ typedef struct {
   /* work (no state is kept here between calls) */
   double_pendulum_real w[DOUBLE_PENDULUM_SZ_W];
   double_pendulum_real Pa[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP], Pb[DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP];
+  double_pendulum_real Ea[2 * DOUBLE_PENDULUM_NE * DOUBLE_PENDULUM_NE], Eb[2 * DOUBLE_PENDULUM_NE * DOUBLE_PENDULUM_NE]; /* law sampled: (Phi, W) over T / 2^k */
+  double_pendulum_real Ta[3 * DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP], Tb[3 * DOUBLE_PENDULUM_NP * DOUBLE_PENDULUM_NP]; /* law sampled: (Phi, N, Q) of 2^k iterations */
+  double_pendulum_real Ls[DOUBLE_PENDULUM_NL];       /* law sampled: A_d, B_d, Q_d, R_d, M_d stacked */
+  double sd_credit;           /* law sampled: the fraction of an iteration carried to the next update */
   double_pendulum_real ua[DOUBLE_PENDULUM_NU], va, tau;   /* tau: the P-time the last P update covered */
   double_pendulum_real xt[DOUBLE_PENDULUM_NX], xs[DOUBLE_PENDULUM_NX], yd[DOUBLE_PENDULUM_NX], theta[DOUBLE_PENDULUM_NK];
   double_pendulum_real Bs[DOUBLE_PENDULUM_NK * DOUBLE_PENDULUM_NX], ds[DOUBLE_PENDULUM_NK];
@@ -144,6 +157,12 @@ int double_pendulum_sol_step_xdot(double_pendulum_sol_state* s, const double_pen
  * P and Pn are p x p column-major, distinct, and not the state's work arrays Pa, Pb. */
 int double_pendulum_sol_p_update(double_pendulum_sol_state* s, const double_pendulum_real* x, const double_pendulum_real* P, double_pendulum_real dt, long nsub,
                      double_pendulum_real* Pn, double_pendulum_real* u, double_pendulum_real* V, double_pendulum_real* rho);
+
+/* law 'sampled': the ZOH problem at x with the current model s->Xi, then k Riccati iterations from P
+ * into Pn, and u (unsaturated) and V at Pn (as solcasadi.sampled.SampledUpdate, without the
+ * plausibility test).  P and Pn are p x p column-major, distinct, and not the state's work arrays. */
+int double_pendulum_sol_p_sampled(double_pendulum_sol_state* s, const double_pendulum_real* x, const double_pendulum_real* P, long k, double_pendulum_real* Pn,
+                      double_pendulum_real* u, double_pendulum_real* V);
 
 /* The identification pieces, for custom loops and tests. */
 /* Offer a sample: its paired state xs = x - x_ref (n values), the input u held over it (m) and

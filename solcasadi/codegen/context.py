@@ -160,9 +160,9 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         # law 'sampled': the sampled-data law's C (solcasadi.sampled); nothing with 'continuous'
         "SD_DOC": sd("pieces/sd_doc.h.in"), "SD_SIZES": sd("pieces/sd_sizes.h.in"),
         "SD_STATE": sd("pieces/sd_state.h.in"), "SD_DECL": sd("pieces/sd_decl.h.in"),
-        "SD_FUNCS": sd("pieces/sd_funcs.c.in"), "SD_PROTO": sd("pieces/sd_proto.c.in"),
+        "SD_FUNCS": sd("pieces/sd_funcs.c.in"),
         "SD_CALL": sd("pieces/sd_call.c.in"), "SD_WARM_CALL": sd("pieces/sd_warm_call.c.in"),
-        "SD_LAW_CALL": sd("pieces/sd_law_call.c.in"),
+        "LAW_VALUE": "sd_control_value" if sampled else "call_control_value",
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
 

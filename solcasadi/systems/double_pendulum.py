@@ -124,7 +124,7 @@ SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000,
                        derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
                        p_substeps=2, p_speed=10.0, p_warm_time=5.0, p_warm_step=2.5,
                        model_class="odd", weight_sigma=1.2, weight_metric="Q",
-                       explore_episodes=True, ridge=3e-4, decay_samples=5000)
+                       explore_episodes=True, ridge=3e-4, decay_samples=5000, law="sampled")
 
 
 def mass_matrix(y):
