@@ -147,6 +147,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--repeat", type=_positive_int, default=30, help="timing batches per median (default 30)")
     b.add_argument("--scaling", action="store_true", help="also the P-update cost against p, beside RLS")
     b.add_argument("--sweep", action="store_true", help="also 20-seed pendulum and lorenz sweeps, 2 workers against serial")
+    b.add_argument("--sampled", action="store_true",
+                   help="also the sampled-data law's update cost, median and worst, in Python and in the generated C "
+                        "(valgrind), on the double pendulum and InvertedDoublePendulum-v5 (needs the gym extra)")
     b.add_argument("--plot", metavar="DIR", help="write the scaling plot into DIR")
     b.add_argument("--json", action="store_true")
 
@@ -299,6 +302,9 @@ def _cmd_bench(a) -> int:
         res["scaling"] = scaling_study(plot=plot)
     if a.sweep:
         res["sweep"] = {name: sweep_speedup(name) for name in ("pendulum", "lorenz")}
+    if a.sampled:
+        from .experiments.bench import sampled_update_cost
+        res["sampled"] = sampled_update_cost(("double_pendulum", "InvertedDoublePendulum-v5"), seed=100)
     if a.json:
         print(json.dumps(res))
         return 0
@@ -339,6 +345,15 @@ def _cmd_bench(a) -> int:
                                                       f"{sw['steal_s'][1]:.2f} s pooled")
             print(f"  CPU of the pooled processes / serial: ×{sw['cpu_ratio']:.2f} (1 if two busy cores ran as "
                   f"fast as one){steal}")
+    for case, r in res.get("sampled", {}).items():
+        py, c = r["python_s"], r["c_instructions"]
+        warm = (f"; warm starts ({r['warm_starts']}) {py['warm']['worst'] * 1e3:.2f} ms, "
+                f"{c['warm']['worst'] / 1e6:.2f} M" if r["warm_starts"] else "")
+        print(f"sampled-data law, {case} (p = {r['p']}, T = {r['hold'] * 1e3:g} ms, {r['updates']} updates, "
+              f"squarings median {r['squarings']['median']:g}, worst {r['squarings']['worst']}): Python median "
+              f"{py['control']['median'] * 1e3:.3f} ms, worst {py['control']['worst'] * 1e3:.3f} ms; C (host "
+              f"instructions) median {c['control']['median'] / 1e6:.2f} M, worst {c['control']['worst'] / 1e6:.2f} M"
+              f"{warm}; worst over median: Python ×{py['worst_over_median']:.2f}, C ×{c['worst_over_median']:.2f}")
     return 0
 
 

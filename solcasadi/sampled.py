@@ -62,7 +62,7 @@ products and an m × m solve); more (a warm start) go by k's binary digits,
 with the doubling step of the structure-preserving doubling algorithm
 (:func:`solcasadi.pupdate.double_map`): log₂k doublings and one application
 per set bit, each with a p × p solve.  A 5 s warm start at T = 10 ms (500
-iterations) costs 9 doublings and 6 applications instead of 500 steps.
+iterations) costs 8 doublings and 6 applications instead of 500 steps.
 
 The ZOH matrices come from the [7/7] Padé approximant
 (:func:`solcasadi.pupdate.pade_exp`) of the 2(p+m) × 2(p+m) Van Loan matrix

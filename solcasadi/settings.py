@@ -319,8 +319,8 @@ class SOLSettings:
     discrete Riccati difference equation (``p_speed`` iterations per interval;
     ``p_method`` and ``p_substeps`` unused) and the discrete LQR law
     u = −(R_d + B_d'PB_d)⁻¹(B_d'PA_d + M_d')Φ.  For sample periods that are not
-    small against the closed loop's time constants.  Python only: the
-    generated C refuses it."""
+    small against the closed loop's time constants.  The generated C
+    implements both."""
 
     # --- input saturation ----------------------------------------------------------------
     saturation: str = "clip"

@@ -211,3 +211,19 @@ def test_power_bits():
     from solcasadi.sampled import power_bits
     assert power_bits(0) == [] and power_bits(1) == [1] and power_bits(10) == [0, 1, 0, 1]
     assert sum(b << i for i, b in enumerate(power_bits(500))) == 500
+
+
+def test_sampled_update_cost_counts_every_update_in_python_and_c():
+    """bench's study of the sampled-data law's cost on the double pendulum's run of seed 0: every
+    recorded update is replayed, the C is counted per (squarings, iterations) class, and the two
+    warm starts (500 iterations) cost more than a control update (10 iterations) but, in
+    instructions, less than 5x its median (instruction counts do not depend on the machine)."""
+    import shutil
+    from solcasadi.experiments.bench import sampled_update_cost
+    if not (shutil.which("valgrind") and shutil.which("gcc")):
+        pytest.skip("needs valgrind and gcc")
+    r = sampled_update_cost(("double_pendulum",), seed=0, repeat=1)["double_pendulum"]
+    c = r["c_instructions"]
+    assert r["warm_starts"] == 2 and r["updates"] > 1000
+    assert c["warm"]["median"] > c["control"]["worst"] > 0
+    assert c["worst_over_median"] <= 5.0

@@ -3,7 +3,7 @@
  *    (the plant restarts from x0, P from P0, when it leaves D; the database and model stay);
  * 2. the P step + control law (p_substeps RK4 steps of P, then u, V and the stiffness bound) on the
  *    learned x, P, Xi, in 200 batches of up to 100 calls (about 50 us each): the driver's
- *    double_pendulum_sol_p_update (what sol_step runs), CasADi's double_pendulum_sol_update, and the driver's on a dense Xi.
+ *    double_pendulum_sol_p_sampled (what sol_step runs), CasADi's double_pendulum_sol_update, and the driver's on a dense Xi.
  * Medians, in microseconds.  Timing only: the numbers vary with the machine and its load.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -97,7 +97,7 @@ int main(void) {
     }
   }
   /* the P step + control law, three ways in interleaved batches (same load for all three):
-   * 0 the driver's double_pendulum_sol_p_update (what sol_step runs) on the learned Xi, 1 CasADi's double_pendulum_sol_update on the
+   * 0 the driver's double_pendulum_sol_p_sampled (what sol_step runs) on the learned Xi, 1 CasADi's double_pendulum_sol_update on the
    * learned Xi, 2 the driver's step on a dense Xi (every zero coefficient replaced by 1e-3: the worst case) */
   memcpy(Xi_l, ctrl.Xi, sizeof(Xi_l));
   for (i = 0; i < NX * DOUBLE_PENDULUM_NK; ++i) Xi_d[i] = ctrl.Xi[i] != 0 ? ctrl.Xi[i] : (double_pendulum_real)1e-3;
@@ -124,7 +124,7 @@ int main(void) {
           res[0] = Pn; res[1] = uu; res[2] = &V; res[3] = &rho;
           double_pendulum_sol_update(arg, res, ctrl.iw, ctrl.w, 0);
         } else {
-          double_pendulum_sol_p_update(&ctrl, ctrl.xt, Pw, dt, 2, Pn, uu, &V, &rho);
+          double_pendulum_sol_p_sampled(&ctrl, ctrl.xt, Pw, 10L, Pn, uu, &V); /* law sampled: an update's iterations */
         }
         sink += (double)uu[0];
       }
@@ -137,9 +137,9 @@ int main(void) {
   printf("sizeof(double_pendulum_sol_state) = %lu bytes\n", (unsigned long)sizeof(double_pendulum_sol_state));
   printf("P step + control law, median of %d batches of %d calls (%d substeps; nonzeros of the learned W: %d of %d):\n",
          NBATCH, nrep, 2, nnz_w, NX * DOUBLE_PENDULUM_NP);
-  printf("  driver double_pendulum_sol_p_update (casadi), learned Xi: %.3f us\n", median(batch[0], NBATCH));
+  printf("  driver double_pendulum_sol_p_sampled (casadi), learned Xi: %.3f us\n", median(batch[0], NBATCH));
   printf("  CasADi double_pendulum_sol_update, learned Xi: %.3f us\n", median(batch[1], NBATCH));
-  printf("  driver double_pendulum_sol_p_update (casadi), dense Xi: %.3f us\n", median(batch[2], NBATCH));
+  printf("  driver double_pendulum_sol_p_sampled (casadi), dense Xi: %.3f us\n", median(batch[2], NBATCH));
   printf("full sol_step over %d samples: median %.3f us, mean %.3f us, max %.1f us\n", NSTEP,
          median(all, NSTEP), tsum / NSTEP, tmax);
   printf("  control-update samples (%d): median %.3f us; identification-only samples (%d): median %.3f us\n",

@@ -163,6 +163,11 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "SD_FUNCS": sd("pieces/sd_funcs.c.in"),
         "SD_CALL": sd("pieces/sd_call.c.in"), "SD_WARM_CALL": sd("pieces/sd_warm_call.c.in"),
         "LAW_VALUE": "sd_control_value" if sampled else "call_control_value",
+        # the P step bench.c times: what sol_step runs
+        "PSTEP": "sol_p_sampled" if sampled else "sol_p_update",
+        "PSTEP_CALL": piece("pieces/pstep_sampled.c.in" if sampled else "pieces/pstep_rk4.c.in",
+                            {"P": prefix, "SUBS": s.p_substeps,
+                             "SD_K": int(np.floor(s.control_every * s.h * s.p_speed / T + 1e-9))}),
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
 

@@ -6,7 +6,9 @@ For each benchmark system it measures medians of
     (all RK4 substeps of P, the control law, V): ``FastFunction(sol_update)``;
 (b) the baseline a user would write: the paper's formulas in numpy
     (Φ and ∂Φ/∂x from a CasADi call, the P-ODE stages as numpy matrix products);
-(c) the generated C step in a C loop, when the code generator is available;
+(c) the generated C P step in a C loop, when the code generator is available (what the
+    generated ``sol_step`` runs: the sampled-data law's update for the double pendulum, which
+    ships it; (a) and (b) are the continuous law's update for every system);
 (d) identification per admitted sample and per refit, at N_d = 100, 300, 1000:
     ours (normal equations updated in O(K²), STLSQ on the K×K system) against a
     numpy refit of the whole database (least squares on N_d×K rows per STLSQ pass);
@@ -39,7 +41,7 @@ from ..settings import P_METHODS, SOLSettings
 from ..systems import SYSTEMS, get_system
 
 __all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline", "record_p_updates",
-           "p_update_study"]
+           "p_update_study", "record_sampled_updates", "sampled_update_cost"]
 
 
 def _median_time(fn, repeat: int, inner: int = 1) -> float:
@@ -439,8 +441,9 @@ def _recorded_work(name: str, seed: int):
     RK4 substeps per update, doublings per update, bounded, its substeps per update)."""
     from ..pupdate import PUpdate
     system = get_system(name)
-    pr, s = system.problem(), system.settings
-    recs = record_p_updates(system, seed)
+    # the continuous law's P updates (the double pendulum ships the sampled-data law, which has none)
+    pr, s = system.problem(), system.settings.with_(law="continuous")
+    recs = record_p_updates(system, seed, settings=s)
     rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
     ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
     bd = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available(),
@@ -625,4 +628,117 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
         res["exact_over_rk4_median"] = res["exact_median"]["instructions"] / res["rk4_median"]["instructions"]
         res["exact_worst_over_rk4_median"] = res["exact_worst"]["instructions"] / res["rk4_median"]["instructions"]
         out[name] = res
+    return out
+
+
+# --- the sampled-data law's update on recorded runs ---------------------------------------------
+def record_sampled_updates(run) -> list[dict]:
+    """Every update of :class:`~solcasadi.sampled.SampledUpdate` (control updates and warm starts) made
+    while ``run()`` runs: its inputs (x − x_ref, P, Ξ, iterations k)."""
+    from ..sampled import SampledUpdate
+    recs = []
+    orig = SampledUpdate._iterate
+
+    def _iterate(self, xt, P, Xi, k, stats):
+        recs.append({"x": np.array(xt, float), "P": np.array(P, float), "Xi": np.array(Xi, float), "k": int(k)})
+        return orig(self, xt, P, Xi, k, stats)
+
+    SampledUpdate._iterate = _iterate
+    try:
+        run()
+    finally:
+        SampledUpdate._iterate = orig
+    return recs
+
+
+def _sampled_case(case: str, seed: int):
+    """(problem, settings, records) of one learning run with the sampled-data law: a benchmark by
+    its own settings, or a gymnasium env by :func:`solcasadi.gym.learn`'s defaults (10 episodes,
+    stopping at the first full one)."""
+    if case in SYSTEMS:
+        from .runner import run_learning
+        system = get_system(case)
+        s = system.settings.with_(law="sampled")
+        return system.problem(), s, record_sampled_updates(lambda: run_learning(system, None, seed, settings=s))
+    import gymnasium as gym
+    from ..gym import learn
+    out = {}
+
+    def run():
+        env = gym.make(case)
+        try:
+            out["r"] = learn(env, episodes=10, seed=seed, stop_on_success=True)
+        finally:
+            env.close()
+    recs = record_sampled_updates(run)
+    return out["r"].problem, out["r"].settings, recs
+
+
+def sampled_update_cost(cases=("double_pendulum", "InvertedDoublePendulum-v5"), seed: int = 0,
+                        repeat: int = 3, cc: str = "gcc", cflags: str = "-std=c99 -O3 -ffp-contract=fast") -> dict:
+    """The cost of the sampled-data law's updates over one recorded learning run per case.
+
+    Python: each recorded update replayed through a fresh :class:`~solcasadi.sampled.SampledUpdate`
+    (the minimum of ``repeat`` calls, seconds). C: the instructions (valgrind callgrind) of
+    ``PREFIX_sol_p_sampled`` on the host build; the cost depends only on the number of squarings s
+    and of iterations k, so one update per distinct (s, k) is counted and the counts are spread
+    over the run.  Each is reported as median and worst over the control updates, over the warm
+    starts (k > :data:`~solcasadi.sampled.STEPWISE_MAX`), and the worst over the median control update.
+    """
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+    from ..codegen import render
+    from ..codegen.renderer import fill
+    from ..sampled import STEPWISE_MAX, SampledUpdate
+    if shutil.which("valgrind") is None or shutil.which(cc) is None:
+        raise RuntimeError("sampled_update_cost needs valgrind and a C compiler")
+    out = {}
+    for case in cases:
+        pr, s, recs = _sampled_case(case, seed)
+        up = SampledUpdate(pr, s.control_every * s.h, s.p_limit, native=native_available())
+        sq = np.array([int(up._f["sd_base"](r["x"], r["Xi"])[2][0, 0]) for r in recs])
+        ks = np.array([r["k"] for r in recs])
+        secs = []
+        for r in recs:
+            best = np.inf
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                up._iterate(r["x"], r["P"], r["Xi"], r["k"], None)
+                best = min(best, time.perf_counter() - t0)
+            secs.append(best)
+        secs = np.array(secs)
+        instr = {}
+        with tempfile.TemporaryDirectory() as d:
+            for fn, text in render(pr, s, prefix="sc").items():
+                with open(os.path.join(d, fn), "w") as fh:
+                    fh.write(text)
+            with open(os.path.join(d, "harness.c"), "w") as fh:
+                fh.write(fill("p_sampled_harness.c.in", {"P": "sc", "UP": "SC"}))
+            exe = os.path.join(d, "harness")
+            subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, "sc_sol.c"),
+                            os.path.join(d, "sc_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+            for key in sorted(set(zip(sq.tolist(), ks.tolist()))):
+                r = recs[int(np.flatnonzero((sq == key[0]) & (ks == key[1]))[0])]
+                path = os.path.join(d, "rec.bin")
+                np.concatenate([r["x"], r["P"].ravel(order="F"), r["Xi"].ravel(order="F"),
+                                [r["k"]]]).astype(np.float64).tofile(path)
+                run = subprocess.run(["valgrind", "--tool=callgrind", "--toggle-collect=sc_sol_p_sampled",
+                                      "--callgrind-out-file=/dev/null", exe, path], capture_output=True, text=True)
+                m = re.search(r"Collected\s*:\s*(\d+)", run.stderr)
+                instr[key] = int(m.group(1)) if m else np.nan
+        ci = np.array([instr[(a, b)] for a, b in zip(sq, ks)], float)
+        warm = ks > STEPWISE_MAX
+
+        def stat(v):
+            return None if v.size == 0 else {"median": float(np.median(v)), "worst": float(np.max(v))}
+        res = {"updates": int((~warm).sum()), "warm_starts": int(warm.sum()), "p": pr.p, "m": pr.m,
+               "hold": s.control_every * s.h, "squarings": {"median": float(np.median(sq)), "worst": int(sq.max())},
+               "python_s": {"control": stat(secs[~warm]), "warm": stat(secs[warm])},
+               "c_instructions": {"control": stat(ci[~warm]), "warm": stat(ci[warm])}}
+        for k in ("python_s", "c_instructions"):
+            c, w = res[k]["control"], res[k]["warm"]
+            res[k]["worst_over_median"] = max(c["worst"], w["worst"] if w else 0.0) / c["median"]
+        out[case] = res
     return out
