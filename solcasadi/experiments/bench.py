@@ -570,6 +570,21 @@ def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum")
 
 
 
+def _build_harness(d: str, files: dict, prefix: str, template: str, cc: str, cflags: str) -> str:
+    """Write the rendered ``files`` and the harness ``template`` into ``d``, compile them; the executable's path."""
+    import subprocess
+    from ..codegen.renderer import fill
+    for fn, text in files.items():
+        with open(os.path.join(d, fn), "w") as fh:
+            fh.write(text)
+    with open(os.path.join(d, "harness.c"), "w") as fh:
+        fh.write(fill(template, {"P": prefix, "UP": prefix.upper()}))
+    exe = os.path.join(d, "harness")
+    subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, f"{prefix}_sol.c"),
+                    os.path.join(d, f"{prefix}_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+    return exe
+
+
 def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
                             cc: str = "gcc", cflags: str = "-std=c99 -O3 -ffp-contract=fast") -> dict:
     """Instructions (valgrind callgrind, inclusive) of one generated-C P update on recorded updates: for
@@ -592,18 +607,10 @@ def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_p
         picks = {"rk4": (median_index(w_rk4), int(np.argmax(w_rk4))),
                  "exact": (median_index(w_ex), int(np.argmax(w_ex))),
                  "bounded": (median_index(w_bd), int(np.argmax(w_bd)))}
-        from ..codegen.renderer import fill
         res = {}
         with tempfile.TemporaryDirectory() as d:
-            files = render(pr, s.with_(p_method="exact"), prefix="pc")
-            for fn, text in files.items():
-                with open(os.path.join(d, fn), "w") as fh:
-                    fh.write(text)
-            with open(os.path.join(d, "harness.c"), "w") as fh:
-                fh.write(fill("p_update_harness.c.in", {"P": "pc", "UP": "PC"}))
-            exe = os.path.join(d, "harness")
-            subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, "pc_sol.c"),
-                            os.path.join(d, "pc_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+            exe = _build_harness(d, render(pr, s.with_(p_method="exact"), prefix="pc"), "pc",
+                                 "p_update_harness.c.in", cc, cflags)
             for method, (i_med, i_worst) in picks.items():
                 for label, i in (("median", i_med), ("worst", i_worst)):
                     r = recs[i]
@@ -690,7 +697,6 @@ def sampled_update_cost(cases=("double_pendulum", "InvertedDoublePendulum-v5"), 
     import subprocess
     import tempfile
     from ..codegen import render
-    from ..codegen.renderer import fill
     from ..sampled import STEPWISE_MAX, SampledUpdate
     if shutil.which("valgrind") is None or shutil.which(cc) is None:
         raise RuntimeError("sampled_update_cost needs valgrind and a C compiler")
@@ -711,14 +717,7 @@ def sampled_update_cost(cases=("double_pendulum", "InvertedDoublePendulum-v5"), 
         secs = np.array(secs)
         instr = {}
         with tempfile.TemporaryDirectory() as d:
-            for fn, text in render(pr, s, prefix="sc").items():
-                with open(os.path.join(d, fn), "w") as fh:
-                    fh.write(text)
-            with open(os.path.join(d, "harness.c"), "w") as fh:
-                fh.write(fill("p_sampled_harness.c.in", {"P": "sc", "UP": "SC"}))
-            exe = os.path.join(d, "harness")
-            subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, "sc_sol.c"),
-                            os.path.join(d, "sc_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+            exe = _build_harness(d, render(pr, s, prefix="sc"), "sc", "p_sampled_harness.c.in", cc, cflags)
             for key in sorted(set(zip(sq.tolist(), ks.tolist()))):
                 r = recs[int(np.flatnonzero((sq == key[0]) & (ks == key[1]))[0])]
                 path = os.path.join(d, "rec.bin")
