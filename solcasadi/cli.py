@@ -314,9 +314,12 @@ def _cmd_bench(a) -> int:
         print(f"  (a) control update, compiled from Python  {r['control_update_us']:9.1f} µs   "
               f"×{r['control_update_ratio_vs_numpy']:.1f} vs numpy")
         print(f"  (b) control update, numpy                 {r['numpy_control_update_us']:9.1f} µs")
-        if r["c_step_us"] is not None:
+        if r["c_step_us"] is not None and r["c_step_ratio_vs_numpy"] is not None:
             print(f"  (c) generated C step in a C loop          {r['c_step_us']:9.3f} µs   "
                   f"×{r['c_step_ratio_vs_numpy']:.0f} vs numpy")
+        elif r["c_step_us"] is not None:
+            print(f"  (c) generated C step in a C loop          {r['c_step_us']:9.3f} µs   "
+                  f"(its {r['c_step_law']} law's update: not the one (a) and (b) time)")
         for N, d in r["identification"].items():
             print(f"  (d) N_d = {N:>4}: add {d['add_sample_us']:6.1f} µs, refit {d['refit_us']:7.1f} µs; "
                   f"numpy full refit {d['numpy_full_refit_us']:8.1f} µs (×{d['refit_speedup']:.1f})")

@@ -244,7 +244,10 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
         "numpy_control_update_us": t_b * 1e6,
         "control_update_ratio_vs_numpy": t_b / t_a,
         "c_step_us": None if t_c is None else t_c * 1e6,
-        "c_step_ratio_vs_numpy": None if t_c is None else t_b / t_c,
+        # the C times the update sol_step runs: a ratio against the numpy continuous update only
+        # where that is the same update
+        "c_step_law": s.law,
+        "c_step_ratio_vs_numpy": None if t_c is None or s.law != "continuous" else t_b / t_c,
         "max_rel_diff_vs_numpy": agree,
         "identification": ident,
         "identification_database_size": int(Nd),

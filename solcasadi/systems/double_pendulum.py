@@ -80,28 +80,30 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
   the Euclidean ‖x̃‖ is dominated by the rates, in which the plant is nearly
   linear, and discarded the data of fast episodes (seeds 100–111: 8/12 against
   7/12, and the stuck seeds learn again).
-* P-ODE at 10× real time (20×: 30/36), and 5 s of P-ODE time at the current
-  state when the first model appears and at each episode start (``p_warm_time``;
-  2 s: 30/36; none at later episodes: 25/36), in updates of 2.5 s
-  (``p_warm_step``), each at most 8 RK4 steps (``p_max_substeps``; 0.02 s steps,
-  250 updates, cost 22.9 M instructions on a Cortex-M4F: docs/notes/2026-12-16-bounded-step.md).
-  Where a stiff update covers less P-time, further updates make it up, at most four in
-  all (``solcasadi.pupdate.WARM_UPDATES_FACTOR``), so that the warm start's call
-  costs 1.43 M instructions on a Cortex-M4F (8.5 ms at 168 MHz); ±0.2 rad, tuning
-  seeds 20–79: 46/60 with it, 42/60 with the two updates alone
-  (docs/notes/2026-12-16-double-pendulum-wide.md).
+* P at 10× real time (``p_speed``; 20×: 30/36), and 5 s of P-time at the current state
+  when the first model appears and at each episode start (``p_warm_time``; 2 s: 30/36;
+  none at later episodes: 25/36), chosen with the continuous law's P-ODE
+  (docs/notes/2026-12-16-bounded-step.md, docs/notes/2026-12-16-double-pendulum-wide.md).
+  Under the sampled-data law they are 10 Riccati iterations per control update and a warm
+  start of 500 (``p_warm_step``, ``p_max_substeps`` and ``p_substeps`` are then unused).
+* The sampled-data law (``law='sampled'``, :mod:`solcasadi.sampled`): P and the law are
+  those of the model's zero-order hold over the 10 ms control interval.  At ±0.2 rad on
+  seeds 600–719 it regulated 97/120 within 5 episodes against 90/120 for the continuous law;
+  with the true linearisation frozen as the model it regulates 53/60 of the ±0.3 rad starts
+  of seeds 20–79 in one episode, as LQR does (the continuous law: 13/20 on seeds 0–19).
+  The generated C implements it; its control update costs 1.19 M instructions on a
+  Cortex-M4F and its warm start 4.0 M (docs/embedded.md).
 
-Measured at 780f511 (within 5 episodes unless said; LQR in brackets): on seeds 0–19,
-20/20 within 10 episodes (7 in the first, none needs more than 3); on seeds 0–99 and
-200–299 from ±0.1 rad, 199/200; on the fresh seeds 600–639, 40/40 from ±0.1 rad (40),
-30/40 from ±0.2 (40) and 14/40 from ±0.3 (35); on 640–719, 60/80 from ±0.2 (80) and
-37/80 from ±0.3 (73) (``solcasadi sweep double_pendulum --seeds 20``; the wider ranges
-with tools/tuning/double_pendulum_sweep.py).  With ``law='sampled'`` (Python only; the
-generated C has no sampled-data law) the same fresh seeds give 97/120 from ±0.2 rad and
-54/120 from ±0.3.  Earlier measurements and the tuning records:
+Measured at 95ef9d2 (within 5 episodes unless said; LQR in brackets): on seeds 0–19, 20/20
+within 10 episodes (7 in the first, none needs more than 3; median J_SOL/J_LQR 1.42); from
+±0.1 rad on seeds 0–99 and 200–299, 200/200; on the fresh seeds 720–839, 102/120 from
+±0.2 rad (120) and 69/120 from ±0.3 (107) (``solcasadi sweep double_pendulum --seeds 20``;
+the wider ranges with tools/tuning/double_pendulum_sweep.py).  The float C regulates the
+same 20/20 as Python with the same episode counts (tools/c_sweep.py).
+Earlier measurements and the tuning records:
 docs/notes/2026-12-16-double-pendulum-tuning.md,
-docs/notes/2026-12-16-embedded-memory.md and
-docs/notes/2026-12-16-double-pendulum-wide.md.
+docs/notes/2026-12-16-embedded-memory.md, docs/notes/2026-12-16-double-pendulum-wide.md
+and docs/notes/2026-12-18-sampled-law-in-c.md.
 """
 
 from __future__ import annotations
