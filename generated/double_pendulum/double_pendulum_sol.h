@@ -45,7 +45,9 @@
  * n is at most that, and where stability needs more the update integrates only the P-time
  * tau = n * 2.5 / rho < dt those steps reach stably, redone once over tau / 4 if implausible.
  * Counters: stiff_updates (n > p_substeps), capped_updates (tau < dt), stiff_retries, p_resets.
- * law 'sampled' (solcasadi.sampled): the control law and the P update are those of the zero-order-hold
+ *
+ * This controller has law 'sampled' (solcasadi.sampled), which replaces that P update and the
+ * continuous law: the control law and the P update are those of the zero-order-hold
  * model over the hold T = 0.01 s: the transition and the cost integral over T / 2^s from the [7/7]
  * Pade approximant of the Van Loan matrix, doubled s times, give the ZOH problem (A_d, B_d, Q_d, R_d,
  * M_d); P takes 10.0 discrete Riccati iterations per control update (a fraction carries over;
