@@ -12,7 +12,9 @@ strings, written by :func:`generate`):
     right-hand side four times, so the code grows with one RHS, not four.
     With ``p_method='exact'`` also the exact P update of :mod:`solcasadi.pupdate`
     (``p_exact_base``, ``p_double``, ``p_exact_apply``), which the driver then
-    calls instead of the RK4 substeps; the default output does not change.
+    calls instead of the RK4 substeps; with ``law='sampled'`` the sampled-data
+    law of :mod:`solcasadi.sampled` (``sd_base`` … ``sd_law``), which replaces the
+    P update and the law.  The default output does not change.
 ``PREFIX_sol.h/.c``
     A hand-written-by-template C99 driver: ``PREFIX_sol_step`` does what
     :meth:`SOLController.step <solcasadi.controller.SOLController.step>` does
