@@ -242,8 +242,6 @@ def riccati_step(P, Ad, Bd, Qd, Rd, Md):
     return 0.5 * (Pn + Pn.T)
 
 
-
-
 class SampledUpdate:
     """The P update and the law of ``SOLSettings(law='sampled')`` (module docstring).
 

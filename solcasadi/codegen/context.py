@@ -112,9 +112,10 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     ex = (lambda name: piece(name, {"P": prefix, "UP": prefix.upper()}) + "\n" if exact else "")
     sampled = s.law == "sampled"
     T = s.control_every * s.h                                    # as SOLController's SampledUpdate
+    iters = s.control_every * s.h * s.p_speed / T                # its dt / T: iterations per update
     sd_vals = {"P": prefix, "UP": prefix.upper(), "T_HOLD": lit(T), "NE": p + m, "SD_STEPWISE": STEPWISE_MAX,
                "NL": 2 * p * p + 2 * p * m + m * m,
-               "SD_ITERS": lit(s.control_every * s.h * s.p_speed / T),
+               "SD_ITERS": lit(iters),
                "SD_WARM": max(1, int(round(s.p_warm_time / T)))}
     sd = (lambda name: piece(name, sd_vals) + "\n" if sampled else "")
     return {
@@ -167,7 +168,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "PSTEP": "sol_p_sampled" if sampled else "sol_p_update",
         "PSTEP_CALL": piece("pieces/pstep_sampled.c.in" if sampled else "pieces/pstep_rk4.c.in",
                             {"P": prefix, "SUBS": s.p_substeps,
-                             "SD_K": int(np.floor(s.control_every * s.h * s.p_speed / T + 1e-9))}),
+                             "SD_K": int(np.floor(iters + 1e-9))}),
         "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
     }
 
