@@ -11,8 +11,11 @@ variant goes to ``--out`` (appended) and a one-line summary to stdout:
 regulated count, the regulated seeds, and how the failures ended: ``domain``
 (left D: spun past |x₁| = 3π or the cart past 10 m), ``upright_2pi`` (held at
 the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (anything
-else at 30 s).  Besides the SOLSettings fields, ``--set`` takes ``gamma``,
-``hold`` and ``invariant_states`` (:data:`SYSTEM_KEYS`).
+else at 30 s); and ``first_up``, the first upright the pole came within 0.5 rad of
+in the last episode (``"0"``, the target; ``"far"``, the one at 2π on the side it
+started; ``null``, none), counted against the end in ``first_up_end``.  Besides
+the SOLSettings fields, ``--set`` takes ``gamma``, ``hold``, ``invariant_states``
+and ``u_bound`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
@@ -32,8 +35,9 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 #: and the P-ODE does not run; the law then gives u = 0 plus the exploration, so
 #: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
 #: the first model forms), ``invariant_states`` (the system's, as state indices joined
-#: by ``+``; ``none``: no state declared invariant, the model class before 887cd28).
-SYSTEM_KEYS = ("gamma", "hold", "invariant_states")
+#: by ``+``; ``none``: no state declared invariant, the model class before 887cd28),
+#: ``u_bound`` (B: the plant's input bounds ±B newton).
+SYSTEM_KEYS = ("gamma", "hold", "invariant_states", "u_bound")
 
 
 class _HeldController(SOLController):
@@ -67,6 +71,9 @@ def variant_system(changes):
     if "invariant_states" in sys_changes:
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
+    if "u_bound" in sys_changes:
+        b = float(sys_changes.pop("u_bound"))
+        sys_changes["u_min"], sys_changes["u_max"] = np.array([-b]), np.array([b])
     fields.update(sys_changes)
     return _Variant(**fields), changes
 
@@ -90,6 +97,16 @@ def failure(res):
     return "timeout"
 
 
+def first_upright(x0, x1, window=0.5):
+    """The first upright the angle trace ``x1`` comes within ``window`` of: "0", "far" (2π on x0's side) or None."""
+    far = np.sign(x0[0]) * 2 * np.pi
+    at0 = np.flatnonzero(np.abs(x1) < window)
+    atf = np.flatnonzero(np.abs(x1 - far) < window)
+    if not len(at0) and not len(atf):
+        return None
+    return "0" if not len(atf) or (len(at0) and at0[0] < atf[0]) else "far"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
@@ -105,19 +122,26 @@ def main():
         t0 = time.perf_counter()
         rows = []
         for seed in range(a.first_seed, a.first_seed + a.seeds):
-            res = run_learning(sysm, None, seed, episodes=a.episodes, duration=a.duration, settings=settings)[0]
+            res, _, traj = run_learning(sysm, None, seed, episodes=a.episodes, duration=a.duration,
+                                        settings=settings)
             rows.append({"seed": seed, "regulated": res["regulated"], "episodes_used": res["episodes_used"],
                          "t_reg": res["time_to_regulate"], "end": None if res["regulated"] else failure(res),
+                         "first_up": first_upright(res["x0"], np.asarray(traj.x)[:, 0]),
                          "p_resets": res["controller"]["p_resets"]})
         ok = [r["seed"] for r in rows if r["regulated"]]
         ends = {}
         for r in rows:
             if r["end"]:
                 ends[r["end"]] = ends.get(r["end"], 0) + 1
+        first_up = {}
+        for r in rows:
+            key = f"{r['first_up']}->{'regulated' if r['regulated'] else r['end']}"
+            first_up[key] = first_up.get(key, 0) + 1
         line = {"set": spec, "seeds": [a.first_seed, a.first_seed + a.seeds - 1], "episodes": a.episodes,
-                "duration": a.duration, "regulated": len(ok), "n": len(rows), "ok": ok, "fail_ends": ends,
+                "duration": a.duration, "regulated": len(ok), "n": len(rows), "ok": ok, "fail_ends": ends, "first_up_end": first_up,
                 "wall": round(time.perf_counter() - t0, 1), "rows": rows}
-        print(f"{spec:50s} {len(ok):2d}/{len(rows)}  ends={ends}  ok={ok}  ({line['wall']} s)", flush=True)
+        print(f"{spec:50s} {len(ok):2d}/{len(rows)}  ends={ends}  first_up={first_up}  ok={ok}  ({line['wall']} s)",
+              flush=True)
         if a.out:
             with open(a.out, "a") as f:
                 f.write(json.dumps(line) + "\n")
