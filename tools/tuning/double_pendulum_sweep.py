@@ -8,9 +8,11 @@ exploration; SOL runs up to the system's episodes (20 s each), LQR (python-contr
 on the true linearisation, same |u| bound, same plant and cost) runs once.
 ``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (:func:`parse_set`, which
 tools/tuning/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
+``--u-bound B`` sets the plant's input bounds to ±B N, for SOL and LQR alike.
 """
 
 import argparse
+import dataclasses
 import json
 
 import numpy as np
@@ -35,12 +37,15 @@ def main():
     ap.add_argument("--episodes", type=int)
     ap.add_argument("--json")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--u-bound", type=float, help="the plant's input bounds ±B N (default: the system's)")
     a = ap.parse_args()
     changes = parse_set(a.set)
     settings = SETTINGS.with_(**changes)
     table = []
     for rng_ in a.ranges:
         s = system(rng_, settings)
+        if a.u_bound:
+            s = dataclasses.replace(s, u_min=np.array([-a.u_bound]), u_max=np.array([a.u_bound]))
         rows = []
         for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
             res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
