@@ -6,7 +6,7 @@ LQR comparison, plots and C code.  Start from :class:`SOLProblem` and
 """
 
 #: The one place of the version (pyproject.toml reads it; the generated C prints it).
-__version__ = "0.5.0"
+__version__ = "0.6.0"
 
 from . import bases
 from .bases import Bases

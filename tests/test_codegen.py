@@ -542,8 +542,8 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
     sy = get_system(name)
     shutil.copytree(os.path.join(ROOT, "generated", name), tmp_path / name)
     _make(tmp_path / name, f"{name}_example")
-    # the cartpole from seed 4's start: its first 10 s take stiffness-chosen substeps (seed 0's do not)
-    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(4)
+    # the cartpole from seed 0's start: its first 10 s take stiffness-chosen substeps (14 updates)
+    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
     tr, ctrl, dx = _compare_closed_loop(tmp_path / name / f"{name}_example", sy, sy.problem(), sy.settings, x0,
                                         u_relative=True)
     print(f"{name}: states within {dx:.2g}, max|u| = {np.abs(tr.u).max():.3g}")

@@ -79,9 +79,10 @@ ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
 #: IPOPT CPU seconds per J* solve, so heavy swing-ups cannot blow the time budget
 #: (a capped solve is reported as not converged, without ratios).  The cartpole's
-#: swing-up, warm-started from the SOL trial, needs about 31 CPU s (104 iterations,
-#: seed 0), so 30 s just failed it.
-OPT_CPU_TIME = 90.0
+#: swing-up, warm-started from the SOL trial of seed 0, needs 790 iterations and
+#: about 3 min on a shared 2-core machine with its 30 N bound (104 iterations,
+#: 31 s at 50 N), so 90 s failed it.
+OPT_CPU_TIME = 300.0
 
 
 def _ratio(run: dict, jstar):

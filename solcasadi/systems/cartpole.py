@@ -32,7 +32,17 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
   |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
 * tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 30 s
   (on tuning seeds successful swing-ups entered the tolerance at 10–23 s).
-* input bounds |u| ≤ 50 N (unbounded, early models drove |u| to 4e5).
+* input bounds |u| ≤ 30 N.  Unbounded, early models drove |u| to 4e5.  The bound
+  also sets how much energy the law can pump into one half-swing, and that decides
+  on which side the pole first goes over: in one 30 s episode a run whose pole first
+  reaches the upright at 0 regulates 23 times in 25, one that first reaches the far
+  upright at ±2π once in 14 (seeds 0–39, 50 N).  With 50 N the pole reached the far
+  upright first on 44 of seeds 0–99; with 30 N on 30, and 16 of those still came
+  back to 0.  One episode regulates 82/100 on seeds 0–99 (50 N: 53/100; 25 N 77,
+  35 N 68, 20 N 70, 15 N 59) and 153/200 on the fresh seeds 1100–1299 (50 N:
+  105/200); docs/notes/2026-12-18-cartpole-input-bound.md.  The price: the swing-up
+  is slower and costlier (first-episode swing-ups on seeds 0–19: median 16.4 s and
+  J = 9 990, against 12.3 s and 7 290 at 50 N).
 * episodes: up to 5 by default.  A later episode restarts from the same x₀ and
   keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
   the swing-up happens while P is still growing from 0 (a P-ODE at 2× real time
@@ -48,20 +58,22 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
 * The cart position is declared invariant (``invariant_states=(2,)``): on a level
   track the plant does not depend on x₃ (``casadi.depends_on``), so the fits leave
   out the five bases x₃, x₃², x₃³, sin x₃, cos x₃ in W and in W₁ (the value function
-  keeps them).  In one 30 s episode this lifts the swing-up from 38/100 to 53/100 on
-  seeds 0–99 and from 48/100 to 58/100 on seeds 500–599; the spin-outs past 3π fall
-  from 34 and 31 to 8 and 6 (``tools/tuning/cartpole_one_episode.py --seeds 100
-  --set none --set invariant_states=none``).
+  keeps them).  In one 30 s episode, at the 50 N bound of then, this lifts the
+  swing-up from 38/100 to 53/100 on seeds 0–99 and from 48/100 to 58/100 on seeds
+  500–599; the spin-outs past 3π fall from 34 and 31 to 8 and 6
+  (``tools/tuning/cartpole_one_episode.py --seeds 100 --set none --set
+  invariant_states=none``).
 
-Measured with these settings (solcasadi 0.4.0):
-``solcasadi sweep cartpole --seeds 20`` regulates 20/20 within 5 episodes, 13 in the
-first (median 1 episode, 12.3 s); seeds 300–319: 20/20, 8 in the first.  One episode
-of 30 s regulates 111/200 (seeds 0–99 and 500–599).  Most of the rest (68 of 89) is
-held at the wrong upright x₁ = ±2π: the swing goes up on the side away from 0 and the
-law catches it there.  The levers tried for a one-episode swing-up (P held at 0
-through the exploration, a wider exploration, ridge, the first fit's size, a warm
-start of P, γ, N_d, the odd model class) stayed within the seed-to-seed spread
-(docs/notes/2026-12-16-cartpole-one-episode.md).
+Measured with these settings (solcasadi 0.6.0):
+``solcasadi sweep cartpole --seeds 20`` regulates 20/20 within 5 episodes, 19 in the
+first (median 1 episode, 16.2 s); seeds 300–319: 20/20, 18 in the first.  One episode
+of 30 s regulates 153/200 on seeds 1100–1299 and 153/200 on 1300–1499, seeds that
+entered no choice (``tools/tuning/cartpole_one_episode.py --seeds 200 --first-seed
+1100``).  The rest mostly first went over on the far side, then either left D or was
+held at x₁ = ±2π.  The earlier levers for a one-episode swing-up stayed within the
+seed-to-seed spread at 50 N: P held at 0 through the exploration, a wider
+exploration, ridge, the first fit's size, a warm start of P, γ, N_d, the odd model
+class (docs/notes/2026-12-16-cartpole-one-episode.md).
 """
 
 from __future__ import annotations
@@ -120,7 +132,7 @@ def system() -> System:
         initial_low=np.array([np.pi - 0.2, 0.0, 0.0, 0.0]), initial_high=np.array([np.pi + 0.2, 0.0, 0.0, 0.0]),
         domain_low=np.array([-3 * np.pi, -30.0, -10.0, -30.0]), domain_high=np.array([3 * np.pi, 30.0, 10.0, 30.0]),
         tolerance=0.1, duration=30.0, episodes=5, settings=SETTINGS,
-        u_min=np.array([-50.0]), u_max=np.array([50.0]), reset_P=True,
+        u_min=np.array([-30.0]), u_max=np.array([30.0]), reset_P=True,
         state_names=(r"$\theta$", r"$\dot\theta$", r"$x$", r"$\dot x$"), state_units=("rad", "rad/s", "m", "m/s"),
         input_names=("force",), input_units=("N",),
         notes=__doc__, paper_x0=[], invariant_states=(2,),
