@@ -3,8 +3,9 @@
 * :func:`model_function` — the identified model ẋ = ΞΘ(x − x_ref, u) as a
   ``casadi.Function`` (x, u) -> ẋ with Ξ baked in: a fast callable right-hand
   side (what pysindy issue #538 asks for), differentiable, code-generatable.
-* :func:`control_function` — the frozen feedback x -> u (saturated as the
-  controller saturates), :func:`value_function_casadi` — x -> V(x).
+* :func:`control_function` — the frozen feedback x -> u of the controller's law
+  (continuous or sampled-data; saturated as the controller saturates),
+  :func:`value_function_casadi` — x -> V(x).
 * :func:`model_iosys` — the identified model as a python-control
   ``NonlinearIOSystem`` (inputs u, states = outputs = x).
 * :func:`latex` — identified equations and V(x) as one LaTeX ``aligned``
@@ -15,7 +16,8 @@
   disturbance, 0 for the autonomous loop) and outputs [x; u].  f is the
   identified model by default, or any plant (x, u) -> ẋ given as a
   ``casadi.Function``.  This is the continuous-time idealisation (no sampling,
-  P and Ξ frozen at export).
+  P and Ξ frozen at export; with the sampled-data law, its gain applied
+  continuously).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from .controller import SOLController
-from .exceptions import ArgumentError, DimensionError, ParameterError
+from .exceptions import ArgumentError, DimensionError
 
 __all__ = ["model_function", "control_function", "value_function_casadi", "model_iosys", "closed_loop_iosys",
            "latex"]
@@ -59,13 +61,21 @@ def _saturated(pr, ctrl, u):
 
 
 def control_function(ctrl: SOLController, name: str = "sol_control") -> ca.Function:
-    """The frozen feedback x -> u = sat(−R⁻¹ Φ'P ∂Φ/∂x W_j Φ) with the current P and Ξ (no exploration)."""
+    """The frozen feedback x -> u with the current P and Ξ, saturated as the controller saturates (no exploration).
+
+    The controller's ``law``: 'continuous', u = −R⁻¹ Φ'P ∂Φ/∂x W_j Φ (an SX function);
+    'sampled', u = −K(P)Φ of the hold interval ``control_every``·h, with the zero-order
+    hold of the model at x (an MX function, :func:`solcasadi.sampled.law_function`).
+    """
     pr = _check(ctrl)
-    if ctrl.settings.law != "continuous":
-        raise ParameterError(f"control_function: the controller's law={ctrl.settings.law!r}; only the "
-                             "continuous law −R⁻¹g'PΦ is exported as a CasADi function")
-    x = ca.SX.sym("x", pr.n)
-    u = pr.control(x - ca.DM(pr.x_ref), ca.DM(ctrl.P), ca.DM(ctrl.Xi))
+    s = ctrl.settings
+    if s.law == "sampled":
+        from .sampled import law_function
+        x = ca.MX.sym("x", pr.n)
+        u = law_function(pr, s.control_every * s.h, ctrl.P, ctrl.Xi)(x - ca.DM(pr.x_ref))
+    else:
+        x = ca.SX.sym("x", pr.n)
+        u = pr.control(x - ca.DM(pr.x_ref), ca.DM(ctrl.P), ca.DM(ctrl.Xi))
     return ca.Function(name, [x], [_saturated(pr, ctrl, u)], ["x"], ["u"])
 
 
@@ -111,7 +121,7 @@ def closed_loop_iosys(ctrl: SOLController, plant: ca.Function | None = None, nam
         raise DimensionError(f"plant must take x of {pr.n} and u of {pr.m} entries, got "
                              f"{plant.size1_in(0)} and {plant.size1_in(1)}")
     k = control_function(ctrl)
-    x, v = ca.SX.sym("x", pr.n), ca.SX.sym("v", pr.m)
+    x, v = ca.MX.sym("x", pr.n), ca.MX.sym("v", pr.m)       # MX: k may be the sampled law's MX function
     u = k(x) + v
     F = ca.Function(f"{name}_f", [x, v], [plant(x, u), ca.vertcat(x, u)])
 

@@ -90,10 +90,11 @@ import numpy as np
 from scipy.linalg import expm
 
 from .fastcall import FastFunction
-from .pupdate import _LINSOL, PADE_THETA, apply_map, double_map, pade_exp, plausible, scaling_exponent
+from .pupdate import (_LINSOL, MAX_DOUBLINGS, PADE_THETA, apply_map, double_map, pade_exp, plausible,
+                      scaling_exponent)
 
-__all__ = ["SampledUpdate", "sampled_functions", "SAMPLED_FUNCTIONS", "power_bits", "zoh_problem",
-           "riccati_step", "sampled_gain"]
+__all__ = ["SampledUpdate", "sampled_functions", "law_function", "SAMPLED_FUNCTIONS", "power_bits",
+           "zoh_problem", "riccati_step", "sampled_gain"]
 
 #: The CasADi functions of the sampled-data law, in the generated C's file order.
 SAMPLED_FUNCTIONS = ("sd_base", "sd_square", "sd_triple", "sd_step", "sd_double", "sd_apply", "sd_law")
@@ -178,6 +179,27 @@ def sampled_functions(problem, T: float, prefix: str = "") -> dict[str, ca.Funct
                       ["x", "P", "L"], ["u", "V"])
     return {"sd_base": base, "sd_square": square, "sd_triple": triple, "sd_step": step, "sd_double": dbl,
             "sd_apply": apply, "sd_law": law}
+
+
+def law_function(problem, T: float, P, Xi, name: str = "sd_control") -> ca.Function:
+    """The sampled-data law at a frozen P and Ξ as one CasADi function (MX): x − x_ref -> u, unsaturated.
+
+    The composition of :func:`sampled_functions`' ``sd_base``, as many ``sd_square`` as
+    ``sd_base`` asks for (a short-circuiting ``if_else`` per possible squaring, up to
+    :data:`solcasadi.pupdate.MAX_DOUBLINGS`), ``sd_triple`` and ``sd_law``: what
+    :meth:`SampledUpdate.control` computes, in one function that can be differentiated,
+    embedded in other CasADi expressions, or generated as C.
+    """
+    fs = sampled_functions(problem, T)
+    x = ca.MX.sym("x", problem.n)
+    Pd, Xid = ca.DM(np.asarray(P, float)), ca.DM(np.asarray(Xi, float))
+    E, W, s = fs["sd_base"](x, Xid)
+    for i in range(MAX_DOUBLINGS):
+        E2, W2 = fs["sd_square"](E, W)
+        E, W = ca.if_else(s > i, E2, E, True), ca.if_else(s > i, W2, W, True)
+    L = fs["sd_triple"](E, W)[3]
+    u = fs["sd_law"](x, Pd, L)[0]
+    return ca.Function(name, [x], [u], ["x"], ["u"])
 
 
 def _unpack(L, p: int, m: int):

@@ -128,14 +128,56 @@ def test_bad_law_is_refused_naming_the_field(bad, exc):
         sc.SOLSettings(law=bad)
 
 
-def test_codegen_implements_and_casadi_export_refuses_the_sampled_law():
+def test_codegen_implements_the_sampled_law():
     from solcasadi.codegen.support import unsupported_settings
-    from solcasadi.interop import control_function
     assert unsupported_settings(sc.SOLSettings(law="sampled")) == []
-    pr, _ = _linear_case()
-    ctrl = sc.SOLController(pr, sc.SOLSettings(law="sampled", explore_amplitude=0.1, explore_time=1.0))
-    with pytest.raises(sc.ParameterError, match="law='sampled'"):
-        control_function(ctrl)
+
+
+def test_law_function_equals_the_update_law_over_different_squarings():
+    """The one-function export of the sampled-data law (its squarings chosen per x by if_else)
+    gives SampledUpdate.control at states that need different numbers of squarings."""
+    from solcasadi.sampled import law_function, sampled_functions
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2) + B.sin(2), 1, Q, R, gamma=0.1)
+    Xi = np.zeros((2, pr.K))
+    names = pr.bases.names
+    Xi[0, names.index("x2")] = 1.0
+    Xi[1, names.index("sin(x1)")] = 30.0                   # the sin(x2) row of ∂Φ/∂x W grows with cos x2
+    Xi[1, names.index("x2")] = -0.5
+    Xi[1, pr.p + names.index("1")] = 2.0
+    T = 0.2
+    P = np.random.default_rng(0).normal(size=(pr.p, pr.p))
+    P = P @ P.T
+    k = law_function(pr, T, P, Xi)
+    up = SampledUpdate(pr, T)
+    base = sampled_functions(pr, T)["sd_base"]
+    squarings = set()
+    for x in ([0.0, 0.0], [1.2, 1.5], [3.0, 1.4], [-2.0, 3.0]):
+        x = np.array(x)
+        squarings.add(int(base(x, Xi)[2]))
+        np.testing.assert_allclose(np.asarray(k(x)).ravel(), up.control(x, P, Xi), rtol=1e-12, atol=1e-12)
+    assert min(squarings) >= 1 and len(squarings) >= 2      # the if_else chain is exercised
+
+
+def test_control_function_exports_the_sampled_law(learned_sampled):
+    from solcasadi.interop import closed_loop_iosys, control_function
+    ctrl = learned_sampled
+    k = control_function(ctrl)
+    pr = ctrl.problem
+    for x in ([0.4, -0.3], [2.5, 1.0], [-3.0, 4.0]):
+        x = np.array(x)
+        want = ctrl._saturate(ctrl._pupdate.control(x - pr.x_ref, ctrl.P, ctrl.Xi))
+        np.testing.assert_allclose(np.asarray(k(x)).ravel(), want, rtol=1e-12)
+    cl = closed_loop_iosys(ctrl, plant=sc.get_system("pendulum").f())
+    assert np.all(np.linalg.eigvals(control.linearize(cl, [0, 0], [0]).A).real < 0)
+
+
+@pytest.fixture(scope="module")
+def learned_sampled():
+    from solcasadi.experiments.runner import run_learning
+    res, ctrl, _ = run_learning("pendulum", [1.0, 0.5], 0, settings=sc.get_system("pendulum").settings.with_(
+        law="sampled"))
+    assert res["regulated"]
+    return ctrl
 
 
 def test_implausible_update_resets_P():
