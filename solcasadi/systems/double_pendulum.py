@@ -97,7 +97,8 @@ tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19
 Measured at 95ef9d2 (within 5 episodes unless said; LQR in brackets): on seeds 0–19, 20/20
 within 10 episodes (7 in the first, none needs more than 3; median J_SOL/J_LQR 1.42); from
 ±0.1 rad on seeds 0–99 and 200–299, 200/200; on the fresh seeds 720–959, 196/240 from
-±0.2 rad (240) and 134/240 from ±0.3 (211) (``solcasadi sweep double_pendulum --seeds 20``;
+±0.2 rad (240) and 134/240 from ±0.3 (211); with solcasadi 0.6.0 (the same double
+pendulum), 96/120 from ±0.2 rad on 1080–1199 (120) (``solcasadi sweep double_pendulum --seeds 20``;
 the wider ranges with tools/tuning/double_pendulum_sweep.py).  The float C regulates the
 same 20/20 as Python with the same episode counts (tools/c_sweep.py).
 Earlier measurements and the tuning records:
