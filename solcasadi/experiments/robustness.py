@@ -42,7 +42,8 @@ from ..systems import SYSTEMS, System, get_system
 
 __all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
            "noise_sweep", "noise_table", "plot_noise",
-           "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "run_limited", "limits_sweep", "add_arguments",
+           "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "with_input_bound", "run_limited", "limits_sweep",
+           "add_arguments",
            "run", "main"]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
@@ -346,6 +347,16 @@ FORGET_DEFAULTS = {"forget_tol": 0.2, "forget_after": 20, "forget_explore": 1.0}
 
 
 # --- 3. actuator limits --------------------------------------------------------------
+def with_input_bound(system, bound) -> System:
+    """The system with |u_j| ≤ bound_j (its u_min/u_max replaced; a scalar bounds every input)."""
+    s = _system(system)
+    b = np.broadcast_to(np.asarray(bound, float), (s.m,))
+    if not np.all(np.isfinite(b)) or np.any(b <= 0):
+        raise ParameterError(f"bound must be finite and > 0, got {bound!r}")
+    from dataclasses import replace
+    return replace(s, u_min=-b.copy(), u_max=b.copy())
+
+
 def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration: float | None = None,
                 episodes: int = 1):
     """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law.
@@ -355,13 +366,9 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
     is of the last episode plus ``episodes_used``.
     """
     s = _system(system)
-    b = np.broadcast_to(np.asarray(bound, float), (s.m,))
-    if not np.all(np.isfinite(b)) or np.any(b <= 0):
-        raise ParameterError(f"bound must be finite and > 0, got {bound!r}")
+    sl = with_input_bound(s, bound)
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
-    from dataclasses import replace
-    sl = replace(s, u_min=-b.copy(), u_max=b.copy())
     st = s.settings.with_(seed=seed, saturation=saturation)
     ctrl = sl.controller(seed, st)
     x0 = s.sample_x0(seed)
@@ -369,7 +376,7 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
         traj = simulate(sl.plant(), ctrl, x0, duration or s.duration, h=st.h, domain=s.domain)
         return traj, _summary(s, traj, ctrl)
     ep, traj, summ = run_episodes(s, ctrl, episode, episodes)
-    out = {"system": s.name, "seed": seed, "bound": b.tolist(), "saturation": saturation, "x0": x0.tolist(),
+    out = {"system": s.name, "seed": seed, "bound": sl.u_max.tolist(), "saturation": saturation, "x0": x0.tolist(),
            "episodes_used": ep, **summ}
     return out, ctrl, traj
 

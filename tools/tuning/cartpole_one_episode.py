@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from solcasadi.controller import SOLController
+from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning
 from solcasadi.settings import parse_assignment
 from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
@@ -72,8 +73,8 @@ def variant_system(changes):
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
     if "u_bound" in sys_changes:
-        b = float(sys_changes.pop("u_bound"))
-        sys_changes["u_min"], sys_changes["u_max"] = np.array([-b]), np.array([b])
+        bounded = with_input_bound(base, sys_changes.pop("u_bound"))
+        sys_changes["u_min"], sys_changes["u_max"] = bounded.u_min, bounded.u_max
     fields.update(sys_changes)
     return _Variant(**fields), changes
 

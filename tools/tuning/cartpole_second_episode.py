@@ -16,14 +16,12 @@ angle) and the counts at the end.  ``--set KEY=VALUE`` changes the settings as
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import tempfile
 
-import numpy as np
-
 from solcasadi import io
+from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning, trajectory_summary
 from solcasadi.settings import parse_assignment
 from solcasadi.simulate import simulate
@@ -50,8 +48,8 @@ def main():
     ap.add_argument("--out")
     a = ap.parse_args()
     sysm = system()
-    if a.u_bound:
-        sysm = dataclasses.replace(sysm, u_min=np.array([-a.u_bound]), u_max=np.array([a.u_bound]))
+    if a.u_bound is not None:
+        sysm = with_input_bound(sysm, a.u_bound)
     settings = sysm.settings.with_(**dict(parse_assignment(kv) for kv in a.set))
     counts = dict.fromkeys(("first",) + VARIANTS, 0)
     with tempfile.TemporaryDirectory() as tmp:

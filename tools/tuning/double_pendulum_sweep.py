@@ -12,12 +12,12 @@ tools/tuning/double_pendulum_tune.py uses too), for checking a lever chosen on t
 """
 
 import argparse
-import dataclasses
 import json
 
 import numpy as np
 from tqdm.auto import tqdm
 
+from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning, trajectory_summary
 from solcasadi.settings import parse_assignment
 from solcasadi.simulate import simulate
@@ -44,8 +44,8 @@ def main():
     table = []
     for rng_ in a.ranges:
         s = system(rng_, settings)
-        if a.u_bound:
-            s = dataclasses.replace(s, u_min=np.array([-a.u_bound]), u_max=np.array([a.u_bound]))
+        if a.u_bound is not None:
+            s = with_input_bound(s, a.u_bound)
         rows = []
         for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
             res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
