@@ -32,17 +32,13 @@ seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
   |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
 * tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 30 s
   (on tuning seeds successful swing-ups entered the tolerance at 10–23 s).
-* input bounds |u| ≤ 30 N.  Unbounded, early models drove |u| to 4e5.  The bound
+* input bounds |u| ≤ 30 N (unbounded, early models drove |u| to 4e5).  The bound
   also sets how much energy the law can pump into one half-swing, and that decides
-  on which side the pole first goes over: in one 30 s episode a run whose pole first
-  reaches the upright at 0 regulates 23 times in 25, one that first reaches the far
-  upright at ±2π once in 14 (seeds 0–39, 50 N).  With 50 N the pole reached the far
-  upright first on 44 of seeds 0–99; with 30 N on 30, and 16 of those still came
-  back to 0.  One episode regulates 82/100 on seeds 0–99 (50 N: 53/100; 25 N 77,
-  35 N 68, 20 N 70, 15 N 59) and 153/200 on the fresh seeds 1100–1299 (50 N:
-  105/200); docs/notes/2026-12-18-cartpole-input-bound.md.  The price: the swing-up
-  is slower and costlier (first-episode swing-ups on seeds 0–19: median 16.4 s and
-  J = 9 990, against 12.3 s and 7 290 at 50 N).
+  on which side the pole first goes over: a run that first reaches the far upright
+  ±2π seldom comes back to 0.  One episode regulates 153/200 at 30 N on fresh
+  seeds, against 105/200 at 50 N; the swing-up is slower and costlier (median
+  16.4 s and J = 9 990 on seeds 0–19, against 12.3 s and 7 290).  The measurements:
+  docs/notes/2026-12-18-cartpole-input-bound.md.
 * episodes: up to 5 by default.  A later episode restarts from the same x₀ and
   keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
   the swing-up happens while P is still growing from 0 (a P-ODE at 2× real time
