@@ -14,8 +14,8 @@ the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (an
 else at 30 s); and ``first_up``, the first upright the pole came within 0.5 rad of
 in the last episode (``"0"``, the target; ``"far"``, the one at 2π on the side it
 started; ``null``, none), counted against the end in ``first_up_end``.  Besides
-the SOLSettings fields, ``--set`` takes ``gamma``, ``hold``, ``invariant_states``
-and ``u_bound`` (:data:`SYSTEM_KEYS`).
+the SOLSettings fields, ``--set`` takes ``gamma``, ``hold``, ``invariant_states``,
+``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
@@ -37,8 +37,23 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 #: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
 #: the first model forms), ``invariant_states`` (the system's, as state indices joined
 #: by ``+``; ``none``: no state declared invariant, the model class before 887cd28),
-#: ``u_bound`` (B: the plant's input bounds ±B newton).
-SYSTEM_KEYS = ("gamma", "hold", "invariant_states", "u_bound")
+#: ``u_bound`` (B: the plant's input bounds ±B newton), ``periodic`` (1: the fits also
+#: leave out, in W and W₁, the bases that are not 2π-periodic in the angle x₁, i.e. x₁,
+#: x₁², x₁³; the plant is 2π-periodic in x₁, so the model class then is too; the value
+#: function keeps every basis).
+SYSTEM_KEYS = ("gamma", "hold", "invariant_states", "periodic", "u_bound")
+
+
+def nonperiodic_bases(problem, states=(0,)):
+    """Boolean mask over the bases: True where φ(x + 2π e_k) ≠ φ(x) for a k in ``states`` (at fixed random x)."""
+    X = np.random.default_rng(0).uniform(-1.0, 1.0, (8, problem.n))
+    F = np.array([problem.phi(x).full().ravel() for x in X])
+    drop = np.zeros(problem.p, dtype=bool)
+    for k in states:
+        shift = 2 * np.pi * np.eye(problem.n)[k]
+        Fs = np.array([problem.phi(x + shift).full().ravel() for x in X])
+        drop |= np.any(np.abs(F - Fs) > 1e-9 * (1.0 + np.abs(F)), axis=0)
+    return drop
 
 
 class _HeldController(SOLController):
@@ -54,9 +69,14 @@ class _HeldController(SOLController):
 @dataclasses.dataclass
 class _Variant(CartpoleSystem):
     hold: float = 0.0
+    periodic: bool = False
 
     def controller(self, seed=0, settings=None, problem=None, native=None):
         ctrl = super().controller(seed, settings, problem, native)
+        if self.periodic:
+            ident, pr = ctrl.identifier, ctrl.problem
+            keep = np.tile(~nonperiodic_bases(pr), 1 + pr.m)
+            ident.columns = keep if ident.columns is None else ident.columns & keep
         if self.hold > 0:
             ctrl.__class__ = _HeldController
             ctrl.hold = self.hold
@@ -69,6 +89,7 @@ def variant_system(changes):
     base = system()
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
     fields["hold"] = sys_changes.pop("hold", 0.0)
+    fields["periodic"] = bool(sys_changes.pop("periodic", False))
     if "invariant_states" in sys_changes:
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
