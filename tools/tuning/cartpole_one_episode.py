@@ -14,8 +14,8 @@ the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (an
 else at 30 s); and ``first_up``, the first upright the pole came within 0.5 rad of
 in the last episode (``"0"``, the target; ``"far"``, the one at 2π on the side it
 started; ``null``, none), counted against the end in ``first_up_end``.  Besides
-the SOLSettings fields, ``--set`` takes ``gamma``, ``hold``, ``invariant_states``,
-``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
+the SOLSettings fields, ``--set`` takes ``anchor``, ``gamma``, ``hold``,
+``invariant_states``, ``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
@@ -31,7 +31,9 @@ from solcasadi.experiments.runner import run_learning
 from solcasadi.settings import parse_assignment
 from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 
-#: Keys of ``--set`` that are not SOLSettings fields: ``gamma`` (the system's
+#: Keys of ``--set`` that are not SOLSettings fields: ``anchor`` (a in [0, 1]: each P
+#: update is (1 − a)·(the update at the current state) + a·(the same update at the
+#: reference x̃ = 0), so that P also learns the target's neighbourhood), ``gamma`` (the system's
 #: discount), ``hold`` (seconds from the controller's start during which P stays P₀
 #: and the P-ODE does not run; the law then gives u = 0 plus the exploration, so
 #: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
@@ -41,7 +43,7 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 #: leave out, in W and W₁, the bases that are not 2π-periodic in the angle x₁, i.e. x₁,
 #: x₁², x₁³; the plant is 2π-periodic in x₁, so the model class then is too; the value
 #: function keeps every basis).
-SYSTEM_KEYS = ("gamma", "hold", "invariant_states", "periodic", "u_bound")
+SYSTEM_KEYS = ("anchor", "gamma", "hold", "invariant_states", "periodic", "u_bound")
 
 
 def nonperiodic_bases(problem, states=(0,)):
@@ -66,10 +68,23 @@ class _HeldController(SOLController):
         return super()._advance_P(xt, Xi, dt, model_changed)
 
 
+class _AnchoredController(SOLController):
+    anchor = 0.0
+
+    def _advance_P(self, xt, Xi, dt, model_changed):
+        P1, _, _, rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho, self.stats)
+        P2, _, _, _ = self._pupdate.advance(np.zeros_like(xt), self.P, Xi, dt, None, self.stats)
+        self._rho = rho
+        P = (1.0 - self.anchor) * P1 + self.anchor * P2
+        pr = self.problem
+        return P, np.asarray(pr.control(xt, P, Xi)).ravel(), float(pr.value(xt, P))
+
+
 @dataclasses.dataclass
 class _Variant(CartpoleSystem):
     hold: float = 0.0
     periodic: bool = False
+    anchor: float = 0.0
 
     def controller(self, seed=0, settings=None, problem=None, native=None):
         ctrl = super().controller(seed, settings, problem, native)
@@ -80,6 +95,11 @@ class _Variant(CartpoleSystem):
         if self.hold > 0:
             ctrl.__class__ = _HeldController
             ctrl.hold = self.hold
+        if self.anchor > 0:
+            if self.hold > 0:
+                raise ValueError("anchor and hold cannot be combined")
+            ctrl.__class__ = _AnchoredController
+            ctrl.anchor = self.anchor
         return ctrl
 
 
@@ -90,6 +110,7 @@ def variant_system(changes):
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
     fields["hold"] = sys_changes.pop("hold", 0.0)
     fields["periodic"] = bool(sys_changes.pop("periodic", False))
+    fields["anchor"] = float(sys_changes.pop("anchor", 0.0))
     if "invariant_states" in sys_changes:
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
