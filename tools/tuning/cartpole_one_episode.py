@@ -72,6 +72,7 @@ class _AnchoredController(SOLController):
     anchor = 0.0
 
     def _advance_P(self, xt, Xi, dt, model_changed):
+        # both updates count in the stats (stiff updates, retries): the counters are of 2 updates per interval
         P1, _, _, rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho, self.stats)
         P2, _, _, _ = self._pupdate.advance(np.zeros_like(xt), self.P, Xi, dt, None, self.stats)
         self._rho = rho
@@ -111,6 +112,8 @@ def variant_system(changes):
     fields["hold"] = sys_changes.pop("hold", 0.0)
     fields["periodic"] = bool(sys_changes.pop("periodic", False))
     fields["anchor"] = float(sys_changes.pop("anchor", 0.0))
+    if not 0.0 <= fields["anchor"] <= 1.0:
+        raise ValueError(f"anchor must be in [0, 1], got {fields['anchor']}")
     if "invariant_states" in sys_changes:
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
