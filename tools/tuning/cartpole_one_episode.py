@@ -97,8 +97,6 @@ class _Variant(CartpoleSystem):
             ctrl.__class__ = _HeldController
             ctrl.hold = self.hold
         if self.anchor > 0:
-            if self.hold > 0:
-                raise ValueError("anchor and hold cannot be combined")
             ctrl.__class__ = _AnchoredController
             ctrl.anchor = self.anchor
         return ctrl
@@ -114,6 +112,8 @@ def variant_system(changes):
     fields["anchor"] = float(sys_changes.pop("anchor", 0.0))
     if not 0.0 <= fields["anchor"] <= 1.0:
         raise ValueError(f"anchor must be in [0, 1], got {fields['anchor']}")
+    if fields["anchor"] > 0 and fields["hold"] > 0:
+        raise ValueError("anchor and hold cannot be combined (each replaces the P update)")
     if "invariant_states" in sys_changes:
         v = sys_changes["invariant_states"]
         sys_changes["invariant_states"] = () if v in ("", "none") else tuple(int(i) for i in str(v).split("+"))
