@@ -14,7 +14,7 @@ the wrong upright x₁ ≈ ±2π), ``hanging`` (never swung up), ``timeout`` (an
 else at 30 s); and ``first_up``, the first upright the pole came within 0.5 rad of
 in the last episode (``"0"``, the target; ``"far"``, the one at 2π on the side it
 started; ``null``, none), counted against the end in ``first_up_end``.  Besides
-the SOLSettings fields, ``--set`` takes ``anchor``, ``gamma``, ``hold``,
+the SOLSettings fields, ``--set`` takes ``anchor``, ``anchor_cos``, ``gamma``, ``hold``,
 ``invariant_states``, ``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
 """
 
@@ -33,7 +33,9 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 
 #: Keys of ``--set`` that are not SOLSettings fields: ``anchor`` (a in [0, 1]: each P
 #: update is (1 − a)·(the update at the current state) + a·(the same update at the
-#: reference x̃ = 0), so that P also learns the target's neighbourhood), ``gamma`` (the system's
+#: reference x̃ = 0), so that P also learns the target's neighbourhood), ``anchor_cos``
+#: (c: the anchor acts only while cos x₁ < c, e.g. 0 while the pole is below the horizontal;
+#: default: always), ``gamma`` (the system's
 #: discount), ``hold`` (seconds from the controller's start during which P stays P₀
 #: and the P-ODE does not run; the law then gives u = 0 plus the exploration, so
 #: ``hold`` equal to ``explore_time`` lets the exploration alone drive the cart while
@@ -43,7 +45,7 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 #: leave out, in W and W₁, the bases that are not 2π-periodic in the angle x₁, i.e. x₁,
 #: x₁², x₁³; the plant is 2π-periodic in x₁, so the model class then is too; the value
 #: function keeps every basis).
-SYSTEM_KEYS = ("anchor", "gamma", "hold", "invariant_states", "periodic", "u_bound")
+SYSTEM_KEYS = ("anchor", "anchor_cos", "gamma", "hold", "invariant_states", "periodic", "u_bound")
 
 
 def nonperiodic_bases(problem, states=(0,)):
@@ -70,8 +72,11 @@ class _HeldController(SOLController):
 
 class _AnchoredController(SOLController):
     anchor = 0.0
+    anchor_cos = 2.0      # the anchor acts while cos x₁ < anchor_cos (above 1: always)
 
     def _advance_P(self, xt, Xi, dt, model_changed):
+        if not np.cos(xt[0]) < self.anchor_cos:
+            return super()._advance_P(xt, Xi, dt, model_changed)
         # both updates count in the stats (stiff updates, retries): the counters are of 2 updates per interval
         P1, _, _, rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho, self.stats)
         P2, _, _, _ = self._pupdate.advance(np.zeros_like(xt), self.P, Xi, dt, None, self.stats)
@@ -86,6 +91,7 @@ class _Variant(CartpoleSystem):
     hold: float = 0.0
     periodic: bool = False
     anchor: float = 0.0
+    anchor_cos: float = 2.0
 
     def controller(self, seed=0, settings=None, problem=None, native=None):
         ctrl = super().controller(seed, settings, problem, native)
@@ -99,6 +105,7 @@ class _Variant(CartpoleSystem):
         if self.anchor > 0:
             ctrl.__class__ = _AnchoredController
             ctrl.anchor = self.anchor
+            ctrl.anchor_cos = self.anchor_cos
         return ctrl
 
 
@@ -110,6 +117,9 @@ def variant_system(changes):
     fields["hold"] = sys_changes.pop("hold", 0.0)
     fields["periodic"] = bool(sys_changes.pop("periodic", False))
     fields["anchor"] = float(sys_changes.pop("anchor", 0.0))
+    fields["anchor_cos"] = float(sys_changes.pop("anchor_cos", 2.0))
+    if fields["anchor_cos"] != 2.0 and fields["anchor"] == 0:
+        raise ValueError("anchor_cos needs anchor > 0 (it says where the anchor acts)")
     if not 0.0 <= fields["anchor"] <= 1.0:
         raise ValueError(f"anchor must be in [0, 1], got {fields['anchor']}")
     if fields["anchor"] > 0 and fields["hold"] > 0:
