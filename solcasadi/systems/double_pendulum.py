@@ -161,7 +161,7 @@ def dynamics(x, u):
 
 
 def make_bases():
-    """Φ = {1, x, x²}: constant, the six states and their 21 second-order monomials."""
+    """Φ = {1, x, x²}: the constant, the six states and their six squares (13 bases, as in the paper)."""
     return B.constant(6) + B.linear(6) + B.monomials(6, [2])
 
 
