@@ -9,9 +9,12 @@ on the true linearisation, same |u| bound, same plant and cost) runs once.
 ``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (:func:`parse_set`, which
 tools/tuning/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
 ``--u-bound B`` sets the plant's input bounds to ±B N, for SOL and LQR alike.
+``--extra-bases sin`` (or ``cubic``) adds sin θ₁, sin θ₂ (or θ₁³, θ₂³) to Φ, for SOL only:
+both are odd, so the odd model class puts them in the drift, and the value function gets them too.
 """
 
 import argparse
+import dataclasses
 import json
 
 import numpy as np
@@ -21,7 +24,11 @@ from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning, trajectory_summary
 from solcasadi.settings import parse_assignment
 from solcasadi.simulate import simulate
-from solcasadi.systems.double_pendulum import SETTINGS, system
+from solcasadi import bases as B
+from solcasadi.systems.double_pendulum import SETTINGS, make_bases, system
+
+#: ``--extra-bases``: bases added to the system's Φ = {1, x, x²} (angles θ₁, θ₂ are states 2 and 3).
+EXTRA_BASES = {"sin": lambda: B.sin(6, which=[1, 2]), "cubic": lambda: B.power(6, 3, which=[1, 2])}
 
 
 def parse_set(pairs):
@@ -38,6 +45,7 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--u-bound", type=float, help="the plant's input bounds ±B N (default: the system's)")
+    ap.add_argument("--extra-bases", choices=sorted(EXTRA_BASES), help="bases added to Φ (SOL only)")
     a = ap.parse_args()
     changes = parse_set(a.set)
     settings = SETTINGS.with_(**changes)
@@ -46,6 +54,9 @@ def main():
         s = system(rng_, settings)
         if a.u_bound is not None:
             s = with_input_bound(s, a.u_bound)
+        if a.extra_bases:
+            extra = EXTRA_BASES[a.extra_bases]
+            s = dataclasses.replace(s, make_bases=lambda: make_bases() + extra())
         rows = []
         for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
             res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
@@ -56,7 +67,7 @@ def main():
                          "peak_abs_u": res["peak_abs_u"], "lqr_regulated": lq["regulated"], "lqr_cost": lq["cost"]})
         ok = [r for r in rows if r["regulated"]]
         ratios = [r["cost"] / r["lqr_cost"] for r in ok if r["lqr_regulated"]]
-        summary = {"range": rng_, "changes": changes, "seeds": len(rows), "sol_regulated": len(ok),
+        summary = {"range": rng_, "changes": changes, "extra_bases": a.extra_bases, "seeds": len(rows), "sol_regulated": len(ok),
                    "sol_regulated_1_episode": sum(r["episodes_used"] == 1 for r in ok),
                    "sol_regulated_5_episodes": sum(r["episodes_used"] <= 5 for r in ok),
                    "lqr_regulated": sum(r["lqr_regulated"] for r in rows),
