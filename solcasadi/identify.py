@@ -307,7 +307,7 @@ class Database:
                       self.decay_samples)
 
 
-def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
+def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
           max_iter: int = 20, normalize: bool = True, columns: np.ndarray | None = None) -> np.ndarray:
     """Sequentially thresholded least squares on the normal equations.
 
@@ -319,8 +319,9 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
         ΘᵀẊ.
     threshold : float
         λ: coefficients with |ξ| < λ (physical units) are set to zero.
-    ridge : float
-        Ridge weight on the normalised columns (0: plain least squares).
+    ridge : float or array_like, shape (K,)
+        Ridge weight on the normalised columns (0: plain least squares); an array gives
+        each column its own weight (0 leaves that column unpenalised).
     normalize : bool
         Solve in unit-norm columns (better conditioned; same result without ridge).
     columns : ndarray of bool, shape (K,), optional
@@ -339,6 +340,11 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     if not (np.isfinite(threshold) and threshold >= 0):
         raise ParameterError(f"threshold must be finite and >= 0, got {threshold!r}")
     K, n = B.shape
+    r = np.asarray(ridge, dtype=float)
+    if r.ndim not in (0, 1) or (r.ndim == 1 and r.shape != (K,)):
+        raise DimensionError(f"stlsq ridge must be a number or have shape ({K},), got shape {r.shape}")
+    if not (np.all(np.isfinite(r)) and np.all(r >= 0)):
+        raise ParameterError(f"stlsq ridge must be finite and >= 0, got {ridge!r}")
     d = np.sqrt(np.clip(np.diag(G), 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
     if columns is not None:
@@ -348,8 +354,8 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge: float = 0.0,
     ds = np.where(usable, d, 1.0)
     Gs = G / np.outer(ds, ds)
     Bs = B / ds[:, None]
-    if ridge > 0:
-        Gs = Gs + ridge * np.eye(K)
+    if np.any(r > 0):
+        Gs = Gs + np.diag(np.broadcast_to(r, (K,)))
     Xi = np.zeros((n, K))
 
     def solve(idx, outs):

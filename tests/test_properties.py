@@ -157,6 +157,33 @@ def test_stlsq_rejects_shapes_and_thresholds_with_messages():
         stlsq(np.eye(3), np.ones((2, 1)), 0.1)
     with pytest.raises(SolcasadiError, match="threshold"):
         stlsq(np.eye(2), np.ones((2, 1)), float("nan"))
+    with pytest.raises(SolcasadiError, match=r"ridge must be a number or have shape \(2,\)"):
+        stlsq(np.eye(2), np.ones((2, 1)), 0.1, np.ones(3))
+    with pytest.raises(SolcasadiError, match="ridge must be finite and >= 0"):
+        stlsq(np.eye(2), np.ones((2, 1)), 0.1, [1e-3, -1e-3])
+
+
+@FAST
+@given(K=st.integers(2, 8), n=st.integers(1, 3), ridge=st.sampled_from([1e-6, 1e-3, 1e-1]),
+       lam=st.sampled_from([0.0, 0.05]), seed=st.integers(0, 2 ** 16))
+def test_stlsq_per_column_ridge(K, n, ridge, lam, seed):
+    rng = np.random.default_rng(seed)
+    T = rng.normal(size=(60, K)) * rng.uniform(0.1, 3.0, K)
+    Y = T @ rng.normal(size=(K, n))
+    # weights on some columns only: the solve of the normalised normal equations plus diag(r)
+    # (well-conditioned data, so that any other solver is a reference to 1e-8)
+    G, Bm = T.T @ T, T.T @ Y
+    r = np.where(np.arange(K) % 2 == 0, ridge, 0.0)
+    d = np.sqrt(np.diag(G))
+    ref = (np.linalg.solve(G / np.outer(d, d) + np.diag(r), Bm / d[:, None]) / d[:, None]).T
+    if lam == 0:
+        np.testing.assert_allclose(stlsq(G, Bm, 0.0, r), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+    T[:, 1] = T[:, 0] + 1e-3 * rng.normal(size=60)          # a nearly collinear pair
+    G, Bm = T.T @ T, T.T @ Y
+    # the same weight on every column is the scalar ridge, bit for bit
+    assert np.array_equal(stlsq(G, Bm, lam, np.full(K, ridge)), stlsq(G, Bm, lam, ridge))
+    # a zero weight everywhere is plain least squares
+    assert np.array_equal(stlsq(G, Bm, lam, np.zeros(K)), stlsq(G, Bm, lam, 0.0))
 
 
 @FAST

@@ -42,39 +42,11 @@ _library_stlsq = identify.stlsq
 
 
 def column_ridge(penalised: np.ndarray):
-    """An ``identify.stlsq`` whose ridge acts on the ``penalised`` columns only.
-
-    With every column penalised it is the library's solve (the same unit-norm scaling,
-    Cholesky solve and per-output thresholding).
-    """
-    K = penalised.size
-
+    """An ``identify.stlsq`` whose (scalar) ridge acts on the ``penalised`` columns only."""
     def stlsq(G, B, threshold, ridge=0.0, max_iter=20, normalize=True, columns=None):
-        if not (ridge > 0 and normalize and G.shape[0] == K):
-            return _library_stlsq(G, B, threshold, ridge, max_iter, normalize, columns)
-        d = np.sqrt(np.clip(np.diag(G), 0.0, None))
-        usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
-        if columns is not None:
-            usable = usable & np.asarray(columns, dtype=bool)
-        ds = np.where(usable, d, 1.0)
-        Gs = G / np.outer(ds, ds) + ridge * np.diag(penalised.astype(float))
-        Bs = B / ds[:, None]
-        Xi = np.zeros((B.shape[1], K))
-        for i in range(B.shape[1]):
-            active = usable.copy()
-            for _ in range(max_iter + 1):
-                idx = np.flatnonzero(active)
-                if idx.size == 0:
-                    break
-                C = identify._solve(Gs[np.ix_(idx, idx)], Bs[idx, i]) / ds[idx]
-                keep = np.abs(C) >= threshold
-                if keep.all():
-                    break
-                active = np.zeros(K, dtype=bool)
-                active[idx[keep]] = True
-            if idx.size:
-                Xi[i, idx] = np.where(np.abs(C) >= threshold, C, 0.0)
-        return Xi
+        if np.ndim(ridge) == 0 and G.shape[0] == penalised.size:
+            ridge = ridge * penalised.astype(float)
+        return _library_stlsq(G, B, threshold, ridge, max_iter, normalize, columns)
     return stlsq
 
 
