@@ -65,8 +65,8 @@ Measured with these settings (solcasadi 0.6.0):
 first (median 1 episode, 16.2 s); seeds 300–319: 20/20, 18 in the first.  One episode
 of 30 s regulates 153/200 on seeds 1100–1299, 153/200 on 1300–1499 and 79/100 on
 1500–1599 (385/500, 77.0 %), seeds that entered no choice
-(``tools/tuning/cartpole_one_episode.py --seeds 200 --first-seed 1100``).  The rest mostly first went over on the far side, then either left D or was
-held at x₁ = ±2π.  The earlier levers for a one-episode swing-up stayed within the
+(``tools/tuning/cartpole_one_episode.py --seeds 200 --first-seed 1100``).  The rest
+mostly first went over on the far side, then either left D or was held at x₁ = ±2π.  The earlier levers for a one-episode swing-up stayed within the
 seed-to-seed spread at 50 N: P held at 0 through the exploration, a wider
 exploration, ridge, the first fit's size, a warm start of P, γ, N_d, the odd model
 class (docs/notes/2026-12-16-cartpole-one-episode.md).
