@@ -19,6 +19,13 @@ linear class with and without the ridge; each refit is judged as the online mode
 (errors of A and B, and whether LQR on it regulates the plant).  ``sv_min`` is the smallest singular value of the
 row-weighted, unit-norm regressor [θ₁, θ₂, q̇, θ̇₁, θ̇₂, u].
 
+``--refit-bases paper sin centrifugal ...`` refits each failing run's samples (the exact ẋ) in
+other bases as well: Φ itself (``paper``) or Φ with one of ``double_pendulum_sweep.py``'s
+``--extra-bases`` added, odd class, by plain least squares and with the shipped ridge and
+threshold. Each such refit is judged three ways, by whether LQR on it regulates the plant: the
+refit's (A, B); its A with the true B; the true A with its B. That tells which half of the model
+the data fail to determine.
+
 ``--ridge-free gain`` leaves the ridge off the 1·u column (the input gain at the upright),
 ``--ridge-free linear`` off that column and the x columns: the ridge then acts on the
 nonlinear columns only; the offline refits then use the same rule.  The settings are
@@ -26,6 +33,7 @@ otherwise the system's.
 """
 
 import argparse
+import dataclasses
 import json
 
 import casadi as ca
@@ -36,7 +44,8 @@ import solcasadi.identify as identify
 from solcasadi.controller import model_class_columns
 from solcasadi.experiments.runner import _simulate, run_episodes, trajectory_summary
 from solcasadi.lqr import LQRController, lqr_gain
-from solcasadi.systems.double_pendulum import dynamics, linearization, system
+from solcasadi.systems.double_pendulum import dynamics, linearization, make_bases, system
+from double_pendulum_sweep import EXTRA_BASES   # this folder is sys.path[0]
 
 _library_stlsq = identify.stlsq
 
@@ -57,6 +66,8 @@ def main():
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--ridge-free", choices=["gain", "linear"])
+    ap.add_argument("--refit-bases", nargs="+", default=[], choices=["paper"] + sorted(EXTRA_BASES),
+                    help="also refit the failing runs' samples (exact ẋ) in these bases")
     ap.add_argument("--json")
     a = ap.parse_args()
     s = system(a.range)
@@ -69,12 +80,21 @@ def main():
             free[prob.linear_indices] = True
         identify.stlsq = column_ridge(~free)
     x, u = ca.SX.sym("x", 6), ca.SX.sym("u", 1)
-    Xs = ca.SX.sym("Xi", 6, prob.K)
-    f = prob.model(x, u, Xs)
-    jac = ca.Function("model_jacobian", [x, u, Xs], [ca.jacobian(f, x), ca.jacobian(f, u)])
     f_true = ca.Function("f", [x, u], [dynamics(x, u)])
 
-    def errors(Xi):
+    def model_jacobian(pr):
+        """(x, u, Ξ) ↦ the model's (∂f/∂x, ∂f/∂u) in the bases of ``pr``."""
+        Xs = ca.SX.sym("Xi", 6, pr.K)
+        f = pr.model(x, u, Xs)
+        return ca.Function("model_jacobian", [x, u, Xs], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    jac = model_jacobian(prob)
+    variants = {}
+    for name in a.refit_bases:
+        extra = EXTRA_BASES.get(name)
+        pv = dataclasses.replace(s, make_bases=(lambda e=extra: make_bases() + e()) if extra else make_bases).problem()
+        variants[name] = (pv, model_jacobian(pv), model_class_columns(pv, s.settings))
+
+    def errors(Xi, jac=jac):
         Ah, Bh = [np.array(v) for v in jac(np.zeros(6), np.zeros(1), Xi)]
         return Ah, Bh, float(np.linalg.norm(Ah - A) / np.linalg.norm(A)), float(np.linalg.norm(Bh - Bm) / np.linalg.norm(Bm))
 
@@ -116,7 +136,8 @@ def main():
             w = np.exp(-np.einsum("ij,jk,ik->i", X, s.Q, X) / st.weight_sigma ** 2)
             Z = np.hstack([X[:, 1:], U]) * np.sqrt(w)[:, None]
             row["sv_min"] = float(np.linalg.svd(Z / np.linalg.norm(Z, axis=0), compute_uv=False)[-1])
-            for tag, Xd in (("exact", np.array(f_true.map(len(X))(X.T, U.T)).T), ("linear_data", X @ A.T + U @ Bm.T)):
+            exact = np.array(f_true.map(len(X))(X.T, U.T)).T
+            for tag, Xd in (("exact", exact), ("linear_data", X @ A.T + U @ Bm.T)):
                 G, Bn = (TH * w[:, None]).T @ TH, (TH * w[:, None]).T @ Xd
                 for name, cls, ridge, thr in (("shipped", "odd", st.ridge, st.threshold), ("odd_plain", "odd", 0.0, 0.0),
                                                ("linear_plain", "linear", 0.0, 0.0),
@@ -124,10 +145,18 @@ def main():
                     Xi = identify.stlsq(G, Bn, thr, ridge, columns=model_class_columns(prob, st.with_(model_class=cls)))
                     Ah, Bh, ea, eb = errors(Xi)
                     row[f"{tag}/{name}"] = [ea, eb, bool(lqr_regulates(Ah, Bh, x0, st.h)[1])]
+            for vname, (pv, jv, cols) in variants.items():
+                TV = np.array(pv.theta.map(len(X))(X.T, U.T)).T
+                G, Bn = (TV * w[:, None]).T @ TV, (TV * w[:, None]).T @ exact
+                for fit, ridge, thr in (("plain", 0.0, 0.0), ("shipped", st.ridge, st.threshold)):
+                    Ah, Bh, ea, eb = errors(identify.stlsq(G, Bn, thr, ridge, columns=cols), jv)
+                    row[f"bases/{vname}/{fit}"] = [ea, eb] + [bool(lqr_regulates(Ai, Bi, x0, st.h)[1])
+                                                              for Ai, Bi in ((Ah, Bh), (Ah, Bm), (A, Bh))]
         rows.append(row)
         if a.json:
             with open(a.json, "w") as fh:
-                json.dump({"range": a.range, "ridge_free": a.ridge_free, "rows": rows}, fh, indent=1)
+                json.dump({"range": a.range, "ridge_free": a.ridge_free, "refit_bases": a.refit_bases, "rows": rows},
+                          fh, indent=1)
     ok = sum(r["regulated"] for r in rows)
     print(f"±{a.range} rad, seeds {a.first_seed}-{a.first_seed + a.seeds - 1}"
           f"{', ridge free on ' + a.ridge_free if a.ridge_free else ''}: {ok}/{len(rows)} regulated within {a.episodes} episodes")
@@ -137,10 +166,15 @@ def main():
         print(f"  episodes after a model on which LQR {'regulates' if good else 'does not regulate'} the plant: "
               f"{sum(nxt)}/{len(nxt)} regulated")
     failed = [r for r in rows if not r["regulated"]]
-    for key in [k for k in (failed[0] if failed else {}) if "/" in k]:
+    for key in [k for k in (failed[0] if failed else {}) if "/" in k and not k.startswith("bases/")]:
         errs = np.array([r[key] for r in failed])
         print(f"  failed runs' data, {key:26s} median A error {np.median(errs[:, 0]):.3f}, B error "
               f"{np.median(errs[:, 1]):.3f}; LQR on the refit regulates {int(errs[:, 2].sum())}/{len(errs)}")
+    for key in [k for k in (failed[0] if failed else {}) if k.startswith("bases/")]:
+        errs = np.array([r[key] for r in failed])
+        print(f"  exact ẋ, {key:26s} median A error {np.median(errs[:, 0]):.3f}, B error {np.median(errs[:, 1]):.3f}; "
+              f"LQR regulates on its (A, B) {int(errs[:, 2].sum())}, its A and the true B {int(errs[:, 3].sum())}, "
+              f"the true A and its B {int(errs[:, 4].sum())} of {len(errs)}")
 
 
 if __name__ == "__main__":

@@ -9,14 +9,16 @@ on the true linearisation, same |u| bound, same plant and cost) runs once.
 ``--set key=value ...`` runs with ``SETTINGS.with_(...)`` (:func:`parse_set`, which
 tools/tuning/double_pendulum_tune.py uses too), for checking a lever chosen on the tuning seeds.
 ``--u-bound B`` sets the plant's input bounds to ±B N, for SOL and LQR alike.
-``--extra-bases sin`` (or ``cubic``) adds sin θ₁, sin θ₂ (or θ₁³, θ₂³) to Φ, for SOL only:
-both are odd, so the odd model class puts them in the drift, and the value function gets them too.
+``--extra-bases sin`` (or ``cubic``, ``angle_cubic``, ``centrifugal``, ``cross``: :data:`EXTRA_BASES`)
+adds sin θ₁, sin θ₂ (or θ₁³, θ₂³; the four cubics in θ₁, θ₂; θ₁θ̇₁², θ₂θ̇₁², θ₁θ̇₂², θ₂θ̇₂²; θ₁θ₂)
+to Φ, for SOL only; the value function gets them too.
 """
 
 import argparse
 import dataclasses
 import json
 
+import casadi as ca
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -27,8 +29,26 @@ from solcasadi.simulate import simulate
 from solcasadi import bases as B
 from solcasadi.systems.double_pendulum import SETTINGS, make_bases, system
 
-#: ``--extra-bases``: bases added to the system's Φ = {1, x, x²} (angles θ₁, θ₂ are states 2 and 3).
-EXTRA_BASES = {"sin": lambda: B.sin(6, which=[1, 2]), "cubic": lambda: B.power(6, 3, which=[1, 2])}
+
+
+def _monomials(*exponents):
+    """Bases x^e for the exponent 6-tuples given, named as :mod:`solcasadi.bases` names monomials."""
+    x = B.state(6)
+    exprs = [ca.SX(1) * np.prod([x[i] ** e for i, e in enumerate(ex) if e]) for ex in exponents]
+    names = ["*".join(f"x{i + 1}" + (f"^{e}" if e > 1 else "") for i, e in enumerate(ex) if e) for ex in exponents]
+    return B.custom(exprs, names)
+
+
+#: ``--extra-bases``: bases added to the system's Φ = {1, x, x²} (x = [q, θ₁, θ₂, q̇, θ̇₁, θ̇₂]).
+#: All but ``cross`` are odd, so the odd model class puts them in the drift; ``cross`` (θ₁θ₂,
+#: the second-order term of cos(θ₁ − θ₂) in the mass matrix) is even and goes to the input gain.
+EXTRA_BASES = {
+    "sin": lambda: B.sin(6, which=[1, 2]),
+    "cubic": lambda: B.power(6, 3, which=[1, 2]),
+    "angle_cubic": lambda: _monomials((0, 3, 0, 0, 0, 0), (0, 0, 3, 0, 0, 0), (0, 2, 1, 0, 0, 0), (0, 1, 2, 0, 0, 0)),
+    "centrifugal": lambda: _monomials((0, 1, 0, 0, 2, 0), (0, 0, 1, 0, 2, 0), (0, 1, 0, 0, 0, 2), (0, 0, 1, 0, 0, 2)),
+    "cross": lambda: _monomials((0, 1, 1, 0, 0, 0)),
+}
 
 
 def parse_set(pairs):
