@@ -99,7 +99,8 @@ within 10 episodes (7 in the first, none needs more than 3; median J_SOL/J_LQR 1
 ±0.1 rad on seeds 0–99 and 200–299, 200/200; on the fresh seeds 720–959, 196/240 from
 ±0.2 rad (240) and 134/240 from ±0.3 (211); with solcasadi 0.6.0 (the same double
 pendulum), 96/120 from ±0.2 rad on 1080–1199 (120) and 60/120 from ±0.3 rad on 1280–1399
-(104), and on 1400–1519 90/120 from ±0.2 rad (120) and 52/120 from ±0.3 rad (104)
+(104), on 1400–1519 90/120 from ±0.2 rad (120) and 52/120 from ±0.3 rad (104), and on
+1520–1639 93/120 from ±0.2 rad (120) and 64/120 from ±0.3 rad (104)
 (``solcasadi sweep double_pendulum --seeds 20``;
 the wider ranges with tools/tuning/double_pendulum_sweep.py).  The float C regulates the
 same 20/20 as Python with the same episode counts (tools/c_sweep.py).
