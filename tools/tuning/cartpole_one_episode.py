@@ -15,7 +15,7 @@ else at 30 s); and ``first_up``, the first upright the pole came within 0.5 rad 
 in the last episode (``"0"``, the target; ``"far"``, the one at 2π on the side it
 started; ``null``, none), counted against the end in ``first_up_end``.  Besides
 the SOLSettings fields, ``--set`` takes ``anchor``, ``anchor_cos``, ``gamma``, ``hold``,
-``invariant_states``, ``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
+``invariant_states``, ``p0``, ``periodic`` and ``u_bound`` (:data:`SYSTEM_KEYS`).
 """
 
 import argparse
@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from solcasadi.fastcall import native_available
 from solcasadi.controller import SOLController
 from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning
@@ -44,8 +45,10 @@ from solcasadi.systems.cartpole import SETTINGS, CartpoleSystem, system
 #: ``u_bound`` (B: the plant's input bounds ±B newton), ``periodic`` (1: the fits also
 #: leave out, in W and W₁, the bases that are not 2π-periodic in the angle x₁, i.e. x₁,
 #: x₁², x₁³; the plant is 2π-periodic in x₁, so the model class then is too; the value
-#: function keeps every basis).
-SYSTEM_KEYS = ("anchor", "anchor_cos", "gamma", "hold", "invariant_states", "periodic", "u_bound")
+#: function keeps every basis), ``p0`` (c > 0: P₀ = c·Q on the block of the linear bases x₁..x₄ and 0
+#: elsewhere, so that V starts as c·x̃ᵀQx̃, which ranks the target below the far uprights ±2π
+#: before P has seen them; the paper's P₀ is 0).
+SYSTEM_KEYS = ("anchor", "anchor_cos", "gamma", "hold", "invariant_states", "p0", "periodic", "u_bound")
 
 
 def nonperiodic_bases(problem, states=(0,)):
@@ -92,9 +95,18 @@ class _Variant(CartpoleSystem):
     periodic: bool = False
     anchor: float = 0.0
     anchor_cos: float = 2.0
+    p0: float = 0.0
 
     def controller(self, seed=0, settings=None, problem=None, native=None):
-        ctrl = super().controller(seed, settings, problem, native)
+        if self.p0 > 0:
+            pr = problem or self.problem()
+            P0 = np.zeros((pr.p, pr.p))
+            li = np.array(pr.linear_indices)
+            P0[np.ix_(li, li)] = self.p0 * self.Q
+            ctrl = SOLController(pr, (settings or self.settings).with_(seed=seed), P0=P0,
+                                 native=native_available() if native is None else native)
+        else:
+            ctrl = super().controller(seed, settings, problem, native)
         if self.periodic:
             ident, pr = ctrl.identifier, ctrl.problem
             keep = np.tile(~nonperiodic_bases(pr), 1 + pr.m)
@@ -118,6 +130,9 @@ def variant_system(changes):
     fields["periodic"] = bool(sys_changes.pop("periodic", False))
     fields["anchor"] = float(sys_changes.pop("anchor", 0.0))
     fields["anchor_cos"] = float(sys_changes.pop("anchor_cos", 2.0))
+    fields["p0"] = float(sys_changes.pop("p0", 0.0))
+    if fields["p0"] < 0:
+        raise ValueError(f"p0 must be >= 0, got {fields['p0']}")
     if fields["anchor_cos"] != 2.0 and fields["anchor"] == 0:
         raise ValueError("anchor_cos needs anchor > 0 (it says where the anchor acts)")
     if not 0.0 <= fields["anchor"] <= 1.0:
