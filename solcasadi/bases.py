@@ -37,6 +37,7 @@ __all__ = [
     "linear",
     "power",
     "monomials",
+    "monomial",
     "cross",
     "sin",
     "cos",
@@ -93,7 +94,7 @@ class Bases:
     Notes
     -----
     Use the builders (:func:`constant`, :func:`linear`, :func:`power`, :func:`cross`,
-    :func:`sin`, :func:`cos`, :func:`custom`) rather than this constructor.
+    :func:`monomial`, :func:`sin`, :func:`cos`, :func:`custom`) rather than this constructor.
     """
 
     def __init__(self, n: int, exprs: Sequence[ca.SX], names: Sequence[str],
@@ -276,6 +277,34 @@ def monomials(n: int, degrees: Iterable[int]) -> Bases:
     if out is None:
         raise BasisError("monomials needs at least one degree")
     return out
+
+
+def monomial(n: int, *exponents: Sequence[int]) -> Bases:
+    """The monomials with the given exponent tuples, one basis each.
+
+    ``monomial(6, (0, 1, 0, 0, 2, 0))`` is ``x2*x5^2``; each tuple has n
+    non-negative ints, not all 0 (the constant is :func:`constant`).  The names and
+    the merging of like terms in value functions are those of :func:`power` and
+    :func:`cross`, which build special cases of these.
+    """
+    n = _check_n(n)
+    if not exponents:
+        raise BasisError("monomial needs at least one exponent tuple")
+    x = state(n)
+    exprs, names, monos = [], [], []
+    for exps in exponents:
+        exps = tuple(exps)
+        if (len(exps) != n or any(isinstance(e, bool) or not isinstance(e, Integral) or e < 0 for e in exps)
+                or not any(exps)):
+            raise BasisError(f"monomial exponents must be {n} ints >= 0, not all 0, got {exps!r}")
+        expr = ca.SX(1)
+        for i, e in enumerate(exps):
+            if e:
+                expr = expr * (x[i] ** e if e > 1 else x[i])
+        exprs.append(expr)
+        names.append(_monomial_name(exps))
+        monos.append(tuple(int(e) for e in exps))
+    return Bases(n, exprs, names, monos)
 
 
 def cross(n: int, degree: int = 2) -> Bases:

@@ -16,6 +16,24 @@ def test_paper_families_have_readable_names():
     assert B.sin(3, which=[2]).names == ["sin(x3)"]
 
 
+def test_monomial_names_and_merges_like_the_families():
+    b = B.monomial(3, (1, 0, 2), (0, 1, 1), (2, 0, 0))
+    assert b.names == ["x1*x3^2", "x2*x3", "x1^2"]
+    x = B.state(3)
+    f = ca.Function("f", [x], [b.phi])
+    assert np.allclose(np.array(f([2.0, 3.0, 5.0])).ravel(), [50.0, 15.0, 4.0])
+    # the same monomials as power and cross: dropped as duplicates on composition
+    assert (B.cross(3) + B.power(3, 2) + b).p == 3 + 3 + 1
+    with pytest.raises(sc.BasisError, match="3 ints >= 0, not all 0"):
+        B.monomial(3, (1, 0))
+    with pytest.raises(sc.BasisError, match="not all 0"):
+        B.monomial(3, (0, 0, 0))
+    with pytest.raises(sc.BasisError, match="3 ints >= 0"):
+        B.monomial(3, (1, -1, 0))
+    with pytest.raises(sc.BasisError, match="at least one"):
+        B.monomial(3)
+
+
 def test_composition_drops_duplicates_first_wins():
     a = B.constant(2) + B.linear(2)
     b = B.linear(2) + B.sin(2) + B.power(2, 1) + B.constant(2)
