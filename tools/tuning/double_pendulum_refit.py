@@ -33,7 +33,6 @@ otherwise the system's.
 """
 
 import argparse
-import dataclasses
 import json
 
 import casadi as ca
@@ -44,8 +43,8 @@ import solcasadi.identify as identify
 from solcasadi.controller import model_class_columns
 from solcasadi.experiments.runner import _simulate, run_episodes, trajectory_summary
 from solcasadi.lqr import LQRController, lqr_gain
-from solcasadi.systems.double_pendulum import dynamics, linearization, make_bases, system
-from double_pendulum_sweep import EXTRA_BASES   # this folder is sys.path[0]
+from solcasadi.systems.double_pendulum import dynamics, linearization, system
+from double_pendulum_sweep import EXTRA_BASES, with_extra_bases   # this folder is sys.path[0]
 
 _library_stlsq = identify.stlsq
 
@@ -90,8 +89,7 @@ def main():
     jac = model_jacobian(prob)
     variants = {}
     for name in a.refit_bases:
-        extra = EXTRA_BASES.get(name)
-        pv = dataclasses.replace(s, make_bases=(lambda e=extra: make_bases() + e()) if extra else make_bases).problem()
+        pv = with_extra_bases(s, name).problem()
         variants[name] = (pv, model_jacobian(pv), model_class_columns(pv, s.settings))
 
     def errors(Xi, jac=jac):

@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import json
 
-import casadi as ca
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -30,25 +29,24 @@ from solcasadi import bases as B
 from solcasadi.systems.double_pendulum import SETTINGS, make_bases, system
 
 
-
-def _monomials(*exponents):
-    """Bases x^e for the exponent 6-tuples given, named as :mod:`solcasadi.bases` names monomials."""
-    x = B.state(6)
-    exprs = [ca.SX(1) * np.prod([x[i] ** e for i, e in enumerate(ex) if e]) for ex in exponents]
-    names = ["*".join(f"x{i + 1}" + (f"^{e}" if e > 1 else "") for i, e in enumerate(ex) if e) for ex in exponents]
-    return B.custom(exprs, names)
-
-
 #: ``--extra-bases``: bases added to the system's Φ = {1, x, x²} (x = [q, θ₁, θ₂, q̇, θ̇₁, θ̇₂]).
 #: All but ``cross`` are odd, so the odd model class puts them in the drift; ``cross`` (θ₁θ₂,
 #: the second-order term of cos(θ₁ − θ₂) in the mass matrix) is even and goes to the input gain.
 EXTRA_BASES = {
     "sin": lambda: B.sin(6, which=[1, 2]),
     "cubic": lambda: B.power(6, 3, which=[1, 2]),
-    "angle_cubic": lambda: _monomials((0, 3, 0, 0, 0, 0), (0, 0, 3, 0, 0, 0), (0, 2, 1, 0, 0, 0), (0, 1, 2, 0, 0, 0)),
-    "centrifugal": lambda: _monomials((0, 1, 0, 0, 2, 0), (0, 0, 1, 0, 2, 0), (0, 1, 0, 0, 0, 2), (0, 0, 1, 0, 0, 2)),
-    "cross": lambda: _monomials((0, 1, 1, 0, 0, 0)),
+    "angle_cubic": lambda: B.monomial(6, (0, 3, 0, 0, 0, 0), (0, 0, 3, 0, 0, 0), (0, 2, 1, 0, 0, 0), (0, 1, 2, 0, 0, 0)),
+    "centrifugal": lambda: B.monomial(6, (0, 1, 0, 0, 2, 0), (0, 0, 1, 0, 2, 0), (0, 1, 0, 0, 0, 2), (0, 0, 1, 0, 0, 2)),
+    "cross": lambda: B.monomial(6, (0, 1, 1, 0, 0, 0)),
 }
+
+
+def with_extra_bases(s, name):
+    """The system ``s`` with the bases ``EXTRA_BASES[name]`` added to its Φ (``name`` None or ``"paper"``: ``s``)."""
+    if name in (None, "paper"):
+        return s
+    extra = EXTRA_BASES[name]
+    return dataclasses.replace(s, make_bases=lambda: make_bases() + extra())
 
 
 def parse_set(pairs):
@@ -74,9 +72,7 @@ def main():
         s = system(rng_, settings)
         if a.u_bound is not None:
             s = with_input_bound(s, a.u_bound)
-        if a.extra_bases:
-            extra = EXTRA_BASES[a.extra_bases]
-            s = dataclasses.replace(s, make_bases=lambda: make_bases() + extra())
+        s = with_extra_bases(s, a.extra_bases)
         rows = []
         for seed in tqdm(range(a.first_seed, a.first_seed + a.seeds), desc=f"±{rng_} rad", unit="seed"):
             res, _, _ = run_learning(s, None, seed, episodes=a.episodes)
