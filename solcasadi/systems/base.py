@@ -161,13 +161,15 @@ class System:
                      native=native_available() if native is None else native)
 
     def controller(self, seed: int = 0, settings: SOLSettings | None = None,
-                   problem: SOLProblem | None = None, native: bool | None = None) -> SOLController:
+                   problem: SOLProblem | None = None, native: bool | None = None,
+                   P0=None) -> SOLController:
         """A fresh SOL controller with this system's settings and the given exploration seed.
 
-        ``native`` (default: whether a C compiler is there) compiles its hot functions.
+        ``native`` (default: whether a C compiler is there) compiles its hot functions;
+        ``P0`` is the initial P (default 0, the paper's), as :class:`SOLController` takes it.
         """
         s = (settings or self.settings).with_(seed=seed)
-        return SOLController(problem or self.problem(), s,
+        return SOLController(problem or self.problem(), s, P0=P0,
                              native=native_available() if native is None else native)
 
     def lqr(self) -> LQRController:

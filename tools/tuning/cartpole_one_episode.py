@@ -25,7 +25,6 @@ import time
 
 import numpy as np
 
-from solcasadi.fastcall import native_available
 from solcasadi.controller import SOLController
 from solcasadi.experiments.robustness import with_input_bound
 from solcasadi.experiments.runner import run_learning
@@ -98,15 +97,13 @@ class _Variant(CartpoleSystem):
     p0: float = 0.0
 
     def controller(self, seed=0, settings=None, problem=None, native=None):
+        P0 = None
         if self.p0 > 0:
-            pr = problem or self.problem()
-            P0 = np.zeros((pr.p, pr.p))
-            li = np.array(pr.linear_indices)
+            problem = problem or self.problem()
+            P0 = np.zeros((problem.p, problem.p))
+            li = np.array(problem.linear_indices)
             P0[np.ix_(li, li)] = self.p0 * self.Q
-            ctrl = SOLController(pr, (settings or self.settings).with_(seed=seed), P0=P0,
-                                 native=native_available() if native is None else native)
-        else:
-            ctrl = super().controller(seed, settings, problem, native)
+        ctrl = super().controller(seed, settings, problem, native, P0)
         if self.periodic:
             ident, pr = ctrl.identifier, ctrl.problem
             keep = np.tile(~nonperiodic_bases(pr), 1 + pr.m)
