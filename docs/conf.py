@@ -31,7 +31,7 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "data", "figures/t1", "notes/data", "**/README.md"]
+exclude_patterns = ["_build", "figures/t1", "**/README.md"]
 templates_path = []
 
 # Markdown: $...$ math, ::: fences, and anchors for "page.md#section" links.

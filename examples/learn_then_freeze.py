@@ -10,7 +10,7 @@ import numpy as np
 
 import solcasadi as sc
 from solcasadi import io
-from solcasadi.experiments import run_closed_loop, run_learning
+from solcasadi.runs import run_closed_loop, run_learning
 
 system = sc.get_system("pendulum")
 result, ctrl, trajectory = run_learning(system, seed=0)        # learning from P0 = 0 and W = 0

@@ -19,9 +19,9 @@ from .problem import SOLProblem
 from .pupdate import PUpdate
 from .sampled import SampledUpdate
 from .readable import equations, value_function
-from .settings import SATURATIONS, SOLSettings
+from .settings import DecayingDatabase, SampledData, Smoothed, SOLSettings
 
-__all__ = ["SOLSettings", "SOLController", "SATURATIONS", "model_class_columns", "episode_exploration"]
+__all__ = ["SOLController", "ControllerStats", "model_class_columns", "episode_exploration"]
 
 
 @dataclass
@@ -55,7 +55,7 @@ def _basis_parity(problem: SOLProblem):
 
 
 def model_class_columns(problem: SOLProblem, settings: SOLSettings):
-    """The regressor mask of ``settings.model_class`` for ``problem`` (None: every column).
+    """The regressor mask of ``settings.identification.model_class`` for ``problem`` (None: every column).
 
     'linear': the columns x_i of W and 1·u_j of W_j (the linear model ẋ = A x + Σ b_j u_j).
     'odd': the columns of W whose basis is odd in x, and of W_j whose basis is even
@@ -73,11 +73,12 @@ def model_class_columns(problem: SOLProblem, settings: SOLSettings):
 
 
 def _class_columns(problem: SOLProblem, settings: SOLSettings):
-    if settings.model_class == "full":
+    model_class = settings.identification.model_class
+    if model_class == "full":
         return None
     pr = problem
     mask = np.zeros(pr.K, dtype=bool)
-    if settings.model_class == "odd":
+    if model_class == "odd":
         odd, even = _basis_parity(pr)
         if not odd.any() or not even.any():
             raise ParameterError("model_class='odd' needs bases odd in x (for W) and bases even in x "
@@ -97,22 +98,16 @@ def _class_columns(problem: SOLProblem, settings: SOLSettings):
     return mask
 
 
-def _band_multisine(m: int, s: SOLSettings, amplitude, duration: float, seed) -> Multisine:
-    """A multisine drawn from the settings' exploration band (``explore_fmin``..``explore_fmax``)."""
-    return Multisine(m, amplitude, duration, seed=seed, f_min=s.explore_fmin, f_max=s.explore_fmax)
-
-
 def episode_exploration(m: int, s: SOLSettings, episode: int) -> Multisine:
     """The exploration multisine of episode ``episode`` as :class:`SOLController` draws it.
 
-    Episode 0 is the first (the controller's whole life without ``explore_episodes``):
-    ``explore_amplitude``, seeded by ``seed``; a later one (``explore_episodes``):
-    the same peak, seeded by (``seed``, episode).  Shared with the
-    generated C (:mod:`solcasadi.codegen` bakes these).
+    Episode 0 is the first (the controller's whole life without
+    ``exploration.every_episode``): seeded by ``seed``; a later one: the same peak,
+    seeded by (``seed``, episode).  Shared with the generated C
+    (:mod:`solcasadi.codegen` bakes these).
     """
-    if episode == 0:
-        return _band_multisine(m, s, s.explore_amplitude, s.explore_time, s.seed)
-    return _band_multisine(m, s, s.explore_amplitude, s.explore_time, [s.seed, episode])
+    e = s.exploration
+    return Multisine(m, e.amplitude, e.time, seed=s.seed if episode == 0 else [s.seed, episode])
 
 
 class SOLController:
@@ -133,7 +128,8 @@ class SOLController:
 
     Examples
     --------
-    >>> ctrl = SOLController(problem, SOLSettings(explore_amplitude=0.5, explore_time=1.0))
+    >>> from solcasadi.settings import Exploration
+    >>> ctrl = SOLController(problem, SOLSettings(exploration=Exploration(amplitude=0.5, time=1.0)))
     >>> for k in range(2000):
     ...     u = ctrl.step(x)          # x measured at t = k h
     ...     x = plant(x, u)           # anything: simulator or hardware
@@ -142,10 +138,11 @@ class SOLController:
     def __init__(self, problem: SOLProblem, settings: SOLSettings | None = None, P0=None,
                  native: bool = False):
         if not isinstance(problem, SOLProblem):
-            raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
+            raise ArgumentError(f"problem must be a SOLProblem, got {type(problem).__name__}")
         if settings is not None and not isinstance(settings, SOLSettings):
             raise ArgumentError(f"settings must be a SOLSettings, got {type(settings).__name__}"
-                                + ("; build one with SOLSettings(**your_dict)" if isinstance(settings, dict) else ""))
+                                + ("; build one with SOLSettings.from_dict(your_dict)" if isinstance(settings, dict)
+                                   else ""))
         self.problem = problem
         self.settings = settings or SOLSettings()
         s = self.settings
@@ -158,38 +155,38 @@ class SOLController:
                 raise DimensionError(f"P0 must have shape ({p}, {p}), got {self.P0.shape}")
             if not np.all(np.isfinite(self.P0)):
                 raise ParameterError("P0 must be finite")
-        self.identifier = OnlineIdentifier(problem.n, problem.K, s.capacity, s.threshold, s.min_samples,
-                                           s.admit_tol, s.admit_floor, s.ridge,
-                                           forget_tol=s.forget_tol, forget_after=s.forget_after,
-                                           columns=model_class_columns(problem, s),
-                                           columns_until=s.model_class_until, decay_samples=s.decay_samples,
-                                           **self._record_layout(native))
+        ident = s.identification
+        self.identifier = OnlineIdentifier(problem.n, problem.K, ident, s.database,
+                                           columns=model_class_columns(problem, s), **self._record_layout(native))
         if problem.input_gain_vanishes():
             raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
                              f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "
                              f"vanishes there and u cannot act; add B.constant({problem.n}) to the bases")
-        self._smoother = SmoothedDifference(s.smooth_window, s.smooth_order) if s.derivative == "smoothed" else None
-        if s.law_filter:
+        d = s.derivative
+        self._smoother = SmoothedDifference(d.window, d.order) if isinstance(d, Smoothed) else None
+        L = s.control.state_filter
+        if L > 1:
             from scipy.signal import savgol_coeffs
-            self._law_c = savgol_coeffs(s.law_filter, 1, deriv=0, pos=s.law_filter - 1, use="dot")
-        if s.admit_noise > 0:    # white-noise gain of the derivative sample (see admit_noise)
+            self._law_c = savgol_coeffs(L, 1, deriv=0, pos=L - 1, use="dot")
+        if ident.admit_noise > 0:    # white-noise gain of the derivative sample (see admit_noise)
             self._noise_gain = (float(np.linalg.norm(np.diff(np.r_[0.0, self._smoother.c, 0.0])))
                                 if self._smoother is not None else np.sqrt(2.0))
-            self._d2 = np.zeros((s.capacity, problem.n))      # ring buffer of |second differences|
+            self._d2 = np.zeros((s.database.capacity, problem.n))      # ring buffer of |second differences|
             self._d2_n = 0
         self._explore_from = None   # time of the last forgetting (restarts exploration)
-        self._reexplore = _band_multisine(problem.m, s, s.explore_amplitude, s.forget_explore, s.seed + 1)
+        forget = ident.forgetting
+        self._reexplore = Multisine(problem.m, s.exploration.amplitude,
+                                    0.0 if forget is None else forget.explore_time, seed=s.seed + 1)
         self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
         # One compiled call per sample (derivative pairing, Θ, prediction error); the P
-        # update (solcasadi.pupdate) is one call per control update with the default RK4.
+        # update is one call per control update.
         self.native = native
-        self._sample = FastFunction(sample_function(problem, s.derivative, s.h), native)
-        if s.law == "sampled":     # same calls as PUpdate, plus the law at a given P
-            self._pupdate = SampledUpdate(problem, s.control_every * s.h, s.p_limit, self.P0, native)
+        self._sample = FastFunction(sample_function(problem, d.kind, s.h), native)
+        if isinstance(s.p_update, SampledData):     # same calls as PUpdate, plus the law at a given P
+            self._pupdate = SampledUpdate(problem, s.control_every * s.h, self.P0, native)
         else:
-            self._pupdate = PUpdate(problem, s.p_method, s.p_substeps, s.p_limit, self.P0, native,
-                                    s.p_max_substeps)
+            self._pupdate = PUpdate(problem, s.p_update, self.P0, native)
         self._xdot_zero = np.zeros(problem.n)
         self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
@@ -206,7 +203,8 @@ class SOLController:
         """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
         (n + m + n reals a sample instead of K + n); a smoothed derivative's Θ is a mean of
         rows, not one Θ(x, u), so it keeps the rows."""
-        if self.settings.derivative == "smoothed" or self.settings.decay_samples:
+        s = self.settings
+        if isinstance(s.derivative, Smoothed) or isinstance(s.database, DecayingDatabase):
             return {}
         self._theta_row = FastFunction(self.problem.theta, native)
         return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
@@ -215,15 +213,14 @@ class SOLController:
         """Θ(x, u)·√w of a stored record (x, u): the bits the sample was admitted with."""
         n = self.problem.n
         theta = self._theta_row(record[:n], record[n:])[0].ravel().copy()
-        if self.settings.weight_sigma > 0:
+        if self.settings.identification.row_weight is not None:
             theta = theta * float(np.sqrt(self._row_weight(record[:n])))
         return theta
 
     def _row_weight(self, xs: np.ndarray) -> float:
-        """Row weight exp(−‖x̃‖²/σ²) (or x̃ᵀQx̃/σ²) of a sample at the paired state xs."""
-        s = self.settings
-        d2 = xs @ self.problem.Q @ xs if s.weight_metric == "Q" else xs @ xs
-        return float(np.exp(-d2 / s.weight_sigma ** 2))
+        """Row weight exp(−x̃ᵀQx̃/σ²) of a sample at the paired state xs."""
+        sigma = self.settings.identification.row_weight
+        return float(np.exp(-(xs @ self.problem.Q @ xs) / sigma ** 2))
 
     # --- run-time API ---------------------------------------------------------
     @property
@@ -233,14 +230,14 @@ class SOLController:
 
     def reset_episode(self, reset_P: bool = False) -> None:
         """Start a new episode (a restart of the plant): keep database and model; P kept unless reset_P."""
+        s = self.settings
         if reset_P:
             self.P = self.P0.copy()
             self._rho = None
-            self._warm_pending = self.settings.p_warm_time > 0 and self.identifier.has_model
-        s = self.settings
+            self._warm_pending = s.p_update.warm_time > 0 and self.identifier.has_model
         if self._k_started():
             self._episode += 1
-        if s.explore_episodes and self._episode > 0:    # drawn from the counter: also right after io.load
+        if s.exploration.every_episode and self._episode > 0:    # drawn from the counter: also after io.load
             self.explore = episode_exploration(self.problem.m, s, self._episode)
         self._k = 0
         self._prev_x = None
@@ -268,13 +265,14 @@ class SOLController:
         used: a step of u is a kink in x whose second difference is h·Δẋ, not noise.
         """
         s = self.settings
+        cap = s.database.capacity
         if self._prev_x2 is not None and np.array_equal(self._u, self._u_before):
-            self._d2[self._d2_n % s.capacity] = np.abs(xt - 2 * self._prev_x + self._prev_x2)
+            self._d2[self._d2_n % cap] = np.abs(xt - 2 * self._prev_x + self._prev_x2)
             self._d2_n += 1
         if self._d2_n == 0:
             return 0.0
-        sig = 1.4826 * np.median(self._d2[:min(self._d2_n, s.capacity)], axis=0) / np.sqrt(6.0)
-        return float(s.admit_noise * self._noise_gain / s.h * np.linalg.norm(sig))
+        sig = 1.4826 * np.median(self._d2[:min(self._d2_n, cap)], axis=0) / np.sqrt(6.0)
+        return float(s.identification.admit_noise * self._noise_gain / s.h * np.linalg.norm(sig))
 
     def step(self, x, xdot=None) -> np.ndarray:
         """One sample: take the measured state, learn, and return the input to hold until the next sample.
@@ -285,7 +283,7 @@ class SOLController:
             The measured state at this sample.
         xdot : array_like, shape (n,), optional
             The measured derivative at this sample under the previous input;
-            needed only with ``derivative='exact'``.
+            needed only with a :class:`~solcasadi.settings.Measured` derivative.
 
         Returns
         -------
@@ -299,16 +297,19 @@ class SOLController:
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
         xt = x - pr.x_ref
+        kind = s.derivative.kind
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
-        floor = self._noise_floor(xt) if s.admit_noise > 0 and self._prev_x is not None else 0.0
+        noisy = s.identification.admit_noise > 0
+        floor = self._noise_floor(xt) if noisy and self._prev_x is not None else 0.0
         with np.errstate(over="ignore"):            # |x| near the double's limit: an infinite floor
             floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
-        if s.law_filter:
+        L = s.control.state_filter
+        if L > 1:
             self._law_buf.append(xt)
-            if len(self._law_buf) > s.law_filter:
+            if len(self._law_buf) > L:
                 self._law_buf.pop(0)
         if self._prev_x is not None and self.learning:
-            if xdot is None and s.derivative == "exact":
+            if xdot is None and kind == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
             theta, yd, err = self._sample(self._prev_x, xt, self._u,
                                           self._xdot_zero if xdot is None else xdot, self.identifier.Xi)
@@ -317,17 +318,18 @@ class SOLController:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
-            if theta is not None and self.stats.samples % s.sample_every == 0:
+            if theta is not None:
                 w, record = 1.0, None
-                xs = derivative_sample(s.derivative, self._prev_x, xt, s.h, xdot)[0]   # the paired state
-                if s.weight_sigma > 0:                       # row weight by closeness of the paired state
+                xs = derivative_sample(kind, self._prev_x, xt, s.h, xdot)[0]   # the paired state
+                if s.identification.row_weight is not None:  # row weight by closeness of the paired state
                     w = self._row_weight(xs)
                 if self._smoother is None:
                     record = np.r_[xs, self._u]              # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
                 _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
                                                              record=record)
-                if self.identifier.forgets > forgets and s.forget_explore > 0:
+                forget = s.identification.forgetting
+                if self.identifier.forgets > forgets and forget is not None and forget.explore_time > 0:
                     self._explore_from = self._t_total     # re-excite while the new model forms
         if self._k % s.control_every == 0:
             changed, self._model_changed = self._model_changed, False
@@ -342,7 +344,7 @@ class SOLController:
             first = not self.identifier.has_model
             if self.identifier.fit():
                 self._model_changed = True
-                if first and s.p_warm_time > 0:
+                if first and s.p_update.warm_time > 0:
                     self._warm_pending = True
         self._prev_x2, self._prev_x = self._prev_x, xt
         self._u_before = u_held
@@ -358,27 +360,29 @@ class SOLController:
         carry no information on W_j, which stays 0 for the whole run.
         """
         pr, s = self.problem, self.settings
-        explores = (s.explore_amplitude > 0 and s.explore_time > 0) or (s.forget_tol > 0 and s.forget_explore > 0)
+        e, forget = s.exploration, s.identification.forgetting
+        explores = (e.amplitude > 0 and e.time > 0) or (forget is not None and forget.explore_time > 0
+                                                       and e.amplitude > 0)
         if explores or np.any(self.Xi[:, pr.p:]) or np.any(pr.saturate(np.zeros(pr.m))):
             return
         raise ParameterError(
-            f"explore_amplitude={s.explore_amplitude!r}, explore_time={s.explore_time!r}: without exploration "
+            f"exploration.amplitude={e.amplitude!r}, exploration.time={e.time!r}: without exploration "
             "the input gain W_j starts at 0, so u = 0 at every step and W_j is never learned; set "
-            "explore_amplitude > 0 and explore_time > 0, e.g. settings from "
+            "exploration.amplitude > 0 and exploration.time > 0, e.g. settings from "
             "solcasadi.suggest_settings(problem, h)")
 
     def _law_state(self, xt: np.ndarray) -> np.ndarray:
-        """The state the law sees: xt, or its causal ``law_filter`` estimate once L samples are in."""
-        L = self.settings.law_filter
-        if not L or len(self._law_buf) < L:
+        """The state the law sees: xt, or its causal ``state_filter`` estimate once L samples are in."""
+        L = self.settings.control.state_filter
+        if L == 1 or len(self._law_buf) < L:
             return xt
         return self._law_c @ np.array(self._law_buf)
 
     def _control_update(self, xt: np.ndarray, model_changed: bool) -> None:
         pr, s = self.problem, self.settings
-        dt = s.control_every * s.h * s.p_speed
+        dt = s.control_every * s.h * s.p_update.speed
         Xi = self.identifier.Xi
-        if self.adapt_P and not (s.p_from_model and not self.identifier.has_model):
+        if self.adapt_P and not (s.p_update.hold_until_model and not self.identifier.has_model):
             P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P
@@ -393,8 +397,8 @@ class SOLController:
         self.stats.control_updates += 1
 
     def _law(self, xt, P, Xi):
-        """The control law at a given P (``law``): −R⁻¹g'PΦ, or the sampled form's −K(P)Φ."""
-        if self.settings.law == "sampled":
+        """The control law at a given P: −R⁻¹g'PΦ, or the sampled-data form's −K(P)Φ."""
+        if isinstance(self.settings.p_update, SampledData):
             return self._pupdate.control(xt, P, Xi)
         return self.problem.control(xt, P, Xi)
 
@@ -403,13 +407,13 @@ class SOLController:
         return getattr(self, "_k", 0) > 0
 
     def _saturate(self, u: np.ndarray) -> np.ndarray:
-        """The input bounds by the ``saturation`` law (clip or tanh)."""
+        """The input bounds by the ``control.saturation`` law (clip or tanh)."""
         pr = self.problem
-        return pr.saturate_tanh(u) if self.settings.saturation == "tanh" else pr.saturate(u)
+        return pr.saturate_tanh(u) if self.settings.control.saturation == "tanh" else pr.saturate(u)
 
     def _exploration(self) -> np.ndarray:
         s = self.settings
-        t = self._k * s.h if (s.explore_episodes and self._episode > 0) else self._t_total
+        t = self._k * s.h if (s.exploration.every_episode and self._episode > 0) else self._t_total
         e = self.explore(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
@@ -417,22 +421,22 @@ class SOLController:
         return e
 
     def _warm_start(self, xt: np.ndarray) -> None:
-        """Integrate the P-ODE for ``p_warm_time`` at the current state, in updates of ``p_warm_step``.
+        """Integrate the P-ODE for ``p_update.warm_time`` at the current state, in ordinary updates.
 
         Each update is an ordinary P update (:meth:`solcasadi.pupdate.PUpdate.warm_start`:
         the plausibility check, a reset to P₀ that stops the warm start).
         """
-        s = self.settings
+        pu = self.settings.p_update
         self._warm_pending = False
-        self.P, self._rho, stopped = self._pupdate.warm_start(xt, self.P, self.identifier.Xi, s.p_warm_time,
-                                                              s.p_warm_step, self.stats)
+        self.P, self._rho, stopped = self._pupdate.warm_start(xt, self.P, self.identifier.Xi, pu.warm_time,
+                                                              getattr(pu, "warm_step", None), self.stats)
         if stopped:
             self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
         self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1
 
     def _advance_P(self, xt, Xi, dt, model_changed):
-        """One P update by :class:`solcasadi.pupdate.PUpdate` (``p_method``); the stiffness bound
-        is kept for the next update and recomputed when the model changed."""
+        """One P update; the stiffness bound is kept for the next update and recomputed when the
+        model changed."""
         P, u, V, self._rho = self._pupdate.advance(xt, self.P, Xi, dt, None if model_changed else self._rho,
                                                     self.stats)
         return P, u, V

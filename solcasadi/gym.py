@@ -66,7 +66,8 @@ from typing import Callable
 import numpy as np
 
 from . import bases as B
-from .controller import SOLController, SOLSettings
+from .controller import SOLController
+from .settings import SampledData, SOLSettings
 from .exceptions import ArgumentError, DimensionError, ParameterError
 from .problem import SOLProblem
 from .suggest import suggest_settings
@@ -254,13 +255,14 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
     half = 0.5 * (high - low)
     half = float(np.min(np.where(np.isfinite(half), half, 1.0)))
     n = problem.n
-    over = dict(p_speed=1.0)      # a step must fit in the env's dt: faster P-time costs RK4 substeps
-    if _family(env) != "pendulum":
-        over.update(min_samples=2 * n + 2, explore_amplitude=0.05 * half, explore_time=1.0,
-                    p_substeps=4, ridge=0.0, p_warm_time=0.5, p_warm_step=0.05,
-                    model_class="linear", model_class_until=None,
-                    law="sampled", weight_sigma=0.5, weight_metric="Q")
-    return suggest_settings(problem, h, episodes=episodes, seed=seed, **over)
+    s = suggest_settings(problem, h, episodes=episodes, seed=seed)
+    # a step must fit in the env's dt: faster P-time costs RK4 substeps
+    if _family(env) == "pendulum":
+        return s.with_(**{"p_update.speed": 1.0})
+    return s.with_(identification=s.identification.with_(min_samples=2 * n + 2, ridge=0.0, model_class="linear",
+                                                         row_weight=0.5),
+                   exploration=s.exploration.with_(amplitude=0.05 * half, time=1.0),
+                   p_update=SampledData(speed=1.0, hold_until_model=s.p_update.hold_until_model, warm_time=0.5))
 
 
 def _settings(env, problem, h, seed, episodes, settings) -> SOLSettings:
@@ -521,11 +523,12 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
 def _prepare(problem: SOLProblem, s: SOLSettings) -> None:
     """Build the finer P steppers a stiff update may need now, not at the first fit inside a step
     (building one costs up to 0.1 s, more than a MuJoCo env's dt)."""
-    k = s.p_substeps
-    while k <= 16:
+    k = getattr(s.p_update, "substeps", None)
+    if k is None:                                   # the sampled-data law has no substeps
+        return
+    while k <= s.p_update.max_substeps:
         problem.stepper(k)
         k *= 2
-    problem.stepper(1)
 
 
 def _state(state_fn, env, n, angles) -> np.ndarray:

@@ -21,13 +21,15 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .exceptions import DimensionError, NumericalError, ParameterError
+from .exceptions import ArgumentError, DimensionError, NumericalError, ParameterError
 from .settings import DERIVATIVES
 
 __all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function",
-           "SmoothedDifference", "slope_weights", "DERIVATIVES"]
+           "SmoothedDifference", "slope_weights", "DERIVATIVES", "ADMIT_FLOOR"]
 
 _SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
+#: Absolute scale of ‖ẋ‖ below which prediction errors count as small (no admission of noise at rest).
+ADMIT_FLOOR = 1e-3
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -173,34 +175,36 @@ class Database:
         ``row(z) -> ndarray (K,)``, the Θ row of a record.
     width : int, optional
         Length of a record when ``row`` is given.
-    decay_samples : int
-        0 (the default): the FIFO above.  N > 0: no sample is stored; the
-        normal equations are exponentially weighted, G ← β G + θθᵀ and
-        B ← β B + θẋᵀ with β = 1 − 1/N per added sample, so a sample's weight
-        falls to 1/e after N more (``capacity`` then only caps ``size``).
+    memory : int, optional
+        None (the default): the FIFO above.  N: no sample is stored; the normal
+        equations are exponentially weighted, G ← β G + θθᵀ and B ← β B + θẋᵀ with
+        β = 1 − 1/N per added sample, so a sample's weight falls to 1/e after N more
+        (``capacity`` then only caps ``size``).
     """
 
     def __init__(self, K: int, n: int, capacity: int, row=None, width: int | None = None,
-                 decay_samples: int = 0):
+                 memory: int | None = None):
         if capacity < 1:
             raise ParameterError(f"database capacity N_d must be >= 1, got {capacity}")
         if row is not None and (width is None or int(width) < 1):
             raise ParameterError(f"a database with a regressor row needs the record width >= 1, got {width!r}")
-        if isinstance(decay_samples, bool) or not isinstance(decay_samples, (int, np.integer)) or decay_samples < 0:
-            raise ParameterError(f"decay_samples must be an int >= 0, got {decay_samples!r}")
+        if memory is not None and (isinstance(memory, bool) or not isinstance(memory, (int, np.integer))
+                                   or memory < 1):
+            raise ParameterError(f"memory must be None (a FIFO) or an int >= 1, got {memory!r}")
         self.K, self.n, self.capacity = K, n, int(capacity)
         self.row, self.width = row, (K if row is None else int(width))
-        self.decay_samples = int(decay_samples)
-        self._beta = 1.0 - 1.0 / self.decay_samples if self.decay_samples else 1.0
-        kept = 0 if self.decay_samples else self.capacity
+        self.memory = None if memory is None else int(memory)
+        self.decaying = self.memory is not None
+        self._beta = 1.0 - 1.0 / self.memory if self.decaying else 1.0
+        kept = 0 if self.decaying else self.capacity
         self.records = np.zeros((kept, self.width))
         self.xdot = np.zeros((kept, n))
         self.G = np.zeros((K, K))
         self.B = np.zeros((K, n))
         self._tG = np.empty((K, K))
         self._tB = np.empty((K, n))
-        self._G2 = np.zeros((0, 0) if self.decay_samples else (K, K))   # sums of the samples added since
-        self._B2 = np.zeros((0, 0) if self.decay_samples else (K, n))   # the last refresh (FIFO only)
+        self._G2 = np.zeros((0, 0) if self.decaying else (K, K))   # sums of the samples added since
+        self._B2 = np.zeros((0, 0) if self.decaying else (K, n))   # the last refresh (FIFO only)
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -215,7 +219,7 @@ class Database:
     def add(self, theta: np.ndarray, xdot: np.ndarray, record: np.ndarray | None = None) -> None:
         """Add one sample (Θ row, ẋ row and, with a regressor, the record Θ is rebuilt from);
         forgets the oldest when full."""
-        if self.decay_samples:                 # exponentially weighted: nothing stored
+        if self.decaying:                      # exponentially weighted: nothing stored
             theta = np.asarray(theta, dtype=float)
             self.G *= self._beta
             self.B *= self._beta
@@ -254,26 +258,10 @@ class Database:
             self._B2.fill(0.0)
             self._updates = 0
 
-    def refresh(self) -> None:
-        """Recompute the normal equations from the stored samples (nothing to do when exponentially weighted).
-
-        Additions refresh them by themselves (see the class docstring); this is for
-        a database whose sums are not trusted, e.g. loaded from a file without them.
-        """
-        if self.decay_samples:
-            return
-        T = self.records[:self.size] if self.row is None else self._theta_rows(np.arange(self.size))
-        Y = self.xdot[:self.size]
-        self.G = T.T @ T
-        self.B = T.T @ Y
-        self._updates = 0
-        self._G2 = np.zeros_like(self.G)
-        self._B2 = np.zeros_like(self.B)
-
     def rebuild_refresh_sums(self) -> None:
         """Sum again, oldest first, the samples added since the last refresh (for a database
         restored from a file that does not carry those sums)."""
-        if self.decay_samples:
+        if self.decaying:
             return
         self._G2 = np.zeros((self.K, self.K))
         self._B2 = np.zeros((self.K, self.n))
@@ -293,7 +281,7 @@ class Database:
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         """(Θ, Ẋ) of the stored samples, oldest first (none when exponentially weighted)."""
-        if self.decay_samples:
+        if self.decaying:
             return np.zeros((0, self.K)), np.zeros((0, self.n))
         if self.size < self.capacity:
             order = np.arange(self.size)
@@ -304,7 +292,7 @@ class Database:
     def clear(self) -> None:
         """Forget every sample."""
         self.__init__(self.K, self.n, self.capacity, self.row, None if self.row is None else self.width,
-                      self.decay_samples)
+                      self.memory)
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
@@ -408,69 +396,55 @@ class OnlineIdentifier:
     ----------
     n, K : int
         State and regressor dimensions.
-    capacity : int
-        N_d, the maximum number of samples kept.
-    threshold : float
-        λ of :func:`stlsq`.
-    min_samples : int
-        No fit before this many samples are in the database.
-    admit_tol : float
-        A sample is admitted when ‖ẋ − ΞΘ‖ > admit_tol · max(‖ẋ‖, admit_floor),
-        or while fewer than ``min_samples`` are stored.
-    admit_floor : float
-        Absolute scale below which errors count as small (avoids admitting noise at rest).
-    ridge, normalize : see :func:`stlsq`.
-    forget_tol : float
-        Forgetting on large error (0: off, the paper's FIFO only).  When the
-        relative error ‖ẋ − ΞΘ‖ / max(‖ẋ‖, admit_floor) of ``forget_after``
-        consecutive samples exceeds ``forget_tol``, the plant is taken to have
-        changed: the database is cleared (Ξ is kept until the next fit) and
-        refills from the new samples.
-    forget_after : int
-        Consecutive large errors that trigger forgetting.
+    identification : solcasadi.settings.Identification, optional
+        λ, the first fit's size, the ridge, the admission rule and forgetting
+        (default: its defaults).  A sample is admitted when
+        ‖ẋ − ΞΘ‖ > admit_tol · max(‖ẋ‖, :data:`ADMIT_FLOOR`), or while fewer than
+        ``min_samples`` are stored.  With forgetting, when the relative error
+        ‖ẋ − ΞΘ‖ / max(‖ẋ‖, :data:`ADMIT_FLOOR`) of ``forgetting.after`` consecutive
+        samples exceeds ``forgetting.tol``, the plant is taken to have changed: the
+        database is cleared (Ξ is kept until the next fit) and refills.
+    database : solcasadi.settings.FifoDatabase or DecayingDatabase, optional
+        The database (default: a FIFO of 400 samples).
     columns : ndarray of bool, shape (K,), optional
-        The columns fitted (a model class, e.g. the linear model, which is better
-        conditioned on little data; default: all columns).
-    columns_until : int, optional
-        Admitted samples (in total) after which every column is fitted; None (the
-        default): ``columns`` for the whole run.
+        The columns fitted (a model class; default: all columns).
     row, width : optional
         Store each sample as a record of ``width`` reals that ``row`` maps to its
         (weighted) Θ row, instead of the row itself (see :class:`Database`);
         :meth:`observe` then needs the record.
-    decay_samples : int
-        Exponentially weighted normal equations instead of the FIFO (see :class:`Database`).
+    normalize : bool
+        Solve in unit-norm columns (:func:`stlsq`).
     """
 
-    def __init__(self, n: int, K: int, capacity: int, threshold: float, min_samples: int,
-                 admit_tol: float = 0.01, admit_floor: float = 1e-3, ridge: float = 0.0,
-                 normalize: bool = True, forget_tol: float = 0.0, forget_after: int = 20,
-                 columns: np.ndarray | None = None, columns_until: int | None = None,
-                 row=None, width: int | None = None, decay_samples: int = 0):
-        if threshold < 0:
-            raise ParameterError(f"threshold (λ) must be >= 0, got {threshold}")
-        if min_samples < 1:
-            raise ParameterError(f"min_samples must be >= 1, got {min_samples}")
-        if min_samples > capacity:
-            raise ParameterError(f"min_samples ({min_samples}) cannot exceed the database size N_d ({capacity})")
+    def __init__(self, n: int, K: int, identification=None, database=None, columns: np.ndarray | None = None,
+                 row=None, width: int | None = None, normalize: bool = True):
+        from .settings import DecayingDatabase, FifoDatabase, Identification
+        ident = Identification() if identification is None else identification
+        db = FifoDatabase() if database is None else database
+        if not isinstance(ident, Identification):
+            raise ArgumentError(f"identification must be a solcasadi.settings.Identification, got "
+                                f"{type(ident).__name__}")
+        if not isinstance(db, (FifoDatabase, DecayingDatabase)):
+            raise ArgumentError(f"database must be a FifoDatabase or a DecayingDatabase, got {type(db).__name__}")
+        if ident.min_samples > db.capacity:
+            raise ParameterError(f"identification.min_samples ({ident.min_samples}) cannot exceed the database's "
+                                 f"{db.capacity} samples")
         self.n, self.K = n, K
-        self.db = Database(K, n, capacity, row, width, decay_samples)
-        self.threshold, self.ridge, self.normalize = float(threshold), float(ridge), normalize
-        self.min_samples = int(min_samples)
-        self.admit_tol, self.admit_floor = float(admit_tol), float(admit_floor)
+        decaying = isinstance(db, DecayingDatabase)
+        self.db = Database(K, n, db.capacity, None if decaying else row, None if decaying else width,
+                           db.memory if decaying else None)
+        self.threshold, self.ridge, self.normalize = float(ident.threshold), float(ident.ridge), normalize
+        self.min_samples = int(ident.min_samples)
+        self.admit_tol = float(ident.admit_tol)
         self.columns = None if columns is None else np.asarray(columns, dtype=bool)
         if self.columns is not None and self.columns.shape != (K,):
-            raise ParameterError(f"columns must be a boolean mask of length K={K}, got shape {self.columns.shape}")
-        if columns_until is not None and not columns_until >= 1:
-            raise ParameterError(f"columns_until must be None or >= 1, got {columns_until}")
-        self.columns_until = None if columns_until is None else int(columns_until)
+            raise DimensionError(f"columns must be a boolean mask of length K={K}, got shape {self.columns.shape}")
         self.Xi = np.zeros((n, K))
         self.fits = 0
         self.rejected_fits = 0
         self._dirty = False
-        if not forget_tol >= 0 or forget_after < 1:
-            raise ParameterError(f"need forget_tol >= 0 and forget_after >= 1, got {forget_tol}, {forget_after}")
-        self.forget_tol, self.forget_after = float(forget_tol), int(forget_after)
+        f = ident.forgetting
+        self.forget_tol, self.forget_after = (0.0, 1) if f is None else (float(f.tol), int(f.after))
         self.forgets = 0
         self._bad = 0
         self.rejected_samples = 0
@@ -505,7 +479,7 @@ class OnlineIdentifier:
             with np.errstate(over="ignore", invalid="ignore"):
                 err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
         if self.forget_tol > 0 and self.has_model and not self._refilling:
-            rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
+            rel = err / max(float(np.linalg.norm(xdot)), ADMIT_FLOOR)
             self._bad = self._bad + 1 if rel > self.forget_tol else 0
             if self._bad >= self.forget_after:
                 self.db.clear()
@@ -513,7 +487,7 @@ class OnlineIdentifier:
                 self._bad = 0
                 self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
-                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor), min_error))
+                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), ADMIT_FLOOR), min_error))
         if admit:
             if weight != 1.0:
                 sw = float(np.sqrt(weight))
@@ -527,10 +501,9 @@ class OnlineIdentifier:
         if not self._dirty or self.db.size < self.min_samples:
             return False
         self._dirty = False
-        restricted = self.columns_until is None or self.db.total_added < self.columns_until
         try:
             Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
-                       columns=self.columns if restricted else None)
+                       columns=self.columns)
         except NumericalError:
             Xi = None
         if Xi is None or not np.all(np.isfinite(Xi)):

@@ -48,7 +48,7 @@ def model_function(ctrl: SOLController, name: str = "sol_model") -> ca.Function:
 
 def _saturated(pr, ctrl, u):
     lo, hi = pr.u_min, pr.u_max
-    if ctrl.settings.saturation == "tanh":
+    if ctrl.settings.control.saturation == "tanh":
         out = []
         for j in range(pr.m):
             if np.isfinite(lo[j]) and np.isfinite(hi[j]):
@@ -63,13 +63,13 @@ def _saturated(pr, ctrl, u):
 def control_function(ctrl: SOLController, name: str = "sol_control") -> ca.Function:
     """The frozen feedback x -> u with the current P and Ξ, saturated as the controller saturates (no exploration).
 
-    The controller's ``law``: 'continuous', u = −R⁻¹ Φ'P ∂Φ/∂x W_j Φ (an SX function);
-    'sampled', u = −K(P)Φ of the hold interval ``control_every``·h, with the zero-order
-    hold of the model at x (an MX function, :func:`solcasadi.sampled.law_function`).
+    The controller's law: with an RK4 P update, u = −R⁻¹ Φ'P ∂Φ/∂x W_j Φ (an SX function);
+    with the sampled-data law, u = −K(P)Φ of the hold interval ``control_every``·h, with the
+    zero-order hold of the model at x (an MX function, :func:`solcasadi.sampled.law_function`).
     """
     pr = _check(ctrl)
     s = ctrl.settings
-    if s.law == "sampled":
+    if s.p_update.kind == "sampled":
         from .sampled import law_function
         x = ca.MX.sym("x", pr.n)
         u = law_function(pr, s.control_every * s.h, ctrl.P, ctrl.Xi)(x - ca.DM(pr.x_ref))

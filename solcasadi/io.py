@@ -12,8 +12,8 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     lists or null), ``basis_function`` (the CasADi serialisation of the SX
     function x ↦ Φ(x), :meth:`casadi.Function.serialize`, so any expression the
     user wrote survives), ``gamma``, ``invariant_states`` (list of state indices;
-    absent in older files: none), ``settings`` (the :class:`SOLSettings`
-    fields), ``stats`` (controller counters), ``t_total`` (seconds the
+    absent in older files: none), ``settings`` (the nested form of
+    :meth:`SOLSettings.as_dict`), ``stats`` (controller counters), ``t_total`` (seconds the
     controller has run, which positions the exploration signal), ``learning``
     and ``adapt_P`` flags, ``identifier`` (``fits``, ``rejected_fits``,
     ``forgets``, ``rejected_samples``), ``database`` (``size``, ``head``,
@@ -39,15 +39,17 @@ restores Ξ, P and the database exactly, so learning resumes where it stopped
 (``ctrl.learning = True``) or the controller runs frozen (:func:`load` with
 ``frozen=True`` sets ``learning = adapt_P = False``).
 
-Format versions: 2 (this one) names the model class ``model_class`` and
-``model_class_until``.  A file of version 1 (or without a version) is migrated
-when loaded: ``early_model``/``early_samples`` become ``model_class``/
-``model_class_until`` (``early_samples`` 0 meant never restricted, 10⁹ the whole
-run), and the settings since removed (``prior_weight``, ``explore_floor``,
-``probe_time``, ``explore_amplitude_later``) are dropped when at their default
-value; at any other value the file is refused, since the controller would not
-behave as saved.  A file of a newer version is refused with the advice to
-upgrade solcasadi.
+Format versions: 3 (this one) keeps the settings in their nested form, one
+dict per component.  A file of version 1 or 2 (flat settings) is migrated when
+loaded (:func:`solcasadi.settings.from_flat`): each flat name goes to its
+component, and a setting since removed is dropped when at its old default; at
+any other value the file is refused, since the controller would not behave as
+saved.  A file of a newer version is refused with the advice to upgrade
+solcasadi.  A file that is not a whole controller file (cut short, corrupt,
+another program's) is refused with one line naming it.
+
+:func:`save` writes a temporary file in the same directory and renames it over
+the target, so a crash while writing leaves the previous file whole.
 
 C header (:func:`export_c_header`)
 ----------------------------------
@@ -73,6 +75,8 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
+import zipfile
 from dataclasses import fields
 
 import casadi as ca
@@ -81,18 +85,15 @@ import numpy as np
 from . import __version__
 from .bases import Bases, state
 from .codegen.renderer import fill
-from .controller import SOLController, SOLSettings
+from .controller import SOLController
+from .settings import SOLSettings
 from .exceptions import ArgumentError, ParameterError
 from .problem import SOLProblem
 
 __all__ = ["save", "load", "export_c_header", "FORMAT", "VERSION"]
 
 FORMAT = "solcasadi-controller"
-VERSION = 2
-
-#: Settings of format 1 that version 2 no longer has, with the value that made them inert.
-_REMOVED_IN_2 = {"prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None}
-_WHOLE_RUN_1 = 10 ** 9      # format 1's early_samples for "the whole run"
+VERSION = 3
 
 
 def save(ctrl: SOLController, path: str) -> str:
@@ -123,12 +124,24 @@ def save(ctrl: SOLController, path: str) -> str:
     path = os.fspath(path)
     if not path.endswith(".npz"):
         path += ".npz"
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    np.savez(path, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
-             u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
-             db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
-             db_G2=idf.db._G2, db_B2=idf.db._B2,
-             **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".solcasadi-", suffix=".npz", dir=folder)
+    except OSError as e:
+        raise ParameterError(f"cannot write {path!r}: {e.strerror or e}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
+                     u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
+                     db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
+                     db_G2=idf.db._G2, db_B2=idf.db._B2,
+                     **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
+        os.replace(tmp, path)          # atomic: the previous file stays whole until this one is
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
     return path
 
 
@@ -149,11 +162,18 @@ def load(path: str, frozen: bool = False) -> SOLController:
         Ready for :meth:`SOLController.step` at the start of a new episode.
     """
     path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ParameterError(f"{path!r}: no such controller file")
     try:
         z = np.load(path, allow_pickle=False)
         header = json.loads(str(z["header"]))
-    except (OSError, ValueError, KeyError) as e:
-        raise ParameterError(f"{path!r} is not a solcasadi controller file ({e})") from None
+        z = {k: z[k] for k in z.files}          # read every array now: a truncated member fails here
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
+        why = "cut short or corrupt" if isinstance(e, (zipfile.BadZipFile, EOFError)) else str(e)
+        raise ParameterError(f"{path!r} is not a whole solcasadi controller file ({why}); "
+                             "write it again with solcasadi.io.save") from None
+    if not isinstance(header, dict):
+        raise ParameterError(f"{path!r} is not a solcasadi controller file (its header is not an object)")
     if header.get("format") != FORMAT:
         raise ParameterError(f"{path!r} has format {header.get('format')!r}, not a {FORMAT!r} file of solcasadi.io.save")
     version = header.get("version", 1)
@@ -172,7 +192,10 @@ def load(path: str, frozen: bool = False) -> SOLController:
     pr = SOLProblem(bases, m, z["Q"], z["R"], header["gamma"], z["x_ref"],
                     None if np.all(np.isneginf(u_min)) else u_min,
                     None if np.all(np.isposinf(u_max)) else u_max, header.get("invariant_states", ()))
-    settings = SOLSettings(**_settings_of(header["settings"], version, path))
+    try:
+        settings = SOLSettings.from_dict(header["settings"])
+    except (ValueError, TypeError) as e:
+        raise ParameterError(f"{path!r}: {e}") from None
     ctrl = SOLController(pr, settings, P0=z["P0"])
     idf, db = ctrl.identifier, ctrl.identifier.db
     idf.Xi = np.array(z["Xi"], dtype=float)
@@ -180,7 +203,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     idf.rejected_fits = int(header["identifier"]["rejected_fits"])
     idf.forgets = int(header["identifier"].get("forgets", 0))
     idf.rejected_samples = int(header["identifier"].get("rejected_samples", 0))
-    if "db_records" in z.files:
+    if "db_records" in z:
         db.records[:] = z["db_records"]
     elif db.row is None:                   # a file from before records: Θ rows, the same layout
         db.records[:] = z["db_theta"]
@@ -192,7 +215,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     db.total_added = int(header["database"]["total_added"])
     db.G, db.B = np.array(z["db_G"], dtype=float), np.array(z["db_B"], dtype=float)   # as accumulated: exact resume
     db._updates = int(header["database"]["updates"])
-    if "db_G2" in z.files and z["db_G2"].shape == db._G2.shape:
+    if "db_G2" in z and z["db_G2"].shape == db._G2.shape:
         db._G2, db._B2 = np.array(z["db_G2"], dtype=float), np.array(z["db_B2"], dtype=float)
     else:                                  # an older file: the refresh sums from the stored samples
         db.rebuild_refresh_sums()
@@ -200,7 +223,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     ctrl._t_total = float(header["t_total"])
     for k, v in header["stats"].items():
         setattr(ctrl.stats, k, v)
-    if "noise_d2" in z.files and getattr(ctrl, "_d2", None) is not None:     # admit_noise's estimate
+    if "noise_d2" in z and getattr(ctrl, "_d2", None) is not None:     # admit_noise's estimate
         ctrl._d2[:] = z["noise_d2"]
         ctrl._d2_n = int(header.get("noise_samples", 0))
     # an episode under way when saved ends at load: resume at the next one
@@ -209,32 +232,6 @@ def load(path: str, frozen: bool = False) -> SOLController:
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])
     return ctrl
-
-
-def _settings_of(saved: dict, version: int, path) -> dict:
-    """The SOLSettings keywords of a saved header, migrated from ``version`` to :data:`VERSION`."""
-    d = dict(saved)
-    if version < 2:
-        for name, inert in _REMOVED_IN_2.items():
-            v = d.pop(name, inert)
-            if v != inert:
-                raise ParameterError(
-                    f"{path!r} was saved with {name}={v!r}, a setting this solcasadi ({__version__}) no longer "
-                    f"has, so the controller would not behave as saved. Load it with the solcasadi that wrote "
-                    f"it, or drop the setting there (ctrl.settings = ctrl.settings.with_({name}={inert!r}), "
-                    f"then solcasadi.io.save) and load the new file here")
-        model, until = d.pop("early_model", "full"), d.pop("early_samples", 0)
-        if model == "full" or until == 0:           # early_samples 0: never restricted
-            d["model_class"], d["model_class_until"] = "full", None
-        else:
-            d["model_class"] = model
-            d["model_class_until"] = None if until >= _WHOLE_RUN_1 else until
-    known = {fl.name for fl in fields(SOLSettings)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ParameterError(f"{path!r} has settings {unknown} that SOLSettings does not know; "
-                             "it was written by another solcasadi: load it with that one")
-    return d
 
 
 def _c_values(a) -> str:

@@ -4,8 +4,8 @@ The continuous-time form (:mod:`solcasadi.pupdate`) integrates the P-ODE
 over a control interval and applies u = −R⁻¹g'PΦ, held by a zero-order hold
 for T = ``control_every``·h.  When T is not small against the closed loop's
 time constants (MuJoCo's envs step every 20–50 ms) the held input is not the
-input the continuous design assumed.  ``SOLSettings(law='sampled')`` designs
-for the hold instead.
+input the continuous design assumed.  ``SOLSettings(p_update=SampledData())``
+designs for the hold instead.
 
 Derivation.  Over one interval the state x and the model Ξ are held (as for the P-ODE),
 and the lifted model is linear in (Φ, u)::
@@ -45,14 +45,14 @@ gain at the updated P::
 For a linear plant with bases {x} (Φ = x, G = I) that is python-control's
 ``dlqr`` of the plant discretised by ``c2d`` with its ZOH cost.
 
-``p_speed`` is the number of iterations per control interval (dt/T, the
+``SampledData.speed`` is the number of iterations per control interval (dt/T, the
 P-time of an interval over T; a fraction accumulates: 0.5 iterates every
-other interval), and a warm start of ``p_warm_time`` iterates
-round(p_warm_time/T) times.
+other interval), and a warm start of ``warm_time`` iterates
+round(warm_time/T) times.
 
 Computation.  Eliminating the cross weight (Ã = A_d − B_d R_d⁻¹M_d',
 Q̃ = Q̄_d − M_d R_d⁻¹M_d' ⪰ 0, N = B_d R_d⁻¹B_d' ⪰ 0) writes one iteration
-as the map of :mod:`solcasadi.pupdate`'s exact flow::
+as the Riccati map of :func:`solcasadi.pupdate.apply_map`::
 
     P ← Q̃ + Ã'P(I + NP)⁻¹Ã,
 
@@ -72,12 +72,12 @@ that Q̄, R alone do not raise s.  That gives Φ(τ) = exp(Fτ) and the integral
 W(τ) = E₂₂'E₁₂, and s doublings Φ(2τ) = Φ(τ)², W(2τ) = W(τ) + Φ(τ)'W(τ)Φ(τ)
 (the squaring of the Van Loan exponential, on (p+m) × (p+m) blocks) reach T.
 All of it is CasADi MX (:func:`sampled_functions`), which generates plain C:
-the controller and the generated C (``law='sampled'``) call the same functions.
+the controller and the generated C (``SampledData``) call the same functions.
 :func:`zoh_problem` (scipy's ``expm``) and :func:`riccati_step` are the
 reference forms the tests hold these functions to.
 
 An update whose result fails :func:`solcasadi.pupdate.plausible` (non-finite,
-past ``p_limit``, a negative diagonal entry), or whose u is not finite,
+past :data:`solcasadi.pupdate.P_LIMIT`, a negative diagonal entry), or whose u is not finite,
 resets P to P₀ as the continuous update does.
 """
 
@@ -265,7 +265,7 @@ def riccati_step(P, Ad, Bd, Qd, Rd, Md):
 
 
 class SampledUpdate:
-    """The P update and the law of ``SOLSettings(law='sampled')`` (module docstring).
+    """The P update and the law of ``SOLSettings(p_update=SampledData())`` (module docstring).
 
     Same calls as :class:`solcasadi.pupdate.PUpdate` (``advance``,
     ``warm_start``), plus :meth:`control`, the law at a given P.
@@ -275,8 +275,6 @@ class SampledUpdate:
     problem : SOLProblem
     T : float
         Hold interval, ``control_every`` · h.
-    limit : float
-        ``p_limit`` of the plausibility test.
     P0 : ndarray, shape (p, p)
         The P a failed update resets to.
     native : bool
@@ -290,8 +288,8 @@ class SampledUpdate:
         Whether the last update reset P to P₀.
     """
 
-    def __init__(self, problem, T: float, limit: float = 1e8, P0=None, native: bool = False):
-        self.problem, self.T, self.limit = problem, float(T), float(limit)
+    def __init__(self, problem, T: float, P0=None, native: bool = False):
+        self.problem, self.T = problem, float(T)
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
         fs = sampled_functions(problem, self.T)
         self._f = {k: FastFunction(fs[k], native) for k in SAMPLED_FUNCTIONS}
@@ -347,7 +345,7 @@ class SampledUpdate:
         *triple, L = self._zoh(xt, Xi)
         P = self.iterate(np.asarray(P, float), triple, L, k)
         u, V = self._law(xt, P, L)
-        if not (plausible(P, self.limit) and np.isfinite(u).all()):
+        if not (plausible(P) and np.isfinite(u).all()):
             if stats is not None:
                 stats.p_resets += 1
             self.last_reset = True

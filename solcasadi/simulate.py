@@ -192,7 +192,7 @@ def simulate(plant: Plant, controller, x0, duration: float, h: float | None = No
         Called with the number of samples done (for progress bars).
     noise : float or array_like, shape (n,), optional
         Standard deviation of white Gaussian measurement noise per state (in
-        the state's units; see :func:`solcasadi.experiments.robustness.state_scale` for the
+        the state's units; see :func:`solcasadi.robustness.state_scale` for the
         per-system scale).  The controller gets x + noise; the plant, the
         cost, the domain check and the recorded ``x`` use the true state (the
         measured states are in ``info['x_measured']``).

@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from .controller import SOLSettings
 from .exceptions import ParameterError
 from .problem import SOLProblem
+from .settings import RK4, Exploration, FifoDatabase, Identification, SOLSettings
 
 __all__ = ["suggest_settings", "DEFAULT_TIME_SCALE"]
 
@@ -84,7 +84,8 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
     episodes : int, optional
         Number of episodes the user plans (default 1).
     **overrides
-        Any :class:`SOLSettings` field, applied last.
+        Any setting :meth:`SOLSettings.with_` takes (a loop field, a component, a dotted
+        name such as ``"identification.ridge"``, or a flat name of 0.6), applied last.
 
     Returns
     -------
@@ -111,7 +112,7 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
        50× to 10× the LQR's).
     3. **Exploration duration** 4τ (1 s at the default τ), and at least twice
        the time to the first fit; with ``episodes > 1`` it restarts at every
-       episode with a multisine of its own (``explore_episodes``).
+       episode with a multisine of its own (``exploration.every_episode``).
     4. **Control rate**: an update every ``control_every`` = round(τ/(25 h))
        samples (at least 1), i.e. 100 Hz at the default τ (the rate of all
        four benchmarks).
@@ -121,12 +122,12 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
        differences, ridge 10⁻⁴ on the unit-norm columns (bases such as x and
        sin x, 1 and cos x are nearly collinear near x_ref; the ball and beam
        regulated 15/20 without, 20/20 with).
-    7. **P integration**: P-ODE at 10× real time (``p_speed``; P from P₀ = 0
+    7. **P integration**: P-ODE at 10× real time (``p_update.speed``; P from P₀ = 0
        must converge before an unstable plant drifts away: the cart-pendulum
        regulated 5/20 at 1×, 15/20 at 10×; the Van der Pol oscillator, in
        runs of 10 s, 8/20 and 14/20), 2 RK4 substeps per update (the controller raises them itself
        when the stiffness bound of the P-ODE requires it), and P held at P₀ until the
-       first model (``p_from_model``: at 10× a P grown without a model met Lorenz's
+       first model (``p_update.hold_until_model``: at 10× a P grown without a model met Lorenz's
        stiff first model with inputs of 10⁴–10⁵ and left D on 13/20 seeds; with it 20/20;
        the pendulum 50/50 and the six zoo plants as without it).
     """
@@ -142,8 +143,9 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
     min_samples = int(max(2 * K, min(max(20, 4 * K), round(0.5 * tau / h))))
     explore_time = max(4.0 * tau, 2.0 * min_samples * h)
     capacity = int(max(20 * K, round(20.0 * tau / h), min_samples))
-    s = SOLSettings(h=h, control_every=control_every, threshold=0.05, capacity=capacity,
-                    min_samples=min_samples, derivative="midpoint", ridge=1e-4, p_substeps=2,
-                    p_speed=10.0, p_from_model=True, explore_amplitude=amp, explore_time=explore_time,
-                    explore_episodes=episodes > 1)
+    s = SOLSettings(h=h, control_every=control_every,
+                    identification=Identification(threshold=0.05, min_samples=min_samples, ridge=1e-4),
+                    database=FifoDatabase(capacity=capacity),
+                    exploration=Exploration(amplitude=amp, time=explore_time, every_episode=episodes > 1),
+                    p_update=RK4(substeps=2, speed=10.0, hold_until_model=True))
     return s.with_(**overrides) if overrides else s

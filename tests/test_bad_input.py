@@ -15,6 +15,7 @@ from solcasadi import bases as B
 from solcasadi.exceptions import (ArgumentError, BasisError, BasisWarning, DimensionError,
                                   ParameterError)
 from solcasadi.problem import collinear_bases
+from conftest import flat_settings
 
 
 def _pendulum_f():
@@ -24,7 +25,7 @@ def _pendulum_f():
 
 def _controller(h=0.005):
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, np.eye(2), 1.0)
-    return sc.SOLController(pr, sc.SOLSettings(h=h, explore_amplitude=0.5, explore_time=1.0))
+    return sc.SOLController(pr, flat_settings(h=h, explore_amplitude=0.5, explore_time=1.0))
 
 
 def test_bases_that_vanish_at_the_reference_are_refused_with_the_fix():
@@ -58,7 +59,7 @@ def test_a_loop_sampled_at_another_period_than_the_settings_is_refused():
 
 def test_settings_of_the_wrong_type_name_the_argument():
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, np.eye(2), 1.0)
-    with pytest.raises(ArgumentError, match=r"settings must be a SOLSettings, got dict.*SOLSettings\(\*\*"):
+    with pytest.raises(ArgumentError, match=r"settings must be a SOLSettings, got dict.*SOLSettings.from_dict"):
         sc.SOLController(pr, {"h": 0.005, "capacity": 100})
     with pytest.raises(TypeError):            # the project's type refines the builtin
         sc.SOLController(pr, "fast")

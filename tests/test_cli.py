@@ -51,13 +51,14 @@ def test_set_changes_the_settings_of_the_run(capsys):
     argv = ["run", "pendulum", "--seed", "3", "--duration", "2", "--json"]
     assert main(argv) == 0
     plain = json.loads(capsys.readouterr().out)
-    assert main(argv + ["--set", "ridge=1e-3", "--set", "law=sampled", "--set", "model_class_until=None"]) == 0
+    assert main(argv + ["--set", "ridge=1e-3", "--set", "law=sampled", "--set", "p_update.speed=2"]) == 0
     changed = json.loads(capsys.readouterr().out)
-    assert plain["settings"]["ridge"] != 1e-3 and plain["settings"]["law"] == "continuous"
-    assert changed["settings"]["ridge"] == 1e-3 and changed["settings"]["law"] == "sampled"
-    assert changed["settings"]["model_class_until"] is None
-    assert {k: v for k, v in changed["settings"].items() if k not in ("ridge", "law", "model_class_until")} == \
-        {k: v for k, v in plain["settings"].items() if k not in ("ridge", "law", "model_class_until")}
+    assert plain["settings"]["identification"]["ridge"] != 1e-3 and plain["settings"]["p_update"]["kind"] == "continuous"
+    assert changed["settings"]["identification"]["ridge"] == 1e-3
+    assert changed["settings"]["p_update"] == {"kind": "sampled", "speed": 2.0, "hold_until_model": False,
+                                               "warm_time": 0.0}
+    assert {k: v for k, v in changed["settings"].items() if k not in ("identification", "p_update")} == \
+        {k: v for k, v in plain["settings"].items() if k not in ("identification", "p_update")}
     assert changed["cost"] != plain["cost"]
 
 
@@ -90,9 +91,9 @@ def test_robustness_and_codegen_bench_are_subcommands(capsys):
     (["robustness", "noise", "nosuch"], "invalid choice: 'nosuch'"),
     (["codegen-bench", "nosuch"], "unknown system 'nosuch'"),
     (["sweep", "pendulum", "--seeds", "0"], "must be >= 1"),
-    (["sweep", "pendulum", "--set", "ridge"], "'ridge' is not FIELD=VALUE"),
-    (["run", "pendulum", "--set", "ridg=1e-3"], "unknown SOLSettings field(s) ['ridg']"),
-    (["run", "pendulum", "--set", "ridge=-1"], "ridge must be a finite number >= 0, got -1"),
+    (["sweep", "pendulum", "--set", "ridge"], "'ridge' is not NAME=VALUE"),
+    (["run", "pendulum", "--set", "ridg=1e-3"], "unknown setting 'ridg'; did you mean 'ridge'?"),
+    (["run", "pendulum", "--set", "ridge=-1"], "identification.ridge must be a finite number >= 0, got -1"),
     (["codegen", "pendulum", "--set", "law=nosuch"], "law must be"),
 ])
 def test_user_errors_one_line_no_traceback(argv, fragment):

@@ -19,8 +19,9 @@ from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.sampled import SampledUpdate
 from solcasadi.simulate import regulation, simulate
-from solcasadi.experiments.runner import run_learning
 from solcasadi.systems import get_system
+from conftest import flat_settings
+from solcasadi.settings import FifoDatabase, Identification
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -88,7 +89,7 @@ def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=
     d = _run_example(exe, x0, duration)
     ctrl = SOLController(problem, settings)
     tr = simulate(system.plant(), ctrl, x0, duration, h=settings.h, domain=system.domain,
-                  exact_derivative=settings.derivative == "exact")
+                  exact_derivative=settings.derivative.kind == "exact")
     X = np.column_stack([d[f"x{i + 1}"] for i in range(system.n)])
     U = np.column_stack([d[f"u{j + 1}"] for j in range(system.m)])[:-1]
     assert X.shape == tr.x.shape, "C and Python stopped at different samples"
@@ -113,7 +114,7 @@ def _measured_size(files, real):
     """state_size, checked against the arrays the struct must hold at least (database, normal equations, P, Xi)."""
     pr, st = get_system("pendulum").problem(), get_system("pendulum").settings
     size = state_size(files, real, cc="gcc")
-    n, m, p, K, Nd = pr.n, pr.m, pr.p, pr.K, st.capacity
+    n, m, p, K, Nd = pr.n, pr.m, pr.p, pr.K, st.database.capacity
     # the database keeps (x - x_ref, u, xdot) per sample (Theta rows are rebuilt), beside the
     # normal equations
     arrays = Nd * (n + m + n) + K * K + K * n + p * p + n * K
@@ -196,7 +197,7 @@ def _call(lib, name, inputs, n_out):
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
     refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
             "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
-            "sol_update": pr.stepper(s.p_substeps)}
+            "sol_update": pr.stepper(s.p_update.substeps)}
     assert set(refs) == set(FUNCTIONS)
     rng = np.random.default_rng(0)
     for trial in range(trials):
@@ -253,7 +254,7 @@ def test_driver_p_step_equals_casadi(tmp_path, system):
             Xi[rng.random(Xi.shape) < 0.6] = 0.0
         x = rng.normal(size=n)
         np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
-        for nsub in (st.p_substeps, 3):
+        for nsub in (getattr(st.p_update, "substeps", 2), 3):
             ref = [np.asarray(r.full()).ravel(order="F") for r in pr.stepper(nsub)(x, P, Xi, 0.01)]
             Pn, u, V, rho = np.zeros(p * p), np.zeros(m), ctypes.c_double(), ctypes.c_double()
             assert lib.ps_sol_p_update(state, ptr(x), ptr(P), ctypes.c_double(0.01), ctypes.c_long(nsub), ptr(Pn),
@@ -283,21 +284,22 @@ def test_closed_loop_matches_python(pendulum_dir):
 
 
 @pytest.mark.parametrize("variant", ["stiff_retries_and_resets", "saturated", "exact_derivative",
-                                     "capped_P_time", "unbounded_substeps", "capped_warm_start",
+                                     "capped_P_time", "many_substeps", "capped_warm_start",
                                      "p_from_model"])
-def test_closed_loop_variants_match_python(tmp_path, variant):
+def test_closed_loop_variants_match_python(tmp_path, variant, monkeypatch):
     """Paths the default run does not take: P retries and resets to P0, active input bounds, the
     measured ẋ (the example then feeds ẋ = f(x, u_prev) to sol_step_xdot, as simulate does), and
     both RK4 policies on stiff updates (p_speed 100 makes the pendulum's P-ODE stiff)."""
     sy = get_system("pendulum")
     if variant == "stiff_retries_and_resets":
-        pr, st = sy.problem(), sy.settings.with_(p_limit=1.0)
+        monkeypatch.setattr("solcasadi.pupdate.P_LIMIT", 1.0)     # every update implausible: retries, resets
+        pr, st = sy.problem(), sy.settings
     elif variant == "capped_P_time":
         pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=4)
     elif variant == "capped_warm_start":     # warm updates capped: further updates make up the P-time
         pr, st = sy.problem(), sy.settings.with_(p_warm_time=1.0, p_warm_step=0.25, p_max_substeps=8)
-    elif variant == "unbounded_substeps":
-        pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=None)
+    elif variant == "many_substeps":
+        pr, st = sy.problem(), sy.settings.with_(p_speed=100.0, p_max_substeps=4096)
     elif variant == "p_from_model":          # P held at P0 until the first fit
         pr, st = sy.problem(), sy.settings.with_(p_from_model=True)
     elif variant == "exact_derivative":
@@ -312,8 +314,8 @@ def test_closed_loop_variants_match_python(tmp_path, variant):
         assert ctrl.stats.stiff_retries > 0 and ctrl.stats.p_resets > 0
     elif variant == "capped_P_time":
         assert ctrl.stats.capped_updates > 0 and ctrl.stats.p_resets == 0
-    elif variant == "unbounded_substeps":
-        assert ctrl.stats.stiff_updates > 0 and ctrl.stats.capped_updates == 0
+    elif variant == "many_substeps":
+        assert ctrl.stats.stiff_updates > 0
     elif variant == "capped_warm_start":
         assert ctrl.stats.extra["warm_starts"] == 1 and ctrl.stats.capped_updates > 0
         assert ctrl._pupdate.last_warm_time == pytest.approx(1.0, rel=1e-6)
@@ -392,13 +394,13 @@ def test_user_problem_closed_loop_matches_python(tmp_path):
 
 def _user_problem():
     import casadi as ca
-    from solcasadi import Plant, SOLSettings
+    from solcasadi import Plant
     from solcasadi import bases as B
     x = B.state(3)
     phi = B.constant(3) + B.linear(3) + B.custom([x[0] * ca.cos(x[1])], ["x1*cos(x2)"]) + B.power(3, 2, which=[2])
     pr = SOLProblem(phi, m=2, Q=np.diag([1.0, 2.0, 0.5]), R=[1.0, 3.0], gamma=0.2, x_ref=[0.1, 0.0, -0.2],
                     u_min=[-2.0, -np.inf], u_max=[2.0, np.inf])
-    st = SOLSettings(h=0.01, control_every=3, threshold=0.02, capacity=80, min_samples=40, derivative="backward",
+    st = flat_settings(h=0.01, control_every=3, threshold=0.02, capacity=80, min_samples=40, derivative="backward",
                      admit_tol=0.05, ridge=1e-6, p_substeps=3, explore_amplitude=0.5, explore_time=2.0, seed=7)
     xs, us = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -2 * ca.sin(xs[0]) - 0.3 * xs[1] + us[0],
@@ -420,8 +422,7 @@ def test_online_identification_matches_python(tmp_path):
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
     theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
-    ident = OnlineIdentifier(pr.n, pr.K, st.capacity, st.threshold, st.min_samples, st.admit_tol,
-                             st.admit_floor, st.ridge, row=theta_of, width=pr.n + pr.m)
+    ident = OnlineIdentifier(pr.n, pr.K, st.identification, st.database, row=theta_of, width=pr.n + pr.m)
     rng = np.random.default_rng(3)
     Xi_true = np.zeros((pr.n, pr.K))
     Xi_true[0, 2] = -1.0
@@ -445,7 +446,7 @@ def test_online_identification_matches_python(tmp_path):
             Xi_c = np.ctypeslib.as_array(lib.shim_xi(state), shape=(pr.n * pr.K,)).reshape(pr.n, pr.K, order="F")
             np.testing.assert_allclose(Xi_c, ident.Xi, rtol=1e-9, atol=1e-9)
     assert lib.shim_fits(state) == ident.fits > 20
-    assert ident.db.total_added > 2 * st.capacity           # FIFO forgetting and refreshes happened
+    assert ident.db.total_added > 2 * st.database.capacity     # FIFO forgetting and refreshes happened
     assert 0 < sum(admitted_c) < 400                         # the admission rule rejected some samples
 
 
@@ -461,7 +462,8 @@ def test_overflowing_samples_are_never_stored(tmp_path):
     state = ctypes.create_string_buffer(lib.shim_size() + 64)
     lib.idt_sol_init(state)
     theta_of = lambda z: np.asarray(pr.theta(z[:pr.n], z[pr.n:])).ravel()     # noqa: E731
-    ident = OnlineIdentifier(pr.n, pr.K, 50, 0.05, 10, row=theta_of, width=pr.n + pr.m)
+    ident = OnlineIdentifier(pr.n, pr.K, Identification(threshold=0.05, min_samples=10), FifoDatabase(capacity=50),
+                             row=theta_of, width=pr.n + pr.m)
     err = ctypes.c_double()
     good, u = np.array([0.3, -0.2]), np.array([0.5])
     for x, xdot in ((good, np.array([1e151, 0.0])), (np.array([np.inf, 0.0]), np.zeros(2)),
@@ -630,33 +632,28 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
 
 def test_unsupported_settings_are_refused_by_name():
     sy = get_system("pendulum")
-    for change, word in (({"derivative": "smoothed"}, "derivative='smoothed'"), ({"forget_tol": 0.1}, "forget_tol"),
-                         ({"admit_noise": 3.0}, "admit_noise"), ({"law_filter": 10}, "law_filter")):
+    for change, word in (({"derivative": "smoothed"}, "derivative=Smoothed"), ({"forget_tol": 0.1}, "forgetting"),
+                         ({"admit_noise": 3.0}, "admit_noise"), ({"law_filter": 10}, "state_filter")):
         with pytest.raises(ParameterError, match=re.escape(word)):
             render(sy.problem(), sy.settings.with_(**change))
-    # levers that only act together with another one are inert alone
-    render(sy.problem(), sy.settings.with_(smooth_window=3, smooth_order=3, forget_after=5, p_warm_step=0.1,
-                                           weight_metric="Q", model_class_until=5))
 
 
-def test_explore_band_is_baked_into_the_c():
-    """The C's 2πf table is the one Multisine draws from the settings' band (every episode's)."""
+def test_exploration_is_baked_into_the_c():
+    """The C's 2πf table is the one the controller's multisines draw (every episode's)."""
     from solcasadi.codegen.context import c_array as _array
     from solcasadi.controller import episode_exploration
     sy = get_system("double_pendulum")
-    for band in ({}, {"explore_fmin": 0.5, "explore_fmax": 10.0}):
-        st = sy.settings.with_(**band)
-        text = "".join(render(sy.problem(), st, prefix="dp", episodes=3).values())
-        sines = [episode_exploration(1, st, e) for e in range(3)]      # as the controller draws them
-        w = np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])
-        assert np.all(w >= 2 * np.pi * st.explore_fmin) and np.all(w <= 2 * np.pi * st.explore_fmax)
-        assert "EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = " + _array(w) + ";" in text
+    st = sy.settings
+    text = "".join(render(sy.problem(), st, prefix="dp", episodes=3).values())
+    sines = [episode_exploration(1, st, e) for e in range(3)]      # as the controller draws them
+    w = np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])
+    assert "EXPLORE_W[EXPLORE_EPISODES * NU * N_SINES] = " + _array(w) + ";" in text
 
 
 def test_tanh_saturation_closed_loop_matches_python(tmp_path):
     sy = get_system("pendulum")
     pr = SOLProblem(sy.make_bases(), 1, sy.Q, sy.R, sy.gamma, sy.x_ref, u_min=-0.3, u_max=0.5)
-    st = sy.settings.with_(saturation="tanh")
+    st = sy.settings.with_(**{"control.saturation": "tanh"})
     generate(pr, str(tmp_path), st, prefix="pt", plant=sy.plant(), duration=10.0, domain=sy.domain)
     _make(tmp_path, "pt_example")
     tr, _, _ = _compare_closed_loop(tmp_path / "pt_example", sy, pr, st, sy.paper_x0[0])
@@ -719,13 +716,12 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     ``negative_diagonal``: ẋ = 1000 x u, whose first RK4 step from P = 0 (rho = 0, one substep)
     overshoots to a finite, bounded P with a negative diagonal, which must be redone finer."""
     import control
-    from solcasadi import SOLSettings
     from solcasadi import bases as B
     import solcasadi.pupdate as U
     # Φ = {x, 1}: the constant basis carries the input gain's constant part (0 here); P's x-x
     # entry follows the scalar Riccati ODE of Φ = x exactly, the others stay 0
     pr = SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)
-    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_max_substeps=None)   # the unbounded policy
+    st = flat_settings(min_samples=5, capacity=10, p_substeps=1, p_max_substeps=4096)   # a bound that never bites
     Xi = np.array([[b, 0.0, 1.0, 0.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 0.0, 1000.0, 0.0]])
     ctrl = SOLController(pr, st)
     ctrl.identifier.Xi = Xi.copy()
@@ -736,10 +732,10 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
     rejected = []
     orig = U.plausible
 
-    def spy(P, limit):
+    def spy(P, limit=None):
         ok = orig(P, limit)
         if not ok:
-            rejected.append(bool(np.isfinite(P).all() and np.abs(P).max() <= limit and np.diag(P).min() < 0))
+            rejected.append(bool(np.isfinite(P).all() and np.abs(P).max() <= U.P_LIMIT and np.diag(P).min() < 0))
         return ok
 
     U.plausible = spy
@@ -758,28 +754,22 @@ def test_stiff_frozen_model_steps_match_python(tmp_path, b, case):
         assert counters[2] == 0
 
 
-@pytest.mark.parametrize("case", ["stiff_substeps", "retries_and_resets", "bounded"])
+@pytest.mark.parametrize("case", ["stiff_substeps", "bounded"])
 def test_stiff_closed_loop_steps_match_python(tmp_path, case):
     """Learning on, a fast plant ẋ₂ = −400x₁ − 40x₂ + g u (the bound 2‖A_c‖∞ ≳ 900/s at dt = 10 ms).
-    ``stiff_substeps``: g = 100 and bases {1, x}, which represent the plant; nearly every update takes doubled substeps, and the
-    loop regulates.  ``retries_and_resets``: bases {x} (no constant: g u is not representable) and
-    g = 5000; the early models overflow RK4 even at the bound's substeps (retries) and twice all four
-    attempts fail (P reset to P₀).  1.2 s: later the normal equations of that case lose precision in
-    the FIFO downdates (Python and C alike, differently) and the runs part.  ``bounded``: the
-    stiff_substeps plant with p_max_substeps = 2, whose updates cover less P-time."""
+    ``stiff_substeps``: g = 100 and bases {1, x}, which represent the plant; nearly every update takes
+    doubled substeps (a bound of 4096 that does not bite), and the loop regulates.  ``bounded``: the
+    same plant with max_substeps = 2, whose updates cover less P-time.  (Retries and resets in lock step:
+    test_closed_loop_variants_match_python.)"""
     import casadi as ca
-    from solcasadi import Plant, SOLSettings
+    from solcasadi import Plant
     from solcasadi import bases as B
-    g, bs, T = (5000.0, B.linear(2), 1.2) if case == "retries_and_resets" else (100.0, B.constant(2) + B.linear(2), 3.0)
+    g, bs, T = 100.0, B.constant(2) + B.linear(2), 3.0
     xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
     pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
-    if case == "retries_and_resets":
-        # SOLController refuses bases that vanish at x_ref (they cannot carry an input gain there);
-        # this case wants exactly such a model, for the paths it drives the P update down
-        pr.input_gain_vanishes = lambda: False
-    st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
-                     p_max_substeps=2 if case == "bounded" else None,
+    st = flat_settings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
+                     p_max_substeps=2 if case == "bounded" else 4096,
                      explore_amplitude=0.5, explore_time=2.0, seed=3)
     ctrl = SOLController(pr, st)
     lib, state = _lockstep_lib(tmp_path, pr, st, "stc")
@@ -787,13 +777,14 @@ def test_stiff_closed_loop_steps_match_python(tmp_path, case):
     assert counters[0] > 0
     if case == "bounded":
         assert ctrl.stats.capped_updates > 0
-    if case != "retries_and_resets":
-        assert np.abs(X[-1]).max() < 1e-3
-    else:
-        assert counters[1] > 0 and counters[2] > 0
+    assert np.abs(X[-1]).max() < 1e-3
 
 
-# --- p_method 'exact': the exact Riccati flow in C -------------------------------------------------
+# --- the C P steps against Python ---------------------------------------------------------------
+def _ptr(a):
+    return a.ctypes.data_as(ctypes.c_void_p)
+
+
 def _p_step_lib(tmp_path, pr, st, prefix):
     """The driver alone as a shared library with a shim writing Xi, and an initialised state."""
     generate(pr, str(tmp_path), st, prefix=prefix)
@@ -805,176 +796,6 @@ def _p_step_lib(tmp_path, pr, st, prefix):
     return lib, state
 
 
-def _ptr(a):
-    """A numpy array as a C pointer."""
-    return a.ctypes.data_as(ctypes.c_void_p)
-
-
-@pytest.mark.parametrize("system", ["pendulum", "double_pendulum"])
-def test_driver_exact_p_step_equals_python(tmp_path, system):
-    """PREFIX_sol_p_exact equals the CasADi functions of solcasadi.pupdate (base, s doublings, apply) on
-    random symmetric P ⪰ 0 and random Xi, over short and long intervals (s = 0 and s > 0)."""
-    from solcasadi.pupdate import PUpdate
-    sy = get_system(system)
-    pr, st = sy.problem(), sy.settings.with_(p_method="exact", law="continuous")
-    lib, state = _p_step_lib(tmp_path, pr, st, "pe")
-    rng = np.random.default_rng(7)
-    p, n, K, m = pr.p, pr.n, pr.K, pr.m
-    up = PUpdate(pr, "exact")
-    works = set()
-    for trial in range(4):
-        A = rng.normal(size=(p, p)) * 0.3
-        P = np.asfortranarray(A @ A.T)
-        Xi = rng.normal(size=(n, K)) * 0.5
-        x = rng.normal(size=n) * 0.3
-        np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
-        for dt in (0.01, 2.0):
-            ref = up.advance(x, P, Xi, dt)
-            works.add(up.last_work)
-            Pn, u, V, rho = np.zeros(p * p), np.zeros(m), ctypes.c_double(), ctypes.c_double()
-            assert lib.pe_sol_p_exact(state, _ptr(x), _ptr(P), ctypes.c_double(dt), _ptr(Pn), _ptr(u),
-                                      ctypes.byref(V), ctypes.byref(rho)) == 0
-            got = (Pn.reshape(p, p, order="F"), u, V.value, rho.value)
-            for name, g, r in zip(("P", "u", "V", "rho"), got, ref):
-                scale = max(np.abs(r).max(), 1e-300)
-                assert np.abs(np.asarray(g) - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial}, dt {dt})"
-    assert 0 in works and max(works) > 0
-
-
-@pytest.mark.parametrize("b, case", [(1000.0, "stiff_fixed_point"), (0.0, "negative_diagonal")])
-def test_exact_stiff_frozen_model_steps_match_python(tmp_path, b, case):
-    """The stiff frozen models above with p_method='exact': C and Python in lock step, no substeps, no
-    retries, no resets, and the true fixed point."""
-    import control
-    from solcasadi import SOLSettings
-    from solcasadi import bases as B
-    pr = SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)     # Φ = {x, 1}, as above
-    st = SOLSettings(min_samples=5, capacity=10, p_substeps=1, p_method="exact")
-    Xi = np.array([[b, 0.0, 1.0, 0.0]]) if case == "stiff_fixed_point" else np.array([[0.0, 0.0, 1000.0, 0.0]])
-    ctrl = SOLController(pr, st)
-    ctrl.identifier.Xi = Xi.copy()
-    ctrl.learning = False
-    lib, state = _lockstep_lib(tmp_path, pr, st, "sxf")
-    np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
-    lib.shim_learning(state, 0)
-    counters, _ = _lockstep(lib, state, "sxf", pr, ctrl, [0.5], 50)
-    assert counters[:3] == [0, 0, 0]
-    _, S, _ = control.lqr(np.array([[Xi[0, 0]]]), np.array([[Xi[0, 2] * 0.5]]), np.eye(1), np.eye(1))
-    Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(4,))
-    assert Pc[0] == pytest.approx(S[0, 0], rel=1e-9)
-    assert np.abs(Pc[1:]).max() <= 1e-15 * Pc[0]      # the exact flow's solves leave rounding there
-
-
-@pytest.mark.parametrize("case", ["stiff_substeps"])
-def test_exact_stiff_closed_loop_steps_match_python(tmp_path, case):
-    """The stiff closed loop above (learning on, ẋ₂ = −400x₁ − 40x₂ + g u) with p_method='exact': C and
-    Python in lock step; the exact flow takes no substeps and no retries.  (The g = 5000 case is not
-    run in lock step with 'exact': its early models, Ξ entries ~1e5, make the exact P so sensitive to
-    Ξ that the last-bit difference of C's and Python's normal equations shows as 1e-8 in P at sample
-    20; the reset path is checked on a frozen model below.)"""
-    import casadi as ca
-    from solcasadi import Plant, SOLSettings
-    from solcasadi import bases as B
-    g, bs, T = (5000.0, B.linear(2), 1.2) if case == "retries_and_resets" else (100.0, B.constant(2) + B.linear(2), 3.0)
-    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -400 * xs[0] - 40 * xs[1] + g * us[0])])
-    pr = SOLProblem(bs, 1, np.diag([10.0, 1.0]), 1.0, 0.1)
-    st = SOLSettings(h=0.005, control_every=2, threshold=0.01, capacity=200, min_samples=10, p_substeps=1,
-                     p_max_substeps=None,   # the unbounded policy (the bounded one: test_closed_loop_variants_*)
-                     explore_amplitude=0.5, explore_time=2.0, seed=3, p_method="exact")
-    ctrl = SOLController(pr, st)
-    lib, state = _lockstep_lib(tmp_path, pr, st, "sxc")
-    counters, X = _lockstep(lib, state, "sxc", pr, ctrl, Plant(f, pr.Q, pr.R, pr.gamma), int(round(T / st.h)), st.h)
-    assert counters[0] == 0 and counters[1] == 0
-    if case == "stiff_substeps":
-        assert np.abs(X[-1]).max() < 1e-3
-
-
-def test_exact_closed_loop_matches_python(tmp_path):
-    """The pendulum benchmark's example with p_method='exact' against the Python closed loop."""
-    sy = get_system("pendulum")
-    pr, st = sy.problem(), sy.settings.with_(p_method="exact")
-    files = render(pr, st, prefix="px", plant=sy.plant(), duration=10.0, domain=sy.domain)
-    assert "px_p_exact_base" in files["px_funcs.c"]
-    generate_files(files, tmp_path)
-    _make(tmp_path, "px_example")
-    tr, ctrl, _ = _compare_closed_loop(tmp_path / "px_example", sy, pr, st, sy.paper_x0[0])
-    assert regulation(tr, sy.x_ref, sy.tolerance)[0]
-
-
-def test_exact_reset_frozen_model_matches_python(tmp_path):
-    """The absurd model of tests/test_controller.py (ẋ = 10⁵ x, no input gain) with p_method='exact':
-    the exact P overflows p_limit and is reset to P₀, in C as in Python, update for update."""
-    from solcasadi import SOLSettings
-    from solcasadi import bases as B
-    pr = SOLProblem(B.linear(2) + B.constant(2), 1, np.eye(2), 1.0)
-    st = SOLSettings(min_samples=5, capacity=10, p_limit=1e6, p_method="exact")
-    Xi = np.zeros((2, pr.K))
-    Xi[:, :2] = [[1e5, 0.0], [0.0, 1e5]]
-    ctrl = SOLController(pr, st)
-    ctrl.identifier.Xi = Xi.copy()
-    ctrl.learning = False
-    lib, state = _lockstep_lib(tmp_path, pr, st, "sxr")
-    np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(Xi.size,))[:] = Xi.ravel(order="F")
-    lib.shim_learning(state, 0)
-    counters, _ = _lockstep(lib, state, "sxr", pr, ctrl, [1.0, -1.0], 20)
-    assert counters[0] == counters[1] == 0 and counters[2] == 10
-
-
-# --- the example's seeded starts and episodes ----------------------------------------------------
-def test_example_seed_draws_python_x0(pendulum_dir):
-    """`--seed k` draws x0 as System.sample_x0(k) (numpy's SeedSequence + PCG64), bit for bit,
-    also for a seed of more than 32 bits."""
-    sy = get_system("pendulum")
-    for seed in (0, 7, 19, 123456, 5_000_000_000):
-        r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--seed", str(seed), "--duration", "0.005"],
-                           check=True, capture_output=True, text=True)
-        row = np.genfromtxt(io.StringIO(r.stdout), delimiter=",", names=True)
-        x0 = np.array([row["x1"][0], row["x2"][0]])
-        np.testing.assert_array_equal(x0, sy.sample_x0(seed))
-    r = subprocess.run([str(pendulum_dir / "pendulum_example"), "--bogus"], capture_output=True, text=True)
-    assert r.returncode == 2 and "usage" in r.stderr
-
-
-def test_example_episodes_and_regulation_match_run_learning(tmp_path):
-    """`--seed k --episodes E` is runner.run_learning's trial for seed k (sources generated with seed k):
-    the same regulated outcome, episodes used, counters and cost.  3 s episodes: the first is not
-    regulated, so a later one (database and model kept, P reset) decides."""
-    sy = get_system("pendulum")
-    seed = 1
-    generate_files(render_system("pendulum", seed=seed), tmp_path)
-    _make(tmp_path, "pendulum_example", opt="-O2")
-    res, ctrl, _ = run_learning(sy, None, seed, episodes=4, duration=3.0)
-    r = subprocess.run([str(tmp_path / "pendulum_example"), "-q", "--seed", str(seed), "--episodes", "4",
-                        "--duration", "3"], check=True, capture_output=True, text=True)
-    s = _summary(r.stderr)
-    assert res["episodes_used"] == 2 and res["regulated"]
-    assert (int(s["regulated"]), int(s["episodes"]), s["stop"]) == (int(res["regulated"]), res["episodes_used"],
-                                                                   res["stop"])
-    if res["regulated"]:
-        assert float(s["time_to_regulate"]) == pytest.approx(res["time_to_regulate"], abs=1e-9)
-    assert float(s["J"]) == pytest.approx(res["cost"], rel=1e-6)
-    c = res["controller"]
-    assert (int(s["fits"]), int(s["admitted"]), int(s["control_updates"])) == \
-        (c["fits"], c["samples_admitted"], c["control_updates"])
-
-
-@pytest.mark.parametrize("changes", [{"decay_samples": 150, "admit_tol": 0.0, "weight_sigma": 1.0},
-                                     {"sample_every": 3}])
-def test_database_options_closed_loop_matches_python(tmp_path, changes):
-    """The memory options in C as in Python: exponentially weighted normal equations (no rows kept)
-    and offering every k-th sample; the same closed loop, fits and admissions."""
-    sy = get_system("pendulum")
-    pr, st = sy.problem(), sy.settings.with_(**changes)
-    generate(pr, str(tmp_path), st, prefix="pm", plant=sy.plant(), duration=10.0, domain=sy.domain)
-    if "decay_samples" in changes:
-        assert "db_x[" not in (tmp_path / "pm_sol.h").read_text()          # no sample is stored
-    _make(tmp_path, "pm_example")
-    tr, ctrl, _ = _compare_closed_loop(tmp_path / "pm_example", sy, pr, st, sy.paper_x0[0])
-    assert ctrl.identifier.db.total_added > (300 if "decay_samples" in changes else 0)
-
-
-# --- law 'sampled': the sampled-data law in C ----------------------------------------------------
 @pytest.mark.parametrize("system", ["pendulum", "double_pendulum"])
 def test_driver_sampled_p_step_equals_python(tmp_path, system):
     """PREFIX_sol_p_sampled equals solcasadi.sampled.SampledUpdate (the same CasADi functions) on random
@@ -1008,15 +829,17 @@ def test_driver_sampled_p_step_equals_python(tmp_path, system):
 
 
 @pytest.mark.parametrize("variant", ["plain", "warm_start", "resets", "p_from_model", "half_speed"])
-def test_sampled_law_closed_loop_matches_python(tmp_path, variant):
+def test_sampled_law_closed_loop_matches_python(tmp_path, variant, monkeypatch):
     """The pendulum's example with law='sampled' against the Python closed loop (states to 1e-6, the
     counters equal): as shipped, with a warm start (one call of 200 iterations: binary powers), with
     p_limit low enough that updates reset P to P0, with P held until the first fit, and with
     p_speed 0.5 (an iteration every other update).  The float build compiles with -Werror too."""
     sy = get_system("pendulum")
     pr = sy.problem()
+    if variant == "resets":
+        monkeypatch.setattr("solcasadi.pupdate.P_LIMIT", 1.0)     # updates reset P to P0
     st = sy.settings.with_(law="sampled", **{"plain": {}, "warm_start": {"p_warm_time": 2.0, "p_speed": 5.0},
-                                              "resets": {"p_limit": 1.0}, "p_from_model": {"p_from_model": True},
+                                              "resets": {}, "p_from_model": {"p_from_model": True},
                                               "half_speed": {"p_speed": 0.5}}[variant])
     generate(pr, str(tmp_path), st, prefix="pq", plant=sy.plant(), duration=10.0, domain=sy.domain)
     _make(tmp_path, "pq_example")

@@ -7,13 +7,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from solcasadi import SOLSettings, System
+from solcasadi import System
 from solcasadi import bases as B
 from solcasadi.cli import main
 from solcasadi.experiments import reproduce as R
-from solcasadi.experiments.runner import (compare_lqr, cost_ratio, run_closed_loop, summarize_sweep,
+from solcasadi.runs import (compare_lqr, cost_ratio, run_closed_loop, summarize_sweep,
                                           trajectory_summary)
 from solcasadi.lqr import LQRController
+from conftest import flat_settings
 
 
 def _inverted():
@@ -26,7 +27,7 @@ def _inverted():
         initial_low=np.array([-0.5, -0.5]), initial_high=np.array([0.5, 0.5]),
         domain_low=np.array([-3.2, -10.0]), domain_high=np.array([3.2, 10.0]),
         tolerance=0.05, duration=6.0,
-        settings=SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
+        settings=flat_settings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
                              derivative="midpoint", explore_amplitude=0.5, explore_time=1.0))
 
 

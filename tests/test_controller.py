@@ -5,6 +5,7 @@ import pytest
 
 import solcasadi as sc
 from solcasadi import bases as B
+from conftest import flat_settings
 
 
 @pytest.fixture
@@ -37,7 +38,7 @@ def test_without_exploration_the_input_gain_is_never_learned(pendulum):
     silent.learning = False                     # frozen: the user's choice, run as asked
     tr = sc.simulate(plant, silent, [0.3, 0.0], 0.5, domain=pendulum.domain)
     assert np.all(tr.u == 0.0)
-    for field in ("explore_amplitude", "explore_time"):
+    for field in ("exploration.amplitude", "exploration.time"):
         ctrl = pendulum.controller(settings=pendulum.settings.with_(**{field: 0.0}))
         with pytest.raises(sc.ParameterError, match=f"{field}=0.0.*suggest_settings"):
             ctrl.step([0.3, 0.0])
@@ -60,7 +61,7 @@ def test_a_model_with_an_input_gain_needs_no_exploration(pendulum):
 
 def test_stiff_model_never_gives_nonfinite_u_and_is_counted():
     pr = sc.SOLProblem(B.linear(2) + B.constant(2), 1, np.eye(2), 1.0)
-    ctrl = sc.SOLController(pr, sc.SOLSettings(min_samples=5, capacity=10, p_limit=1e6))
+    ctrl = sc.SOLController(pr, flat_settings(min_samples=5, capacity=10))
     huge = np.zeros((2, pr.K))
     huge[:, :2] = [[1e5, 0.0], [0.0, 1e5]]      # absurd early model: P-ODE blows up at h = 10 ms
     ctrl.identifier.Xi = huge
@@ -68,15 +69,15 @@ def test_stiff_model_never_gives_nonfinite_u_and_is_counted():
     for k in range(20):
         u = ctrl.step([1.0, -1.0])
         assert np.all(np.isfinite(u))
-        assert np.all(np.isfinite(ctrl.P)) and np.abs(ctrl.P).max() <= 1e6
-    assert ctrl.stats.stiff_retries > 0
+        assert np.all(np.isfinite(ctrl.P)) and np.abs(ctrl.P).max() <= sc.pupdate.P_LIMIT
+    assert ctrl.stats.capped_updates > 0
 
 
 def test_stiff_p_ode_takes_enough_substeps_for_the_true_fixed_point():
     """RK4 at 10 ms on a fast Riccati ODE overshoots onto a spurious fixed point (4614 here,
     found before the stiffness bound existed); the bound-chosen substeps reach the true one."""
     pr = sc.SOLProblem(B.linear(1) + B.constant(1), 1, np.eye(1), 1.0)
-    ctrl = sc.SOLController(pr, sc.SOLSettings(min_samples=5, capacity=10, p_substeps=1))
+    ctrl = sc.SOLController(pr, flat_settings(min_samples=5, capacity=10, p_substeps=1))
     ctrl.identifier.Xi = np.array([[1000.0, 0.0, 1.0, 0.0]])   # ẋ = 1000 x + x u: at x = 0.5, B = 0.5
     ctrl.learning = False
     for _ in range(50):
@@ -89,17 +90,17 @@ def test_stiff_p_ode_takes_enough_substeps_for_the_true_fixed_point():
 
 def test_saturation_respects_bounds():
     pr = sc.SOLProblem(B.linear(2) + B.constant(2), 1, np.eye(2), 1.0, u_min=-0.1, u_max=0.2)
-    ctrl = sc.SOLController(pr, sc.SOLSettings(explore_amplitude=5.0, explore_time=10.0))
+    ctrl = sc.SOLController(pr, flat_settings(explore_amplitude=5.0, explore_time=10.0))
     us = np.array([ctrl.step([0.1, 0.2]) for _ in range(200)])
     assert us.min() >= -0.1 and us.max() <= 0.2 and us.min() < 0 < us.max()
 
 
 def test_settings_are_validated():
     with pytest.raises(sc.ParameterError, match="derivative"):
-        sc.SOLSettings(derivative="central")
+        flat_settings(derivative="central")
     with pytest.raises(sc.ParameterError, match="min_samples"):
-        sc.SOLSettings(min_samples=500, capacity=100)
-    with pytest.raises(sc.ParameterError, match="unknown SOLSettings"):
+        flat_settings(min_samples=500, capacity=100)
+    with pytest.raises(sc.ParameterError, match="unknown setting 'lamda'"):
         sc.SOLSettings().with_(lamda=0.1)
 
 
@@ -124,7 +125,7 @@ def _episode_inputs(ctrl, steps):
 
 
 def test_exploration_is_off_in_later_episodes_unless_explore_episodes():
-    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3)
+    base = flat_settings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3)
     old = _explore_only(base)
     first = _episode_inputs(old, 100)
     old.reset_episode()
@@ -141,54 +142,20 @@ def test_exploration_is_off_in_later_episodes_unless_explore_episodes():
     assert not np.allclose(seconds[0][:50], first[:50]) and not np.allclose(seconds[0][:50], seconds[1][:50])
 
 
-@pytest.mark.parametrize("field, value, error", [
-    ("explore_fmin", 0.0, sc.ParameterError), ("explore_fmin", -1.0, sc.ParameterError),
-    ("explore_fmin", np.nan, sc.ParameterError), ("explore_fmax", np.inf, sc.ParameterError),
-    ("explore_fmax", 0.1, sc.ParameterError), ("explore_fmin", "1", sc.ArgumentError)])
-def test_explore_band_is_validated_by_name(field, value, error):
-    with pytest.raises(error, match=f"^{field} must be"):
-        sc.SOLSettings(**{field: value})
-
-
-def test_every_exploration_multisine_draws_from_the_explore_band():
-    """The first window, later episodes' windows and the one after a forgetting all
-    take their frequencies from [explore_fmin, explore_fmax]; the default band is Multisine's own."""
-    base = sc.SOLSettings(h=0.01, control_every=1, explore_amplitude=1.0, explore_time=0.5, seed=3,
-                          explore_episodes=True, forget_explore=0.5)
-    default = _explore_only(base)
-    ref = sc.exploration.Multisine(1, 1.0, 0.5, seed=3)
-    assert np.array_equal(default.explore.freqs, ref.freqs) and np.array_equal(default.explore.phases, ref.phases)
-    for lo, hi in ((0.5, 10.0), (0.2, 2.0), (1.0, 1.0)):
-        ctrl = _explore_only(base.with_(explore_fmin=lo, explore_fmax=hi))
-        sines = [ctrl.explore, ctrl._reexplore]
-        for _ in range(2):
-            _episode_inputs(ctrl, 10)
-            ctrl.reset_episode()
-            sines.append(ctrl.explore)
-        for ms in sines:
-            assert np.all(ms.freqs >= lo) and np.all(ms.freqs <= hi)
-        if lo < hi:         # the band is used, not just respected: the draws are not the default's
-            assert not np.allclose(ctrl.explore.freqs, default.explore.freqs)
-
-
-@pytest.mark.parametrize("metric", ["euclid", "Q"])
-def test_row_weight_uses_the_chosen_metric(metric):
+def test_row_weight_is_in_the_costs_metric():
     Q = np.diag([4.0, 1.0])
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, 1.0)
-    plain = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, explore_amplitude=1.0, explore_time=1.0))
-    weighted = sc.SOLController(pr, sc.SOLSettings(h=0.01, min_samples=5, weight_sigma=0.5, weight_metric=metric,
+    plain = sc.SOLController(pr, flat_settings(h=0.01, min_samples=5, explore_amplitude=1.0, explore_time=1.0))
+    weighted = sc.SOLController(pr, flat_settings(h=0.01, min_samples=5, weight_sigma=0.5,
                                                   explore_amplitude=1.0, explore_time=1.0))
     xa, xb = np.array([0.2, -0.1]), np.array([0.22, -0.12])
     for c in (plain, weighted):
         c.step(xa)
         c.step(xb)
     xs = 0.5 * (xa + xb)                                   # the midpoint pair's state
-    d2 = xs @ Q @ xs if metric == "Q" else xs @ xs
-    w = np.exp(-d2 / 0.5 ** 2)
+    w = np.exp(-(xs @ Q @ xs) / 0.5 ** 2)
     assert weighted.identifier.db.theta(0) == pytest.approx(np.sqrt(w) * plain.identifier.db.theta(0), rel=1e-12)
     assert weighted.identifier.db.xdot[0] == pytest.approx(np.sqrt(w) * plain.identifier.db.xdot[0], rel=1e-12)
-    with pytest.raises(sc.ParameterError, match="weight_metric"):
-        sc.SOLSettings(weight_metric="mahalanobis")
 
 
 class _RowsController(sc.SOLController):
@@ -198,7 +165,7 @@ class _RowsController(sc.SOLController):
         return {}
 
 
-@pytest.mark.parametrize("changes", [{}, {"weight_sigma": 0.8, "weight_metric": "Q"},
+@pytest.mark.parametrize("changes", [{}, {"weight_sigma": 0.8},
                                      {"derivative": "backward"}])
 def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
     # the database keeps (x, u) per sample and rebuilds Θ·√w for the FIFO downdate and
@@ -220,25 +187,25 @@ def test_records_rebuild_the_rows_bit_for_bit(pendulum, changes):
 
 
 @pytest.mark.parametrize("hold", [False, True])
-def test_p_from_model_holds_P_until_the_first_fit(hold):
-    from solcasadi.experiments.runner import run_closed_loop
+def test_hold_until_model_holds_P_until_the_first_fit(hold):
+    from solcasadi.runs import run_closed_loop
     sy = sc.get_system("pendulum")
-    st = sy.settings.with_(p_from_model=hold)
+    st = sy.settings.with_(**{"p_update.hold_until_model": hold})
     x0 = sy.paper_x0[0]
     early = sy.controller(0, st)
-    run_closed_loop(sy, early, x0, (st.min_samples - 5) * st.h)     # stops before the first fit
+    run_closed_loop(sy, early, x0, (st.identification.min_samples - 5) * st.h)     # stops before the first fit
     assert not early.identifier.has_model and early.stats.control_updates > 0
     if hold:
         assert np.abs(early.P).max() == 0.0            # P₀ = 0 held
     else:
         assert np.abs(early.P).max() > 0.0             # the paper's loop: P grew with the zero model
     later = sy.controller(0, st)
-    run_closed_loop(sy, later, x0, (st.min_samples + 4 * st.control_every) * st.h)
+    run_closed_loop(sy, later, x0, (st.identification.min_samples + 4 * st.control_every) * st.h)
     assert later.identifier.has_model and np.abs(later.P).max() > 0.0   # and grows once there is one
 
 
 def test_suggested_settings_hold_P_until_the_first_model():
     from solcasadi.systems import get_system
     pr = get_system("lorenz").problem()
-    assert sc.suggest_settings(pr, 0.005).p_from_model is True
-    assert sc.SOLSettings().p_from_model is False
+    assert sc.suggest_settings(pr, 0.005).p_update.hold_until_model is True
+    assert sc.SOLSettings().p_update.hold_until_model is False

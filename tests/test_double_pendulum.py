@@ -5,14 +5,17 @@ import pytest
 import scipy.linalg as sla
 
 from solcasadi import bases as B
-from solcasadi.controller import SOLController, SOLSettings
+from solcasadi.controller import SOLController
 from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.problem import SOLProblem
 from solcasadi.simulate import simulate
-from solcasadi.experiments.runner import trajectory_summary
+from solcasadi.runs import trajectory_summary
 from solcasadi.systems import get_system
 from solcasadi.systems import double_pendulum as dp
+from conftest import flat_settings
+from solcasadi.exceptions import DimensionError
+from solcasadi.settings import FifoDatabase, Identification
 
 
 def _numpy_rhs(x, u):
@@ -87,34 +90,23 @@ def test_stlsq_columns_mask_fits_only_those_columns():
 def test_observe_weight_is_weighted_least_squares():
     T, _, Y = _data(N=50)
     w = np.linspace(0.1, 2.0, len(T))
-    a = OnlineIdentifier(2, 5, 100, 0.0, 1, admit_tol=0.0)
+    a = OnlineIdentifier(2, 5, Identification(threshold=0.0, min_samples=1, admit_tol=0.0), FifoDatabase(capacity=100))
     for t, y, wi in zip(T, Y, w):
         a.observe(t, y, wi)
     np.testing.assert_allclose(a.db.G, (T * w[:, None]).T @ T, rtol=1e-12)
 
 
-def test_columns_hold_until_columns_until_or_for_the_whole_run():
+def test_columns_hold_for_the_whole_run():
     T, _, Y = _data(N=60)
     cols = np.array([True, True, False, False, False])
-    a = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, columns=cols, columns_until=30)
-    whole = OnlineIdentifier(2, 5, 100, 0.0, 10, admit_tol=0.0, columns=cols)
-    for t, y in zip(T[:20], Y[:20]):
-        a.observe(t, y)
+    ident = Identification(threshold=0.0, min_samples=10, admit_tol=0.0)
+    whole = OnlineIdentifier(2, 5, ident, FifoDatabase(capacity=100), columns=cols)
+    for t, y in zip(T, Y):
         whole.observe(t, y)
-    a.fit()
     whole.fit()
-    assert np.all(a.Xi[:, 2:] == 0) and np.all(whole.Xi[:, 2:] == 0)
-    for t, y in zip(T[20:], Y[20:]):
-        a.observe(t, y)
-        whole.observe(t, y)
-    a.fit()
-    whole.fit()
-    assert np.all(a.Xi[:, 2:] != 0)                  # 60 admitted > 30: every column
-    assert np.all(whole.Xi[:, 2:] == 0) and np.all(whole.Xi[:, :2] != 0)   # None: restricted throughout
-    with pytest.raises(ParameterError, match="columns"):
-        OnlineIdentifier(2, 5, 100, 0.0, 10, columns=np.ones(3, bool))
-    with pytest.raises(ParameterError, match="columns_until"):
-        OnlineIdentifier(2, 5, 100, 0.0, 10, columns=cols, columns_until=0)
+    assert np.all(whole.Xi[:, 2:] == 0) and np.all(whole.Xi[:, :2] != 0)
+    with pytest.raises(DimensionError, match="columns"):
+        OnlineIdentifier(2, 5, ident, FifoDatabase(capacity=100), columns=np.ones(3, bool))
 
 
 def _dp_problem_all_states():
@@ -125,20 +117,19 @@ def _dp_problem_all_states():
 
 def test_model_class_linear_mask_on_the_double_pendulum():
     pr = _dp_problem_all_states()
-    c = SOLController(pr, SOLSettings(model_class="linear", model_class_until=10))
+    c = SOLController(pr, flat_settings(model_class="linear"))
     mask = c.identifier.columns
-    assert c.identifier.columns_until == 10
     names = pr.bases.names
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
     assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"]
     with pytest.raises(ParameterError, match="model_class"):
-        SOLSettings(model_class="quadratic")
+        flat_settings(model_class="quadratic")
 
 
 def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     # {1, x, x²} on the double pendulum: x_i in W, 1·u and x_i²·u in W_j (odd in (x, u))
     pr = _dp_problem_all_states()
-    mask = SOLController(pr, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
+    mask = SOLController(pr, flat_settings(model_class="odd")).identifier.columns
     names = pr.bases.names
     chosen = [names[i] if i < pr.p else names[i - pr.p] + "*u" for i in np.flatnonzero(mask)]
     assert chosen == ["x1", "x2", "x3", "x4", "x5", "x6", "1*u"] + [f"x{i}^2*u" for i in range(1, 7)]
@@ -146,7 +137,7 @@ def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     sc = get_system("cartpole")
     sc.invariant_states = ()            # every state's bases, so that both parities of each appear
     pc = sc.problem()
-    mc = SOLController(pc, SOLSettings(model_class="odd", model_class_until=10)).identifier.columns
+    mc = SOLController(pc, flat_settings(model_class="odd")).identifier.columns
     nc = pc.bases.names
     w = [nc[i] for i in np.flatnonzero(mc[:pc.p])]
     wu = [nc[i] for i in np.flatnonzero(mc[pc.p:])]
@@ -159,7 +150,7 @@ def test_model_class_odd_keeps_the_columns_of_an_odd_model():
     f = lambda x, u: np.asarray(pr.model(x, u, Xi)).ravel()  # noqa: E731
     np.testing.assert_allclose(f(-x, -u), -f(x, u), rtol=1e-12, atol=1e-12)
     with pytest.raises(ParameterError, match="odd.*even"):
-        SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), SOLSettings(model_class="odd"))
+        SOLController(SOLProblem(B.linear(2), 1, np.eye(2), [1.0]), flat_settings(model_class="odd"))
 
 
 def test_model_class_odd_identifies_an_input_gain_that_varies_with_the_state():
@@ -174,7 +165,7 @@ def test_model_class_odd_identifies_an_input_gain_that_varies_with_the_state():
     names = list(bases.names) + [nm + "*u" for nm in bases.names]
     fits = {}
     for model in ("odd", "linear"):
-        ident = SOLController(pr, SOLSettings(model_class=model, threshold=0.01,
+        ident = SOLController(pr, flat_settings(model_class=model, threshold=0.01,
                                              admit_tol=0.0, min_samples=50, capacity=1000)).identifier
         for x, u, y in zip(X, U, Y):
             ident.observe(np.asarray(pr.theta(x, u)).ravel(), y, record=np.r_[x, u])
@@ -196,7 +187,7 @@ def test_warm_start_converges_to_the_riccati_solution():
     b = np.array([0.0, 1.0])
     Q, R, gamma = np.diag([1.0, 0.5]), np.array([[2.0]]), 0.1
     pr = SOLProblem(B.constant(2) + B.linear(2), 1, Q, R, gamma)
-    c = SOLController(pr, SOLSettings(p_warm_time=30.0, p_warm_step=0.02))
+    c = SOLController(pr, flat_settings(p_warm_time=30.0, p_warm_step=0.02))
     Xi = np.zeros((2, 6))
     Xi[:, 1:3] = A          # W on x1, x2
     Xi[:, 3] = b            # W_1 on the constant basis: b u

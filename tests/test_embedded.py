@@ -13,9 +13,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from solcasadi import Plant, SOLProblem, SOLSettings
+from solcasadi import Plant, SOLProblem
 from solcasadi import bases as B
 from solcasadi.codegen import generate
+from conftest import flat_settings
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOOLS = ("gcc", "make", "arm-none-eabi-gcc", "arm-none-eabi-nm", "qemu-system-arm")
@@ -98,7 +99,7 @@ def _user_problem():
     phi = B.constant(3) + B.linear(3) + B.custom([x[0] * ca.cos(x[1])], ["x1*cos(x2)"])
     pr = SOLProblem(phi, m=2, Q=np.diag([1.0, 2.0, 0.5]), R=[1.0, 3.0], gamma=0.2, x_ref=[0.1, 0.0, -0.2],
                     u_min=[-2.0, -np.inf], u_max=[2.0, np.inf])
-    st = SOLSettings(h=0.01, control_every=3, threshold=0.02, capacity=60, min_samples=30, derivative="backward",
+    st = flat_settings(h=0.01, control_every=3, threshold=0.02, capacity=60, min_samples=30, derivative="backward",
                      admit_tol=0.05, ridge=1e-6, p_substeps=3, explore_amplitude=0.5, explore_time=2.0, seed=3)
     xs, us = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("f", [xs, us], [ca.vertcat(xs[1], -2 * ca.sin(xs[0]) - 0.3 * xs[1] + us[0],

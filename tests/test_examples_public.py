@@ -52,10 +52,5 @@ def test_example_uses_only_the_public_api(path):
 
 def test_private_use_is_detected(tmp_path):
     p = tmp_path / "x.py"
-    p.write_text("from solcasadi.experiments.runner import _simulate\nimport solcasadi as sc\nsc._x\n")
-    assert _private_uses(p) == ["from solcasadi.experiments.runner import _simulate", "sc._x"]
-
-
-def test_tuning_harnesses_are_not_examples():
-    assert not [p for p in EXAMPLES if "tune" in p.name or "oracle" in p.name]
-    assert (ROOT / "tools" / "tuning" / "double_pendulum_tune.py").exists()
+    p.write_text("from solcasadi.runs import _simulate\nimport solcasadi as sc\nsc._x\n")
+    assert _private_uses(p) == ["from solcasadi.runs import _simulate", "sc._x"]

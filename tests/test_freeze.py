@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from solcasadi import io as sio
-from solcasadi.experiments.runner import FrozenRun, run_closed_loop, run_frozen, run_learning
+from solcasadi.runs import FrozenRun, run_closed_loop, run_frozen, run_learning
 from solcasadi.systems import get_system
 
 PEND = get_system("pendulum")

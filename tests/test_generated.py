@@ -112,8 +112,6 @@ def test_errors():
         render_system("nosuch")
     with pytest.raises(ParameterError, match="P0"):
         render(sy.problem(), P0=np.zeros((2, 2)))
-    with pytest.raises(ParameterError, match="p_step.*'loops'"):
-        render(sy.problem(), p_step="loops")
     other = get_system("pendulum").plant()
     from solcasadi import bases as B
     pr3 = SOLProblem(B.linear(3), 1, np.eye(3), 1.0)

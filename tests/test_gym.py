@@ -8,9 +8,8 @@ gym = pytest.importorskip("gymnasium")
 from gymnasium.wrappers import RescaleAction  # noqa: E402
 
 import solcasadi  # noqa: E402
-from solcasadi import ArgumentError, DimensionError, ParameterError, SolcasadiError  # noqa: E402
+from solcasadi import ArgumentError, DimensionError, ParameterError  # noqa: E402
 from solcasadi.gym import EpisodeRecord, learn, mujoco_state, wrap_angles  # noqa: E402
-from solcasadi.gym_adapter import pendulum_v1_controller, pendulum_v1_state, run_episodes  # noqa: E402
 
 NEAR_UP = {"x_init": 0.3, "y_init": 0.3}
 
@@ -120,8 +119,8 @@ def test_learn_balances_inverted_pendulum_in_its_first_episode(inverted):
     assert not rec.success                                  # the default predicate wants the full 1000 steps
     assert r.controller.identifier.has_model
     s = r.settings                                          # the linear model class first, under either name
-    assert getattr(s, "model_class", None) == "linear" or getattr(s, "early_model", None) == "linear"
-    assert s.min_samples == 10 and s.explore_amplitude == pytest.approx(0.15)
+    assert s.identification.model_class == "linear"
+    assert s.identification.min_samples == 10 and s.exploration.amplitude == pytest.approx(0.15)
 
 
 def test_mujoco_state_is_qpos_then_qvel(inverted):
@@ -203,18 +202,3 @@ def test_bad_options_name_the_argument(pendulum):
         learn(pendulum, h=0.0)
 
 
-# --- the older Pendulum-v1 adapter -------------------------------------------------------------------
-def test_observation_to_state():
-    th = np.array([-3.0, -0.4, 0.0, 0.7, 3.1])
-    for t in th:
-        np.testing.assert_allclose(pendulum_v1_state([np.cos(t), np.sin(t), 1.5]), [t, 1.5])
-    with pytest.raises(SolcasadiError, match="3 entries"):
-        pendulum_v1_state([1.0, 0.0])
-
-
-def test_adapter_holds_pendulum_v1_upright_within_the_torque_limit(pendulum):
-    ctrl = pendulum_v1_controller(pendulum, seed=0)
-    assert ctrl.settings.h == pytest.approx(pendulum.unwrapped.dt)
-    r = run_episodes(pendulum, ctrl, pendulum_v1_state, episodes=3, seed=0, options={"x_init": 0.1, "y_init": 0.1})
-    assert r["success"], r["final_state"]
-    assert r["peak_abs_u"] <= 2.0 + 1e-9

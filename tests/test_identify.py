@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import solcasadi as sc
+from solcasadi.settings import FifoDatabase, Identification
 from solcasadi.identify import Database, OnlineIdentifier, derivative_sample, stlsq
-from solcasadi.experiments.runner import run_learning
+from solcasadi.runs import run_learning
 
 # True pendulum in Θ = [1, x1, x2, sin x1, sin x2, (same)·u]
 TRUE = np.zeros((2, 10))
@@ -99,7 +100,8 @@ def test_database_fifo_and_normal_equations():
 
 
 def test_admission_keeps_only_surprising_samples():
-    ident = OnlineIdentifier(n=1, K=2, capacity=100, threshold=0.0, min_samples=5, admit_tol=0.01)
+    ident = OnlineIdentifier(n=1, K=2, identification=Identification(threshold=0.0, min_samples=5, admit_tol=0.01),
+                             database=FifoDatabase(capacity=100))
     rng = np.random.default_rng(1)
     for _ in range(5):
         th = rng.normal(size=2)
@@ -156,9 +158,9 @@ def test_database_with_a_regressor_keeps_records_and_rebuilds_rows():
 
 
 def test_exponentially_weighted_database_stores_nothing():
-    # decay_samples N: G = Σ β^age θθᵀ with β = 1 − 1/N, and no rows are kept
+    # memory N: G = Σ β^age θθᵀ with β = 1 − 1/N, and no rows are kept
     rng = np.random.default_rng(2)
-    db = Database(3, 2, 10, decay_samples=4)
+    db = Database(3, 2, 10, memory=4)
     T, Y = rng.normal(size=(25, 3)), rng.normal(size=(25, 2))
     for t, y in zip(T, Y):
         db.add(t, y)
@@ -167,5 +169,5 @@ def test_exponentially_weighted_database_stores_nothing():
     np.testing.assert_allclose(db.B, (T * w[:, None]).T @ Y, rtol=1e-12)
     assert db.records.size == db.xdot.size == 0 and db.size == 10 and db.total_added == 25
     assert db.rows()[0].shape == (0, 3)
-    with pytest.raises(sc.ParameterError, match="decay_samples"):
-        Database(3, 2, 10, decay_samples=-1)
+    with pytest.raises(sc.ParameterError, match="memory"):
+        Database(3, 2, 10, memory=0)

@@ -5,10 +5,11 @@ import pytest
 
 from solcasadi import bases as B
 from solcasadi import io as sio
-from solcasadi.controller import SOLController, SOLSettings, model_class_columns
+from solcasadi.controller import SOLController, model_class_columns
 from solcasadi.exceptions import ArgumentError, ParameterError
 from solcasadi.problem import SOLProblem
 from solcasadi.systems import double_pendulum as dp
+from conftest import flat_settings
 
 
 def _chosen(pr, mask):
@@ -25,17 +26,17 @@ def test_invariant_states_leave_out_every_column_whose_basis_depends_on_them():
     pr = _dp_problem((0,))
     assert pr.invariant_states == (0,)
     assert _chosen(pr, pr.invariant_bases()) == ["x1", "x1^2"]
-    odd = model_class_columns(pr, SOLSettings(model_class="odd"))
+    odd = model_class_columns(pr, flat_settings(model_class="odd"))
     assert _chosen(pr, odd) == ["x2", "x3", "x4", "x5", "x6", "1*u"] + [f"x{i}^2*u" for i in range(2, 7)]
-    lin = model_class_columns(pr, SOLSettings(model_class="linear"))
+    lin = model_class_columns(pr, flat_settings(model_class="linear"))
     assert _chosen(pr, lin) == ["x2", "x3", "x4", "x5", "x6", "1*u"]
-    full = model_class_columns(pr, SOLSettings(model_class="full"))
+    full = model_class_columns(pr, flat_settings(model_class="full"))
     dropped = [nm for nm in _chosen(pr, np.ones(pr.K, bool)) if nm not in _chosen(pr, full)]
     assert dropped == ["x1", "x1^2", "x1*u", "x1^2*u"]
     # without invariant states the masks are the model classes' own (None: every column)
     pr0 = _dp_problem(())
-    assert model_class_columns(pr0, SOLSettings(model_class="full")) is None
-    assert "x1" in _chosen(pr0, model_class_columns(pr0, SOLSettings(model_class="odd")))
+    assert model_class_columns(pr0, flat_settings(model_class="full")) is None
+    assert "x1" in _chosen(pr0, model_class_columns(pr0, flat_settings(model_class="odd")))
     # a basis mixing an invariant state with another one goes too
     x = B.state(3)
     pc = SOLProblem(B.constant(3) + B.linear(3) + B.custom([x[0] * x[1], x[1] * x[2]], ["x1 x2", "x2 x3"]),
@@ -68,7 +69,7 @@ def test_fit_without_the_invariant_state_recovers_a_plant_whose_data_confound_it
     Y = np.column_stack([X[:, 1], -3 * X[:, 1] + U[:, 0] + 0.3 * X[:, 1] ** 3])
     fits = {}
     for name, p in (("invariant", pr), ("plain", pr0)):
-        ident = SOLController(p, SOLSettings(model_class="linear", threshold=0.0, admit_tol=0.0,
+        ident = SOLController(p, flat_settings(model_class="linear", threshold=0.0, admit_tol=0.0,
                                              min_samples=50, capacity=1000)).identifier
         for x, u, y in zip(X, U, Y):
             ident.observe(np.asarray(p.theta(x, u)).ravel(), y, record=np.r_[x, u])

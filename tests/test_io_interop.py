@@ -1,5 +1,6 @@
 """Save/load, C header, casadi/python-control export, LaTeX."""
 
+import os
 import re
 import shutil
 import subprocess
@@ -12,8 +13,9 @@ import pytest
 from solcasadi import SolcasadiError
 from solcasadi import io as sio
 from solcasadi import interop
-from solcasadi.experiments.runner import run_frozen, run_learning
+from solcasadi.runs import run_frozen, run_learning
 from solcasadi.systems import get_system
+from conftest import flat_settings
 
 PEND = get_system("pendulum")
 
@@ -58,7 +60,7 @@ def test_loaded_controller_resumes_learning_exactly(tmp_path):
 def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
     """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
     multisine by it) travel in the file, so a resumed controller continues as the original."""
-    from solcasadi.experiments.robustness import noise_settings
+    from solcasadi.robustness import noise_settings
     s = noise_settings(PEND).with_(explore_episodes=True, explore_time=2.0)
     _, c1, _ = run_learning(PEND, seed=1, duration=0.6, settings=s)
     c1.reset_episode()
@@ -107,16 +109,16 @@ def test_custom_basis_survives_serialisation(tmp_path):
 def test_load_rejects_foreign_files(tmp_path):
     p = tmp_path / "x.npz"
     np.savez(p, a=np.zeros(2))
-    with pytest.raises(SolcasadiError, match="not a solcasadi controller"):
+    with pytest.raises(SolcasadiError, match="not a whole solcasadi controller file"):
         sio.load(p)
 
 
 def _small_learned(tmp_path, **settings):
     """A controller of ẋ = −x + u on {1, x} that has learned a little, saved as format 2."""
-    from solcasadi import SOLController, SOLProblem, SOLSettings
+    from solcasadi import SOLController, SOLProblem
     from solcasadi import bases as B
     c = SOLController(SOLProblem(B.constant(1) + B.linear(1), 1, np.eye(1), 1.0),
-                      SOLSettings(h=0.01, min_samples=5, capacity=50, explore_amplitude=1.0, explore_time=1.0,
+                      flat_settings(h=0.01, min_samples=5, capacity=50, explore_amplitude=1.0, explore_time=1.0,
                                   **settings))
     x = np.array([0.5])
     for _ in range(40):
@@ -125,53 +127,92 @@ def _small_learned(tmp_path, **settings):
     return c, sio.save(c, tmp_path / "new.npz")
 
 
-def _as_format_1(path, out, old_settings: dict, version=1):
-    """Rewrite a saved file as the first format wrote it: early_model/early_samples, the four
-    levers since removed, and (``version=None``) no version at all."""
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def test_a_file_of_format_2_loads_migrated_and_resumes_as_0_6_resumed_it():
+    """pendulum_format2.npz was written by solcasadi 0.6.0 (flat settings); loaded here its settings map
+    to the pendulum's components, and the resumed run gives the inputs 0.6.0 gave, sample for sample."""
+    import json
+    path = os.path.join(DATA, "pendulum_format2.npz")
+    assert json.loads(str(np.load(path)["header"]))["version"] == 2
+    c = sio.load(path)
+    assert c.settings == get_system("pendulum").settings.with_(seed=4)
+    ref = np.load(os.path.join(DATA, "pendulum_format2_resume.npz"))
+    u = np.array([c.step(x) for x in ref["x"]])
+    np.testing.assert_allclose(u, ref["u"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.Xi, ref["Xi"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.P, ref["P"], rtol=1e-12, atol=1e-12)
+
+
+def _with_settings(path, out, settings: dict, version):
+    """The file at ``path`` with its header's settings replaced (flat settings of an older format)."""
     import json
     z = np.load(path)
-    arrays = {k: z[k] for k in z.files if k != "header"}
     header = json.loads(str(z["header"]))
-    st = header["settings"]
-    del st["model_class"], st["model_class_until"]
-    st.update({"early_model": "full", "early_samples": 0, "prior_weight": 0.0, "explore_floor": 0.0,
-               "probe_time": 0.0, "explore_amplitude_later": None, **old_settings})
+    header["settings"], header["version"] = settings, version
     if version is None:
         del header["version"]
-    else:
-        header["version"] = version
-    np.savez(out, header=np.array(json.dumps(header)), **arrays)
+    np.savez(out, header=np.array(json.dumps(header)), **{k: z[k] for k in z.files if k != "header"})
     return out
 
 
 @pytest.mark.parametrize("version", [1, None])
-@pytest.mark.parametrize("old, model_class, until", [
-    ({"early_model": "full", "early_samples": 0}, "full", None),
-    ({"early_model": "linear", "early_samples": 0}, "full", None),          # 0: never restricted
-    ({"early_model": "linear", "early_samples": 10 ** 9}, "linear", None),  # 10**9: the whole run
-    ({"early_model": "linear", "early_samples": 30}, "linear", 30)])
-def test_format_1_files_load_migrated(tmp_path, version, old, model_class, until):
+@pytest.mark.parametrize("old, model_class", [({"early_model": "full", "early_samples": 0}, "full"),
+                                              ({"early_model": "linear", "early_samples": 0}, "full"),
+                                              ({"early_model": "linear", "early_samples": 10 ** 9}, "linear")])
+def test_format_1_files_load_migrated(tmp_path, version, old, model_class):
     c, new = _small_learned(tmp_path)
-    old_file = _as_format_1(new, tmp_path / "old.npz", old, version)
-    c2 = sio.load(old_file)
-    assert c2.settings == c.settings.with_(model_class=model_class, model_class_until=until)
-    assert c2.identifier.columns_until == until
+    flat = {"h": 0.01, "min_samples": 5, "capacity": 50, "explore_amplitude": 1.0, "explore_time": 1.0,
+            "prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None, **old}
+    c2 = sio.load(_with_settings(new, tmp_path / "old.npz", flat, version))
+    assert c2.settings == c.settings.with_(model_class=model_class)
     np.testing.assert_array_equal(c2.Xi, c.Xi)
     np.testing.assert_array_equal(c2.P, c.P)
-    resaved = sio.load(sio.save(c2, tmp_path / "resaved.npz"))      # written again as format 2
+    resaved = sio.load(sio.save(c2, tmp_path / "resaved.npz"))      # written again in today's format
     assert resaved.settings == c2.settings
 
 
-@pytest.mark.parametrize("field, value", [("prior_weight", 0.5), ("explore_floor", 0.1), ("probe_time", 0.2),
-                                          ("explore_amplitude_later", 2.0)])
-def test_format_1_file_with_a_removed_lever_on_is_refused_with_what_to_do(tmp_path, field, value):
+@pytest.mark.parametrize("field, value", [("prior_weight", 0.5), ("sample_every", 2), ("p_method", "exact"),
+                                          ("weight_metric", "euclid"), ("model_class_until", 30)])
+def test_an_older_file_with_a_removed_lever_on_is_refused_with_what_replaced_it(tmp_path, field, value):
     _, new = _small_learned(tmp_path)
-    old_file = _as_format_1(new, tmp_path / "old.npz", {field: value})
+    flat = {"h": 0.01, "min_samples": 5, "capacity": 50, "explore_amplitude": 1.0, "explore_time": 1.0,
+            "weight_sigma": 0.5, "model_class": "linear", field: value}
     with pytest.raises(SolcasadiError) as e:
-        sio.load(old_file)
+        sio.load(_with_settings(new, tmp_path / "old.npz", flat, 2))
     msg = str(e.value)
-    assert f"{field}={value!r}" in msg and "no longer" in msg
-    assert f"ctrl.settings.with_({field}=" in msg and "solcasadi.io.save" in msg
+    assert f"setting {field}: removed" in msg and "would not behave as saved" in msg and "old.npz" in msg
+
+
+@pytest.mark.parametrize("cut", [0.0, 0.3, 0.9, 0.999])
+def test_a_truncated_or_foreign_file_is_refused_in_one_line_naming_it(tmp_path, cut):
+    _, new = _small_learned(tmp_path)
+    data = open(new, "rb").read()
+    bad = tmp_path / "cut.npz"
+    bad.write_bytes(data[:int(len(data) * cut)])
+    with pytest.raises(SolcasadiError) as e:
+        sio.load(bad)
+    msg = str(e.value)
+    assert "cut.npz" in msg and "not a whole solcasadi controller file" in msg and "\n" not in msg
+    with pytest.raises(SolcasadiError, match="no such controller file"):
+        sio.load(tmp_path / "absent.npz")
+
+
+def test_save_replaces_the_file_whole_or_not_at_all(tmp_path, monkeypatch):
+    c, path = _small_learned(tmp_path)
+    before = open(path, "rb").read()
+
+    def crash(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(np, "savez", crash)
+    with pytest.raises(OSError):
+        sio.save(c, path)
+    assert open(path, "rb").read() == before                          # the previous file is whole
+    assert [f for f in os.listdir(tmp_path) if f.startswith(".solcasadi-")] == []   # no temporary left
+    monkeypatch.undo()
+    with pytest.raises(SolcasadiError, match="cannot write"):
+        sio.save(c, "/proc/not-writable/c.npz")
 
 
 def test_newer_format_is_refused_with_what_to_do(tmp_path):
@@ -186,13 +227,13 @@ def test_newer_format_is_refused_with_what_to_do(tmp_path):
         sio.load(tmp_path / "future.npz")
 
 
-def test_saved_files_carry_the_format_version(tmp_path):
+def test_saved_files_carry_the_format_version_and_nested_settings(tmp_path):
     import json
-    _, new = _small_learned(tmp_path, model_class="linear", model_class_until=25)
+    c, new = _small_learned(tmp_path, model_class="linear")
     header = json.loads(str(np.load(new)["header"]))
-    assert header["format"] == sio.FORMAT and header["version"] == sio.VERSION == 2
-    assert header["settings"]["model_class"] == "linear" and header["settings"]["model_class_until"] == 25
-    assert sio.load(new).settings.model_class_until == 25
+    assert header["format"] == sio.FORMAT and header["version"] == sio.VERSION == 3
+    assert header["settings"] == c.settings.as_dict() and header["settings"]["identification"]["model_class"] == "linear"
+    assert sio.load(new).settings == c.settings
 
 
 def test_c_header_layout_round_trips(learned, tmp_path):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from solcasadi.experiments.runner import run_learning
+from solcasadi.runs import run_learning
 from solcasadi.systems import SYSTEMS, get_system
 
 A72 = np.sqrt(72.0)

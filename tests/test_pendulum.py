@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import solcasadi as sc
-from solcasadi.experiments.runner import compare_lqr, sweep
+from solcasadi.runs import compare_lqr, sweep
 
 
 @pytest.mark.parametrize("x0", [[-0.51, -1.18], [3.27, 1.92]])
@@ -53,7 +53,7 @@ def test_pooled_sweep_leaves_the_callers_blas_threads_as_they_were():
 
 
 def test_sweep_speedup_reports_pairs_and_agreement():
-    from solcasadi.experiments.bench import sweep_speedup
+    from benchmarks.online import sweep_speedup
     r = sweep_speedup("pendulum", seeds=2, workers=2, repeat=2)
     assert r["identical"] is True
     lo, hi = r["ratio_range"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import solcasadi.plots as plots
-from solcasadi.experiments.runner import compare_lqr, run_learning
+from solcasadi.runs import compare_lqr, run_learning
 
 
 @pytest.fixture

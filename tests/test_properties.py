@@ -14,9 +14,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import SOLController, SOLProblem, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import Database, stlsq
+from solcasadi.pupdate import P_LIMIT
+from conftest import flat_settings
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -90,7 +92,7 @@ def test_theta_is_phi_stacked_with_phi_times_u(x, u):
 @FAST
 @given(x=st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4))
 def test_controller_step_rejects_bad_measurements_with_a_message(x):
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
+    ctrl = SOLController(PEND, flat_settings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     a = np.asarray(x, float)
     if a.shape == (2,) and np.all(np.isfinite(a)):
         u = ctrl.step(a)
@@ -104,7 +106,7 @@ def test_controller_step_rejects_bad_measurements_with_a_message(x):
 @given(scale=st.floats(1e100, 1e300))
 def test_overflowing_samples_never_poison_the_database(scale):
     """Θ of a huge state may overflow ΘᵀΘ; such a sample is refused, the model stays finite."""
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
+    ctrl = SOLController(PEND, flat_settings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     rng = np.random.default_rng(0)
     for k in range(12):
         ctrl.step(rng.uniform(-1, 1, 2))
@@ -203,7 +205,7 @@ def test_database_normal_equations_match_its_rows(cap, adds, seed):
 @FAST
 @given(mag=st.floats(1e3, 1e150), seed=st.integers(0, 999), steps=st.integers(1, 6))
 def test_p_integration_with_huge_model_stays_finite_and_counted(mag, seed, steps):
-    ctrl = SOLController(PEND, SOLSettings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
+    ctrl = SOLController(PEND, flat_settings(min_samples=5, capacity=10, explore_amplitude=1.0, explore_time=1.0))
     rng = np.random.default_rng(seed)
     ctrl.identifier.Xi = mag * rng.normal(size=(2, PEND.K))
     ctrl.identifier.fits = 1
@@ -211,7 +213,7 @@ def test_p_integration_with_huge_model_stays_finite_and_counted(mag, seed, steps
     for _ in range(steps):
         u = ctrl.step(rng.uniform(-1, 1, 2))
         assert np.all(np.isfinite(u))
-        assert np.all(np.isfinite(ctrl.P)) and np.abs(ctrl.P).max(initial=0) <= ctrl.settings.p_limit
+        assert np.all(np.isfinite(ctrl.P)) and np.abs(ctrl.P).max(initial=0) <= P_LIMIT
         assert np.isfinite(ctrl.V)
     # a rejected update is never silent: either it integrated, or it is counted
     st_ = ctrl.stats
@@ -241,7 +243,7 @@ TOKENS = st.sampled_from(["run", "sweep", "compare-lqr", "pendulum", "lorenz", "
 @pytest.fixture(scope="module")
 def short_runs():
     """Cap every simulated run at 0.02 s so fuzzed valid commands finish fast."""
-    import solcasadi.experiments.runner as R
+    import solcasadi.runs as R
     real_sim, real_inner = R._simulate, R.simulate
     R._simulate = lambda system, ctrl, x0, duration, *a, **k: real_sim(system, ctrl, x0, min(duration, 0.02), *a, **k)
     R.simulate = lambda plant, ctrl, x0, duration, *a, **k: real_inner(plant, ctrl, x0, min(duration, 0.02), *a, **k)

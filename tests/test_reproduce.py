@@ -14,13 +14,13 @@ import pytest
 from solcasadi import bases as Bs
 from solcasadi.animate import animate
 from solcasadi.cli import main
-from solcasadi.controller import SOLSettings
 from solcasadi.exceptions import ParameterError
 from solcasadi.experiments.optimum import optimal_cost
 from solcasadi.simulate import Trajectory
 from solcasadi.systems.base import System
 from solcasadi.experiments.table1 import (PAPER_TABLE1, table1_markdown, table1_run, term_key,
                               to_original_coordinates, true_coefficients, value_hessian)
+from conftest import flat_settings
 
 A_LIN = np.array([[0.0, 1.0], [2.0, -0.5]])     # unstable (eigenvalue +1.19), controllable
 B_LIN = np.array([[0.0], [1.0]])
@@ -33,7 +33,7 @@ def _linear_system(h: float, T: float = 8.0) -> System:
         make_bases=lambda: Bs.linear(2), Q=np.diag([1.0, 1.0]), R=np.array([0.5]), gamma=0.1,
         x_ref=np.zeros(2), initial_low=-np.ones(2), initial_high=np.ones(2),
         domain_low=np.full(2, -100.0), domain_high=np.full(2, 100.0), tolerance=0.05, duration=T,
-        settings=SOLSettings(h=h, control_every=1, min_samples=10, capacity=100))
+        settings=flat_settings(h=h, control_every=1, min_samples=10, capacity=100))
 
 
 def _discrete_lqr_cost(system: System, x0, h: float):

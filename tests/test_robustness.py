@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from solcasadi import SOLController, SOLProblem, SOLSettings, SolcasadiError
+from solcasadi import SOLController, SOLProblem, SolcasadiError
 from solcasadi import bases as B
 from solcasadi.identify import OnlineIdentifier, SmoothedDifference, slope_weights
-from solcasadi.experiments.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
+from solcasadi.robustness import faulted_plant, run_fault, run_limited, run_noisy, state_scale
 from solcasadi.simulate import simulate
 from solcasadi.systems import get_system
+from conftest import flat_settings
+from solcasadi.settings import FifoDatabase, Forgetting, Identification
 
 PEND = get_system("pendulum")
 
@@ -139,13 +141,13 @@ def test_noise_aware_admission_estimates_the_noise_and_skips_samples_it_explains
     plain = SOLController(PEND.problem(), st.with_(admit_noise=0.0))
     simulate(PEND.plant(), plain, [0.3, 0.0], duration=2.0, h=st.h, noise=sigma, noise_seed=1)
     assert ctrl.identifier.db.total_added < plain.identifier.db.total_added    # rest samples are skipped
-    idf = OnlineIdentifier(1, 1, capacity=10, threshold=0.0, min_samples=1)
+    idf = OnlineIdentifier(1, 1, Identification(threshold=0.0, min_samples=1), FifoDatabase(capacity=10))
     idf.observe(np.array([1.0]), np.array([2.0]))
     idf.fit()
     assert not idf.observe(np.array([1.0]), np.array([2.5]), min_error=0.6)[0]   # error 0.5 < 0.6
     assert idf.observe(np.array([1.0]), np.array([2.7]), min_error=0.6)[0]
     with pytest.raises(SolcasadiError, match="admit_noise"):
-        SOLSettings(admit_noise=1.0, derivative="exact")
+        flat_settings(admit_noise=1.0, derivative="exact")
 
 
 def test_law_filter_is_a_causal_least_squares_line():
@@ -158,8 +160,8 @@ def test_law_filter_is_a_causal_least_squares_line():
     for i in range(12):
         ctrl.step(np.array([0.01 * i, 0.0]))
     assert ctrl._law_state(np.zeros(2)) == pytest.approx([0.11, 0.0])
-    with pytest.raises(SolcasadiError, match="law_filter"):
-        SOLSettings(law_filter=1)
+    with pytest.raises(SolcasadiError, match="control.state_filter"):
+        flat_settings(law_filter=-1)
 
 
 def test_rms_state_scale_is_fixed_per_system():
@@ -175,13 +177,13 @@ def test_zero_noise_adds_nothing_and_the_noise_options_really_act():
     """σ = 0 through run_noisy is the noise-free run sample by sample; the noise settings
     (smoothed derivative, noise-aware admission, law filter) are switched on by run_noisy's
     default and change the run, which still regulates without noise."""
-    from solcasadi.experiments.runner import run_learning
+    from solcasadi.runs import run_learning
     _, _, t0 = run_noisy(PEND, 0.0, seed=0, settings=PEND.settings)
     _, _, t1 = run_learning(PEND, seed=0)
     np.testing.assert_array_equal(t0.x, t1.x)
     r2, c2, t2 = run_noisy(PEND, 0.0, seed=0)
     s = c2.settings
-    assert s.derivative == "smoothed" and s.admit_noise > 0 and s.law_filter >= 2
+    assert s.derivative.kind == "smoothed" and s.identification.admit_noise > 0 and s.control.state_filter >= 2
     assert t2.x.shape == t1.x.shape and not np.allclose(t2.x, t1.x)
     assert r2["regulated"], r2
 
@@ -189,7 +191,7 @@ def test_zero_noise_adds_nothing_and_the_noise_options_really_act():
 def test_noisy_run_at_0p1_percent_regulates_with_the_noise_default():
     r, ctrl, tr = run_noisy(PEND, 0.001, seed=0)
     assert r["regulated"], r
-    assert ctrl.settings.derivative == "smoothed"
+    assert ctrl.settings.derivative.kind == "smoothed"
 
 
 def test_events_switch_the_plant():
@@ -219,7 +221,8 @@ def test_mass_fault_is_reidentified_and_regulated():
 
 def test_forgetting_clears_the_database_on_a_persistent_error():
     rng = np.random.default_rng(0)
-    idf = OnlineIdentifier(1, 2, capacity=50, threshold=0.0, min_samples=10, forget_tol=0.2, forget_after=5)
+    idf = OnlineIdentifier(1, 2, Identification(threshold=0.0, min_samples=10, forgetting=Forgetting(tol=0.2, after=5)),
+                           FifoDatabase(capacity=50))
     for _ in range(30):
         th = rng.normal(size=2)
         idf.observe(th, np.array([2.0 * th[0] + th[1]]))
@@ -243,7 +246,7 @@ def test_input_bounds_hold_for_both_saturated_laws():
     assert np.all(np.abs(t) <= 2.0) and np.all(np.diff(t) > 0)
     assert t[3] == pytest.approx(1e-3, rel=1e-6)           # slope 1 at the centre
     with pytest.raises(SolcasadiError, match="saturation"):
-        SOLSettings(saturation="soft")
+        flat_settings(saturation="soft")
 
 
 def _toy_system():
@@ -276,10 +279,18 @@ def test_measurements_are_generic_in_the_system():
 
 
 def test_robustness_cli_errors_are_one_line(capsys):
-    from solcasadi.experiments.robustness import main
-    with pytest.raises(SystemExit) as e:
-        main(["noise", "nosuchsystem"])
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("solcasadi: error:")
-    assert main(["limits", "pendulum", "--bound", "-1", "--seeds", "1"]) == 2
+    from solcasadi.cli import main
+    for argv in (["robustness", "noise", "nosuchsystem"], ["robustness", "limits", "pendulum", "--bound", "-1"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("solcasadi: error:")
+
+
+def test_robustness_takes_a_user_file():
+    from solcasadi.robustness import limits_sweep
+    import os
+    spec = os.path.join(os.path.dirname(__file__), "..", "examples", "systems", "mass_spring_damper.py") + ":system"
+    res = limits_sweep(spec, [5.0], seeds=1, saturations=("clip",))
+    assert res["system"] == "mass_spring_damper" and len(res["table"]) == 1

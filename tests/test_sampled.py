@@ -9,6 +9,7 @@ from scipy.integrate import quad_vec
 import solcasadi as sc
 from solcasadi import bases as B
 from solcasadi.sampled import SampledUpdate, riccati_step, sampled_gain, zoh_problem
+from conftest import flat_settings
 
 A = np.array([[0.0, 1.0], [3.0, -0.4]])      # an unstable plant (eigenvalues ≈ 1.54, −1.94)
 Bu = np.array([[0.0], [2.0]])
@@ -101,7 +102,7 @@ def test_controller_with_sampled_law_regulates_a_learned_linear_plant():
     """SOLController(law='sampled') learns the unstable plant from its samples at h = 0.05
     and regulates it, and its law is −K(P)Φ with the learned model."""
     pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, Q, R, gamma=0.1)
-    s = sc.SOLSettings(h=0.05, control_every=1, min_samples=10, explore_amplitude=0.3, explore_time=1.0,
+    s = flat_settings(h=0.05, control_every=1, min_samples=10, explore_amplitude=0.3, explore_time=1.0,
                        p_speed=10.0, law="sampled", derivative="midpoint", threshold=0.01)
     ctrl = sc.SOLController(pr, s)
     sysd = control.c2d(control.ss(A, Bu, np.eye(2), 0), s.h, method="zoh")
@@ -116,21 +117,21 @@ def test_controller_with_sampled_law_regulates_a_learned_linear_plant():
 
 
 def test_default_law_is_continuous_and_unchanged():
-    assert sc.SOLSettings().law == "continuous"
+    assert sc.SOLSettings().p_update.kind == "continuous"
     pr, _ = _linear_case()
-    ctrl = sc.SOLController(pr, sc.SOLSettings(explore_amplitude=0.1, explore_time=1.0))
+    ctrl = sc.SOLController(pr, flat_settings(explore_amplitude=0.1, explore_time=1.0))
     assert type(ctrl._pupdate).__name__ == "PUpdate"
 
 
 @pytest.mark.parametrize("bad, exc", [("discrete", sc.ParameterError), (1, sc.ArgumentError), (None, sc.ArgumentError)])
 def test_bad_law_is_refused_naming_the_field(bad, exc):
     with pytest.raises(exc, match="law must be"):
-        sc.SOLSettings(law=bad)
+        flat_settings(law=bad)
 
 
 def test_codegen_implements_the_sampled_law():
     from solcasadi.codegen.support import unsupported_settings
-    assert unsupported_settings(sc.SOLSettings(law="sampled")) == []
+    assert unsupported_settings(flat_settings(law="sampled")) == []
 
 
 def test_law_function_equals_the_update_law_over_different_squarings():
@@ -173,16 +174,17 @@ def test_control_function_exports_the_sampled_law(learned_sampled):
 
 @pytest.fixture(scope="module")
 def learned_sampled():
-    from solcasadi.experiments.runner import run_learning
+    from solcasadi.runs import run_learning
     res, ctrl, _ = run_learning("pendulum", [1.0, 0.5], 0, settings=sc.get_system("pendulum").settings.with_(
         law="sampled"))
     assert res["regulated"]
     return ctrl
 
 
-def test_implausible_update_resets_P():
+def test_implausible_update_resets_P(monkeypatch):
     pr, Xi = _linear_case()
-    up = SampledUpdate(pr, 0.05, limit=1.0)         # P* exceeds 1: the update is refused
+    monkeypatch.setattr("solcasadi.pupdate.P_LIMIT", 1.0)    # P* exceeds 1: the update is refused
+    up = SampledUpdate(pr, 0.05)
     P = np.zeros((pr.p, pr.p))
 
     class Stats:
@@ -261,7 +263,7 @@ def test_sampled_update_cost_counts_every_update_in_python_and_c():
     warm starts (500 iterations) cost more than a control update (10 iterations) but, in
     instructions, less than 5x its median (instruction counts do not depend on the machine)."""
     import shutil
-    from solcasadi.experiments.bench import sampled_update_cost
+    from benchmarks.online import sampled_update_cost
     if not (shutil.which("valgrind") and shutil.which("gcc")):
         pytest.skip("needs valgrind and gcc")
     r = sampled_update_cost(("double_pendulum",), seed=0, repeat=1)["double_pendulum"]

@@ -14,7 +14,7 @@ import pytest
 import solcasadi
 from solcasadi import ArgumentError, SystemFileError, UnknownSystemError
 from solcasadi.cli import main
-from solcasadi.experiments.runner import LQRComparison, compare_lqr, run_learning, sweep
+from solcasadi.runs import LQRComparison, compare_lqr, run_learning, sweep
 from solcasadi.systems import load_system, system_from_file
 
 # A damped inverted pendulum, written as a user would: public API only, explicit settings.
@@ -24,6 +24,7 @@ import numpy as np
 
 from solcasadi import SOLSettings, System
 from solcasadi import bases as B
+from conftest import flat_settings
 
 
 def dynamics(x, u):
@@ -38,7 +39,7 @@ def plant():
         initial_low=np.array([-0.5, -0.5]), initial_high=np.array([0.5, 0.5]),
         domain_low=np.array([-3.2, -10.0]), domain_high=np.array([3.2, 10.0]),
         tolerance=0.05, duration=6.0,
-        settings=SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
+        settings=flat_settings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
                              derivative="midpoint", explore_amplitude=0.5, explore_time=1.0))
 
 

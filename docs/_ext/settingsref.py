@@ -1,10 +1,12 @@
-"""``solcasadi-settings``: tables of :class:`solcasadi.SOLSettings` fields, read from the code.
+"""Tables of :class:`solcasadi.SOLSettings` and its components, read from the code.
 
-Each directive names one group of fields (one per line in its content); the table
-gives each field's default and the description from the class docstring.  When the
-build ends, every dataclass field must have appeared in exactly one group and
-every listed name must be a field; otherwise the build warns (an error with -W),
-so the settings guide cannot drift from the code.
+``.. solcasadi-settings:: COMPONENT`` renders, for each variant of that component
+(``loop`` for the fields of SOLSettings itself), the class's summary and a table of
+its fields: default and the docstring under the field.  ``.. solcasadi-names::``
+renders the flat names of 0.6 with the dotted name each maps to, and the removed
+names with what replaces them.  When the build ends, every component must have
+appeared exactly once; otherwise the build warns (an error with -W), so the
+settings guide cannot drift from :data:`solcasadi.settings.COMPONENTS`.
 """
 
 from __future__ import annotations
@@ -14,46 +16,10 @@ import re
 
 from docutils import nodes
 from docutils.statemachine import StringList
-from numpydoc.docscrape import NumpyDocString
 from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective
 
 logger = logging.getLogger(__name__)
-
-
-def _settings_class():
-    import solcasadi
-    return solcasadi.SOLSettings
-
-
-def _descriptions(cls) -> dict[str, tuple[str, str]]:
-    """field -> (type text, description).
-
-    From the numpydoc ``Attributes`` section of the class docstring; a field
-    documented in place instead (a ``#:`` comment or a string after it, or
-    ``metadata={"doc": ...}``) is read from there.
-    """
-    doc = NumpyDocString(cls.__doc__ or "")
-    out = {}
-    for item in doc["Attributes"]:
-        for name in item.name.split(","):
-            out[name.strip()] = (item.type, " ".join(" ".join(item.desc).split()))
-    try:
-        from sphinx.pycode import ModuleAnalyzer
-        attr_docs = ModuleAnalyzer.for_module(cls.__module__).find_attr_docs()
-    except Exception:       # no source available: the docstring is all there is
-        attr_docs = {}
-    for f in dataclasses.fields(cls):
-        if out.get(f.name, ("", ""))[1]:
-            continue
-        text = f.metadata.get("doc") if f.metadata else None
-        lines = attr_docs.get((cls.__qualname__, f.name))
-        if not text and lines:
-            text = " ".join(" ".join(lines).split())
-        if text:
-            out[f.name] = ("", text)
-    return out
-
 
 _LITERAL = re.compile(r"(``.*?``)")
 
@@ -63,63 +29,98 @@ def _escape_bars(text: str) -> str:
     return "".join(p if p.startswith("``") else re.sub(r"(?<!\\)\|", r"\\|", p) for p in _LITERAL.split(text))
 
 
+def _field_docs(cls) -> dict[str, str]:
+    """field -> the docstring written under it in the class body."""
+    from sphinx.pycode import ModuleAnalyzer
+    docs = ModuleAnalyzer.for_module(cls.__module__).find_attr_docs()
+    return {f.name: " ".join(" ".join(docs.get((cls.__qualname__, f.name), [])).split())
+            for f in dataclasses.fields(cls)}
+
+
 def _default(f: dataclasses.Field) -> str:
     if f.default is not dataclasses.MISSING:
         return repr(f.default)
-    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        return repr(f.default_factory())  # type: ignore[misc]
     return "(required)"
 
 
-class SettingsGroup(SphinxDirective):
-    has_content = True
-    required_arguments = 0
+def _summary(cls) -> str:
+    return " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())
+
+
+def _table(cls, names=None) -> list[str]:
+    docs = _field_docs(cls)
+    lines = [".. list-table::", "   :header-rows: 1", "   :widths: 22 18 60", "",
+             "   * - field", "     - default", "     - meaning"]
+    for f in dataclasses.fields(cls):
+        if names is not None and f.name not in names:
+            continue
+        if not docs[f.name]:
+            logger.warning(f"{cls.__name__}.{f.name} has no docstring under it")
+        lines += [f"   * - ``{f.name}``", f"     - ``{_default(f)}``", f"     - {_escape_bars(docs[f.name])}"]
+    return lines + [""]
+
+
+class SettingsComponent(SphinxDirective):
+    required_arguments = 1
 
     def run(self):
-        cls = _settings_class()
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        desc = _descriptions(cls)
-        seen = self.env.__dict__.setdefault("solcasadi_settings_seen", {})
-        rows = []
-        for raw in self.content:
-            name = raw.strip()
-            if not name:
-                continue
-            if name not in fields:
-                logger.warning(f"settings guide lists {name!r}, which is not a SOLSettings field",
-                               location=self.get_location())
-                continue
-            seen.setdefault(name, []).append(self.env.docname)
-            typ, text = desc.get(name, ("", ""))
-            if not text:
-                logger.warning(f"SOLSettings field {name!r} has no description in the class docstring",
-                               location=self.get_location())
-            rows.append((name, typ, _default(fields[name]), text))
-        lines = [".. list-table::", "   :header-rows: 1", "   :widths: 22 14 64", "",
-                 "   * - field", "     - default", "     - meaning"]
-        for name, typ, default, text in rows:
-            meaning = (f"*{_escape_bars(typ)}.* " if typ else "") + _escape_bars(text)
-            lines += [f"   * - ``{name}``", f"     - ``{default}``", f"     - {meaning}"]
+        from solcasadi import settings as S
+        name = self.arguments[0]
+        seen = self.env.__dict__.setdefault("solcasadi_components_seen", {})
+        seen.setdefault(name, []).append(self.env.docname)
+        if name == "loop":
+            lines = _table(S.SOLSettings, ("h", "control_every", "seed"))
+        elif name in S.COMPONENTS:
+            lines = []
+            for cls in S.COMPONENTS[name]:
+                kind = f" (``{cls.kind}``)" if cls.kind and len(S.COMPONENTS[name]) > 1 else ""
+                lines += [f":class:`~solcasadi.settings.{cls.__name__}`{kind}: {_escape_bars(_summary(cls))}", ""]
+                if dataclasses.fields(cls):
+                    lines += _table(cls)
+                if cls is S.Identification:
+                    lines += [f":class:`~solcasadi.settings.Forgetting`: {_escape_bars(_summary(S.Forgetting))}",
+                              ""] + _table(S.Forgetting)
+        else:
+            logger.warning(f"settings guide names {name!r}, which is not a component of SOLSettings",
+                           location=self.get_location())
+            return []
+        node = nodes.container()
+        self.state.nested_parse(StringList(lines, source="SOLSettings"), self.content_offset, node)
+        return node.children
+
+
+class SettingsNames(SphinxDirective):
+    def run(self):
+        from solcasadi import settings as S
+        lines = [".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
+                 "   * - name of 0.6", "     - is now"]
+        for flat, dotted in S.FLAT_NAMES.items():
+            lines += [f"   * - ``{flat}``", f"     - ``{dotted}``"]
+        lines += ["", ".. list-table::", "   :header-rows: 1", "   :widths: 30 70", "",
+                  "   * - removed name", "     - what replaces it"]
+        for name, why in S.REMOVED_NAMES.items():
+            lines += [f"   * - ``{name}``", f"     - {_escape_bars(why)}"]
         node = nodes.container()
         self.state.nested_parse(StringList(lines, source="SOLSettings"), self.content_offset, node)
         return node.children
 
 
 def _check_complete(app, env):
-    seen = getattr(env, "solcasadi_settings_seen", None)
+    seen = getattr(env, "solcasadi_components_seen", None)
     if seen is None:
         return
-    names = [f.name for f in dataclasses.fields(_settings_class())]
+    from solcasadi import settings as S
+    names = ["loop", *S.COMPONENTS]
     missing = [n for n in names if n not in seen]
     twice = [n for n, docs in seen.items() if len(docs) > 1]
     if missing:
-        logger.warning(f"settings guide does not describe the SOLSettings fields: {', '.join(missing)}")
+        logger.warning(f"settings guide does not describe the components: {', '.join(missing)}")
     if twice:
-        logger.warning(f"settings guide lists these fields more than once: {', '.join(twice)}")
+        logger.warning(f"settings guide shows these components more than once: {', '.join(twice)}")
 
 
 def _purge(app, env, docname):
-    seen = getattr(env, "solcasadi_settings_seen", None)
+    seen = getattr(env, "solcasadi_components_seen", None)
     if seen:
         for name in list(seen):
             seen[name] = [d for d in seen[name] if d != docname]
@@ -128,7 +129,8 @@ def _purge(app, env, docname):
 
 
 def setup(app):
-    app.add_directive("solcasadi-settings", SettingsGroup)
+    app.add_directive("solcasadi-settings", SettingsComponent)
+    app.add_directive("solcasadi-names", SettingsNames)
     app.connect("env-check-consistency", _check_complete)
     app.connect("env-purge-doc", _purge)
-    return {"version": "1", "parallel_read_safe": False}
+    return {"version": "2", "parallel_read_safe": False}

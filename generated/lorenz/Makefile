@@ -1,4 +1,4 @@
-# Makefile for the generated SOL controller 'lorenz' (solcasadi 0.6.0).
+# Makefile for the generated SOL controller 'lorenz' (solcasadi 0.7.0).
 #   make              library objects + the example closed loop (lorenz_example)
 #   make REAL=float   the same in single precision (make clean first when switching)
 #   make run          the example: CSV of t, x, u, J on stdout

@@ -47,10 +47,10 @@ templates need), :mod:`~solcasadi.codegen.renderer` (fills the template files of
 """
 
 from .build import generate, generate_system, render, render_system
-from .context import MAKEFILE_CFLAGS, P_STEPS
+from .context import MAKEFILE_CFLAGS
 from .functions import EXPAND_RK4_MAX_P, FUNCTIONS, controller_functions
 from .measure import state_size
 from .support import unsupported_settings
 
 __all__ = ["render", "render_system", "generate", "generate_system", "unsupported_settings",
-           "controller_functions", "state_size", "FUNCTIONS", "MAKEFILE_CFLAGS", "EXPAND_RK4_MAX_P", "P_STEPS"]
+           "controller_functions", "state_size", "FUNCTIONS", "MAKEFILE_CFLAGS", "EXPAND_RK4_MAX_P"]

@@ -8,12 +8,11 @@ from numbers import Integral
 
 import numpy as np
 
-from ..controller import SOLSettings
+from ..settings import Measured, SampledData, SOLSettings
 from ..exceptions import ArgumentError, ParameterError
 from ..problem import SOLProblem
-from .context import P_STEPS, driver_context, plant_context
-from .functions import (EXACT_FUNCTIONS, casadi_sources, controller_functions, function_names, renamed_sx,
-                        work_sizes)
+from .context import driver_context, plant_context
+from .functions import casadi_sources, controller_functions, function_names, renamed_sx, work_sizes
 from ..sampled import SAMPLED_FUNCTIONS
 from .renderer import fill
 from .support import check_supported
@@ -37,7 +36,7 @@ def _check_prefix(prefix):
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
            x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False,
-           expand_rk4: bool | None = None, p_step: str | None = None, episodes: int = 16,
+           expand_rk4: bool | None = None, episodes: int = 16,
            tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
@@ -68,7 +67,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     expand_rk4 : bool, optional
         Expand the RK4 step of P to SX (default: when p <= :data:`EXPAND_RK4_MAX_P`).
     episodes : int
-        With ``settings.explore_episodes``, the number of episodes whose own
+        With ``settings.exploration.every_episode``, the number of episodes whose own
         multisine is baked in (default 16; :func:`render_system` uses the
         system's episode count); later episodes run without exploration.
     tolerance : float, optional
@@ -78,11 +77,6 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         The box the example's ``--seed k`` draws x0 from, as ``System.sample_x0(k)``.
     reset_P : bool
         Whether the example's later episodes (``--episodes``) restart P from P0.
-    p_step : {'casadi'}, optional
-        How the driver advances P: it calls the generated ``sol_update`` / ``p_rk4``,
-        the only way left (C loops over the per-update terms were slower than
-        CasADi's straight-line symmetric right-hand side with the shipped flags at
-        p = 5 and p = 13, see docs/codegen.md, and were removed).
 
     Returns
     -------
@@ -103,16 +97,13 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"P0 must be a finite ({p}, {p}) array, got shape {P0.shape}")
     if not (isinstance(duration, (int, float)) and duration > 0):
         raise ParameterError(f"duration must be a number > 0, got {duration!r}")
-    if p_step is not None and p_step not in P_STEPS:
-        raise ParameterError(f"p_step must be one of {P_STEPS} (the C loops 'loops' were slower than CasADi's code "
-                             f"with the shipped flags and were removed), got {p_step!r}")
 
-    sampled = s.law == "sampled"
-    fs = controller_functions(problem, s.p_substeps, prefix, expand_rk4, "rk4" if sampled else s.p_method,
+    sampled = isinstance(s.p_update, SampledData)
+    fs = controller_functions(problem, getattr(s.p_update, "substeps", 2), prefix, expand_rk4,
                               s.control_every * s.h if sampled else None)
-    names = function_names(s.p_method, s.law)
+    names = function_names(sampled)
     files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in names], avoid_stack)
-    calls = _DRIVER_CALLS + tuple(k for k in names if k in EXACT_FUNCTIONS + SAMPLED_FUNCTIONS)
+    calls = _DRIVER_CALLS + tuple(k for k in names if k in SAMPLED_FUNCTIONS)
     vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)
     files[f"{prefix}_sol.c"] = fill("sol.c.in", vals)
@@ -123,7 +114,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
             raise ParameterError(f"the plant has {pstep.size1_in(0)} states and {pstep.size1_in(1)} inputs; "
                                  f"the problem has n={n}, m={m}")
         # with derivative 'exact' the example measures ẋ = f(x, u_prev) as simulate(..., exact_derivative=True)
-        pxdot = renamed_sx(plant.f, f"{prefix}_plant_f") if s.derivative == "exact" else None
+        pxdot = renamed_sx(plant.f, f"{prefix}_plant_f") if isinstance(s.derivative, Measured) else None
         files.update(casadi_sources(f"{prefix}_plant", [pstep] + ([pxdot] if pxdot is not None else []),
                                     avoid_stack))
         x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
@@ -175,7 +166,8 @@ def generate(problem: SOLProblem, out_dir: str, settings: SOLSettings | None = N
     >>> from solcasadi import bases as B, SOLProblem, SOLSettings
     >>> from solcasadi.codegen import generate
     >>> pr = SOLProblem(B.linear(2) + B.sin(2), m=1, Q=[[1, 0], [0, 1]], R=2.0)
-    >>> generate(pr, "build/myctrl", SOLSettings(capacity=100), prefix="myctrl")  # doctest: +SKIP
+    >>> generate(pr, "build/myctrl", SOLSettings().with_(**{"database.capacity": 100}),
+    ...          prefix="myctrl")  # doctest: +SKIP
     """
     return _write(render(problem, settings, prefix, **kwargs), out_dir)
 

@@ -9,25 +9,28 @@ the domain test) is filled from the small templates in ``templates/pieces``.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from .. import __version__
-from ..controller import SOLSettings, episode_exploration, model_class_columns
+from ..controller import episode_exploration, model_class_columns
+from ..settings import DecayingDatabase, SOLSettings
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
+from ..identify import ADMIT_FLOOR
+from .. import pupdate
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from ..sampled import STEPWISE_MAX
 from .renderer import fill, piece
 
 __all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
-           "P_STEPS", "VERSION"]
+           "VERSION"]
 
 #: The solcasadi version written into the generated files' banners.
 VERSION = __version__
 #: The C flags of the generated Makefile (``codegen_bench`` builds with the same).
 MAKEFILE_CFLAGS = "-std=c99 -O3 -ffp-contract=fast -Wall -Wextra -Werror -pedantic"
-#: The driver's ways of advancing P: the CasADi functions (see :func:`solcasadi.codegen.render`).
-P_STEPS = ("casadi",)
 
 
 # --- C literals ----------------------------------------------------------------------------
@@ -84,6 +87,22 @@ def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
     return clip, saturate
 
 
+def _flat(st: SOLSettings) -> SimpleNamespace:
+    """The settings under the flat names the templates' placeholders were written for."""
+    ident, db, pu, e = st.identification, st.database, st.p_update, st.exploration
+    decaying = isinstance(db, DecayingDatabase)
+    return SimpleNamespace(
+        h=st.h, control_every=st.control_every, seed=st.seed, capacity=db.capacity, threshold=ident.threshold,
+        min_samples=ident.min_samples, sample_every=1, decay_samples=db.memory if decaying else 0,
+        admit_tol=ident.admit_tol, admit_floor=ADMIT_FLOOR, ridge=ident.ridge, derivative=st.derivative.kind,
+        p_substeps=getattr(pu, "substeps", 2), p_max_substeps=getattr(pu, "max_substeps", 8), p_speed=pu.speed,
+        p_limit=pupdate.P_LIMIT, explore_episodes=e.every_episode,
+        weight_metric="Q" if ident.row_weight is not None else "euclid",
+        weight_sigma=ident.row_weight or 0.0, model_class=ident.model_class, model_class_until=None,
+        p_from_model=pu.hold_until_model, p_warm_time=pu.warm_time, p_warm_step=getattr(pu, "warm_step", 0.02),
+        saturation=st.control.saturation, law=pu.kind)
+
+
 # --- the driver ------------------------------------------------------------------------------
 def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work: dict, P0: np.ndarray,
                    episodes: int) -> dict:
@@ -92,24 +111,23 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     ``work`` are the work sizes of the CasADi functions the driver calls
     (:func:`~solcasadi.codegen.functions.work_sizes`).
     """
-    s = settings
+    st, s = settings, _flat(settings)
     n, m, p, K, Nd = problem.n, problem.m, problem.p, problem.K, s.capacity
 
     # exploration, drawn as the controller draws it (one per episode with explore_episodes)
     n_ep = int(episodes) if s.explore_episodes else 1
     if n_ep < 1:
         raise ParameterError(f"episodes must be >= 1, got {episodes!r}")
-    sines = [episode_exploration(m, s, e) for e in range(n_ep)]
+    sines = [episode_exploration(m, st, e) for e in range(n_ep)]
     ms = sines[0]
     explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
     clip, saturate = _saturation(problem, s.saturation)
 
     wk = work
-    early = model_class_columns(problem, s)
+    early = model_class_columns(problem, st)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
-    exact = s.p_method == "exact" and s.law != "sampled"
-    ex = (lambda name: piece(name, {"P": prefix, "UP": prefix.upper()}) + "\n" if exact else "")
+    ex = (lambda name: "")
     sampled = s.law == "sampled"
     T = s.control_every * s.h                                    # as SOLController's SampledUpdate
     iters = s.control_every * s.h * s.p_speed / T                # its dt / T: iterations per update

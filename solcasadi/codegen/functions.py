@@ -16,24 +16,19 @@ import tempfile
 import casadi as ca
 
 from ..problem import SOLProblem
-from ..pupdate import exact_functions
 from ..sampled import SAMPLED_FUNCTIONS, sampled_functions
 from .renderer import piece
 
-__all__ = ["FUNCTIONS", "EXACT_FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx",
+__all__ = ["FUNCTIONS", "EXPAND_RK4_MAX_P", "controller_functions", "renamed_sx",
            "casadi_sources", "work_sizes", "function_names"]
 
 #: The CasADi functions generated for the controller, in file order.
 FUNCTIONS = ("phi", "dphi", "theta", "model", "p_rhs", "control", "value", "p_stiffness", "p_rk4", "sol_update")
-#: Added after them with ``p_method='exact'`` (:func:`solcasadi.pupdate.exact_functions`).
-EXACT_FUNCTIONS = ("p_exact_base", "p_double", "p_exact_apply")
 
 
-def function_names(p_method: str = "rk4", law: str = "continuous") -> tuple[str, ...]:
-    """The short names of the generated CasADi functions for ``p_method`` and ``law``, in file order."""
-    if law == "sampled":
-        return FUNCTIONS + SAMPLED_FUNCTIONS
-    return FUNCTIONS + (EXACT_FUNCTIONS if p_method == "exact" else ())
+def function_names(sampled: bool = False) -> tuple[str, ...]:
+    """The short names of the generated CasADi functions, in file order (with the sampled-data law's)."""
+    return FUNCTIONS + (SAMPLED_FUNCTIONS if sampled else ())
 
 # --- CasADi functions with prefixed names -----------------------------------------------
 def renamed_sx(f: ca.Function, name: str) -> ca.Function:
@@ -73,8 +68,7 @@ EXPAND_RK4_MAX_P = 8
 
 
 def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
-                         expand_rk4: bool | None = None, p_method: str = "rk4",
-                         hold: float | None = None) -> dict[str, ca.Function]:
+                         expand_rk4: bool | None = None, hold: float | None = None) -> dict[str, ca.Function]:
     """The controller's CasADi functions named ``prefix_<name>``, keyed by the short name.
 
     ``p_rhs`` is :func:`_symmetric_rhs` (P is symmetric on the controller's path).
@@ -82,9 +76,7 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
     operations as :class:`SOLProblem` (so they call one shared ``p_rhs`` in C);
     ``expand_rk4`` (default: p <= :data:`EXPAND_RK4_MAX_P`) expands the RK4 step to
     SX, which removes the call overhead for small p at 4x the code of one RHS.
-    With ``p_method='exact'`` also the exact update's functions of
-    :func:`solcasadi.pupdate.exact_functions` (the same MX functions the controller calls).
-    With ``hold`` (the hold interval T of ``law='sampled'``) also the sampled-data law's
+    With ``hold`` (the hold interval T of the sampled-data law) also its
     functions of :func:`solcasadi.sampled.sampled_functions`.
     """
     fs = {k: renamed_sx(getattr(problem, attr), f"{prefix}_{k}") for k, attr in
@@ -112,8 +104,6 @@ def controller_functions(problem: SOLProblem, substeps: int, prefix: str,
         f"{prefix}_sol_update", [xm, Pm, Xim, dt],
         [Pn, fs["control"](xm, Pn, Xim), fs["value"](xm, Pn), fs["p_stiffness"](xm, Pn, Xim)],
         ["x", "P", "Xi", "dt"], ["P_next", "u", "V", "rho"])
-    if p_method == "exact":
-        fs.update(exact_functions(problem, f"{prefix}_"))
     if hold is not None:
         fs.update(sampled_functions(problem, hold, f"{prefix}_"))
     return fs

@@ -9,7 +9,7 @@ What it runs (each an independent job, spread over a process pool):
   figures: states and control, V / P / prediction error, SOL vs LQR vs the
   optimum, and a GIF for the cartpole and the double pendulum;
 * **LQR comparison** from every x₀ the paper gives (the pendulum's two, by
-  :func:`solcasadi.runner.compare_lqr`), with J* for the SOL hold
+  :func:`solcasadi.runs.compare_lqr`), with J* for the SOL hold
   (``control_every`` samples) and for a per-sample hold (LQR's);
 * **Table 1** (:mod:`solcasadi.table1`): pendulum and Lorenz, exact ẋ and
   finite differences.
@@ -18,7 +18,7 @@ It writes ``summary.md`` (our numbers next to the paper's), ``summary.json``,
 ``table1.md`` and ``figures/``.
 
 A cost is compared only when its run was regulated (``cost_comparable``, see
-:func:`solcasadi.experiments.runner.trajectory_summary`): a run that fell out of
+:func:`solcasadi.runs.trajectory_summary`): a run that fell out of
 D stops early, and its truncated integral would read as a small cost.  Every
 ratio with such a run on either side is null in ``summary.json`` and "n/c" in
 ``summary.md``; the cost itself is kept as measured and marked "(n/c)".
@@ -106,7 +106,7 @@ def _job_benchmark(name, seed, figdir, gif_frames):
     """Stage 1: learning trial, frozen rerun, LQR, the paper's figures and the GIF; J* follows as stage 2."""
     from ..animate import animate
     from ..plots import plot_run
-    from .runner import _check_x0, run_frozen, run_learning, trajectory_summary
+    from ..runs import _check_x0, run_frozen, run_learning, trajectory_summary
     from ..simulate import simulate
     t0 = time.perf_counter()
     system = get_system(name)
@@ -146,7 +146,7 @@ def _job_optimum(name, x0, trajs, costs, figdir):
 
 def _job_compare(name, x0, seed, figdir):
     from ..plots import plot_comparison, plot_learning
-    from .runner import compare_lqr
+    from ..runs import compare_lqr
     t0 = time.perf_counter()
     system = get_system(name)
     res, trajs = compare_lqr(system, x0, seed)
@@ -247,7 +247,7 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
             if follow:
                 queue.insert(0, follow)
     else:
-        # one BLAS thread, set before the fork (as runner.sweep: inherited OpenBLAS threads spin)
+        # one BLAS thread, set before the fork (as runs.sweep: inherited OpenBLAS threads spin)
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
             pending = {ex.submit(_run, j) for j in jobs}
             while pending:

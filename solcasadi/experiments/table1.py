@@ -178,7 +178,7 @@ class Table1Run:
 
 def table1_run(system: str, derivative: str, x0=None, seed: int = 0, duration: float | None = None) -> Table1Run:
     """One learning trial with ``derivative`` in {'exact', 'backward', 'midpoint'}; keeps Ξ and P."""
-    from .runner import run_learning
+    from ..runs import run_learning
     if derivative not in _COLUMN:
         raise ParameterError(f"derivative must be one of {sorted(_COLUMN)}, got {derivative!r}")
     sysobj = get_system(system)

@@ -18,7 +18,8 @@ import casadi as ca
 import numpy as np
 
 from ..bases import Bases
-from ..controller import SOLController, SOLSettings
+from ..controller import SOLController
+from ..settings import SOLSettings
 from ..exceptions import DimensionError, ParameterError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain

@@ -1,75 +1,42 @@
 """Example 3 of the paper: cartpole swing-up.
 
 State x = [angle of the pole from upright, angular velocity, cart position, cart
-velocity], input u = force on the cart, m = 0.1, M = 1, L = 0.8, g = 9.8:
+velocity], input u = force on the cart, m = 0.1, M = 1, L = 0.8, g = 9.8::
 
     ẋ₁ = x₂
     ẋ₂ = (−u cos x₁ − mL x₂² sin x₁ cos x₁ + (M+m) g sin x₁) / (L (M + m sin² x₁))
     ẋ₃ = x₄
     ẋ₄ = (u + m sin x₁ (L x₂² − g cos x₁)) / (M + m sin² x₁)
 
-(paper eq. (cartpole); it is what Lagrange's equations give for a point mass on a
-massless rod with the angle measured from upright).  Φ = {1, x, x², x³, sin x, cos x}
-(21 bases), Q = diag(60, 1.5, 180, 45), R = 1.  Objective (paper): start near the
-hanging position ±π, swing up to x_ref = 0 and stay.
+(paper eq. (cartpole): Lagrange's equations of a point mass on a massless rod, the
+angle from upright).  Φ = {1, x, x², x³, sin x, cos x} (21 bases),
+Q = diag(60, 1.5, 180, 45), R = 1.  Objective (paper): start near the hanging position
+±π, swing up to x_ref = 0 and stay.
 
-The angle is NOT wrapped into (−π, π]: x₁ = 0 is the target, x₁ = ±2π is not.
-Wrapping makes the measured state jump by 2π at the bottom, which breaks the
-finite-difference ẋ and the polynomial bases (measured before this repository, with
-the paper's own identified model held fixed: hanging 4/4 with a wrapped angle, swung up
-10/10 unwrapped).
+The angle is not wrapped into (−π, π]: x₁ = 0 is the target, x₁ = ±2π is not.
+Wrapping makes the measured state jump by 2π at the bottom, which breaks the finite
+differences and the polynomial bases.
 
-Choices the paper leaves open, documented here (fixed for every seed; tuned on
-seeds 1000+; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
+Choices the paper leaves open:
 
-* γ = 0.1.
-* initial set: the union of the two boxes x₁ ∈ [π − 0.2, π + 0.2] and
-  x₁ ∈ [−π − 0.2, −π + 0.2], with x₂ = x₃ = x₄ = 0.  Even seeds start on the +π
-  side, odd seeds on the −π side (so 20 seeds are 10 + 10); the seed then draws
-  the angle uniformly in its box.  ``initial_low``/``initial_high`` hold the +π
-  box; :meth:`CartpoleSystem.sample_x0` mirrors it for odd seeds.
-* domain D: |x₁| ≤ 3π (the pole may overshoot by a turn either way), |x₂| ≤ 30 rad/s,
-  |x₃| ≤ 10 m, |x₄| ≤ 30 m/s.
-* tolerance ‖x‖ < 0.1, held for at least the last second; episodes of 30 s
-  (on tuning seeds successful swing-ups entered the tolerance at 10–23 s).
-* input bounds |u| ≤ 30 N (unbounded, early models drove |u| to 4e5).  The bound
-  also sets how much energy the law can pump into one half-swing, and that decides
-  on which side the pole first goes over: a run that first reaches the far upright
-  ±2π seldom comes back to 0.  One episode regulates 153/200 at 30 N on fresh
-  seeds, against 105/200 at 50 N; the swing-up is slower and costlier (median
-  16.4 s and J = 9 990 on seeds 0–19, against 12.3 s and 7 290).  The measurements:
-  docs/notes/2026-12-18-cartpole-input-bound.md.
-* episodes: up to 5 by default.  A later episode restarts from the same x₀ and
-  keeps the database and the model, but resets P to P₀ = 0 (``reset_P=True``):
-  the swing-up happens while P is still growing from 0 (a P-ODE at 2× real time
-  swung up 0/12 tuning seeds in one episode; keeping P was not measured).
-* SOLSettings: h = 5 ms, control at 100 Hz, N_d = 2000, first fit after 200
-  samples, exploration multisine of peak 10 for the first 2 s, λ = 0.05,
-  midpoint-paired differences, ridge 1e-4 on the unit-norm columns of Θ.  Near
-  hanging 1, x₁, x₁², x₁³, sin x₁ and cos x₁ are nearly collinear; without a
-  ridge the least-squares model carries cancelling coefficients of several hundred
-  (e.g. −918 x₁ + 932 sin x₁) and single-episode swing-ups failed 0/4 on tuning
-  seeds; ridge 1e-4 gave 8/14 (1e-3: 3/6, 1e-2: 2/6).
+* γ = 0.1; the initial set is the union of x₁ ∈ π ± 0.2 and x₁ ∈ −π ± 0.2 with the other
+  states 0 (even seeds start on the +π side, odd seeds on the −π side:
+  :meth:`CartpoleSystem.sample_x0`); D: |x₁| ≤ 3π, |x₂| ≤ 30 rad/s, |x₃| ≤ 10 m,
+  |x₄| ≤ 30 m/s; tolerance ‖x‖ < 0.1 held for the last second; episodes of 30 s, up to 5,
+  each restarting P from P₀ = 0 (a swing-up happens while P still grows from 0).
+* |u| ≤ 30 N.  The bound sets how much energy the law pumps into one half-swing, and
+  so on which side the pole first goes over; a run that first reaches the far upright
+  ±2π seldom comes back.  One episode regulates 153/200 fresh seeds at 30 N against
+  105/200 at 50 N.
+* The cart position is invariant (``invariant_states=(2,)``): on a level track the plant
+  does not depend on x₃, so the fits leave out the bases of x₃ (the value function keeps
+  them): one episode at 50 N went from 38/100 to 53/100 on seeds 0–99.
 
-* The cart position is declared invariant (``invariant_states=(2,)``): on a level
-  track the plant does not depend on x₃ (``casadi.depends_on``), so the fits leave
-  out the five bases x₃, x₃², x₃³, sin x₃, cos x₃ in W and in W₁ (the value function
-  keeps them).  In one 30 s episode, at the 50 N bound of then, this lifts the
-  swing-up from 38/100 to 53/100 on seeds 0–99 and from 48/100 to 58/100 on seeds
-  500–599; the spin-outs past 3π fall from 34 and 31 to 8 and 6
-  (``tools/tuning/cartpole_one_episode.py --seeds 100 --set none --set
-  invariant_states=none``).
-
-Measured with these settings (solcasadi 0.6.0):
-``solcasadi sweep cartpole --seeds 20`` regulates 20/20 within 5 episodes, 19 in the
-first (median 1 episode, 16.2 s); seeds 300–319: 20/20, 18 in the first.  One episode
-of 30 s regulates 153/200 on seeds 1100–1299, 153/200 on 1300–1499 and 79/100 on
-1500–1599 (385/500, 77.0 %), seeds that entered no choice
-(``tools/tuning/cartpole_one_episode.py --seeds 200 --first-seed 1100``).  The rest
-mostly first went over on the far side, then either left D or was held at x₁ = ±2π.  The earlier levers for a one-episode swing-up stayed within the
-seed-to-seed spread at 50 N: P held at 0 through the exploration, a wider
-exploration, ridge, the first fit's size, a warm start of P, γ, N_d, the odd model
-class (docs/notes/2026-12-16-cartpole-one-episode.md).
+Settings (:data:`SETTINGS`): h = 5 ms, control at 100 Hz, N_d = 2000, the first fit after
+200 samples, λ = 0.05, a multisine of peak 10 for the first 2 s, and ridge 10⁻⁴ on the
+unit-norm columns: near hanging 1, x₁, x₁², x₁³, sin x₁ and cos x₁ are nearly collinear,
+and without it the models carry cancelling coefficients of several hundred (one-episode
+swing-ups 0/4 tuning seeds, 8/14 with it).
 """
 
 from __future__ import annotations
@@ -80,7 +47,7 @@ import casadi as ca
 import numpy as np
 
 from .. import bases as B
-from ..controller import SOLSettings
+from ..settings import Exploration, FifoDatabase, Identification, SOLSettings
 from .base import System
 
 MP, MC, L, G = 0.1, 1.0, 0.8, 9.8   # pole mass m, cart mass M, length, gravity
@@ -116,9 +83,10 @@ class CartpoleSystem(System):
         return x
 
 
-SETTINGS = SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=2000, min_samples=200,
-                       derivative="midpoint", explore_amplitude=10.0, explore_time=2.0,
-                       ridge=1e-4)
+SETTINGS = SOLSettings(h=0.005, control_every=2,
+                       identification=Identification(threshold=0.05, min_samples=200, ridge=1e-4),
+                       database=FifoDatabase(capacity=2000),
+                       exploration=Exploration(amplitude=10.0, time=2.0))
 
 
 def system() -> System:

@@ -13,101 +13,43 @@ rates), one input u (force on the cart)::
          −l₁l₂m₂θ̇₂² sin(θ₁−θ₂) + g(m₁+m₂)l₁ sin θ₁ − d₂θ̇₁,
           l₁l₂m₂θ̇₁² sin(θ₁−θ₂) + g l₂m₂ sin θ₂ − d₃θ̇₂]
 
-with the paper's m = 6, m₁ = 3, m₂ = 1, l₁ = 1, l₂ = 2, d₁ = 10, d₂ = 1,
-d₃ = 0.5, g = 9.8; Φ = {1, x, x²} (13 bases: 1, x₁..x₆,
-x₁²..x₆²; the squares only, as in the paper's identified model), Q = diag(15,15,15,1,1,1), R = 1.
-M⁻¹f is written with ``casadi.solve`` (no hand inversion).
+with the paper's m = 6, m₁ = 3, m₂ = 1, l₁ = 1, l₂ = 2, d₁ = 10, d₂ = 1, d₃ = 0.5,
+g = 9.8; Φ = {1, x, x²} (13 bases: 1, the six states and their six squares, as in the
+paper's identified model), Q = diag(15, 15, 15, 1, 1, 1), R = 1.  M⁻¹f is written with
+``casadi.solve``.
 
-Two readings of the paper
--------------------------
-* **Damping on the angular velocities.** The paper prints "−d₂θ₁, −d₃θ₂" in f;
-  read literally that is a spring on the angles.  We read it as joint damping,
-  −d₂θ̇₁ and −d₃θ̇₂, like −d₁q̇ on the cart: the paper's identified model
-  (eq. ``double_id``) has −0.598 x₅ in ẋ₅, a rate term of the size this reading
-  gives (the true linearisation's ẋ₅ row is 19.6 θ₁ − 3.267 θ₂ + 1.667 q̇
-  − 0.5 θ̇₁ + 0.083 θ̇₂, see :func:`linearization`).
-* **Input gain.** With the stated masses ∂ẋ/∂u at the upright is
-  [0, 0, 0, 0.1667, −0.1667, 0] = ±1/m (``casadi.jacobian`` in
-  :func:`linearization`).  The paper's identified model has +5.013 u and
-  −4.991 u, about 30× larger, while its A block is close to ours (16.72 θ₁,
-  −2.33 θ₂ in ẋ₅ against 19.6, −3.27), so the paper probably scaled the input
-  differently from what it prints.  We keep the stated parameters; scaling the
-  input ×30 did not make the problem easier (0/6, measured before this repository).
+Two readings of the paper:
 
-Choices the paper leaves open
------------------------------
-* γ = 0.1.  Initial set: q = 0, rates 0, θ₁, θ₂ uniform in ±0.1 rad
-  (``angle_range``).  Domain D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10;
-  leaving D ends the episode (it keeps the data local, where {1, x, x²} can
-  represent the plant).  Tolerance ‖x‖ < 0.05 held for the last second;
-  episodes of 20 s (LQR itself needs ~15 s to bring the cart back).
-* Up to 10 episodes; a later episode keeps the database and the model, restarts
-  P from P₀ = 0 (``reset_P``) and runs the warm start and its own multisine again.
-* |u| ≤ 300, for SOL and LQR alike.
-* The cart position is declared invariant (``invariant_states=(0,)``): the
-  plant does not depend on q (``casadi.depends_on``), so the regression leaves
-  out x₁ and x₁²·u.  Every episode restarts from the same x₀, so q moves with
-  the angles, and a fit with a q column put the plant's nonlinear residual on
-  it (seed 1 at ±0.2 rad: −1.69 q and −4.54 q in ẋ₅, ẋ₆, both truly 0).  Seeds
-  0–19 within 5 episodes: ±0.2 rad 15/20 against 8/20, ±0.3 rad 8/20 against
-  3/20, ±0.1 rad 20/20 (8 in the first episode).  Record:
-  docs/notes/2026-12-16-double-pendulum-wide.md.
+* The paper prints "−d₂θ₁, −d₃θ₂" in f; we read them as joint damping −d₂θ̇₁, −d₃θ̇₂,
+  like −d₁q̇ on the cart: the paper's identified model has −0.598 x₅ in ẋ₅, a rate term
+  of the size this reading gives.
+* With the stated masses ∂ẋ/∂u at the upright is ±1/m; the paper's identified input
+  gains are about 30× larger while its drift is close to ours, so it probably scaled the
+  input differently.  We keep the stated parameters.
 
-Loop settings (:data:`SETTINGS`), each with the measurement behind it, on the
-tuning seeds 100–135 at ±0.1 rad unless said (never the reported seeds 0–19):
+Choices the paper leaves open: γ = 0.1; the initial set θ₁, θ₂ uniform in ±0.1 rad, the
+other states 0 (``angle_range``); D: |q| ≤ 5 m, |θ₁|, |θ₂| ≤ 0.6 rad, |rates| ≤ 10, which
+keeps the data local, where {1, x, x²} can represent the plant; tolerance ‖x‖ < 0.05 held
+for the last second; episodes of 20 s, up to 10, each keeping the database and the model
+and restarting P from P₀ = 0; |u| ≤ 300.  The cart position is invariant
+(``invariant_states=(0,)``): every episode restarts from the same x₀, so q moves with the
+angles, and a fit with a q column put the plant's nonlinear residual on it.
 
-* h = 1 ms, control, P and model updates every 10 samples (100 Hz); midpoint
-  differences; first fit after 200 samples; λ = 0.05.
-* Exponentially weighted normal equations with a memory of 5000 samples instead
-  of a FIFO of N_d = 5000 samples (``decay_samples=5000``): nothing is stored, so
-  the generated C's state is 23 kB in float instead of 283 kB; 67/72 tuning seeds
-  regulated, as with the FIFO.
-* Exploration: a multisine of peak 20 for the first second of *every* episode,
-  a different one per episode (``explore_episodes``): without it episodes 2–10
-  had no excitation and a failed episode could repeat identically (seeds
-  100–111: 9/12 against 8/12 with the Q-metric row weights alone).
-* Ridge 3·10⁻⁴ on the unit-norm columns: it bounds the fit in the regressor's
-  weak directions, q̇ + θ̇₁ and θ₁ with θ₂ (smallest singular value 6·10⁻⁶),
-  where plain least squares puts large cancelling coefficients: 32/36 against
-  26/36 without; 10⁻⁴ to 10⁻³ is a plateau, 10⁻² biases the model (5/12).
-* Model class odd about the upright for the whole run (``model_class='odd'``:
-  x in W, 1·u and x_i²·u in W_j), as the plant is, f(−x, −u) = −f(x, u).  The
-  x_i²·u carry the input gain's change with the angles, the largest nonlinear
-  term: 34/36 against 32/36 for the linear columns {x, 1·u}; over 272 seeds run
-  with both, 31 wins against 14 (sign test p = 0.016).  All columns (x², x·u
-  too) made every fit worse.
-* Row weights exp(−x̃ᵀQx̃/1.2²), in the cost's metric (``weight_metric='Q'``):
-  the Euclidean ‖x̃‖ is dominated by the rates, in which the plant is nearly
-  linear, and discarded the data of fast episodes (seeds 100–111: 8/12 against
-  7/12, and the stuck seeds learn again).
-* P at 10× real time (``p_speed``; 20×: 30/36), and 5 s of P-time at the current state
-  when the first model appears and at each episode start (``p_warm_time``; 2 s: 30/36;
-  none at later episodes: 25/36), chosen with the continuous law's P-ODE
-  (docs/notes/2026-12-16-bounded-step.md, docs/notes/2026-12-16-double-pendulum-wide.md).
-  Under the sampled-data law they are 10 Riccati iterations per control update and a warm
-  start of 500 (``p_warm_step``, ``p_max_substeps`` and ``p_substeps`` are then unused).
-* The sampled-data law (``law='sampled'``, :mod:`solcasadi.sampled`): P and the law are
-  those of the model's zero-order hold over the 10 ms control interval.  At ±0.2 rad on
-  seeds 600–719 it regulated 97/120 within 5 episodes against 90/120 for the continuous law;
-  with the true linearisation frozen as the model it regulates 53/60 of the ±0.3 rad starts
-  of seeds 20–79 in one episode, as LQR does (the continuous law: 13/20 on seeds 0–19).
-  The generated C implements it; its control update costs 1.19 M instructions on a
-  Cortex-M4F and its warm start 4.0 M (docs/embedded.md).
+Settings (:data:`SETTINGS`), each chosen on tuning seeds that are not the reported ones:
 
-Measured at 95ef9d2 (within 5 episodes unless said; LQR in brackets): on seeds 0–19, 20/20
-within 10 episodes (7 in the first, none needs more than 3; median J_SOL/J_LQR 1.42); from
-±0.1 rad on seeds 0–99 and 200–299, 200/200; on the fresh seeds 720–959, 196/240 from
-±0.2 rad (240) and 134/240 from ±0.3 (211); with solcasadi 0.6.0 (the same double
-pendulum), 96/120 from ±0.2 rad on 1080–1199 (120) and 60/120 from ±0.3 rad on 1280–1399
-(104), on 1400–1519 90/120 from ±0.2 rad (120) and 52/120 from ±0.3 rad (104), and on
-1520–1639 93/120 from ±0.2 rad (120) and 64/120 from ±0.3 rad (104)
-(``solcasadi sweep double_pendulum --seeds 20``;
-the wider ranges with tools/tuning/double_pendulum_sweep.py).  The float C regulates the
-same 20/20 as Python with the same episode counts (tools/c_sweep.py).
-Earlier measurements and the tuning records:
-docs/notes/2026-12-16-double-pendulum-tuning.md,
-docs/notes/2026-12-16-embedded-memory.md, docs/notes/2026-12-16-double-pendulum-wide.md
-and docs/notes/2026-12-18-sampled-law-in-c.md.
+* h = 1 ms, control and model updates every 10 samples (100 Hz), the first fit after
+  200 samples, λ = 0.05.
+* A decaying database of memory 5000 (no sample stored): the float C state is 23 kB
+  instead of the 283 kB of a FIFO of 5000, with the same regulation rate.
+* A multisine of peak 20 for the first second of every episode, its own per episode.
+* Ridge 3·10⁻⁴: it bounds the fit in the regressor's weak directions (q̇ + θ̇₁, θ₁ with
+  θ₂): 32/36 tuning seeds against 26/36 without.
+* The odd model class (``model_class='odd'``), as the plant is odd about the upright:
+  34/36 against 32/36 for the linear class.
+* Row weights exp(−x̃ᵀQx̃/1.2²), favouring data near the upright.
+* The sampled-data law over the 10 ms hold, 10 Riccati iterations per update and a warm
+  start of 5 s of P-time: 97/120 of the ±0.2 rad starts of seeds 600–719 within 5
+  episodes, against 90/120 with the continuous law.
 """
 
 from __future__ import annotations
@@ -116,7 +58,7 @@ import casadi as ca
 import numpy as np
 
 from .. import bases as B
-from ..controller import SOLSettings
+from ..settings import DecayingDatabase, Exploration, Identification, SampledData, SOLSettings
 from ..lqr import linearize
 from .base import System
 
@@ -126,11 +68,12 @@ D1, D2, D3 = 10.0, 1.0, 0.5
 G = 9.8
 
 #: The default tuning of the online loop (fixed for the system, never per seed).
-SETTINGS = SOLSettings(h=0.001, control_every=10, threshold=0.05, capacity=5000, min_samples=200,
-                       derivative="midpoint", explore_amplitude=20.0, explore_time=1.0,
-                       p_substeps=2, p_speed=10.0, p_warm_time=5.0, p_warm_step=2.5,
-                       model_class="odd", weight_sigma=1.2, weight_metric="Q",
-                       explore_episodes=True, ridge=3e-4, decay_samples=5000, law="sampled")
+SETTINGS = SOLSettings(h=0.001, control_every=10,
+                       identification=Identification(threshold=0.05, min_samples=200, ridge=3e-4,
+                                                     model_class="odd", row_weight=1.2),
+                       database=DecayingDatabase(memory=5000),
+                       exploration=Exploration(amplitude=20.0, time=1.0, every_episode=True),
+                       p_update=SampledData(speed=10.0, warm_time=5.0))
 
 
 def mass_matrix(y):

@@ -5,36 +5,25 @@
 R = 1.  Objective (paper): from x₀ drawn in [−40, 40]³, reach and hold the
 unstable equilibrium x_ref = (−√72, −√72, 27).
 
-Coordinates.  Like every benchmark, the controller works in x̃ = x − x_ref
-(the paper's Section 4), so it identifies the plant *in the shifted state*:
+The controller works in x̃ = x − x_ref (the paper's Section 4), so it identifies the
+plant in the shifted state, where x_ref is an equilibrium and there are no constant
+terms::
 
     ẋ̃₁ = −10 x̃₁ + 10 x̃₂ + u
     ẋ̃₂ =  x̃₁ − x̃₂ + √72 x̃₃ − x̃₁x̃₃
     ẋ̃₃ = −√72 x̃₁ − √72 x̃₂ − (8/3) x̃₃ + x̃₁x̃₂
 
-(no constant terms: x_ref is an equilibrium).  This is the form of the paper's
-finite-difference column of Table 1 (0.993 x₁ + 8.483 x₃ − x₁x₃ in ẋ₂); its
-exact-ẋ column prints the unshifted equations instead.  With exact ẋ our model
-matches the shifted equations above to about 1e-6 relative, with no spurious terms
-(tests/test_lorenz_cartpole.py).
+This is the form of the paper's finite-difference column of Table 1 (0.993 x₁ +
+8.483 x₃ − x₁x₃ in ẋ₂); its exact-ẋ column prints the unshifted equations.
 
-Choices the paper leaves open, documented here (tuned on seeds 1000+, never per
-seed; numbers in docs/notes/2026-12-16-lorenz-cartpole-tuning.md):
+Choices the paper leaves open: γ = 0.1; D = [−150, 150]² × [−100, 200], a box well
+outside the attractor; tolerance ‖x − x_ref‖ < 0.5 held for the last second; runs of
+10 s, one episode (later episodes keep the database, the model and P); no input bounds
+(the paper states none).
 
-* γ = 0.1.
-* initial set [−40, 40]³ (the paper's); domain D = [−150, 150]² × [−100, 200]
-  (a box well outside the attractor that a sane run never touches; the run stops
-  there).
-* tolerance ‖x − x_ref‖ < 0.5, held for at least the last second; runs of 10 s;
-  one episode by default (later episodes keep the database, the model and P).
-* no input bounds (the paper states none).
-* SOLSettings: h = 5 ms, control at 100 Hz, λ = 0.1, N_d = 400, first fit after
-  100 samples, midpoint-paired differences, exploration by a multisine of peak 20
-  for the first second (with W = 0 the SOL control is u = 0, so without it the
-  input column is never excited: 0/20 without it on tuning seeds).
-
-Measured on seeds 0..19 (``solcasadi sweep lorenz --seeds 20``): 20/20 regulated
-in one episode, median 2.0 s; with exact ẋ all 20 models are the true ones to 1e-3.
+Settings (:data:`SETTINGS`): h = 5 ms, control at 100 Hz, λ = 0.1, N_d = 400, the first
+fit after 100 samples, and a multisine of peak 20 for the first second: with W = 0 the
+law gives u = 0, so without it the input column is never excited (0/20 tuning seeds).
 """
 
 from __future__ import annotations
@@ -43,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .. import bases as B
-from ..controller import SOLSettings
+from ..settings import Exploration, FifoDatabase, Identification, SOLSettings
 from .base import System
 
 SIGMA, RHO, BETA = 10.0, 28.0, 8.0 / 3.0
@@ -62,8 +51,10 @@ def make_bases():
     return B.constant(3) + B.linear(3) + B.power(3, 2) + B.power(3, 3) + B.cross(3)
 
 
-SETTINGS = SOLSettings(h=0.005, control_every=2, threshold=0.1, capacity=400, min_samples=100,
-                       derivative="midpoint", explore_amplitude=20.0, explore_time=1.0)
+SETTINGS = SOLSettings(h=0.005, control_every=2,
+                       identification=Identification(threshold=0.1, min_samples=100),
+                       database=FifoDatabase(capacity=400),
+                       exploration=Exploration(amplitude=20.0, time=1.0))
 
 
 def system() -> System:

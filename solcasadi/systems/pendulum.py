@@ -4,19 +4,12 @@
 k = 0.1, g = 9.8 (so −19.6 sin x₁ − x₂ + 40 u), Φ = {1, x, sin x},
 Q = diag(1, 1), R = 2.  x = 0 is the upright (unstable, eigenvalue +3.95/s).
 
-Choices the paper leaves open, documented here:
+Choices the paper leaves open: γ = 0.1; initial set [−π, π] × [−4, 4]; D = |x₁| ≤ 4π,
+|x₂| ≤ 30; tolerance ‖x‖ < 0.05 held for the last second; runs of 10 s, one episode.
 
-* γ = 0.1 (a small discount; the LQR baseline uses A − γ/2 I).
-* initial set [−π, π] × [−4, 4]; domain D = |x₁| ≤ 4π, |x₂| ≤ 30.
-* tolerance ‖x‖ < 0.05, held for the last second; runs of 10 s; one episode.
-* exploration: a multisine of peak 0.5 for 1 s (the input gain is 40 rad/s² per
-  unit), first fit after 20 samples, N_d = 200, λ = 0.05, midpoint-paired differences.
-  Measured (x₀ = [−0.51, −1.18], seeds 0–19): with peak 0.2 the first fit, from
-  0.1 s of data near upright, cannot tell x₂ from sin x₂ and keeps a spurious
-  cancelling pair (≈ ∓0.45) in ẋ₁ on 2/20 seeds; peak 0.5 or 50 samples before
-  the first fit remove it (0/20). Peak 0.5 costs less (median online J 0.44
-  against 0.63 for 50 samples). A ridge is harmful here: ridge 1e-4 on the
-  normalised columns gave spurious terms on 12/12 seeds and a learned cost of 8500.
+Settings: N_d = 200, the first fit after 20 samples, λ = 0.05, and a multisine of peak 0.5
+for 1 s (the input gain is 40 rad/s² per unit).  From x₀ = [−0.51, −1.18] a peak of 0.2
+leaves a spurious cancelling pair x₂, sin x₂ in ẋ₁ on 2 of 20 seeds; 0.5 on none.
 """
 
 from __future__ import annotations
@@ -25,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .. import bases as B
-from ..controller import SOLSettings
+from ..settings import Exploration, FifoDatabase, Identification, SOLSettings
 from .base import System
 
 M, L, KF, G = 0.1, 0.5, 0.1, 9.8
@@ -41,6 +34,13 @@ def make_bases():
     return B.constant(2) + B.linear(2) + B.sin(2)
 
 
+#: The settings of the pendulum (module docstring).
+SETTINGS = SOLSettings(h=0.005, control_every=2,
+                       identification=Identification(threshold=0.05, min_samples=20),
+                       database=FifoDatabase(capacity=200),
+                       exploration=Exploration(amplitude=0.5, time=1.0))
+
+
 def system() -> System:
     return System(
         name="pendulum", n=2, m=1, dynamics=dynamics, make_bases=make_bases,
@@ -48,8 +48,7 @@ def system() -> System:
         initial_low=np.array([-np.pi, -4.0]), initial_high=np.array([np.pi, 4.0]),
         domain_low=np.array([-4 * np.pi, -30.0]), domain_high=np.array([4 * np.pi, 30.0]),
         tolerance=0.05, duration=10.0, episodes=1,
-        settings=SOLSettings(h=0.005, control_every=2, threshold=0.05, capacity=200, min_samples=20,
-                             derivative="midpoint", explore_amplitude=0.5, explore_time=1.0),
+        settings=SETTINGS,
         notes=__doc__, paper_x0=[[-0.51, -1.18], [3.27, 1.92]],
         state_names=(r"$\theta$", r"$-\dot\theta$"), state_units=("rad", "rad/s"), input_names=("torque",), input_units=("N·m",),
     )

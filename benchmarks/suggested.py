@@ -17,16 +17,14 @@ import importlib.util
 import json
 from pathlib import Path
 
-from ..settings import parse_assignment
-from ..suggest import suggest_settings
-from ..systems import System, get_system, load_system
-from . import runner
+from solcasadi.settings import parse_assignment
+from solcasadi.suggest import suggest_settings
+from solcasadi.systems import System, get_system, load_system
+from solcasadi import runs as runner
 
-__all__ = ["sweep_system", "suggested_benchmark", "add_arguments", "run", "ZOO_DIR", "BENCHMARKS"]
+__all__ = ["sweep_system", "suggested_benchmark", "run", "ZOO_DIR", "BENCHMARKS"]
 
-DESCRIPTION = "success rates with the suggested settings: the zoo of user plants, or the benchmarks"
-
-ZOO_DIR = Path(__file__).resolve().parents[2] / "examples" / "systems"
+ZOO_DIR = Path(__file__).resolve().parents[1] / "examples" / "systems"
 
 #: name -> (seeds, episodes, system keyword arguments) of the benchmarks' documented sweeps.
 BENCHMARKS = {
@@ -39,7 +37,7 @@ BENCHMARKS = {
 
 def sweep_system(system: System, seeds: int = 20, first_seed: int = 0, episodes=None, workers: int = 1,
                  progress=False) -> dict:
-    """:func:`solcasadi.experiments.runner.sweep` of a System object, named by the system."""
+    """:func:`solcasadi.runs.sweep` of a System object, named by the system."""
     res = runner.sweep(system, seeds, first_seed, episodes, None, workers, True, progress)
     res["system"] = system.name
     return res
@@ -57,31 +55,10 @@ def suggested_benchmark(name: str, **overrides) -> System:
 
 def _brief(res: dict, system: System) -> dict:
     out = {k: v for k, v in res.items() if k != "runs"}
-    out["settings"] = {k: v for k, v in system.settings.as_dict().items()
-                       if k in ("h", "control_every", "threshold", "capacity", "min_samples", "ridge",
-                                "p_substeps", "explore_amplitude", "explore_time", "explore_episodes")}
+    out["settings"] = system.settings.as_dict()
     out["times"] = [r["time_to_regulate"] for r in res["runs"]]
     out["ratios"] = [r.get("cost_ratio_vs_lqr") for r in res["runs"]]    # None: not comparable
     return out
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``solcasadi suggested``."""
-    ap.add_argument("what", choices=("zoo", "benchmarks"))
-    ap.add_argument("targets", nargs="*", help="FILE.py:NAME (zoo; default: every file of examples/systems/) "
-                    "or benchmark names (default: all four)")
-    ap.add_argument("--seeds", type=int, default=None, help="seeds per plant (default: 20, or the benchmark's own)")
-    ap.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
-    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="override a suggested setting (VALUE read as by run --set), e.g. --set explore_amplitude=20")
-    return ap
-
-
-def main(argv=None) -> int:
-    """``solcasadi suggested ...`` as a function: parse ``argv`` and :func:`run`."""
-    return run(add_arguments(argparse.ArgumentParser(prog="solcasadi suggested", description=DESCRIPTION))
-               .parse_args(argv))
 
 
 def run(a: argparse.Namespace) -> int:
@@ -107,6 +84,3 @@ def run(a: argparse.Namespace) -> int:
             print(json.dumps(out), flush=True)
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

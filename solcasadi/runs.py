@@ -1,4 +1,4 @@
-"""Experiments on a system: learning runs with episodes, frozen re-runs, the LQR comparison, seed sweeps.
+"""Runs on a system: learning runs with episodes, frozen re-runs, the LQR comparison, seed sweeps.
 
 Every function takes a :class:`~solcasadi.System`, a benchmark name or a user
 file ``FILE.py:NAME`` (:func:`~solcasadi.systems.load_system`).  Results are
@@ -26,10 +26,11 @@ from typing import NamedTuple
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..controller import SOLController, SOLSettings
-from ..exceptions import ParameterError
-from ..simulate import Trajectory, regulation, simulate
-from ..systems import System, load_system
+from .controller import SOLController
+from .settings import SOLSettings
+from .exceptions import ParameterError
+from .simulate import Trajectory, regulation, simulate
+from .systems import System, load_system
 
 __all__ = ["run_learning", "run_frozen", "run_closed_loop", "compare_lqr", "sweep", "summarize_sweep",
            "trajectory_summary", "run_episodes", "cost_ratio", "LearningRun", "FrozenRun", "LQRComparison"]
@@ -225,7 +226,7 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
         "episodes_used": ep,
         "identified": ctrl.equations(),
         "value_function": ctrl.value_function(),
-        "derivative": s.derivative,
+        "derivative": s.derivative.kind,
         "controller": ctrl.summary(),
         "settings": s.as_dict(),
     }
@@ -268,7 +269,7 @@ def run_frozen(system: System | str, ctrl: SOLController, x0, duration: float | 
 
 
 def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | None = None,
-                progress=False) -> LQRComparison:
+                progress=False, episodes: int = 1) -> LQRComparison:
     """SOL and LQR from the same x0 on the same plant, costs computed the same way.
 
     Parameters
@@ -281,6 +282,9 @@ def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | 
         Seed of the x0 draw and of the exploration.
     duration : float, optional
         Default: the system's.
+    episodes : int
+        Episodes of the online trial (default 1; the trial stops at the first regulated
+        one, as :func:`run_learning`), after which the learned policy is frozen.
 
     Returns
     -------
@@ -299,7 +303,7 @@ def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | 
     system = load_system(system)
     x0 = system.sample_x0(seed) if x0 is None else _check_x0(system, x0)
     T = system.duration if duration is None else float(duration)
-    online, ctrl, tr_online = run_learning(system, x0, seed, episodes=1, duration=T, progress=progress)
+    online, ctrl, tr_online = run_learning(system, x0, seed, episodes=episodes, duration=T, progress=progress)
     sol, tr_sol = run_frozen(system, ctrl, x0, T, progress)
     lqr_ctrl = system.lqr()
     tr_lqr = _simulate(system, lqr_ctrl, x0, T, system.settings.h, False, progress, f"{system.name} LQR")

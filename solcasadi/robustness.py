@@ -1,8 +1,7 @@
 """Robustness measurements: measurement noise, a plant fault mid-run, actuator limits.
 
-Each measurement takes a benchmark *name* (any of :data:`solcasadi.systems.SYSTEMS`)
-and returns a plain dict (JSON-ready), so it runs unchanged on every system
-that is registered.  Run them from the shell::
+Each measurement takes a system (a :class:`~solcasadi.System`, a benchmark name or
+``FILE.py:NAME``) and returns a plain dict (JSON-ready).  Run them from the shell::
 
     solcasadi robustness noise pendulum lorenz --seeds 20 --plot docs/figures --data docs/data
     solcasadi robustness fault pendulum --fault mass --seeds 20 --plot docs/figures
@@ -24,54 +23,48 @@ Definitions (also in docs/robustness.md):
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import sys
 import time
 
 import casadi as ca
 import numpy as np
 
-from ..controller import SOLController
-from ..settings import SATURATIONS, SOLSettings
-from ..exceptions import ParameterError, SolcasadiError
-from .runner import run_episodes
-from ..simulate import Plant, regulation, simulate
-from ..systems import SYSTEMS, System, get_system
+from .controller import SOLController
+from .settings import SATURATIONS, Forgetting, Smoothed, SOLSettings
+from .exceptions import ParameterError
+from .runs import run_episodes
+from .simulate import Plant, regulation, simulate
+from .systems import System, load_system
 
 __all__ = ["state_scale", "noise_settings", "NOISE_LEVELS", "NOISE_DEFAULTS", "NOISE_SYSTEM", "NOISE_VARIANTS", "run_noisy",
            "noise_sweep", "noise_table", "plot_noise",
            "faulted_plant", "run_fault", "fault_sweep", "FORGET_DEFAULTS", "with_input_bound", "run_limited", "limits_sweep",
-           "add_arguments",
-           "run", "main"]
+           ]
 
 NOISE_LEVELS = (0.0, 0.001, 0.01, 0.05)
 
 #: The documented noise default (every system), on top of the system's own settings:
 #:
-#: * ``smoothed`` derivative, the least-squares slope over 20 intervals (100 ms at
-#:   h = 5 ms; its white-noise gain is 0.036 against √2 for one difference);
-#: * first fit after 200 samples (1 s; an early fit on 20 noisy samples threw the
-#:   pendulum out of D), database of 1000;
-#: * ``admit_noise=3``: a sample is admitted only if its prediction error exceeds 3× the
-#:   noise of the derivative sample, estimated from the measurements (otherwise the
-#:   database fills with samples at rest whose "error" is noise);
-#: * ``law_filter=10``: the law sees the causal least-squares line through the last
-#:   10 measured states (50 ms), its noise cut by 0.59.
 #:
-#: Tuned on seeds 1000–1099 (pendulum) and 1000–1049 (Lorenz); see docs/robustness.md.
-NOISE_DEFAULTS = {"derivative": "smoothed", "smooth_window": 20, "min_samples": 200, "capacity": 1000,
-                  "admit_noise": 3.0, "law_filter": 10}
+#: * a :class:`~solcasadi.settings.Smoothed` derivative, the least-squares slope over 20
+#:   intervals (100 ms at h = 5 ms; its white-noise gain is 0.036 against √2 for one difference);
+#: * the first fit after 200 samples (1 s; an early fit on 20 noisy samples threw the
+#:   pendulum out of D), a database of 1000;
+#: * ``identification.admit_noise = 3``: a sample is admitted only if its prediction error
+#:   exceeds 3× the noise of the derivative sample, estimated from the measurements
+#:   (otherwise the database fills with samples at rest whose "error" is noise);
+#: * ``control.state_filter = 10``: the law sees the causal least-squares line through the
+#:   last 10 measured states (50 ms), its noise cut by 0.59.
+NOISE_DEFAULTS = {"derivative": Smoothed(window=20), "identification.min_samples": 200,
+                  "database.capacity": 1000, "identification.admit_noise": 3.0, "control.state_filter": 10}
 
 #: Per-system additions to :data:`NOISE_DEFAULTS`: the pendulum's λ goes from 0.05 to 0.2 under
 #: noise (at σ = 5 %: 74/100 tuning seeds against 45/100; unchanged at 0 and 1 %); on Lorenz
 #: λ = 0.2 lost a seed at 1 % (49/50), so it keeps its 0.1.
-NOISE_SYSTEM = {"pendulum": {"threshold": 0.2}}
+NOISE_SYSTEM = {"pendulum": {"identification.threshold": 0.2}}
 
 
 def _system(system) -> System:
-    return get_system(system) if isinstance(system, str) else system
+    return load_system(system)
 
 
 #: Seeds of the noise-free LQR runs that define :func:`state_scale` (tuning seeds,
@@ -256,7 +249,7 @@ def faulted_plant(system, fault: str = "gain") -> Plant:
     elif fault == "mass":
         if s.name != "pendulum":
             raise ParameterError(f"fault 'mass' is defined for the pendulum only, got {s.name!r}; use 'gain'")
-        from ..systems import pendulum as pd
+        from .systems import pendulum as pd
         m2 = 2 * pd.M
         f = ca.vertcat(-x[1], -pd.G / pd.L * ca.sin(x[0]) - pd.KF / m2 * x[1] + u[0] / (m2 * pd.L ** 2))
     else:
@@ -291,7 +284,7 @@ def run_fault(system, fault: str = "gain", seed: int = 0, t_fault: float = 5.0, 
             return ctrl.step(xm, xd)
 
     traj = simulate(s.plant(), _Spy(), x0, duration, h=st.h, domain=s.domain, events=[(t_fault, fp)])
-    from ..lqr import linearize
+    from .lqr import linearize
     _, B_true = linearize(fp.f, s.x_ref)
     _, B_before = linearize(s.f(), s.x_ref)
     B_id = _model_B(ctrl, ctrl.Xi)
@@ -343,7 +336,7 @@ def fault_sweep(system, fault: str = "gain", seeds: int = 20, first_seed: int = 
 #: Forgetting on large error used by :func:`fault_sweep`: clear the database when
 #: 20 consecutive samples (0.1 s) have a relative prediction error above 20 %,
 #: then explore again for 1 s.
-FORGET_DEFAULTS = {"forget_tol": 0.2, "forget_after": 20, "forget_explore": 1.0}
+FORGET_DEFAULTS = {"identification.forgetting": Forgetting(tol=0.2, after=20, explore_time=1.0)}
 
 
 # --- 3. actuator limits --------------------------------------------------------------
@@ -361,7 +354,7 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
                 episodes: int = 1):
     """One learning run with |u_j| ≤ bound_j (the problem's u_min/u_max) and the given saturated law.
 
-    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.experiments.runner.run_learning`,
+    ``episodes`` > 1: up to that many episodes (as :func:`solcasadi.runs.run_learning`,
     stopping at the first regulated one; the system's ``reset_P`` rule); the summary
     is of the last episode plus ``episodes_used``.
     """
@@ -369,7 +362,7 @@ def run_limited(system, bound, seed: int = 0, saturation: str = "clip", duration
     sl = with_input_bound(s, bound)
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
-    st = s.settings.with_(seed=seed, saturation=saturation)
+    st = s.settings.with_(**{"seed": seed, "control.saturation": saturation})
     ctrl = sl.controller(seed, st)
     x0 = s.sample_x0(seed)
     def episode(_):
@@ -412,7 +405,7 @@ def limits_sweep(system, bounds, seeds: int = 20, first_seed: int = 0, saturatio
 # --- plots ---------------------------------------------------------------------------
 def plot_noise(results, path: str) -> str:
     """Success rate against σ, one panel per system, one line per variant (SOL solid, LQR dashed)."""
-    from ..plots import _save, plt
+    from .plots import _save, plt
     results = [results] if isinstance(results, dict) else list(results)
     fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4), squeeze=False)
     names = {"sol": "SOL, noise default", "midpoint": "SOL, noise-free settings",
@@ -439,7 +432,7 @@ def plot_noise(results, path: str) -> str:
 
 def plot_fault(traj, result: dict, path: str) -> str:
     """States, input and prediction error of one fault run, the fault time marked."""
-    from ..plots import _save, plt
+    from .plots import _save, plt
     fig, (a, b, c) = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     for i in range(traj.x.shape[1]):
         a.plot(traj.t, traj.x[:, i], label=f"x{i + 1}")
@@ -458,104 +451,3 @@ def plot_fault(traj, result: dict, path: str) -> str:
     a.set_title(f"{result['system']}: {result['fault']} fault at t = {result['t_fault']} s (seed {result['seed']}), "
                 f"{'regulated' if result['regulated'] else 'NOT regulated'}")
     return _save(fig, path)
-
-
-# --- command line ----------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
-        self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi robustness --help)\n")
-
-
-DESCRIPTION = "Robustness measurements (noise, fault, actuator limits)."
-
-
-def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``solcasadi robustness`` on ``p``: one subcommand per measurement."""
-    sub = p.add_subparsers(dest="measurement", required=True, metavar="MEASUREMENT")
-    for name, what in (("noise", "measurement noise against σ"), ("fault", "a plant fault mid-run"),
-                       ("limits", "actuator limits")):
-        q = sub.add_parser(name, help=what)
-        q.add_argument("system", choices=SYSTEMS, nargs="+" if name == "noise" else None, metavar="SYSTEM",
-                       help=f"one of {', '.join(SYSTEMS)}" + (" (one or more)" if name == "noise" else ""))
-        q.add_argument("--seeds", type=int, default=20)
-        q.add_argument("--first-seed", type=int, default=0)
-        q.add_argument("--json", action="store_true")
-        q.add_argument("--plot", metavar="DIR")
-        if name == "noise":
-            q.add_argument("--sigmas", type=float, nargs="+", default=list(NOISE_LEVELS))
-            q.add_argument("--variants", nargs="+", choices=NOISE_VARIANTS, default=["sol", "lqr"])
-            q.add_argument("--scale", choices=("rms", "initial"), default="rms")
-            q.add_argument("--data", metavar="DIR", help="write noise_SYSTEM[_initial].json there")
-        if name == "fault":
-            q.add_argument("--fault", choices=("gain", "mass"), default="gain")
-            q.add_argument("--t-fault", type=float, default=5.0)
-            q.add_argument("--duration", type=float, default=15.0)
-        if name == "limits":
-            q.add_argument("--bound", type=float, nargs="+", required=True)
-            q.add_argument("--saturation", nargs="+", choices=SATURATIONS, default=list(SATURATIONS))
-            q.add_argument("--episodes", type=int, default=1)
-    return p
-
-
-def _parser():
-    return add_arguments(_Parser(prog="solcasadi robustness", description=DESCRIPTION))
-
-
-def main(argv=None) -> int:
-    """``solcasadi robustness ...`` as a function: parse ``argv`` and :func:`run`."""
-    return run(_parser().parse_args(argv))
-
-
-def run(a: argparse.Namespace) -> int:
-    """Run the measurement ``a.measurement`` with the options of :func:`add_arguments`; returns the exit code."""
-    if a.seeds < 1 or a.first_seed < 0:
-        print("solcasadi: error: --seeds must be >= 1 and --first-seed >= 0", file=sys.stderr)
-        return 2
-    try:
-        if a.measurement == "noise":
-            if any(sg < 0 or not np.isfinite(sg) for sg in a.sigmas):
-                raise ParameterError(f"--sigmas must be finite fractions >= 0, got {a.sigmas}")
-            tag = "" if a.scale == "rms" else f"_{a.scale}"
-            allres = [noise_sweep(n, a.sigmas, a.seeds, a.first_seed, a.variants, progress=not a.json, scale=a.scale)
-                      for n in a.system]
-            res = {"system": ",".join(a.system), "results": allres,
-                   "wall_time": sum(r["wall_time"] for r in allres), "plots": []}
-            if a.data:
-                os.makedirs(a.data, exist_ok=True)
-                for r in allres:
-                    with open(os.path.join(a.data, f"noise_{r['system']}{tag}.json"), "w") as f:
-                        json.dump(r, f, indent=1)
-            if a.plot:
-                res["plots"].append(plot_noise(allres, os.path.join(a.plot, f"noise_{'_'.join(a.system)}{tag}.png")))
-            lines = noise_table(allres).splitlines()
-        elif a.measurement == "fault":
-            res = fault_sweep(a.system, a.fault, a.seeds, a.first_seed, a.t_fault, a.duration, progress=not a.json)
-            if a.plot:
-                st = get_system(a.system).settings.with_(**FORGET_DEFAULTS)
-                r0, _, tr = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration, st)
-                r1, _, tr1 = run_fault(a.system, a.fault, a.first_seed, a.t_fault, a.duration)
-                res["plots"] = [plot_fault(tr, r0, os.path.join(a.plot, f"fault_{a.fault}_{a.system}_forget.png")),
-                                plot_fault(tr1, r1, os.path.join(a.plot, f"fault_{a.fault}_{a.system}_fifo.png"))]
-            lines = [f"forgetting={r['forgetting']!s:<5}: {100 * r['success_rate']:5.1f} % regulated after the fault; "
-                     f"median |B error| at end {r['median_B_error_end']:.3g}; median forgets {r['median_forgets']:g}"
-                     for r in res["table"]]
-        else:
-            res = limits_sweep(a.system, a.bound, a.seeds, a.first_seed, tuple(a.saturation),
-                               progress=not a.json, episodes=a.episodes)
-            lines = [f"{r['saturation']:<5} |u| <= {r['bound']:g}: {100 * r['success_rate']:5.1f} % regulated"
-                     f" (median episodes {r['median_episodes_used']:g}, peak |u| {r['peak_abs_u']:.3g})"
-                     for r in res["table"]]
-    except SolcasadiError as e:
-        print(f"solcasadi: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    if a.json:
-        print(json.dumps(res))
-    else:
-        print(f"{res['system']} ({a.seeds} seeds from {a.first_seed}, wall {res['wall_time']:.0f} s)")
-        for line in lines + [f"wrote {f}" for f in res.get("plots", [])]:
-            print("  " + line)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

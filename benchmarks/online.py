@@ -23,25 +23,24 @@ times are noisy on shared machines.  ``speedup_vs_numpy`` compares one online
 control update, identification included: ours (one sample added + refit on the
 normal equations + compiled P step) against numpy (full refit + numpy P step).
 
-The numpy and peer baselines live here, not in the library.  :func:`p_update_study`
-measures the P-update methods of :mod:`solcasadi.pupdate` on recorded runs.
+The numpy and peer baselines live here, not in the library.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import time
 
 import casadi as ca
 import numpy as np
 
-from ..fastcall import FastFunction, native_available
-from ..identify import Database, stlsq
-from ..settings import P_METHODS, SOLSettings
-from ..systems import SYSTEMS, get_system
+from solcasadi.fastcall import FastFunction, native_available
+from solcasadi.identify import Database, stlsq
+from solcasadi.systems import SYSTEMS, get_system
 
-__all__ = ["bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline", "record_p_updates",
-           "p_update_study", "record_sampled_updates", "sampled_update_cost"]
+__all__ = ["report", "bench_system", "bench_all", "scaling_study", "sweep_speedup", "PeerBaseline",
+           "record_sampled_updates", "sampled_update_cost"]
 
 
 def _median_time(fn, repeat: int, inner: int = 1) -> float:
@@ -154,9 +153,9 @@ def _c_step_time(system_name: str) -> float | None:
     import shutil
     if shutil.which("gcc") is None or shutil.which("make") is None:
         return None
-    from ..codegen import render_system
-    from .codegen_bench import measure
-    from ..exceptions import SolcasadiError
+    from solcasadi.codegen import render_system
+    from benchmarks.codegen import measure
+    from solcasadi.exceptions import SolcasadiError
     try:
         files = render_system(system_name)
     except SolcasadiError:        # settings the C driver does not implement: no C number
@@ -173,22 +172,24 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
     native = native_available()
     x0 = system.sample_x0(seed) - pr.x_ref
     # a realistic model and P: the end of a short learning run
-    from .runner import run_learning
+    from solcasadi.runs import run_learning
     _, ctrl, _ = run_learning(system, x0 + pr.x_ref, seed, episodes=1, duration=min(2.0, system.duration))
     Xi, P = ctrl.Xi.copy(), ctrl.P.copy()
     if not np.any(Xi):
         Xi = rng.normal(size=Xi.shape) * 0.1
     x = x0 * 0.1
-    dt = s.control_every * s.h * s.p_speed
+    dt = s.control_every * s.h * s.p_update.speed
+    sub = getattr(s.p_update, "substeps", 2)           # the sampled-data law has none: the default's
+    thr, ridge = s.identification.threshold, s.identification.ridge
 
-    fast = FastFunction(pr.stepper(s.p_substeps), native)
+    fast = FastFunction(pr.stepper(sub), native)
     base = NumpyBaseline(pr)
     ours_P, ours_u = (np.array(a) for a in fast(x, P, Xi, dt)[:2])
-    np_P, np_u, _ = base.update(x, P, Xi, dt, s.p_substeps)
+    np_P, np_u, _ = base.update(x, P, Xi, dt, sub)
     agree = float(np.abs(ours_P - np_P).max() / max(1.0, np.abs(np_P).max()))
 
     t_a = _median_time(lambda: fast(x, P, Xi, dt), repeat, 20)
-    t_b = _median_time(lambda: base.update(x, P, Xi, dt, s.p_substeps), repeat, 5)
+    t_b = _median_time(lambda: base.update(x, P, Xi, dt, sub), repeat, 5)
     t_c = _c_step_time(name)
 
     # identification on synthetic rows of the right width (cost depends on sizes only)
@@ -202,14 +203,14 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
             db.add(t, y)
         row_t, row_y = rng.normal(size=K), rng.normal(size=n)
         add = _median_time(lambda: db.add(row_t, row_y), repeat, 50)
-        refit = _median_time(lambda: stlsq(db.G, db.B, s.threshold, s.ridge), repeat, 3)
-        full = _median_time(lambda: NumpyBaseline.refit(T, Y, s.threshold), max(5, repeat // 3), 1)
+        refit = _median_time(lambda: stlsq(db.G, db.B, thr, ridge), repeat, 3)
+        full = _median_time(lambda: NumpyBaseline.refit(T, Y, thr), max(5, repeat // 3), 1)
         ident[str(N)] = {"add_sample_us": add * 1e6, "refit_us": refit * 1e6, "numpy_full_refit_us": full * 1e6,
                          "refit_speedup": full / (add + refit)}
 
     # (f) the peer's recipe against ours, alternated, on the same database and P data
-    peer = PeerBaseline(pr, s.threshold, s.ridge)
-    N = s.capacity
+    peer = PeerBaseline(pr, thr, ridge)
+    N = s.database.capacity
     T = rng.normal(size=(N, K))
     Y = T @ rng.normal(size=(K, n)) + 1e-3 * rng.normal(size=(N, n))
     db = Database(K, n, N)
@@ -219,7 +220,7 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
 
     def ours_online():
         db.add(row_t, row_y)
-        stlsq(db.G, db.B, s.threshold, s.ridge)
+        stlsq(db.G, db.B, thr, ridge)
         fast(x, P, Xi, dt)
 
     def peer_online():
@@ -235,19 +236,19 @@ def bench_system(name: str, repeat: int = 30, database_sizes=(100, 300, 1000), s
     wall = time.perf_counter() - t0
     rtf = res["duration"] / wall
 
-    Nd = str(min(database_sizes, key=lambda v: abs(v - s.capacity)))
+    Nd = str(min(database_sizes, key=lambda v: abs(v - s.database.capacity)))
     ours_update = t_a + (ident[Nd]["add_sample_us"] + ident[Nd]["refit_us"]) * 1e-6
     numpy_update = t_b + ident[Nd]["numpy_full_refit_us"] * 1e-6
     out = {
-        "p": pr.p, "K": pr.K, "native": native, "substeps": s.p_substeps,
+        "p": pr.p, "K": pr.K, "native": native, "substeps": sub,
         "control_update_us": t_a * 1e6,
         "numpy_control_update_us": t_b * 1e6,
         "control_update_ratio_vs_numpy": t_b / t_a,
         "c_step_us": None if t_c is None else t_c * 1e6,
         # the C times the update sol_step runs: a ratio against the numpy continuous update only
         # where that is the same update
-        "c_step_law": s.law,
-        "c_step_ratio_vs_numpy": None if t_c is None or s.law != "continuous" else t_b / t_c,
+        "c_step_law": s.p_update.kind,
+        "c_step_ratio_vs_numpy": None if t_c is None or s.p_update.kind != "continuous" else t_b / t_c,
         "max_rel_diff_vs_numpy": agree,
         "identification": ident,
         "identification_database_size": int(Nd),
@@ -271,8 +272,8 @@ def scaling_study(ps=(5, 10, 15, 20, 30, 40, 60), repeat: int = 15, plot: str | 
 
     Returns the times and the fitted log-log exponents (in p and in L).
     """
-    from .. import bases as B
-    from ..problem import SOLProblem
+    from solcasadi import bases as B
+    from solcasadi.problem import SOLProblem
     native = native_available()
     rng = np.random.default_rng(0)
     rows = []
@@ -350,7 +351,7 @@ def _steal_seconds():
 
 
 def _timed_sweep(system, seeds, workers):
-    from .runner import sweep
+    from solcasadi.runs import sweep
     c0, s0 = _process_tree_cpu(), _steal_seconds()
     r = sweep(system, seeds, 0, workers=workers, with_lqr=False)
     c1, s1 = _process_tree_cpu(), _steal_seconds()
@@ -409,174 +410,10 @@ def bench_all(systems=None, repeat: int = 30, progress: bool = False) -> dict:
 
 
 # --- the P-update methods on recorded runs ------------------------------------------------------
-def record_p_updates(system, seed: int = 0, episodes: int | None = None, settings=None) -> list[dict]:
-    """Every P update of one learning run of ``system``: its inputs (x − x_ref, P, Ξ, dt and the
-    stiffness bound handed in) and the work the run's method did (RK4 substeps or doublings)."""
-    from ..pupdate import PUpdate
-    from .runner import run_learning
-    recs = []
-    orig = PUpdate.advance
-
-    def advance(self, xt, P, Xi, dt, rho=None, stats=None):
-        rec = {"x": np.array(xt, float), "P": np.array(P, float), "Xi": np.array(Xi, float), "dt": float(dt),
-               "rho": rho}
-        out = orig(self, xt, P, Xi, dt, rho, stats)
-        rec["work"], rec["reset"] = self.last_work, self.last_reset
-        recs.append(rec)
-        return out
-
-    PUpdate.advance = advance
-    try:
-        run_learning(system, None, seed, episodes, settings=settings)
-    finally:
-        PUpdate.advance = orig
-    return recs
-
-
-#: The bound of the bounded RK4 candidate where a system's settings have none (the default's).
-_BOUND = SOLSettings.p_max_substeps or 8
-
-
-def _recorded_work(name: str, seed: int):
-    """A benchmark's recorded P updates (:func:`record_p_updates`, a run with its own settings)
-    replayed through the unbounded rk4, the bounded rk4 (``p_max_substeps``) and the exact
-    :class:`~solcasadi.pupdate.PUpdate`: (system, problem, settings, records, rk4, exact,
-    RK4 substeps per update, doublings per update, bounded, its substeps per update)."""
-    from ..pupdate import PUpdate
-    system = get_system(name)
-    # the continuous law's P updates (the double pendulum ships the sampled-data law, which has none)
-    pr, s = system.problem(), system.settings.with_(law="continuous")
-    recs = record_p_updates(system, seed, settings=s)
-    rk4 = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available())
-    ex = PUpdate(pr, "exact", s.p_substeps, s.p_limit, native=native_available())
-    bd = PUpdate(pr, "rk4", s.p_substeps, s.p_limit, native=native_available(),
-                 max_substeps=s.p_max_substeps or max(_BOUND, s.p_substeps))
-    w_rk4, w_ex, w_bd = [], [], []
-    for r in recs:
-        rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
-        w_rk4.append(rk4.last_work)
-        ex.advance(r["x"], r["P"], r["Xi"], r["dt"])
-        w_ex.append(ex.last_work)
-        bd.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])
-        w_bd.append(bd.last_work)
-    return system, pr, s, recs, rk4, ex, np.array(w_rk4), np.array(w_ex), bd, np.array(w_bd)
-
-
-def _reference_P(pr, rec):
-    """P over dt by scipy's DOP853 at rtol 1e-13, atol 1e-15 (the accuracy reference)."""
-    from scipy.integrate import solve_ivp
-    x, Xi, p = rec["x"], rec["Xi"], pr.p
-    f = FastFunction(pr.rhs)
-    r = solve_ivp(lambda t, y: f(x, y.reshape(p, p, order="F"), Xi)[0].ravel(order="F"), (0.0, rec["dt"]),
-                  rec["P"].ravel(order="F"), method="DOP853", rtol=1e-13, atol=1e-15)
-    return r.y[:, -1].reshape(p, p, order="F")
-
-
-def _collocation(pr, degree: int = 3):
-    """An implicit candidate: CasADi's collocation integrator (Radau, one finite element over dt) of the
-    P-ODE with the fast_newton rootfinder; returns f(x, P, Xi, dt) -> P."""
-    import casadi as ca
-    p = pr.p
-    Pv, dt = ca.MX.sym("P", p * p), ca.MX.sym("dt")
-    x, Xi = ca.MX.sym("x", pr.n), ca.MX.sym("Xi", pr.n, pr.K)
-    G, W, g, _ = pr.terms(x, Xi)
-    rhs = pr.rhs_terms(ca.reshape(Pv, p, p), G, W, g)
-    dae = {"x": Pv, "p": ca.vertcat(x, ca.vec(Xi), dt), "ode": dt * ca.vec(rhs)}
-    F = ca.integrator("Pcol", "collocation", dae, 0.0, 1.0,
-                      {"number_of_finite_elements": 1, "interpolation_order": degree,
-                       "collocation_scheme": "radau", "rootfinder": "fast_newton"})
-
-    def step(x_, P_, Xi_, dt_):
-        try:
-            return np.asarray(F(x0=P_.ravel(order="F"), p=np.concatenate([x_, Xi_.ravel(order="F"), [dt_]]))["xf"]
-                              ).reshape(p, p, order="F")
-        except RuntimeError:            # the Newton iteration did not converge: no result
-            return np.full((p, p), np.nan)
-    return step
-
-
-def p_update_study(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
-                   accuracy_samples: int = 30, timing_samples: int = 30, repeat: int = 5,
-                   collocation_max_p: int = 13, progress: bool = False) -> dict:
-    """The P-update candidates side by side on the P updates of one recorded learning run per system.
-
-    For every recorded update: the work of ``rk4`` (substeps, retries included) and of ``exact``
-    (doublings).  On ``accuracy_samples`` updates (evenly spread, plus the stiffest):
-    max|P − P_ref| / max|P_ref| against :func:`_reference_P`, for rk4 (the policy), exact and
-    (p ≤ ``collocation_max_p``) CasADi collocation.  On ``timing_samples`` updates (evenly spread plus
-    the five with the most RK4 work, and the five with the most doublings): seconds per update of each
-    method, the minimum of ``repeat`` interleaved calls; reported as median and worst over those.
-    """
-    out = {}
-    for name in systems:
-        system, pr, s, recs, rk4, ex, w_rk4, w_ex, bd, w_bd = _recorded_work(name, seed)
-        idx_even = np.unique(np.linspace(0, len(recs) - 1, accuracy_samples).astype(int))
-        stiff = np.argsort(-w_rk4, kind="stable")[:5]
-        acc_idx = np.unique(np.r_[idx_even, stiff])
-        col = _collocation(pr) if pr.p <= collocation_max_p else None
-        err = {"rk4": [], "exact": [], "collocation": []}
-        col_failed = 0
-        for i in acc_idx:
-            r = recs[i]
-            ref = _reference_P(pr, r)
-            sc = max(np.abs(ref).max(), 1e-300)
-            err["rk4"].append(np.abs(rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])[0] - ref).max() / sc)
-            err["exact"].append(np.abs(ex.advance(r["x"], r["P"], r["Xi"], r["dt"])[0] - ref).max() / sc)
-            if col is not None:
-                Pc = col(r["x"], r["P"], r["Xi"], r["dt"])
-                if np.isfinite(Pc).all():
-                    err["collocation"].append(np.abs(Pc - ref).max() / sc)
-                else:
-                    col_failed += 1
-        t_idx = np.unique(np.r_[np.linspace(0, len(recs) - 1, timing_samples).astype(int), stiff,
-                                np.argsort(-w_ex, kind="stable")[:5]])
-        times = {"rk4": [], "exact": [], "bounded": [], "collocation": []}
-        for i in t_idx:
-            r = recs[i]
-            fns = [lambda r=r: rk4.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"]),
-                   lambda r=r: ex.advance(r["x"], r["P"], r["Xi"], r["dt"]),
-                   lambda r=r: bd.advance(r["x"], r["P"], r["Xi"], r["dt"], r["rho"])]
-            if col is not None:
-                fns.append(lambda r=r: col(r["x"], r["P"], r["Xi"], r["dt"]))
-            best = [np.inf] * len(fns)
-            for _ in range(repeat):
-                for k, fn in enumerate(fns):
-                    t0 = time.perf_counter()
-                    fn()
-                    best[k] = min(best[k], time.perf_counter() - t0)
-            for k, key in enumerate(["rk4", "exact", "bounded", "collocation"][:len(fns)]):
-                times[key].append(best[k])
-
-        def stat(v):
-            v = np.asarray(v, float)
-            return None if v.size == 0 else {"median": float(np.median(v)), "worst": float(v.max()),
-                                              "worst_over_median": float(v.max() / np.median(v))}
-
-        out[name] = {
-            "p": pr.p, "updates": len(recs), "run_resets": int(sum(r["reset"] for r in recs)),
-            "rk4_substeps": {"median": float(np.median(w_rk4)), "worst": int(w_rk4.max()),
-                             "updates_above_p_substeps": int(np.sum(w_rk4 > s.p_substeps))},
-            "exact_doublings": {"median": float(np.median(w_ex)), "worst": int(w_ex.max())},
-            "bounded_substeps": {"median": float(np.median(w_bd)), "worst": int(w_bd.max()),
-                                 "bound": bd.max_substeps},
-            "rel_error": {k: (None if not v else {"median": float(np.median(v)), "worst": float(np.max(v))})
-                          for k, v in err.items()},
-            "accuracy_updates": int(len(acc_idx)), "timing_updates": int(len(t_idx)),
-            "collocation_newton_failures": col_failed if col is not None else None,
-            "time_s": {k: stat(v) for k, v in times.items()},
-            "exact_over_rk4_time_median": float(np.median(np.array(times["exact"]) / np.array(times["rk4"]))),
-        }
-        if progress:
-            print(name, out[name], flush=True)
-    return out
-
-
-
-
 def _build_harness(d: str, files: dict, prefix: str, template: str, cc: str, cflags: str) -> str:
     """Write the rendered ``files`` and the harness ``template`` into ``d``, compile them; the executable's path."""
     import subprocess
-    from ..codegen.renderer import fill
+    from solcasadi.codegen.renderer import fill
     for fn, text in files.items():
         with open(os.path.join(d, fn), "w") as fh:
             fh.write(text)
@@ -588,64 +425,10 @@ def _build_harness(d: str, files: dict, prefix: str, template: str, cc: str, cfl
     return exe
 
 
-def p_update_c_instructions(systems=("pendulum", "lorenz", "cartpole", "double_pendulum"), seed: int = 0,
-                            cc: str = "gcc", cflags: str = "-std=c99 -O3 -ffp-contract=fast") -> dict:
-    """Instructions (valgrind callgrind, inclusive) of one generated-C P update on recorded updates: for
-    rk4, the update with the median and the most RK4 work of the run (``PREFIX_sol_p_update`` with that many
-    substeps); for exact, the update with the median and the most doublings (``PREFIX_sol_p_exact``)."""
-    import re
-    import shutil
-    import subprocess
-    import tempfile
-    from ..codegen import render
-    if shutil.which("valgrind") is None or shutil.which(cc) is None:
-        raise RuntimeError("p_update_c_instructions needs valgrind and a C compiler")
-    out = {}
-    for name in systems:
-        system, pr, s, recs, rk4, ex, w_rk4, w_ex, bd, w_bd = _recorded_work(name, seed)
-
-        def median_index(w):
-            return int(np.argmin(np.abs(w - np.median(w))))
-
-        picks = {"rk4": (median_index(w_rk4), int(np.argmax(w_rk4))),
-                 "exact": (median_index(w_ex), int(np.argmax(w_ex))),
-                 "bounded": (median_index(w_bd), int(np.argmax(w_bd)))}
-        res = {}
-        with tempfile.TemporaryDirectory() as d:
-            exe = _build_harness(d, render(pr, s.with_(p_method="exact"), prefix="pc"), "pc",
-                                 "p_update_harness.c.in", cc, cflags)
-            for method, (i_med, i_worst) in picks.items():
-                for label, i in (("median", i_med), ("worst", i_worst)):
-                    r = recs[i]
-                    work = int({"rk4": w_rk4, "exact": w_ex, "bounded": w_bd}[method][i])
-                    data = np.concatenate([r["x"], r["P"].ravel(order="F"), r["Xi"].ravel(order="F"),
-                                           [r["dt"], max(work, 1)]])
-                    path = os.path.join(d, "rec.bin")
-                    data.astype(np.float64).tofile(path)
-                    # the bounded update is RK4 with its (at most p_max_substeps) substeps: the cost
-                    # does not depend on the P-time it covers
-                    fn = "pc_sol_p_exact" if method == "exact" else "pc_sol_p_update"
-                    pr_ = subprocess.run(["valgrind", "--tool=callgrind", f"--toggle-collect={fn}",
-                                          "--callgrind-out-file=/dev/null", exe, path,
-                                          "exact" if method == "exact" else "rk4"],
-                                         capture_output=True, text=True)
-                    m = re.search(r"Collected\s*:\s*(\d+)", pr_.stderr)
-                    res[f"{method}_{label}"] = {"update": i, "work": work,
-                                                "instructions": int(m.group(1)) if m else None}
-        for method in (*P_METHODS, "bounded"):
-            a, b = res[f"{method}_median"]["instructions"], res[f"{method}_worst"]["instructions"]
-            res[f"{method}_worst_over_median"] = None if not a or b is None else b / a
-        res["exact_over_rk4_median"] = res["exact_median"]["instructions"] / res["rk4_median"]["instructions"]
-        res["exact_worst_over_rk4_median"] = res["exact_worst"]["instructions"] / res["rk4_median"]["instructions"]
-        out[name] = res
-    return out
-
-
-# --- the sampled-data law's update on recorded runs ---------------------------------------------
 def record_sampled_updates(run) -> list[dict]:
     """Every update of :class:`~solcasadi.sampled.SampledUpdate` (control updates and warm starts) made
     while ``run()`` runs: its inputs (x − x_ref, P, Ξ, iterations k)."""
-    from ..sampled import SampledUpdate
+    from solcasadi.sampled import SampledUpdate
     recs = []
     orig = SampledUpdate._iterate
 
@@ -666,12 +449,12 @@ def _sampled_case(case: str, seed: int):
     its own settings, or a gymnasium env by :func:`solcasadi.gym.learn`'s defaults (10 episodes,
     stopping at the first full one)."""
     if case in SYSTEMS:
-        from .runner import run_learning
+        from solcasadi.runs import run_learning
         system = get_system(case)
         s = system.settings.with_(law="sampled")
         return system.problem(), s, record_sampled_updates(lambda: run_learning(system, None, seed, settings=s))
     import gymnasium as gym
-    from ..gym import learn
+    from solcasadi.gym import learn
     out = {}
 
     def run():
@@ -699,14 +482,14 @@ def sampled_update_cost(cases=("double_pendulum", "InvertedDoublePendulum-v5"), 
     import shutil
     import subprocess
     import tempfile
-    from ..codegen import render
-    from ..sampled import STEPWISE_MAX, SampledUpdate
+    from solcasadi.codegen import render
+    from solcasadi.sampled import STEPWISE_MAX, SampledUpdate
     if shutil.which("valgrind") is None or shutil.which(cc) is None:
         raise RuntimeError("sampled_update_cost needs valgrind and a C compiler")
     out = {}
     for case in cases:
         pr, s, recs = _sampled_case(case, seed)
-        up = SampledUpdate(pr, s.control_every * s.h, s.p_limit, native=native_available())
+        up = SampledUpdate(pr, s.control_every * s.h, native=native_available())
         sq = np.array([int(up._f["sd_base"](r["x"], r["Xi"])[2][0, 0]) for r in recs])
         ks = np.array([r["k"] for r in recs])
         secs = []
@@ -744,3 +527,70 @@ def sampled_update_cost(cases=("double_pendulum", "InvertedDoublePendulum-v5"), 
             res[k]["worst_over_median"] = max(c["worst"], w["worst"] if w else 0.0) / c["median"]
         out[case] = res
     return out
+
+
+def report(a) -> int:
+    """``solcasadi bench``: run the measurements its options ask for and print them (or their JSON)."""
+    res = bench_all(a.systems, a.repeat, progress=not a.json)
+    if a.scaling or a.plot:
+        plot = os.path.join(a.plot, "scaling.png") if a.plot else None
+        if plot:
+            os.makedirs(a.plot, exist_ok=True)
+        res["scaling"] = scaling_study(plot=plot)
+    if a.sweep:
+        res["sweep"] = {name: sweep_speedup(name) for name in ("pendulum", "lorenz")}
+    if a.sampled:
+        res["sampled"] = sampled_update_cost(("double_pendulum", "InvertedDoublePendulum-v5"), seed=100)
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print("medians; ratios are numpy baseline time / ours, measured in the same run")
+    for name, r in res["systems"].items():
+        print(f"{name} (p = {r['p']}, K = {r['K']}, native = {r['native']}):")
+        print(f"  (a) control update, compiled from Python  {r['control_update_us']:9.1f} µs   "
+              f"×{r['control_update_ratio_vs_numpy']:.1f} vs numpy")
+        print(f"  (b) control update, numpy                 {r['numpy_control_update_us']:9.1f} µs")
+        if r["c_step_us"] is not None and r["c_step_ratio_vs_numpy"] is not None:
+            print(f"  (c) generated C step in a C loop          {r['c_step_us']:9.3f} µs   "
+                  f"×{r['c_step_ratio_vs_numpy']:.0f} vs numpy")
+        elif r["c_step_us"] is not None:
+            print(f"  (c) generated C step in a C loop          {r['c_step_us']:9.3f} µs   "
+                  f"(its {r['c_step_law']} law's update: not the one (a) and (b) time)")
+        for N, d in r["identification"].items():
+            print(f"  (d) N_d = {N:>4}: add {d['add_sample_us']:6.1f} µs, refit {d['refit_us']:7.1f} µs; "
+                  f"numpy full refit {d['numpy_full_refit_us']:8.1f} µs (×{d['refit_speedup']:.1f})")
+        print(f"  (e) learning run: {r['learning_run_simulated_s']:.1f} s simulated in "
+              f"{r['learning_run_wall_s']:.2f} s wall = {r['real_time_factor']:.0f}× real time")
+        print(f"  online control update with identification: ×{r['speedup_vs_numpy']:.1f} vs numpy "
+              f"(N_d = {r['identification_database_size']})")
+        print(f"  (f) peer (pysindy STLSQ refit + solve_ivp RK45 for P), N_d = {r['peer_database_size']}: "
+              f"{r['peer_online_update_us']:.0f} µs against ours {r['ours_online_update_alternated_us']:.1f} µs, "
+              f"alternated: ×{r['speedup_vs_peer']:.0f} vs peer")
+    if "scaling" in res:
+        sc = res["scaling"]
+        print(f"scaling: SOL P update ~ p^{sc['sol_exponent_in_p']:.2f} = L^{sc['sol_exponent_in_L']:.2f}; "
+              f"RLS update ~ L^{sc['rls_exponent_in_L']:.2f}")
+        for row in sc["rows"]:
+            print(f"  p = {row['p']:3d}  L = {row['L']:5d}  SOL {row['sol_p_update_us']:9.1f} µs   "
+                  f"RLS {row['rls_update_us']:9.1f} µs")
+        if sc.get("plot"):
+            print(f"  wrote {sc['plot']}")
+    if "sweep" in res:
+        for name, sw in res["sweep"].items():
+            print(f"sweep of {sw['seeds']} {name} seeds (median of {sw['repeat']}): {sw['workers']} workers "
+                  f"{sw['parallel_s']:.2f} s vs serial {sw['serial_s']:.2f} s (×{sw['ratio']:.2f}, pairs "
+                  f"×{sw['ratio_range'][0]:.2f}–{sw['ratio_range'][1]:.2f}); identical results: {sw['identical']}")
+            steal = "" if sw["steal_s"] is None else (f"; host steal {sw['steal_s'][0]:.2f} s serial, "
+                                                      f"{sw['steal_s'][1]:.2f} s pooled")
+            print(f"  CPU of the pooled processes / serial: ×{sw['cpu_ratio']:.2f} (1 if two busy cores ran as "
+                  f"fast as one){steal}")
+    for case, r in res.get("sampled", {}).items():
+        py, c = r["python_s"], r["c_instructions"]
+        warm = (f"; warm starts ({r['warm_starts']}) {py['warm']['worst'] * 1e3:.2f} ms, "
+                f"{c['warm']['worst'] / 1e6:.2f} M" if r["warm_starts"] else "")
+        print(f"sampled-data law, {case} (p = {r['p']}, T = {r['hold'] * 1e3:g} ms, {r['updates']} updates, "
+              f"squarings median {r['squarings']['median']:g}, worst {r['squarings']['worst']}): Python median "
+              f"{py['control']['median'] * 1e3:.3f} ms, worst {py['control']['worst'] * 1e3:.3f} ms; C (host "
+              f"instructions) median {c['control']['median'] / 1e6:.2f} M, worst {c['control']['worst'] / 1e6:.2f} M"
+              f"{warm}; worst over median: Python ×{py['worst_over_median']:.2f}, C ×{c['worst_over_median']:.2f}")
+    return 0

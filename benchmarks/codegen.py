@@ -36,12 +36,12 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..codegen import MAKEFILE_CFLAGS, P_STEPS, render
-from ..controller import SOLSettings
-from ..problem import SOLProblem
-from ..simulate import Plant
+from solcasadi.codegen import MAKEFILE_CFLAGS, render
+from solcasadi.settings import Exploration, FifoDatabase, Identification, Midpoint, SOLSettings
+from solcasadi.problem import SOLProblem
+from solcasadi.simulate import Plant
 
-__all__ = ["measure", "p_step_flops", "add_arguments", "run", "main"]
+__all__ = ["measure", "p_step_flops", "run"]
 
 STRICT = "-std=c99 -O2 -Wall -Wextra -Werror -pedantic"
 #: The flags of the generated Makefile (ARCH: -march=native when the compiler accepts it).
@@ -49,7 +49,7 @@ SHIPPED = MAKEFILE_CFLAGS
 
 
 def _p13():
-    from .. import bases as B
+    from solcasadi import bases as B
     n = 6
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", 1)
     A = np.zeros((n, n))
@@ -61,19 +61,17 @@ def _p13():
     f = ca.Function("stand_in", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(Bm), u)])
     Q = np.diag([15.0, 15.0, 15.0, 1.0, 1.0, 1.0])
     pr = SOLProblem(B.constant(n) + B.linear(n) + B.power(n, 2), 1, Q, 1.0, 0.1)
-    st = SOLSettings(capacity=400, min_samples=60, explore_amplitude=1.0, explore_time=1.0)
+    st = SOLSettings(identification=Identification(min_samples=60), database=FifoDatabase(capacity=400),
+                     exploration=Exploration(amplitude=1.0, time=1.0))
     x0 = np.array([0.05, -0.05, 0.05, 0.0, 0.0, 0.0])
     dom = (np.full(n, -1.0), np.full(n, 1.0))
     return render(pr, st, prefix="p13", plant=Plant(f, Q, np.eye(1), 0.1), x0=x0, duration=10.0, domain=dom), pr, st
 
 
 def _c_settings(settings):
-    """The settings with the levers the C does not implement back at their defaults (for sizing only)."""
-    from dataclasses import fields
-    from ..codegen import unsupported_settings
-    names = {b.split("=")[0] for b in unsupported_settings(settings)}
-    default = SOLSettings()
-    return settings.with_(**{f.name: getattr(default, f.name) for f in fields(settings) if f.name in names})
+    """The settings with the options the C does not implement back at their defaults (for sizing only)."""
+    ident = settings.identification.with_(forgetting=None, admit_noise=0.0)
+    return settings.with_(identification=ident, derivative=Midpoint(), control=settings.control.with_(state_filter=1))
 
 
 _NOT_FLOPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_ASSIGN}
@@ -83,7 +81,7 @@ def p_step_flops(problem, substeps: int) -> int:
     """Floating-point operations of one control update in C (``sol_update``: ``substeps`` RK4 steps of P,
     u, V and the stiffness bound), counted on the SX expansion of the generated function: every
     SX instruction except inputs, outputs and constants (one per ``+``, ``-``, ``*``, ``/``, ``sin``, ``fabs``, ...)."""
-    from ..codegen import controller_functions
+    from solcasadi.codegen import controller_functions
     f = controller_functions(problem, substeps, "flops")["sol_update"].expand()
     return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_FLOPS)
 
@@ -156,36 +154,11 @@ def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str
     }
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):          # one line, exit 2 (the solcasadi CLI contract)
-        self.exit(2, f"solcasadi: error: {' '.join(str(message).split())} (see solcasadi codegen-bench --help)\n")
-
-
-DESCRIPTION = __doc__.split("\n\n")[0]
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``solcasadi codegen-bench`` on ``ap``."""
-    from ..systems import SYSTEMS
-    ap.add_argument("systems", nargs="*", help=f"benchmarks (default all: {', '.join(SYSTEMS)})")
-    ap.add_argument("--p13", action="store_true", help="also a p = 13 problem (double-pendulum bases, stand-in plant)")
-    ap.add_argument("--cflags", default=SHIPPED, help=f"compiler flags (default: the generated Makefile's, {SHIPPED!r})")
-    ap.add_argument("--arch", default=None, help="ARCH flags (default: -march=native when gcc accepts it; '' for none)")
-    ap.add_argument("--repeat", type=int, default=1, help="runs of the bench per problem (median and range reported)")
-    ap.add_argument("--p-step", choices=P_STEPS, default=None, help="the driver's P step (default: render's)")
-    return ap
-
-
-def main(argv=None) -> int:
-    """``solcasadi codegen-bench ...`` as a function: parse ``argv`` and :func:`run`."""
-    return run(add_arguments(_Parser(prog="solcasadi codegen-bench", description=DESCRIPTION)).parse_args(argv))
-
-
 def run(a: argparse.Namespace) -> int:
     """Measure the problems named by the options of :func:`add_arguments`; returns the exit code."""
-    from ..systems import SYSTEMS
-    from ..codegen import unsupported_settings
-    from ..systems import get_system
+    from solcasadi.systems import SYSTEMS
+    from solcasadi.codegen import unsupported_settings
+    from solcasadi.systems import get_system
     jobs = []
     for name in (a.systems or SYSTEMS):
         sy = get_system(name)
@@ -197,27 +170,27 @@ def run(a: argparse.Namespace) -> int:
             label = name + "*"
             x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
             make = (lambda sy=sy, st=st, x0=x0: (render(sy.problem(), st, prefix=sy.name, plant=sy.plant(), x0=x0,
-                                                        duration=sy.duration, domain=sy.domain, p_step=a.p_step),
+                                                        duration=sy.duration, domain=sy.domain),
                                                  sy.problem(), st))
         else:
             label = name
             x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
             make = (lambda sy=sy, x0=x0: (render(sy.problem(), sy.settings, prefix=sy.name, plant=sy.plant(), x0=x0,
-                                                 duration=sy.duration, domain=sy.domain, p_step=a.p_step),
+                                                 duration=sy.duration, domain=sy.domain),
                                           sy.problem(), sy.settings))
         jobs.append((label, sy.name, make))
     if a.p13:
         jobs.append(("p13", "p13", _p13))
     arch = _native_arch() if a.arch is None else a.arch
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; gcc {a.cflags} {arch}; "
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; gcc {a.cflags or SHIPPED} {arch}; "
           f"{a.repeat} run(s) of the bench per problem: median [min-max]")
     print(f"{'problem':<18}{'p':>4}{'lines':>8}{'obj B':>9}{'compile s':>11}{'state B':>10}"
           f"{'P step us':>22}{'P flops':>9}{'GFLOP/s':>9}{'dense-Xi us':>13}{'sol_step us':>13}{'(ctrl/ident)':>16}"
           f"{'id flops':>10}")
     for label, prefix, make in jobs:
         files, pr, st = make()
-        r = measure(files, prefix, a.cflags, arch, a.repeat)
-        fl = p_step_flops(pr, st.p_substeps)
+        r = measure(files, prefix, a.cflags or SHIPPED, arch, a.repeat)
+        fl = p_step_flops(pr, getattr(st.p_update, "substeps", 2))
         ps = r["p_step_us"]
         print(f"{label:<18}{pr.p:>4}{r['lines_total']:>8}{r['object_total']:>9}{r['compile_cpu_s']:>11.2f}"
               f"{r['state_bytes']:>10}{ps[0]:>9.3f} [{ps[1]:.2f}-{ps[2]:.2f}]{fl:>9}{fl / ps[0] / 1e3:>9.2f}"
@@ -228,13 +201,10 @@ def run(a: argparse.Namespace) -> int:
     print("lines: PREFIX_funcs.c/.h + PREFIX_sol.c/.h; obj: text+data+bss of their objects; compile: CPU s "
           "of both with the flags above; P step: PREFIX_sol_p_update, the driver's step (RK4 substeps + u + V + rho) "
           "on the learned x, P, Xi, median of 200 batches of ~50 us (dense-Xi: the same with every zero of Xi "
-          "replaced, the worst case of p_step='loops'); "
+          "replaced); "
           "sol_step: median over 2e4 closed-loop samples (control-update / identification-only samples); "
           "P flops: SX instructions of the expanded sol_update (p_substeps RK4 steps + u + V + rho), GFLOP/s = "
           "P flops / P step; id flops: per-sample identification with a full database, fit excluded; "
           "* = settings the C does not implement reset to defaults")
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())
