@@ -13,7 +13,7 @@ __version__ = "0.7.0"
 from . import bases, readable, settings
 from .bases import Bases
 from .controller import SOLController
-from .exceptions import (ArgumentError, BasisError, BasisWarning, DimensionError, NumericalError,
+from .exceptions import (ArgumentError, BasisError, DimensionError, NumericalError,
                          ParameterError, SolcasadiError, SystemFileError, UnknownSystemError)
 from . import gym  # noqa: E402  (gymnasium itself is imported only when an env is driven)
 from .problem import SOLProblem
@@ -28,5 +28,5 @@ __all__ = [
     "Trajectory", "simulate", "regulation", "System", "get_system", "load_system", "suggest_settings",
     "run_learning", "run_frozen", "run_closed_loop", "compare_lqr", "sweep",
     "SolcasadiError", "DimensionError", "ParameterError", "ArgumentError", "BasisError", "UnknownSystemError",
-    "SystemFileError", "NumericalError", "BasisWarning",
+    "SystemFileError", "NumericalError",
 ]

@@ -113,6 +113,9 @@ def _add_system(p, nargs=None) -> None:
 
 def _add_set(p) -> None:
     p.add_argument("--set", type=_setting, action="append", default=[], metavar="NAME=VALUE", help=_SET_HELP)
+    p.add_argument("--system-set", type=_setting, action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one field of the System for this command, e.g. --system-set time_scale=0.02 "
+                        "(repeatable; a system with suggested settings gets them again for the new fields)")
 
 
 def _add_x0(p) -> None:
@@ -210,6 +213,12 @@ def parser() -> argparse.ArgumentParser:
                            help="saturation laws to compare (default: all)")
             q.add_argument("--episodes", type=_positive_int, default=1, help="learning episodes per run (default 1)")
 
+    ck = sub.add_parser("check", help="the problem's diagnostics before any run (bases, time scale, "
+                                      "stabilisability, sets)")
+    _add_system(ck)
+    ck.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_set(ck)
+
     b = sub.add_parser("bench", help="speed of the online loop, as ratios against plain numpy (benchmarks/)")
     b.add_argument("--systems", nargs="+", choices=SYSTEMS, metavar="SYSTEM", help="default: all")
     b.add_argument("--repeat", type=_positive_int, default=30, help="timing batches per median (default 30)")
@@ -245,7 +254,7 @@ def parser() -> argparse.ArgumentParser:
 # --- output ------------------------------------------------------------------------------------------
 def _num(v: float, digits: int = 4) -> str:
     """A cost or a time with ``digits`` significant digits (small costs do not read 0.000)."""
-    return f"{v:.{digits}g}" if math.isfinite(v) else str(v)
+    return f"{v + 0.0:#.{digits}g}" if math.isfinite(v) else str(v)     # + 0.0: no "-0"; #: keep 12.00
 
 
 def _cost(r: dict) -> str:
@@ -263,6 +272,8 @@ def _print_run(res: dict) -> None:
            else f"NOT regulated (stop: {res['stop']})")
     print(f"  {reg}; cost J = {_cost(res)}; episodes used {res['episodes_used']}; "
           f"wall {res['wall_time']:.2f} s for {res['steps']} samples")
+    if res.get("diagnosis"):
+        print(f"  why: {res['diagnosis']}")
     print("  identified model:")
     for eq in res["identified"]:
         print(f"    {eq}")
@@ -282,10 +293,50 @@ def _check_out(path: str, what: str) -> str:
     return path
 
 
-def _load(spec, changes=()):
-    """The system of SYSTEM, with the ``--set`` changes applied to a copy of its settings."""
+#: System fields ``--system-set`` may change (the contract's, less the functions).
+_SYSTEM_FIELDS = ("gamma", "x_ref", "initial_low", "initial_high", "domain_low", "domain_high", "tolerance",
+                  "duration", "episodes", "u_min", "u_max", "reset_P", "h", "time_scale", "invariant_states",
+                  "Q", "R")
+#: Fields the suggested settings are derived from: a system with suggested settings gets them again.
+_SUGGESTION_INPUTS = ("h", "time_scale", "episodes", "u_min", "u_max", "Q", "R", "x_ref", "invariant_states")
+
+
+def _with_system_fields(system, changes):
+    """A copy of ``system`` with the ``--system-set`` changes (suggested settings derived again for them)."""
+    import dataclasses
+    import difflib
+    import numpy as np
+    changes = dict(changes)
+    for k in changes:
+        if k not in _SYSTEM_FIELDS:
+            close = difflib.get_close_matches(k, _SYSTEM_FIELDS, n=2, cutoff=0.6)
+            raise ParameterError(f"--system-set: {k!r} is not a System field that can be set"
+                                 + (f"; did you mean {' or '.join(map(repr, close))}?" if close
+                                    else f" (one of {', '.join(_SYSTEM_FIELDS)})"))
+    vec = {k: np.asarray(v, float) for k, v in changes.items()
+           if k in ("x_ref", "initial_low", "initial_high", "domain_low", "domain_high", "u_min", "u_max", "Q", "R")
+           and v is not None}
+    changes.update(vec)
+    if "invariant_states" in changes:
+        changes["invariant_states"] = tuple(changes["invariant_states"])
+    rederive = [k for k in changes if k in _SUGGESTION_INPUTS]
+    if rederive and getattr(system, "_suggested", False):
+        changes["settings"] = None
+        if "h" not in changes:
+            changes["h"] = None
+    elif {"h", "time_scale"} & set(changes):
+        raise ParameterError(f"--system-set {'/'.join(sorted({'h', 'time_scale'} & set(changes)))}: system "
+                             f"{system.name!r} has documented settings, which these fields do not shape; change "
+                             "the settings with --set (e.g. --set h=0.002)")
+    return dataclasses.replace(system, **changes)
+
+
+def _load(spec, changes=(), system_changes=()):
+    """The system of SYSTEM, with the ``--system-set`` and ``--set`` changes applied to a copy."""
     from .systems import load_system
     system = load_system(spec)
+    if system_changes:
+        system = _with_system_fields(system, system_changes)
     if changes:
         system = copy.copy(system)
         system.settings = system.settings.with_(**dict(changes))
@@ -307,7 +358,7 @@ def _benchmark(name: str):
 def _cmd_run(a) -> int:
     from .runs import run_learning
     plot = _check_out(a.plot, "--plot") if a.plot else None
-    system = _load(a.system, a.set)
+    system = _load(a.system, a.set, a.system_set)
     res, ctrl, traj = run_learning(system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
                                    progress=not a.json)
     if plot:
@@ -329,7 +380,7 @@ def _cmd_run(a) -> int:
 def _cmd_compare(a) -> int:
     from .runs import compare_lqr
     plot = _check_out(a.plot, "--plot") if a.plot else None
-    res, trajs = compare_lqr(_load(a.system, a.set), a.x0, a.seed, a.duration, progress=not a.json,
+    res, trajs = compare_lqr(_load(a.system, a.set, a.system_set), a.x0, a.seed, a.duration, progress=not a.json,
                              episodes=a.episodes)
     if plot:
         from .plots import plot_comparison, plot_learning
@@ -354,6 +405,9 @@ def _cmd_compare(a) -> int:
         r = res[key]
         t = f"{_num(r['time_to_regulate'])} s" if r["regulated"] else "not regulated"
         print(f"  {label:<19} {_cost(r):>12}   {t}")
+    for key, label in (("sol_online", "online trial"), ("sol", "learned"), ("lqr", "LQR")):
+        if res[key].get("diagnosis"):
+            print(f"  why not regulated ({label}): {res[key]['diagnosis']}")
     ratios = (res["cost_ratio_vs_lqr"], res["online_cost_ratio_vs_lqr"])
     print(f"  J_SOL/J_LQR = {_ratio(ratios[0])} (learned), {_ratio(ratios[1])} (online trial)"
           + ("; n/c: a run not regulated, whose cost is not comparable" if None in ratios else ""))
@@ -368,7 +422,7 @@ def _cmd_compare(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .runs import sweep
-    res = sweep(_load(a.system, a.set), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
+    res = sweep(_load(a.system, a.set, a.system_set), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
                 with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
     if a.set:
         res["set"] = dict(a.set)        # the settings changed from the system's (also named in the text)
@@ -389,12 +443,14 @@ def _cmd_sweep(a) -> int:
           f"wall {res['wall_time']:.1f} s on {res['workers']} workers")
     if res["failed_seeds"]:
         print(f"  not regulated: seeds {res['failed_seeds']}")
+        for r in [r for r in res["runs"] if not r["regulated"]][:5]:
+            print(f"    seed {r['seed']}: {r['diagnosis']}")
     return 0
 
 
 def _cmd_codegen(a) -> int:
     from .codegen import generate_system
-    system = _load(a.system, a.set)
+    system = _load(a.system, a.set, a.system_set)
     out = _check_out(a.out or os.path.join("generated", system.name), "--out")
     for path in generate_system(system, out, seed=a.seed):
         print(f"wrote {path}")
@@ -458,6 +514,31 @@ def _cmd_robustness(a) -> int:
     return 0
 
 
+def _cmd_check(a) -> int:
+    from .check import check
+    res = check(_load(a.system, a.set, a.system_set))
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print(f"{res['system']}: n = {res['n']} states, m = {res['m']} inputs, p = {res['p']} bases, "
+          f"K = {res['K']} regressor columns")
+    phi = ", ".join(f"{k} = {_num(v)}" for k, v in res["phi_at_reference"].items()) or "all 0"
+    print(f"  Φ(x_ref): {phi}")
+    print(f"  input gain ∂f/∂u at x_ref: {[[_num(v) for v in row] for row in res['input_gain']]}")
+    eig = ", ".join(f"{_num(re)}{'' if im == 0 else f'{im:+.4g}j'}" for re, im in res["open_loop_eigenvalues"])
+    print(f"  open-loop eigenvalues at x_ref: {eig}; stabilisable: {'yes' if res['stabilisable'] else 'NO'}")
+    print(f"  time scale {_num(res['time_scale'])} s ({res['time_scale_source']}); {res['settings_source']} "
+          f"settings: h = {_num(res['settings']['h'])} s, control every {res['settings']['control_every']} samples, "
+          f"first fit after {res['settings']['identification']['min_samples']} samples, exploration peak "
+          f"{_num(res['settings']['exploration']['amplitude'])} for {_num(res['settings']['exploration']['time'])} s")
+    print(f"  initial set inside D: {'yes' if res['initial_set_inside_domain'] else 'NO'}")
+    for w in res["warnings"]:
+        print(f"  note: {w}")
+    if not res["warnings"]:
+        print("  nothing to note")
+    return 0
+
+
 def _cmd_bench(a) -> int:
     return _benchmark("online").report(a)
 
@@ -470,7 +551,7 @@ def _cmd_suggested(a) -> int:
     return _benchmark("suggested").run(a)
 
 
-_COMMANDS = {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep, "bench": _cmd_bench,
+_COMMANDS = {"run": _cmd_run, "compare-lqr": _cmd_compare, "sweep": _cmd_sweep, "bench": _cmd_bench, "check": _cmd_check,
              "codegen": _cmd_codegen, "reproduce": _cmd_reproduce, "robustness": _cmd_robustness,
              "codegen-bench": _cmd_codegen_bench, "suggested": _cmd_suggested}
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import validate
 from .exceptions import ArgumentError, BasisError, DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
@@ -442,14 +443,7 @@ class SOLController:
         return P, u, V
 
     def _check_vector(self, name, v):
-        n = self.problem.n
-        try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a numeric vector of length {n}, got {v!r}") from None
-        if a.shape not in ((n,), (n, 1)):
-            raise DimensionError(f"{name} must have shape ({n},), got {a.shape}")
-        a = a.reshape(n)
+        a = validate.vector(name, v, self.problem.n, finite=False)
         if not np.isfinite(a).all():
             raise ParameterError(f"{name} must be finite, got {a} (a sensor fault?); the controller state is unchanged")
         return a

@@ -18,7 +18,6 @@ __all__ = [
     "UnknownSystemError",
     "SystemFileError",
     "NumericalError",
-    "BasisWarning",
 ]
 
 
@@ -54,6 +53,3 @@ class SystemFileError(SolcasadiError, ImportError):
 class NumericalError(SolcasadiError, ArithmeticError):
     """A computation produced non-finite values and could not recover."""
 
-
-class BasisWarning(UserWarning):
-    """A basis set that works but is likely to fit badly (two bases numerically collinear near x_ref)."""

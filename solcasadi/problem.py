@@ -21,14 +21,14 @@ shape n × p(1+m), matching the regressor Θ(x,u) = [Φ; Φu_1; ...; Φu_m].
 
 from __future__ import annotations
 
-import warnings
 from numbers import Integral, Real
 
 import casadi as ca
 import numpy as np
 
 from .bases import Bases
-from .exceptions import ArgumentError, BasisWarning, DimensionError, ParameterError
+from . import validate
+from .exceptions import ArgumentError, DimensionError, ParameterError
 
 __all__ = ["SOLProblem", "collinear_bases"]
 
@@ -37,32 +37,6 @@ COLLINEAR_RADIUS = 0.1
 #: Two bases count as collinear there when 1 − |cos∠(φ_i, φ_j)| is below this
 #: ({x, sin x}: 1e-7; {1, cos x}: 1e-6; {x, x³}: 0.09).
 COLLINEAR_TOL = 1e-5
-
-
-def _as_matrix(name, value, shape):
-    try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ArgumentError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
-    if a.ndim == 0 and shape[0] == shape[1] == 1:
-        a = a.reshape(1, 1)
-    if a.shape != shape:
-        raise DimensionError(f"{name} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name} must be finite, got {a}")
-    return a
-
-
-def _as_vector(name, value, n):
-    try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ArgumentError(f"{name} must be a numeric vector of length {n}, got {value!r}") from None
-    if a.shape not in ((n,), (n, 1)):
-        raise DimensionError(f"{name} must have {n} entries, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name} must be finite, got {a.ravel()}")
-    return a.reshape(n)
 
 
 def collinear_bases(bases: Bases, radius: float = COLLINEAR_RADIUS, tol: float = COLLINEAR_TOL,
@@ -148,7 +122,7 @@ class SOLProblem:
         self.K = self.p * (1 + self.m)
         n, p = self.n, self.p
 
-        self.Q = _as_matrix("Q", Q, (n, n))
+        self.Q = validate.matrix("Q", Q, (n, n))
         if not np.allclose(self.Q, self.Q.T, rtol=1e-10, atol=1e-12):
             raise ParameterError(f"Q must be symmetric, got {self.Q}")
         eig = np.linalg.eigvalsh(self.Q)
@@ -159,7 +133,7 @@ class SOLProblem:
         if isinstance(gamma, bool) or not isinstance(gamma, Real) or not np.isfinite(gamma) or gamma < 0:
             raise ParameterError(f"gamma (discount rate) must be a finite number >= 0, got {gamma!r}")
         self.gamma = float(gamma)
-        self.x_ref = np.zeros(n) if x_ref is None else _as_vector("x_ref", x_ref, n)
+        self.x_ref = np.zeros(n) if x_ref is None else validate.vector("x_ref", x_ref, n)
         self.u_min = self._check_bound("u_min", u_min, -np.inf)
         self.u_max = self._check_bound("u_max", u_max, np.inf)
         if np.any(self.u_min >= self.u_max):
@@ -171,7 +145,6 @@ class SOLProblem:
         li = np.array(self.linear_indices)
         self.Qbar[np.ix_(li, li)] = self.Q
         self._build()
-        self._warn_collinear()
 
     # --- validation ---------------------------------------------------------
     def _check_invariant(self, states) -> tuple:
@@ -216,15 +189,6 @@ class SOLProblem:
         if not np.all(np.isfinite(r)) or np.any(r <= 0):
             raise ParameterError(f"R must be positive (every diagonal entry > 0), got {r}")
         return r
-
-    def _warn_collinear(self):
-        pairs = collinear_bases(self.bases)
-        if pairs:
-            named = ", ".join(f"{a!r} and {b!r} ({gap:.0e})" for a, b, gap in pairs)
-            warnings.warn(f"bases: numerically collinear near x_ref (1 - |cos| over |x - x_ref| <= "
-                          f"{COLLINEAR_RADIUS}): {named}; their coefficients are poorly determined by data "
-                          f"near the reference. Drop one of a pair, or keep both if the plant needs them "
-                          f"far from it", BasisWarning, stacklevel=3)
 
     def input_gain_vanishes(self) -> bool:
         """True when every basis is 0 at the reference (Φ(x_ref) = 0).

@@ -27,8 +27,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .controller import SOLController
+from .diagnosis import diagnose
+from .problem import collinear_bases
 from .settings import SOLSettings
-from .exceptions import ParameterError
+from . import validate
+from .exceptions import DimensionError, ParameterError
 from .simulate import Trajectory, regulation, simulate
 from .systems import System, load_system
 
@@ -222,10 +225,12 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
     result = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed,
         **summ,
+        "diagnosis": diagnose(system, summ, traj, ctrl),
         "wall_time": time.perf_counter() - t0,
         "episodes_used": ep,
         "identified": ctrl.equations(),
         "value_function": ctrl.value_function(),
+        "collinear_bases": [list(c) for c in collinear_bases(ctrl.problem.bases)],
         "derivative": s.derivative.kind,
         "controller": ctrl.summary(),
         "settings": s.as_dict(),
@@ -265,7 +270,9 @@ def run_frozen(system: System | str, ctrl: SOLController, x0, duration: float | 
         raise ParameterError(f"duration must be > 0 seconds, got {T}")
     policy = ctrl.freeze()
     traj = _simulate(system, policy, x0, T, ctrl.settings.h, False, progress, f"{system.name} learned")
-    return FrozenRun(trajectory_summary(system, traj), traj)
+    summ = trajectory_summary(system, traj)
+    summ["diagnosis"] = diagnose(system, summ, traj, policy)
+    return FrozenRun(summ, traj)
 
 
 def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | None = None,
@@ -308,25 +315,25 @@ def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | 
     lqr_ctrl = system.lqr()
     tr_lqr = _simulate(system, lqr_ctrl, x0, T, system.settings.h, False, progress, f"{system.name} LQR")
     lqr = trajectory_summary(system, tr_lqr)
+    lqr["diagnosis"] = diagnose(system, lqr, tr_lqr)
     lqr["gain"] = lqr_ctrl.K.tolist()
     out = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed, "gamma": system.gamma,
         "lqr": lqr, "sol_online": online, "sol": sol,
         "cost_ratio_vs_lqr": cost_ratio(sol, lqr), "online_cost_ratio_vs_lqr": cost_ratio(online, lqr),
         "identified": online["identified"], "value_function": ctrl.value_function(),
+        "diagnosis": online["diagnosis"],
     }
     return LQRComparison(out, {"lqr": tr_lqr, "sol_online": tr_online, "sol": tr_sol})
 
 
 def _check_x0(system: System, x0) -> np.ndarray:
-    try:
-        a = np.asarray(x0, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(f"x0 must be {system.n} numbers, got {x0!r}") from None
+    """x0 as a vector of the system's length, inside its domain D (naming the component and the bound)."""
+    a = np.asarray(validate._array("x0", x0)).reshape(-1)
     if a.shape != (system.n,):
-        raise ParameterError(f"x0 for {system.name} must have {system.n} entries, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"x0 must be finite, got {a}")
+        raise DimensionError(f"x0 for {system.name} must have {system.n} entries, got {a.size}")
+    a = validate.vector("x0", a, system.n)
+    validate.inside_box("x0", a, system.domain_low, system.domain_high, f"{system.name}'s domain D")
     return a
 
 
@@ -369,7 +376,7 @@ def _sweep_one(args):
     _, system = _sweep_system(spec)
     res, _, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
-                                "episodes_used", "peak_abs_u", "stop", "wall_time")}
+                                "episodes_used", "peak_abs_u", "stop", "wall_time", "diagnosis")}
     row["p_updates"] = {k: res["controller"][k] for k in _P_COUNTERS}
     if with_lqr:
         tr = simulate(system.plant(), system.lqr(), res["x0"], duration or system.duration,

@@ -42,7 +42,7 @@ class Plant:
 
     def __init__(self, f: ca.Function, Q, R, gamma=0.0, x_ref=None, substeps: int = 1,
                  native: bool = False):
-        from .problem import _as_matrix, _as_vector
+        from .validate import matrix as _as_matrix, vector as _as_vector
         if not isinstance(f, ca.Function) or f.n_in() != 2 or f.n_out() < 1:
             raise ArgumentError(f"f must be a casadi.Function (x, u) -> xdot, got {f!r}")
         self.f = f

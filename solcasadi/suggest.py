@@ -20,7 +20,7 @@ from .exceptions import ParameterError
 from .problem import SOLProblem
 from .settings import RK4, Exploration, FifoDatabase, Identification, SOLSettings
 
-__all__ = ["suggest_settings", "DEFAULT_TIME_SCALE"]
+__all__ = ["suggest_settings", "estimate_time_scale", "DEFAULT_TIME_SCALE"]
 
 #: The plant time constant assumed when none is given (s): the four benchmarks'
 #: open-loop time constants are 0.1–0.3 s (pendulum 1/3.95 s, cartpole √(L/g) = 0.29 s).
@@ -49,6 +49,24 @@ def _bound(name, v, m, default):
     if a.shape != (m,) or np.any(np.isnan(a)):
         raise ParameterError(f"{name} must be {m} numbers (±inf: unbounded), got {v!r}")
     return a
+
+
+def estimate_time_scale(system) -> float:
+    """A rough time constant τ of a :class:`~solcasadi.System`, in seconds, from its linearisation at x_ref.
+
+    With A the Jacobian of the true plant at (x_ref, 0) (:func:`solcasadi.lqr.linearize`),
+    τ = 1/ρ with ρ the largest modulus of A's eigenvalues (the fastest open-loop mode),
+    clipped to [10⁻⁴, 10⁴] s; :data:`DEFAULT_TIME_SCALE` when no mode moves (A nilpotent).
+    """
+    from .lqr import linearize
+    A, _ = linearize(system.f(), system.x_ref)
+    rho = float(np.abs(np.linalg.eigvals(A)).max(initial=0.0))
+    if not np.isfinite(rho):
+        raise ParameterError(f"system {system.name!r}: its linearisation at x_ref is not finite; "
+                             "give System(time_scale=...)")
+    if rho < 1e-9:
+        return DEFAULT_TIME_SCALE
+    return float(np.clip(1.0 / rho, 1e-4, 1e4))
 
 
 def explore_amplitude(problem: SOLProblem, u_min=None, u_max=None) -> float:

@@ -12,7 +12,7 @@ import pytest
 
 import solcasadi as sc
 from solcasadi import bases as B
-from solcasadi.exceptions import (ArgumentError, BasisError, BasisWarning, DimensionError,
+from solcasadi.exceptions import (ArgumentError, BasisError, DimensionError,
                                   ParameterError)
 from solcasadi.problem import collinear_bases
 from conftest import flat_settings
@@ -37,13 +37,13 @@ def test_bases_that_vanish_at_the_reference_are_refused_with_the_fix():
     sc.SOLController(sc.SOLProblem(B.constant(2) + B.linear(2) + B.power(2, 2), 1, np.eye(2), 1.0))
 
 
-def test_collinear_bases_near_the_reference_warn_with_the_pair():
-    with pytest.warns(BasisWarning, match=r"'x1' and 'sin\(x1\)'"):
-        sc.SOLProblem(B.constant(1) + B.linear(1) + B.sin(1), 1, np.eye(1), 1.0)
-    # x and x³ are not collinear near 0 (1 - |cos| = 0.09): no warning
+def test_collinear_bases_near_the_reference_are_found_without_a_warning():
     with warnings.catch_warnings():
-        warnings.simplefilter("error", BasisWarning)
-        sc.SOLProblem(B.constant(1) + B.linear(1) + B.power(1, 3), 1, np.eye(1), 1.0)
+        warnings.simplefilter("error")                    # the problem builds silently; check reports the pair
+        sc.SOLProblem(B.constant(1) + B.linear(1) + B.sin(1), 1, np.eye(1), 1.0)
+    assert [p[:2] for p in collinear_bases(B.constant(1) + B.linear(1) + B.sin(1))] == [("x1", "sin(x1)")]
+    # x and x³ are not collinear near 0 (1 - |cos| = 0.09)
+    assert collinear_bases(B.constant(1) + B.linear(1) + B.power(1, 3)) == []
     pairs = collinear_bases(B.constant(2) + B.linear(2) + B.cos(2))
     assert {(a, b) for a, b, _ in pairs} == {("1", "cos(x1)"), ("1", "cos(x2)"), ("cos(x1)", "cos(x2)")}
 

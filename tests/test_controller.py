@@ -16,9 +16,9 @@ def pendulum():
 @pytest.mark.parametrize("x, exc, match", [
     ([np.nan, 0.0], sc.ParameterError, "finite"),
     ([np.inf, 0.0], sc.ParameterError, "finite"),
-    ([0.0, 0.0, 0.0], sc.DimensionError, r"shape \(2,\)"),
+    ([0.0, 0.0, 0.0], sc.DimensionError, "2 entries"),
     ([[0.0, 1.0]], sc.DimensionError, "shape"),
-    ("ab", sc.ParameterError, "numeric"),
+    ("ab", sc.ArgumentError, "numeric"),
 ])
 def test_bad_state_is_refused_and_state_unchanged(pendulum, x, exc, match):
     ctrl = pendulum.controller()

@@ -11,6 +11,7 @@ its problem, sample period, bounds and time scale.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -20,7 +21,8 @@ import numpy as np
 from ..bases import Bases
 from ..controller import SOLController
 from ..settings import SOLSettings
-from ..exceptions import DimensionError, ParameterError
+from .. import validate
+from ..exceptions import ArgumentError, DimensionError, ParameterError, SystemFileError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
 from ..problem import SOLProblem
@@ -130,12 +132,13 @@ class System:
                      ["u"] if self.m == 1 else [f"u{j + 1}" for j in range(self.m)]))
 
     def __post_init__(self):
+        self._check_sets()
+        self._suggested = self.settings is None
         if self.settings is None:
             from ..suggest import DEFAULT_TIME_SCALE, suggest_settings
             tau = DEFAULT_TIME_SCALE if self.time_scale is None else self.time_scale
             h = tau / 50.0 if self.h is None else self.h
-            self.settings = suggest_settings(self.problem(), h, time_scale=self.time_scale,
-                                             episodes=int(self.episodes))
+            self.settings = suggest_settings(self.problem(), h, time_scale=tau, episodes=int(self.episodes))
         elif not isinstance(self.settings, SOLSettings):
             raise ParameterError(f"settings of system {self.name!r} must be a SOLSettings or None "
                                  f"(suggested settings), got {type(self.settings).__name__}")
@@ -146,10 +149,60 @@ class System:
                                  f"{self.settings.h!r}; give one of them, or settings=None for the "
                                  "suggested settings at this h")
 
+    def _check_sets(self) -> None:
+        """The boxes: D's bounds in order, the initial set inside D (one line naming the field and the state)."""
+        n = self.n
+        dl = validate.vector("domain_low", self.domain_low, n, finite=False)
+        dh = validate.vector("domain_high", self.domain_high, n, finite=False)
+        il = validate.vector("initial_low", self.initial_low, n)
+        ih = validate.vector("initial_high", self.initial_high, n)
+        for i in range(n):
+            if not dl[i] < dh[i]:
+                raise ParameterError(f"system {self.name!r}: domain_low[{i}] = {dl[i]:g} must be below "
+                                     f"domain_high[{i}] = {dh[i]:g}")
+            if not il[i] <= ih[i]:
+                raise ParameterError(f"system {self.name!r}: initial_low[{i}] = {il[i]:g} must not be above "
+                                     f"initial_high[{i}] = {ih[i]:g}")
+        validate.inside_box(f"system {self.name!r}: initial_low", il, dl, dh)
+        validate.inside_box(f"system {self.name!r}: initial_high", ih, dl, dh)
+
+    def _dynamics_name(self) -> str:
+        """The user's dynamics function as a message names it: ``my_plant (plant.py:12)``."""
+        import inspect
+        fn = self.dynamics
+        name = getattr(fn, "__qualname__", repr(fn))
+        try:
+            where = f" ({os.path.basename(inspect.getsourcefile(fn))}:{inspect.getsourcelines(fn)[1]})"
+        except (TypeError, OSError):
+            where = ""
+        return name + where
+
     def f(self) -> ca.Function:
-        """The true plant as a casadi.Function (x, u) -> ẋ."""
+        """The true plant as a casadi.Function (x, u) -> ẋ.
+
+        Raises
+        ------
+        SystemFileError
+            When the ``dynamics`` function raises (the message names it).
+        DimensionError
+            When it returns something other than n values.
+        """
         x, u = ca.SX.sym("x", self.n), ca.SX.sym("u", self.m)
-        return ca.Function(f"{self.name}_f", [x, u], [self.dynamics(x, u)], ["x", "u"], ["xdot"])
+        try:
+            xdot = self.dynamics(x, u)
+        except Exception as e:      # the user's code: any error, named with the function it came from
+            raise SystemFileError(f"dynamics {self._dynamics_name()} of system {self.name!r} raised "
+                                  f"{type(e).__name__}: {e}") from e
+        try:
+            xdot = ca.SX(xdot) if not isinstance(xdot, ca.SX) else xdot
+        except (NotImplementedError, TypeError, RuntimeError):
+            raise ArgumentError(f"dynamics {self._dynamics_name()} of system {self.name!r} returned "
+                                f"{type(xdot).__name__}, not a CasADi expression (build ẋ with casadi.vertcat)") from None
+        if xdot.numel() != self.n or min(xdot.shape) != 1:
+            raise DimensionError(f"dynamics {self._dynamics_name()} of system {self.name!r} returned shape "
+                                 f"{xdot.shape}; ẋ must have the n = {self.n} states (casadi.vertcat of {self.n} "
+                                 f"expressions)")
+        return ca.Function(f"{self.name}_f", [x, u], [ca.vec(xdot)], ["x", "u"], ["xdot"])
 
     def problem(self) -> SOLProblem:
         """The SOL problem with the paper's bases, Q, R and this system's γ, x_ref and bounds."""
