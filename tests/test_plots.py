@@ -57,7 +57,8 @@ def test_a_run_that_left_the_domain_says_so_and_its_cost_is_not_comparable(captu
     from dataclasses import replace
 
     from solcasadi.systems import get_system
-    narrow = replace(get_system("pendulum"), domain_low=np.array([-0.5, -0.5]), domain_high=np.array([0.5, 0.5]))
+    narrow = replace(get_system("pendulum"), domain_low=np.array([-0.5, -0.5]), domain_high=np.array([0.5, 0.5]),
+                     initial_low=np.array([-0.4, -0.4]), initial_high=np.array([0.4, 0.4]))
     _, _, traj = run_learning(narrow, x0=[0.45, 0.0], episodes=1, duration=3.0)
     assert traj.stop == "domain"
     plots.plot_comparison({"SOL": traj}, "unused.png", costs={"SOL": traj.cost})
