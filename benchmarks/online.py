@@ -365,7 +365,7 @@ def sweep_speedup(system: str = "pendulum", seeds: int = 20, workers: int = 2, r
     compared, so a burst of load on the shared machine hits both sides alike.
     ``ratio_range`` gives the smallest and largest per-pair ratio: on a shared
     VM a 1.5 s pendulum sweep varies by tens of percent from run to run
-    (docs/notes/2026-12-16-sweep-scaling.md), so one pair says little.
+    (lab/records/2026-12-16-sweep-scaling.md), so one pair says little.
 
     Two fields say how much of a ratio is the machine: ``cpu_ratio``, the
     median over pairs of the CPU time the pooled sweep's processes used

@@ -31,7 +31,7 @@ class ControllerStats:
 
     samples: int = 0
     control_updates: int = 0
-    stiff_updates: int = 0          # P updates that needed more RK4 substeps than p_substeps
+    stiff_updates: int = 0          # P updates that needed more RK4 substeps than p_update.substeps
     capped_updates: int = 0         # P updates whose P-time p_max_substeps capped (stiff interval)
     stiff_retries: int = 0          # P updates redone with smaller steps after an implausible result
     p_resets: int = 0               # P updates that failed even then: P reset to P0

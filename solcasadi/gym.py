@@ -43,17 +43,19 @@ of the range topples InvertedPendulum's pole), the first fit after 2n+2
 samples (the pole falls before 2K), the linear model class for the whole
 run (ten samples cannot fit the full class, and a plant held at rest gives
 no data for it later), P warmed up for 0.5 s of P-time when a model first
-appears, 4 RK4 substeps, no ridge, the sampled-data law of
-:mod:`solcasadi.sampled` (``law='sampled'``: MuJoCo's 20–50 ms steps are
-coarse against a balancing loop) and the rows weighted by
-exp(−x̃ᵀQx̃/0.25) (``weight_sigma=0.5``, ``weight_metric='Q'``: an episode
-ends far from the reference, where the linear model does not hold).
+appears, no ridge, the sampled-data law of :mod:`solcasadi.sampled`
+(``p_update=SampledData()``: MuJoCo's 20–50 ms steps are coarse against a
+balancing loop) and the rows weighted by exp(−x̃ᵀQx̃/0.25)
+(``identification.row_weight=0.5``: an episode ends far from the reference,
+where the linear model does not hold).
 For every env, P runs at real time, so that a step fits in the env's dt
 (the suggested 10× costs InvertedPendulum 0.27 dt of CPU per step at the
 median, against 0.02, and Pendulum-v1 2.9 dt on the step of its first fit).
 Pendulum-v1, whose episodes do not end early, takes the other suggested
 settings as they are.
-Every field can be overridden with ``settings={...}``.
+Any setting can be overridden with ``settings={...}`` (the names of
+:meth:`SOLSettings.with_ <solcasadi.SOLSettings.with_>`, e.g.
+``{"identification.ridge": 1e-4}``).
 """
 
 from __future__ import annotations

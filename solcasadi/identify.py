@@ -463,7 +463,7 @@ class OnlineIdentifier:
         ``err`` may be passed when already computed (the compiled sample function does).
         ``min_error``: once a model exists and ``min_samples`` are stored, a sample is
         admitted only if its error also exceeds this (the noise level of the sample,
-        see ``SOLSettings.admit_noise``; 0: the paper's rule only).
+        see ``Identification.admit_noise``; 0: the paper's rule only).
         A sample whose Θ or ẋ is not finite or has an entry beyond 1e150 (its
         square would overflow ΘᵀΘ) is never stored: it returns (False, inf) and
         counts in ``rejected_samples``, so the database stays finite.

@@ -19,7 +19,7 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``forgets``, ``rejected_samples``), ``database`` (``size``, ``head``,
     ``total_added``, ``updates``), ``episode`` and ``episode_started`` (the
     episode counter that picks each episode's multisine with
-    ``explore_episodes``), ``noise_samples`` (with ``admit_noise``).
+    ``exploration.every_episode``), ``noise_samples`` (with ``identification.admit_noise``).
 ``Q``, ``R``, ``x_ref``, ``u_min``, ``u_max``
     Q (n×n), R (m, the diagonal), x_ref (n), the input bounds (m; ±inf when unbounded).
 ``Xi``, ``P``, ``P0``
@@ -31,7 +31,7 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
 ``db_G``, ``db_B``
     Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
     bit-identical to an uninterrupted one).
-``noise_d2`` (capacity × n, only with ``admit_noise``)
+``noise_d2`` (capacity × n, only with ``identification.admit_noise``)
     The ring buffer of second differences behind the noise estimate.
 
 :func:`load` rebuilds the :class:`SOLProblem` and :class:`SOLController` and
@@ -113,7 +113,7 @@ def save(ctrl: SOLController, path: str) -> str:
         "gamma": pr.gamma, "invariant_states": list(pr.invariant_states), "settings": ctrl.settings.as_dict(),
         "stats": {f.name: getattr(ctrl.stats, f.name) for f in fields(ctrl.stats) if f.name != "extra"},
         "t_total": ctrl._t_total, "learning": bool(ctrl.learning), "adapt_P": bool(ctrl.adapt_P),
-        # episodes pick their own multisine (explore_episodes); an episode under way ends at load
+        # episodes pick their own multisine (exploration.every_episode); an episode under way ends at load
         "episode": int(ctrl._episode), "episode_started": bool(ctrl._k > 0),
         "noise_samples": int(getattr(ctrl, "_d2_n", 0)),
         "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets,

@@ -443,7 +443,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         # small, and a worker forked from a multi-threaded OpenBLAS starts two OpenBLAS
         # threads of its own that spin beside the main one (30 ms of CPU each in the
         # first seed, measured), which doubled each worker's first seed; a limit set
-        # in the worker after the fork came too late (docs/notes/2026-12-16-sweep-scaling.md).
+        # in the worker after the fork came too late.
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers, mp_context=_fork_context(key)) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)

@@ -3,7 +3,7 @@
 README.md, docs/, solcasadi/, examples/ and tests/ must not speak of the way the
 work was organised (work periods, assistants, tracker numbers, throwaway code, a
 design file that is not in the repository). Tuning history lives in dated records
-under docs/notes/, keyed to commits, and those records obey the same rule.
+under lab/records/, outside the package and the docs build.
 
 The forbidden words are assembled from pieces so that this file does not match
 its own check.
