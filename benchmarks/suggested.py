@@ -44,12 +44,19 @@ def sweep_system(system: System, seeds: int = 20, first_seed: int = 0, episodes=
 
 
 def suggested_benchmark(name: str, **overrides) -> System:
-    """The benchmark ``name`` with its documented settings replaced by the suggested ones (plus overrides)."""
+    """The benchmark ``name`` with its documented settings replaced by the suggested ones (plus overrides).
+
+    As a System without settings gets them, at the benchmark's documented h: the time
+    scale estimated from the linearisation (:meth:`System.estimated_time_scale`) and the
+    exploration sized by the initial set (:meth:`System.initial_deviation`).
+    """
     kw = BENCHMARKS[name][2]
     base = get_system(name) if not kw else importlib.import_module(
         f"solcasadi.systems.{name}").system(**kw)
-    s = suggest_settings(base.problem(), base.settings.h, time_scale=base.time_scale,
-                         episodes=int(BENCHMARKS[name][1] or base.episodes), **overrides)
+    tau = base.estimated_time_scale() if base.time_scale is None else base.time_scale
+    s = suggest_settings(base.problem(), base.settings.h, time_scale=tau,
+                         episodes=int(BENCHMARKS[name][1] or base.episodes),
+                         initial_deviation=base.initial_deviation(), **overrides)
     return dataclasses.replace(base, settings=s, h=s.h)
 
 

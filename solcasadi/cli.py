@@ -162,6 +162,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=_positive_float, help="seconds per episode (default: the system's)")
     s.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     s.add_argument("--no-lqr", action="store_true", help="skip the LQR baseline")
+    s.add_argument("--frozen", action="store_true",
+                   help="also run each seed's learned policy again from its x0, frozen (the cost without learning)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a dask.distributed cluster at ADDRESS (needs the dask extra)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -423,7 +425,7 @@ def _cmd_compare(a) -> int:
 def _cmd_sweep(a) -> int:
     from .runs import sweep
     res = sweep(_load(a.system, a.set, a.system_set), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
-                with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler)
+                with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler, frozen=a.frozen)
     if a.set:
         res["set"] = dict(a.set)        # the settings changed from the system's (also named in the text)
     if a.json:
@@ -439,6 +441,10 @@ def _cmd_sweep(a) -> int:
                 else "(no seed where both are regulated)")
         print(f"  median cost J_SOL/J_LQR {_ratio(res['median_cost_ratio_vs_lqr'])} {over}; "
               f"LQR regulated {100 * res['lqr_success_rate']:.0f}%")
+    if "frozen_regulated" in res:
+        print(f"  frozen learned policy from the same x0: {res['frozen_regulated']}/{res['seeds']} regulated"
+              + (f", median cost J_frozen/J_LQR {_ratio(res['median_frozen_cost_ratio_vs_lqr'])}"
+                 if res.get("median_frozen_cost_ratio_vs_lqr") is not None else ""))
     print(f"  peak |u| {_num(res['peak_abs_u'])}; median episodes used {res['median_episodes_used']:g}; "
           f"wall {res['wall_time']:.1f} s on {res['workers']} workers")
     if res["failed_seeds"]:

@@ -108,7 +108,8 @@ def episode_exploration(m: int, s: SOLSettings, episode: int) -> Multisine:
     (:mod:`solcasadi.codegen` bakes these).
     """
     e = s.exploration
-    return Multisine(m, e.amplitude, e.time, seed=s.seed if episode == 0 else [s.seed, episode])
+    return Multisine(m, e.amplitude, e.time, seed=s.seed if episode == 0 else [s.seed, episode],
+                     f_min=e.f_min, f_max=e.f_max)
 
 
 class SOLController:
@@ -177,7 +178,8 @@ class SOLController:
         self._explore_from = None   # time of the last forgetting (restarts exploration)
         forget = ident.forgetting
         self._reexplore = Multisine(problem.m, s.exploration.amplitude,
-                                    0.0 if forget is None else forget.explore_time, seed=s.seed + 1)
+                                    0.0 if forget is None else forget.explore_time, seed=s.seed + 1,
+                                    f_min=s.exploration.f_min, f_max=s.exploration.f_max)
         self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
         # One compiled call per sample (derivative pairing, Θ, prediction error); the P
@@ -467,7 +469,29 @@ class SOLController:
             "database_size": self.identifier.db.size, "samples_admitted": self.identifier.db.total_added,
             "stiff_updates": st.stiff_updates, "capped_updates": st.capped_updates, "stiff_retries": st.stiff_retries, "p_resets": st.p_resets,
             "nonfinite_u": st.nonfinite_u, "forgets": self.identifier.forgets,
+            "identified_time_scale": self.identified_time_scale(),
         }
+
+    def identified_time_scale(self) -> float | None:
+        """The time scale τ of the identified model at x_ref, in seconds (None before the first fit).
+
+        :func:`solcasadi.suggest.time_scale_of` on A = W ∂Φ/∂x(x_ref) and
+        B = [W_j Φ(x_ref)]: the rule a :class:`~solcasadi.System` applies to its true
+        plant.  For a plant without a ``System`` it is the number to pass as
+        ``suggest_settings(problem, h, time_scale=...)`` when the time scale the
+        settings assumed was wrong.
+        """
+        if self.identifier.fits == 0:
+            return None
+        from .suggest import time_scale_of
+        pr = self.problem
+        xr = pr.x_ref
+        phi = np.asarray(pr.phi(xr), float).ravel()
+        G = np.asarray(pr.dphi(xr), float)
+        Xi = np.asarray(self.Xi, float)
+        A = Xi[:, :pr.p] @ G
+        B = np.column_stack([Xi[:, pr.p * (j + 1):pr.p * (j + 2)] @ phi for j in range(pr.m)])
+        return time_scale_of(A, B, pr.Q, pr.r, pr.gamma)
 
     # --- a learned controller, frozen -------------------------------------------
     def freeze(self) -> "SOLController":

@@ -25,11 +25,9 @@ from .exceptions import ArgumentError, DimensionError, NumericalError, Parameter
 from .settings import DERIVATIVES
 
 __all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function",
-           "SmoothedDifference", "slope_weights", "DERIVATIVES", "ADMIT_FLOOR"]
+           "SmoothedDifference", "slope_weights", "DERIVATIVES"]
 
 _SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
-#: Absolute scale of ‖ẋ‖ below which prediction errors count as small (no admission of noise at rest).
-ADMIT_FLOOR = 1e-3
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -399,9 +397,9 @@ class OnlineIdentifier:
     identification : solcasadi.settings.Identification, optional
         λ, the first fit's size, the ridge, the admission rule and forgetting
         (default: its defaults).  A sample is admitted when
-        ‖ẋ − ΞΘ‖ > admit_tol · max(‖ẋ‖, :data:`ADMIT_FLOOR`), or while fewer than
+        ‖ẋ − ΞΘ‖ > admit_tol · max(‖ẋ‖, ``admit_floor``), or while fewer than
         ``min_samples`` are stored.  With forgetting, when the relative error
-        ‖ẋ − ΞΘ‖ / max(‖ẋ‖, :data:`ADMIT_FLOOR`) of ``forgetting.after`` consecutive
+        ‖ẋ − ΞΘ‖ / max(‖ẋ‖, ``admit_floor``) of ``forgetting.after`` consecutive
         samples exceeds ``forgetting.tol``, the plant is taken to have changed: the
         database is cleared (Ξ is kept until the next fit) and refills.
     database : solcasadi.settings.FifoDatabase or DecayingDatabase, optional
@@ -435,7 +433,7 @@ class OnlineIdentifier:
                            db.memory if decaying else None)
         self.threshold, self.ridge, self.normalize = float(ident.threshold), float(ident.ridge), normalize
         self.min_samples = int(ident.min_samples)
-        self.admit_tol = float(ident.admit_tol)
+        self.admit_tol, self.admit_floor = float(ident.admit_tol), float(ident.admit_floor)
         self.columns = None if columns is None else np.asarray(columns, dtype=bool)
         if self.columns is not None and self.columns.shape != (K,):
             raise DimensionError(f"columns must be a boolean mask of length K={K}, got shape {self.columns.shape}")
@@ -479,7 +477,7 @@ class OnlineIdentifier:
             with np.errstate(over="ignore", invalid="ignore"):
                 err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
         if self.forget_tol > 0 and self.has_model and not self._refilling:
-            rel = err / max(float(np.linalg.norm(xdot)), ADMIT_FLOOR)
+            rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
             self._bad = self._bad + 1 if rel > self.forget_tol else 0
             if self._bad >= self.forget_after:
                 self.db.clear()
@@ -487,7 +485,7 @@ class OnlineIdentifier:
                 self._bad = 0
                 self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
-                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), ADMIT_FLOOR), min_error))
+                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor), min_error))
         if admit:
             if weight != 1.0:
                 sw = float(np.sqrt(weight))

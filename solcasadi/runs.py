@@ -372,9 +372,9 @@ _P_COUNTERS = ("stiff_updates", "capped_updates", "stiff_retries", "p_resets")
 
 
 def _sweep_one(args):
-    spec, seed, episodes, duration, with_lqr = args
+    spec, seed, episodes, duration, with_lqr, frozen = args
     _, system = _sweep_system(spec)
-    res, _, _ = run_learning(system, None, seed, episodes, duration)
+    res, ctrl, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
                                 "episodes_used", "peak_abs_u", "stop", "wall_time", "diagnosis")}
     row["p_updates"] = {k: res["controller"][k] for k in _P_COUNTERS}
@@ -385,12 +385,17 @@ def _sweep_one(args):
         row["lqr_cost"], row["lqr_regulated"] = lq["cost"], lq["regulated"]
         row["lqr_cost_comparable"] = lq["cost_comparable"]
         row["cost_ratio_vs_lqr"] = cost_ratio(res, lq)
+    if frozen:                   # the learned policy, frozen, from the same x0 (the cost of learning, removed)
+        fr, _ = run_frozen(system, ctrl, res["x0"], duration)
+        row["frozen_cost"], row["frozen_regulated"] = fr["cost"], fr["regulated"]
+        if with_lqr:
+            row["frozen_cost_ratio_vs_lqr"] = cost_ratio(fr, lq)
     return row
 
 
 def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
           duration: float | None = None, workers: int | None = None, with_lqr: bool = True,
-          progress=False, scheduler=None) -> dict:
+          progress=False, scheduler=None, frozen: bool = False) -> dict:
     """Success rate over seeded x0 drawn from the system's initial set.
 
     Seeds ``first_seed .. first_seed+seeds-1``; each seed draws x0 and drives the
@@ -405,6 +410,11 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         A System, a benchmark name or ``FILE.py:NAME``.  A System object is
         handed to the pool's workers by forking (and to a dask cluster by
         pickling it, which its functions must allow).
+    frozen : bool
+        Also run each seed's learned controller again from its x0 with model and P
+        frozen (:func:`run_frozen`): the rows get ``frozen_cost``,
+        ``frozen_regulated`` and ``frozen_cost_ratio_vs_lqr``, the report
+        ``frozen_regulated`` and ``median_frozen_cost_ratio_vs_lqr``.
 
     Returns
     -------
@@ -421,7 +431,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         raise ParameterError(f"seeds must be >= 1, got {seeds}")
     # a System object travels to forked workers by its key, to a dask cluster as itself
     spec = system if (scheduler is not None and isinstance(system, System)) else key
-    jobs = [(spec, s, episodes, duration, with_lqr) for s in range(first_seed, first_seed + seeds)]
+    jobs = [(spec, s, episodes, duration, with_lqr, frozen) for s in range(first_seed, first_seed + seeds)]
     workers = workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     rows = []
@@ -524,4 +534,8 @@ def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) ->
         "failed_seeds": [r["seed"] for r in rows if not r["regulated"]],
         "runs": rows,
     }
+    if "frozen_cost" in rows[0]:
+        fr = [r["frozen_cost_ratio_vs_lqr"] for r in rows if r.get("frozen_cost_ratio_vs_lqr") is not None]
+        out["frozen_regulated"] = sum(bool(r["frozen_regulated"]) for r in rows)
+        out["median_frozen_cost_ratio_vs_lqr"] = float(np.median(fr)) if fr else None
     return out

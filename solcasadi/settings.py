@@ -166,15 +166,15 @@ class Identification(_Component):
     """Online SINDy: sequentially thresholded least squares on the database's normal equations.
 
     A sample is admitted when its prediction error is large (the paper's rule),
-    ‖ẋ − ΞΘ‖ > ``admit_tol`` · max(‖ẋ‖, 10⁻³), and the model is refitted before each
+    ‖ẋ − ΞΘ‖ > ``admit_tol`` · max(‖ẋ‖, ``admit_floor``), and the model is refitted before each
     control update when new samples came in (:class:`solcasadi.identify.OnlineIdentifier`).
     """
 
     name: ClassVar[str] = "identification"
     _rules: ClassVar[dict] = {
         "threshold": _NONNEG, "min_samples": _count(lambda v: v >= 1, ">= 1"), "ridge": _NONNEG,
-        "model_class": _choice(MODEL_CLASSES), "admit_tol": _NONNEG, "admit_noise": _NONNEG,
-        "row_weight": _POSITIVE}
+        "model_class": _choice(MODEL_CLASSES), "admit_tol": _NONNEG, "admit_floor": _POSITIVE,
+        "admit_noise": _NONNEG, "row_weight": _POSITIVE}
 
     threshold: float = 0.05
     """SINDy sparsity threshold λ (physical units): coefficients smaller than λ in magnitude are zero."""
@@ -192,6 +192,12 @@ class Identification(_Component):
     against 32/36 for the linear class)."""
     admit_tol: float = 0.01
     """Relative prediction error above which a sample is admitted (the paper's rule)."""
+    admit_floor: float = 1e-3
+    """The least ‖ẋ‖ the relative error is taken of, in the units of ẋ: below it the plant is at
+    rest and a sample is admitted only if its error exceeds ``admit_tol`` · ``admit_floor``.
+    The suggested settings scale it with the plant (0.1‖s‖/τ): at 10⁻³ the planar quadrotor's
+    database filled with samples at rest and its frozen policy failed on 20/20 seeds, at
+    0.1‖s‖/τ it matched the LQR within 1.1× on 18/20."""
     admit_noise: float = 0.0
     """Noise-aware admission k: a sample is admitted only if its error also exceeds k·‖ν̂‖,
     ν̂ the derivative noise estimated from the measurements' second differences (0: the
@@ -304,12 +310,13 @@ class Smoothed(_Component):
 class Exploration(_Component):
     """A seeded multisine added to u while the model forms (with W = 0 the law gives u = 0).
 
-    Five sines per input with frequencies drawn in 0.2–5 Hz
+    Five sines per input with frequencies drawn in [``f_min``, ``f_max``] Hz
     (:class:`solcasadi.exploration.Multisine`), peak ``amplitude``, for ``time`` seconds.
     """
 
     name: ClassVar[str] = "exploration"
-    _rules: ClassVar[dict] = {"amplitude": _NONNEG, "time": _NONNEG, "every_episode": _FLAG}
+    _rules: ClassVar[dict] = {"amplitude": _NONNEG, "time": _NONNEG, "every_episode": _FLAG,
+                              "f_min": _POSITIVE, "f_max": _POSITIVE}
 
     amplitude: float = 0.0
     """Peak of the multisine."""
@@ -320,6 +327,17 @@ class Exploration(_Component):
     (seed, episode)); False: only the first ``time`` seconds of the controller's life.
     The double pendulum uses True: without it a failed episode could repeat identically
     (9/12 tuning seeds against 8/12)."""
+    f_min: float = 0.2
+    """Lowest frequency of the multisine in Hz."""
+    f_max: float = 5.0
+    """Highest frequency of the multisine in Hz.  The suggested settings put the band at
+    [0.05, 1.25]/τ (0.2–5 Hz at τ = 0.25 s), so a plant of milliseconds is excited in its own
+    time."""
+
+    def _cross(self) -> list[str]:
+        if self.f_min > self.f_max:
+            return [f"exploration.f_min must be <= exploration.f_max, got {self.f_min!r} > {self.f_max!r}"]
+        return []
 
 
 # --- P update and law -------------------------------------------------------------------------------
@@ -568,13 +586,14 @@ FLAT_NAMES = {
     "threshold": "identification.threshold", "min_samples": "identification.min_samples",
     "ridge": "identification.ridge", "model_class": "identification.model_class",
     "admit_tol": "identification.admit_tol", "admit_noise": "identification.admit_noise",
-    "weight_sigma": "identification.row_weight",
+    "admit_floor": "identification.admit_floor", "weight_sigma": "identification.row_weight",
     "forget_tol": "identification.forgetting.tol", "forget_after": "identification.forgetting.after",
     "forget_explore": "identification.forgetting.explore_time",
     "capacity": "database.capacity", "decay_samples": "database.memory",
     "derivative": "derivative", "smooth_window": "derivative.window", "smooth_order": "derivative.order",
     "explore_amplitude": "exploration.amplitude", "explore_time": "exploration.time",
-    "explore_episodes": "exploration.every_episode",
+    "explore_episodes": "exploration.every_episode", "explore_fmin": "exploration.f_min",
+    "explore_fmax": "exploration.f_max",
     "law": "p_update", "p_substeps": "p_update.substeps", "p_max_substeps": "p_update.max_substeps",
     "p_speed": "p_update.speed", "p_from_model": "p_update.hold_until_model",
     "p_warm_time": "p_update.warm_time", "p_warm_step": "p_update.warm_step",
@@ -584,13 +603,10 @@ FLAT_NAMES = {
 #: Names that no longer exist, with what replaces them (an error names the replacement).
 REMOVED_NAMES = {
     "sample_every": "removed in 0.7 (no shipped system used it): sample at the period you want the model to see",
-    "explore_fmin": "removed in 0.7: the multisine's band is fixed at 0.2-5 Hz",
-    "explore_fmax": "removed in 0.7: the multisine's band is fixed at 0.2-5 Hz",
     "p_method": "removed in 0.7: the P update is RK4 (p_update=RK4(), bounded by max_substeps) or "
                 "SampledData; the exact Riccati flow gave fewer regulated starts",
     "model_class_until": "removed in 0.7 (no shipped system used it): model_class holds for the whole run",
     "weight_metric": "removed in 0.7: the row weight is exp(-x'Qx/sigma^2), in the cost's metric",
-    "admit_floor": "removed in 0.7: the admission's absolute floor is 1e-3",
     "p_limit": "removed in 0.7: an update past max|P| = 1e8 (solcasadi.pupdate.P_LIMIT) is rejected",
     "early_model": "renamed model_class in 0.6, now identification.model_class",
     "early_samples": "removed (model_class holds for the whole run)",
@@ -726,8 +742,7 @@ def from_flat(d: dict) -> SOLSettings:
         d.pop("weight_metric", None)                     # unused without weights; Q is the one kept
     if d.get("model_class", "full") == "full":
         d.pop("model_class_until", None)                 # unused with the full class
-    inert = {"sample_every": 1, "explore_fmin": 0.2, "explore_fmax": 5.0, "p_method": "rk4",
-             "model_class_until": None, "admit_floor": 1e-3, "p_limit": 1e8, "weight_metric": "Q",
+    inert = {"sample_every": 1, "p_method": "rk4", "model_class_until": None, "p_limit": 1e8, "weight_metric": "Q",
              "prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None}
     for name, value in inert.items():
         if name in d and d.pop(name) != value:

@@ -28,8 +28,12 @@ def test_a_zoo_plant_without_settings_gets_the_suggested_ones(path):
     system = load_system(f"{path}:system")
     pr = system.problem()
     s = system.settings
-    expected = sc.suggest_settings(pr, system.h, time_scale=system.time_scale, episodes=system.episodes)
+    tau = system.estimated_time_scale()
+    expected = sc.suggest_settings(pr, system.h, time_scale=tau, episodes=system.episodes,
+                                   initial_deviation=system.initial_deviation())
     assert s == expected
+    assert system.h == (tau / 50 if path.stem != "gym_pendulum" else 0.05)    # τ/50 unless the file sets h
+    assert s.exploration.f_max <= 0.25 / s.h + 1e-12                           # at most 4 samples a period
     assert s.exploration.amplitude > 0 and s.exploration.time > 0          # the controller acts
     assert s.identification.min_samples >= 2 * pr.K and s.database.capacity >= s.identification.min_samples
     assert s.exploration.time >= 2 * s.identification.min_samples * s.h              # the first fit sees explored data
@@ -42,11 +46,8 @@ def test_suggested_settings_are_valid_for_each_benchmark(name):
     system = get_system(name)
     pr = system.problem()
     s = sc.suggest_settings(pr, system.settings.h, episodes=system.episodes)
-    amp = 0.5 * np.sqrt(np.trace(pr.Q) / pr.r)
-    if system.u_min is not None:
-        amp = np.minimum(amp, 0.125 * (system.u_max - system.u_min))
-    assert s.exploration.amplitude == pytest.approx(float(amp.min()))
     assert s.control_every == max(1, round(DEFAULT_TIME_SCALE / 25 / s.h))   # 100 Hz
+    assert (s.exploration.f_min, s.exploration.f_max) == pytest.approx((0.2, 5.0))   # the 0.25 s band
     assert s.exploration.every_episode == (system.episodes > 1)
     sc.SOLController(pr, s)                                        # accepted as is
 
@@ -66,6 +67,47 @@ def test_bounds_time_scale_and_overrides():
             sc.suggest_settings(pr, args.pop("h"), **args)
     with pytest.raises(sc.ParameterError, match="ridg"):
         sc.suggest_settings(pr, 0.01, ridgee=1.0)
+
+
+def test_time_scale_from_the_linearisation():
+    # the paper's pendulum: open-loop modes +3.96 and -4.96/s; LQR closed-loop poles 1.14 and 28.9/s,
+    # natural frequency sqrt(1.14 * 28.9) = 5.74/s, the faster of the two rates
+    assert get_system("pendulum").estimated_time_scale() == pytest.approx(1 / 5.74, rel=2e-3)
+    # an integrator chain has no open-loop mode: the LQR loop sets τ (double integrator, Q = I, R = 1:
+    # poles of s² + √3 s + 1, natural frequency 1)
+    assert sc.suggest.time_scale_of([[0, 1], [0, 0]], [[0], [1]], np.eye(2), [1.0]) == pytest.approx(1.0)
+    # a pair the input cannot move: the open-loop mode alone
+    assert sc.suggest.time_scale_of([[-4.0, 0], [0, -2.0]], [[0], [0]], np.eye(2), [1.0]) == pytest.approx(0.25)
+    maglev = load_system(f"{ZOO[[p.stem for p in ZOO].index('magnetic_levitation')]}:system")
+    assert maglev.time_scale is None and maglev.estimated_time_scale() < 0.023    # faster than its 23 ms mode
+    assert maglev.h == pytest.approx(maglev.estimated_time_scale() / 50)
+
+
+def test_exploration_band_floor_and_threshold_follow_the_time_scale():
+    pr = sc.SOLProblem(B.constant(2) + B.linear(2), 1, np.diag([4.0, 1.0]), 0.25)
+    fast, slow = sc.suggest_settings(pr, 1e-4, time_scale=0.01), sc.suggest_settings(pr, 1.0, time_scale=100.0)
+    assert (fast.exploration.f_min, fast.exploration.f_max) == pytest.approx((5.0, 125.0))
+    assert fast.identification.admit_floor == pytest.approx(0.1 * np.sqrt(1 / 4 + 1) / 0.01)
+    assert fast.identification.threshold == 0.05                # never raised above the benchmarks' λ
+    assert slow.identification.threshold == pytest.approx(0.05 * 0.25 / 100)
+    assert slow.exploration.f_max == pytest.approx(0.0125)
+    top = sc.suggest_settings(pr, 0.1, time_scale=0.25)         # 1/(4h) = 2.5 Hz caps the 5 Hz top
+    assert top.exploration.f_max == pytest.approx(2.5)
+    # the peak follows the typical initial deviation d: R (2a)² = dᵀQd, at most tr Q
+    small = sc.suggest_settings(pr, 0.01, initial_deviation=[0.1, 0.0])
+    assert small.exploration.amplitude == pytest.approx(0.5 * np.sqrt(4.0 * 0.01 / 0.25))
+    big = sc.suggest_settings(pr, 0.01, initial_deviation=[10.0, 10.0])
+    assert big.exploration.amplitude == pytest.approx(0.5 * np.sqrt(5.0 / 0.25))
+    with pytest.raises(sc.ParameterError, match="initial_deviation"):
+        sc.suggest_settings(pr, 0.01, initial_deviation=[np.nan, 0.0])
+
+
+def test_a_controller_reports_the_time_scale_of_its_model():
+    res, ctrl, _ = run_learning("pendulum", seed=0)
+    assert res["controller"]["identified_time_scale"] == pytest.approx(
+        get_system("pendulum").estimated_time_scale(), rel=0.01)
+    fresh = sc.SOLController(ctrl.problem, ctrl.settings)
+    assert fresh.summary()["identified_time_scale"] is None       # no model yet
 
 
 def test_system_h_and_settings_must_agree():

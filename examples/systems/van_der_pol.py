@@ -2,7 +2,8 @@
 
 ẋ₁ = x₂,  ẋ₂ = μ (1 − x₁²) x₂ − x₁ + u, μ = 1 (Khalil, *Nonlinear Systems*,
 §1.2.4).  Open loop every trajectory but the origin goes to the limit cycle of
-amplitude 2.  Bases {1, x} and every monomial of degree 3 (x₁³, x₁²x₂, x₁x₂², x₂³).
+amplitude 2.  Bases {1, x, x₁³, x₂³}: μx₁²x₂ is not among them, so no model in
+their span is exact (the learned law is the best this class holds).
 Runs of 20 s (about three periods 2π/ω): with Q = I, R = 1 even the LQR needs
 4.3 s to bring |x₀| = 1.4 inside the tolerance (closed-loop decay 0.77/s).
 

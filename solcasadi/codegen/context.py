@@ -18,7 +18,6 @@ from ..controller import episode_exploration, model_class_columns
 from ..settings import DecayingDatabase, SOLSettings
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
-from ..identify import ADMIT_FLOOR
 from .. import pupdate
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from ..sampled import STEPWISE_MAX
@@ -94,7 +93,7 @@ def _flat(st: SOLSettings) -> SimpleNamespace:
     return SimpleNamespace(
         h=st.h, control_every=st.control_every, seed=st.seed, capacity=db.capacity, threshold=ident.threshold,
         min_samples=ident.min_samples, sample_every=1, decay_samples=db.memory if decaying else 0,
-        admit_tol=ident.admit_tol, admit_floor=ADMIT_FLOOR, ridge=ident.ridge, derivative=st.derivative.kind,
+        admit_tol=ident.admit_tol, admit_floor=ident.admit_floor, ridge=ident.ridge, derivative=st.derivative.kind,
         p_substeps=getattr(pu, "substeps", 2), p_max_substeps=getattr(pu, "max_substeps", 8), p_speed=pu.speed,
         p_limit=pupdate.P_LIMIT, explore_episodes=e.every_episode,
         weight_metric="Q" if ident.row_weight is not None else "euclid",

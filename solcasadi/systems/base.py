@@ -61,7 +61,8 @@ class System:
     settings : SOLSettings or None
         The tuning of the online loop.  None (the default): the suggested
         settings of :func:`solcasadi.suggest_settings` for this system's
-        problem, ``h``, bounds, ``time_scale`` and ``episodes``, filled in at
+        problem, ``h``, bounds, ``time_scale`` (or its estimate), ``episodes``
+        and :meth:`initial_deviation`, filled in at
         construction (to re-derive them after changing one of those with
         :func:`dataclasses.replace`, pass ``settings=None`` too).
     u_min, u_max : ndarray or None
@@ -78,11 +79,11 @@ class System:
         The initial states the paper's figures start from (documentation, tests).
     h : float or None
         Sample period in seconds.  None (the default): ``settings.h`` when
-        settings are given, else τ/50 (5 ms at the default τ = 0.25 s).  Given
+        settings are given, else τ/50 (τ the time scale below).  Given
         together with settings, it must equal ``settings.h``.
     time_scale : float or None
-        A rough time constant of the plant in seconds, for the suggested
-        settings (None: :data:`solcasadi.suggest.DEFAULT_TIME_SCALE`).
+        A rough time constant τ of the plant in seconds, for the suggested
+        settings (None: :meth:`estimated_time_scale`, from the linearisation).
     invariant_states : tuple of int
         States the dynamics do not depend on, passed to :class:`SOLProblem`
         (the identification leaves out the columns of bases that depend on them;
@@ -135,10 +136,11 @@ class System:
         self._check_sets()
         self._suggested = self.settings is None
         if self.settings is None:
-            from ..suggest import DEFAULT_TIME_SCALE, suggest_settings
-            tau = DEFAULT_TIME_SCALE if self.time_scale is None else self.time_scale
+            from ..suggest import suggest_settings
+            tau = self.estimated_time_scale() if self.time_scale is None else self.time_scale
             h = tau / 50.0 if self.h is None else self.h
-            self.settings = suggest_settings(self.problem(), h, time_scale=tau, episodes=int(self.episodes))
+            self.settings = suggest_settings(self.problem(), h, time_scale=tau, episodes=int(self.episodes),
+                                             initial_deviation=self.initial_deviation())
         elif not isinstance(self.settings, SOLSettings):
             raise ParameterError(f"settings of system {self.name!r} must be a SOLSettings or None "
                                  f"(suggested settings), got {type(self.settings).__name__}")
@@ -231,6 +233,26 @@ class System:
         A, B = linearize(self.f(), self.x_ref)
         K = lqr_gain(A, B, self.Q, np.diag(self.R), self.gamma)
         return LQRController(K, self.x_ref, self.u_min, self.u_max)
+
+    def estimated_time_scale(self) -> float:
+        """τ of :func:`solcasadi.suggest.estimate_time_scale`, from the linearisation at x_ref.
+
+        The faster of the plant's fastest open-loop mode and the natural frequency of
+        the LQR closed loop for this system's Q, R and γ: what the suggested settings
+        use when ``time_scale`` is not given.
+        """
+        from ..suggest import estimate_time_scale
+        return estimate_time_scale(self)
+
+    def initial_deviation(self) -> np.ndarray:
+        """The RMS deviation x₀ − x_ref per state over the initial set (x₀ uniform in the box).
+
+        E[(x₀ᵢ − x_refᵢ)²] = (a² + ab + b²)/3 for x₀ᵢ − x_refᵢ uniform on [a, b]; the
+        suggested settings size the exploration by it.
+        """
+        a = np.asarray(self.initial_low, float) - self.x_ref
+        b = np.asarray(self.initial_high, float) - self.x_ref
+        return np.sqrt((a * a + a * b + b * b) / 3.0)
 
     def sample_x0(self, seed: int) -> np.ndarray:
         """x₀ drawn uniformly from the initial set with the seed."""
