@@ -371,6 +371,68 @@ def _as_indices(name, idx, n):
     return [i % n for i in a]
 
 
+def _check_learn_arguments(episodes, seed, max_steps, **callables) -> None:
+    """The plain arguments of :func:`learn`, each named in its error."""
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ParameterError(f"seed must be an int, got {seed!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
+        raise ParameterError(f"max_steps must be an int >= 1 or None, got {max_steps!r}")
+    for name, fn in callables.items():
+        if fn is not None and not callable(fn):
+            raise ArgumentError(f"{name} must be a callable, got {type(fn).__name__}")
+
+
+def _continued_controller(controller, n: int, m: int, h: float) -> SOLController:
+    """A controller given to :func:`learn` to go on with, checked against the env."""
+    if not isinstance(controller, SOLController):
+        raise ArgumentError(f"controller must be a SOLController, got {type(controller).__name__}")
+    problem = controller.problem
+    if problem.n != n or problem.m != m:
+        raise DimensionError(f"controller: its problem has n={problem.n}, m={problem.m}; "
+                             f"the env gives n={n}, m={m}")
+    if not np.isclose(controller.settings.h, h):
+        raise ParameterError(f"controller.settings.h = {controller.settings.h:g} s but the env steps every {h:g} s")
+    return controller
+
+
+def _run_episode(env, ctrl: SOLController, ep: int, state_fn, observed, n: int, angles, u0,
+                 limit: int) -> EpisodeRecord:
+    """One episode of :func:`learn` from the env's current state: step until it ends or ``limit`` steps."""
+    dtype = env.action_space.dtype
+    resets0 = ctrl.stats.p_resets
+    xs, us, rs, ts, cs = [_state(state_fn, env, n, angles)], [], [], [], []
+    terminated = truncated = False
+    steps = 0
+    while steps < limit:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        if len(xs) > 1 and angles and np.any(np.abs(xs[-1][angles] - xs[-2][angles]) > np.pi):
+            ctrl.break_derivative()          # an angle wrapped at ±π: no difference across the jump
+        u = u0 + ctrl.step(xs[-1])
+        obs, r, terminated, truncated, _ = env.step(np.asarray(u, dtype=dtype))
+        if observed is not None:
+            observed["obs"] = obs
+        x = _state(state_fn, env, n, angles)
+        ts.append(time.perf_counter() - t0)
+        cs.append(time.thread_time() - c0)
+        steps += 1
+        xs.append(x)
+        us.append(np.asarray(u, dtype=float).copy())
+        rs.append(float(r))
+        if terminated or truncated:
+            break
+    if not (terminated or truncated):
+        truncated = True                     # cut by max_steps
+    rec = EpisodeRecord(episode=ep, steps=steps, terminated=bool(terminated),
+                        truncated=bool(truncated and not terminated), x=np.array(xs),
+                        u=np.array(us).reshape(steps, -1), rewards=np.array(rs), step_time=np.array(ts),
+                        step_cpu=np.array(cs), p_resets=ctrl.stats.p_resets - resets0)
+    rec["return"] = float(np.sum(rs))
+    return rec
+
+
 def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = None, angles=None,
           bases=None, Q=None, R=None, gamma=None, state_scale=None, settings=None, h: float | None = None,
           reset_P: bool = False, reset_state: Callable | None = None, reset_options: dict | None = None,
@@ -432,17 +494,8 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
     ParameterError
         A bad ``h``, ``episodes`` or ``settings``.
     """
-    low, high = action_bounds(env)
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
-        raise ParameterError(f"episodes must be an int >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ParameterError(f"seed must be an int, got {seed!r}")
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
-                                  or max_steps < 1):
-        raise ParameterError(f"max_steps must be an int >= 1 or None, got {max_steps!r}")
-    for name, fn in (("state", state), ("reset_state", reset_state), ("success", success)):
-        if fn is not None and not callable(fn):
-            raise ArgumentError(f"{name} must be a callable, got {type(fn).__name__}")
+    low, _ = action_bounds(env)
+    _check_learn_arguments(episodes, seed, max_steps, state=state, reset_state=reset_state, success=success)
     h = sample_period(env, h)
     state_fn = state or default_state(env)
     observed = getattr(state_fn, "last", None)      # the observation-as-state default
@@ -453,7 +506,6 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
     x0 = np.asarray(state_fn(env), dtype=float).reshape(-1)
     n = x0.size
     angles = _as_indices("angles", default_angles(env) if angles is None else angles, n)
-
     if controller is None:
         problem = default_problem(env, n, bases=bases, Q=Q, R=R, gamma=gamma, state_scale=state_scale,
                                   u_rest=u_rest)
@@ -462,17 +514,9 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         ctrl = SOLController(problem, _settings(env, problem, h, int(seed), int(episodes), settings))
         _prepare(problem, ctrl.settings)
     else:
-        if not isinstance(controller, SOLController):
-            raise ArgumentError(f"controller must be a SOLController, got {type(controller).__name__}")
-        ctrl, problem = controller, controller.problem
-        if problem.n != n or problem.m != low.size:
-            raise DimensionError(f"controller: its problem has n={problem.n}, m={problem.m}; "
-                                 f"the env gives n={n}, m={low.size}")
-        if not np.isclose(ctrl.settings.h, h):
-            raise ParameterError(f"controller.settings.h = {ctrl.settings.h:g} s but the env steps every {h:g} s")
+        ctrl = _continued_controller(controller, n, low.size, h)
     judge = success or default_success(env, h)
     u0 = rest_action(env, u_rest)
-    dtype = env.action_space.dtype
     limit = max_steps if max_steps is not None else (
         getattr(getattr(env, "spec", None), "max_episode_steps", None) or 10 ** 9)
 
@@ -485,41 +529,12 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if observed is not None:
             observed["obs"] = obs
         ctrl.reset_episode(reset_P=reset_P and ctrl.stats.samples > 0)   # not before its very first step
-        resets0 = ctrl.stats.p_resets
-        x = _state(state_fn, env, n, angles)
-        xs, us, rs, ts, cs = [x], [], [], [], []
-        terminated = truncated = False
-        steps = 0
-        while steps < limit:
-            t0, c0 = time.perf_counter(), time.thread_time()
-            if len(xs) > 1 and angles and np.any(np.abs(xs[-1][angles] - xs[-2][angles]) > np.pi):
-                ctrl.break_derivative()          # an angle wrapped at ±π: no difference across the jump
-            u = u0 + ctrl.step(xs[-1])
-            obs, r, terminated, truncated, _ = env.step(np.asarray(u, dtype=dtype))
-            if observed is not None:
-                observed["obs"] = obs
-            x = _state(state_fn, env, n, angles)
-            ts.append(time.perf_counter() - t0)
-            cs.append(time.thread_time() - c0)
-            steps += 1
-            xs.append(x)
-            us.append(np.asarray(u, dtype=float).copy())
-            rs.append(float(r))
-            if terminated or truncated:
-                break
-        if not (terminated or truncated):
-            truncated = True                     # cut by max_steps
-        rec = EpisodeRecord(episode=ep, steps=steps, terminated=bool(terminated),
-                            truncated=bool(truncated and not terminated), x=np.array(xs),
-                            u=np.array(us).reshape(steps, -1), rewards=np.array(rs), step_time=np.array(ts),
-                            step_cpu=np.array(cs),
-                            p_resets=ctrl.stats.p_resets - resets0)
-        rec["return"] = float(np.sum(rs))
+        rec = _run_episode(env, ctrl, ep, state_fn, observed, n, angles, u0, limit)
         rec["success"] = bool(judge(rec))
         records.append(rec)
         if stop_on_success and rec["success"]:
             break
-    return LearnResult(records, ctrl, problem, ctrl.settings, h, state_fn, angles, u0)
+    return LearnResult(records, ctrl, ctrl.problem, ctrl.settings, h, state_fn, angles, u0)
 
 
 def _prepare(problem: SOLProblem, s: SOLSettings) -> None:
