@@ -16,11 +16,14 @@ from solcasadi.systems import SYSTEMS, System, get_system
 ZOO = sorted((Path(__file__).resolve().parents[1] / "examples" / "systems").glob("*.py"))
 
 
-def test_the_zoo_has_five_plants_with_two_inputs_and_bounds_among_them():
+def test_the_zoo_spans_time_scales_from_milliseconds_to_minutes_without_a_time_scale_given():
     systems = [load_system(f"{p}:system") for p in ZOO]
-    assert len(systems) >= 5
+    assert len(systems) >= 10
     assert any(s.m >= 2 for s in systems)
     assert any(s.u_min is not None and np.all(np.isfinite(s.u_min)) for s in systems)
+    assert all(s.time_scale is None for s in systems)
+    taus = [s.estimated_time_scale() for s in systems]
+    assert min(taus) < 2e-3 and max(taus) > 60.0           # the DC motor's 0.9 ms, the CSTR's 71 s
 
 
 @pytest.mark.parametrize("path", ZOO, ids=[p.stem for p in ZOO])
@@ -125,6 +128,13 @@ def test_without_exploration_a_learning_controller_refuses_to_start():
     with pytest.raises(sc.ParameterError, match="exploration.amplitude=0.0.*suggest_settings"):
         ctrl.step([0.1, 0.0])
     sc.SOLController(pr, sc.suggest_settings(pr, 0.005)).step([0.1, 0.0])
+
+
+def test_a_fast_unstable_plant_learns_in_its_first_episode_without_a_time_scale():
+    maglev = load_system(f"{ZOO[[p.stem for p in ZOO].index('magnetic_levitation')]}:system")
+    res, _, _ = run_learning(maglev, seed=0)
+    assert res["regulated"] and res["episodes_used"] == 1, res["diagnosis"]
+    assert res["diagnosis"] is None
 
 
 def test_a_zoo_plant_is_regulated_with_the_suggested_settings():
