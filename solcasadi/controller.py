@@ -22,7 +22,7 @@ from .sampled import SampledUpdate
 from .readable import equations, value_function
 from .settings import DecayingDatabase, SampledData, Smoothed, SOLSettings
 
-__all__ = ["SOLController", "ControllerStats", "model_class_columns", "episode_exploration"]
+__all__ = ["SOLController", "ControllerStats", "model_class_columns", "later_class_columns", "episode_exploration"]
 
 
 @dataclass
@@ -71,6 +71,17 @@ def model_class_columns(problem: SOLProblem, settings: SOLSettings):
         return mask
     keep = np.tile(~problem.invariant_bases(), 1 + problem.m)
     return keep if mask is None else mask & keep
+
+
+def later_class_columns(problem: SOLProblem, settings: SOLSettings):
+    """The mask of the fits after ``identification.model_class_until`` admitted samples (None: every column).
+
+    The full class, less the columns of the problem's ``invariant_states`` (as
+    :func:`model_class_columns`).  Shared with the generated C.
+    """
+    if not problem.invariant_states:
+        return None
+    return np.tile(~problem.invariant_bases(), 1 + problem.m)
 
 
 def _class_columns(problem: SOLProblem, settings: SOLSettings):
@@ -159,7 +170,9 @@ class SOLController:
                 raise ParameterError("P0 must be finite")
         ident = s.identification
         self.identifier = OnlineIdentifier(problem.n, problem.K, ident, s.database,
-                                           columns=model_class_columns(problem, s), **self._record_layout(native))
+                                           columns=model_class_columns(problem, s),
+                                           later_columns=later_class_columns(problem, s),
+                                           **self._record_layout(native))
         if problem.input_gain_vanishes():
             raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
                              f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "

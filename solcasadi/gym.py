@@ -72,7 +72,7 @@ from .controller import SOLController
 from .settings import SampledData, SOLSettings
 from .exceptions import ArgumentError, DimensionError, ParameterError
 from .problem import SOLProblem
-from .suggest import suggest_settings
+from .suggest import DEFAULT_TIME_SCALE, full_class_samples, suggest_settings
 
 __all__ = ["learn", "LearnResult", "EpisodeRecord", "env_id", "default_state", "default_angles",
            "default_problem", "default_settings", "rest_action", "default_success", "sample_period", "action_bounds",
@@ -258,11 +258,14 @@ def default_settings(env, problem: SOLProblem, h: float, seed: int = 0, episodes
     half = float(np.min(np.where(np.isfinite(half), half, 1.0)))
     n = problem.n
     s = suggest_settings(problem, h, episodes=episodes, seed=seed)
-    # a step must fit in the env's dt: faster P-time costs RK4 substeps
+    # the envs' measured runs keep the full class from its first fit, the absolute admission
+    # floor and no warm start; a step must fit in the env's dt: faster P-time costs RK4 substeps
+    ident = s.identification.with_(model_class="full", model_class_until=None, admit_floor=1e-3,
+                                   min_samples=full_class_samples(problem, h, DEFAULT_TIME_SCALE))
     if _family(env) == "pendulum":
-        return s.with_(**{"p_update.speed": 1.0})
-    return s.with_(identification=s.identification.with_(min_samples=2 * n + 2, ridge=0.0, model_class="linear",
-                                                         row_weight=0.5),
+        return s.with_(identification=ident, p_update=s.p_update.with_(speed=1.0, warm_time=0.0, warm_step=0.02))
+    return s.with_(identification=ident.with_(min_samples=2 * n + 2, ridge=0.0, model_class="linear",
+                                              row_weight=0.5),
                    exploration=s.exploration.with_(amplitude=0.05 * half, time=1.0),
                    p_update=SampledData(speed=1.0, hold_until_model=s.p_update.hold_until_model, warm_time=0.5))
 

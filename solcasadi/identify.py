@@ -406,6 +406,9 @@ class OnlineIdentifier:
         The database (default: a FIFO of 400 samples).
     columns : ndarray of bool, shape (K,), optional
         The columns fitted (a model class; default: all columns).
+    later_columns : ndarray of bool, shape (K,), optional
+        The columns fitted once ``identification.model_class_until`` samples were
+        admitted (default: all columns).
     row, width : optional
         Store each sample as a record of ``width`` reals that ``row`` maps to its
         (weighted) Θ row, instead of the row itself (see :class:`Database`);
@@ -415,6 +418,7 @@ class OnlineIdentifier:
     """
 
     def __init__(self, n: int, K: int, identification=None, database=None, columns: np.ndarray | None = None,
+                 later_columns: np.ndarray | None = None,
                  row=None, width: int | None = None, normalize: bool = True):
         from .settings import DecayingDatabase, FifoDatabase, Identification
         ident = Identification() if identification is None else identification
@@ -435,8 +439,11 @@ class OnlineIdentifier:
         self.min_samples = int(ident.min_samples)
         self.admit_tol, self.admit_floor = float(ident.admit_tol), float(ident.admit_floor)
         self.columns = None if columns is None else np.asarray(columns, dtype=bool)
-        if self.columns is not None and self.columns.shape != (K,):
-            raise DimensionError(f"columns must be a boolean mask of length K={K}, got shape {self.columns.shape}")
+        self.later_columns = None if later_columns is None else np.asarray(later_columns, dtype=bool)
+        for name, mask in (("columns", self.columns), ("later_columns", self.later_columns)):
+            if mask is not None and mask.shape != (K,):
+                raise DimensionError(f"{name} must be a boolean mask of length K={K}, got shape {mask.shape}")
+        self.columns_until = ident.model_class_until
         self.Xi = np.zeros((n, K))
         self.fits = 0
         self.rejected_fits = 0
@@ -500,8 +507,9 @@ class OnlineIdentifier:
             return False
         self._dirty = False
         try:
+            early = self.columns_until is None or self.db.total_added < self.columns_until
             Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
-                       columns=self.columns)
+                       columns=self.columns if early else self.later_columns)
         except NumericalError:
             Xi = None
         if Xi is None or not np.all(np.isfinite(Xi)):

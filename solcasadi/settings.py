@@ -173,7 +173,8 @@ class Identification(_Component):
     name: ClassVar[str] = "identification"
     _rules: ClassVar[dict] = {
         "threshold": _NONNEG, "min_samples": _count(lambda v: v >= 1, ">= 1"), "ridge": _NONNEG,
-        "model_class": _choice(MODEL_CLASSES), "admit_tol": _NONNEG, "admit_floor": _POSITIVE,
+        "model_class": _choice(MODEL_CLASSES), "model_class_until": _count(lambda v: v >= 1, ">= 1"),
+        "admit_tol": _NONNEG, "admit_floor": _POSITIVE,
         "admit_noise": _NONNEG, "row_weight": _POSITIVE}
 
     threshold: float = 0.05
@@ -190,6 +191,11 @@ class Identification(_Component):
     odd, f(−x, −u) = −f(x, u): odd bases in W, even bases times u_j in W_j), for a plant
     symmetric about the reference, such as the double pendulum (34/36 tuning seeds
     against 32/36 for the linear class)."""
+    model_class_until: int | None = None
+    """Admitted samples after which the fits use every column (the full class); None:
+    ``model_class`` for the whole run.  The suggested settings fit the linear model first,
+    from 4(n + m) samples, and the full class from 2K: its n + m columns are determined by
+    fewer samples, so an unstable plant falls for less time before its first fit."""
     admit_tol: float = 0.01
     """Relative prediction error above which a sample is admitted (the paper's rule)."""
     admit_floor: float = 1e-3
@@ -585,6 +591,7 @@ def _component_from_dict(name, variants, d):
 FLAT_NAMES = {
     "threshold": "identification.threshold", "min_samples": "identification.min_samples",
     "ridge": "identification.ridge", "model_class": "identification.model_class",
+    "model_class_until": "identification.model_class_until",
     "admit_tol": "identification.admit_tol", "admit_noise": "identification.admit_noise",
     "admit_floor": "identification.admit_floor", "weight_sigma": "identification.row_weight",
     "forget_tol": "identification.forgetting.tol", "forget_after": "identification.forgetting.after",
@@ -605,11 +612,10 @@ REMOVED_NAMES = {
     "sample_every": "removed in 0.7 (no shipped system used it): sample at the period you want the model to see",
     "p_method": "removed in 0.7: the P update is RK4 (p_update=RK4(), bounded by max_substeps) or "
                 "SampledData; the exact Riccati flow gave fewer regulated starts",
-    "model_class_until": "removed in 0.7 (no shipped system used it): model_class holds for the whole run",
     "weight_metric": "removed in 0.7: the row weight is exp(-x'Qx/sigma^2), in the cost's metric",
     "p_limit": "removed in 0.7: an update past max|P| = 1e8 (solcasadi.pupdate.P_LIMIT) is rejected",
     "early_model": "renamed model_class in 0.6, now identification.model_class",
-    "early_samples": "removed (model_class holds for the whole run)",
+    "early_samples": "renamed model_class_until in 0.6, now identification.model_class_until",
     "prior_weight": "removed (no shipped system used it)",
     "explore_floor": "removed (no shipped system used it)",
     "probe_time": "removed (no shipped system used it)",
@@ -742,7 +748,7 @@ def from_flat(d: dict) -> SOLSettings:
         d.pop("weight_metric", None)                     # unused without weights; Q is the one kept
     if d.get("model_class", "full") == "full":
         d.pop("model_class_until", None)                 # unused with the full class
-    inert = {"sample_every": 1, "p_method": "rk4", "model_class_until": None, "p_limit": 1e8, "weight_metric": "Q",
+    inert = {"sample_every": 1, "p_method": "rk4", "p_limit": 1e8, "weight_metric": "Q",
              "prior_weight": 0.0, "explore_floor": 0.0, "probe_time": 0.0, "explore_amplitude_later": None}
     for name, value in inert.items():
         if name in d and d.pop(name) != value:

@@ -20,7 +20,7 @@ from .exceptions import ParameterError
 from .problem import SOLProblem
 from .settings import RK4, Exploration, FifoDatabase, Identification, SOLSettings
 
-__all__ = ["suggest_settings", "estimate_time_scale", "time_scale_of", "DEFAULT_TIME_SCALE"]
+__all__ = ["suggest_settings", "estimate_time_scale", "time_scale_of", "full_class_samples", "DEFAULT_TIME_SCALE"]
 
 #: The plant time constant assumed when none is given (s): the four benchmarks'
 #: open-loop time constants are 0.1–0.3 s (pendulum 1/3.95 s, cartpole √(L/g) = 0.29 s).
@@ -171,10 +171,14 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
        cart-pendulum's online cost fell from 7.7× to 4.1× the LQR's.
     2. **Exploration band**: [0.05, 1.25]/τ Hz (0.2–5 Hz at τ = 0.25 s), the top
        at most 1/(4h).
-    3. **Samples before the first fit**: 2K to 4K and at least 20, but no more
-       than the samples of τ/2 unless 2K needs more.  Until the first fit u is the
-       exploration alone, and an unstable plant falls: the cart-pendulum
-       regulated 17/20 with 50 samples, 20/20 with 2K = 28.
+    3. **First fits**: the linear model ẋ = Ax + Σ b_j u_j (n + m columns) from
+       min(4(n + m), N) samples, the full class from 2K admitted samples on, with
+       N = max(2K, min(max(20, 4K), samples of τ/2)) (:func:`full_class_samples`;
+       bases without the constant 1: the full class after N samples).  Until the
+       first fit u is the exploration alone and an unstable plant falls; the linear
+       model needs fewer samples.  The cart-pendulum's online cost: 4.4× the LQR's
+       with the full class from 2K = 28 samples, 2.7× with the linear model from 20
+       (and the warm start of rule 8).
     4. **Exploration duration** max(4τ, twice the time to the first fit); with
        ``episodes > 1`` it restarts at every episode with a multisine of its own.
     5. **Control rate**: an update every round(τ/(25 h)) samples (at least 1).
@@ -193,7 +197,9 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
        1×, 15/20 at 10×), 2 RK4 substeps per update (more when the P-ODE's
        stiffness requires), and P held at P₀ until the first model (at 10× a P
        grown without a model met Lorenz's stiff first model and left D on 13/20
-       seeds; with it 20/20).
+       seeds; with it 20/20), then warmed up over 5τ of P-time in steps of τ/10 at
+       the first model (``p_update.warm_time``), so the law acts on a converged P
+       from its first fit.
     """
     if not isinstance(problem, SOLProblem):
         raise ParameterError(f"problem must be a SOLProblem, got {type(problem).__name__}")
@@ -204,19 +210,34 @@ def suggest_settings(problem: SOLProblem, h: float, *, u_min=None, u_max=None,
     amp = explore_amplitude(problem, u_min, u_max, initial_deviation)
     K = problem.K
     control_every = max(1, int(round(tau / 25.0 / h)))
-    min_samples = int(max(2 * K, min(max(20, 4 * K), round(0.5 * tau / h))))
-    explore_time = max(4.0 * tau, 2.0 * min_samples * h)
-    capacity = int(max(20 * K, round(20.0 * tau / h), min_samples))
+    full = full_class_samples(problem, h, tau)
+    explore_time = max(4.0 * tau, 2.0 * full * h)
+    capacity = int(max(20 * K, round(20.0 * tau / h), full))
+    if "1" in problem.bases.names:        # the linear model first: n + m columns, determined sooner
+        first = dict(model_class="linear", model_class_until=2 * K,
+                     min_samples=min(4 * (problem.n + problem.m), full))
+    else:
+        first = dict(min_samples=full)
     f_max = min(1.25 / tau, 0.25 / h)
     f_min = min(0.05 / tau, f_max)
     q = np.diag(problem.Q)
     scale = float(np.linalg.norm(1.0 / np.sqrt(q[q > 0]))) if np.any(q > 0) else 1.0
     s = SOLSettings(h=h, control_every=control_every,
                     identification=Identification(threshold=0.05 * min(1.0, DEFAULT_TIME_SCALE / tau),
-                                                  min_samples=min_samples, ridge=1e-4,
-                                                  admit_floor=0.1 * scale / tau),
+                                                  ridge=1e-4, admit_floor=0.1 * scale / tau, **first),
                     database=FifoDatabase(capacity=capacity),
                     exploration=Exploration(amplitude=amp, time=explore_time, every_episode=episodes > 1,
                                             f_min=f_min, f_max=f_max),
-                    p_update=RK4(substeps=2, speed=10.0, hold_until_model=True))
+                    p_update=RK4(substeps=2, speed=10.0, hold_until_model=True, warm_time=5.0 * tau,
+                                 warm_step=0.1 * tau))
     return s.with_(**overrides) if overrides else s
+
+
+def full_class_samples(problem: SOLProblem, h: float, tau: float) -> int:
+    """Admitted samples before the first fit of the full model class (rule 3 of :func:`suggest_settings`).
+
+    max(2K, min(max(20, 4K), samples of τ/2)): at least two samples per regressor column,
+    but no more than τ/2 of data unless 2K needs more.
+    """
+    K = problem.K
+    return int(max(2 * K, min(max(20, 4 * K), round(0.5 * tau / h))))

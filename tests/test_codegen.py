@@ -552,6 +552,24 @@ def test_benchmark_closed_loop_matches_python(tmp_path, name):
     assert ctrl.stats.stiff_updates > 0          # both benchmarks take the stiffness-chosen substeps
 
 
+def test_zoo_plant_with_suggested_settings_closed_loop_matches_python(tmp_path):
+    """A user's plant with no settings (the ball and beam: the linear class until 2K admitted
+    samples, a P warm start at the first model, the admission floor and the exploration band of
+    its estimated 0.47 s time scale), generated as `solcasadi codegen` writes it: its closed loop
+    equals Python's."""
+    from solcasadi import load_system
+    from solcasadi.codegen import generate_system
+    sy = load_system(os.path.join(ROOT, "examples", "systems", "ball_and_beam.py") + ":system")
+    assert sy.settings.identification.model_class_until is not None and sy.settings.p_update.warm_time > 0
+    generate_system(sy, str(tmp_path))
+    _make(tmp_path, f"{sy.name}_example")
+    x0 = sy.sample_x0(0)
+    tr, ctrl, dx = _compare_closed_loop(tmp_path / f"{sy.name}_example", sy, sy.problem(), sy.settings, x0,
+                                        duration=sy.duration, u_relative=True)
+    assert ctrl.identifier.db.total_added > sy.settings.identification.model_class_until   # both classes fitted
+    assert regulation(tr, sy.x_ref, sy.tolerance)[0]
+
+
 def test_double_pendulum_closed_loop_matches_python(tmp_path):
     """The committed generated/double_pendulum (h = 1 ms, control every 10 samples, P-ODE at 10x,
     the odd model class model_class='odd', row weights exp(-x'Qx/1.2^2), a 5 s P warm start at the

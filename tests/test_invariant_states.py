@@ -108,3 +108,26 @@ def test_cartpole_model_leaves_out_the_cart_position():
     from solcasadi.systems import get_system
     pr = get_system("cartpole").problem()
     assert _chosen(pr, pr.invariant_bases()) == ["x3", "x3^2", "x3^3", "sin(x3)", "cos(x3)"]
+
+
+def test_the_linear_class_until_n_samples_then_the_full_class_less_invariant_columns():
+    # ẋ2 has a cubic term the linear class cannot hold: fitted only once model_class_until samples are in
+    pr = SOLProblem(B.constant(2) + B.linear(2) + B.monomials(2, [3]), 1, np.eye(2), 1.0, invariant_states=[0])
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, (200, 2))
+    U = rng.uniform(-1, 1, (200, 1))
+    Y = np.column_stack([X[:, 1], -3 * X[:, 1] + U[:, 0] + 0.5 * X[:, 1] ** 3])
+    ctrl = SOLController(pr, flat_settings(model_class="linear", model_class_until=100, threshold=0.0,
+                                           admit_tol=0.0, min_samples=40, capacity=1000))
+    ident = ctrl.identifier
+    names = pr.bases.names
+    cube = names.index("x2^3")
+    for k, (x, u, y) in enumerate(zip(X, U, Y)):
+        ident.observe(np.asarray(pr.theta(x, u)).ravel(), y, record=np.r_[x, u])
+        if k + 1 in (60, 150):
+            assert ident.fit()
+            if k + 1 == 60:          # the linear class: no cubic column
+                assert ident.Xi[1, cube] == 0.0
+            else:                    # the full class: the cubic term, and still nothing on the invariant x1
+                assert ident.Xi[1, cube] == pytest.approx(0.5, abs=1e-8)
+                assert not np.any(ident.Xi[:, np.tile(pr.invariant_bases(), 1 + pr.m)])

@@ -174,7 +174,7 @@ def test_format_1_files_load_migrated(tmp_path, version, old, model_class):
 
 
 @pytest.mark.parametrize("field, value", [("prior_weight", 0.5), ("sample_every", 2), ("p_method", "exact"),
-                                          ("weight_metric", "euclid"), ("model_class_until", 30)])
+                                          ("weight_metric", "euclid"), ("p_limit", 1e6)])
 def test_an_older_file_with_a_removed_lever_on_is_refused_with_what_replaced_it(tmp_path, field, value):
     _, new = _small_learned(tmp_path)
     flat = {"h": 0.01, "min_samples": 5, "capacity": 50, "explore_amplitude": 1.0, "explore_time": 1.0,
@@ -183,6 +183,14 @@ def test_an_older_file_with_a_removed_lever_on_is_refused_with_what_replaced_it(
         sio.load(_with_settings(new, tmp_path / "old.npz", flat, 2))
     msg = str(e.value)
     assert f"setting {field}: removed" in msg and "would not behave as saved" in msg and "old.npz" in msg
+
+
+def test_an_older_file_with_model_class_until_loads_it(tmp_path):
+    _, new = _small_learned(tmp_path)
+    flat = {"h": 0.01, "min_samples": 5, "capacity": 50, "explore_amplitude": 1.0, "explore_time": 1.0,
+            "model_class": "linear", "model_class_until": 30}
+    c = sio.load(_with_settings(new, tmp_path / "old.npz", flat, 2))
+    assert (c.settings.identification.model_class, c.settings.identification.model_class_until) == ("linear", 30)
 
 
 @pytest.mark.parametrize("cut", [0.0, 0.3, 0.9, 0.999])

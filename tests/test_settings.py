@@ -108,7 +108,7 @@ def test_unknown_names_get_a_did_you_mean_and_removed_names_their_replacement():
         S.SOLSettings().with_(ridg=1e-3)
     with pytest.raises(sc.ParameterError, match=r"did you mean 'identification.threshold'"):
         S.SOLSettings().with_(**{"identification.treshold": 0.1})
-    for gone in ("sample_every", "p_method", "model_class_until", "weight_metric", "p_limit",
+    for gone in ("sample_every", "p_method", "weight_metric", "p_limit",
                  "early_model", "prior_weight"):
         with pytest.raises(sc.ParameterError, match=f"^setting '{gone}' is (removed|renamed)"):
             S.SOLSettings().with_(**{gone: 0})

@@ -38,8 +38,16 @@ def test_a_zoo_plant_without_settings_gets_the_suggested_ones(path):
     assert system.h == (tau / 50 if path.stem != "gym_pendulum" else 0.05)    # τ/50 unless the file sets h
     assert s.exploration.f_max <= 0.25 / s.h + 1e-12                           # at most 4 samples a period
     assert s.exploration.amplitude > 0 and s.exploration.time > 0          # the controller acts
-    assert s.identification.min_samples >= 2 * pr.K and s.database.capacity >= s.identification.min_samples
-    assert s.exploration.time >= 2 * s.identification.min_samples * s.h              # the first fit sees explored data
+    full = sc.suggest.full_class_samples(pr, s.h, tau)
+    ident = s.identification
+    if "1" in pr.bases.names:       # the linear model first, the full class from 2K admitted samples
+        assert (ident.model_class, ident.model_class_until) == ("linear", 2 * pr.K)
+        assert ident.min_samples == min(4 * (pr.n + pr.m), full)
+    else:
+        assert (ident.model_class, ident.min_samples) == ("full", full)
+    assert full >= 2 * pr.K and s.database.capacity >= full
+    assert s.exploration.time >= 2 * full * s.h                    # the full class's first fit sees explored data
+    assert s.p_update.warm_time == pytest.approx(5 * tau)
     if system.u_min is not None:
         assert s.exploration.amplitude <= 0.125 * float(np.min(system.u_max - system.u_min)) + 1e-12
 

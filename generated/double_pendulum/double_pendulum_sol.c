@@ -51,6 +51,7 @@ typedef double_pendulum_sol_state state;
 #define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
 #define EARLY_ON 1 /* model_class 'linear' or 'odd' */
 #define EARLY_SAMPLES -1LL /* model_class_until; -1: the whole run */
+#define LATER_ON 1 /* invariant states: the full class too leaves some columns out */
 #define WEIGHT_ON 1
 #define WEIGHT_SIGMA2 1.44 /* weight_sigma ** 2 */
 #define WEIGHT_Q 1 /* weight_metric 'Q': the distance is xs' Q xs */
@@ -113,6 +114,13 @@ static const real P_INIT[NP * NP] = {
 static const unsigned char EARLY_COLS[NK] = {
   0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0,
   0, 0, 0, 0, 0, 1, 1, 1, 1, 1}; /* controller.model_class_columns */
+#if LATER_ON
+static const unsigned char LATER_COLS[NK] = {
+  1, 0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 0, 1,
+  1, 1, 1, 1, 0, 1, 1, 1, 1, 1}; /* controller.later_class_columns */
+#else
+#define LATER_COLS 0
+#endif
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
@@ -580,7 +588,7 @@ int double_pendulum_sol_fit(state* s) {
   if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
   s->dirty = 0;
 #if EARLY_ON
-  if (double_pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new)) {
+  if (double_pendulum_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : LATER_COLS, s->Xi_new)) {
 #else
   if (double_pendulum_sol_stlsq(s, s->G, s->B, s->Xi_new)) {
 #endif

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .. import __version__
-from ..controller import episode_exploration, model_class_columns
+from ..controller import episode_exploration, later_class_columns, model_class_columns
 from ..settings import DecayingDatabase, SOLSettings
 from ..exceptions import ParameterError
 from ..problem import SOLProblem
@@ -97,7 +97,7 @@ def _flat(st: SOLSettings) -> SimpleNamespace:
         p_substeps=getattr(pu, "substeps", 2), p_max_substeps=getattr(pu, "max_substeps", 8), p_speed=pu.speed,
         p_limit=pupdate.P_LIMIT, explore_episodes=e.every_episode,
         weight_metric="Q" if ident.row_weight is not None else "euclid",
-        weight_sigma=ident.row_weight or 0.0, model_class=ident.model_class, model_class_until=None,
+        weight_sigma=ident.row_weight or 0.0, model_class=ident.model_class, model_class_until=ident.model_class_until,
         p_from_model=pu.hold_until_model, p_warm_time=pu.warm_time, p_warm_step=getattr(pu, "warm_step", 0.02),
         saturation=st.control.saturation, law=pu.kind)
 
@@ -124,6 +124,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
 
     wk = work
     early = model_class_columns(problem, st)
+    later = later_class_columns(problem, st)
     n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
     lit = c_literal
     ex = (lambda name: "")
@@ -165,6 +166,8 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "MODEL_UNTIL": ("model_class_until = None: the whole run" if s.model_class_until is None
                         else f"model_class_until = {s.model_class_until}"),
         "EARLY_COLS": c_int_array(early if early is not None else np.zeros(K, bool)),
+        "LATER_ON": int(later is not None),
+        "LATER_COLS": c_int_array(later if later is not None else np.zeros(K, bool)),
         "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
         "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
         "P_FROM_MODEL": int(s.p_from_model),
