@@ -2,7 +2,8 @@
 
 ``solcasadi suggested zoo [FILE.py:NAME ...] --seeds 20 --first-seed 0``
 sweeps the plants of examples/systems/ (or the given ones) with the settings
-their ``System`` gets when it has none (:func:`solcasadi.suggest_settings`);
+their ``System`` gets when it has none (:func:`solcasadi.suggest_settings`), each
+seed's learned policy also run again frozen from its x₀;
 ``... benchmarks`` sweeps the four benchmarks with their documented settings
 replaced by the suggested ones; ``--set FIELD=VALUE`` overrides one of the
 suggested settings (for ablations).  Each prints one JSON line per plant (the
@@ -36,9 +37,9 @@ BENCHMARKS = {
 
 
 def sweep_system(system: System, seeds: int = 20, first_seed: int = 0, episodes=None, workers: int = 1,
-                 progress=False) -> dict:
-    """:func:`solcasadi.runs.sweep` of a System object, named by the system."""
-    res = runner.sweep(system, seeds, first_seed, episodes, None, workers, True, progress)
+                 progress=False, frozen: bool = True) -> dict:
+    """:func:`solcasadi.runs.sweep` of a System object, named by the system (with the frozen reruns)."""
+    res = runner.sweep(system, seeds, first_seed, episodes, None, workers, True, progress, frozen=frozen)
     res["system"] = system.name
     return res
 
@@ -65,6 +66,7 @@ def _brief(res: dict, system: System) -> dict:
     out["settings"] = system.settings.as_dict()
     out["times"] = [r["time_to_regulate"] for r in res["runs"]]
     out["ratios"] = [r.get("cost_ratio_vs_lqr") for r in res["runs"]]    # None: not comparable
+    out["frozen_ratios"] = [r.get("frozen_cost_ratio_vs_lqr") for r in res["runs"]]
     return out
 
 

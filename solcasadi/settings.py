@@ -337,8 +337,8 @@ class Exploration(_Component):
     """Lowest frequency of the multisine in Hz."""
     f_max: float = 5.0
     """Highest frequency of the multisine in Hz.  The suggested settings put the band at
-    [0.05, 1.25]/τ (0.2–5 Hz at τ = 0.25 s), so a plant of milliseconds is excited in its own
-    time."""
+    [0.05, 1.25]/τ (0.2–5 Hz at τ = 0.25 s): the DC motor (τ = 0.9 ms) explored at 0.2–5 Hz
+    froze a policy within 1.1× of the LQR's cost on 3 of 5 seeds, at 55–1400 Hz on 5 of 5."""
 
     def _cross(self) -> list[str]:
         if self.f_min > self.f_max:
@@ -665,9 +665,12 @@ def _apply(s: SOLSettings, changes: dict) -> SOLSettings:
             raise _unknown(key)
     # variants first (a kind switch carries the fields both variants have), then fields
     cur = {name: comps.get(name, getattr(s, name)) for name in COMPONENTS}
+    fields_of = {}                                       # plain fields, set together per component
     for target in sorted(dotted, key=lambda t: t not in _VARIANT_FIELDS and not t.endswith(("row_weight", ".tol"))):
         key, v = dotted[target]
-        cur = _set(cur, target, key, v)
+        cur = _set(cur, target, key, v, fields_of)
+    for name, changed in fields_of.items():             # so a rule between two fields sees both changes
+        cur[name] = cur[name].with_(**changed)
     return replace(s, **loop, **cur)
 
 
@@ -678,7 +681,7 @@ def _switch(comp, cls, **extra):
     return cls(**{**kept, **extra})
 
 
-def _set(cur: dict, target: str, key: str, v) -> dict:
+def _set(cur: dict, target: str, key: str, v, fields_of: dict) -> dict:
     cur = dict(cur)
     if target == "database.memory":                      # decay_samples: 0 is a FIFO
         if not _is_int(v):
@@ -727,7 +730,7 @@ def _set(cur: dict, target: str, key: str, v) -> dict:
             raise ParameterError(f"{key} is a field of {' and '.join(other)}, but this {parts[0]} is "
                                  f"{type(comp).__name__}")
         raise _unknown(key)
-    cur[parts[0]] = comp.with_(**{name: v})
+    fields_of.setdefault(parts[0], {})[name] = v
     return cur
 
 
