@@ -111,10 +111,11 @@ class Bases:
                 f"{len(exprs)}, {len(names)} and {len(monomials)}")
         x = state(self.n)
         xnames = {str(v) for v in ca.symvar(x)}
+        xnodes = {xi.element_hash() for xi in ca.vertsplit(x)}      # the state's symbols, by node
         for e, name in zip(exprs, names):
             if not isinstance(e, ca.SX) or e.numel() != 1:
                 raise BasisError(f"basis {name!r} must be a scalar casadi.SX expression, got {e!r}")
-            bad = [str(v) for v in ca.symvar(e) if not any(ca.is_equal(v, xi) for xi in ca.vertsplit(x))]
+            bad = [str(v) for v in ca.symvar(e) if v.element_hash() not in xnodes]
             if bad:
                 raise BasisError(
                     f"basis {name!r} depends on symbols {bad} that are not the state "
@@ -144,9 +145,14 @@ class Bases:
         if other.n != self.n:
             raise BasisError(f"cannot add bases of state dimension {self.n} and {other.n}")
         exprs, names, monos = list(self.exprs), list(self.names), list(self.monomials)
+        known = {m for m in monos if m is not None}
         for e, name, mono in zip(other.exprs, other.names, other.monomials):
-            if any(_same(e, f) for f in exprs):
-                continue
+            if mono is not None and mono in known:
+                continue                                 # the same monomial: a duplicate
+            if any(_same(e, f) for f, fm in zip(exprs, monos) if mono is None or fm is None):
+                continue                                 # two distinct monomials are never equal
+            if mono is not None:
+                known.add(mono)
             exprs.append(e)
             names.append(name)
             monos.append(mono)
@@ -182,7 +188,9 @@ class Bases:
         """
         idx, missing = [], []
         for i, xi in enumerate(ca.vertsplit(self.x)):
-            found = [k for k, e in enumerate(self.exprs) if _same(e, xi)]
+            unit = tuple(int(j == i) for j in range(self.n))
+            found = [k for k, (e, mono) in enumerate(zip(self.exprs, self.monomials))
+                     if (mono == unit if mono is not None else _same(e, xi))]
             if found:
                 idx.append(found[0])
             else:
