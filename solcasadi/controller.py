@@ -338,11 +338,13 @@ class SOLController:
                 self._warm_start(xl)
                 changed = True          # P moved a long way: refresh the stiffness bound
             self._control_update(xl, changed)
-        if self.learning and (self._k + 1) % s.control_every == 0:
+        fit_sample = (self._k + 1) % s.control_every == 0
+        if self.learning and (fit_sample or self.identifier.fitting):
             # the fit for the next control update, on the samples so far: at the sample before it, so
-            # that one call does not pay for both the fit and the P update (control_every > 1)
+            # that one call does not pay for both the fit and the P update (control_every > 1); a fit
+            # larger than identify.FIT_BUDGET goes on over the next samples
             first = not self.identifier.has_model
-            if self.identifier.fit():
+            if self.identifier.fit(start=fit_sample):
                 self._model_changed = True
                 if first and s.p_update.warm_time > 0:
                     self._warm_pending = True
@@ -398,9 +400,7 @@ class SOLController:
 
     def _law(self, xt, P, Xi):
         """The control law at a given P: −R⁻¹g'PΦ, or the sampled-data form's −K(P)Φ."""
-        if isinstance(self.settings.p_update, SampledData):
-            return self._pupdate.control(xt, P, Xi)
-        return self.problem.control(xt, P, Xi)
+        return self._pupdate.control(xt, P, Xi)
 
     def _k_started(self) -> bool:
         # True once this episode took a step (reset_episode before the first step is not a new episode)

@@ -9,7 +9,9 @@ The model is ẋ = Ξ Θ(x,u), Θ = [Φ; Φu_1; ...; Φu_m], Ξ = [W, W_1, ..., 
   threshold applies to the coefficients in physical units, so λ reads like the
   paper's (coefficients below λ are zero).
 * :class:`OnlineIdentifier` admits a sample when its prediction error is large
-  (the paper's rule), refits, and refuses a fit that is not finite.
+  (the paper's rule), refits, and refuses a fit that is not finite.  A fit whose work does
+  not fit one sample is spread over samples (:data:`FIT_BUDGET`), by the same rule as the
+  generated C.
 * :func:`derivative_sample` pairs a finite difference with the state it belongs
   to; pairing (x_k − x_{k−1})/h with the midpoint state removes the O(h) bias
   that pairing it with x_{k−1} has (≈2.5 % on the pendulum).
@@ -24,12 +26,39 @@ import scipy.linalg as sla
 from .exceptions import ArgumentError, DimensionError, NumericalError, ParameterError
 from .settings import DERIVATIVES
 
-__all__ = ["Database", "stlsq", "OnlineIdentifier", "derivative_sample", "sample_function",
-           "SmoothedDifference", "slope_weights", "DERIVATIVES", "ADMIT_FLOOR"]
+__all__ = ["Database", "stlsq", "stlsq_solves", "OnlineIdentifier", "derivative_sample", "sample_function",
+           "SmoothedDifference", "slope_weights", "DERIVATIVES", "ADMIT_FLOOR", "FIT_BUDGET", "solve_cost",
+           "fit_cost_bound", "fit_can_spread", "STLSQ_MAX_ITER"]
 
 _SAMPLE_LIMIT = 1e150      # |Θ|, |ẋ| entries beyond this would overflow the normal equations
 #: Absolute scale of ‖ẋ‖ below which prediction errors count as small (no admission of noise at rest).
 ADMIT_FLOOR = 1e-3
+#: Thresholding passes of STLSQ (the last active sets are solved once more if they have not settled).
+STLSQ_MAX_ITER = 20
+#: Fit work (modeled flops, :func:`solve_cost`) a sample may start: a fit that needs more is spread
+#: over the following samples and its model adopted later (:meth:`OnlineIdentifier.fit`).  The four
+#: benchmarks' fits never reach it (the cartpole's bound, :func:`fit_cost_bound`, is 2.5·10⁶);
+#: the 12-state chain of examples/systems/coupled_pendulums.py (K = 637) needs 10⁸–10⁹ per fit.
+FIT_BUDGET = 2 ** 23
+
+
+def solve_cost(na: int, outputs: int) -> int:
+    """Modeled flops of one solve of STLSQ on ``na`` active columns for ``outputs`` outputs: the
+    active Gram (na²), its Cholesky (column j: 2j(na − j); (na³ − na)/3 in all) and two triangular
+    solves per output (2na² each).  Integers, so that Python and the generated C count alike."""
+    na, outputs = int(na), int(outputs)
+    return na * na + (na ** 3 - na) // 3 + 2 * na * na * outputs
+
+
+def fit_cost_bound(K: int, n: int, max_iter: int = STLSQ_MAX_ITER) -> int:
+    """An upper bound of a fit's modeled cost: max_iter + 1 passes of n solves on all K columns."""
+    return (int(max_iter) + 1) * int(n) * solve_cost(K, 1)
+
+
+def fit_can_spread(K: int, n: int) -> bool:
+    """Whether a fit of this size can exceed :data:`FIT_BUDGET` (the generated C then keeps a copy of
+    the normal equations for the fit in progress)."""
+    return fit_cost_bound(K, n) > FIT_BUDGET
 
 
 def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: float,
@@ -296,7 +325,7 @@ class Database:
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
-          max_iter: int = 20, normalize: bool = True, columns: np.ndarray | None = None) -> np.ndarray:
+          max_iter: int = STLSQ_MAX_ITER, normalize: bool = True, columns: np.ndarray | None = None) -> np.ndarray:
     """Sequentially thresholded least squares on the normal equations.
 
     Parameters
@@ -319,6 +348,22 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
     -------
     ndarray, shape (n, K)
         Ξ, so that ẋ ≈ Ξ Θ.
+    """
+    steps = stlsq_solves(G, B, threshold, ridge, max_iter, normalize, columns)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
+                 max_iter: int = STLSQ_MAX_ITER, normalize: bool = True, columns: np.ndarray | None = None):
+    """:func:`stlsq` one solve at a time: a generator yielding each solve's modeled cost
+    (:func:`solve_cost`) after doing it, and returning Ξ.
+
+    G and B are read (normalised into copies) before the first solve, so they may change
+    while the generator is suspended.
     """
     G, B = np.asarray(G, dtype=float), np.asarray(B, dtype=float)
     if G.ndim != 2 or G.shape[0] != G.shape[1] or B.ndim != 2 or B.shape[0] != G.shape[0]:
@@ -371,12 +416,14 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
                 new_active = np.zeros(K, bool)
                 new_active[idx[keep[:, col]]] = True
                 regroup.setdefault(new_active.tobytes(), (new_active, []))[1].append(i)
+            yield solve_cost(idx.size, len(outs))
         groups = list(regroup.values())
     for active, outs in groups:                           # not converged within max_iter
         idx = np.flatnonzero(active)
         if idx.size:
             C = solve(idx, outs)
             Xi[np.ix_(outs, idx)] = np.where(np.abs(C) >= threshold, C, 0.0).T
+            yield solve_cost(idx.size, len(outs))
     return Xi
 
 
@@ -449,6 +496,7 @@ class OnlineIdentifier:
         self._bad = 0
         self.rejected_samples = 0
         self._refilling = False
+        self._run = None            # the fit in progress (_FitRun), while it is spread over samples
 
     @property
     def has_model(self) -> bool:
@@ -496,16 +544,37 @@ class OnlineIdentifier:
             self._dirty = True
         return admit, err
 
-    def fit(self) -> bool:
-        """Refit Ξ if new samples were admitted; returns True if the model changed."""
-        if not self._dirty or self.db.size < self.min_samples:
+    @property
+    def fitting(self) -> bool:
+        """Whether a fit spread over samples is in progress (:meth:`fit`)."""
+        return self._run is not None
+
+    def fit(self, start: bool = True) -> bool:
+        """Refit Ξ: start a fit if samples were admitted since the last one (and ``start``, and none is
+        in progress), do this sample's part of the fit in progress; True if a model was adopted now.
+
+        The rule, shared with the generated C: at the s-th sample of a fit (s = 0 when it starts)
+        its solves (:func:`stlsq_solves`) run while the modeled cost so far is at most
+        :data:`FIT_BUDGET` · (s + 1), and its model is adopted at s = max(0, ⌈C / FIT_BUDGET⌉ − 1),
+        C its total modeled cost.  A fit that costs at most the budget (every fit of the four
+        benchmarks) is adopted where it starts; a larger one works on the normal equations as
+        they were when it started, while later samples enter the database as usual.  The
+        controller starts fits at the sample before each control update and calls this with
+        ``start=False`` at the other samples while :attr:`fitting`.
+        """
+        if self._run is None:
+            if not start or not self._dirty or self.db.size < self.min_samples:
+                return False
+            self._dirty = False
+            self._run = _FitRun(stlsq_solves(self.db.G, self.db.B, self.threshold, self.ridge,
+                                             normalize=self.normalize, columns=self.columns))
+        run = self._run
+        done = run.advance(FIT_BUDGET * (run.samples + 1))
+        run.samples += 1
+        if not done or run.samples - 1 < max(0, -(-run.cost // FIT_BUDGET) - 1):
             return False
-        self._dirty = False
-        try:
-            Xi = stlsq(self.db.G, self.db.B, self.threshold, self.ridge, normalize=self.normalize,
-                       columns=self.columns)
-        except NumericalError:
-            Xi = None
+        self._run = None
+        Xi = run.Xi
         if Xi is None or not np.all(np.isfinite(Xi)):
             self.rejected_fits += 1
             return False
@@ -513,3 +582,25 @@ class OnlineIdentifier:
         self.fits += 1
         self._refilling = False
         return True
+
+
+class _FitRun:
+    """A fit in progress: its solves, the samples it has run in and its modeled cost so far."""
+
+    def __init__(self, steps):
+        self.steps, self.samples, self.cost = steps, 0, 0
+        self.finished, self.Xi = False, None
+
+    def advance(self, allowed: int) -> bool:
+        """Run solves while the cost so far is at most ``allowed``; True once the fit has finished."""
+        while not self.finished and self.cost <= allowed:
+            try:
+                self.cost += next(self.steps)
+            except StopIteration as end:
+                self.finished, self.Xi = True, end.value
+            except NumericalError:
+                self.finished = True              # non-finite normal equations: a rejected fit
+        return self.finished
+
+    def __deepcopy__(self, memo):
+        return None                               # a copy (SOLController.freeze) does not go on fitting
