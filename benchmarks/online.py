@@ -421,7 +421,8 @@ def _build_harness(d: str, files: dict, prefix: str, template: str, cc: str, cfl
         fh.write(fill(template, {"P": prefix, "UP": prefix.upper()}))
     exe = os.path.join(d, "harness")
     subprocess.run([cc, *cflags.split(), "-I", d, os.path.join(d, "harness.c"), os.path.join(d, f"{prefix}_sol.c"),
-                    os.path.join(d, f"{prefix}_funcs.c"), "-o", exe, "-lm"], check=True, capture_output=True)
+                    os.path.join(d, f"{prefix}_kernels.c"), os.path.join(d, f"{prefix}_funcs.c"), "-o", exe, "-lm"],
+                   check=True, capture_output=True)
     return exe
 
 

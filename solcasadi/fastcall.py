@@ -7,7 +7,8 @@ interface (``casadi.Function.buffer``), so a call copies the inputs in, runs the
 function and leaves the outputs in place, with no allocation.  With
 ``native=True`` the function is first compiled to a shared library by CasADi's
 code generator and the C compiler, cached on disk by the hash of its source,
-and loaded with ``casadi.external``.
+and loaded with ``casadi.external``.  :func:`compile_library` compiles C sources
+(the generated P-update kernels, :mod:`solcasadi.pupdate`) the same way.
 """
 
 from __future__ import annotations
@@ -23,9 +24,12 @@ import numpy as np
 
 from .exceptions import SolcasadiError
 
-__all__ = ["FastFunction", "compile_native", "native_available", "cache_dir"]
+__all__ = ["FastFunction", "compile_native", "compile_library", "native_available", "cache_dir", "LIBRARY_FLAGS"]
 
 _FLAGS = ("-O2", "-fPIC", "-shared")
+#: Flags of :func:`compile_library`: the generated Makefile's optimisation (``-march=native`` is added
+#: when the compiler takes it, and the machine's CPU then enters the cache key).
+LIBRARY_FLAGS = ("-std=c99", "-O3", "-ffp-contract=fast", "-fPIC", "-shared")
 
 
 def cache_dir() -> str:
@@ -72,6 +76,44 @@ def compile_native(f: ca.Function) -> ca.Function:
                 raise SolcasadiError(f"compiling {name} failed: {r.stderr.strip()[:500]}")
             os.replace(out, so)          # atomic: parallel workers never load a half-written file
     return ca.external(name, so)
+
+
+def _native_arch(cc: str) -> tuple[list, str]:
+    """(``["-march=native"]``, what it expands to) when ``cc`` accepts it, else ([], "")."""
+    r = subprocess.run([cc, "-march=native", "-Q", "--help=target"], capture_output=True, text=True)
+    if r.returncode != 0:
+        return [], ""
+    return ["-march=native"], "\n".join(line for line in r.stdout.splitlines() if line.strip().startswith("-m"))
+
+
+def compile_library(name: str, files: dict[str, str]) -> str:
+    """The shared library of the C ``files`` ({name: text}; every ``.c`` is compiled), cached by hash.
+
+    Returns its path.  Raises :class:`~solcasadi.exceptions.SolcasadiError` if no C compiler is
+    found or compilation fails.
+    """
+    cc = _compiler()
+    if cc is None:
+        raise SolcasadiError("no C compiler found (set CC or install gcc) for native functions")
+    arch, cpu = _native_arch(cc)
+    flags = [*LIBRARY_FLAGS, *arch]
+    text = "".join(f"//{k}\n{v}" for k, v in sorted(files.items()))
+    key = hashlib.sha256((text + " ".join(flags) + cc + cpu).encode()).hexdigest()[:20]
+    d = cache_dir()
+    os.makedirs(d, exist_ok=True)
+    so = os.path.join(d, f"{name}_{key}.so")
+    if not os.path.exists(so):
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            for k, v in files.items():
+                with open(os.path.join(tmp, k), "w", encoding="utf-8") as fh:
+                    fh.write(v)
+            srcs = [os.path.join(tmp, k) for k in sorted(files) if k.endswith(".c")]
+            out = os.path.join(tmp, "lib.so")
+            r = subprocess.run([cc, *flags, "-o", out, *srcs, "-lm"], capture_output=True, text=True)
+            if r.returncode != 0:
+                raise SolcasadiError(f"compiling {name} failed: {r.stderr.strip()[:500]}")
+            os.replace(out, so)          # atomic: parallel workers never load a half-written file
+    return so
 
 
 def _dense(f: ca.Function) -> ca.Function:

@@ -458,7 +458,6 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if problem.m != low.size:
             raise DimensionError(f"bases/R: the problem has {problem.m} inputs, the action space {low.size}")
         ctrl = SOLController(problem, _settings(env, problem, h, int(seed), int(episodes), settings))
-        _prepare(problem, ctrl.settings)
     else:
         if not isinstance(controller, SOLController):
             raise ArgumentError(f"controller must be a SOLController, got {type(controller).__name__}")
@@ -518,17 +517,6 @@ def learn(env, episodes: int = 5, seed: int = 0, *, state: Callable | None = Non
         if stop_on_success and rec["success"]:
             break
     return LearnResult(records, ctrl, problem, ctrl.settings, h, state_fn, angles, u0)
-
-
-def _prepare(problem: SOLProblem, s: SOLSettings) -> None:
-    """Build the finer P steppers a stiff update may need now, not at the first fit inside a step
-    (building one costs up to 0.1 s, more than a MuJoCo env's dt)."""
-    k = getattr(s.p_update, "substeps", None)
-    if k is None:                                   # the sampled-data law has no substeps
-        return
-    while k <= s.p_update.max_substeps:
-        problem.stepper(k)
-        k *= 2
 
 
 def _state(state_fn, env, n, angles) -> np.ndarray:

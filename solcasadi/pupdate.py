@@ -16,6 +16,14 @@ steps cover stably, and an implausible result (non-finite, max|P| above
 reset to P₀: one update costs at most 2 · ``max_substeps`` RK4 steps whatever the
 stiffness, and a stiff interval integrates less P-time.
 
+With ``native=True`` (and a C compiler) the update, the bound and the law run the generated
+controller's own C, ``PREFIX_kernels.c`` (:mod:`solcasadi.codegen.kernels`), compiled once per
+problem and cached: one library serves every number of substeps,
+so no update compiles anything (loaded with ``casadi.external`` and called through bound
+buffers, :class:`~solcasadi.fastcall.FastFunction`).  Without it they are the CasADi functions of
+:class:`~solcasadi.problem.SOLProblem` (the symbolic reference the kernels are tested
+against), every stepper an update may need built when the :class:`PUpdate` is made.
+
 The matrix functions at the end (:func:`pade_exp`, :func:`double_map`,
 :func:`apply_map`) are the pieces of the sampled-data law (:mod:`solcasadi.sampled`):
 CasADi's ``expm`` needs the SLICOT plugin (absent from the casadi wheel) and does not
@@ -30,9 +38,9 @@ import math
 import casadi as ca
 import numpy as np
 
-from .fastcall import FastFunction
+from .fastcall import FastFunction, native_available
 
-__all__ = ["PUpdate", "plausible", "pade_exp", "scaling_exponent", "double_map", "apply_map", "RK4_STABLE",
+__all__ = ["PUpdate", "PKernels", "plausible", "pade_exp", "scaling_exponent", "double_map", "apply_map", "RK4_STABLE",
            "P_LIMIT", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR"]
 
 RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
@@ -126,6 +134,75 @@ def apply_map(Phi, Nh, Qh, P):
     return _sym(Qh + ca.mtimes(ca.mtimes(Phi.T, P), Z))
 
 
+# --- the update's arithmetic: the generated C, or CasADi -----------------------------------------------
+class PKernels:
+    """One control update's arithmetic at the held (x, Ξ): the RK4 steps, the stiffness bound, the law.
+
+    ``update(x, P, Xi, dt, nsub) -> (P_next, u, V, rho)``, ``bound(x, P, Xi) -> rho`` and
+    ``law(x, P, Xi) -> (u, V)`` (u unsaturated), as ``SOLProblem.stepper(nsub)``,
+    ``SOLProblem.stiffness`` and ``SOLProblem.control``/``value``.  With ``native`` (and a C
+    compiler) they call ``PREFIX_kernels.c`` compiled for this problem (its entry points in
+    CasADi's calling convention, loaded with ``casadi.external``; see the module docstring);
+    otherwise CasADi's functions, with the steppers of every ``nsub`` in ``substeps`` built
+    here.  Outputs are overwritten by the next call.
+    """
+
+    def __init__(self, problem, substeps=(1,), native: bool = False):
+        self.problem = problem
+        self.native = bool(native and native_available())
+        if self.native:
+            so = self._library()
+            f = {k: FastFunction(ca.external(f"sol_pu_x_{k}", so)) for k in ("update", "bound", "control")}
+            self._update, self._bound, self._control = f["update"], f["bound"], f["control"]
+        else:
+            self._steppers = {int(k): FastFunction(problem.stepper(int(k))) for k in substeps}
+            self._bound = FastFunction(problem.stiffness)
+            self._control = FastFunction(problem.control)
+            self._value = FastFunction(problem.value)
+
+    def _library(self) -> str:
+        from .codegen.functions import casadi_sources, work_sizes
+        from .codegen.kernels import kernel_files, kernel_functions
+        from .fastcall import compile_library
+        fs = kernel_functions(self.problem, "sol")
+        files = casadi_sources("sol_funcs", fs, False)
+        files.update(kernel_files(self.problem, "sol", work_sizes(fs)))
+        return compile_library("sol_kernels", files)
+
+    def update(self, x, P, Xi, dt, nsub):
+        """``nsub`` RK4 steps over dt, then u, V and rho at the result."""
+        if self.native:
+            Pn, u, V, rho = self._update(x, P, Xi, dt, nsub)
+        else:
+            Pn, u, V, rho = self._stepper(nsub)(x, P, Xi, dt)
+        return Pn, u.ravel(), float(V[0, 0]), float(rho[0, 0])
+
+    def _stepper(self, nsub):
+        if int(nsub) not in self._steppers:       # outside the ladder given: built now (tests, tools)
+            self._steppers[int(nsub)] = FastFunction(self.problem.stepper(int(nsub)))
+        return self._steppers[int(nsub)]
+
+    def bound(self, x, P, Xi) -> float:
+        """The stiffness bound at P."""
+        return float(self._bound(x, P, Xi)[0][0, 0])
+
+    def law(self, x, P, Xi):
+        """u (unsaturated) and V at P."""
+        if self.native:
+            u, V = self._control(x, P, Xi)
+            return u.ravel(), float(V[0, 0])
+        return self._control(x, P, Xi)[0].ravel(), float(self._value(x, P)[0][0, 0])
+
+
+def substep_ladder(substeps: int, max_substeps: int) -> list[int]:
+    """Every number of substeps :meth:`PUpdate.advance` can take: ``substeps`` doubled up to ``max_substeps``."""
+    out, n = [int(substeps)], int(substeps)
+    while n < max_substeps:
+        n = min(2 * n, int(max_substeps))
+        out.append(n)
+    return out
+
+
 # --- the policy ------------------------------------------------------------------------------------
 class PUpdate:
     """Advance P over one control interval by bounded RK4 substeps, with the recovery policy.
@@ -138,7 +215,7 @@ class PUpdate:
     P0 : ndarray, shape (p, p)
         The P a failed update resets to.
     native : bool
-        Compile the functions to native code (see :class:`~solcasadi.fastcall.FastFunction`).
+        Run the generated C kernels (see the module docstring), else CasADi's functions.
 
     Attributes
     ----------
@@ -156,14 +233,12 @@ class PUpdate:
         self.problem = problem
         self.substeps, self.max_substeps = int(settings.substeps), int(settings.max_substeps)
         self.P0 = np.zeros((problem.p, problem.p)) if P0 is None else np.asarray(P0, float)
-        self.native = native
         self.last_work = 0
         self.last_reset = False
         self.last_tau = 0.0
         self.last_warm_time = 0.0
-        self._stiffness = FastFunction(problem.stiffness, native)
-        self._update = FastFunction(problem.stepper(self.substeps), native)
-        self._finer: dict[int, FastFunction] = {}
+        self.kernels = PKernels(problem, substep_ladder(self.substeps, self.max_substeps), native)
+        self.native = self.kernels.native
 
     @staticmethod
     def _count(stats, name):
@@ -172,7 +247,11 @@ class PUpdate:
 
     def stiffness(self, xt, P, Xi) -> float:
         """The stiffness bound ρ at (x, P)."""
-        return float(self._stiffness(xt, P, Xi)[0][0, 0])
+        return self.kernels.bound(xt, P, Xi)
+
+    def control(self, xt, P, Xi) -> np.ndarray:
+        """u = −R⁻¹g'PΦ at a given P, unsaturated."""
+        return self.kernels.law(xt, P, Xi)[0].copy()
 
     def advance(self, xt, P, Xi, dt, rho=None, stats=None):
         """P over dt at the held (x, Ξ): returns (P_next, u, V, rho_next).
@@ -204,10 +283,10 @@ class PUpdate:
         self.last_work = 0
         for attempt in range(2):
             self.last_work += n
-            Pn, u, V, rho_n = self._stepper(n)(xt, P, Xi, tau)
+            Pn, u, V, rho_n = self.kernels.update(xt, P, Xi, tau, n)
             if plausible(Pn):
                 self.last_tau = tau
-                return Pn.copy(), u.ravel().copy(), float(V[0, 0]), float(rho_n[0, 0])
+                return Pn.copy(), u.copy(), V, rho_n
             self._count(stats, "stiff_retries")
             tau = tau / 4
         return self._reset(xt, Xi, stats)
@@ -215,16 +294,9 @@ class PUpdate:
     def _reset(self, xt, Xi, stats):
         self._count(stats, "p_resets")
         self.last_reset = True
-        pr = self.problem
         P = self.P0.copy()
-        return P, np.asarray(pr.control(xt, P, Xi)).ravel(), float(pr.value(xt, P)), None
-
-    def _stepper(self, m):
-        if m == self.substeps:
-            return self._update
-        if m not in self._finer:
-            self._finer[m] = FastFunction(self.problem.stepper(m), self.native)
-        return self._finer[m]
+        u, V = self.kernels.law(xt, P, Xi)
+        return P, u.copy(), V, None
 
     def warm_start(self, xt, P, Xi, total: float, step: float, stats=None):
         """``total`` P-time at (x, Ξ) in ordinary updates of at most ``step``: returns (P, rho, stopped).

@@ -15,6 +15,7 @@ import pytest
 
 from solcasadi import SOLController, SOLProblem
 from solcasadi.codegen import FUNCTIONS, generate, render, render_system, state_size
+from solcasadi.codegen.kernels import STRAIGHT_FUNCTIONS, straight
 from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.sampled import SampledUpdate
@@ -152,7 +153,7 @@ def test_strict_c99_float_build_double_pendulum(tmp_path):
 
 
 def test_no_mutable_globals(pendulum_dir):
-    for obj in ("pendulum_funcs.o", "pendulum_sol.o"):
+    for obj in ("pendulum_funcs.o", "pendulum_kernels.o", "pendulum_sol.o"):
         out = subprocess.run(["nm", str(pendulum_dir / obj)], capture_output=True, text=True, check=True).stdout
         writable = [line for line in out.splitlines() if re.match(r"^\S*\s+[BbDdCGSs]\s", line)]
         assert not writable, f"{obj} has writable data: {writable}"
@@ -195,10 +196,12 @@ def _call(lib, name, inputs, n_out):
 
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
-    refs = {"phi": pr.phi, "dphi": pr.dphi, "theta": pr.theta, "model": pr.model, "p_rhs": pr.rhs,
-            "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness, "p_rk4": pr.rk4,
-            "sol_update": pr.stepper(s.p_update.substeps)}
-    assert set(refs) == set(FUNCTIONS)
+    """Every CasADi function of PREFIX_funcs.c equals its counterpart of SOLProblem (the straight-line
+    P update's too, when p is small enough to have one)."""
+    refs = {"phi": pr.bases.function(), "dphi": pr.dphi, "theta": pr.theta, "model": pr.model}
+    if straight(pr):
+        refs.update({"p_rk4": pr.rk4, "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness})
+    assert set(refs) == set(FUNCTIONS + (STRAIGHT_FUNCTIONS if straight(pr) else ()))
     rng = np.random.default_rng(0)
     for trial in range(trials):
         A = rng.normal(size=(pr.p, pr.p))
@@ -216,24 +219,39 @@ def _check_functions(lib, prefix, pr, s, plant, trials=5):
                 assert np.abs(g - r).max() <= 1e-12 * scale, f"{name} differs (trial {trial})"
 
 
-@pytest.mark.parametrize("expand_rk4", [None, False])
-def test_functions_equal_casadi(pendulum_lib, tmp_path, expand_rk4):
-    """Default (RK4 expanded to SX at p = 5) and the MX RK4 that calls the RHS (used for p > 8)."""
-    sy = get_system("pendulum")
-    if expand_rk4 is None:
+@pytest.mark.parametrize("system", ["pendulum", "cartpole"])
+def test_functions_equal_casadi(pendulum_lib, tmp_path, system):
+    """The pendulum (p = 5, with the straight-line P update's functions) and the cartpole (p = 21,
+    whose P update is the kernels: only Φ, ∂Φ/∂x, Θ and the model come from CasADi)."""
+    sy = get_system(system)
+    if system == "pendulum":
         lib = pendulum_lib
     else:
-        generate(sy.problem(), str(tmp_path), sy.settings, prefix="pendulum", plant=sy.plant(), expand_rk4=False)
-        lib = _shared_lib(tmp_path, "pendulum")
-    _check_functions(lib, "pendulum", sy.problem(), sy.settings, sy.plant())
+        generate(sy.problem(), str(tmp_path), sy.settings, prefix=system, plant=sy.plant())
+        lib = _shared_lib(tmp_path, system)
+    _check_functions(lib, system, sy.problem(), sy.settings, sy.plant())
 
 
-@pytest.mark.parametrize("system", ["pendulum", "double_pendulum", "user"])
+def _chain(n):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("coupled_pendulums", os.path.join(ROOT, "examples", "systems",
+                                                                                     "coupled_pendulums.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.chain(n)
+
+
+@pytest.mark.parametrize("system", ["pendulum", "double_pendulum", "cartpole", "chain4", "user"])
 def test_driver_p_step_equals_casadi(tmp_path, system):
     """The driver's P step PREFIX_sol_p_update (what sol_step runs) equals SOLProblem.stepper(nsub) on random
-    symmetric P and random Xi, dense and 60 % zeros, for p_substeps and for 3 substeps (the stiff path)."""
+    symmetric P and random Xi, dense and 60 % zeros, for p_substeps and for 3 substeps (the stiff path):
+    the straight-line update (pendulum, p = 5; the user problem, p = 6) and the kernels (the double
+    pendulum, p = 13; the cartpole, p = 21; the chain of two pendulums, p = 15 with m = 2)."""
     if system == "user":
         pr, st, _ = _user_problem()                      # m = 2, a custom basis, x_ref != 0
+    elif system == "chain4":
+        sy = _chain(4)
+        pr, st = sy.problem(), sy.settings
     else:
         sy = get_system(system)
         pr, st = sy.problem(), sy.settings
@@ -247,12 +265,12 @@ def test_driver_p_step_equals_casadi(tmp_path, system):
     p, n, K, m = pr.p, pr.n, pr.K, pr.m
     ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
     for trial in range(4):
-        A = rng.normal(size=(p, p))
+        A = rng.normal(size=(p, p)) / np.sqrt(p)         # entries that stay finite over dt at every size
         P = np.asfortranarray(A + A.T)
-        Xi = rng.normal(size=(n, K))
+        Xi = rng.normal(size=(n, K)) * 0.3
         if trial % 2:
             Xi[rng.random(Xi.shape) < 0.6] = 0.0
-        x = rng.normal(size=n)
+        x = rng.normal(size=n) * 0.3
         np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))[:] = Xi.ravel(order="F")
         for nsub in (getattr(st.p_update, "substeps", 2), 3):
             ref = [np.asarray(r.full()).ravel(order="F") for r in pr.stepper(nsub)(x, P, Xi, 0.01)]
@@ -336,18 +354,19 @@ def test_closed_loop_with_numerically_singular_first_fit(pendulum_dir, pendulum_
     pr = sy.problem()
     x0 = sy.paper_x0[1]
     fits = []
-    orig = idf.stlsq
+    orig = idf.stlsq_solves
 
-    def spy(G, B, *a, **k):
-        Xi = orig(G, B, *a, **k)
-        fits.append((G.copy(), B.copy(), Xi))
+    def spy(G, B, *a, **k):                  # the fit's solves, recording its data and its answer
+        fits.append((G.copy(), B.copy()))
+        Xi = yield from orig(G, B, *a, **k)
+        fits[-1] += (Xi,)
         return Xi
 
-    idf.stlsq = spy
+    idf.stlsq_solves = spy
     try:
         tr = simulate(sy.plant(), sy.controller(0), x0, 10.0, h=sy.settings.h, domain=sy.domain)
     finally:
-        idf.stlsq = orig
+        idf.stlsq_solves = orig
     G, B, Xi_py = fits[0]
     ds = np.sqrt(np.diag(G))
     assert np.linalg.cond(G / np.outer(ds, ds)) > 1e14
@@ -851,3 +870,46 @@ def test_sampled_law_closed_loop_matches_python(tmp_path, variant, monkeypatch):
     elif variant == "plain":
         _make(tmp_path, "clean")
         _make(tmp_path, "pq_example", real="float")
+
+
+def test_medium_size_lockstep_matches_python(tmp_path):
+    """The six-state chain of examples/systems/coupled_pendulums.py (p = 28, m = 3, K = 112; the P
+    update is the kernels and a fit can be spread over samples) with its suggested settings: C and
+    SOLController on the same x every sample (the plant driven by Python's u) through the first
+    fit (224 samples) and 1.3 s of learning control; P to 1e-9 relative to max|P|, u to 1e-9
+    relative to max(1, |u|) and the counters equal at every sample, and every fit adopted at the
+    same sample with Xi to 1e-9 relative to max|Xi|.
+
+    After each fit the C's model is set to Python's: these regressions (K = 112 on a few hundred
+    samples) are ill-conditioned, and left to themselves the rounding differences of LAPACK's and
+    the C's Cholesky (3e-11 relative at the first fits) grow through u and the database by about
+    1.5x per sample (u parts by 1.7e-9 at sample 246), with or without FMA."""
+    sy = _chain(6)
+    pr, st, plant = sy.problem(), sy.settings, sy.plant()
+    lib, state = _lockstep_lib(tmp_path, pr, st, "mid")
+    lib.shim_fits.restype = ctypes.c_long
+    ctrl = SOLController(pr, st, native=True)
+    p, n, K, x, uc = pr.p, pr.n, pr.K, sy.sample_x0(3), np.zeros(pr.m)
+    worst = 0.0
+    for k in range(500):
+        fits = ctrl.identifier.fits
+        u = ctrl.step(x)
+        assert lib.mid_sol_step(state, x.ctypes.data_as(ctypes.c_void_p), uc.ctypes.data_as(ctypes.c_void_p)) == 0
+        Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(p * p,)).reshape(p, p, order="F")
+        dP = np.abs(Pc - ctrl.P).max() / max(np.abs(ctrl.P).max(), 1e-300)
+        du = np.abs(uc - u).max() / max(1.0, np.abs(u).max())
+        worst = max(worst, dP, du)
+        assert dP <= 1e-9 and du <= 1e-9, f"sample {k}: P differs by {dP:.3g}, u by {du:.3g} (relative)"
+        c = [lib.shim_counter(state, i) for i in range(4)]
+        py = [ctrl.stats.stiff_updates, ctrl.stats.stiff_retries, ctrl.stats.p_resets, ctrl.stats.control_updates]
+        assert c == py, f"counters at sample {k}: C {c}, Python {py}"
+        assert lib.shim_fits(state) == ctrl.identifier.fits, f"fits at sample {k}"
+        if ctrl.identifier.fits > fits:
+            Xc = np.ctypeslib.as_array(lib.shim_xi_rw(state), shape=(n * K,))
+            dXi = np.abs(Xc.reshape(n, K, order="F") - ctrl.Xi).max() / max(np.abs(ctrl.Xi).max(), 1e-300)
+            worst = max(worst, dXi)
+            assert dXi <= 1e-9, f"sample {k}: the fits differ by {dXi:.3g} (relative)"
+            Xc[:] = ctrl.Xi.ravel(order="F")
+        x = np.asarray(plant.step(x, u, k * st.h, st.h)[0]).ravel()
+    assert ctrl.identifier.fits >= 2 and np.abs(ctrl.P).max() > 0
+    print(f"medium-size lock step: worst relative difference {worst:.2g}")

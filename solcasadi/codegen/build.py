@@ -13,6 +13,7 @@ from ..exceptions import ArgumentError, ParameterError
 from ..problem import SOLProblem
 from .context import driver_context, plant_context
 from .functions import casadi_sources, controller_functions, function_names, renamed_sx, work_sizes
+from .kernels import STRAIGHT_FUNCTIONS, kernel_files
 from ..sampled import SAMPLED_FUNCTIONS
 from .renderer import fill
 from .support import check_supported
@@ -25,7 +26,9 @@ _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 #: the Makefile's Cortex-M targets (``make qemu-m4``, ``qemu-m7``, ``qemu-m4-time``, ``arm-size``).
 CORTEX_M_FILES = ("cortex_m_startup.c", "cortex_m.ld", "cortex_m_time.c", "cortex_m_size.c")
 
-_DRIVER_CALLS = ("theta", "control", "value", "p_stiffness", "p_rk4", "sol_update")
+#: The CasADi functions the driver calls itself (besides the sampled-data law's); the kernels'
+#: have their own work arrays.
+_DRIVER_CALLS = ("theta",)
 
 
 def _check_prefix(prefix):
@@ -35,8 +38,7 @@ def _check_prefix(prefix):
 
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
-           x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False,
-           expand_rk4: bool | None = None, episodes: int = 16,
+           x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False, episodes: int = 16,
            tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
@@ -64,8 +66,6 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         Initial P (default zeros, as :class:`~solcasadi.controller.SOLController`).
     avoid_stack : bool
         CasADi's ``avoid_stack`` option (work in the caller's arrays, not on the stack).
-    expand_rk4 : bool, optional
-        Expand the RK4 step of P to SX (default: when p <= :data:`EXPAND_RK4_MAX_P`).
     episodes : int
         With ``settings.exploration.every_episode``, the number of episodes whose own
         multisine is baked in (default 16; :func:`render_system` uses the
@@ -99,10 +99,10 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         raise ParameterError(f"duration must be a number > 0, got {duration!r}")
 
     sampled = isinstance(s.p_update, SampledData)
-    fs = controller_functions(problem, getattr(s.p_update, "substeps", 2), prefix, expand_rk4,
-                              s.control_every * s.h if sampled else None)
-    names = function_names(sampled)
+    fs = controller_functions(problem, prefix, s.control_every * s.h if sampled else None)
+    names = function_names(problem, sampled)
     files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in names], avoid_stack)
+    files.update(kernel_files(problem, prefix, work_sizes([fs[k] for k in names if k in ("phi", "dphi") + STRAIGHT_FUNCTIONS])))
     calls = _DRIVER_CALLS + tuple(k for k in names if k in SAMPLED_FUNCTIONS)
     vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)

@@ -1,31 +1,32 @@
 """Every value the C templates need, computed from the problem, the settings, the prefix and the plant.
 
-:func:`driver_context` gives the placeholders of ``sol.h.in``, ``sol.c.in`` and
-``Makefile.in``; :func:`plant_context` adds those of ``main.c.in``, ``bench.c.in``
-and the plant's Makefile rules.  Numbers become C literals here (:func:`c_literal`,
-:func:`c_array`); C text that depends on the problem (the saturation per input,
-the domain test) is filled from the small templates in ``templates/pieces``.
+:func:`driver_context` gives the placeholders of ``sol.h.in``, ``sol.c.in`` and ``Makefile.in``;
+:func:`plant_context` adds those of ``main.c.in``, ``bench.c.in`` and the plant's part of the
+Makefile.  Numbers become C literals here (:func:`c_literal`, :func:`c_array`); the choice of each
+settings component's variant becomes a 0/1 flag (``DB_FIFO``, ``PU_SAMPLED``, ``LAW_TANH``, ...)
+that the templates test with ``#if`` (``ifeq`` in the Makefile): the one mechanism of the optional
+code (see :mod:`solcasadi.codegen`).  The placeholders are named after the settings' components
+and fields (``IDENT_THRESHOLD`` is ``identification.threshold``).
 """
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+import textwrap
 
 import numpy as np
 
 from .. import __version__
-from ..controller import episode_exploration, model_class_columns
-from ..settings import DecayingDatabase, SOLSettings
-from ..exceptions import ParameterError
-from ..problem import SOLProblem
-from ..identify import ADMIT_FLOOR
 from .. import pupdate
+from ..controller import episode_exploration, model_class_columns
+from ..exceptions import ParameterError
+from ..identify import ADMIT_FLOOR, FIT_BUDGET, fit_can_spread
+from ..problem import SOLProblem
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from ..sampled import STEPWISE_MAX
-from .renderer import fill, piece
+from ..settings import COMPONENTS, DecayingDatabase, FifoDatabase, RK4, SampledData, SOLSettings
 
-__all__ = ["driver_context", "plant_context", "c_literal", "c_array", "c_int_array", "MAKEFILE_CFLAGS",
-           "VERSION"]
+__all__ = ["driver_context", "plant_context", "settings_doc", "c_literal", "c_array", "c_int_array",
+           "MAKEFILE_CFLAGS", "VERSION"]
 
 #: The solcasadi version written into the generated files' banners.
 VERSION = __version__
@@ -61,46 +62,37 @@ def c_int_array(values, per_line: int = 16, indent: str = "  ") -> str:
     return "{\n" + ",\n".join(indent + r for r in rows) + "}"
 
 
-# --- saturation ------------------------------------------------------------------------------
-def _saturation(problem: SOLProblem, law: str) -> tuple[str, str]:
-    """The bodies of the C functions clip() and saturate(): only finite bounds produce code."""
-    m = problem.m
-    sat = [[] for _ in range(m)]
-    for j in range(m):
-        if np.isfinite(problem.u_min[j]):
-            sat[j].append(fill("pieces/clip_low.c.in", {"J": j, "BOUND": c_literal(problem.u_min[j])}))
-        if np.isfinite(problem.u_max[j]):
-            sat[j].append(fill("pieces/clip_high.c.in", {"J": j, "BOUND": c_literal(problem.u_max[j])}))
-    clip = "".join(t for sj in sat for t in sj) or fill("pieces/unused_u.c.in", {})
-    if law == "tanh":
-        lines = []
-        for j in range(m):
-            lo, hi = problem.u_min[j], problem.u_max[j]
-            if np.isfinite(lo) and np.isfinite(hi):
-                lines.append(fill("pieces/tanh_bound.c.in", {"J": j, "MID": c_literal(0.5 * (lo + hi)),
-                                                             "HALF": c_literal(0.5 * (hi - lo))}))
-            else:       # a one-sided or no bound: clipped, as saturate_tanh
-                lines.extend(sat[j])
-        saturate = "".join(lines) or fill("pieces/unused_u.c.in", {})
-    else:
-        saturate = fill("pieces/saturate_clip.c.in", {})
-    return clip, saturate
+def _flag(v) -> int:
+    return int(bool(v))
 
 
-def _flat(st: SOLSettings) -> SimpleNamespace:
-    """The settings under the flat names the templates' placeholders were written for."""
-    ident, db, pu, e = st.identification, st.database, st.p_update, st.exploration
-    decaying = isinstance(db, DecayingDatabase)
-    return SimpleNamespace(
-        h=st.h, control_every=st.control_every, seed=st.seed, capacity=db.capacity, threshold=ident.threshold,
-        min_samples=ident.min_samples, sample_every=1, decay_samples=db.memory if decaying else 0,
-        admit_tol=ident.admit_tol, admit_floor=ADMIT_FLOOR, ridge=ident.ridge, derivative=st.derivative.kind,
-        p_substeps=getattr(pu, "substeps", 2), p_max_substeps=getattr(pu, "max_substeps", 8), p_speed=pu.speed,
-        p_limit=pupdate.P_LIMIT, explore_episodes=e.every_episode,
-        weight_metric="Q" if ident.row_weight is not None else "euclid",
-        weight_sigma=ident.row_weight or 0.0, model_class=ident.model_class, model_class_until=None,
-        p_from_model=pu.hold_until_model, p_warm_time=pu.warm_time, p_warm_step=getattr(pu, "warm_step", 0.02),
-        saturation=st.control.saturation, law=pu.kind)
+def settings_doc(st: SOLSettings, width: int = 100) -> str:
+    """The settings as comment lines of the header, one component per paragraph (``component: field = value``)."""
+    lines = [f"h = {st.h!r} s, control_every = {st.control_every}, seed = {st.seed}"]
+    for name in COMPONENTS:
+        comp = getattr(st, name)
+        d = comp.as_dict()
+        kind = d.pop("kind", "")
+        fields = ", ".join(f"{k} = {v!r}" for k, v in d.items())
+        lines.append(f"{name}: {type(comp).__name__}" + (f" ({kind})" if kind else "") + (f": {fields}" if fields else ""))
+    out = []
+    for line in lines:
+        line = line.replace("*/", "* /")              # stays inside the comment
+        out += [" *   " + w for w in textwrap.wrap(line, width - 5, subsequent_indent="    ")]
+    return "\n".join(out) + "\n"
+
+
+def _bounds(problem: SOLProblem) -> dict:
+    """The input bounds as arrays with per-side flags (an infinite side is not applied), and the centre
+    and half-range of saturate_tanh for the inputs with two finite bounds."""
+    lo, hi = problem.u_min, problem.u_max
+    flo, fhi = np.isfinite(lo), np.isfinite(hi)
+    both = flo & fhi
+    with np.errstate(invalid="ignore"):                # inf - inf where a side is unbounded (not used)
+        mid, half = np.where(both, 0.5 * (lo + hi), 0.0), np.where(both, 0.5 * (hi - lo), 1.0)
+    return {"U_LOW_ON": c_int_array(flo), "U_HIGH_ON": c_int_array(fhi),
+            "U_LOW": c_array(np.where(flo, lo, 0.0)), "U_HIGH": c_array(np.where(fhi, hi, 0.0)),
+            "U_MID": c_array(mid), "U_HALF": c_array(half)}
 
 
 # --- the driver ------------------------------------------------------------------------------
@@ -111,129 +103,103 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     ``work`` are the work sizes of the CasADi functions the driver calls
     (:func:`~solcasadi.codegen.functions.work_sizes`).
     """
-    st, s = settings, _flat(settings)
-    n, m, p, K, Nd = problem.n, problem.m, problem.p, problem.K, s.capacity
+    st = settings
+    n, m, p, K = problem.n, problem.m, problem.p, problem.K
+    ident, db, pu, e = st.identification, st.database, st.p_update, st.exploration
+    Nd = db.capacity
+    lit = c_literal
 
-    # exploration, drawn as the controller draws it (one per episode with explore_episodes)
-    n_ep = int(episodes) if s.explore_episodes else 1
+    # exploration, drawn as the controller draws it (one per episode with exploration.every_episode)
+    n_ep = int(episodes) if e.every_episode else 1
     if n_ep < 1:
         raise ParameterError(f"episodes must be >= 1, got {episodes!r}")
-    sines = [episode_exploration(m, st, e) for e in range(n_ep)]
+    sines = [episode_exploration(m, st, k) for k in range(n_ep)]
     ms = sines[0]
-    explore_on = int(np.any(ms.amplitude) and ms.duration > 0)
-    clip, saturate = _saturation(problem, s.saturation)
-
-    wk = work
-    early = model_class_columns(problem, st)
-    n_warm = max(1, int(np.ceil(s.p_warm_time / s.p_warm_step)))    # as SOLController._warm_start
-    lit = c_literal
-    ex = (lambda name: "")
-    sampled = s.law == "sampled"
-    T = s.control_every * s.h                                    # as SOLController's SampledUpdate
-    iters = s.control_every * s.h * s.p_speed / T                # its dt / T: iterations per update
-    sd_vals = {"P": prefix, "UP": prefix.upper(), "T_HOLD": lit(T), "NE": p + m, "SD_STEPWISE": STEPWISE_MAX,
-               "NL": 2 * p * p + 2 * p * m + m * m,
-               "SD_ITERS": lit(iters),
-               "SD_WARM": max(1, int(round(s.p_warm_time / T)))}
-    sd = (lambda name: piece(name, sd_vals) + "\n" if sampled else "")
+    cols = model_class_columns(problem, st)
+    sampled = isinstance(pu, SampledData)
+    rk4 = pu if isinstance(pu, RK4) else RK4()
+    n_warm = max(1, int(np.ceil(pu.warm_time / rk4.warm_step)))    # as PUpdate.warm_start
+    T = st.control_every * st.h                                      # as SOLController's SampledUpdate
+    dt = st.control_every * st.h * pu.speed
+    sigma = ident.row_weight
     return {
         "P": prefix, "UP": prefix.upper(), "VERSION": VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
         "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
-        "SZ_ARG": wk["arg"], "SZ_RES": wk["res"], "SZ_IW": wk["iw"], "SZ_W": wk["w"],
-        "H": lit(s.h), "CE": s.control_every, "DT": lit(s.control_every * s.h * s.p_speed),
-        "DERIV": s.derivative, "DERIV_ID": {"midpoint": 0, "backward": 1, "exact": 2}[s.derivative],
-        "THR": lit(s.threshold), "MINS": s.min_samples, "SEVERY": s.sample_every,
-        "DECAY_ON": int(s.decay_samples > 0),
-        "DECAY_BETA": lit(1.0 - 1.0 / s.decay_samples if s.decay_samples else 1.0),
-        "DB_MEMBERS": "" if s.decay_samples else fill("pieces/db_members.h.in", {"P": prefix, "UP": prefix.upper()}),
-        "DB_DOC": (fill("pieces/db_doc_decay.h.in", {"N": s.decay_samples}) if s.decay_samples
-                   else fill("pieces/db_doc_fifo.h.in", {})),
-        "ATOL": lit(s.admit_tol), "AFLOOR": lit(s.admit_floor), "RIDGE": lit(s.ridge),
-        "SUBS": s.p_substeps, "MAXSUBS": s.p_max_substeps or 0, "SPEED": lit(s.p_speed), "PLIM": lit(s.p_limit),
-        "EAMP": ", ".join(lit(a) for a in ms.amplitude), "ETIME": lit(ms.duration), "SEED": s.seed,
-        "EXPLORE_ON": explore_on, "NSINES": ms.freqs.shape[1],
-        "EAMP_ARR": c_array(ms.amplitude),
-        "EW": c_array(np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])),
-        "EPH": c_array(np.concatenate([q.phases.ravel() for q in sines])), "NEP": n_ep,
-        "EEP": int(s.explore_episodes),
-        "WMETRIC": s.weight_metric, "WEIGHT_Q": int(s.weight_metric == "Q"),
-        "QW": c_array(np.asarray(problem.Q, float).ravel()),
-        "X_REF": c_array(problem.x_ref), "P0": c_array(P0), "SATURATE": saturate, "CLIP": clip,
-        "SATNAME": s.saturation,
-        "EARLY": s.model_class, "EARLY_ON": int(early is not None),
-        "ES": -1 if s.model_class_until is None else int(s.model_class_until),
-        "MODEL_UNTIL": ("model_class_until = None: the whole run" if s.model_class_until is None
-                        else f"model_class_until = {s.model_class_until}"),
-        "EARLY_COLS": c_int_array(early if early is not None else np.zeros(K, bool)),
-        "WSIG": lit(s.weight_sigma), "WEIGHT_ON": int(s.weight_sigma > 0),
-        "WSIG2": lit(s.weight_sigma ** 2 if s.weight_sigma > 0 else 1.0),
-        "P_FROM_MODEL": int(s.p_from_model),
-        "WARMT": lit(s.p_warm_time), "WARMS": lit(s.p_warm_step), "WARM_ON": int(s.p_warm_time > 0),
-        "WARMN": n_warm, "WARMDT": lit(s.p_warm_time / n_warm if s.p_warm_time > 0 else 0.0),
-        "WARMMAX": WARM_UPDATES_FACTOR * n_warm, "WARMRTOL": lit(WARM_COVERED_RTOL),
-        # p_method 'exact': the exact update's C; nothing at all with the default 'rk4'
-        "EXACT_DOC": ex("pieces/p_exact_doc.h.in"), "EXACT_STATE": ex("pieces/p_exact_state.h.in"),
-        "EXACT_DECL": ex("pieces/p_exact_decl.h.in"), "EXACT_FUNCS": ex("pieces/p_exact.c.in"),
-        "EXACT_CALL": ex("pieces/p_exact_call.c.in"),
-        # law 'sampled': the sampled-data law's C (solcasadi.sampled); nothing with 'continuous'
-        "SD_DOC": sd("pieces/sd_doc.h.in"), "SD_SIZES": sd("pieces/sd_sizes.h.in"),
-        "SD_STATE": sd("pieces/sd_state.h.in"), "SD_DECL": sd("pieces/sd_decl.h.in"),
-        "SD_FUNCS": sd("pieces/sd_funcs.c.in"),
-        "SD_CALL": sd("pieces/sd_call.c.in"), "SD_WARM_CALL": sd("pieces/sd_warm_call.c.in"),
-        "LAW_VALUE": "sd_control_value" if sampled else "call_control_value",
-        # the P step bench.c times: what sol_step runs
-        "PSTEP": "sol_p_sampled" if sampled else "sol_p_update",
-        "PSTEP_CALL": piece("pieces/pstep_sampled.c.in" if sampled else "pieces/pstep_rk4.c.in",
-                            {"P": prefix, "SUBS": s.p_substeps,
-                             "SD_K": int(np.floor(iters + 1e-9))}),
-        "CFLAGS": MAKEFILE_CFLAGS, "PLANT_VARS": "", "PLANT_RULES": "", "ALL_EXTRA": "",
+        "SETTINGS_DOC": settings_doc(st),
+        "SZ_ARG": work["arg"], "SZ_RES": work["res"], "SZ_IW": work["iw"], "SZ_W": work["w"],
+        "NE": p + m, "NLS": 2 * p * p + 2 * p * m + m * m,
+        # the variants
+        "DB_FIFO": _flag(isinstance(db, FifoDatabase)), "DB_DECAYING": _flag(isinstance(db, DecayingDatabase)),
+        "DERIV_MIDPOINT": _flag(st.derivative.kind == "midpoint"),
+        "DERIV_BACKWARD": _flag(st.derivative.kind == "backward"),
+        "DERIV_MEASURED": _flag(st.derivative.kind == "exact"),
+        "PU_RK4": _flag(not sampled), "PU_SAMPLED": _flag(sampled),
+        "LAW_CLIP": _flag(st.control.saturation == "clip"), "LAW_TANH": _flag(st.control.saturation == "tanh"),
+        "FIT_SPREAD": _flag(fit_can_spread(K, n)),
+        # the loop and the identification
+        "LOOP_H": lit(st.h), "LOOP_CONTROL_EVERY": st.control_every, "LOOP_SEED": st.seed,
+        "IDENT_THRESHOLD": lit(ident.threshold), "IDENT_MIN_SAMPLES": ident.min_samples,
+        "IDENT_RIDGE": lit(ident.ridge), "IDENT_ADMIT_TOL": lit(ident.admit_tol),
+        "IDENT_ADMIT_FLOOR": lit(ADMIT_FLOOR), "IDENT_MODEL_CLASS": ident.model_class,
+        "IDENT_CLASS_MASK": _flag(cols is not None),
+        "IDENT_CLASS_COLS": c_int_array(cols if cols is not None else np.zeros(K, bool)),
+        "IDENT_ROW_WEIGHT": _flag(sigma is not None),
+        "IDENT_ROW_WEIGHT_SIGMA2": lit(sigma ** 2 if sigma is not None else 1.0),
+        "Q_WEIGHT": c_array(np.asarray(problem.Q, float).ravel()), "FIT_BUDGET": FIT_BUDGET,
+        "DB_BETA": lit(1.0 - 1.0 / db.memory if isinstance(db, DecayingDatabase) else 1.0),
+        # the exploration
+        "EXPLORE_ON": _flag(np.any(ms.amplitude) and ms.duration > 0), "EXPLORE_TIME": lit(ms.duration),
+        "EXPLORE_EVERY_EPISODE": _flag(e.every_episode), "EXPLORE_EPISODES": n_ep, "N_SINES": ms.freqs.shape[1],
+        "EXPLORE_AMP": c_array(ms.amplitude),
+        "EXPLORE_W": c_array(np.concatenate([(2 * np.pi * q.freqs).ravel() for q in sines])),
+        "EXPLORE_PHASE": c_array(np.concatenate([q.phases.ravel() for q in sines])),
+        # the P update
+        "PU_DT": lit(dt), "PU_HOLD_UNTIL_MODEL": _flag(pu.hold_until_model),
+        "PU_SUBSTEPS": rk4.substeps, "PU_MAX_SUBSTEPS": rk4.max_substeps,
+        "PU_WARM": _flag(pu.warm_time > 0), "PU_WARM_TIME": lit(pu.warm_time), "PU_WARM_STEPS": n_warm,
+        "PU_WARM_DT": lit(pu.warm_time / n_warm if pu.warm_time > 0 else 0.0),
+        "PU_WARM_MAX": WARM_UPDATES_FACTOR * n_warm, "PU_WARM_RTOL": lit(WARM_COVERED_RTOL),
+        "PU_SD_ITERS": lit(dt / T), "PU_SD_WARM": max(1, int(round(pu.warm_time / T))),
+        "PU_SD_STEPWISE": STEPWISE_MAX, "P_LIMIT": lit(pupdate.P_LIMIT),
+        "X_REF": c_array(problem.x_ref), "P0": c_array(P0), **_bounds(problem),
+        # the P step bench.c times (what sol_step runs) and its substeps
+        "PSTEP": "sol_p_sampled" if sampled else "sol_p_update", "SD_K": int(np.floor(dt / T + 1e-9)),
+        "CFLAGS": MAKEFILE_CFLAGS, "HAS_PLANT": 0,
     }
 
 
 # --- the example and the benchmark with a plant ------------------------------------------------
 def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, domain,
                   tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict:
-    """``vals`` (:func:`driver_context`) plus the placeholders of ``main.c.in``, ``bench.c.in`` and the
-    Makefile's plant rules; ``pstep`` is the plant's CasADi RK4 step, ``pxdot`` its ẋ = f(x, u) when the
-    controller measures the derivative exactly (else None).  ``tolerance`` (regulation test),
-    ``initial_set`` ((low, high), the box ``--seed`` draws x0 from) and ``reset_P`` (P at a later
-    episode) are the example's, as :class:`~solcasadi.systems.base.System` has them."""
-    prefix = vals["P"]
-    exact = pxdot is not None
+    """``vals`` (:func:`driver_context`) plus the placeholders of ``main.c.in``, ``bench.c.in``,
+    ``plant.c.in`` and the Makefile's plant rules; ``pstep`` is the plant's CasADi RK4 step,
+    ``pxdot`` its ẋ = f(x, u) when the controller measures the derivative (else None).
+    ``tolerance`` (regulation test), ``initial_set`` ((low, high), the box ``--seed`` draws x0
+    from) and ``reset_P`` (P at a later episode) are the example's, as
+    :class:`~solcasadi.systems.base.System` has them."""
+    from .renderer import fill
+    n = len(x0)
     if domain is not None:
-        n = len(x0)
         lo, hi = (np.asarray(d, float).reshape(n) for d in domain)
-        dom = fill("pieces/domain.c.in", {"D_LOW": c_array(lo), "D_HIGH": c_array(hi)})
-        dom_check = fill("pieces/domain_check.c.in", {})
     else:
-        dom, dom_check = "", ""
+        lo = hi = np.zeros(n)
     sz = (lambda f: {k: max(1, int(getattr(f, f"sz_{k}")())) for k in ("arg", "res", "iw", "w")})
     pl = sz(pstep)
-    n = len(x0)
+    pf = sz(pxdot) if pxdot is not None else {"arg": 1, "res": 1, "iw": 1, "w": 1}
     if initial_set is not None:
         init_lo, init_hi = (np.asarray(d, float).reshape(n) for d in initial_set)
     else:
         init_lo = init_hi = np.zeros(n)
     if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
         raise ParameterError(f"tolerance must be a finite number > 0, got {tolerance!r}")
-    pv = dict(vals, X0=c_array(x0), DURATION=c_literal(duration), DOMAIN=dom, DOMAIN_CHECK=dom_check,
+    pv = dict(vals, X0=c_array(x0), DURATION=c_literal(duration), HAS_DOMAIN=_flag(domain is not None),
+              D_LOW=c_array(lo), D_HIGH=c_array(hi),
               TOL=c_literal(-1.0 if tolerance is None else tolerance),
               TOL_DOC="(none)" if tolerance is None else repr(float(tolerance)), HOLD=c_literal(1.0),
               RESET_P=int(bool(reset_P)), HAS_INIT=int(initial_set is not None),
               INIT_LOW=c_array(init_lo), INIT_HIGH=c_array(init_hi),
-              U_PREV_RESET=piece("pieces/u_prev_reset.c.in") if exact else "",
-              BENCH_DOMAIN=piece("pieces/bench_domain.c.in") if domain is not None else "",
-              XD_DECL=piece("pieces/xdot_decl.c.in", {"P": prefix}) if exact else "",
-              STEP_CALL=piece("pieces/step_call_xdot.c.in" if exact else "pieces/step_call.c.in", {"P": prefix}),
-              U_PREV=piece("pieces/u_prev.c.in") if exact else "",
-              PL_ARG=pl["arg"], PL_RES=pl["res"], PL_IW=pl["iw"], PL_W=pl["w"])
-    funcs = fill("plant_step.c.in", pv)
-    if exact:
-        pf = sz(pxdot)
-        funcs += fill("plant_xdot.c.in", dict(vals, PF_ARG=pf["arg"], PF_RES=pf["res"], PF_IW=pf["iw"],
-                                              PF_W=pf["w"]))
-    pv["PLANT_FUNCS"] = funcs
-    pv.update(PLANT_VARS=fill("Makefile.plant_vars.in", vals), PLANT_RULES=fill("Makefile.plant_rules.in", vals),
-              ALL_EXTRA=piece("pieces/Makefile.all_example.in", vals))
+              PL_ARG=pl["arg"], PL_RES=pl["res"], PL_IW=pl["iw"], PL_W=pl["w"],
+              PF_ARG=pf["arg"], PF_RES=pf["res"], PF_IW=pf["iw"], PF_W=pf["w"], HAS_PLANT=1)
+    pv["PLANT_FUNCS"] = fill("plant.c.in", pv)
     return pv

@@ -2,7 +2,7 @@
 
 ``PREFIX_sol.h`` states no byte count: the struct's size depends on the real type,
 the ABI and the compiler, and a number written next to it could drift from the
-members.  :func:`state_size` compiles a two-line program against the header and
+members.  :func:`state_size` compiles a two-line program against the headers and
 returns what ``sizeof`` says on this machine.
 """
 
@@ -25,7 +25,7 @@ def state_size(files: dict[str, str], real: str = "double", cc: str = "cc") -> i
     Parameters
     ----------
     files : dict of str to str
-        The output of :func:`~solcasadi.codegen.render` (only ``PREFIX_sol.h`` is used).
+        The output of :func:`~solcasadi.codegen.render` (only its headers are used).
     real : {'double', 'float'}
         The real type (``-Dcasadi_real=...``, as ``make REAL=...``).
     cc : str
@@ -44,8 +44,9 @@ def state_size(files: dict[str, str], real: str = "double", cc: str = "cc") -> i
         raise ArgumentError(f"cc={cc!r} is not a C compiler on PATH")
     prefix = headers[0][:-len("_sol.h")]
     with tempfile.TemporaryDirectory() as d:
-        with open(os.path.join(d, headers[0]), "w", encoding="utf-8") as fh:
-            fh.write(files[headers[0]])
+        for name in (k for k in files if k.endswith(".h")):
+            with open(os.path.join(d, name), "w", encoding="utf-8") as fh:
+                fh.write(files[name])
         src, exe = os.path.join(d, "state_size.c"), os.path.join(d, "state_size")
         with open(src, "w", encoding="utf-8") as fh:
             fh.write(fill("state_size.c.in", {"P": prefix}))

@@ -12,7 +12,7 @@ import string
 from functools import lru_cache
 from importlib import resources
 
-__all__ = ["fill", "piece", "template_text", "TemplateError"]
+__all__ = ["fill", "template_text", "TemplateError"]
 
 
 class TemplateError(KeyError):
@@ -47,9 +47,3 @@ def fill(name: str, values: dict) -> str:
         return _AtTemplate(template_text(name)).substitute({k: str(v) for k, v in values.items()})
     except KeyError as e:
         raise TemplateError(f"template {name} needs a value for @{e.args[0]}@") from None
-
-
-def piece(name: str, values: dict | None = None) -> str:
-    """:func:`fill` for a fragment spliced into a line: the file's final newline is dropped."""
-    text = fill(name, values or {})
-    return text[:-1] if text.endswith("\n") else text
