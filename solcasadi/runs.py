@@ -27,8 +27,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .controller import SOLController
+from .diagnosis import diagnose
+from .problem import collinear_bases
 from .settings import SOLSettings
-from .exceptions import ParameterError
+from . import validate
+from .exceptions import DimensionError, ParameterError
 from .simulate import Trajectory, regulation, simulate
 from .systems import System, load_system
 
@@ -222,10 +225,12 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
     result = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed,
         **summ,
+        "diagnosis": diagnose(system, summ, traj, ctrl),
         "wall_time": time.perf_counter() - t0,
         "episodes_used": ep,
         "identified": ctrl.equations(),
         "value_function": ctrl.value_function(),
+        "collinear_bases": [list(c) for c in collinear_bases(ctrl.problem.bases)],
         "derivative": s.derivative.kind,
         "controller": ctrl.summary(),
         "settings": s.as_dict(),
@@ -265,7 +270,9 @@ def run_frozen(system: System | str, ctrl: SOLController, x0, duration: float | 
         raise ParameterError(f"duration must be > 0 seconds, got {T}")
     policy = ctrl.freeze()
     traj = _simulate(system, policy, x0, T, ctrl.settings.h, False, progress, f"{system.name} learned")
-    return FrozenRun(trajectory_summary(system, traj), traj)
+    summ = trajectory_summary(system, traj)
+    summ["diagnosis"] = diagnose(system, summ, traj, policy)
+    return FrozenRun(summ, traj)
 
 
 def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | None = None,
@@ -308,25 +315,25 @@ def compare_lqr(system: System | str, x0=None, seed: int = 0, duration: float | 
     lqr_ctrl = system.lqr()
     tr_lqr = _simulate(system, lqr_ctrl, x0, T, system.settings.h, False, progress, f"{system.name} LQR")
     lqr = trajectory_summary(system, tr_lqr)
+    lqr["diagnosis"] = diagnose(system, lqr, tr_lqr)
     lqr["gain"] = lqr_ctrl.K.tolist()
     out = {
         "system": system.name, "x0": np.asarray(x0).tolist(), "seed": seed, "gamma": system.gamma,
         "lqr": lqr, "sol_online": online, "sol": sol,
         "cost_ratio_vs_lqr": cost_ratio(sol, lqr), "online_cost_ratio_vs_lqr": cost_ratio(online, lqr),
         "identified": online["identified"], "value_function": ctrl.value_function(),
+        "diagnosis": online["diagnosis"],
     }
     return LQRComparison(out, {"lqr": tr_lqr, "sol_online": tr_online, "sol": tr_sol})
 
 
 def _check_x0(system: System, x0) -> np.ndarray:
-    try:
-        a = np.asarray(x0, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(f"x0 must be {system.n} numbers, got {x0!r}") from None
+    """x0 as a vector of the system's length, inside its domain D (naming the component and the bound)."""
+    a = np.asarray(validate._array("x0", x0)).reshape(-1)
     if a.shape != (system.n,):
-        raise ParameterError(f"x0 for {system.name} must have {system.n} entries, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"x0 must be finite, got {a}")
+        raise DimensionError(f"x0 for {system.name} must have {system.n} entries, got {a.size}")
+    a = validate.vector("x0", a, system.n)
+    validate.inside_box("x0", a, system.domain_low, system.domain_high, f"{system.name}'s domain D")
     return a
 
 
@@ -365,11 +372,11 @@ _P_COUNTERS = ("stiff_updates", "capped_updates", "stiff_retries", "p_resets")
 
 
 def _sweep_one(args):
-    spec, seed, episodes, duration, with_lqr = args
+    spec, seed, episodes, duration, with_lqr, frozen = args
     _, system = _sweep_system(spec)
-    res, _, _ = run_learning(system, None, seed, episodes, duration)
+    res, ctrl, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
-                                "episodes_used", "peak_abs_u", "stop", "wall_time")}
+                                "episodes_used", "peak_abs_u", "stop", "wall_time", "diagnosis")}
     row["p_updates"] = {k: res["controller"][k] for k in _P_COUNTERS}
     if with_lqr:
         tr = simulate(system.plant(), system.lqr(), res["x0"], duration or system.duration,
@@ -378,12 +385,17 @@ def _sweep_one(args):
         row["lqr_cost"], row["lqr_regulated"] = lq["cost"], lq["regulated"]
         row["lqr_cost_comparable"] = lq["cost_comparable"]
         row["cost_ratio_vs_lqr"] = cost_ratio(res, lq)
+    if frozen:                   # the learned policy, frozen, from the same x0 (the cost of learning, removed)
+        fr, _ = run_frozen(system, ctrl, res["x0"], duration)
+        row["frozen_cost"], row["frozen_regulated"] = fr["cost"], fr["regulated"]
+        if with_lqr:
+            row["frozen_cost_ratio_vs_lqr"] = cost_ratio(fr, lq)
     return row
 
 
 def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
           duration: float | None = None, workers: int | None = None, with_lqr: bool = True,
-          progress=False, scheduler=None) -> dict:
+          progress=False, scheduler=None, frozen: bool = False) -> dict:
     """Success rate over seeded x0 drawn from the system's initial set.
 
     Seeds ``first_seed .. first_seed+seeds-1``; each seed draws x0 and drives the
@@ -398,6 +410,11 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         A System, a benchmark name or ``FILE.py:NAME``.  A System object is
         handed to the pool's workers by forking (and to a dask cluster by
         pickling it, which its functions must allow).
+    frozen : bool
+        Also run each seed's learned controller again from its x0 with model and P
+        frozen (:func:`run_frozen`): the rows get ``frozen_cost``,
+        ``frozen_regulated`` and ``frozen_cost_ratio_vs_lqr``, the report
+        ``frozen_regulated`` and ``median_frozen_cost_ratio_vs_lqr``.
 
     Returns
     -------
@@ -414,7 +431,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         raise ParameterError(f"seeds must be >= 1, got {seeds}")
     # a System object travels to forked workers by its key, to a dask cluster as itself
     spec = system if (scheduler is not None and isinstance(system, System)) else key
-    jobs = [(spec, s, episodes, duration, with_lqr) for s in range(first_seed, first_seed + seeds)]
+    jobs = [(spec, s, episodes, duration, with_lqr, frozen) for s in range(first_seed, first_seed + seeds)]
     workers = workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     rows = []
@@ -436,7 +453,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         # small, and a worker forked from a multi-threaded OpenBLAS starts two OpenBLAS
         # threads of its own that spin beside the main one (30 ms of CPU each in the
         # first seed, measured), which doubled each worker's first seed; a limit set
-        # in the worker after the fork came too late (docs/notes/2026-12-16-sweep-scaling.md).
+        # in the worker after the fork came too late.
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers, mp_context=_fork_context(key)) as ex:
             for r in ex.map(_sweep_one, jobs):
                 rows.append(r)
@@ -517,4 +534,8 @@ def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) ->
         "failed_seeds": [r["seed"] for r in rows if not r["regulated"]],
         "runs": rows,
     }
+    if "frozen_cost" in rows[0]:
+        fr = [r["frozen_cost_ratio_vs_lqr"] for r in rows if r.get("frozen_cost_ratio_vs_lqr") is not None]
+        out["frozen_regulated"] = sum(bool(r["frozen_regulated"]) for r in rows)
+        out["median_frozen_cost_ratio_vs_lqr"] = float(np.median(fr)) if fr else None
     return out

@@ -19,7 +19,7 @@ from .. import __version__
 from .. import pupdate
 from ..controller import episode_exploration, model_class_columns
 from ..exceptions import ParameterError
-from ..identify import ADMIT_FLOOR, FIT_BUDGET, fit_can_spread
+from ..identify import FIT_BUDGET, fit_can_spread
 from ..problem import SOLProblem
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from ..sampled import STEPWISE_MAX
@@ -141,7 +141,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "LOOP_H": lit(st.h), "LOOP_CONTROL_EVERY": st.control_every, "LOOP_SEED": st.seed,
         "IDENT_THRESHOLD": lit(ident.threshold), "IDENT_MIN_SAMPLES": ident.min_samples,
         "IDENT_RIDGE": lit(ident.ridge), "IDENT_ADMIT_TOL": lit(ident.admit_tol),
-        "IDENT_ADMIT_FLOOR": lit(ADMIT_FLOOR), "IDENT_MODEL_CLASS": ident.model_class,
+        "IDENT_ADMIT_FLOOR": lit(ident.admit_floor), "IDENT_MODEL_CLASS": ident.model_class,
         "IDENT_CLASS_MASK": _flag(cols is not None),
         "IDENT_CLASS_COLS": c_int_array(cols if cols is not None else np.zeros(K, bool)),
         "IDENT_ROW_WEIGHT": _flag(sigma is not None),

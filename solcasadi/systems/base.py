@@ -11,6 +11,7 @@ its problem, sample period, bounds and time scale.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -20,7 +21,8 @@ import numpy as np
 from ..bases import Bases
 from ..controller import SOLController
 from ..settings import SOLSettings
-from ..exceptions import DimensionError, ParameterError
+from .. import validate
+from ..exceptions import ArgumentError, DimensionError, ParameterError, SystemFileError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
 from ..problem import SOLProblem
@@ -59,7 +61,8 @@ class System:
     settings : SOLSettings or None
         The tuning of the online loop.  None (the default): the suggested
         settings of :func:`solcasadi.suggest_settings` for this system's
-        problem, ``h``, bounds, ``time_scale`` and ``episodes``, filled in at
+        problem, ``h``, bounds, ``time_scale`` (or its estimate), ``episodes``
+        and :meth:`initial_deviation`, filled in at
         construction (to re-derive them after changing one of those with
         :func:`dataclasses.replace`, pass ``settings=None`` too).
     u_min, u_max : ndarray or None
@@ -76,11 +79,11 @@ class System:
         The initial states the paper's figures start from (documentation, tests).
     h : float or None
         Sample period in seconds.  None (the default): ``settings.h`` when
-        settings are given, else τ/50 (5 ms at the default τ = 0.25 s).  Given
+        settings are given, else τ/50 (τ the time scale below).  Given
         together with settings, it must equal ``settings.h``.
     time_scale : float or None
-        A rough time constant of the plant in seconds, for the suggested
-        settings (None: :data:`solcasadi.suggest.DEFAULT_TIME_SCALE`).
+        A rough time constant τ of the plant in seconds, for the suggested
+        settings (None: :meth:`estimated_time_scale`, from the linearisation).
     invariant_states : tuple of int
         States the dynamics do not depend on, passed to :class:`SOLProblem`
         (the identification leaves out the columns of bases that depend on them;
@@ -130,12 +133,14 @@ class System:
                      ["u"] if self.m == 1 else [f"u{j + 1}" for j in range(self.m)]))
 
     def __post_init__(self):
+        self._check_sets()
+        self._suggested = self.settings is None
         if self.settings is None:
-            from ..suggest import DEFAULT_TIME_SCALE, suggest_settings
-            tau = DEFAULT_TIME_SCALE if self.time_scale is None else self.time_scale
+            from ..suggest import suggest_settings
+            tau = self.estimated_time_scale() if self.time_scale is None else self.time_scale
             h = tau / 50.0 if self.h is None else self.h
-            self.settings = suggest_settings(self.problem(), h, time_scale=self.time_scale,
-                                             episodes=int(self.episodes))
+            self.settings = suggest_settings(self.problem(), h, time_scale=tau, episodes=int(self.episodes),
+                                             initial_deviation=self.initial_deviation())
         elif not isinstance(self.settings, SOLSettings):
             raise ParameterError(f"settings of system {self.name!r} must be a SOLSettings or None "
                                  f"(suggested settings), got {type(self.settings).__name__}")
@@ -146,10 +151,60 @@ class System:
                                  f"{self.settings.h!r}; give one of them, or settings=None for the "
                                  "suggested settings at this h")
 
+    def _check_sets(self) -> None:
+        """The boxes: D's bounds in order, the initial set inside D (one line naming the field and the state)."""
+        n = self.n
+        dl = validate.vector("domain_low", self.domain_low, n, finite=False)
+        dh = validate.vector("domain_high", self.domain_high, n, finite=False)
+        il = validate.vector("initial_low", self.initial_low, n)
+        ih = validate.vector("initial_high", self.initial_high, n)
+        for i in range(n):
+            if not dl[i] < dh[i]:
+                raise ParameterError(f"system {self.name!r}: domain_low[{i}] = {dl[i]:g} must be below "
+                                     f"domain_high[{i}] = {dh[i]:g}")
+            if not il[i] <= ih[i]:
+                raise ParameterError(f"system {self.name!r}: initial_low[{i}] = {il[i]:g} must not be above "
+                                     f"initial_high[{i}] = {ih[i]:g}")
+        validate.inside_box(f"system {self.name!r}: initial_low", il, dl, dh)
+        validate.inside_box(f"system {self.name!r}: initial_high", ih, dl, dh)
+
+    def _dynamics_name(self) -> str:
+        """The user's dynamics function as a message names it: ``my_plant (plant.py:12)``."""
+        import inspect
+        fn = self.dynamics
+        name = getattr(fn, "__qualname__", repr(fn))
+        try:
+            where = f" ({os.path.basename(inspect.getsourcefile(fn))}:{inspect.getsourcelines(fn)[1]})"
+        except (TypeError, OSError):
+            where = ""
+        return name + where
+
     def f(self) -> ca.Function:
-        """The true plant as a casadi.Function (x, u) -> ẋ."""
+        """The true plant as a casadi.Function (x, u) -> ẋ.
+
+        Raises
+        ------
+        SystemFileError
+            When the ``dynamics`` function raises (the message names it).
+        DimensionError
+            When it returns something other than n values.
+        """
         x, u = ca.SX.sym("x", self.n), ca.SX.sym("u", self.m)
-        return ca.Function(f"{self.name}_f", [x, u], [self.dynamics(x, u)], ["x", "u"], ["xdot"])
+        try:
+            xdot = self.dynamics(x, u)
+        except Exception as e:      # the user's code: any error, named with the function it came from
+            raise SystemFileError(f"dynamics {self._dynamics_name()} of system {self.name!r} raised "
+                                  f"{type(e).__name__}: {e}") from e
+        try:
+            xdot = ca.SX(xdot) if not isinstance(xdot, ca.SX) else xdot
+        except (NotImplementedError, TypeError, RuntimeError):
+            raise ArgumentError(f"dynamics {self._dynamics_name()} of system {self.name!r} returned "
+                                f"{type(xdot).__name__}, not a CasADi expression (build ẋ with casadi.vertcat)") from None
+        if xdot.numel() != self.n or min(xdot.shape) != 1:
+            raise DimensionError(f"dynamics {self._dynamics_name()} of system {self.name!r} returned shape "
+                                 f"{xdot.shape}; ẋ must have the n = {self.n} states (casadi.vertcat of {self.n} "
+                                 f"expressions)")
+        return ca.Function(f"{self.name}_f", [x, u], [ca.vec(xdot)], ["x", "u"], ["xdot"])
 
     def problem(self) -> SOLProblem:
         """The SOL problem with the paper's bases, Q, R and this system's γ, x_ref and bounds."""
@@ -178,6 +233,26 @@ class System:
         A, B = linearize(self.f(), self.x_ref)
         K = lqr_gain(A, B, self.Q, np.diag(self.R), self.gamma)
         return LQRController(K, self.x_ref, self.u_min, self.u_max)
+
+    def estimated_time_scale(self) -> float:
+        """τ of :func:`solcasadi.suggest.estimate_time_scale`, from the linearisation at x_ref.
+
+        The faster of the plant's fastest open-loop mode and the natural frequency of
+        the LQR closed loop for this system's Q, R and γ: what the suggested settings
+        use when ``time_scale`` is not given.
+        """
+        from ..suggest import estimate_time_scale
+        return estimate_time_scale(self)
+
+    def initial_deviation(self) -> np.ndarray:
+        """The RMS deviation x₀ − x_ref per state over the initial set (x₀ uniform in the box).
+
+        E[(x₀ᵢ − x_refᵢ)²] = (a² + ab + b²)/3 for x₀ᵢ − x_refᵢ uniform on [a, b]; the
+        suggested settings size the exploration by it.
+        """
+        a = np.asarray(self.initial_low, float) - self.x_ref
+        b = np.asarray(self.initial_high, float) - self.x_ref
+        return np.sqrt((a * a + a * b + b * b) / 3.0)
 
     def sample_x0(self, seed: int) -> np.ndarray:
         """x₀ drawn uniformly from the initial set with the seed."""
