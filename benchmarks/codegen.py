@@ -6,14 +6,15 @@
     solcasadi codegen-bench pendulum --p13  # plus a p = 13 problem (n = 6, Φ = {1, x, x²})
     solcasadi codegen-bench --repeat 3 --cflags "-std=c99 -O2" --arch ""   # other flags
 
-It also counts the flops of one control update (the SX instructions of the expanded
-``sol_update``) and prints the achieved GFLOP/s.  A benchmark whose settings the C
+It also counts the flops of one P update (the right-hand sides of its RK4 substeps as the
+kernels compute them, :func:`solcasadi.codegen.kernels.p_update_flops`) and prints the
+achieved GFLOP/s.  A benchmark whose settings the C
 does not implement (see :func:`solcasadi.codegen.unsupported_settings`) is measured
 with those settings at their defaults and marked ``*``: the same bases, cost and
 P step, but not the controller Python runs.
 
 For each problem it renders the C into a temporary folder, compiles the library
-objects (``PREFIX_funcs.o``, ``PREFIX_sol.o``) with the generated Makefile's flags
+objects (``PREFIX_funcs.o``, ``PREFIX_kernels.o``, ``PREFIX_sol.o``) with the generated Makefile's flags
 (``--cflags``/``--arch`` to compare others), and runs the bench (see ``bench.c``)
 ``--repeat`` times.  Times depend on the machine and its load; the script prints the
 load average next to them and the median and range over the runs.  The ``--p13``
@@ -78,12 +79,11 @@ _NOT_FLOPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_ASSIGN}
 
 
 def p_step_flops(problem, substeps: int) -> int:
-    """Floating-point operations of one control update in C (``sol_update``: ``substeps`` RK4 steps of P,
-    u, V and the stiffness bound), counted on the SX expansion of the generated function: every
-    SX instruction except inputs, outputs and constants (one per ``+``, ``-``, ``*``, ``/``, ``sin``, ``fabs``, ...)."""
-    from solcasadi.codegen import controller_functions
-    f = controller_functions(problem, substeps, "flops")["sol_update"].expand()
-    return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_FLOPS)
+    """Floating-point operations of one P update in C: the factored right-hand side of the P-ODE
+    four times per RK4 substep (:func:`solcasadi.codegen.kernels.p_update_flops`; the law, V and
+    the bound after it are not counted)."""
+    from solcasadi.codegen.kernels import p_update_flops
+    return p_update_flops(problem, substeps)
 
 
 def ident_flops_per_sample(problem) -> int:
@@ -115,16 +115,16 @@ def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str
         for name, text in files.items():
             with open(os.path.join(d, name), "w", encoding="utf-8") as fh:
                 fh.write(text)
-        lib_files = [f"{prefix}_funcs.c", f"{prefix}_funcs.h", f"{prefix}_sol.c", f"{prefix}_sol.h"]
+        lib_files = [f"{prefix}_{k}.{e}" for k in ("funcs", "kernels", "sol") for e in ("c", "h")]
         lines = {f: files[f].count("\n") for f in lib_files}
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        for src in (f"{prefix}_funcs.c", f"{prefix}_sol.c"):
+        for src in (f"{prefix}_funcs.c", f"{prefix}_kernels.c", f"{prefix}_sol.c"):
             subprocess.run(["gcc", *flags, "-c", src, "-o", src[:-2] + ".o"], cwd=d, check=True)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-        out = subprocess.run(["size", f"{prefix}_funcs.o", f"{prefix}_sol.o"], cwd=d, check=True,
+        out = subprocess.run(["size", f"{prefix}_funcs.o", f"{prefix}_kernels.o", f"{prefix}_sol.o"], cwd=d, check=True,
                              capture_output=True, text=True).stdout
         sizes = {}
         for line in out.splitlines()[1:]:
@@ -143,9 +143,8 @@ def measure(files: dict[str, str], prefix: str, cflags: str = SHIPPED, arch: str
         "object_bytes": sizes, "object_total": sum(sizes.values()),
         "compile_wall_s": wall, "compile_cpu_s": cpu,
         "state_bytes": int(num(r"sizeof\(\w+\) = (\d+)")[0]),
-        "p_step_us": num(r"_sol_p_(?:update|sampled) \(\w+\), learned Xi: ([\d.]+) us"),
-        "p_step_casadi_us": num(r"CasADi \w+_sol_update, learned Xi: ([\d.]+) us"),
-        "p_step_dense_us": num(r"_sol_p_(?:update|sampled) \(\w+\), dense Xi: ([\d.]+) us"),
+        "p_step_us": num(r"_sol_p_(?:update|sampled), learned Xi: ([\d.]+) us"),
+        "p_step_dense_us": num(r"_sol_p_(?:update|sampled), dense Xi: ([\d.]+) us"),
         "sol_step_median_us": num(r"samples: median ([\d.]+) us"),
         "sol_step_control_median_us": num(r"control-update samples \(\d+\): median ([\d.]+)"),
         "sol_step_ident_median_us": num(r"identification-only samples \(\d+\): median ([\d.]+)"),
@@ -198,12 +197,12 @@ def run(a: argparse.Namespace) -> int:
               f"{r['sol_step_control_median_us'][0]:>10.3f}/{r['sol_step_ident_median_us'][0]:<7.3f}"
               f"{ident_flops_per_sample(pr):>10}")
         sys.stdout.flush()
-    print("lines: PREFIX_funcs.c/.h + PREFIX_sol.c/.h; obj: text+data+bss of their objects; compile: CPU s "
-          "of both with the flags above; P step: PREFIX_sol_p_update, the driver's step (RK4 substeps + u + V + rho) "
+    print("lines: PREFIX_funcs.c/.h + PREFIX_kernels.c/.h + PREFIX_sol.c/.h; obj: text+data+bss of their "
+          "objects; compile: CPU s of the three with the flags above; P step: PREFIX_sol_p_update, the driver's step (RK4 substeps + u + V + rho) "
           "on the learned x, P, Xi, median of 200 batches of ~50 us (dense-Xi: the same with every zero of Xi "
           "replaced); "
           "sol_step: median over 2e4 closed-loop samples (control-update / identification-only samples); "
-          "P flops: SX instructions of the expanded sol_update (p_substeps RK4 steps + u + V + rho), GFLOP/s = "
+          "P flops: the factored P-ODE right-hand side, 4 per RK4 substep (u, V, rho not counted), GFLOP/s = "
           "P flops / P step; id flops: per-sample identification with a full database, fit excluded; "
           "* = settings the C does not implement reset to defaults")
     return 0

@@ -24,6 +24,9 @@ extern "C" {
 #define casadi_real double
 #endif
 
+/* solcasadi: CasADi's functions take every argument (arg, res, iw, w, mem) whether or not they
+ * use it; the ones they do not read are marked with this, for -Wextra -Werror. */
+#define SOLCASADI_UNUSED(x) (void)(x)
 /* solcasadi: a float build (casadi_real float) calls the float forms of the exactly rounded math
  * functions. On a Cortex-M4F, whose FPU has no double, sqrt(x) of a float would run in the
  * soft-float library, hundreds of instructions each; sqrtf is one instruction, with the same
@@ -83,7 +86,7 @@ static const casadi_int casadi_s1[3] = {1, 1, 1};
 
 /* cartpole_plant_rk4:(x[4],u,t,h)->(x_next[4],dJ) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
@@ -346,7 +349,7 @@ CASADI_SYMBOL_EXPORT int cartpole_plant_rk4_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void cartpole_plant_rk4_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void cartpole_plant_rk4_incref(void) {

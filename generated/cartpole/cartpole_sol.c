@@ -20,47 +20,56 @@ typedef cartpole_sol_state state;
  * float build gives the same digits on the host and on the target. (Decided at compile time.) */
 #define SQRT(v) (sizeof(real) == sizeof(float) ? (real)sqrtf((float)(v)) : (real)sqrt((double)(v)))
 #define FABS(v) (sizeof(real) == sizeof(float) ? (real)fabsf((float)(v)) : (real)fabs((double)(v)))
+#define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
 
-/* Settings baked at generation time (see the header). */
-#define H_SAMPLE 0.005
-#define CONTROL_EVERY 2
-#define DT_CONTROL 0.01 /* control_every * h * p_speed */
-#define MIN_SAMPLES 200
-#define ROUNDING_FLOOR 4.0 /* controller._ROUNDING_FLOOR */
-#define DECAY_ON 0 /* decay_samples > 0: exponentially weighted normal equations, no rows */
-#define DECAY_BETA 1.0 /* 1 - 1/decay_samples */
-#define SAMPLE_EVERY 1 /* sample_every: every this many samples (counted over the life) is offered */
-#define THRESHOLD 0.05
-#define ADMIT_TOL 0.01
-#define ADMIT_FLOOR 0.001
-#define RIDGE 0.0001
-#define P_SUBSTEPS 2
-#define P_LIMIT 100000000.0
-#define RK4_STABLE 2.5     /* |lambda dt| inside RK4's stability region (controller._RK4_STABLE) */
-#define MAX_SUBSTEPS 4096  /* controller._MAX_SUBSTEPS */
-#define P_MAX_SUBSTEPS 8 /* p_max_substeps: the most RK4 steps of one P update (0: no bound) */
-#define MAX_ITER 20
+/* The settings, by component (see the header); the variants are the header's flags. */
+#define LOOP_H 0.005
+#define LOOP_CONTROL_EVERY 2
+#define IDENT_THRESHOLD 0.05
+#define IDENT_MIN_SAMPLES 200
+#define IDENT_RIDGE 0.0001
+#define IDENT_ADMIT_TOL 0.01
+#define IDENT_ADMIT_FLOOR 0.001 /* identification.admit_floor */
+#define IDENT_ROUNDING_FLOOR 4.0 /* controller._ROUNDING_FLOOR */
+#define IDENT_SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
+#define IDENT_CLASS_MASK 1 /* model_class 'full' (or invariant states): some columns are not fitted */
+#define IDENT_ROW_WEIGHT 0 /* row_weight: each admitted row times sqrt(exp(-xs'Q xs / sigma^2)) */
+#define IDENT_ROW_WEIGHT_SIGMA2 1.0
+#define STLSQ_MAX_ITER 20 /* identify.STLSQ_MAX_ITER */
 #define FLOAT_MINNORM_MAX 12 /* float: the minimum-norm fallback up to this many columns (about 1e6
-                                instructions at its 60 sweeps on a Cortex-M4F; see solve_active) */
-#define SAMPLE_LIMIT 1e150 /* identify._SAMPLE_LIMIT, compared in double (float: only non-finite samples are refused) */
-#define DERIVATIVE 0 /* 0 midpoint, 1 backward, 2 exact */
+                                instructions at its 60 sweeps on a Cortex-M4F; see fit_solve) */
+#define FIT_SPREAD CARTPOLE_FIT_SPREAD
+#define FIT_BUDGET 8388608LL /* identify.FIT_BUDGET: modeled flops of fit work a sample may start */
+#define DB_FIFO CARTPOLE_DB_FIFO
+#define DB_DECAYING CARTPOLE_DB_DECAYING
+#define DB_BETA 1.0 /* decaying: 1 - 1/memory */
+#define DERIV_MIDPOINT CARTPOLE_DERIV_MIDPOINT
+#define DERIV_BACKWARD CARTPOLE_DERIV_BACKWARD
+#define DERIV_MEASURED CARTPOLE_DERIV_MEASURED
 #define EXPLORE_ON 1
 #define EXPLORE_TIME 2.0
+#define EXPLORE_EVERY_EPISODE 0
+#define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (every_episode) */
 #define N_SINES 5
-#define EXPLORE_EPISODES 1 /* multisines baked in: 1, or one per episode (explore_episodes) */
-#define REAL_EPS (sizeof(real) == sizeof(float) ? (real)FLT_EPSILON : (real)DBL_EPSILON)
-#define EARLY_ON 1 /* model_class 'linear' or 'odd' */
-#define EARLY_SAMPLES -1LL /* model_class_until; -1: the whole run */
-#define WEIGHT_ON 0
-#define WEIGHT_SIGMA2 1.0 /* weight_sigma ** 2 */
-#define WEIGHT_Q 0 /* weight_metric 'Q': the distance is xs' Q xs */
-#define P_FROM_MODEL 0 /* p_from_model: P stays P0 until the first fit */
-#define WARM_ON 0
-#define WARM_STEPS 1 /* max(1, ceil(p_warm_time / p_warm_step)) */
-#define WARM_DT 0.0 /* p_warm_time / WARM_STEPS */
-#define WARM_TIME 0.0 /* p_warm_time */
-#define WARM_MAX 2 /* pupdate.WARM_UPDATES_FACTOR * WARM_STEPS: updates at most */
-#define WARM_RTOL 1e-06 /* pupdate.WARM_COVERED_RTOL */
+#define PU_RK4 CARTPOLE_PU_RK4
+#define PU_SAMPLED CARTPOLE_PU_SAMPLED
+#define PU_DT 0.01 /* control_every * h * p_update.speed: the P-time of a control update */
+#define PU_HOLD_UNTIL_MODEL 0 /* P stays P0 until the first fit */
+#define PU_SUBSTEPS 2
+#define PU_MAX_SUBSTEPS 8
+#define PU_WARM 0 /* warm_time > 0 */
+#define PU_WARM_TIME 0.0
+#define PU_WARM_STEPS 1 /* max(1, ceil(warm_time / warm_step)) */
+#define PU_WARM_DT 0.0 /* warm_time / PU_WARM_STEPS */
+#define PU_WARM_MAX 2 /* pupdate.WARM_UPDATES_FACTOR * PU_WARM_STEPS: updates at most */
+#define PU_WARM_RTOL 1e-06 /* pupdate.WARM_COVERED_RTOL */
+#define PU_SD_ITERS 1.0 /* sampled: Riccati iterations per control update, control_every h speed / T */
+#define PU_SD_WARM 1L /* sampled: iterations of a warm start, max(1, round(warm_time / T)) */
+#define PU_SD_STEPWISE 16 /* sampled.STEPWISE_MAX: up to this many iterations one by one */
+#define P_LIMIT 100000000.0 /* pupdate.P_LIMIT */
+#define RK4_STABLE 2.5 /* pupdate.RK4_STABLE */
+#define LAW_TANH CARTPOLE_LAW_TANH
+#define NE CARTPOLE_NE
 
 static const real X_REF[NX] = {
   0.0, 0.0, 0.0, 0.0};
@@ -176,11 +185,27 @@ static const real P_INIT[NP * NP] = {
   0.0, 0.0, 0.0, 0.0,
   0.0, 0.0, 0.0, 0.0,
   0.0};
-#if EARLY_ON
-static const unsigned char EARLY_COLS[NK] = {
+/* the input bounds (SOLProblem.u_min, u_max): a side is applied where its flag is 1 (finite) */
+static const unsigned char U_LOW_ON[NU] = {
+  1}, U_HIGH_ON[NU] = {
+  1};
+static const real U_LOW[NU] = {
+  -30.0}, U_HIGH[NU] = {
+  30.0};
+#if LAW_TANH
+/* saturate_tanh: c + r tanh((u - c) / r) for the inputs with two finite bounds (the others clipped) */
+static const real U_MID[NU] = {
+  0.0}, U_HALF[NU] = {
+  30.0};
+#endif
+#if IDENT_CLASS_MASK
+static const unsigned char CLASS_COLS[NK] = {
   1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 0,
   1, 1, 1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1, 1, 1,
   0, 1, 1, 1, 0, 1, 1, 1, 0, 1}; /* controller.model_class_columns */
+#define FIT_COLUMNS CLASS_COLS
+#else
+#define FIT_COLUMNS 0
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
@@ -192,7 +217,7 @@ static const real EXPLORE_PHASE[EXPLORE_EPISODES * NU * N_SINES] = {
   5.735012432197602, 3.811604993109835, 4.583562073612696, 3.415696558991173,
   5.8752333142921085};
 #endif
-#if WEIGHT_ON && WEIGHT_Q
+#if IDENT_ROW_WEIGHT
 static const real Q_WEIGHT[NX * NX] = {
   60.0, 0.0, 0.0, 0.0,
   0.0, 1.5, 0.0, 0.0,
@@ -202,13 +227,28 @@ static const real Q_WEIGHT[NX * NX] = {
 
 /* u := clip(u, u_min, u_max); NaN stays NaN (as numpy's minimum/maximum). */
 static void clip(real* u) {
-  if (u[0] < (real)-30.0) u[0] = (real)-30.0;
-  if (u[0] > (real)30.0) u[0] = (real)30.0;
+  int j;
+  for (j = 0; j < NU; ++j) {
+    if (U_LOW_ON[j] && u[j] < U_LOW[j]) u[j] = U_LOW[j];
+    if (U_HIGH_ON[j] && u[j] > U_HIGH[j]) u[j] = U_HIGH[j];
+  }
 }
 
-/* The saturation law 'clip' (SOLProblem.saturate / saturate_tanh). */
+/* The saturation law (SOLProblem.saturate / saturate_tanh). */
 static void saturate(real* u) {
+#if LAW_TANH
+  int j;
+  for (j = 0; j < NU; ++j) {
+    if (U_LOW_ON[j] && U_HIGH_ON[j]) {
+      u[j] = U_MID[j] + U_HALF[j] * tanh((u[j] - U_MID[j]) / U_HALF[j]);
+    } else {
+      if (U_LOW_ON[j] && u[j] < U_LOW[j]) u[j] = U_LOW[j];
+      if (U_HIGH_ON[j] && u[j] > U_HIGH[j]) u[j] = U_HIGH[j];
+    }
+  }
+#else
   clip(u);
+#endif
 }
 
 /* The exploration of episode ep at time t (zero after EXPLORE_TIME, or past the baked episodes). */
@@ -234,96 +274,43 @@ static void explore(long ep, real t, real* e) {
 #endif
 }
 
-/* --- CasADi calls ------------------------------------------------------------------------- */
+/* --- CasADi and the P update's kernels ------------------------------------------------------- */
 static int call_theta(state* s, const real* x, const real* u, real* theta) {
   s->arg[0] = x; s->arg[1] = u; s->res[0] = theta;
   return cartpole_theta(s->arg, s->res, s->iw, s->w, 0);
 }
 
-static int call_control_value(state* s, const real* x, const real* P, real* u, real* V) {
-  int rc;
-  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->res[0] = u;
-  rc = cartpole_control(s->arg, s->res, s->iw, s->w, 0);
-  s->arg[0] = x; s->arg[1] = P; s->res[0] = V;
-  return rc | cartpole_value(s->arg, s->res, s->iw, s->w, 0);
-}
-
-static int call_update(state* s, const real* x, const real* P, real dt, real* Pn, real* u, real* V, real* rho) {
-  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->arg[3] = &dt;
-  s->res[0] = Pn; s->res[1] = u; s->res[2] = V; s->res[3] = rho;
-  return cartpole_sol_update(s->arg, s->res, s->iw, s->w, 0);
-}
-
-static int call_stiffness(state* s, const real* x, const real* P, real* rho) {
-  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Xi; s->res[0] = rho;
-  return cartpole_p_stiffness(s->arg, s->res, s->iw, s->w, 0);
-}
-
-/* P_out after nsub RK4 steps of dt/nsub from P (through the ping-pong buffers Pa, Pb). */
-static int call_rk4_steps(state* s, const real* x, long nsub, real dt, real** P_out) {
-  long i;
-  int rc = 0;
-  real hsub = dt / (real)nsub;
-  const real* Pin = s->P;
-  real* Pdst = s->Pa;
-  for (i = 0; i < nsub; ++i) {
-    s->arg[0] = x; s->arg[1] = Pin; s->arg[2] = s->Xi; s->arg[3] = &hsub; s->res[0] = Pdst;
-    rc |= cartpole_p_rk4(s->arg, s->res, s->iw, s->w, 0);
-    Pin = Pdst;
-    Pdst = (Pdst == s->Pa) ? s->Pb : s->Pa;
-  }
-  *P_out = (real*)Pin;
-  return rc;
-}
-
 int cartpole_sol_p_update(state* s, const real* x, const real* P, real dt, long nsub, real* Pn, real* u, real* V,
                      real* rho) {
-  long i;
-  int rc = 0;
-  real hsub = dt / (real)nsub;
-  if (nsub == P_SUBSTEPS) return call_update(s, x, P, dt, Pn, u, V, rho);
-  memcpy(Pn, P, sizeof(real) * NP * NP);
-  for (i = 0; i < nsub; ++i) { /* Pn -> Pa -> Pn */
-    s->arg[0] = x; s->arg[1] = Pn; s->arg[2] = s->Xi; s->arg[3] = &hsub; s->res[0] = s->Pa;
-    rc |= cartpole_p_rk4(s->arg, s->res, s->iw, s->w, 0);
-    memcpy(Pn, s->Pa, sizeof(real) * NP * NP);
-  }
-  rc |= call_control_value(s, x, Pn, u, V);
-  rc |= call_stiffness(s, x, Pn, rho);
-  return rc;
+  return cartpole_pu_update(&s->pu, x, P, s->Xi, dt, nsub, Pn, u, V, rho);
 }
 
-/* --- database and regression (identify.py) ---------------------------------------------- */
-/* The row weight w = exp(-|xs|^2 / sigma^2) (or exp(-xs'Q xs / sigma^2)) of a sample at the paired
- * state xs, as SOLController._row_weight; 1 without weight_sigma. */
+/* --- database (identify.Database) ------------------------------------------------------------- */
+/* The row weight w = exp(-xs'Q xs / sigma^2) of a sample at the paired state xs, as
+ * SOLController._row_weight; 1 without row weights. */
 static real row_weight(const real* xs) {
-#if WEIGHT_ON
-  int i;
+#if IDENT_ROW_WEIGHT
+  int i, k;
   real q = 0;
-#if WEIGHT_Q
-  int k;
   for (k = 0; k < NX; ++k) {
     real qk = 0;
     for (i = 0; i < NX; ++i) qk += xs[i] * Q_WEIGHT[i * NX + k];
     q += qk * xs[k];
   }
-#else
-  for (i = 0; i < NX; ++i) q += xs[i] * xs[i];
-#endif
-  return exp(-q / (real)WEIGHT_SIGMA2);
+  return exp(-q / (real)IDENT_ROW_WEIGHT_SIGMA2);
 #else
   (void)xs;
   return 1;
 #endif
 }
 
-#if DECAY_ON
-/* Exponentially weighted normal equations (identify.Database with decay_samples): nothing stored. */
+#if DB_DECAYING
+/* Exponentially weighted normal equations (identify.Database with memory): nothing stored. */
 static int db_add(state* s, const real* theta, const real* xdot, const real* xs, const real* u) {
   int a, b, i;
   (void)xs; (void)u;
-  for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] = s->G[a + NK * b] * (real)DECAY_BETA + theta[a] * theta[b];
-  for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] = s->B[a + NK * i] * (real)DECAY_BETA + theta[a] * xdot[i];
+  for (b = 0; b < NK; ++b) for (a = 0; a < NK; ++a) s->G[a + NK * b] = s->G[a + NK * b] * (real)DB_BETA + theta[a] * theta[b];
+  for (i = 0; i < NX; ++i) for (a = 0; a < NK; ++a) s->B[a + NK * i] = s->B[a + NK * i] * (real)DB_BETA + theta[a] * xdot[i];
   if (s->db_size < ND) s->db_size += 1;
   s->db_total_added += 1;
   return 0;
@@ -393,16 +380,16 @@ static real norm2(const real* v, int n) {
   return SQRT(acc);
 }
 
-/* observe with a floor: once a model exists and MIN_SAMPLES are kept, a sample is admitted only if
- * its error also exceeds min_error (OnlineIdentifier.observe's min_error). */
+/* observe with a floor: once a model exists and IDENT_MIN_SAMPLES are kept, a sample is admitted only
+ * if its error also exceeds min_error (OnlineIdentifier.observe's min_error). */
 static int observe_floor(state* s, const real* xs, const real* u, const real* xdot, real min_error, real* err) {
   int i, j, admit;
   real e = 0, ny, w;
   const real* theta = s->theta;
   if (call_theta(s, xs, u, s->theta)) return CARTPOLE_SOL_ERR_CASADI;
   /* a non-finite sample, or one whose square would overflow Theta'Theta, is never stored */
-  for (j = 0; j < NK; ++j) if (!(fabs((double)theta[j]) < SAMPLE_LIMIT)) break;
-  for (i = 0; i < NX && j == NK; ++i) if (!(fabs((double)xdot[i]) < SAMPLE_LIMIT)) break;
+  for (j = 0; j < NK; ++j) if (!(fabs((double)theta[j]) < IDENT_SAMPLE_LIMIT)) break;
+  for (i = 0; i < NX && j == NK; ++i) if (!(fabs((double)xdot[i]) < IDENT_SAMPLE_LIMIT)) break;
   if (j < NK || i < NX) {
     s->rejected_samples += 1;
     if (err) *err = (real)INFINITY;
@@ -415,9 +402,9 @@ static int observe_floor(state* s, const real* xs, const real* u, const real* xd
   }
   e = norm2(s->r, NX);
   ny = norm2(xdot, NX);
-  if (ny < (real)ADMIT_FLOOR) ny = (real)ADMIT_FLOOR;
-  ny = (real)ADMIT_TOL * ny;
-  admit = s->db_size < MIN_SAMPLES || s->fits == 0 || e > (ny > min_error ? ny : min_error);
+  if (ny < (real)IDENT_ADMIT_FLOOR) ny = (real)IDENT_ADMIT_FLOOR;
+  ny = (real)IDENT_ADMIT_TOL * ny;
+  admit = s->db_size < IDENT_MIN_SAMPLES || s->fits == 0 || e > (ny > min_error ? ny : min_error);
   if (admit) {
     int rc;
     w = row_weight(xs);
@@ -440,39 +427,12 @@ int cartpole_sol_observe(state* s, const real* xs, const real* u, const real* xd
   return observe_floor(s, xs, u, xdot, 0, err);
 }
 
-/* Upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: returns 1 on a pivot
- * <= 0.  With skip (for the normalised Gram, unit diagonal plus ridge) a pivot within n eps of 0
- * leaves its row of U 0 instead (the solves give that column's coefficient 0, as if it were not
- * in the active set), and only a pivot below -n eps fails: the Gram is not positive
- * semi-definite beyond rounding. */
-static int cholesky(real* A, int n, int skip) {
-  int i, j, k;
-  real tol = skip ? (real)n * REAL_EPS : 0;
-  for (j = 0; j < n; ++j) {
-    real ajj = A[j + n * j];
-    for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
-    if (!(skip ? ajj >= -tol : ajj > 0)) return 1;
-    if (!(ajj > tol)) {              /* only with skip: a pivot within rounding of 0 */
-      for (i = j; i < n; ++i) A[j + n * i] = 0;
-      continue;
-    }
-    ajj = SQRT(ajj);
-    A[j + n * j] = ajj;
-    for (i = j + 1; i < n; ++i) {
-      real aji = A[j + n * i];
-      for (k = 0; k < j; ++k) aji -= A[k + n * j] * A[k + n * i];
-      A[j + n * i] = aji / ajj;
-    }
-  }
-  return 0;
-}
-
-/* Minimum-norm solution of the symmetric system A x = b (numpy.linalg.lstsq, rcond = eps * n):
- * cyclic Jacobi eigendecomposition A = V diag(l) V', x = sum over |l_k| > cutoff of v_k (v_k'b) / l_k.
- * A is destroyed; V is n x n work. */
-static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
+/* --- STLSQ (identify.stlsq_solves) ------------------------------------------------------------- */
+/* Minimum-norm solution of the symmetric system A x = b (numpy.linalg.lstsq, rcond = eps * n): the
+ * cyclic Jacobi eigendecomposition A = V diag(l) V' (minnorm_factor: A's diagonal becomes l; V is
+ * n x n work), then x = sum over |l_k| > cutoff of v_k (v_k'b) / l_k (minnorm_apply). */
+static void minnorm_factor(real* A, real* V, int n) {
   int sweep, p, q, k;
-  real lmax = 0, cutoff;
   for (p = 0; p < n; ++p) for (q = 0; q < n; ++q) V[p + n * q] = (p == q) ? 1 : 0;
   for (sweep = 0; sweep < 60; ++sweep) {
     real off = 0, tot = 0;
@@ -509,6 +469,11 @@ static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
       }
     }
   }
+}
+
+static void minnorm_apply(const real* A, const real* V, int n, const real* b, real* x) {
+  int p, k;
+  real lmax = 0, cutoff;
   for (k = 0; k < n; ++k) if (FABS(A[k + n * k]) > lmax) lmax = FABS(A[k + n * k]);
   cutoff = REAL_EPS * (real)n * lmax;
   for (p = 0; p < n; ++p) x[p] = 0;
@@ -520,61 +485,58 @@ static void minnorm_solve(real* A, real* V, int n, const real* b, real* x) {
   }
 }
 
-/* A = Gs[idx, idx] (+ ridge I), Gs = G / (ds ds') the normalised Gram (formed here, not stored).
- * It returns s->A for the caller to use: gcc 12.2 at -O1 and above dropped the calls of a void
- * form of this function (A then held stale values). */
-static real* active_gram(state* s, const real* G, int na) {
+/* A := Gs[idx, idx] (+ ridge I), Gs = G / (ds ds') the normalised Gram (formed here, not stored).
+ * A is an argument, not reached through s: gcc 12.2 at -O1 and -O2 deleted the calls of a form that
+ * wrote s->A (its IPA pure-const and modref analyses; -fno-ipa-modref -fno-ipa-pure-const kept them),
+ * and the Cholesky then factored a stale A. */
+static void active_gram(const state* s, const real* G, int na, real* A) {
   int a, b;
-  real* A = s->A;
   for (b = 0; b < na; ++b) {
     for (a = 0; a < na; ++a) {
       int i = s->idx[a], j = s->idx[b];
       A[a + na * b] = G[i + NK * j] / (s->ds[i] * s->ds[j]);
     }
   }
-  if (RIDGE > 0) for (a = 0; a < na; ++a) A[a + na * a] += (real)RIDGE;
-  return A;
+  if (IDENT_RIDGE > 0) for (a = 0; a < na; ++a) A[a + na * a] += (real)IDENT_RIDGE;
 }
 
-/* c[idx[0..na-1]] = solve(Gs[idx, idx] (+ ridge I), Bs[idx, out]) as identify._solve. */
-static int solve_active(state* s, const real* G, int na, int out) {
-  int a, b, k, ok;
-  real* A = active_gram(s, G, na);
-  for (b = 0; b < na; ++b) s->r[b] = s->Bs[s->idx[b] + NK * out];
-  /* double, and float with at most FLOAT_MINNORM_MAX columns: Cholesky, else numpy's lstsq, the
-   * minimum-norm answer. float with more: the eigendecomposition would cost up to 10^8
-   * instructions (K = 42) on a Cortex-M4F, so the pivot-skipping Cholesky, a least-squares answer
-   * on the columns it keeps; a Gram that is not positive semi-definite (the FIFO's downdates
-   * cancel when a basis was large in the samples forgotten and small in those kept) is refused
-   * (returns 1: sol_fit keeps the model until the drift-free refresh). */
-  if (sizeof(real) == sizeof(float) && na > FLOAT_MINNORM_MAX) {
-    if (cholesky(A, na, 1)) return 1;
-    ok = 1;
-  } else {
-    ok = cholesky(A, na, 0) == 0;
+/* Column j of the upper Cholesky A = U'U in place (U in the upper triangle), as LAPACK potrf: returns
+ * 1 on a pivot <= 0.  With skip (for the normalised Gram, unit diagonal plus ridge) a pivot within
+ * n eps of 0 leaves its row of U 0 instead (the solves give that column's coefficient 0, as if it
+ * were not in the active set), and only a pivot below -n eps fails: the Gram is not positive
+ * semi-definite beyond rounding.  2 j (n - j) flops (identify.solve_cost). */
+static int cholesky_column(real* A, int n, int j, int skip) {
+  int i, k;
+  real tol = skip ? (real)n * REAL_EPS : 0;
+  real ajj = A[j + n * j];
+  for (k = 0; k < j; ++k) ajj -= A[k + n * j] * A[k + n * j];
+  if (!(skip ? ajj >= -tol : ajj > 0)) return 1;
+  if (!(ajj > tol)) {              /* only with skip: a pivot within rounding of 0 */
+    for (i = j; i < n; ++i) A[j + n * i] = 0;
+    return 0;
   }
-  if (ok) {
-    for (a = 0; a < na; ++a) { /* U'y = r (a skipped column: 0) */
-      real acc = s->r[a];
-      for (k = 0; k < a; ++k) acc -= A[k + na * a] * s->coef[k];
-      s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
-    }
-    for (a = na - 1; a >= 0; --a) { /* U c = y */
-      real acc = s->coef[a];
-      for (k = a + 1; k < na; ++k) acc -= A[a + na * k] * s->coef[k];
-      s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
-    }
-  } else {
-    A = active_gram(s, G, na);
-    minnorm_solve(A, s->EV, na, s->r, s->coef);
+  ajj = SQRT(ajj);
+  A[j + n * j] = ajj;
+  for (i = j + 1; i < n; ++i) {
+    real aji = A[j + n * i];
+    for (k = 0; k < j; ++k) aji -= A[k + n * j] * A[k + n * i];
+    A[j + n * i] = aji / ajj;
   }
-  for (a = 0; a < NK; ++a) s->c[a] = 0;
-  for (a = 0; a < na; ++a) s->c[s->idx[a]] = s->coef[a];
   return 0;
 }
 
-int cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
-  int i, j, it, na;
+/* The fit: a state machine of pieces of work, each with its modeled flops (identify.solve_cost):
+ * the active Gram of a group of outputs (na^2), each column of its Cholesky (2 j (na - j)), and the
+ * group's solves and thresholding (2 na^2 per output).  Outputs with equal active sets form a
+ * group, in the order identify.stlsq_solves forms them. */
+#define FIT_IDLE 0
+#define FIT_GRAM 1
+#define FIT_CHOL 2
+#define FIT_SOLVE 3
+#define FIT_DONE 4
+
+static void fit_begin(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
+  int i, j;
   real dmax = 0;
   for (j = 0; j < NK; ++j) {
     real g = G[j + NK * j];
@@ -588,44 +550,183 @@ int cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const uns
   for (j = 0; j < NK; ++j) {
     for (i = 0; i < NX; ++i) s->Bs[j + NK * i] = B[j + NK * i] / s->ds[j];
   }
-  for (i = 0; i < NX; ++i) {
-    memcpy(s->active, s->usable, NK);
-    for (it = 0; it < MAX_ITER; ++it) {
-      int same = 1;
-      na = 0;
-      for (j = 0; j < NK; ++j) if (s->active[j]) s->idx[na++] = j;
-      if (na > 0) {
-        if (solve_active(s, G, na, i)) return 1;
-      } else {
-        for (j = 0; j < NK; ++j) s->c[j] = 0;
-      }
-      for (j = 0; j < NK; ++j) {
-        s->coef[j] = s->c[j] / s->ds[j];
-        s->new_active[j] = s->active[j] && FABS(s->coef[j]) >= (real)THRESHOLD;
-        if (s->new_active[j] != s->active[j]) same = 0;
-      }
-      if (same) break;
-      memcpy(s->active, s->new_active, NK);
-    }
-    for (j = 0; j < NK; ++j) Xi[i + NX * j] = s->active[j] ? s->coef[j] : 0;
-  }
-  return 0;
-}
-
-int cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
-  return cartpole_sol_stlsq_columns(s, G, B, 0, Xi);
-}
-
-int cartpole_sol_fit(state* s) {
-  int k;
-  if (!s->dirty || s->db_size < MIN_SAMPLES) return 0;
-  s->dirty = 0;
-#if EARLY_ON
-  if (cartpole_sol_stlsq_columns(s, s->G, s->B, (EARLY_SAMPLES < 0 || (long long)s->db_total_added < EARLY_SAMPLES) ? EARLY_COLS : 0, s->Xi_new)) {
+#if FIT_SPREAD
+  memcpy(s->Gc, G, sizeof(real) * NK * NK); /* later samples change G: the fit keeps its own */
+  s->fit_G = s->Gc;
 #else
-  if (cartpole_sol_stlsq(s, s->G, s->B, s->Xi_new)) {
+  s->fit_G = G;
 #endif
-    s->rejected_fits += 1;   /* float: a Gram not positive semi-definite (solve_active) */
+  for (j = 0; j < NX * NK; ++j) Xi[j] = 0;
+  s->fit_Xi = Xi;
+  s->fit_cols = columns;
+  s->fit_cost = 0;
+  s->fit_samples = 0;
+  s->fit_failed = 0;
+  s->fit_pass = 0;
+  s->fit_final = 0;
+  s->fit_ng = 1; /* one group: every output, on the usable columns */
+  s->gstart[0] = 0;
+  s->gstart[1] = NX;
+  for (i = 0; i < NX; ++i) s->gout[i] = i;
+  memcpy(s->gact, s->usable, NK);
+  s->fit_nng = 0;
+  s->fit_g = 0;
+  s->fit_stage = FIT_GRAM;
+}
+
+/* The next pass's group of the active set act (a new one if no group has it yet) gets output o. */
+static void fit_regroup(state* s, const unsigned char* act, int o) {
+  int g;
+  for (g = 0; g < s->fit_nng; ++g) if (memcmp(s->nact + NK * g, act, NK) == 0) break;
+  if (g == s->fit_nng) {
+    memcpy(s->nact + NK * g, act, NK);
+    s->ncnt[g] = 0;
+    s->fit_nng += 1;
+  }
+  s->nmem[NX * g + s->ncnt[g]] = o;
+  s->ncnt[g] += 1;
+}
+
+/* After the last group of a pass: the groups of the next pass (or the final solves, or the end). */
+static void fit_next_pass(state* s) {
+  int g, k, o = 0;
+  if (s->fit_final || s->fit_nng == 0) {
+    s->fit_stage = FIT_DONE;
+    return;
+  }
+  for (g = 0; g < s->fit_nng; ++g) {
+    s->gstart[g] = o;
+    for (k = 0; k < s->ncnt[g]; ++k) s->gout[o++] = s->nmem[NX * g + k];
+  }
+  s->gstart[s->fit_nng] = o;
+  memcpy(s->gact, s->nact, NK * (size_t)s->fit_nng);
+  s->fit_ng = s->fit_nng;
+  s->fit_nng = 0;
+  s->fit_g = 0;
+  s->fit_pass += 1;
+  s->fit_final = s->fit_pass >= STLSQ_MAX_ITER; /* not settled: the last active sets solved once more */
+  s->fit_stage = FIT_GRAM;
+}
+
+/* The group's solves: c = solve(Gs[idx, idx], Bs[idx, out]) / ds[idx] for each of its outputs (the
+ * Cholesky of fit_chol, or the minimum-norm fallback), then each output is settled (every active
+ * coefficient at least the threshold), or goes to the next pass with its thresholded set; in the
+ * final pass the coefficients below the threshold are 0. */
+static void fit_solve(state* s) {
+  const int na = s->fit_na;
+  real* A = s->A;
+  int q, a, k, minnorm = !s->fit_chol;
+  if (minnorm) {
+    active_gram(s, s->fit_G, na, A);
+    minnorm_factor(A, s->EV, na);
+  }
+  for (q = s->gstart[s->fit_g]; q < s->gstart[s->fit_g + 1]; ++q) {
+    const int o = s->gout[q];
+    int settled = 1;
+    for (a = 0; a < na; ++a) s->r[a] = s->Bs[s->idx[a] + NK * o];
+    if (minnorm) {
+      minnorm_apply(A, s->EV, na, s->r, s->coef);
+    } else {
+      for (a = 0; a < na; ++a) { /* U'y = r (a skipped column: 0) */
+        real acc = s->r[a];
+        for (k = 0; k < a; ++k) acc -= A[k + na * a] * s->coef[k];
+        s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
+      }
+      for (a = na - 1; a >= 0; --a) { /* U c = y */
+        real acc = s->coef[a];
+        for (k = a + 1; k < na; ++k) acc -= A[a + na * k] * s->coef[k];
+        s->coef[a] = A[a + na * a] != 0 ? acc / A[a + na * a] : 0;
+      }
+    }
+    for (a = 0; a < na; ++a) {
+      s->c[a] = s->coef[a] / s->ds[s->idx[a]];
+      if (!(FABS(s->c[a]) >= (real)IDENT_THRESHOLD)) settled = 0;
+    }
+    if (settled || s->fit_final) {
+      for (a = 0; a < na; ++a)
+        s->fit_Xi[o + NX * s->idx[a]] = FABS(s->c[a]) >= (real)IDENT_THRESHOLD || settled ? s->c[a] : 0;
+    } else {
+      unsigned char* next = s->usable; /* work: the thresholded set (usable is not needed any more) */
+      memset(next, 0, NK);
+      for (a = 0; a < na; ++a) next[s->idx[a]] = FABS(s->c[a]) >= (real)IDENT_THRESHOLD;
+      fit_regroup(s, next, o);
+    }
+  }
+}
+
+/* One piece of the fit; *cost += its modeled flops. */
+static void fit_piece(state* s, long long* cost) {
+  const int na = s->fit_na;
+  if (s->fit_stage == FIT_GRAM) {
+    const unsigned char* act = s->gact + NK * s->fit_g;
+    int j, n = 0;
+    if (s->fit_g == s->fit_ng) {
+      fit_next_pass(s);
+      return;
+    }
+    for (j = 0; j < NK; ++j) if (act[j]) s->idx[n++] = j;
+    if (n == 0) { /* nothing left: those outputs stay 0 */
+      s->fit_g += 1;
+      return;
+    }
+    s->fit_na = n;
+    active_gram(s, s->fit_G, n, s->A);
+    *cost += (long long)n * n;
+    s->fit_col = 0;
+    s->fit_chol = 1;
+    s->fit_stage = FIT_CHOL;
+  } else if (s->fit_stage == FIT_CHOL) {
+    /* double, and float with at most FLOAT_MINNORM_MAX columns: Cholesky, else numpy's lstsq, the
+     * minimum-norm answer.  float with more: the eigendecomposition would cost up to 10^8
+     * instructions (K = 42) on a Cortex-M4F, so the pivot-skipping Cholesky, a least-squares answer
+     * on the columns it keeps; a Gram that is not positive semi-definite (the FIFO's downdates
+     * cancel when a basis was large in the samples forgotten and small in those kept) is refused:
+     * the fit fails and the model is kept until the drift-free refresh. */
+    const int skip = sizeof(real) == sizeof(float) && na > FLOAT_MINNORM_MAX;
+    const int j = s->fit_col;
+    *cost += 2LL * j * (na - j);
+    if (cholesky_column(s->A, na, j, skip)) {
+      int k;
+      for (k = j + 1; k < na; ++k) *cost += 2LL * k * (na - k); /* the model counts the whole factor */
+      if (skip) {
+        s->fit_failed = 1;
+        s->fit_stage = FIT_DONE;
+        return;
+      }
+      s->fit_chol = 0;
+      s->fit_stage = FIT_SOLVE;
+      return;
+    }
+    s->fit_col += 1;
+    if (s->fit_col == na) s->fit_stage = FIT_SOLVE;
+  } else if (s->fit_stage == FIT_SOLVE) {
+    fit_solve(s);
+    *cost += 2LL * na * na * (s->gstart[s->fit_g + 1] - s->gstart[s->fit_g]);
+    s->fit_g += 1;
+    s->fit_stage = FIT_GRAM;
+  }
+}
+
+/* One sample's part of the fit (OnlineIdentifier.fit): with start, a fit begins if samples were
+ * admitted since the last one (and none is in progress); pieces run while the modeled cost so far
+ * is at most FIT_BUDGET (s + 1), s the samples the fit ran in before; the model is adopted at
+ * s = max(0, ceil(cost / FIT_BUDGET) - 1).  Returns 1 if a model was adopted now. */
+static int fit_sample(state* s, int start) {
+  long long due;
+  int k;
+  if (s->fit_stage == FIT_IDLE) {
+    if (!start || !s->dirty || s->db_size < IDENT_MIN_SAMPLES) return 0;
+    s->dirty = 0;
+    fit_begin(s, s->G, s->B, FIT_COLUMNS, s->Xi_new);
+  }
+  while (s->fit_stage != FIT_DONE && s->fit_cost <= FIT_BUDGET * (s->fit_samples + 1)) fit_piece(s, &s->fit_cost);
+  s->fit_samples += 1;
+  if (s->fit_stage != FIT_DONE) return 0;
+  due = (s->fit_cost + FIT_BUDGET - 1) / FIT_BUDGET - 1;
+  if (s->fit_samples - 1 < due) return 0;
+  s->fit_stage = FIT_IDLE;
+  if (s->fit_failed) {
+    s->rejected_fits += 1;   /* float: a Gram not positive semi-definite (fit_piece) */
     return 0;
   }
   for (k = 0; k < NX * NK; ++k) {
@@ -639,8 +740,24 @@ int cartpole_sol_fit(state* s) {
   return 1;
 }
 
+int cartpole_sol_fit(state* s) {
+  return fit_sample(s, 1);
+}
+
+int cartpole_sol_stlsq_columns(state* s, const real* G, const real* B, const unsigned char* columns, real* Xi) {
+  long long cost = 0;
+  fit_begin(s, G, B, columns, Xi);
+  while (s->fit_stage != FIT_DONE) fit_piece(s, &cost);
+  s->fit_stage = FIT_IDLE;
+  return s->fit_failed;
+}
+
+int cartpole_sol_stlsq(state* s, const real* G, const real* B, real* Xi) {
+  return cartpole_sol_stlsq_columns(s, G, B, 0, Xi);
+}
+
 /* --- P and control (controller.py) --------------------------------------------------------- */
-/* controller._plausible: finite, max|P| <= p_limit and no diagonal entry below -1e-9 max(1, max|P|)
+/* pupdate.plausible: finite, max|P| <= P_LIMIT and no diagonal entry below -1e-9 max(1, max|P|)
  * (from P0 >= 0 the forward P-ODE keeps P >= 0: a negative diagonal is an RK4 overshoot). */
 static int p_ok(const real* P) {
   int k;
@@ -654,18 +771,119 @@ static int p_ok(const real* P) {
   return dmin >= (real)(-1e-9) * (big > 1 ? big : 1);
 }
 
-/* One try of m RK4 substeps over dt from s->P into *Pn, with u, V (s->va) and rho at the result. */
-static int rk4_try(state* s, const real* xt, long m, real dt, real** Pn, real* u, real* rho_n) {
+#if PU_SAMPLED
+/* The sampled-data law (solcasadi.sampled.SampledUpdate). sd_zoh: (Phi, W) over T / 2^ns from sd_base,
+ * squared ns times (ping-pong between Ea and Eb, each Phi then W), then the triple of one Riccati
+ * iteration into Ta and the ZOH matrices into Ls. */
+static int sd_zoh(state* s, const real* x) {
+  long k, ns;
   int rc;
-  if (m == P_SUBSTEPS) {
-    rc = call_update(s, xt, s->P, dt, s->Pa, u, &s->va, rho_n);
-    *Pn = s->Pa;
-  } else {
-    rc = call_rk4_steps(s, xt, m, dt, Pn);
-    rc |= call_control_value(s, xt, *Pn, u, &s->va);
-    rc |= call_stiffness(s, xt, *Pn, rho_n);
+  real sd = 0, *a = s->Ea, *b = s->Eb, *t;
+  s->arg[0] = x; s->arg[1] = s->Xi; s->res[0] = a; s->res[1] = a + NE * NE; s->res[2] = &sd;
+  rc = cartpole_sd_base(s->arg, s->res, s->iw, s->w, 0);
+  ns = isfinite(sd) ? (long)sd : 0;
+  for (k = 0; k < ns; ++k) {
+    s->arg[0] = a; s->arg[1] = a + NE * NE; s->res[0] = b; s->res[1] = b + NE * NE;
+    rc |= cartpole_sd_square(s->arg, s->res, s->iw, s->w, 0);
+    t = a; a = b; b = t;
+  }
+  s->arg[0] = a; s->arg[1] = a + NE * NE;
+  s->res[0] = s->Ta; s->res[1] = s->Ta + NP * NP; s->res[2] = s->Ta + 2 * NP * NP; s->res[3] = s->Ls;
+  return rc | cartpole_sd_triple(s->arg, s->res, s->iw, s->w, 0);
+}
+
+/* u and V at P with the ZOH matrices in s->Ls. */
+static int sd_law(state* s, const real* x, const real* P, real* u, real* V) {
+  s->arg[0] = x; s->arg[1] = P; s->arg[2] = s->Ls; s->res[0] = u; s->res[1] = V;
+  return cartpole_sd_law(s->arg, s->res, s->iw, s->w, 0);
+}
+
+/* Pn := k Riccati iterations from P (SampledUpdate.iterate): up to PU_SD_STEPWISE one by one (sd_step),
+ * else by k's binary digits (lowest first): apply the triple of 2^i iterations where digit i is set,
+ * double it between digits.  Ta is overwritten. */
+static int sd_iterations(state* s, long k, const real* P, real* Pn) {
+  int rc = 0;
+  real *a = s->Ta, *b = s->Tb, *t;
+  memcpy(Pn, P, sizeof(real) * NP * NP);
+  if (k <= PU_SD_STEPWISE) {
+    for (; k > 0; --k) {
+      s->arg[0] = Pn; s->arg[1] = s->Ls; s->res[0] = s->Pb;
+      rc |= cartpole_sd_step(s->arg, s->res, s->iw, s->w, 0);
+      memcpy(Pn, s->Pb, sizeof(real) * NP * NP);
+    }
+    return rc;
+  }
+  while (k > 0) {
+    if (k & 1) {
+      s->arg[0] = Pn; s->arg[1] = a; s->arg[2] = a + NP * NP; s->arg[3] = a + 2 * NP * NP; s->res[0] = s->Pb;
+      rc |= cartpole_sd_apply(s->arg, s->res, s->iw, s->w, 0);
+      memcpy(Pn, s->Pb, sizeof(real) * NP * NP);
+    }
+    k >>= 1;
+    if (k > 0) {
+      s->arg[0] = a; s->arg[1] = a + NP * NP; s->arg[2] = a + 2 * NP * NP;
+      s->res[0] = b; s->res[1] = b + NP * NP; s->res[2] = b + 2 * NP * NP;
+      rc |= cartpole_sd_double(s->arg, s->res, s->iw, s->w, 0);
+      t = a; a = b; b = t;
+    }
   }
   return rc;
+}
+
+int cartpole_sol_p_sampled(state* s, const real* x, const real* P, long k, real* Pn, real* u, real* V) {
+  int rc = sd_zoh(s, x);
+  rc |= sd_iterations(s, k, P, Pn);
+  return rc | sd_law(s, x, Pn, u, V);
+}
+
+/* SampledUpdate._iterate: k iterations from s->P at xt; an implausible P (or a non-finite u) is reset
+ * to P0, with u at P0. */
+static int sd_iterate(state* s, const real* xt, long k, real* u) {
+  int j, finite = 1;
+  if (cartpole_sol_p_sampled(s, xt, s->P, k, s->Pa, u, &s->va)) return CARTPOLE_SOL_ERR_CASADI;
+  for (j = 0; j < NU; ++j) if (!isfinite(u[j])) finite = 0;
+  if (finite && p_ok(s->Pa)) {
+    memcpy(s->P, s->Pa, sizeof(real) * NP * NP);
+  } else {
+    s->p_resets += 1;
+    memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
+    if (sd_law(s, xt, s->P, u, &s->va)) return CARTPOLE_SOL_ERR_CASADI;
+  }
+  s->V = s->va;
+  return 0;
+}
+
+/* SampledUpdate.advance: PU_SD_ITERS iterations per control update, the fraction carried over. */
+static int advance_P(state* s, const real* xt, real dt, int model_changed, real* u) {
+  long k;
+  (void)dt; (void)model_changed;
+  s->tau = dt;
+  s->sd_credit += PU_SD_ITERS;
+  k = (long)floor(s->sd_credit + 1e-9);
+  s->sd_credit -= (double)k;
+  return sd_iterate(s, xt, k, u);
+}
+
+/* SampledUpdate.warm_start: PU_SD_WARM iterations at once; a reset to P0 stops it. */
+static int warm_start(state* s, const real* xt) {
+  long resets = s->p_resets;
+  int rc;
+  s->warm_pending = 0;
+  rc = sd_iterate(s, xt, PU_SD_WARM, s->ua);
+  if (rc) return rc;
+  if (s->p_resets > resets) s->warm_start_stopped += 1;
+  s->warm_starts += 1;
+  return 0;
+}
+
+/* The law at a given P (SOLController._law): u = -K(P) Phi(x) and V. */
+static int law_value(state* s, const real* x, const real* P, real* u, real* V) {
+  if (sd_zoh(s, x)) return CARTPOLE_SOL_ERR_CASADI;
+  return sd_law(s, x, P, u, V);
+}
+#else
+static int call_control_value(state* s, const real* x, const real* P, real* u, real* V) {
+  return cartpole_pu_control(&s->pu, x, P, s->Xi, u, V);
 }
 
 static int reset_P(state* s, const real* xt, real* u) {
@@ -678,62 +896,58 @@ static int reset_P(state* s, const real* xt, real* u) {
   return rc ? CARTPOLE_SOL_ERR_CASADI : 0;
 }
 
-/* RK4 of the P-ODE over dt with n substeps chosen from the stiffness bound rho (RK4 stable for
- * dt/n rho <= 2.5).  Without a bound (P_MAX_SUBSTEPS 0): if the result is implausible retry 4x,
- * 16x, 64x finer, else P = P0.  With one (PUpdate._advance_budget): n <= P_MAX_SUBSTEPS, over
- * the P-time tau those steps reach stably (tau < dt on a stiff interval), one retry over tau/4. */
+/* PUpdate.advance: RK4 of the P-ODE over dt with n substeps chosen from the stiffness bound rho (RK4
+ * stable for dt/n rho <= 2.5), n <= PU_MAX_SUBSTEPS, over the P-time tau those steps reach stably
+ * (tau < dt on a stiff interval), one retry over tau/4 if implausible, then P = P0. */
 static int advance_P(state* s, const real* xt, real dt, int model_changed, real* u) {
-  const long cap = P_MAX_SUBSTEPS > 0 ? P_MAX_SUBSTEPS : MAX_SUBSTEPS;
-  const int attempts = P_MAX_SUBSTEPS > 0 ? 2 : 4;
   int attempt;
-  long n = P_SUBSTEPS;
-  real* Pn;
+  long n = PU_SUBSTEPS;
   real rho_n = 0, need, tau = dt;
+  cartpole_pu_work* w = &s->pu;
   s->tau = dt;
+  if (cartpole_pu_terms(w, xt, s->Xi)) return CARTPOLE_SOL_ERR_CASADI;
   if (model_changed || !s->rho_valid) {
-    if (call_stiffness(s, xt, s->P, &s->rho)) return CARTPOLE_SOL_ERR_CASADI;
+    if (cartpole_pu_stiffness(w, s->P, &s->rho)) return CARTPOLE_SOL_ERR_CASADI;
     s->rho_valid = 1;
   }
   need = dt * s->rho / (real)RK4_STABLE;
-  while ((!isfinite(s->rho) || (real)n < need) && n < cap) {
+  while ((!isfinite(s->rho) || (real)n < need) && n < PU_MAX_SUBSTEPS) {
     n *= 2;
-    if (P_MAX_SUBSTEPS > 0 && n > cap) n = cap;
+    if (n > PU_MAX_SUBSTEPS) n = PU_MAX_SUBSTEPS;
   }
-  /* bounded and still not enough for dt: the P-time the n steps cover stably */
-  if (P_MAX_SUBSTEPS > 0 && !(isfinite(s->rho) && (real)n >= need))
+  /* not enough for dt: the P-time the n steps cover stably */
+  if (!(isfinite(s->rho) && (real)n >= need))
     tau = (isfinite(s->rho) && s->rho > 0) ? (real)n * (real)RK4_STABLE / s->rho : 0;
-  if (n > P_SUBSTEPS) s->stiff_updates += 1;
+  if (n > PU_SUBSTEPS) s->stiff_updates += 1;
   if (tau < dt) s->capped_updates += 1;
-  for (attempt = 0; attempt < attempts; ++attempt) {
-    if (rk4_try(s, xt, n, tau, &Pn, u, &rho_n)) return CARTPOLE_SOL_ERR_CASADI;
-    if (p_ok(Pn)) {
-      memcpy(s->P, Pn, sizeof(real) * NP * NP);
+  for (attempt = 0; attempt < 2; ++attempt) {
+    if (cartpole_pu_rk4(w, s->P, tau, n, s->Pa) || cartpole_pu_law(w, s->Pa, u, &s->va) ||
+        cartpole_pu_stiffness(w, s->Pa, &rho_n))
+      return CARTPOLE_SOL_ERR_CASADI;
+    if (p_ok(s->Pa)) {
+      memcpy(s->P, s->Pa, sizeof(real) * NP * NP);
       s->V = s->va;
       s->rho = rho_n;
       s->tau = tau;
       return 0;
     }
     s->stiff_retries += 1;
-    if (P_MAX_SUBSTEPS > 0) {
-      tau = tau / 4;                 /* bounded: the same steps over a quarter of the P-time */
-    } else {
-      n *= 4;                        /* unbounded: 4x the substeps, at most 4 MAX_SUBSTEPS */
-      if (n > 4 * MAX_SUBSTEPS) n = 4 * MAX_SUBSTEPS;
-    }
+    tau = tau / 4;                 /* the same steps over a quarter of the P-time */
   }
   return reset_P(s, xt, u);
 }
 
-/* PUpdate.warm_start: ordinary P updates of at most WARM_DT at xt until they have covered
- * p_warm_time (a capped update covers less, s->tau), at most WARM_MAX; a reset to P0 stops it. */
+/* PUpdate.warm_start: ordinary P updates of at most PU_WARM_DT at xt until they have covered
+ * warm_time (a capped update covers less, s->tau), at most PU_WARM_MAX; a reset to P0 stops it. */
 static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
   real done = 0, h;
   int rc;
   s->warm_pending = 0;
-  for (k = 0; k < WARM_MAX && done < (real)WARM_TIME * (1 - (real)WARM_RTOL); ++k) {
-    /* the nominal WARM_DT while it fits (uncapped: WARM_STEPS updates of WARM_DT exactly) */
-    h = done + (real)WARM_DT <= (real)WARM_TIME * (1 + (real)WARM_RTOL) ? (real)WARM_DT : (real)WARM_TIME - done;
+  for (k = 0; k < PU_WARM_MAX && done < (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL); ++k) {
+    /* the nominal PU_WARM_DT while it fits (uncapped: PU_WARM_STEPS updates of PU_WARM_DT exactly) */
+    h = done + (real)PU_WARM_DT <= (real)PU_WARM_TIME * (1 + (real)PU_WARM_RTOL) ? (real)PU_WARM_DT
+                                                                                 : (real)PU_WARM_TIME - done;
     rc = advance_P(s, xt, h, k == 0, s->ua);
     if (rc) return rc;
     if (s->p_resets > resets) {
@@ -746,18 +960,24 @@ static int warm_start(state* s, const real* xt) {
   return 0;
 }
 
+/* The law at a given P (SOLController._law): u = -R^-1 g' P Phi and V. */
+static int law_value(state* s, const real* x, const real* P, real* u, real* V) {
+  return call_control_value(s, x, P, u, V) ? CARTPOLE_SOL_ERR_CASADI : 0;
+}
+#endif
+
 static int control_update(state* s, const real* xt, int model_changed) {
   int j, rc = 0, finite = 1;
   real e[NU];
-  if (s->adapt_P && !(P_FROM_MODEL && s->fits == 0)) {
-    rc = advance_P(s, xt, (real)DT_CONTROL, model_changed, s->ua);
+  if (s->adapt_P && !(PU_HOLD_UNTIL_MODEL && s->fits == 0)) {
+    rc = advance_P(s, xt, (real)PU_DT, model_changed, s->ua);
   } else {
-    rc = call_control_value(s, xt, s->P, s->ua, &s->va);
+    rc = law_value(s, xt, s->P, s->ua, &s->va);
     s->V = s->va;
   }
   if (rc) return CARTPOLE_SOL_ERR_CASADI;
-  if (EXPLORE_EPISODES > 1 && s->episode > 0)   /* explore_episodes: this episode's own multisine */
-    explore(s->episode, (real)s->episode_samples * (real)H_SAMPLE, e);
+  if (EXPLORE_EPISODES > 1 && s->episode > 0)   /* every_episode: this episode's own multisine */
+    explore(s->episode, (real)s->episode_samples * (real)LOOP_H, e);
   else
     explore(0, s->t, e);
   for (j = 0; j < NU; ++j) s->ua[j] += e[j];
@@ -779,7 +999,7 @@ void cartpole_sol_reset_episode(state* s, int reset_P) {
   if (reset_P) {
     memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
     s->rho_valid = 0;
-    s->warm_pending = WARM_ON && s->fits > 0;
+    s->warm_pending = PU_WARM && s->fits > 0;
   }
   if (s->episode_samples > 0) s->episode += 1;   /* a reset before the first step is no new episode */
   s->episode_samples = 0;
@@ -795,6 +1015,7 @@ void cartpole_sol_init(state* s) {
   memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
   s->learning = 1;
   s->adapt_P = 1;
+  s->fit_stage = FIT_IDLE;
   cartpole_sol_reset_episode(s, 0);
 }
 
@@ -814,26 +1035,26 @@ int cartpole_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
       }
     }
   }
-  if (DERIVATIVE == 2 && !xdot && s->has_prev && s->learning) {
+  if (DERIV_MEASURED && !xdot && s->has_prev && s->learning) {
     memcpy(u, s->u, sizeof(real) * NU);
     return CARTPOLE_SOL_ERR_XDOT;
   }
   for (i = 0; i < NX; ++i) s->xt[i] = x[i] - X_REF[i];
-  if (s->has_prev && s->learning && s->samples % SAMPLE_EVERY == 0) {
+  if (s->has_prev && s->learning) {
     for (i = 0; i < NX; ++i) {
-      if (DERIVATIVE == 0) {
+      if (DERIV_MIDPOINT) {
         s->xs[i] = (real)0.5 * (s->prev_x[i] + s->xt[i]);
-        s->yd[i] = (s->xt[i] - s->prev_x[i]) / (real)H_SAMPLE;
-      } else if (DERIVATIVE == 1) {
+        s->yd[i] = (s->xt[i] - s->prev_x[i]) / (real)LOOP_H;
+      } else if (DERIV_BACKWARD) {
         s->xs[i] = s->prev_x[i];
-        s->yd[i] = (s->xt[i] - s->prev_x[i]) / (real)H_SAMPLE;
+        s->yd[i] = (s->xt[i] - s->prev_x[i]) / (real)LOOP_H;
       } else {
         s->xs[i] = s->xt[i];
         s->yd[i] = xdot[i];
       }
     }
     { /* the rounding of the derivative sample, 4 eps |x| / h (controller._ROUNDING_FLOOR) */
-      real rfloor = (real)ROUNDING_FLOOR * REAL_EPS * norm2(x, NX) / (real)H_SAMPLE;
+      real rfloor = (real)IDENT_ROUNDING_FLOOR * REAL_EPS * norm2(x, NX) / (real)LOOP_H;
       if (observe_floor(s, s->xs, s->u, s->yd, rfloor, &s->last_error) < 0) return CARTPOLE_SOL_ERR_CASADI;
     }
   }
@@ -848,19 +1069,20 @@ int cartpole_sol_step_xdot(state* s, const real* x, const real* xdot, real* u) {
     rc = control_update(s, s->xt, changed);
     if (rc) return rc;
   }
-  if (s->learning && s->phase == CONTROL_EVERY - 1) {
-    /* the fit for the next control update, at the sample before it: no call pays for both
-     * the fit and the P update (with control_every > 1) */
+  if (s->learning && (s->phase == LOOP_CONTROL_EVERY - 1 || s->fit_stage != FIT_IDLE)) {
+    /* the fit for the next control update, at the sample before it: no call pays for both the
+     * fit and the P update (with control_every > 1); a fit larger than FIT_BUDGET goes on over
+     * the next samples */
     int first = s->fits == 0;
-    if (cartpole_sol_fit(s)) {
+    if (fit_sample(s, s->phase == LOOP_CONTROL_EVERY - 1)) {
       s->model_changed = 1;
-      if (first && WARM_ON) s->warm_pending = 1;
+      if (first && PU_WARM) s->warm_pending = 1;
     }
   }
   memcpy(s->prev_x, s->xt, sizeof(real) * NX);
   s->has_prev = 1;
-  s->phase = (s->phase + 1) % CONTROL_EVERY;
-  s->t += (real)H_SAMPLE;
+  s->phase = (s->phase + 1) % LOOP_CONTROL_EVERY;
+  s->t += (real)LOOP_H;
   s->samples += 1;
   s->episode_samples += 1;
   memcpy(u, s->u, sizeof(real) * NU);

@@ -17,20 +17,32 @@ endif
 CPPFLAGS += -Dcasadi_real=$(REAL)
 LDLIBS += -lm
 
-LIB_OBJ = double_pendulum_funcs.o double_pendulum_sol.o
-PLANT_OBJ = double_pendulum_plant.o
+LIB_OBJ = double_pendulum_funcs.o double_pendulum_kernels.o double_pendulum_sol.o
+# 1 when the folder has a plant: the example, the bench and the Cortex-M targets below
+HAS_PLANT = 1
 
 .PHONY: all run bench clean
+ifeq ($(HAS_PLANT),1)
 all: $(LIB_OBJ) double_pendulum_example
+else
+all: $(LIB_OBJ)
+endif
 
 %.o: %.c
 	$(CC) $(CPPFLAGS) $(CFLAGS) $(ARCH) -c $< -o $@
 
-double_pendulum_sol.o: double_pendulum_sol.c double_pendulum_sol.h double_pendulum_funcs.h
+double_pendulum_sol.o: double_pendulum_sol.c double_pendulum_sol.h double_pendulum_funcs.h double_pendulum_kernels.h
+double_pendulum_kernels.o: double_pendulum_kernels.c double_pendulum_kernels.h double_pendulum_funcs.h
 double_pendulum_funcs.o: double_pendulum_funcs.c double_pendulum_funcs.h
+
+clean:
+	rm -rf *.o *.su *.ci double_pendulum_example double_pendulum_bench *.elf arm-m4 arm-m7
+
+ifeq ($(HAS_PLANT),1)
+PLANT_OBJ = double_pendulum_plant.o
 double_pendulum_plant.o: double_pendulum_plant.c double_pendulum_plant.h
 main.o: main.c double_pendulum_sol.h double_pendulum_plant.h
-bench.o: bench.c double_pendulum_sol.h double_pendulum_funcs.h double_pendulum_plant.h
+bench.o: bench.c double_pendulum_sol.h double_pendulum_plant.h
 
 double_pendulum_example: main.o $(LIB_OBJ) $(PLANT_OBJ)
 	$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
@@ -66,8 +78,8 @@ ARM_CFLAGS ?= -std=c99 -O3 -ffp-contract=off -Wall -Wextra -Werror -pedantic
 M4_FLAGS = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Dcasadi_real=float
 M7_FLAGS = -mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard -Dcasadi_real=double
 ARM_LDFLAGS = --specs=rdimon.specs -nostartfiles -T cortex_m.ld
-ARM_SRC = cortex_m_startup.c double_pendulum_funcs.c double_pendulum_sol.c double_pendulum_plant.c main.c
-ARM_DEPS = $(ARM_SRC) double_pendulum_sol.h double_pendulum_funcs.h double_pendulum_plant.h cortex_m.ld
+ARM_SRC = cortex_m_startup.c double_pendulum_funcs.c double_pendulum_kernels.c double_pendulum_sol.c double_pendulum_plant.c main.c
+ARM_DEPS = $(ARM_SRC) double_pendulum_sol.h double_pendulum_funcs.h double_pendulum_kernels.h double_pendulum_plant.h cortex_m.ld
 ARM_TIME = cortex_m_time.c -Wl,--wrap=double_pendulum_sol_step,--wrap=double_pendulum_sol_step_xdot
 QEMU_RUN = $(QEMU) -nographic -semihosting -append "$(QEMU_ARGS)"
 
@@ -93,14 +105,12 @@ arm-size: $(ARM_DEPS) cortex_m_size.c
 	@for v in m4 m7; do \
 	  if [ $$v = m4 ]; then f="$(M4_FLAGS)"; else f="$(M7_FLAGS)"; fi; \
 	  mkdir -p arm-$$v; \
-	  for c in double_pendulum_funcs.c double_pendulum_sol.c cortex_m_size.c; do \
+	  for c in double_pendulum_funcs.c double_pendulum_kernels.c double_pendulum_sol.c cortex_m_size.c; do \
 	    $(ARM_CC) $(ARM_CFLAGS) $$f -fstack-usage -fcallgraph-info=su -c $$c -o arm-$$v/$${c%.c}.o || exit 1; done; \
 	  printf '%s state: %d bytes; code (text): ' "$$v" \
 	    0x`$(ARM_NM) -S arm-$$v/cortex_m_size.o | awk '/double_pendulum_state_probe$$/ {print $$2}'`; \
-	  $(ARM_SIZE) arm-$$v/double_pendulum_funcs.o arm-$$v/double_pendulum_sol.o | awk 'NR > 1 {printf "%s %d, ", $$6, $$1}'; \
+	  $(ARM_SIZE) arm-$$v/double_pendulum_funcs.o arm-$$v/double_pendulum_kernels.o arm-$$v/double_pendulum_sol.o | awk 'NR > 1 {printf "%s %d, ", $$6, $$1}'; \
 	  printf 'largest frames (-fstack-usage): '; \
 	  cat arm-$$v/*.su | sort -t'	' -k2 -n -r | head -3 | awk -F'	' '{sub(/.*:/, "", $$1); printf "%s %s %s; ", $$1, $$2, $$3}'; \
 	  echo; done
-
-clean:
-	rm -rf *.o *.su *.ci double_pendulum_example double_pendulum_bench *.elf arm-m4 arm-m7
+endif

@@ -17,20 +17,32 @@ endif
 CPPFLAGS += -Dcasadi_real=$(REAL)
 LDLIBS += -lm
 
-LIB_OBJ = lorenz_funcs.o lorenz_sol.o
-PLANT_OBJ = lorenz_plant.o
+LIB_OBJ = lorenz_funcs.o lorenz_kernels.o lorenz_sol.o
+# 1 when the folder has a plant: the example, the bench and the Cortex-M targets below
+HAS_PLANT = 1
 
 .PHONY: all run bench clean
+ifeq ($(HAS_PLANT),1)
 all: $(LIB_OBJ) lorenz_example
+else
+all: $(LIB_OBJ)
+endif
 
 %.o: %.c
 	$(CC) $(CPPFLAGS) $(CFLAGS) $(ARCH) -c $< -o $@
 
-lorenz_sol.o: lorenz_sol.c lorenz_sol.h lorenz_funcs.h
+lorenz_sol.o: lorenz_sol.c lorenz_sol.h lorenz_funcs.h lorenz_kernels.h
+lorenz_kernels.o: lorenz_kernels.c lorenz_kernels.h lorenz_funcs.h
 lorenz_funcs.o: lorenz_funcs.c lorenz_funcs.h
+
+clean:
+	rm -rf *.o *.su *.ci lorenz_example lorenz_bench *.elf arm-m4 arm-m7
+
+ifeq ($(HAS_PLANT),1)
+PLANT_OBJ = lorenz_plant.o
 lorenz_plant.o: lorenz_plant.c lorenz_plant.h
 main.o: main.c lorenz_sol.h lorenz_plant.h
-bench.o: bench.c lorenz_sol.h lorenz_funcs.h lorenz_plant.h
+bench.o: bench.c lorenz_sol.h lorenz_plant.h
 
 lorenz_example: main.o $(LIB_OBJ) $(PLANT_OBJ)
 	$(CC) $(CFLAGS) $(ARCH) $^ -o $@ $(LDLIBS)
@@ -66,8 +78,8 @@ ARM_CFLAGS ?= -std=c99 -O3 -ffp-contract=off -Wall -Wextra -Werror -pedantic
 M4_FLAGS = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Dcasadi_real=float
 M7_FLAGS = -mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard -Dcasadi_real=double
 ARM_LDFLAGS = --specs=rdimon.specs -nostartfiles -T cortex_m.ld
-ARM_SRC = cortex_m_startup.c lorenz_funcs.c lorenz_sol.c lorenz_plant.c main.c
-ARM_DEPS = $(ARM_SRC) lorenz_sol.h lorenz_funcs.h lorenz_plant.h cortex_m.ld
+ARM_SRC = cortex_m_startup.c lorenz_funcs.c lorenz_kernels.c lorenz_sol.c lorenz_plant.c main.c
+ARM_DEPS = $(ARM_SRC) lorenz_sol.h lorenz_funcs.h lorenz_kernels.h lorenz_plant.h cortex_m.ld
 ARM_TIME = cortex_m_time.c -Wl,--wrap=lorenz_sol_step,--wrap=lorenz_sol_step_xdot
 QEMU_RUN = $(QEMU) -nographic -semihosting -append "$(QEMU_ARGS)"
 
@@ -93,14 +105,12 @@ arm-size: $(ARM_DEPS) cortex_m_size.c
 	@for v in m4 m7; do \
 	  if [ $$v = m4 ]; then f="$(M4_FLAGS)"; else f="$(M7_FLAGS)"; fi; \
 	  mkdir -p arm-$$v; \
-	  for c in lorenz_funcs.c lorenz_sol.c cortex_m_size.c; do \
+	  for c in lorenz_funcs.c lorenz_kernels.c lorenz_sol.c cortex_m_size.c; do \
 	    $(ARM_CC) $(ARM_CFLAGS) $$f -fstack-usage -fcallgraph-info=su -c $$c -o arm-$$v/$${c%.c}.o || exit 1; done; \
 	  printf '%s state: %d bytes; code (text): ' "$$v" \
 	    0x`$(ARM_NM) -S arm-$$v/cortex_m_size.o | awk '/lorenz_state_probe$$/ {print $$2}'`; \
-	  $(ARM_SIZE) arm-$$v/lorenz_funcs.o arm-$$v/lorenz_sol.o | awk 'NR > 1 {printf "%s %d, ", $$6, $$1}'; \
+	  $(ARM_SIZE) arm-$$v/lorenz_funcs.o arm-$$v/lorenz_kernels.o arm-$$v/lorenz_sol.o | awk 'NR > 1 {printf "%s %d, ", $$6, $$1}'; \
 	  printf 'largest frames (-fstack-usage): '; \
 	  cat arm-$$v/*.su | sort -t'	' -k2 -n -r | head -3 | awk -F'	' '{sub(/.*:/, "", $$1); printf "%s %s %s; ", $$1, $$2, $$3}'; \
 	  echo; done
-
-clean:
-	rm -rf *.o *.su *.ci lorenz_example lorenz_bench *.elf arm-m4 arm-m7
+endif

@@ -41,11 +41,15 @@ static const double INIT_LOW[NX] = {
   -40.0, -40.0, -40.0};
 static const double INIT_HIGH[NX] = {
   40.0, 40.0, 40.0};
+#define HAS_DOMAIN 1 /* the run stops when x leaves the box D */
+#if HAS_DOMAIN
 static const double D_LOW[NX] = {
   -150.0, -150.0, -100.0};
 static const double D_HIGH[NX] = {
   150.0, 150.0, 200.0};
+#endif
 
+/* the plant: RK4 over h with u held, and the running cost (solcasadi.simulate.Plant.step) */
 static void plant_step(const lorenz_real* x, const lorenz_real* u, lorenz_real t, lorenz_real h, lorenz_real* xn, lorenz_real* dJ) {
   const lorenz_real* arg[4];
   lorenz_real* res[2];
@@ -55,6 +59,18 @@ static void plant_step(const lorenz_real* x, const lorenz_real* u, lorenz_real t
   res[0] = xn; res[1] = dJ;
   lorenz_plant_rk4(arg, res, iw, w, 0);
 }
+#if LORENZ_DERIV_MEASURED
+
+/* the measured derivative under the input held over the last sample (derivative Measured) */
+static void plant_xdot(const lorenz_real* x, const lorenz_real* u, lorenz_real* xd) {
+  const lorenz_real* arg[1];
+  lorenz_real* res[1];
+  casadi_int iw[1];
+  lorenz_real w[1];
+  arg[0] = x; arg[1] = u; res[0] = xd;
+  lorenz_plant_f(arg, res, iw, w, 0);
+}
+#endif
 
 /* --- numpy's default_rng(seed).uniform(low, high): SeedSequence, then PCG64 (XSL-RR 128/64) --- */
 typedef struct { uint64_t hi, lo; } u128;
@@ -149,6 +165,9 @@ static int usage(const char* prog) {
 int main(int argc, char** argv) {
   lorenz_sol_state ctrl;
   lorenz_real x[NX], xn[NX], u[NU], dJ, J = 0;
+#if LORENZ_DERIV_MEASURED
+  lorenz_real xd[NX], u_prev[NU] = {0}; /* u_prev: the input held over the last sample */
+#endif
   double duration = DURATION_DEFAULT, x0[NX], t_in = 0;
   int quiet = 0, a = 1, i, rc, ep, episodes = 1, regulated = 0, positional = 0;
   long k, N, k_end = 0, k_in;
@@ -196,6 +215,9 @@ int main(int argc, char** argv) {
   for (ep = 1; ep <= episodes; ++ep) {
     if (ep > 1) lorenz_sol_reset_episode(&ctrl, RESET_P);
     for (i = 0; i < NX; ++i) x[i] = (lorenz_real)x0[i];
+#if LORENZ_DERIV_MEASURED
+    memset(u_prev, 0, sizeof(u_prev));
+#endif
     J = 0;
     k_end = N;
     k_in = 0; /* the sample after the last one outside the tolerance */
@@ -206,7 +228,13 @@ int main(int argc, char** argv) {
       for (i = 0; i < NX; ++i) e2 += ((double)x[i] - X_GOAL[i]) * ((double)x[i] - X_GOAL[i]);
       if (!(sqrt(e2) < TOLERANCE)) k_in = k + 1;
       if (k == N) break;
+#if LORENZ_DERIV_MEASURED
+      plant_xdot(x, u_prev, xd);
+      rc = lorenz_sol_step_xdot(&ctrl, x, xd, u);
+      memcpy(u_prev, u, sizeof(u));
+#else
       rc = lorenz_sol_step(&ctrl, x, u);
+#endif
       if (rc != LORENZ_SOL_OK) { fprintf(stderr, "sol_step failed with %d at k=%ld\n", rc, k); return 1; }
       if (!quiet) {
         printf("%.17g", (double)t);
@@ -218,8 +246,10 @@ int main(int argc, char** argv) {
       J += dJ;
       memcpy(x, xn, sizeof(x));
       for (i = 0; i < NX; ++i) if (!isfinite(x[i])) stop = "diverged";
+#if HAS_DOMAIN
       if (strcmp(stop, "timeout") == 0)
         for (i = 0; i < NX; ++i) if (x[i] < D_LOW[i] || x[i] > D_HIGH[i]) stop = "domain";
+#endif
       if (strcmp(stop, "timeout") != 0) {
         k_end = k + 1;
         e2 = 0;

@@ -41,11 +41,15 @@ static const double INIT_LOW[NX] = {
   -3.141592653589793, -4.0};
 static const double INIT_HIGH[NX] = {
   3.141592653589793, 4.0};
+#define HAS_DOMAIN 1 /* the run stops when x leaves the box D */
+#if HAS_DOMAIN
 static const double D_LOW[NX] = {
   -12.566370614359172, -30.0};
 static const double D_HIGH[NX] = {
   12.566370614359172, 30.0};
+#endif
 
+/* the plant: RK4 over h with u held, and the running cost (solcasadi.simulate.Plant.step) */
 static void plant_step(const pendulum_real* x, const pendulum_real* u, pendulum_real t, pendulum_real h, pendulum_real* xn, pendulum_real* dJ) {
   const pendulum_real* arg[4];
   pendulum_real* res[2];
@@ -55,6 +59,18 @@ static void plant_step(const pendulum_real* x, const pendulum_real* u, pendulum_
   res[0] = xn; res[1] = dJ;
   pendulum_plant_rk4(arg, res, iw, w, 0);
 }
+#if PENDULUM_DERIV_MEASURED
+
+/* the measured derivative under the input held over the last sample (derivative Measured) */
+static void plant_xdot(const pendulum_real* x, const pendulum_real* u, pendulum_real* xd) {
+  const pendulum_real* arg[1];
+  pendulum_real* res[1];
+  casadi_int iw[1];
+  pendulum_real w[1];
+  arg[0] = x; arg[1] = u; res[0] = xd;
+  pendulum_plant_f(arg, res, iw, w, 0);
+}
+#endif
 
 /* --- numpy's default_rng(seed).uniform(low, high): SeedSequence, then PCG64 (XSL-RR 128/64) --- */
 typedef struct { uint64_t hi, lo; } u128;
@@ -149,6 +165,9 @@ static int usage(const char* prog) {
 int main(int argc, char** argv) {
   pendulum_sol_state ctrl;
   pendulum_real x[NX], xn[NX], u[NU], dJ, J = 0;
+#if PENDULUM_DERIV_MEASURED
+  pendulum_real xd[NX], u_prev[NU] = {0}; /* u_prev: the input held over the last sample */
+#endif
   double duration = DURATION_DEFAULT, x0[NX], t_in = 0;
   int quiet = 0, a = 1, i, rc, ep, episodes = 1, regulated = 0, positional = 0;
   long k, N, k_end = 0, k_in;
@@ -196,6 +215,9 @@ int main(int argc, char** argv) {
   for (ep = 1; ep <= episodes; ++ep) {
     if (ep > 1) pendulum_sol_reset_episode(&ctrl, RESET_P);
     for (i = 0; i < NX; ++i) x[i] = (pendulum_real)x0[i];
+#if PENDULUM_DERIV_MEASURED
+    memset(u_prev, 0, sizeof(u_prev));
+#endif
     J = 0;
     k_end = N;
     k_in = 0; /* the sample after the last one outside the tolerance */
@@ -206,7 +228,13 @@ int main(int argc, char** argv) {
       for (i = 0; i < NX; ++i) e2 += ((double)x[i] - X_GOAL[i]) * ((double)x[i] - X_GOAL[i]);
       if (!(sqrt(e2) < TOLERANCE)) k_in = k + 1;
       if (k == N) break;
+#if PENDULUM_DERIV_MEASURED
+      plant_xdot(x, u_prev, xd);
+      rc = pendulum_sol_step_xdot(&ctrl, x, xd, u);
+      memcpy(u_prev, u, sizeof(u));
+#else
       rc = pendulum_sol_step(&ctrl, x, u);
+#endif
       if (rc != PENDULUM_SOL_OK) { fprintf(stderr, "sol_step failed with %d at k=%ld\n", rc, k); return 1; }
       if (!quiet) {
         printf("%.17g", (double)t);
@@ -218,8 +246,10 @@ int main(int argc, char** argv) {
       J += dJ;
       memcpy(x, xn, sizeof(x));
       for (i = 0; i < NX; ++i) if (!isfinite(x[i])) stop = "diverged";
+#if HAS_DOMAIN
       if (strcmp(stop, "timeout") == 0)
         for (i = 0; i < NX; ++i) if (x[i] < D_LOW[i] || x[i] > D_HIGH[i]) stop = "domain";
+#endif
       if (strcmp(stop, "timeout") != 0) {
         k_end = k + 1;
         e2 = 0;

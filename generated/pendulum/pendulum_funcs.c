@@ -24,6 +24,9 @@ extern "C" {
 #define casadi_real double
 #endif
 
+/* solcasadi: CasADi's functions take every argument (arg, res, iw, w, mem) whether or not they
+ * use it; the ones they do not read are marked with this, for -Wextra -Werror. */
+#define SOLCASADI_UNUSED(x) (void)(x)
 /* solcasadi: a float build (casadi_real float) calls the float forms of the exactly rounded math
  * functions. On a Cortex-M4F, whose FPU has no double, sqrt(x) of a float would run in the
  * soft-float library, hundreds of instructions each; sqrtf is one instruction, with the same
@@ -47,7 +50,6 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
-#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
@@ -56,8 +58,6 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
-#define casadi_f8 CASADI_PREFIX(f8)
-#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -67,7 +67,6 @@ extern "C" {
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
-#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -102,17 +101,6 @@ casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #endif
 }
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = 0.;
-    }
-  }
-}
-
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void pendulum_funcs_casadi_version(int* major, int* minor, int* patch) {
   *major = 3;
@@ -132,12 +120,9 @@ static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {2, 10, 1};
 static const casadi_int casadi_s6[3] = {5, 5, 1};
 
-static const casadi_real casadi_zeros[25] = 
-  {0.};
-
 /* pendulum_phi:(x[2])->(phi[5]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a0, a1;
   a0=1.;
   if (res[0]!=0) res[0][0]=a0;
@@ -161,7 +146,7 @@ CASADI_SYMBOL_EXPORT int pendulum_phi_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_phi_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_phi_incref(void) {
@@ -226,7 +211,7 @@ CASADI_SYMBOL_EXPORT int pendulum_phi_work_bytes(casadi_int *sz_arg, casadi_int*
 
 /* pendulum_dphi:(x[2])->(dphi[5x2,4nz]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a0, a1;
   a0=1.;
   if (res[0]!=0) res[0][0]=a0;
@@ -249,7 +234,7 @@ CASADI_SYMBOL_EXPORT int pendulum_dphi_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_dphi_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_dphi_incref(void) {
@@ -314,7 +299,7 @@ CASADI_SYMBOL_EXPORT int pendulum_dphi_work_bytes(casadi_int *sz_arg, casadi_int
 
 /* pendulum_theta:(x[2],u)->(theta[10]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a0, a1, a2, a3, a4;
   a0=1.;
   if (res[0]!=0) res[0][0]=a0;
@@ -348,7 +333,7 @@ CASADI_SYMBOL_EXPORT int pendulum_theta_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_theta_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_theta_incref(void) {
@@ -415,7 +400,7 @@ CASADI_SYMBOL_EXPORT int pendulum_theta_work_bytes(casadi_int *sz_arg, casadi_in
 
 /* pendulum_model:(x[2],u,Xi[2x10])->(xdot[2]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[2]? arg[2][0] : 0;
   a01=arg[2]? arg[2][2] : 0;
@@ -496,7 +481,7 @@ CASADI_SYMBOL_EXPORT int pendulum_model_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_model_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_model_incref(void) {
@@ -563,1439 +548,9 @@ CASADI_SYMBOL_EXPORT int pendulum_model_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* pendulum_p_rhs:(x[2],P[5x5],Xi[2x10])->(Pdot[5x5]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45;
-  a00=arg[1]? arg[1][5] : 0;
-  a01=arg[1]? arg[1][15] : 0;
-  a02=arg[0]? arg[0][0] : 0;
-  a03=cos(a02);
-  a04=(a01*a03);
-  a04=(a00+a04);
-  a05=arg[2]? arg[2][0] : 0;
-  a06=(a04*a05);
-  a07=arg[1]? arg[1][10] : 0;
-  a08=arg[1]? arg[1][20] : 0;
-  a09=arg[0]? arg[0][1] : 0;
-  a10=cos(a09);
-  a11=(a08*a10);
-  a11=(a07+a11);
-  a12=arg[2]? arg[2][1] : 0;
-  a13=(a11*a12);
-  a06=(a06+a13);
-  a06=(2.*a06);
-  a13=1.0000000000000001e-01;
-  a14=arg[1]? arg[1][0] : 0;
-  a14=(a13*a14);
-  a06=(a06-a14);
-  a14=arg[2]? arg[2][10] : 0;
-  a15=arg[2]? arg[2][12] : 0;
-  a15=(a15*a02);
-  a14=(a14+a15);
-  a15=arg[2]? arg[2][14] : 0;
-  a15=(a15*a09);
-  a14=(a14+a15);
-  a15=arg[2]? arg[2][16] : 0;
-  a16=sin(a02);
-  a15=(a15*a16);
-  a14=(a14+a15);
-  a15=arg[2]? arg[2][18] : 0;
-  a17=sin(a09);
-  a15=(a15*a17);
-  a14=(a14+a15);
-  a15=(a00*a14);
-  a18=arg[2]? arg[2][11] : 0;
-  a19=arg[2]? arg[2][13] : 0;
-  a19=(a19*a02);
-  a18=(a18+a19);
-  a19=arg[2]? arg[2][15] : 0;
-  a19=(a19*a09);
-  a18=(a18+a19);
-  a19=arg[2]? arg[2][17] : 0;
-  a19=(a19*a16);
-  a18=(a18+a19);
-  a19=arg[2]? arg[2][19] : 0;
-  a19=(a19*a17);
-  a18=(a18+a19);
-  a19=(a07*a18);
-  a15=(a15+a19);
-  a19=(a03*a14);
-  a17=(a01*a19);
-  a15=(a15+a17);
-  a17=(a10*a18);
-  a16=(a08*a17);
-  a15=(a15+a16);
-  a16=5.0000000000000000e-01;
-  a09=(a16*a15);
-  a09=(a15*a09);
-  a06=(a06-a09);
-  if (res[0]!=0) res[0][0]=a06;
-  a06=arg[2]? arg[2][2] : 0;
-  a09=(a04*a06);
-  a02=arg[2]? arg[2][3] : 0;
-  a20=(a11*a02);
-  a09=(a09+a20);
-  a20=arg[1]? arg[1][6] : 0;
-  a21=arg[1]? arg[1][16] : 0;
-  a22=(a21*a03);
-  a22=(a20+a22);
-  a23=(a22*a05);
-  a24=arg[1]? arg[1][11] : 0;
-  a25=arg[1]? arg[1][21] : 0;
-  a26=(a25*a10);
-  a26=(a24+a26);
-  a27=(a26*a12);
-  a23=(a23+a27);
-  a09=(a09+a23);
-  a00=(a13*a00);
-  a09=(a09-a00);
-  a00=(a20*a14);
-  a23=(a24*a18);
-  a00=(a00+a23);
-  a23=(a21*a19);
-  a00=(a00+a23);
-  a23=(a25*a17);
-  a00=(a00+a23);
-  a23=(a16*a00);
-  a27=(a15*a23);
-  a09=(a09-a27);
-  if (res[0]!=0) res[0][1]=a09;
-  a27=arg[2]? arg[2][4] : 0;
-  a28=(a04*a27);
-  a29=arg[2]? arg[2][5] : 0;
-  a30=(a11*a29);
-  a28=(a28+a30);
-  a30=arg[1]? arg[1][17] : 0;
-  a31=(a30*a03);
-  a31=(a24+a31);
-  a32=(a31*a05);
-  a33=arg[1]? arg[1][12] : 0;
-  a34=arg[1]? arg[1][22] : 0;
-  a35=(a34*a10);
-  a35=(a33+a35);
-  a36=(a35*a12);
-  a32=(a32+a36);
-  a28=(a28+a32);
-  a07=(a13*a07);
-  a28=(a28-a07);
-  a07=(a24*a14);
-  a32=(a33*a18);
-  a07=(a07+a32);
-  a32=(a30*a19);
-  a07=(a07+a32);
-  a32=(a34*a17);
-  a07=(a07+a32);
-  a32=(a16*a07);
-  a36=(a15*a32);
-  a28=(a28-a36);
-  if (res[0]!=0) res[0][2]=a28;
-  a36=arg[2]? arg[2][6] : 0;
-  a37=(a04*a36);
-  a38=arg[2]? arg[2][7] : 0;
-  a39=(a11*a38);
-  a37=(a37+a39);
-  a39=arg[1]? arg[1][18] : 0;
-  a40=(a39*a03);
-  a40=(a21+a40);
-  a41=(a40*a05);
-  a42=arg[1]? arg[1][23] : 0;
-  a43=(a42*a10);
-  a43=(a30+a43);
-  a44=(a43*a12);
-  a41=(a41+a44);
-  a37=(a37+a41);
-  a01=(a13*a01);
-  a37=(a37-a01);
-  a01=(a21*a14);
-  a41=(a30*a18);
-  a01=(a01+a41);
-  a41=(a39*a19);
-  a01=(a01+a41);
-  a41=(a42*a17);
-  a01=(a01+a41);
-  a41=(a16*a01);
-  a44=(a15*a41);
-  a37=(a37-a44);
-  if (res[0]!=0) res[0][3]=a37;
-  a44=arg[2]? arg[2][8] : 0;
-  a04=(a04*a44);
-  a45=arg[2]? arg[2][9] : 0;
-  a11=(a11*a45);
-  a04=(a04+a11);
-  a03=(a42*a03);
-  a03=(a25+a03);
-  a05=(a03*a05);
-  a11=arg[1]? arg[1][24] : 0;
-  a10=(a11*a10);
-  a10=(a34+a10);
-  a12=(a10*a12);
-  a05=(a05+a12);
-  a04=(a04+a05);
-  a08=(a13*a08);
-  a04=(a04-a08);
-  a14=(a25*a14);
-  a18=(a34*a18);
-  a14=(a14+a18);
-  a19=(a42*a19);
-  a14=(a14+a19);
-  a17=(a11*a17);
-  a14=(a14+a17);
-  a16=(a16*a14);
-  a15=(a15*a16);
-  a04=(a04-a15);
-  if (res[0]!=0) res[0][4]=a04;
-  if (res[0]!=0) res[0][5]=a09;
-  a09=1.;
-  a15=(a22*a06);
-  a17=(a26*a02);
-  a15=(a15+a17);
-  a17=(a09+a15);
-  a17=(a17+a15);
-  a20=(a13*a20);
-  a17=(a17-a20);
-  a23=(a00*a23);
-  a17=(a17-a23);
-  if (res[0]!=0) res[0][6]=a17;
-  a17=(a22*a27);
-  a23=(a26*a29);
-  a17=(a17+a23);
-  a23=(a31*a06);
-  a20=(a35*a02);
-  a23=(a23+a20);
-  a17=(a17+a23);
-  a24=(a13*a24);
-  a17=(a17-a24);
-  a24=(a00*a32);
-  a17=(a17-a24);
-  if (res[0]!=0) res[0][7]=a17;
-  a24=(a22*a36);
-  a23=(a26*a38);
-  a24=(a24+a23);
-  a23=(a40*a06);
-  a20=(a43*a02);
-  a23=(a23+a20);
-  a24=(a24+a23);
-  a21=(a13*a21);
-  a24=(a24-a21);
-  a21=(a00*a41);
-  a24=(a24-a21);
-  if (res[0]!=0) res[0][8]=a24;
-  a22=(a22*a44);
-  a26=(a26*a45);
-  a22=(a22+a26);
-  a06=(a03*a06);
-  a02=(a10*a02);
-  a06=(a06+a02);
-  a22=(a22+a06);
-  a25=(a13*a25);
-  a22=(a22-a25);
-  a00=(a00*a16);
-  a22=(a22-a00);
-  if (res[0]!=0) res[0][9]=a22;
-  if (res[0]!=0) res[0][10]=a28;
-  if (res[0]!=0) res[0][11]=a17;
-  a17=(a31*a27);
-  a28=(a35*a29);
-  a17=(a17+a28);
-  a09=(a09+a17);
-  a09=(a09+a17);
-  a33=(a13*a33);
-  a09=(a09-a33);
-  a32=(a07*a32);
-  a09=(a09-a32);
-  if (res[0]!=0) res[0][12]=a09;
-  a09=(a31*a36);
-  a32=(a35*a38);
-  a09=(a09+a32);
-  a32=(a40*a27);
-  a33=(a43*a29);
-  a32=(a32+a33);
-  a09=(a09+a32);
-  a30=(a13*a30);
-  a09=(a09-a30);
-  a30=(a07*a41);
-  a09=(a09-a30);
-  if (res[0]!=0) res[0][13]=a09;
-  a31=(a31*a44);
-  a35=(a35*a45);
-  a31=(a31+a35);
-  a27=(a03*a27);
-  a29=(a10*a29);
-  a27=(a27+a29);
-  a31=(a31+a27);
-  a34=(a13*a34);
-  a31=(a31-a34);
-  a07=(a07*a16);
-  a31=(a31-a07);
-  if (res[0]!=0) res[0][14]=a31;
-  if (res[0]!=0) res[0][15]=a37;
-  if (res[0]!=0) res[0][16]=a24;
-  if (res[0]!=0) res[0][17]=a09;
-  a09=(a40*a36);
-  a24=(a43*a38);
-  a09=(a09+a24);
-  a09=(2.*a09);
-  a39=(a13*a39);
-  a09=(a09-a39);
-  a41=(a01*a41);
-  a09=(a09-a41);
-  if (res[0]!=0) res[0][18]=a09;
-  a40=(a40*a44);
-  a43=(a43*a45);
-  a40=(a40+a43);
-  a36=(a03*a36);
-  a38=(a10*a38);
-  a36=(a36+a38);
-  a40=(a40+a36);
-  a42=(a13*a42);
-  a40=(a40-a42);
-  a01=(a01*a16);
-  a40=(a40-a01);
-  if (res[0]!=0) res[0][19]=a40;
-  if (res[0]!=0) res[0][20]=a04;
-  if (res[0]!=0) res[0][21]=a22;
-  if (res[0]!=0) res[0][22]=a31;
-  if (res[0]!=0) res[0][23]=a40;
-  a03=(a03*a44);
-  a10=(a10*a45);
-  a03=(a03+a10);
-  a03=(2.*a03);
-  a13=(a13*a11);
-  a03=(a03-a13);
-  a14=(a14*a16);
-  a03=(a03-a14);
-  if (res[0]!=0) res[0][24]=a03;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_rhs_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_rhs_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_rhs_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_rhs_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_rhs_n_in(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_rhs_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real pendulum_p_rhs_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_rhs_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "P";
-    case 2: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_rhs_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "Pdot";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rhs_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s6;
-    case 2: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_rhs_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s6;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pendulum_control:(x[2],P[5x5],Xi[2x10])->(u) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[2]? arg[2][10] : 0;
-  a1=arg[2]? arg[2][12] : 0;
-  a2=arg[0]? arg[0][0] : 0;
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[2]? arg[2][14] : 0;
-  a3=arg[0]? arg[0][1] : 0;
-  a1=(a1*a3);
-  a0=(a0+a1);
-  a1=arg[2]? arg[2][16] : 0;
-  a4=sin(a2);
-  a1=(a1*a4);
-  a0=(a0+a1);
-  a1=arg[2]? arg[2][18] : 0;
-  a5=sin(a3);
-  a1=(a1*a5);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][1] : 0;
-  a6=arg[1]? arg[1][6] : 0;
-  a6=(a6*a2);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][11] : 0;
-  a6=(a6*a3);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][16] : 0;
-  a6=(a6*a4);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][21] : 0;
-  a6=(a6*a5);
-  a1=(a1+a6);
-  a1=(a0*a1);
-  a6=arg[2]? arg[2][11] : 0;
-  a7=arg[2]? arg[2][13] : 0;
-  a7=(a7*a2);
-  a6=(a6+a7);
-  a7=arg[2]? arg[2][15] : 0;
-  a7=(a7*a3);
-  a6=(a6+a7);
-  a7=arg[2]? arg[2][17] : 0;
-  a7=(a7*a4);
-  a6=(a6+a7);
-  a7=arg[2]? arg[2][19] : 0;
-  a7=(a7*a5);
-  a6=(a6+a7);
-  a7=arg[1]? arg[1][2] : 0;
-  a8=arg[1]? arg[1][7] : 0;
-  a8=(a8*a2);
-  a7=(a7+a8);
-  a8=arg[1]? arg[1][12] : 0;
-  a8=(a8*a3);
-  a7=(a7+a8);
-  a8=arg[1]? arg[1][17] : 0;
-  a8=(a8*a4);
-  a7=(a7+a8);
-  a8=arg[1]? arg[1][22] : 0;
-  a8=(a8*a5);
-  a7=(a7+a8);
-  a7=(a6*a7);
-  a1=(a1+a7);
-  a7=cos(a2);
-  a7=(a7*a0);
-  a0=arg[1]? arg[1][3] : 0;
-  a8=arg[1]? arg[1][8] : 0;
-  a8=(a8*a2);
-  a0=(a0+a8);
-  a8=arg[1]? arg[1][13] : 0;
-  a8=(a8*a3);
-  a0=(a0+a8);
-  a8=arg[1]? arg[1][18] : 0;
-  a8=(a8*a4);
-  a0=(a0+a8);
-  a8=arg[1]? arg[1][23] : 0;
-  a8=(a8*a5);
-  a0=(a0+a8);
-  a7=(a7*a0);
-  a1=(a1+a7);
-  a7=cos(a3);
-  a7=(a7*a6);
-  a6=arg[1]? arg[1][4] : 0;
-  a0=arg[1]? arg[1][9] : 0;
-  a0=(a0*a2);
-  a6=(a6+a0);
-  a0=arg[1]? arg[1][14] : 0;
-  a0=(a0*a3);
-  a6=(a6+a0);
-  a0=arg[1]? arg[1][19] : 0;
-  a0=(a0*a4);
-  a6=(a6+a0);
-  a0=arg[1]? arg[1][24] : 0;
-  a0=(a0*a5);
-  a6=(a6+a0);
-  a7=(a7*a6);
-  a1=(a1+a7);
-  a7=2.;
-  a1=(a1/a7);
-  a1=(-a1);
-  if (res[0]!=0) res[0][0]=a1;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_control_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_control_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_control_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_control_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_control_n_in(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_control_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real pendulum_control_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_control_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "P";
-    case 2: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_control_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "u";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_control_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s6;
-    case 2: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_control_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s3;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_control_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_control_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pendulum_value:(x[2],P[5x5])->(V) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=arg[1]? arg[1][0] : 0;
-  a1=arg[1]? arg[1][5] : 0;
-  a2=arg[0]? arg[0][0] : 0;
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][10] : 0;
-  a3=arg[0]? arg[0][1] : 0;
-  a1=(a1*a3);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][15] : 0;
-  a4=sin(a2);
-  a1=(a1*a4);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][20] : 0;
-  a5=sin(a3);
-  a1=(a1*a5);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][1] : 0;
-  a6=arg[1]? arg[1][6] : 0;
-  a6=(a6*a2);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][11] : 0;
-  a6=(a6*a3);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][16] : 0;
-  a6=(a6*a4);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][21] : 0;
-  a6=(a6*a5);
-  a1=(a1+a6);
-  a1=(a2*a1);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][2] : 0;
-  a6=arg[1]? arg[1][7] : 0;
-  a6=(a6*a2);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][12] : 0;
-  a6=(a6*a3);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][17] : 0;
-  a6=(a6*a4);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][22] : 0;
-  a6=(a6*a5);
-  a1=(a1+a6);
-  a1=(a3*a1);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][3] : 0;
-  a6=arg[1]? arg[1][8] : 0;
-  a6=(a6*a2);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][13] : 0;
-  a6=(a6*a3);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][18] : 0;
-  a6=(a6*a4);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][23] : 0;
-  a6=(a6*a5);
-  a1=(a1+a6);
-  a1=(a4*a1);
-  a0=(a0+a1);
-  a1=arg[1]? arg[1][4] : 0;
-  a6=arg[1]? arg[1][9] : 0;
-  a6=(a6*a2);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][14] : 0;
-  a6=(a6*a3);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][19] : 0;
-  a6=(a6*a4);
-  a1=(a1+a6);
-  a6=arg[1]? arg[1][24] : 0;
-  a6=(a6*a5);
-  a1=(a1+a6);
-  a5=(a5*a1);
-  a0=(a0+a5);
-  if (res[0]!=0) res[0][0]=a0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_value(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_value_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_value_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_value_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_value_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_value_n_in(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_value_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real pendulum_value_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_value_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "P";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_value_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "V";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_value_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s6;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_value_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s3;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_value_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pendulum_p_stiffness:(x[2],P[5x5],Xi[2x10])->(rho) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36;
-  a00=5.0000000000000003e-02;
-  a01=arg[2]? arg[2][0] : 0;
-  a02=arg[2]? arg[2][10] : 0;
-  a03=arg[2]? arg[2][12] : 0;
-  a04=arg[0]? arg[0][0] : 0;
-  a03=(a03*a04);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][14] : 0;
-  a05=arg[0]? arg[0][1] : 0;
-  a03=(a03*a05);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][16] : 0;
-  a06=sin(a04);
-  a03=(a03*a06);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][18] : 0;
-  a07=sin(a05);
-  a03=(a03*a07);
-  a02=(a02+a03);
-  a03=5.0000000000000000e-01;
-  a08=arg[1]? arg[1][5] : 0;
-  a08=(a08*a02);
-  a09=arg[1]? arg[1][10] : 0;
-  a10=arg[2]? arg[2][11] : 0;
-  a11=arg[2]? arg[2][13] : 0;
-  a11=(a11*a04);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][15] : 0;
-  a11=(a11*a05);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][17] : 0;
-  a11=(a11*a06);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][19] : 0;
-  a11=(a11*a07);
-  a10=(a10+a11);
-  a09=(a09*a10);
-  a08=(a08+a09);
-  a09=arg[1]? arg[1][15] : 0;
-  a04=cos(a04);
-  a11=(a04*a02);
-  a09=(a09*a11);
-  a08=(a08+a09);
-  a09=arg[1]? arg[1][20] : 0;
-  a05=cos(a05);
-  a07=(a05*a10);
-  a09=(a09*a07);
-  a08=(a08+a09);
-  a08=(a03*a08);
-  a09=(a02*a08);
-  a09=(a01-a09);
-  a09=casadi_fabs(a09);
-  a06=0.;
-  a12=arg[2]? arg[2][2] : 0;
-  a13=arg[1]? arg[1][6] : 0;
-  a13=(a13*a02);
-  a14=arg[1]? arg[1][11] : 0;
-  a14=(a14*a10);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][16] : 0;
-  a14=(a14*a11);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][21] : 0;
-  a14=(a14*a07);
-  a13=(a13+a14);
-  a13=(a03*a13);
-  a14=(a02*a13);
-  a14=(a12-a14);
-  a14=(a14-a00);
-  a14=casadi_fabs(a14);
-  a15=(a09+a14);
-  a16=arg[2]? arg[2][4] : 0;
-  a17=arg[1]? arg[1][7] : 0;
-  a17=(a17*a02);
-  a18=arg[1]? arg[1][12] : 0;
-  a18=(a18*a10);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][17] : 0;
-  a18=(a18*a11);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][22] : 0;
-  a18=(a18*a07);
-  a17=(a17+a18);
-  a17=(a03*a17);
-  a18=(a02*a17);
-  a18=(a16-a18);
-  a18=casadi_fabs(a18);
-  a15=(a15+a18);
-  a19=arg[2]? arg[2][6] : 0;
-  a20=arg[1]? arg[1][8] : 0;
-  a20=(a20*a02);
-  a21=arg[1]? arg[1][13] : 0;
-  a21=(a21*a10);
-  a20=(a20+a21);
-  a21=arg[1]? arg[1][18] : 0;
-  a21=(a21*a11);
-  a20=(a20+a21);
-  a21=arg[1]? arg[1][23] : 0;
-  a21=(a21*a07);
-  a20=(a20+a21);
-  a20=(a03*a20);
-  a21=(a02*a20);
-  a21=(a19-a21);
-  a21=casadi_fabs(a21);
-  a15=(a15+a21);
-  a22=arg[2]? arg[2][8] : 0;
-  a23=arg[1]? arg[1][9] : 0;
-  a23=(a23*a02);
-  a24=arg[1]? arg[1][14] : 0;
-  a24=(a24*a10);
-  a23=(a23+a24);
-  a24=arg[1]? arg[1][19] : 0;
-  a24=(a24*a11);
-  a23=(a23+a24);
-  a24=arg[1]? arg[1][24] : 0;
-  a24=(a24*a07);
-  a23=(a23+a24);
-  a03=(a03*a23);
-  a02=(a02*a03);
-  a02=(a22-a02);
-  a02=casadi_fabs(a02);
-  a15=(a15+a02);
-  a15=(a15-a14);
-  a23=(a06<a15);
-  a24=arg[2]? arg[2][3] : 0;
-  a25=(a10*a13);
-  a25=(a24-a25);
-  a25=casadi_fabs(a25);
-  a26=(a14+a25);
-  a12=(a04*a12);
-  a27=(a11*a13);
-  a12=(a12-a27);
-  a12=casadi_fabs(a12);
-  a26=(a26+a12);
-  a24=(a05*a24);
-  a13=(a07*a13);
-  a24=(a24-a13);
-  a24=casadi_fabs(a24);
-  a26=(a26+a24);
-  a26=(a26-a14);
-  a13=(a06<a26);
-  a23=(a23&&a13);
-  a13=(a15<=a06);
-  a15=(a15+a13);
-  a26=(a26/a15);
-  a26=sqrt(a26);
-  a26=(a23?a26:0);
-  a23=(!a23);
-  a15=1.;
-  a23=(a23?a15:0);
-  a26=(a26+a23);
-  a09=(a09*a26);
-  a23=(a09+a14);
-  a13=arg[2]? arg[2][1] : 0;
-  a27=(a10*a08);
-  a27=(a13-a27);
-  a27=casadi_fabs(a27);
-  a28=(a27+a25);
-  a29=arg[2]? arg[2][5] : 0;
-  a30=(a10*a17);
-  a30=(a29-a30);
-  a30=(a30-a00);
-  a30=casadi_fabs(a30);
-  a28=(a28+a30);
-  a31=arg[2]? arg[2][7] : 0;
-  a32=(a10*a20);
-  a32=(a31-a32);
-  a32=casadi_fabs(a32);
-  a28=(a28+a32);
-  a33=arg[2]? arg[2][9] : 0;
-  a10=(a10*a03);
-  a10=(a33-a10);
-  a10=casadi_fabs(a10);
-  a28=(a28+a10);
-  a28=(a28-a30);
-  a34=(a06<a28);
-  a35=(a18+a30);
-  a16=(a04*a16);
-  a36=(a11*a17);
-  a16=(a16-a36);
-  a16=casadi_fabs(a16);
-  a35=(a35+a16);
-  a29=(a05*a29);
-  a17=(a07*a17);
-  a29=(a29-a17);
-  a29=casadi_fabs(a29);
-  a35=(a35+a29);
-  a35=(a35-a30);
-  a17=(a06<a35);
-  a34=(a34&&a17);
-  a17=(a28<=a06);
-  a28=(a28+a17);
-  a35=(a35/a28);
-  a35=sqrt(a35);
-  a35=(a34?a35:0);
-  a34=(!a34);
-  a34=(a34?a15:0);
-  a35=(a35+a34);
-  a34=(a26/a35);
-  a18=(a18*a34);
-  a23=(a23+a18);
-  a01=(a04*a01);
-  a34=(a11*a08);
-  a01=(a01-a34);
-  a01=casadi_fabs(a01);
-  a34=(a01+a12);
-  a34=(a34+a16);
-  a19=(a04*a19);
-  a28=(a11*a20);
-  a19=(a19-a28);
-  a19=(a19-a00);
-  a19=casadi_fabs(a19);
-  a34=(a34+a19);
-  a04=(a04*a22);
-  a11=(a11*a03);
-  a04=(a04-a11);
-  a04=casadi_fabs(a04);
-  a34=(a34+a04);
-  a34=(a34-a19);
-  a11=(a06<a34);
-  a22=(a21+a32);
-  a22=(a22+a19);
-  a31=(a05*a31);
-  a20=(a07*a20);
-  a31=(a31-a20);
-  a31=casadi_fabs(a31);
-  a22=(a22+a31);
-  a22=(a22-a19);
-  a20=(a06<a22);
-  a11=(a11&&a20);
-  a20=(a34<=a06);
-  a34=(a34+a20);
-  a22=(a22/a34);
-  a22=sqrt(a22);
-  a22=(a11?a22:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a22=(a22+a11);
-  a11=(a26/a22);
-  a21=(a21*a11);
-  a23=(a23+a21);
-  a13=(a05*a13);
-  a08=(a07*a08);
-  a13=(a13-a08);
-  a13=casadi_fabs(a13);
-  a08=(a13+a24);
-  a08=(a08+a29);
-  a08=(a08+a31);
-  a11=(a06<a08);
-  a34=(a02+a10);
-  a34=(a34+a04);
-  a20=(a06<a34);
-  a11=(a11&&a20);
-  a20=(a08<=a06);
-  a08=(a08+a20);
-  a34=(a34/a08);
-  a34=sqrt(a34);
-  a34=(a11?a34:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a34=(a34+a11);
-  a11=(a26/a34);
-  a02=(a02*a11);
-  a23=(a23+a02);
-  a23=(a23-a14);
-  a11=(a06<a23);
-  a08=(a35/a26);
-  a25=(a25*a08);
-  a08=(a14+a25);
-  a20=(a22/a26);
-  a12=(a12*a20);
-  a08=(a08+a12);
-  a26=(a34/a26);
-  a24=(a24*a26);
-  a08=(a08+a24);
-  a08=(a08-a14);
-  a26=(a06<a08);
-  a11=(a11&&a26);
-  a26=(a23<=a06);
-  a23=(a23+a26);
-  a08=(a08/a23);
-  a08=sqrt(a08);
-  a08=(a11?a08:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a08=(a08+a11);
-  a09=(a09*a08);
-  a11=(a09+a14);
-  a27=(a27*a35);
-  a23=(a27+a25);
-  a23=(a23+a30);
-  a26=(a35/a22);
-  a32=(a32*a26);
-  a23=(a23+a32);
-  a26=(a35/a34);
-  a10=(a10*a26);
-  a23=(a23+a10);
-  a23=(a23-a30);
-  a26=(a06<a23);
-  a20=(a18+a30);
-  a28=(a22/a35);
-  a16=(a16*a28);
-  a20=(a20+a16);
-  a35=(a34/a35);
-  a29=(a29*a35);
-  a20=(a20+a29);
-  a20=(a20-a30);
-  a35=(a06<a20);
-  a26=(a26&&a35);
-  a35=(a23<=a06);
-  a23=(a23+a35);
-  a20=(a20/a23);
-  a20=sqrt(a20);
-  a20=(a26?a20:0);
-  a26=(!a26);
-  a26=(a26?a15:0);
-  a20=(a20+a26);
-  a26=(a08/a20);
-  a18=(a18*a26);
-  a11=(a11+a18);
-  a01=(a01*a22);
-  a26=(a01+a12);
-  a26=(a26+a16);
-  a26=(a26+a19);
-  a23=(a22/a34);
-  a04=(a04*a23);
-  a26=(a26+a04);
-  a26=(a26-a19);
-  a23=(a06<a26);
-  a35=(a21+a32);
-  a35=(a35+a19);
-  a22=(a34/a22);
-  a31=(a31*a22);
-  a35=(a35+a31);
-  a35=(a35-a19);
-  a22=(a06<a35);
-  a23=(a23&&a22);
-  a22=(a26<=a06);
-  a26=(a26+a22);
-  a35=(a35/a26);
-  a35=sqrt(a35);
-  a35=(a23?a35:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a35=(a35+a23);
-  a23=(a08/a35);
-  a21=(a21*a23);
-  a11=(a11+a21);
-  a13=(a13*a34);
-  a34=(a13+a24);
-  a34=(a34+a29);
-  a34=(a34+a31);
-  a23=(a06<a34);
-  a26=(a02+a10);
-  a26=(a26+a04);
-  a22=(a06<a26);
-  a23=(a23&&a22);
-  a22=(a34<=a06);
-  a34=(a34+a22);
-  a26=(a26/a34);
-  a26=sqrt(a26);
-  a26=(a23?a26:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a26=(a26+a23);
-  a23=(a08/a26);
-  a02=(a02*a23);
-  a11=(a11+a02);
-  a11=(a11-a14);
-  a23=(a06<a11);
-  a34=(a20/a08);
-  a25=(a25*a34);
-  a34=(a14+a25);
-  a22=(a35/a08);
-  a12=(a12*a22);
-  a34=(a34+a12);
-  a08=(a26/a08);
-  a24=(a24*a08);
-  a34=(a34+a24);
-  a34=(a34-a14);
-  a08=(a06<a34);
-  a23=(a23&&a08);
-  a08=(a11<=a06);
-  a11=(a11+a08);
-  a34=(a34/a11);
-  a34=sqrt(a34);
-  a34=(a23?a34:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a34=(a34+a23);
-  a09=(a09*a34);
-  a23=(a09+a14);
-  a27=(a27*a20);
-  a11=(a27+a25);
-  a11=(a11+a30);
-  a08=(a20/a35);
-  a32=(a32*a08);
-  a11=(a11+a32);
-  a08=(a20/a26);
-  a10=(a10*a08);
-  a11=(a11+a10);
-  a11=(a11-a30);
-  a08=(a06<a11);
-  a22=(a18+a30);
-  a28=(a35/a20);
-  a16=(a16*a28);
-  a22=(a22+a16);
-  a20=(a26/a20);
-  a29=(a29*a20);
-  a22=(a22+a29);
-  a22=(a22-a30);
-  a20=(a06<a22);
-  a08=(a08&&a20);
-  a20=(a11<=a06);
-  a11=(a11+a20);
-  a22=(a22/a11);
-  a22=sqrt(a22);
-  a22=(a08?a22:0);
-  a08=(!a08);
-  a08=(a08?a15:0);
-  a22=(a22+a08);
-  a08=(a34/a22);
-  a18=(a18*a08);
-  a23=(a23+a18);
-  a01=(a01*a35);
-  a08=(a01+a12);
-  a08=(a08+a16);
-  a08=(a08+a19);
-  a11=(a35/a26);
-  a04=(a04*a11);
-  a08=(a08+a04);
-  a08=(a08-a19);
-  a11=(a06<a08);
-  a20=(a21+a32);
-  a20=(a20+a19);
-  a35=(a26/a35);
-  a31=(a31*a35);
-  a20=(a20+a31);
-  a20=(a20-a19);
-  a35=(a06<a20);
-  a11=(a11&&a35);
-  a35=(a08<=a06);
-  a08=(a08+a35);
-  a20=(a20/a08);
-  a20=sqrt(a20);
-  a20=(a11?a20:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a20=(a20+a11);
-  a11=(a34/a20);
-  a21=(a21*a11);
-  a23=(a23+a21);
-  a13=(a13*a26);
-  a26=(a13+a24);
-  a26=(a26+a29);
-  a26=(a26+a31);
-  a11=(a06<a26);
-  a08=(a02+a10);
-  a08=(a08+a04);
-  a35=(a06<a08);
-  a11=(a11&&a35);
-  a35=(a26<=a06);
-  a26=(a26+a35);
-  a08=(a08/a26);
-  a08=sqrt(a08);
-  a08=(a11?a08:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a08=(a08+a11);
-  a11=(a34/a08);
-  a02=(a02*a11);
-  a23=(a23+a02);
-  a23=(a23-a14);
-  a11=(a06<a23);
-  a26=(a22/a34);
-  a25=(a25*a26);
-  a26=(a14+a25);
-  a35=(a20/a34);
-  a12=(a12*a35);
-  a26=(a26+a12);
-  a34=(a08/a34);
-  a24=(a24*a34);
-  a26=(a26+a24);
-  a26=(a26-a14);
-  a34=(a06<a26);
-  a11=(a11&&a34);
-  a34=(a23<=a06);
-  a23=(a23+a34);
-  a26=(a26/a23);
-  a26=sqrt(a26);
-  a26=(a11?a26:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a26=(a26+a11);
-  a09=(a09*a26);
-  a09=(a09+a14);
-  a27=(a27*a22);
-  a14=(a27+a25);
-  a14=(a14+a30);
-  a11=(a22/a20);
-  a32=(a32*a11);
-  a14=(a14+a32);
-  a11=(a22/a08);
-  a10=(a10*a11);
-  a14=(a14+a10);
-  a14=(a14-a30);
-  a11=(a06<a14);
-  a23=(a18+a30);
-  a34=(a20/a22);
-  a16=(a16*a34);
-  a23=(a23+a16);
-  a22=(a08/a22);
-  a29=(a29*a22);
-  a23=(a23+a29);
-  a23=(a23-a30);
-  a22=(a06<a23);
-  a11=(a11&&a22);
-  a22=(a14<=a06);
-  a14=(a14+a22);
-  a23=(a23/a14);
-  a23=sqrt(a23);
-  a23=(a11?a23:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a23=(a23+a11);
-  a11=(a26/a23);
-  a18=(a18*a11);
-  a09=(a09+a18);
-  a01=(a01*a20);
-  a18=(a01+a12);
-  a18=(a18+a16);
-  a18=(a18+a19);
-  a11=(a20/a08);
-  a04=(a04*a11);
-  a18=(a18+a04);
-  a18=(a18-a19);
-  a11=(a06<a18);
-  a14=(a21+a32);
-  a14=(a14+a19);
-  a20=(a08/a20);
-  a31=(a31*a20);
-  a14=(a14+a31);
-  a14=(a14-a19);
-  a20=(a06<a14);
-  a11=(a11&&a20);
-  a20=(a18<=a06);
-  a18=(a18+a20);
-  a14=(a14/a18);
-  a14=sqrt(a14);
-  a14=(a11?a14:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a14=(a14+a11);
-  a11=(a26/a14);
-  a21=(a21*a11);
-  a09=(a09+a21);
-  a13=(a13*a08);
-  a08=(a13+a24);
-  a08=(a08+a29);
-  a08=(a08+a31);
-  a21=(a06<a08);
-  a11=(a02+a10);
-  a11=(a11+a04);
-  a18=(a06<a11);
-  a21=(a21&&a18);
-  a06=(a08<=a06);
-  a08=(a08+a06);
-  a11=(a11/a08);
-  a11=sqrt(a11);
-  a11=(a21?a11:0);
-  a21=(!a21);
-  a21=(a21?a15:0);
-  a11=(a11+a21);
-  a21=(a26/a11);
-  a02=(a02*a21);
-  a09=(a09+a02);
-  a09=casadi_fmax(a00,a09);
-  a27=(a27*a23);
-  a02=(a23/a26);
-  a25=(a25*a02);
-  a27=(a27+a25);
-  a27=(a27+a30);
-  a30=(a23/a14);
-  a32=(a32*a30);
-  a27=(a27+a32);
-  a32=(a23/a11);
-  a10=(a10*a32);
-  a27=(a27+a10);
-  a09=casadi_fmax(a09,a27);
-  a01=(a01*a14);
-  a27=(a14/a26);
-  a12=(a12*a27);
-  a01=(a01+a12);
-  a12=(a14/a23);
-  a16=(a16*a12);
-  a01=(a01+a16);
-  a01=(a01+a19);
-  a19=(a14/a11);
-  a04=(a04*a19);
-  a01=(a01+a04);
-  a09=casadi_fmax(a09,a01);
-  a13=(a13*a11);
-  a26=(a11/a26);
-  a24=(a24*a26);
-  a13=(a13+a24);
-  a23=(a11/a23);
-  a29=(a29*a23);
-  a13=(a13+a29);
-  a11=(a11/a14);
-  a31=(a31*a11);
-  a13=(a13+a31);
-  a05=(a05*a33);
-  a07=(a07*a03);
-  a05=(a05-a07);
-  a05=(a05-a00);
-  a05=casadi_fabs(a05);
-  a13=(a13+a05);
-  a09=casadi_fmax(a09,a13);
-  a09=(2.*a09);
-  if (res[0]!=0) res[0][0]=a09;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_in(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real pendulum_p_stiffness_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "P";
-    case 2: return "Xi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "rho";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s6;
-    case 2: return casadi_s5;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s3;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* pendulum_p_rk4:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)iw; (void)w; (void)mem;
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -3332,7 +1887,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_rk4_checkout(void) {
@@ -3340,7 +1895,7 @@ CASADI_SYMBOL_EXPORT int pendulum_p_rk4_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_p_rk4_release(int mem) {
-  (void)mem;
+  SOLCASADI_UNUSED(mem);
 }
 
 CASADI_SYMBOL_EXPORT void pendulum_p_rk4_incref(void) {
@@ -3409,150 +1964,1048 @@ CASADI_SYMBOL_EXPORT int pendulum_p_rk4_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* pendulum_sol_update:(x[2],P[5x5],Xi[2x10],dt)->(P_next[5x5],u,V,rho) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)mem;
-  casadi_real **res1=res+4, *w0=w+119, *w1=w+121, w3, w4, *w5=w+146;
-  const casadi_real **arg1=arg+4, *wr1, *wr2;
-  /* #0: @0 = input[0][0] */
-  casadi_copy(arg[0], 2, w0);
-  /* #1: @1 = input[1][0] */
-  wr1 = arg[1] ? arg[1] : casadi_zeros;
-  /* #2: @2 = input[2][0] */
-  wr2 = arg[2] ? arg[2] : casadi_zeros;
-  /* #3: @3 = input[3][0] */
-  w3 = arg[3] ? arg[3][0] : 0;
-  /* #4: @4 = 2 */
-  w4 = 2.;
-  /* #5: @4 = (@3/@4) */
-  w4  = (w3/w4);
-  /* #6: @5 = pendulum_p_rk4(@0, @1, @2, @4) */
-  arg1[0]=w0;
-  arg1[1]=wr1;
-  arg1[2]=wr2;
-  arg1[3]=(&w4);
-  res1[0]=w5;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #7: @4 = 2 */
-  w4 = 2.;
-  /* #8: @3 = (@3/@4) */
-  w3 /= w4;
-  /* #9: @1 = pendulum_p_rk4(@0, @5, @2, @3) */
-  arg1[0]=w0;
-  arg1[1]=w5;
-  arg1[2]=wr2;
-  arg1[3]=(&w3);
-  res1[0]=w1;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #10: output[0][0] = @1 */
-  casadi_copy(w1, 25, res[0]);
-  /* #11: @3 = pendulum_control(@0, @1, @2) */
-  arg1[0]=w0;
-  arg1[1]=w1;
-  arg1[2]=wr2;
-  res1[0]=(&w3);
-  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
-  /* #12: output[1][0] = @3 */
-  if (res[1]) res[1][0] = w3;
-  /* #13: @3 = pendulum_value(@0, @1) */
-  arg1[0]=w0;
-  arg1[1]=w1;
-  res1[0]=(&w3);
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
-  /* #14: output[2][0] = @3 */
-  if (res[2]) res[2][0] = w3;
-  /* #15: @3 = pendulum_p_stiffness(@0, @1, @2) */
-  arg1[0]=w0;
-  arg1[1]=w1;
-  arg1[2]=wr2;
-  res1[0]=(&w3);
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
-  /* #16: output[3][0] = @3 */
-  if (res[3]) res[3][0] = w3;
+/* pendulum_control:(x[2],P[5x5],Xi[2x10])->(u) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[2]? arg[2][10] : 0;
+  a1=arg[2]? arg[2][12] : 0;
+  a2=arg[0]? arg[0][0] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][14] : 0;
+  a3=arg[0]? arg[0][1] : 0;
+  a1=(a1*a3);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][16] : 0;
+  a4=sin(a2);
+  a1=(a1*a4);
+  a0=(a0+a1);
+  a1=arg[2]? arg[2][18] : 0;
+  a5=sin(a3);
+  a1=(a1*a5);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][1] : 0;
+  a6=arg[1]? arg[1][6] : 0;
+  a6=(a6*a2);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][11] : 0;
+  a6=(a6*a3);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][16] : 0;
+  a6=(a6*a4);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][21] : 0;
+  a6=(a6*a5);
+  a1=(a1+a6);
+  a1=(a0*a1);
+  a6=arg[2]? arg[2][11] : 0;
+  a7=arg[2]? arg[2][13] : 0;
+  a7=(a7*a2);
+  a6=(a6+a7);
+  a7=arg[2]? arg[2][15] : 0;
+  a7=(a7*a3);
+  a6=(a6+a7);
+  a7=arg[2]? arg[2][17] : 0;
+  a7=(a7*a4);
+  a6=(a6+a7);
+  a7=arg[2]? arg[2][19] : 0;
+  a7=(a7*a5);
+  a6=(a6+a7);
+  a7=arg[1]? arg[1][2] : 0;
+  a8=arg[1]? arg[1][7] : 0;
+  a8=(a8*a2);
+  a7=(a7+a8);
+  a8=arg[1]? arg[1][12] : 0;
+  a8=(a8*a3);
+  a7=(a7+a8);
+  a8=arg[1]? arg[1][17] : 0;
+  a8=(a8*a4);
+  a7=(a7+a8);
+  a8=arg[1]? arg[1][22] : 0;
+  a8=(a8*a5);
+  a7=(a7+a8);
+  a7=(a6*a7);
+  a1=(a1+a7);
+  a7=cos(a2);
+  a7=(a7*a0);
+  a0=arg[1]? arg[1][3] : 0;
+  a8=arg[1]? arg[1][8] : 0;
+  a8=(a8*a2);
+  a0=(a0+a8);
+  a8=arg[1]? arg[1][13] : 0;
+  a8=(a8*a3);
+  a0=(a0+a8);
+  a8=arg[1]? arg[1][18] : 0;
+  a8=(a8*a4);
+  a0=(a0+a8);
+  a8=arg[1]? arg[1][23] : 0;
+  a8=(a8*a5);
+  a0=(a0+a8);
+  a7=(a7*a0);
+  a1=(a1+a7);
+  a7=cos(a3);
+  a7=(a7*a6);
+  a6=arg[1]? arg[1][4] : 0;
+  a0=arg[1]? arg[1][9] : 0;
+  a0=(a0*a2);
+  a6=(a6+a0);
+  a0=arg[1]? arg[1][14] : 0;
+  a0=(a0*a3);
+  a6=(a6+a0);
+  a0=arg[1]? arg[1][19] : 0;
+  a0=(a0*a4);
+  a6=(a6+a0);
+  a0=arg[1]? arg[1][24] : 0;
+  a0=(a0*a5);
+  a6=(a6+a0);
+  a7=(a7*a6);
+  a1=(a1+a7);
+  a7=2.;
+  a1=(a1/a7);
+  a1=(-a1);
+  if (res[0]!=0) res[0][0]=a1;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int pendulum_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+CASADI_SYMBOL_EXPORT int pendulum_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int pendulum_sol_update_checkout(void) {
+CASADI_SYMBOL_EXPORT int pendulum_control_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void pendulum_sol_update_release(int mem) {
-  (void)mem;
+CASADI_SYMBOL_EXPORT void pendulum_control_release(int mem) {
+  SOLCASADI_UNUSED(mem);
 }
 
-CASADI_SYMBOL_EXPORT void pendulum_sol_update_incref(void) {
+CASADI_SYMBOL_EXPORT void pendulum_control_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void pendulum_sol_update_decref(void) {
+CASADI_SYMBOL_EXPORT void pendulum_control_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int pendulum_sol_update_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int pendulum_control_n_in(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_int pendulum_sol_update_n_out(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int pendulum_control_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real pendulum_sol_update_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real pendulum_control_default_in(casadi_int i) {
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* pendulum_sol_update_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* pendulum_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "P";
     case 2: return "Xi";
-    case 3: return "dt";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* pendulum_sol_update_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* pendulum_control_name_out(casadi_int i) {
   switch (i) {
-    case 0: return "P_next";
-    case 1: return "u";
-    case 2: return "V";
-    case 3: return "rho";
+    case 0: return "u";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_control_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s6;
     case 2: return casadi_s5;
-    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* pendulum_sol_update_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_control_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
-    case 1: return casadi_s3;
-    case 2: return casadi_s3;
-    case 3: return casadi_s3;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int pendulum_sol_update_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 8;
-  if (sz_res) *sz_res = 5;
+CASADI_SYMBOL_EXPORT int pendulum_control_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 171;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+CASADI_SYMBOL_EXPORT int pendulum_control_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 171*sizeof(casadi_real);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pendulum_value:(x[2],P[5x5])->(V) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[1]? arg[1][5] : 0;
+  a2=arg[0]? arg[0][0] : 0;
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][10] : 0;
+  a3=arg[0]? arg[0][1] : 0;
+  a1=(a1*a3);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][15] : 0;
+  a4=sin(a2);
+  a1=(a1*a4);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][20] : 0;
+  a5=sin(a3);
+  a1=(a1*a5);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][1] : 0;
+  a6=arg[1]? arg[1][6] : 0;
+  a6=(a6*a2);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][11] : 0;
+  a6=(a6*a3);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][16] : 0;
+  a6=(a6*a4);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][21] : 0;
+  a6=(a6*a5);
+  a1=(a1+a6);
+  a1=(a2*a1);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][2] : 0;
+  a6=arg[1]? arg[1][7] : 0;
+  a6=(a6*a2);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][12] : 0;
+  a6=(a6*a3);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][17] : 0;
+  a6=(a6*a4);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][22] : 0;
+  a6=(a6*a5);
+  a1=(a1+a6);
+  a1=(a3*a1);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][3] : 0;
+  a6=arg[1]? arg[1][8] : 0;
+  a6=(a6*a2);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][13] : 0;
+  a6=(a6*a3);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][18] : 0;
+  a6=(a6*a4);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][23] : 0;
+  a6=(a6*a5);
+  a1=(a1+a6);
+  a1=(a4*a1);
+  a0=(a0+a1);
+  a1=arg[1]? arg[1][4] : 0;
+  a6=arg[1]? arg[1][9] : 0;
+  a6=(a6*a2);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][14] : 0;
+  a6=(a6*a3);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][19] : 0;
+  a6=(a6*a4);
+  a1=(a1+a6);
+  a6=arg[1]? arg[1][24] : 0;
+  a6=(a6*a5);
+  a1=(a1+a6);
+  a5=(a5*a1);
+  a0=(a0+a5);
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_value(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f6(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_value_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_value_release(int mem) {
+  SOLCASADI_UNUSED(mem);
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_value_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_value_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_value_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_value_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendulum_value_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_value_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "P";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_value_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "V";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_value_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_value_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_value_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pendulum_p_stiffness:(x[2],P[5x5],Xi[2x10])->(rho) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36;
+  a00=5.0000000000000003e-02;
+  a01=arg[2]? arg[2][0] : 0;
+  a02=arg[2]? arg[2][10] : 0;
+  a03=arg[2]? arg[2][12] : 0;
+  a04=arg[0]? arg[0][0] : 0;
+  a03=(a03*a04);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][14] : 0;
+  a05=arg[0]? arg[0][1] : 0;
+  a03=(a03*a05);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][16] : 0;
+  a06=sin(a04);
+  a03=(a03*a06);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][18] : 0;
+  a07=sin(a05);
+  a03=(a03*a07);
+  a02=(a02+a03);
+  a03=5.0000000000000000e-01;
+  a08=arg[1]? arg[1][5] : 0;
+  a08=(a08*a02);
+  a09=arg[1]? arg[1][10] : 0;
+  a10=arg[2]? arg[2][11] : 0;
+  a11=arg[2]? arg[2][13] : 0;
+  a11=(a11*a04);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][15] : 0;
+  a11=(a11*a05);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][17] : 0;
+  a11=(a11*a06);
+  a10=(a10+a11);
+  a11=arg[2]? arg[2][19] : 0;
+  a11=(a11*a07);
+  a10=(a10+a11);
+  a09=(a09*a10);
+  a08=(a08+a09);
+  a09=arg[1]? arg[1][15] : 0;
+  a04=cos(a04);
+  a11=(a04*a02);
+  a09=(a09*a11);
+  a08=(a08+a09);
+  a09=arg[1]? arg[1][20] : 0;
+  a05=cos(a05);
+  a07=(a05*a10);
+  a09=(a09*a07);
+  a08=(a08+a09);
+  a08=(a03*a08);
+  a09=(a02*a08);
+  a09=(a01-a09);
+  a09=casadi_fabs(a09);
+  a06=0.;
+  a12=arg[2]? arg[2][2] : 0;
+  a13=arg[1]? arg[1][6] : 0;
+  a13=(a13*a02);
+  a14=arg[1]? arg[1][11] : 0;
+  a14=(a14*a10);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][16] : 0;
+  a14=(a14*a11);
+  a13=(a13+a14);
+  a14=arg[1]? arg[1][21] : 0;
+  a14=(a14*a07);
+  a13=(a13+a14);
+  a13=(a03*a13);
+  a14=(a02*a13);
+  a14=(a12-a14);
+  a14=(a14-a00);
+  a14=casadi_fabs(a14);
+  a15=(a09+a14);
+  a16=arg[2]? arg[2][4] : 0;
+  a17=arg[1]? arg[1][7] : 0;
+  a17=(a17*a02);
+  a18=arg[1]? arg[1][12] : 0;
+  a18=(a18*a10);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][17] : 0;
+  a18=(a18*a11);
+  a17=(a17+a18);
+  a18=arg[1]? arg[1][22] : 0;
+  a18=(a18*a07);
+  a17=(a17+a18);
+  a17=(a03*a17);
+  a18=(a02*a17);
+  a18=(a16-a18);
+  a18=casadi_fabs(a18);
+  a15=(a15+a18);
+  a19=arg[2]? arg[2][6] : 0;
+  a20=arg[1]? arg[1][8] : 0;
+  a20=(a20*a02);
+  a21=arg[1]? arg[1][13] : 0;
+  a21=(a21*a10);
+  a20=(a20+a21);
+  a21=arg[1]? arg[1][18] : 0;
+  a21=(a21*a11);
+  a20=(a20+a21);
+  a21=arg[1]? arg[1][23] : 0;
+  a21=(a21*a07);
+  a20=(a20+a21);
+  a20=(a03*a20);
+  a21=(a02*a20);
+  a21=(a19-a21);
+  a21=casadi_fabs(a21);
+  a15=(a15+a21);
+  a22=arg[2]? arg[2][8] : 0;
+  a23=arg[1]? arg[1][9] : 0;
+  a23=(a23*a02);
+  a24=arg[1]? arg[1][14] : 0;
+  a24=(a24*a10);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][19] : 0;
+  a24=(a24*a11);
+  a23=(a23+a24);
+  a24=arg[1]? arg[1][24] : 0;
+  a24=(a24*a07);
+  a23=(a23+a24);
+  a03=(a03*a23);
+  a02=(a02*a03);
+  a02=(a22-a02);
+  a02=casadi_fabs(a02);
+  a15=(a15+a02);
+  a15=(a15-a14);
+  a23=(a06<a15);
+  a24=arg[2]? arg[2][3] : 0;
+  a25=(a10*a13);
+  a25=(a24-a25);
+  a25=casadi_fabs(a25);
+  a26=(a14+a25);
+  a12=(a04*a12);
+  a27=(a11*a13);
+  a12=(a12-a27);
+  a12=casadi_fabs(a12);
+  a26=(a26+a12);
+  a24=(a05*a24);
+  a13=(a07*a13);
+  a24=(a24-a13);
+  a24=casadi_fabs(a24);
+  a26=(a26+a24);
+  a26=(a26-a14);
+  a13=(a06<a26);
+  a23=(a23&&a13);
+  a13=(a15<=a06);
+  a15=(a15+a13);
+  a26=(a26/a15);
+  a26=sqrt(a26);
+  a26=(a23?a26:0);
+  a23=(!a23);
+  a15=1.;
+  a23=(a23?a15:0);
+  a26=(a26+a23);
+  a09=(a09*a26);
+  a23=(a09+a14);
+  a13=arg[2]? arg[2][1] : 0;
+  a27=(a10*a08);
+  a27=(a13-a27);
+  a27=casadi_fabs(a27);
+  a28=(a27+a25);
+  a29=arg[2]? arg[2][5] : 0;
+  a30=(a10*a17);
+  a30=(a29-a30);
+  a30=(a30-a00);
+  a30=casadi_fabs(a30);
+  a28=(a28+a30);
+  a31=arg[2]? arg[2][7] : 0;
+  a32=(a10*a20);
+  a32=(a31-a32);
+  a32=casadi_fabs(a32);
+  a28=(a28+a32);
+  a33=arg[2]? arg[2][9] : 0;
+  a10=(a10*a03);
+  a10=(a33-a10);
+  a10=casadi_fabs(a10);
+  a28=(a28+a10);
+  a28=(a28-a30);
+  a34=(a06<a28);
+  a35=(a18+a30);
+  a16=(a04*a16);
+  a36=(a11*a17);
+  a16=(a16-a36);
+  a16=casadi_fabs(a16);
+  a35=(a35+a16);
+  a29=(a05*a29);
+  a17=(a07*a17);
+  a29=(a29-a17);
+  a29=casadi_fabs(a29);
+  a35=(a35+a29);
+  a35=(a35-a30);
+  a17=(a06<a35);
+  a34=(a34&&a17);
+  a17=(a28<=a06);
+  a28=(a28+a17);
+  a35=(a35/a28);
+  a35=sqrt(a35);
+  a35=(a34?a35:0);
+  a34=(!a34);
+  a34=(a34?a15:0);
+  a35=(a35+a34);
+  a34=(a26/a35);
+  a18=(a18*a34);
+  a23=(a23+a18);
+  a01=(a04*a01);
+  a34=(a11*a08);
+  a01=(a01-a34);
+  a01=casadi_fabs(a01);
+  a34=(a01+a12);
+  a34=(a34+a16);
+  a19=(a04*a19);
+  a28=(a11*a20);
+  a19=(a19-a28);
+  a19=(a19-a00);
+  a19=casadi_fabs(a19);
+  a34=(a34+a19);
+  a04=(a04*a22);
+  a11=(a11*a03);
+  a04=(a04-a11);
+  a04=casadi_fabs(a04);
+  a34=(a34+a04);
+  a34=(a34-a19);
+  a11=(a06<a34);
+  a22=(a21+a32);
+  a22=(a22+a19);
+  a31=(a05*a31);
+  a20=(a07*a20);
+  a31=(a31-a20);
+  a31=casadi_fabs(a31);
+  a22=(a22+a31);
+  a22=(a22-a19);
+  a20=(a06<a22);
+  a11=(a11&&a20);
+  a20=(a34<=a06);
+  a34=(a34+a20);
+  a22=(a22/a34);
+  a22=sqrt(a22);
+  a22=(a11?a22:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a22=(a22+a11);
+  a11=(a26/a22);
+  a21=(a21*a11);
+  a23=(a23+a21);
+  a13=(a05*a13);
+  a08=(a07*a08);
+  a13=(a13-a08);
+  a13=casadi_fabs(a13);
+  a08=(a13+a24);
+  a08=(a08+a29);
+  a08=(a08+a31);
+  a11=(a06<a08);
+  a34=(a02+a10);
+  a34=(a34+a04);
+  a20=(a06<a34);
+  a11=(a11&&a20);
+  a20=(a08<=a06);
+  a08=(a08+a20);
+  a34=(a34/a08);
+  a34=sqrt(a34);
+  a34=(a11?a34:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a34=(a34+a11);
+  a11=(a26/a34);
+  a02=(a02*a11);
+  a23=(a23+a02);
+  a23=(a23-a14);
+  a11=(a06<a23);
+  a08=(a35/a26);
+  a25=(a25*a08);
+  a08=(a14+a25);
+  a20=(a22/a26);
+  a12=(a12*a20);
+  a08=(a08+a12);
+  a26=(a34/a26);
+  a24=(a24*a26);
+  a08=(a08+a24);
+  a08=(a08-a14);
+  a26=(a06<a08);
+  a11=(a11&&a26);
+  a26=(a23<=a06);
+  a23=(a23+a26);
+  a08=(a08/a23);
+  a08=sqrt(a08);
+  a08=(a11?a08:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a08=(a08+a11);
+  a09=(a09*a08);
+  a11=(a09+a14);
+  a27=(a27*a35);
+  a23=(a27+a25);
+  a23=(a23+a30);
+  a26=(a35/a22);
+  a32=(a32*a26);
+  a23=(a23+a32);
+  a26=(a35/a34);
+  a10=(a10*a26);
+  a23=(a23+a10);
+  a23=(a23-a30);
+  a26=(a06<a23);
+  a20=(a18+a30);
+  a28=(a22/a35);
+  a16=(a16*a28);
+  a20=(a20+a16);
+  a35=(a34/a35);
+  a29=(a29*a35);
+  a20=(a20+a29);
+  a20=(a20-a30);
+  a35=(a06<a20);
+  a26=(a26&&a35);
+  a35=(a23<=a06);
+  a23=(a23+a35);
+  a20=(a20/a23);
+  a20=sqrt(a20);
+  a20=(a26?a20:0);
+  a26=(!a26);
+  a26=(a26?a15:0);
+  a20=(a20+a26);
+  a26=(a08/a20);
+  a18=(a18*a26);
+  a11=(a11+a18);
+  a01=(a01*a22);
+  a26=(a01+a12);
+  a26=(a26+a16);
+  a26=(a26+a19);
+  a23=(a22/a34);
+  a04=(a04*a23);
+  a26=(a26+a04);
+  a26=(a26-a19);
+  a23=(a06<a26);
+  a35=(a21+a32);
+  a35=(a35+a19);
+  a22=(a34/a22);
+  a31=(a31*a22);
+  a35=(a35+a31);
+  a35=(a35-a19);
+  a22=(a06<a35);
+  a23=(a23&&a22);
+  a22=(a26<=a06);
+  a26=(a26+a22);
+  a35=(a35/a26);
+  a35=sqrt(a35);
+  a35=(a23?a35:0);
+  a23=(!a23);
+  a23=(a23?a15:0);
+  a35=(a35+a23);
+  a23=(a08/a35);
+  a21=(a21*a23);
+  a11=(a11+a21);
+  a13=(a13*a34);
+  a34=(a13+a24);
+  a34=(a34+a29);
+  a34=(a34+a31);
+  a23=(a06<a34);
+  a26=(a02+a10);
+  a26=(a26+a04);
+  a22=(a06<a26);
+  a23=(a23&&a22);
+  a22=(a34<=a06);
+  a34=(a34+a22);
+  a26=(a26/a34);
+  a26=sqrt(a26);
+  a26=(a23?a26:0);
+  a23=(!a23);
+  a23=(a23?a15:0);
+  a26=(a26+a23);
+  a23=(a08/a26);
+  a02=(a02*a23);
+  a11=(a11+a02);
+  a11=(a11-a14);
+  a23=(a06<a11);
+  a34=(a20/a08);
+  a25=(a25*a34);
+  a34=(a14+a25);
+  a22=(a35/a08);
+  a12=(a12*a22);
+  a34=(a34+a12);
+  a08=(a26/a08);
+  a24=(a24*a08);
+  a34=(a34+a24);
+  a34=(a34-a14);
+  a08=(a06<a34);
+  a23=(a23&&a08);
+  a08=(a11<=a06);
+  a11=(a11+a08);
+  a34=(a34/a11);
+  a34=sqrt(a34);
+  a34=(a23?a34:0);
+  a23=(!a23);
+  a23=(a23?a15:0);
+  a34=(a34+a23);
+  a09=(a09*a34);
+  a23=(a09+a14);
+  a27=(a27*a20);
+  a11=(a27+a25);
+  a11=(a11+a30);
+  a08=(a20/a35);
+  a32=(a32*a08);
+  a11=(a11+a32);
+  a08=(a20/a26);
+  a10=(a10*a08);
+  a11=(a11+a10);
+  a11=(a11-a30);
+  a08=(a06<a11);
+  a22=(a18+a30);
+  a28=(a35/a20);
+  a16=(a16*a28);
+  a22=(a22+a16);
+  a20=(a26/a20);
+  a29=(a29*a20);
+  a22=(a22+a29);
+  a22=(a22-a30);
+  a20=(a06<a22);
+  a08=(a08&&a20);
+  a20=(a11<=a06);
+  a11=(a11+a20);
+  a22=(a22/a11);
+  a22=sqrt(a22);
+  a22=(a08?a22:0);
+  a08=(!a08);
+  a08=(a08?a15:0);
+  a22=(a22+a08);
+  a08=(a34/a22);
+  a18=(a18*a08);
+  a23=(a23+a18);
+  a01=(a01*a35);
+  a08=(a01+a12);
+  a08=(a08+a16);
+  a08=(a08+a19);
+  a11=(a35/a26);
+  a04=(a04*a11);
+  a08=(a08+a04);
+  a08=(a08-a19);
+  a11=(a06<a08);
+  a20=(a21+a32);
+  a20=(a20+a19);
+  a35=(a26/a35);
+  a31=(a31*a35);
+  a20=(a20+a31);
+  a20=(a20-a19);
+  a35=(a06<a20);
+  a11=(a11&&a35);
+  a35=(a08<=a06);
+  a08=(a08+a35);
+  a20=(a20/a08);
+  a20=sqrt(a20);
+  a20=(a11?a20:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a20=(a20+a11);
+  a11=(a34/a20);
+  a21=(a21*a11);
+  a23=(a23+a21);
+  a13=(a13*a26);
+  a26=(a13+a24);
+  a26=(a26+a29);
+  a26=(a26+a31);
+  a11=(a06<a26);
+  a08=(a02+a10);
+  a08=(a08+a04);
+  a35=(a06<a08);
+  a11=(a11&&a35);
+  a35=(a26<=a06);
+  a26=(a26+a35);
+  a08=(a08/a26);
+  a08=sqrt(a08);
+  a08=(a11?a08:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a08=(a08+a11);
+  a11=(a34/a08);
+  a02=(a02*a11);
+  a23=(a23+a02);
+  a23=(a23-a14);
+  a11=(a06<a23);
+  a26=(a22/a34);
+  a25=(a25*a26);
+  a26=(a14+a25);
+  a35=(a20/a34);
+  a12=(a12*a35);
+  a26=(a26+a12);
+  a34=(a08/a34);
+  a24=(a24*a34);
+  a26=(a26+a24);
+  a26=(a26-a14);
+  a34=(a06<a26);
+  a11=(a11&&a34);
+  a34=(a23<=a06);
+  a23=(a23+a34);
+  a26=(a26/a23);
+  a26=sqrt(a26);
+  a26=(a11?a26:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a26=(a26+a11);
+  a09=(a09*a26);
+  a09=(a09+a14);
+  a27=(a27*a22);
+  a14=(a27+a25);
+  a14=(a14+a30);
+  a11=(a22/a20);
+  a32=(a32*a11);
+  a14=(a14+a32);
+  a11=(a22/a08);
+  a10=(a10*a11);
+  a14=(a14+a10);
+  a14=(a14-a30);
+  a11=(a06<a14);
+  a23=(a18+a30);
+  a34=(a20/a22);
+  a16=(a16*a34);
+  a23=(a23+a16);
+  a22=(a08/a22);
+  a29=(a29*a22);
+  a23=(a23+a29);
+  a23=(a23-a30);
+  a22=(a06<a23);
+  a11=(a11&&a22);
+  a22=(a14<=a06);
+  a14=(a14+a22);
+  a23=(a23/a14);
+  a23=sqrt(a23);
+  a23=(a11?a23:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a23=(a23+a11);
+  a11=(a26/a23);
+  a18=(a18*a11);
+  a09=(a09+a18);
+  a01=(a01*a20);
+  a18=(a01+a12);
+  a18=(a18+a16);
+  a18=(a18+a19);
+  a11=(a20/a08);
+  a04=(a04*a11);
+  a18=(a18+a04);
+  a18=(a18-a19);
+  a11=(a06<a18);
+  a14=(a21+a32);
+  a14=(a14+a19);
+  a20=(a08/a20);
+  a31=(a31*a20);
+  a14=(a14+a31);
+  a14=(a14-a19);
+  a20=(a06<a14);
+  a11=(a11&&a20);
+  a20=(a18<=a06);
+  a18=(a18+a20);
+  a14=(a14/a18);
+  a14=sqrt(a14);
+  a14=(a11?a14:0);
+  a11=(!a11);
+  a11=(a11?a15:0);
+  a14=(a14+a11);
+  a11=(a26/a14);
+  a21=(a21*a11);
+  a09=(a09+a21);
+  a13=(a13*a08);
+  a08=(a13+a24);
+  a08=(a08+a29);
+  a08=(a08+a31);
+  a21=(a06<a08);
+  a11=(a02+a10);
+  a11=(a11+a04);
+  a18=(a06<a11);
+  a21=(a21&&a18);
+  a06=(a08<=a06);
+  a08=(a08+a06);
+  a11=(a11/a08);
+  a11=sqrt(a11);
+  a11=(a21?a11:0);
+  a21=(!a21);
+  a21=(a21?a15:0);
+  a11=(a11+a21);
+  a21=(a26/a11);
+  a02=(a02*a21);
+  a09=(a09+a02);
+  a09=casadi_fmax(a00,a09);
+  a27=(a27*a23);
+  a02=(a23/a26);
+  a25=(a25*a02);
+  a27=(a27+a25);
+  a27=(a27+a30);
+  a30=(a23/a14);
+  a32=(a32*a30);
+  a27=(a27+a32);
+  a32=(a23/a11);
+  a10=(a10*a32);
+  a27=(a27+a10);
+  a09=casadi_fmax(a09,a27);
+  a01=(a01*a14);
+  a27=(a14/a26);
+  a12=(a12*a27);
+  a01=(a01+a12);
+  a12=(a14/a23);
+  a16=(a16*a12);
+  a01=(a01+a16);
+  a01=(a01+a19);
+  a19=(a14/a11);
+  a04=(a04*a19);
+  a01=(a01+a04);
+  a09=casadi_fmax(a09,a01);
+  a13=(a13*a11);
+  a26=(a11/a26);
+  a24=(a24*a26);
+  a13=(a13+a24);
+  a23=(a11/a23);
+  a29=(a29*a23);
+  a13=(a13+a29);
+  a11=(a11/a14);
+  a31=(a31*a11);
+  a13=(a13+a31);
+  a05=(a05*a33);
+  a07=(a07*a03);
+  a05=(a05-a07);
+  a05=(a05-a00);
+  a05=casadi_fabs(a05);
+  a13=(a13+a05);
+  a09=casadi_fmax(a09,a13);
+  a09=(2.*a09);
+  if (res[0]!=0) res[0][0]=a09;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_release(int mem) {
+  SOLCASADI_UNUSED(mem);
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendulum_p_stiffness_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendulum_p_stiffness_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendulum_p_stiffness_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "P";
+    case 2: return "Xi";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendulum_p_stiffness_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "rho";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s6;
+    case 2: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 

@@ -89,24 +89,24 @@ int pendulum_model_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define pendulum_model_SZ_RES 1
 #define pendulum_model_SZ_IW 0
 #define pendulum_model_SZ_W 0
-int pendulum_p_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int pendulum_p_rhs_checkout(void);
-void pendulum_p_rhs_release(int mem);
-void pendulum_p_rhs_incref(void);
-void pendulum_p_rhs_decref(void);
-casadi_int pendulum_p_rhs_n_in(void);
-casadi_int pendulum_p_rhs_n_out(void);
-casadi_real pendulum_p_rhs_default_in(casadi_int i);
-const char* pendulum_p_rhs_name_in(casadi_int i);
-const char* pendulum_p_rhs_name_out(casadi_int i);
-const casadi_int* pendulum_p_rhs_sparsity_in(casadi_int i);
-const casadi_int* pendulum_p_rhs_sparsity_out(casadi_int i);
-int pendulum_p_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int pendulum_p_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendulum_p_rhs_SZ_ARG 3
-#define pendulum_p_rhs_SZ_RES 1
-#define pendulum_p_rhs_SZ_IW 0
-#define pendulum_p_rhs_SZ_W 0
+int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendulum_p_rk4_checkout(void);
+void pendulum_p_rk4_release(int mem);
+void pendulum_p_rk4_incref(void);
+void pendulum_p_rk4_decref(void);
+casadi_int pendulum_p_rk4_n_in(void);
+casadi_int pendulum_p_rk4_n_out(void);
+casadi_real pendulum_p_rk4_default_in(casadi_int i);
+const char* pendulum_p_rk4_name_in(casadi_int i);
+const char* pendulum_p_rk4_name_out(casadi_int i);
+const casadi_int* pendulum_p_rk4_sparsity_in(casadi_int i);
+const casadi_int* pendulum_p_rk4_sparsity_out(casadi_int i);
+int pendulum_p_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendulum_p_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendulum_p_rk4_SZ_ARG 4
+#define pendulum_p_rk4_SZ_RES 1
+#define pendulum_p_rk4_SZ_IW 0
+#define pendulum_p_rk4_SZ_W 0
 int pendulum_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendulum_control_checkout(void);
 void pendulum_control_release(int mem);
@@ -161,42 +161,6 @@ int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define pendulum_p_stiffness_SZ_RES 1
 #define pendulum_p_stiffness_SZ_IW 0
 #define pendulum_p_stiffness_SZ_W 0
-int pendulum_p_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int pendulum_p_rk4_checkout(void);
-void pendulum_p_rk4_release(int mem);
-void pendulum_p_rk4_incref(void);
-void pendulum_p_rk4_decref(void);
-casadi_int pendulum_p_rk4_n_in(void);
-casadi_int pendulum_p_rk4_n_out(void);
-casadi_real pendulum_p_rk4_default_in(casadi_int i);
-const char* pendulum_p_rk4_name_in(casadi_int i);
-const char* pendulum_p_rk4_name_out(casadi_int i);
-const casadi_int* pendulum_p_rk4_sparsity_in(casadi_int i);
-const casadi_int* pendulum_p_rk4_sparsity_out(casadi_int i);
-int pendulum_p_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int pendulum_p_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendulum_p_rk4_SZ_ARG 4
-#define pendulum_p_rk4_SZ_RES 1
-#define pendulum_p_rk4_SZ_IW 0
-#define pendulum_p_rk4_SZ_W 0
-int pendulum_sol_update(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int pendulum_sol_update_checkout(void);
-void pendulum_sol_update_release(int mem);
-void pendulum_sol_update_incref(void);
-void pendulum_sol_update_decref(void);
-casadi_int pendulum_sol_update_n_in(void);
-casadi_int pendulum_sol_update_n_out(void);
-casadi_real pendulum_sol_update_default_in(casadi_int i);
-const char* pendulum_sol_update_name_in(casadi_int i);
-const char* pendulum_sol_update_name_out(casadi_int i);
-const casadi_int* pendulum_sol_update_sparsity_in(casadi_int i);
-const casadi_int* pendulum_sol_update_sparsity_out(casadi_int i);
-int pendulum_sol_update_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int pendulum_sol_update_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendulum_sol_update_SZ_ARG 8
-#define pendulum_sol_update_SZ_RES 5
-#define pendulum_sol_update_SZ_IW 0
-#define pendulum_sol_update_SZ_W 171
 void pendulum_funcs_casadi_version(int* major, int* minor, int* patch);
 int pendulum_funcs_casadi_int_size(void);
 int pendulum_funcs_casadi_real_size(void);
