@@ -163,7 +163,7 @@ static int usage(const char* prog) {
 }
 
 int main(int argc, char** argv) {
-  cartpole_sol_state ctrl;
+  static cartpole_sol_state ctrl; /* static: the state (K x K normal equations; 20 MB at K = 637) would overflow a default stack */
   cartpole_real x[NX], xn[NX], u[NU], dJ, J = 0;
 #if CARTPOLE_DERIV_MEASURED
   cartpole_real xd[NX], u_prev[NU] = {0}; /* u_prev: the input held over the last sample */

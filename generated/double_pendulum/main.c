@@ -169,7 +169,7 @@ static int usage(const char* prog) {
 }
 
 int main(int argc, char** argv) {
-  double_pendulum_sol_state ctrl;
+  static double_pendulum_sol_state ctrl; /* static: the state (K x K normal equations; 20 MB at K = 637) would overflow a default stack */
   double_pendulum_real x[NX], xn[NX], u[NU], dJ, J = 0;
 #if DOUBLE_PENDULUM_DERIV_MEASURED
   double_pendulum_real xd[NX], u_prev[NU] = {0}; /* u_prev: the input held over the last sample */
