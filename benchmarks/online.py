@@ -538,6 +538,10 @@ def report(a) -> int:
         if plot:
             os.makedirs(a.plot, exist_ok=True)
         res["scaling"] = scaling_study(plot=plot)
+    if getattr(a, "scale", False):
+        from benchmarks.scale import SIZES, scale_study
+        plot = os.path.join(a.plot, "scale.png") if a.plot else None
+        res["scale"] = scale_study(a.scale_sizes or SIZES, plot=plot)
     if a.sweep:
         res["sweep"] = {name: sweep_speedup(name) for name in ("pendulum", "lorenz")}
     if a.sampled:
@@ -576,6 +580,9 @@ def report(a) -> int:
                   f"RLS {row['rls_update_us']:9.1f} µs")
         if sc.get("plot"):
             print(f"  wrote {sc['plot']}")
+    if "scale" in res:
+        from benchmarks.scale import print_scale
+        print_scale(res["scale"])
     if "sweep" in res:
         for name, sw in res["sweep"].items():
             print(f"sweep of {sw['seeds']} {name} seeds (median of {sw['repeat']}): {sw['workers']} workers "

@@ -229,7 +229,12 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--sampled", action="store_true",
                    help="also the sampled-data law's update cost, median and worst, in Python and in the generated C "
                         "(valgrind), on the double pendulum and InvertedDoublePendulum-v5 (needs the gym extra)")
-    b.add_argument("--plot", metavar="DIR", help="write the scaling plot into DIR")
+    b.add_argument("--scale", action="store_true",
+                   help="also codegen, sizes and step times of the coupled-pendulum chain from n = 2 to 16 "
+                        "(examples/systems/coupled_pendulums.py), C beside Python")
+    b.add_argument("--scale-sizes", nargs="+", type=_positive_int, metavar="N",
+                   help="the chain's state dimensions for --scale (even; default 2 4 ... 16)")
+    b.add_argument("--plot", metavar="DIR", help="write the scaling plots into DIR")
     b.add_argument("--json", action="store_true", help="print one JSON object")
 
     cb = sub.add_parser("codegen-bench", help="size and speed of the generated C (benchmarks/)")
