@@ -18,6 +18,8 @@ bytes, text + data + bss) and for the Cortex-M4F (float, text bytes; skipped wit
   and C's (``PREFIX_sol_step``) on the same states;
 * this machine's dense peak, a single-threaded numpy matmul of 1000 x 1000 matrices.
 
+The C harness is ``solcasadi/codegen/templates/scale_harness.c.in``.
+
 The C P update's rate counts the factored right-hand side's flops
 (:func:`solcasadi.codegen.kernels.p_update_flops`).  Growth exponents are least-squares slopes
 of log(value) against log(p).  Times depend on the machine and its load; the ratios between
@@ -41,51 +43,6 @@ __all__ = ["chain", "measure_size", "scale_study", "print_scale", "dense_peak", 
 SIZES = (2, 4, 6, 8, 10, 12, 14, 16)
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _M4 = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Dcasadi_real=float"]
-
-_HARNESS = r"""#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "@P@_sol.h"
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
-static int cmp(const void* a, const void* b) { double x = *(const double*)a, y = *(const double*)b; return (x > y) - (x < y); }
-static @P@_sol_state s;
-static @P@_pu_work w;
-static double P[@UP@_NP * @UP@_NP], Xi[@UP@_NX * @UP@_NK], Pn[@UP@_NP * @UP@_NP], tp[101];
-/* argv: the P update's inputs (x, P, Xi, dt), nsub, calls per batch, the closed loop's states (steps x n) */
-int main(int argc, char** argv) {
-  double x[@UP@_NX], u[@UP@_NU], V, rho, dt, sink = 0, worst = 0, *ts;
-  long nsub, reps, steps = 0, b, r;
-  FILE* f = argc == 5 ? fopen(argv[1], "rb") : 0;
-  if (!f || fread(x, sizeof x, 1, f) != 1 || fread(P, sizeof P, 1, f) != 1 ||
-      fread(Xi, sizeof Xi, 1, f) != 1 || fread(&dt, sizeof dt, 1, f) != 1) return 2;
-  fclose(f);
-  nsub = atol(argv[2]); reps = atol(argv[3]);
-  for (b = 0; b < 101; ++b) {
-    double t0 = now();
-    for (r = 0; r < reps; ++r) { @P@_pu_update(&w, x, P, Xi, dt, nsub, Pn, u, &V, &rho); sink += Pn[0]; }
-    tp[b] = (now() - t0) / reps;
-  }
-  qsort(tp, 101, sizeof(double), cmp);
-  ts = malloc(sizeof(double) * 1000000);
-  f = fopen(argv[4], "rb");
-  if (!f || !ts) return 2;
-  @P@_sol_init(&s);
-  while (steps < 1000000 && fread(x, sizeof x, 1, f) == 1) {
-    double t0 = now();
-    if (@P@_sol_step(&s, x, u)) break;
-    ts[steps] = now() - t0;
-    if (ts[steps] > worst) worst = ts[steps];
-    sink += u[0];
-    ++steps;
-  }
-  fclose(f);
-  qsort(ts, (size_t)steps, sizeof(double), cmp);
-  printf("%.9g %.9g %.9g %ld %g\n", tp[50], steps ? ts[steps / 2] : 0.0, worst, steps, sink);
-  free(ts);
-  return 0;
-}
-"""
 
 
 def chain(n: int):
@@ -166,7 +123,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
     """Every number of the study for the n-state chain."""
     from solcasadi.codegen import MAKEFILE_CFLAGS, render
     from solcasadi.codegen.kernels import p_update_flops
-    from solcasadi.codegen.renderer import _AtTemplate
+    from solcasadi.codegen.renderer import fill
     sy = chain(n)
     pr, st, plant = sy.problem(), sy.settings, sy.plant()
     prefix = "scale"
@@ -190,7 +147,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
         obj, t_compile = _objects(d, prefix, "gcc", flags)
         m4 = _m4_text(d, prefix) if arm else None
         with open(os.path.join(d, "harness.c"), "w") as fh:
-            fh.write(_AtTemplate(_HARNESS).substitute({"P": prefix, "UP": prefix.upper()}))
+            fh.write(fill("scale_harness.c.in", {"P": prefix, "UP": prefix.upper()}))
         subprocess.run(["gcc", *flags, "-o", "harness", "harness.c", f"{prefix}_funcs.o", f"{prefix}_kernels.o",
                         f"{prefix}_sol.o", "-lm"], cwd=d, check=True, capture_output=True)
         with open(os.path.join(d, "in.bin"), "wb") as fh:
