@@ -124,7 +124,7 @@ def test_a_missing_placeholder_value_is_an_error():
     with pytest.raises(TemplateError, match="@P@"):
         fill("state_size.c.in", {})
     # Makefile syntax ($@, $(CC)) and a lone @ (a silent recipe line) are text, not placeholders
-    text = fill("Makefile.plant_rules.in", {"P": "x"})
+    text = render_system("pendulum")["Makefile"]
     assert "$@" in text and "\t@for" in text and not re.search(r"@[A-Z][A-Z0-9_]*@", text)
 
 

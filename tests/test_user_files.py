@@ -129,8 +129,8 @@ def test_cli_codegen_on_a_user_file_compiles_and_matches_python(plant_file, tmp_
     if not shutil.which("gcc"):
         pytest.skip("gcc not found: compiling the generated C is not checked")
     flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-Dcasadi_real=double"]
-    srcs = [str(out / f) for f in ("main.c", "damped_pendulum_funcs.c", "damped_pendulum_sol.c",
-                                   "damped_pendulum_plant.c")]
+    srcs = [str(out / f) for f in ("main.c", "damped_pendulum_funcs.c", "damped_pendulum_kernels.c",
+                                   "damped_pendulum_sol.c", "damped_pendulum_plant.c")]
     exe = str(tmp_path / "example")
     subprocess.run(["gcc", *flags, *srcs, "-o", exe, "-lm"], check=True, capture_output=True, timeout=300)
     csv = subprocess.run([exe], check=True, capture_output=True, text=True, timeout=120).stdout.splitlines()

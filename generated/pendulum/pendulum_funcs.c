@@ -50,6 +50,8 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
+#define casadi_clear CASADI_PREFIX(clear)
+#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
@@ -58,15 +60,31 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_fabs CASADI_PREFIX(fabs)
+#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_fmax CASADI_PREFIX(fmax)
+#define casadi_mmax CASADI_PREFIX(mmax)
+#define casadi_mtimes CASADI_PREFIX(mtimes)
+#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
+#define casadi_mtimes_dense_sparse CASADI_PREFIX(mtimes_dense_sparse)
+#define casadi_project CASADI_PREFIX(project)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
+#define casadi_s10 CASADI_PREFIX(s10)
+#define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
+#define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
+#define casadi_sparsify CASADI_PREFIX(sparsify)
+#define casadi_vfmax CASADI_PREFIX(vfmax)
+#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -83,6 +101,128 @@ extern "C" {
   #endif
 #endif
 
+void casadi_clear(casadi_real* x, casadi_int n) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = 0.;
+    }
+  }
+}
+
+void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
+  casadi_int ncol_x, ncol_y, ncol_z, cc;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  ncol_z = sp_z[1];
+  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
+  if (tr) {
+    for (cc=0; cc<ncol_z; ++cc) {
+      casadi_int kk;
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        w[row_y[kk]] = y[kk];
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_z[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          z[kk] += x[kk1] * w[row_x[kk1]];
+        }
+      }
+    }
+  } else {
+    for (cc=0; cc<ncol_y; ++cc) {
+      casadi_int kk;
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        w[row_z[kk]] = z[kk];
+      }
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_y[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          w[row_x[kk1]] += x[kk1]*y[kk];
+        }
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        z[kk] = w[row_z[kk]];
+      }
+    }
+  }
+}
+
+void casadi_mtimes_dense_sparse(const casadi_real* x, casadi_int nrow_x,
+    const casadi_real* y, const casadi_int* sp_y, casadi_real* z) {
+  casadi_int j, kk, i, ncol_y;
+  const casadi_int *colind_y, *row_y;
+  ncol_y = sp_y[1];
+  colind_y = sp_y + 2;
+  row_y = sp_y + 2 + ncol_y + 1;
+  for (j = 0; j < ncol_y; ++j) {
+    casadi_real* zj = z + j * nrow_x;
+    for (kk = colind_y[j]; kk < colind_y[j + 1]; ++kk) {
+      casadi_int rr = row_y[kk];
+      casadi_real yk = y[kk];
+      const casadi_real* x_col = x + rr * nrow_x;
+      for (i = 0; i < nrow_x; ++i) zj[i] += x_col[i] * yk;
+    }
+  }
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
+
+void casadi_project(const casadi_real* x, const casadi_int* sp_x, casadi_real* y, const casadi_int* sp_y, casadi_real* w) {
+  casadi_int ncol_x, ncol_y, i, el;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  for (i=0; i<ncol_x; ++i) {
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) w[row_y[el]] = 0;
+    for (el=colind_x[i]; el<colind_x[i+1]; ++el) w[row_x[el]] = x[el];
+    for (el=colind_y[i]; el<colind_y[i+1]; ++el) y[el] = w[row_y[el]];
+  }
+}
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
 casadi_real casadi_fabs(casadi_real x) {
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -92,6 +232,30 @@ casadi_real casadi_fabs(casadi_real x) {
 #endif
 }
 
+#define CASADI_CAST(x,y) ((x) y)
+
+void casadi_sparsify(const casadi_real* x, casadi_real* y, const casadi_int* sp_y, casadi_int tr) {
+  casadi_int nrow_y, ncol_y, i, el;
+  const casadi_int *colind_y, *row_y;
+  nrow_y = sp_y[0];
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y+ncol_y+3;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (el=colind_y[i]; el!=colind_y[i+1]; ++el) {
+        *y++ = CASADI_CAST(casadi_real, x[i + row_y[el]*ncol_y]);
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (el=colind_y[i]; el!=colind_y[i+1]; ++el) {
+        *y++ = CASADI_CAST(casadi_real, x[row_y[el]]);
+      }
+      x += nrow_y;
+    }
+  }
+}
+
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -99,6 +263,22 @@ casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #else
   return fmax(x, y);
 #endif
+}
+
+casadi_real casadi_vfmax(const casadi_real* x, casadi_int n, casadi_real r) {
+  casadi_int i;
+  for (i=0; i<n; ++i) r = casadi_fmax(r, x[i]);
+  return r;
+}
+
+#ifndef casadi_inf
+  #define casadi_inf INFINITY
+#endif
+
+casadi_real casadi_mmax(const casadi_real* x, casadi_int n, casadi_int is_dense) {
+  casadi_real r = is_dense ? -casadi_inf : 0;
+  if (!x) return r;
+  return casadi_vfmax(x, n, r);
 }
 
 /* Configuration this file was compiled with */
@@ -119,6 +299,30 @@ static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[3] = {2, 10, 1};
 static const casadi_int casadi_s6[3] = {5, 5, 1};
+static const casadi_int casadi_s7[28] = 
+  {5, 5, 0, 4, 8, 12, 16, 20,
+  1, 2, 3, 4, 1, 2, 3, 4,
+  1, 2, 3, 4, 1, 2, 3, 4,
+  1, 2, 3, 4};
+static const casadi_int casadi_s8[18] = 
+  {2, 5, 0, 2, 4, 6, 8, 10,
+  0, 1, 0, 1, 0, 1, 0, 1,
+  0, 1};
+static const casadi_int casadi_s9[8] = {5, 1, 0, 4, 1, 2, 3, 4};
+static const casadi_int casadi_s10[29] = 
+  {5, 5, 0, 5, 9, 13, 17, 21,
+  0, 1, 2, 3, 4, 1, 2, 3,
+  4, 1, 2, 3, 4, 1, 2, 3,
+  4, 1, 2, 3, 4};
+static const casadi_int casadi_s11[13] = 
+  {5, 5, 0, 1, 2, 3, 4, 5,
+  0, 1, 2, 3, 4};
+static const casadi_int casadi_s12[9] = 
+  {5, 1, 0, 5, 0, 1, 2, 3,
+  4};
+
+static const casadi_real casadi_zeros[25] = 
+  {0.};
 
 /* pendulum_phi:(x[2])->(phi[5]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -2303,633 +2507,377 @@ CASADI_SYMBOL_EXPORT int pendulum_value_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
+/* p_terms:(x[2],Xi[2x10])->(G[5x2,4nz],W[2x5],g[5x1,4nz],phi[5]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
+  a0=1.;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=arg[0]? arg[0][0] : 0;
+  a2=cos(a1);
+  if (res[0]!=0) res[0][1]=a2;
+  if (res[0]!=0) res[0][2]=a0;
+  a3=arg[0]? arg[0][1] : 0;
+  a4=cos(a3);
+  if (res[0]!=0) res[0][3]=a4;
+  a5=arg[1]? arg[1][0] : 0;
+  if (res[1]!=0) res[1][0]=a5;
+  a5=arg[1]? arg[1][1] : 0;
+  if (res[1]!=0) res[1][1]=a5;
+  a5=arg[1]? arg[1][2] : 0;
+  if (res[1]!=0) res[1][2]=a5;
+  a5=arg[1]? arg[1][3] : 0;
+  if (res[1]!=0) res[1][3]=a5;
+  a5=arg[1]? arg[1][4] : 0;
+  if (res[1]!=0) res[1][4]=a5;
+  a5=arg[1]? arg[1][5] : 0;
+  if (res[1]!=0) res[1][5]=a5;
+  a5=arg[1]? arg[1][6] : 0;
+  if (res[1]!=0) res[1][6]=a5;
+  a5=arg[1]? arg[1][7] : 0;
+  if (res[1]!=0) res[1][7]=a5;
+  a5=arg[1]? arg[1][8] : 0;
+  if (res[1]!=0) res[1][8]=a5;
+  a5=arg[1]? arg[1][9] : 0;
+  if (res[1]!=0) res[1][9]=a5;
+  a5=arg[1]? arg[1][10] : 0;
+  a6=arg[1]? arg[1][12] : 0;
+  a6=(a6*a1);
+  a5=(a5+a6);
+  a6=arg[1]? arg[1][14] : 0;
+  a6=(a6*a3);
+  a5=(a5+a6);
+  a6=arg[1]? arg[1][16] : 0;
+  a7=sin(a1);
+  a6=(a6*a7);
+  a5=(a5+a6);
+  a6=arg[1]? arg[1][18] : 0;
+  a8=sin(a3);
+  a6=(a6*a8);
+  a5=(a5+a6);
+  if (res[2]!=0) res[2][0]=a5;
+  a6=arg[1]? arg[1][11] : 0;
+  a9=arg[1]? arg[1][13] : 0;
+  a9=(a9*a1);
+  a6=(a6+a9);
+  a9=arg[1]? arg[1][15] : 0;
+  a9=(a9*a3);
+  a6=(a6+a9);
+  a9=arg[1]? arg[1][17] : 0;
+  a9=(a9*a7);
+  a6=(a6+a9);
+  a9=arg[1]? arg[1][19] : 0;
+  a9=(a9*a8);
+  a6=(a6+a9);
+  if (res[2]!=0) res[2][1]=a6;
+  a2=(a2*a5);
+  if (res[2]!=0) res[2][2]=a2;
+  a4=(a4*a6);
+  if (res[2]!=0) res[2][3]=a4;
+  if (res[3]!=0) res[3][0]=a0;
+  if (res[3]!=0) res[3][1]=a1;
+  if (res[3]!=0) res[3][2]=a3;
+  if (res[3]!=0) res[3][3]=a7;
+  if (res[3]!=0) res[3][4]=a8;
+  return 0;
+}
+
 /* pendulum_p_stiffness:(x[2],P[5x5],Xi[2x10])->(rho) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  SOLCASADI_UNUSED(iw); SOLCASADI_UNUSED(w); SOLCASADI_UNUSED(mem);
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36;
-  a00=5.0000000000000003e-02;
-  a01=arg[2]? arg[2][0] : 0;
-  a02=arg[2]? arg[2][10] : 0;
-  a03=arg[2]? arg[2][12] : 0;
-  a04=arg[0]? arg[0][0] : 0;
-  a03=(a03*a04);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][14] : 0;
-  a05=arg[0]? arg[0][1] : 0;
-  a03=(a03*a05);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][16] : 0;
-  a06=sin(a04);
-  a03=(a03*a06);
-  a02=(a02+a03);
-  a03=arg[2]? arg[2][18] : 0;
-  a07=sin(a05);
-  a03=(a03*a07);
-  a02=(a02+a03);
-  a03=5.0000000000000000e-01;
-  a08=arg[1]? arg[1][5] : 0;
-  a08=(a08*a02);
-  a09=arg[1]? arg[1][10] : 0;
-  a10=arg[2]? arg[2][11] : 0;
-  a11=arg[2]? arg[2][13] : 0;
-  a11=(a11*a04);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][15] : 0;
-  a11=(a11*a05);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][17] : 0;
-  a11=(a11*a06);
-  a10=(a10+a11);
-  a11=arg[2]? arg[2][19] : 0;
-  a11=(a11*a07);
-  a10=(a10+a11);
-  a09=(a09*a10);
-  a08=(a08+a09);
-  a09=arg[1]? arg[1][15] : 0;
-  a04=cos(a04);
-  a11=(a04*a02);
-  a09=(a09*a11);
-  a08=(a08+a09);
-  a09=arg[1]? arg[1][20] : 0;
-  a05=cos(a05);
-  a07=(a05*a10);
-  a09=(a09*a07);
-  a08=(a08+a09);
-  a08=(a03*a08);
-  a09=(a02*a08);
-  a09=(a01-a09);
-  a09=casadi_fabs(a09);
-  a06=0.;
-  a12=arg[2]? arg[2][2] : 0;
-  a13=arg[1]? arg[1][6] : 0;
-  a13=(a13*a02);
-  a14=arg[1]? arg[1][11] : 0;
-  a14=(a14*a10);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][16] : 0;
-  a14=(a14*a11);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][21] : 0;
-  a14=(a14*a07);
-  a13=(a13+a14);
-  a13=(a03*a13);
-  a14=(a02*a13);
-  a14=(a12-a14);
-  a14=(a14-a00);
-  a14=casadi_fabs(a14);
-  a15=(a09+a14);
-  a16=arg[2]? arg[2][4] : 0;
-  a17=arg[1]? arg[1][7] : 0;
-  a17=(a17*a02);
-  a18=arg[1]? arg[1][12] : 0;
-  a18=(a18*a10);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][17] : 0;
-  a18=(a18*a11);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][22] : 0;
-  a18=(a18*a07);
-  a17=(a17+a18);
-  a17=(a03*a17);
-  a18=(a02*a17);
-  a18=(a16-a18);
-  a18=casadi_fabs(a18);
-  a15=(a15+a18);
-  a19=arg[2]? arg[2][6] : 0;
-  a20=arg[1]? arg[1][8] : 0;
-  a20=(a20*a02);
-  a21=arg[1]? arg[1][13] : 0;
-  a21=(a21*a10);
-  a20=(a20+a21);
-  a21=arg[1]? arg[1][18] : 0;
-  a21=(a21*a11);
-  a20=(a20+a21);
-  a21=arg[1]? arg[1][23] : 0;
-  a21=(a21*a07);
-  a20=(a20+a21);
-  a20=(a03*a20);
-  a21=(a02*a20);
-  a21=(a19-a21);
-  a21=casadi_fabs(a21);
-  a15=(a15+a21);
-  a22=arg[2]? arg[2][8] : 0;
-  a23=arg[1]? arg[1][9] : 0;
-  a23=(a23*a02);
-  a24=arg[1]? arg[1][14] : 0;
-  a24=(a24*a10);
-  a23=(a23+a24);
-  a24=arg[1]? arg[1][19] : 0;
-  a24=(a24*a11);
-  a23=(a23+a24);
-  a24=arg[1]? arg[1][24] : 0;
-  a24=(a24*a07);
-  a23=(a23+a24);
-  a03=(a03*a23);
-  a02=(a02*a03);
-  a02=(a22-a02);
-  a02=casadi_fabs(a02);
-  a15=(a15+a02);
-  a15=(a15-a14);
-  a23=(a06<a15);
-  a24=arg[2]? arg[2][3] : 0;
-  a25=(a10*a13);
-  a25=(a24-a25);
-  a25=casadi_fabs(a25);
-  a26=(a14+a25);
-  a12=(a04*a12);
-  a27=(a11*a13);
-  a12=(a12-a27);
-  a12=casadi_fabs(a12);
-  a26=(a26+a12);
-  a24=(a05*a24);
-  a13=(a07*a13);
-  a24=(a24-a13);
-  a24=casadi_fabs(a24);
-  a26=(a26+a24);
-  a26=(a26-a14);
-  a13=(a06<a26);
-  a23=(a23&&a13);
-  a13=(a15<=a06);
-  a15=(a15+a13);
-  a26=(a26/a15);
-  a26=sqrt(a26);
-  a26=(a23?a26:0);
-  a23=(!a23);
-  a15=1.;
-  a23=(a23?a15:0);
-  a26=(a26+a23);
-  a09=(a09*a26);
-  a23=(a09+a14);
-  a13=arg[2]? arg[2][1] : 0;
-  a27=(a10*a08);
-  a27=(a13-a27);
-  a27=casadi_fabs(a27);
-  a28=(a27+a25);
-  a29=arg[2]? arg[2][5] : 0;
-  a30=(a10*a17);
-  a30=(a29-a30);
-  a30=(a30-a00);
-  a30=casadi_fabs(a30);
-  a28=(a28+a30);
-  a31=arg[2]? arg[2][7] : 0;
-  a32=(a10*a20);
-  a32=(a31-a32);
-  a32=casadi_fabs(a32);
-  a28=(a28+a32);
-  a33=arg[2]? arg[2][9] : 0;
-  a10=(a10*a03);
-  a10=(a33-a10);
-  a10=casadi_fabs(a10);
-  a28=(a28+a10);
-  a28=(a28-a30);
-  a34=(a06<a28);
-  a35=(a18+a30);
-  a16=(a04*a16);
-  a36=(a11*a17);
-  a16=(a16-a36);
-  a16=casadi_fabs(a16);
-  a35=(a35+a16);
-  a29=(a05*a29);
-  a17=(a07*a17);
-  a29=(a29-a17);
-  a29=casadi_fabs(a29);
-  a35=(a35+a29);
-  a35=(a35-a30);
-  a17=(a06<a35);
-  a34=(a34&&a17);
-  a17=(a28<=a06);
-  a28=(a28+a17);
-  a35=(a35/a28);
-  a35=sqrt(a35);
-  a35=(a34?a35:0);
-  a34=(!a34);
-  a34=(a34?a15:0);
-  a35=(a35+a34);
-  a34=(a26/a35);
-  a18=(a18*a34);
-  a23=(a23+a18);
-  a01=(a04*a01);
-  a34=(a11*a08);
-  a01=(a01-a34);
-  a01=casadi_fabs(a01);
-  a34=(a01+a12);
-  a34=(a34+a16);
-  a19=(a04*a19);
-  a28=(a11*a20);
-  a19=(a19-a28);
-  a19=(a19-a00);
-  a19=casadi_fabs(a19);
-  a34=(a34+a19);
-  a04=(a04*a22);
-  a11=(a11*a03);
-  a04=(a04-a11);
-  a04=casadi_fabs(a04);
-  a34=(a34+a04);
-  a34=(a34-a19);
-  a11=(a06<a34);
-  a22=(a21+a32);
-  a22=(a22+a19);
-  a31=(a05*a31);
-  a20=(a07*a20);
-  a31=(a31-a20);
-  a31=casadi_fabs(a31);
-  a22=(a22+a31);
-  a22=(a22-a19);
-  a20=(a06<a22);
-  a11=(a11&&a20);
-  a20=(a34<=a06);
-  a34=(a34+a20);
-  a22=(a22/a34);
-  a22=sqrt(a22);
-  a22=(a11?a22:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a22=(a22+a11);
-  a11=(a26/a22);
-  a21=(a21*a11);
-  a23=(a23+a21);
-  a13=(a05*a13);
-  a08=(a07*a08);
-  a13=(a13-a08);
-  a13=casadi_fabs(a13);
-  a08=(a13+a24);
-  a08=(a08+a29);
-  a08=(a08+a31);
-  a11=(a06<a08);
-  a34=(a02+a10);
-  a34=(a34+a04);
-  a20=(a06<a34);
-  a11=(a11&&a20);
-  a20=(a08<=a06);
-  a08=(a08+a20);
-  a34=(a34/a08);
-  a34=sqrt(a34);
-  a34=(a11?a34:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a34=(a34+a11);
-  a11=(a26/a34);
-  a02=(a02*a11);
-  a23=(a23+a02);
-  a23=(a23-a14);
-  a11=(a06<a23);
-  a08=(a35/a26);
-  a25=(a25*a08);
-  a08=(a14+a25);
-  a20=(a22/a26);
-  a12=(a12*a20);
-  a08=(a08+a12);
-  a26=(a34/a26);
-  a24=(a24*a26);
-  a08=(a08+a24);
-  a08=(a08-a14);
-  a26=(a06<a08);
-  a11=(a11&&a26);
-  a26=(a23<=a06);
-  a23=(a23+a26);
-  a08=(a08/a23);
-  a08=sqrt(a08);
-  a08=(a11?a08:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a08=(a08+a11);
-  a09=(a09*a08);
-  a11=(a09+a14);
-  a27=(a27*a35);
-  a23=(a27+a25);
-  a23=(a23+a30);
-  a26=(a35/a22);
-  a32=(a32*a26);
-  a23=(a23+a32);
-  a26=(a35/a34);
-  a10=(a10*a26);
-  a23=(a23+a10);
-  a23=(a23-a30);
-  a26=(a06<a23);
-  a20=(a18+a30);
-  a28=(a22/a35);
-  a16=(a16*a28);
-  a20=(a20+a16);
-  a35=(a34/a35);
-  a29=(a29*a35);
-  a20=(a20+a29);
-  a20=(a20-a30);
-  a35=(a06<a20);
-  a26=(a26&&a35);
-  a35=(a23<=a06);
-  a23=(a23+a35);
-  a20=(a20/a23);
-  a20=sqrt(a20);
-  a20=(a26?a20:0);
-  a26=(!a26);
-  a26=(a26?a15:0);
-  a20=(a20+a26);
-  a26=(a08/a20);
-  a18=(a18*a26);
-  a11=(a11+a18);
-  a01=(a01*a22);
-  a26=(a01+a12);
-  a26=(a26+a16);
-  a26=(a26+a19);
-  a23=(a22/a34);
-  a04=(a04*a23);
-  a26=(a26+a04);
-  a26=(a26-a19);
-  a23=(a06<a26);
-  a35=(a21+a32);
-  a35=(a35+a19);
-  a22=(a34/a22);
-  a31=(a31*a22);
-  a35=(a35+a31);
-  a35=(a35-a19);
-  a22=(a06<a35);
-  a23=(a23&&a22);
-  a22=(a26<=a06);
-  a26=(a26+a22);
-  a35=(a35/a26);
-  a35=sqrt(a35);
-  a35=(a23?a35:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a35=(a35+a23);
-  a23=(a08/a35);
-  a21=(a21*a23);
-  a11=(a11+a21);
-  a13=(a13*a34);
-  a34=(a13+a24);
-  a34=(a34+a29);
-  a34=(a34+a31);
-  a23=(a06<a34);
-  a26=(a02+a10);
-  a26=(a26+a04);
-  a22=(a06<a26);
-  a23=(a23&&a22);
-  a22=(a34<=a06);
-  a34=(a34+a22);
-  a26=(a26/a34);
-  a26=sqrt(a26);
-  a26=(a23?a26:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a26=(a26+a23);
-  a23=(a08/a26);
-  a02=(a02*a23);
-  a11=(a11+a02);
-  a11=(a11-a14);
-  a23=(a06<a11);
-  a34=(a20/a08);
-  a25=(a25*a34);
-  a34=(a14+a25);
-  a22=(a35/a08);
-  a12=(a12*a22);
-  a34=(a34+a12);
-  a08=(a26/a08);
-  a24=(a24*a08);
-  a34=(a34+a24);
-  a34=(a34-a14);
-  a08=(a06<a34);
-  a23=(a23&&a08);
-  a08=(a11<=a06);
-  a11=(a11+a08);
-  a34=(a34/a11);
-  a34=sqrt(a34);
-  a34=(a23?a34:0);
-  a23=(!a23);
-  a23=(a23?a15:0);
-  a34=(a34+a23);
-  a09=(a09*a34);
-  a23=(a09+a14);
-  a27=(a27*a20);
-  a11=(a27+a25);
-  a11=(a11+a30);
-  a08=(a20/a35);
-  a32=(a32*a08);
-  a11=(a11+a32);
-  a08=(a20/a26);
-  a10=(a10*a08);
-  a11=(a11+a10);
-  a11=(a11-a30);
-  a08=(a06<a11);
-  a22=(a18+a30);
-  a28=(a35/a20);
-  a16=(a16*a28);
-  a22=(a22+a16);
-  a20=(a26/a20);
-  a29=(a29*a20);
-  a22=(a22+a29);
-  a22=(a22-a30);
-  a20=(a06<a22);
-  a08=(a08&&a20);
-  a20=(a11<=a06);
-  a11=(a11+a20);
-  a22=(a22/a11);
-  a22=sqrt(a22);
-  a22=(a08?a22:0);
-  a08=(!a08);
-  a08=(a08?a15:0);
-  a22=(a22+a08);
-  a08=(a34/a22);
-  a18=(a18*a08);
-  a23=(a23+a18);
-  a01=(a01*a35);
-  a08=(a01+a12);
-  a08=(a08+a16);
-  a08=(a08+a19);
-  a11=(a35/a26);
-  a04=(a04*a11);
-  a08=(a08+a04);
-  a08=(a08-a19);
-  a11=(a06<a08);
-  a20=(a21+a32);
-  a20=(a20+a19);
-  a35=(a26/a35);
-  a31=(a31*a35);
-  a20=(a20+a31);
-  a20=(a20-a19);
-  a35=(a06<a20);
-  a11=(a11&&a35);
-  a35=(a08<=a06);
-  a08=(a08+a35);
-  a20=(a20/a08);
-  a20=sqrt(a20);
-  a20=(a11?a20:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a20=(a20+a11);
-  a11=(a34/a20);
-  a21=(a21*a11);
-  a23=(a23+a21);
-  a13=(a13*a26);
-  a26=(a13+a24);
-  a26=(a26+a29);
-  a26=(a26+a31);
-  a11=(a06<a26);
-  a08=(a02+a10);
-  a08=(a08+a04);
-  a35=(a06<a08);
-  a11=(a11&&a35);
-  a35=(a26<=a06);
-  a26=(a26+a35);
-  a08=(a08/a26);
-  a08=sqrt(a08);
-  a08=(a11?a08:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a08=(a08+a11);
-  a11=(a34/a08);
-  a02=(a02*a11);
-  a23=(a23+a02);
-  a23=(a23-a14);
-  a11=(a06<a23);
-  a26=(a22/a34);
-  a25=(a25*a26);
-  a26=(a14+a25);
-  a35=(a20/a34);
-  a12=(a12*a35);
-  a26=(a26+a12);
-  a34=(a08/a34);
-  a24=(a24*a34);
-  a26=(a26+a24);
-  a26=(a26-a14);
-  a34=(a06<a26);
-  a11=(a11&&a34);
-  a34=(a23<=a06);
-  a23=(a23+a34);
-  a26=(a26/a23);
-  a26=sqrt(a26);
-  a26=(a11?a26:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a26=(a26+a11);
-  a09=(a09*a26);
-  a09=(a09+a14);
-  a27=(a27*a22);
-  a14=(a27+a25);
-  a14=(a14+a30);
-  a11=(a22/a20);
-  a32=(a32*a11);
-  a14=(a14+a32);
-  a11=(a22/a08);
-  a10=(a10*a11);
-  a14=(a14+a10);
-  a14=(a14-a30);
-  a11=(a06<a14);
-  a23=(a18+a30);
-  a34=(a20/a22);
-  a16=(a16*a34);
-  a23=(a23+a16);
-  a22=(a08/a22);
-  a29=(a29*a22);
-  a23=(a23+a29);
-  a23=(a23-a30);
-  a22=(a06<a23);
-  a11=(a11&&a22);
-  a22=(a14<=a06);
-  a14=(a14+a22);
-  a23=(a23/a14);
-  a23=sqrt(a23);
-  a23=(a11?a23:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a23=(a23+a11);
-  a11=(a26/a23);
-  a18=(a18*a11);
-  a09=(a09+a18);
-  a01=(a01*a20);
-  a18=(a01+a12);
-  a18=(a18+a16);
-  a18=(a18+a19);
-  a11=(a20/a08);
-  a04=(a04*a11);
-  a18=(a18+a04);
-  a18=(a18-a19);
-  a11=(a06<a18);
-  a14=(a21+a32);
-  a14=(a14+a19);
-  a20=(a08/a20);
-  a31=(a31*a20);
-  a14=(a14+a31);
-  a14=(a14-a19);
-  a20=(a06<a14);
-  a11=(a11&&a20);
-  a20=(a18<=a06);
-  a18=(a18+a20);
-  a14=(a14/a18);
-  a14=sqrt(a14);
-  a14=(a11?a14:0);
-  a11=(!a11);
-  a11=(a11?a15:0);
-  a14=(a14+a11);
-  a11=(a26/a14);
-  a21=(a21*a11);
-  a09=(a09+a21);
-  a13=(a13*a08);
-  a08=(a13+a24);
-  a08=(a08+a29);
-  a08=(a08+a31);
-  a21=(a06<a08);
-  a11=(a02+a10);
-  a11=(a11+a04);
-  a18=(a06<a11);
-  a21=(a21&&a18);
-  a06=(a08<=a06);
-  a08=(a08+a06);
-  a11=(a11/a08);
-  a11=sqrt(a11);
-  a11=(a21?a11:0);
-  a21=(!a21);
-  a21=(a21?a15:0);
-  a11=(a11+a21);
-  a21=(a26/a11);
-  a02=(a02*a21);
-  a09=(a09+a02);
-  a09=casadi_fmax(a00,a09);
-  a27=(a27*a23);
-  a02=(a23/a26);
-  a25=(a25*a02);
-  a27=(a27+a25);
-  a27=(a27+a30);
-  a30=(a23/a14);
-  a32=(a32*a30);
-  a27=(a27+a32);
-  a32=(a23/a11);
-  a10=(a10*a32);
-  a27=(a27+a10);
-  a09=casadi_fmax(a09,a27);
-  a01=(a01*a14);
-  a27=(a14/a26);
-  a12=(a12*a27);
-  a01=(a01+a12);
-  a12=(a14/a23);
-  a16=(a16*a12);
-  a01=(a01+a16);
-  a01=(a01+a19);
-  a19=(a14/a11);
-  a04=(a04*a19);
-  a01=(a01+a04);
-  a09=casadi_fmax(a09,a01);
-  a13=(a13*a11);
-  a26=(a11/a26);
-  a24=(a24*a26);
-  a13=(a13+a24);
-  a23=(a11/a23);
-  a29=(a29*a23);
-  a13=(a13+a29);
-  a11=(a11/a14);
-  a31=(a31*a11);
-  a13=(a13+a31);
-  a05=(a05*a33);
-  a07=(a07*a03);
-  a05=(a05-a07);
-  a05=(a05-a00);
-  a05=casadi_fabs(a05);
-  a13=(a13+a05);
-  a09=casadi_fmax(a09,a13);
-  a09=(2.*a09);
-  if (res[0]!=0) res[0][0]=a09;
+  SOLCASADI_UNUSED(mem);
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, *w00=w+10, *w01=w+15, *w02=w+35, *w03=w+37, *w04=w+57, *w05=w+61, *w06=w+71, w07, *w08=w+75, *w09=w+80;
+  casadi_real *w10=w+105, *w11=w+126, *w12=w+147, *w13=w+152, *w14=w+157, *w15=w+162;
+  const casadi_real **arg1=arg+3, *cr, *cs, *wr03, *wr09;
+  /* #0: @0 = zeros(5x1) */
+  casadi_clear(w00, 5);
+  /* #1: @1 = zeros(5x5,20nz) */
+  casadi_clear(w01, 20);
+  /* #2: @2 = input[0][0] */
+  casadi_copy(arg[0], 2, w02);
+  /* #3: @3 = input[2][0] */
+  wr03 = arg[2] ? arg[2] : casadi_zeros;
+  /* #4: {@4, @5, @6, NULL} = p_terms(@2, @3) */
+  arg1[0]=w02;
+  arg1[1]=wr03;
+  res1[0]=w04;
+  res1[1]=w05;
+  res1[2]=w06;
+  res1[3]=0;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @1 = mac(@4,@5,@1) */
+  casadi_mtimes(w04, casadi_s2, w05, casadi_s8, w01, casadi_s7, w, 0);
+  /* #6: @3 = zeros(5x5,20nz) */
+  casadi_clear(w03, 20);
+  /* #7: @7 = 0.5 */
+  w07 = 5.0000000000000000e-01;
+  /* #8: @8 = zeros(5x1) */
+  casadi_clear(w08, 5);
+  /* #9: @9 = input[1][0] */
+  wr09 = arg[1] ? arg[1] : casadi_zeros;
+  /* #10: @8 = mac(@9,@6,@8) */
+  casadi_mtimes_dense_sparse(wr09, 5, w06, casadi_s9, w08);
+  /* #11: @8 = @8' */
+  /* #12: @8 = (@7*@8) */
+  for (i=0, rr=w08, cs=w08; i<5; ++i) (*rr++)  = (w07*(*cs++));
+  /* #13: @3 = mac(@6,@8,@3) */
+  casadi_mtimes_dense(w06, 4, 1, w08, 5, w03, 0);
+  /* #14: @1 = (@1-@3) */
+  for (i=0, rr=w01, cs=w03; i<20; ++i) (*rr++) -= (*cs++);
+  /* #15: @10 = project(@1) */
+  casadi_project(w01, casadi_s7, w10, casadi_s10, w);
+  /* #16: @8 = all_0.05(5x5,5nz) */
+  casadi_fill(w08, 5, 5.0000000000000003e-02);
+  /* #17: @11 = project(@8) */
+  casadi_project(w08, casadi_s11, w11, casadi_s10, w);
+  /* #18: @10 = (@10-@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) (*rr++) -= (*cs++);
+  /* #19: @10 = fabs(@10) */
+  for (i=0, rr=w10, cs=w10; i<21; ++i) *rr++ = casadi_fabs( *cs++ );
+  /* #20: @9 = zeros(5x5) */
+  casadi_clear(w09, 25);
+  /* #21: @7 = 0 */
+  w07 = 0.;
+  /* #22: @8 = zeros(5x1) */
+  casadi_clear(w08, 5);
+  /* #23: @12 = ones(5x1) */
+  casadi_fill(w12, 5, 1.);
+  /* #24: @8 = mac(@10,@12,@8) */
+  casadi_mtimes(w10, casadi_s10, w12, casadi_s12, w08, casadi_s12, w, 0);
+  /* #25: @12 = @10[:25:5] */
+  for (rr=w12, cs=w10+0; cs!=w10+25; cs+=5) *rr++ = *cs;
+  /* #26: @8 = (@8-@12) */
+  for (i=0, rr=w08, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #27: @13 = (@7<@8) */
+  for (i=0, rr=w13, cs=w08; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #28: @7 = 0 */
+  w07 = 0.;
+  /* #29: @14 = zeros(1x5) */
+  casadi_clear(w14, 5);
+  /* #30: @15 = ones(1x5) */
+  casadi_fill(w15, 5, 1.);
+  /* #31: @14 = mac(@15,@10,@14) */
+  casadi_mtimes_dense_sparse(w15, 1, w10, casadi_s10, w14);
+  /* #32: @14 = @14' */
+  /* #33: @14 = (@14-@12) */
+  for (i=0, rr=w14, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #34: @15 = (@7<@14) */
+  for (i=0, rr=w15, cs=w14; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #35: @13 = (@13&&@15) */
+  for (i=0, rr=w13, cr=w13, cs=w15; i<5; ++i) (*rr++)  = (cr[i]&&cs[i]);
+  /* #36: @7 = 0 */
+  w07 = 0.;
+  /* #37: @15 = (@8<=@7) */
+  for (i=0, rr=w15, cr=w08; i<5; ++i) (*rr++)  = ((*cr++)<=w07);
+  /* #38: @8 = (@8+@15) */
+  for (i=0, rr=w08, cs=w15; i<5; ++i) (*rr++) += (*cs++);
+  /* #39: @14 = (@14/@8) */
+  for (i=0, rr=w14, cs=w08; i<5; ++i) (*rr++) /= (*cs++);
+  /* #40: @14 = sqrt(@14) */
+  for (i=0, rr=w14, cs=w14; i<5; ++i) *rr++ = sqrt( *cs++ );
+  /* #41: @14 = (@13?@14:0) */
+  for (i=0, rr=w14, cr=w13, cs=w14; i<5; ++i) (*rr++)  = ((*cr++)?cs[i]:0);
+  /* #42: @13 = (!@13) */
+  for (i=0, rr=w13, cs=w13; i<5; ++i) *rr++ = (! *cs++ );
+  /* #43: @7 = 1 */
+  w07 = 1.;
+  /* #44: @13 = (@13?@7:0) */
+  for (i=0, rr=w13, cr=w13; i<5; ++i) (*rr++)  = ((*cr++)?w07:0);
+  /* #45: @14 = (@14+@13) */
+  for (i=0, rr=w14, cs=w13; i<5; ++i) (*rr++) += (*cs++);
+  /* #46: @13 = (1./@14) */
+  for (i=0, rr=w13, cs=w14; i<5; ++i) *rr++ = (1./ *cs++ );
+  /* #47: @13 = @13' */
+  /* #48: @9 = mac(@14,@13,@9) */
+  casadi_mtimes_dense(w14, 5, 1, w13, 5, w09, 0);
+  /* #49: @11 = project(@9) */
+  casadi_sparsify(w09, w11, casadi_s10, 0);
+  /* #50: @10 = (@10*@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) (*rr++) *= (*cs++);
+  /* #51: @9 = zeros(5x5) */
+  casadi_clear(w09, 25);
+  /* #52: @7 = 0 */
+  w07 = 0.;
+  /* #53: @14 = zeros(5x1) */
+  casadi_clear(w14, 5);
+  /* #54: @13 = ones(5x1) */
+  casadi_fill(w13, 5, 1.);
+  /* #55: @14 = mac(@10,@13,@14) */
+  casadi_mtimes(w10, casadi_s10, w13, casadi_s12, w14, casadi_s12, w, 0);
+  /* #56: @14 = (@14-@12) */
+  for (i=0, rr=w14, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #57: @13 = (@7<@14) */
+  for (i=0, rr=w13, cs=w14; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #58: @7 = 0 */
+  w07 = 0.;
+  /* #59: @8 = zeros(1x5) */
+  casadi_clear(w08, 5);
+  /* #60: @15 = ones(1x5) */
+  casadi_fill(w15, 5, 1.);
+  /* #61: @8 = mac(@15,@10,@8) */
+  casadi_mtimes_dense_sparse(w15, 1, w10, casadi_s10, w08);
+  /* #62: @8 = @8' */
+  /* #63: @8 = (@8-@12) */
+  for (i=0, rr=w08, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #64: @15 = (@7<@8) */
+  for (i=0, rr=w15, cs=w08; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #65: @13 = (@13&&@15) */
+  for (i=0, rr=w13, cr=w13, cs=w15; i<5; ++i) (*rr++)  = (cr[i]&&cs[i]);
+  /* #66: @7 = 0 */
+  w07 = 0.;
+  /* #67: @15 = (@14<=@7) */
+  for (i=0, rr=w15, cr=w14; i<5; ++i) (*rr++)  = ((*cr++)<=w07);
+  /* #68: @14 = (@14+@15) */
+  for (i=0, rr=w14, cs=w15; i<5; ++i) (*rr++) += (*cs++);
+  /* #69: @8 = (@8/@14) */
+  for (i=0, rr=w08, cs=w14; i<5; ++i) (*rr++) /= (*cs++);
+  /* #70: @8 = sqrt(@8) */
+  for (i=0, rr=w08, cs=w08; i<5; ++i) *rr++ = sqrt( *cs++ );
+  /* #71: @8 = (@13?@8:0) */
+  for (i=0, rr=w08, cr=w13, cs=w08; i<5; ++i) (*rr++)  = ((*cr++)?cs[i]:0);
+  /* #72: @13 = (!@13) */
+  for (i=0, rr=w13, cs=w13; i<5; ++i) *rr++ = (! *cs++ );
+  /* #73: @7 = 1 */
+  w07 = 1.;
+  /* #74: @13 = (@13?@7:0) */
+  for (i=0, rr=w13, cr=w13; i<5; ++i) (*rr++)  = ((*cr++)?w07:0);
+  /* #75: @8 = (@8+@13) */
+  for (i=0, rr=w08, cs=w13; i<5; ++i) (*rr++) += (*cs++);
+  /* #76: @13 = (1./@8) */
+  for (i=0, rr=w13, cs=w08; i<5; ++i) *rr++ = (1./ *cs++ );
+  /* #77: @13 = @13' */
+  /* #78: @9 = mac(@8,@13,@9) */
+  casadi_mtimes_dense(w08, 5, 1, w13, 5, w09, 0);
+  /* #79: @11 = project(@9) */
+  casadi_sparsify(w09, w11, casadi_s10, 0);
+  /* #80: @10 = (@10*@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) (*rr++) *= (*cs++);
+  /* #81: @9 = zeros(5x5) */
+  casadi_clear(w09, 25);
+  /* #82: @7 = 0 */
+  w07 = 0.;
+  /* #83: @8 = zeros(5x1) */
+  casadi_clear(w08, 5);
+  /* #84: @13 = ones(5x1) */
+  casadi_fill(w13, 5, 1.);
+  /* #85: @8 = mac(@10,@13,@8) */
+  casadi_mtimes(w10, casadi_s10, w13, casadi_s12, w08, casadi_s12, w, 0);
+  /* #86: @8 = (@8-@12) */
+  for (i=0, rr=w08, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #87: @13 = (@7<@8) */
+  for (i=0, rr=w13, cs=w08; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #88: @7 = 0 */
+  w07 = 0.;
+  /* #89: @14 = zeros(1x5) */
+  casadi_clear(w14, 5);
+  /* #90: @15 = ones(1x5) */
+  casadi_fill(w15, 5, 1.);
+  /* #91: @14 = mac(@15,@10,@14) */
+  casadi_mtimes_dense_sparse(w15, 1, w10, casadi_s10, w14);
+  /* #92: @14 = @14' */
+  /* #93: @14 = (@14-@12) */
+  for (i=0, rr=w14, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #94: @15 = (@7<@14) */
+  for (i=0, rr=w15, cs=w14; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #95: @13 = (@13&&@15) */
+  for (i=0, rr=w13, cr=w13, cs=w15; i<5; ++i) (*rr++)  = (cr[i]&&cs[i]);
+  /* #96: @7 = 0 */
+  w07 = 0.;
+  /* #97: @15 = (@8<=@7) */
+  for (i=0, rr=w15, cr=w08; i<5; ++i) (*rr++)  = ((*cr++)<=w07);
+  /* #98: @8 = (@8+@15) */
+  for (i=0, rr=w08, cs=w15; i<5; ++i) (*rr++) += (*cs++);
+  /* #99: @14 = (@14/@8) */
+  for (i=0, rr=w14, cs=w08; i<5; ++i) (*rr++) /= (*cs++);
+  /* #100: @14 = sqrt(@14) */
+  for (i=0, rr=w14, cs=w14; i<5; ++i) *rr++ = sqrt( *cs++ );
+  /* #101: @14 = (@13?@14:0) */
+  for (i=0, rr=w14, cr=w13, cs=w14; i<5; ++i) (*rr++)  = ((*cr++)?cs[i]:0);
+  /* #102: @13 = (!@13) */
+  for (i=0, rr=w13, cs=w13; i<5; ++i) *rr++ = (! *cs++ );
+  /* #103: @7 = 1 */
+  w07 = 1.;
+  /* #104: @13 = (@13?@7:0) */
+  for (i=0, rr=w13, cr=w13; i<5; ++i) (*rr++)  = ((*cr++)?w07:0);
+  /* #105: @14 = (@14+@13) */
+  for (i=0, rr=w14, cs=w13; i<5; ++i) (*rr++) += (*cs++);
+  /* #106: @13 = (1./@14) */
+  for (i=0, rr=w13, cs=w14; i<5; ++i) *rr++ = (1./ *cs++ );
+  /* #107: @13 = @13' */
+  /* #108: @9 = mac(@14,@13,@9) */
+  casadi_mtimes_dense(w14, 5, 1, w13, 5, w09, 0);
+  /* #109: @11 = project(@9) */
+  casadi_sparsify(w09, w11, casadi_s10, 0);
+  /* #110: @10 = (@10*@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) (*rr++) *= (*cs++);
+  /* #111: @9 = zeros(5x5) */
+  casadi_clear(w09, 25);
+  /* #112: @7 = 0 */
+  w07 = 0.;
+  /* #113: @14 = zeros(5x1) */
+  casadi_clear(w14, 5);
+  /* #114: @13 = ones(5x1) */
+  casadi_fill(w13, 5, 1.);
+  /* #115: @14 = mac(@10,@13,@14) */
+  casadi_mtimes(w10, casadi_s10, w13, casadi_s12, w14, casadi_s12, w, 0);
+  /* #116: @14 = (@14-@12) */
+  for (i=0, rr=w14, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #117: @13 = (@7<@14) */
+  for (i=0, rr=w13, cs=w14; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #118: @7 = 0 */
+  w07 = 0.;
+  /* #119: @8 = zeros(1x5) */
+  casadi_clear(w08, 5);
+  /* #120: @15 = ones(1x5) */
+  casadi_fill(w15, 5, 1.);
+  /* #121: @8 = mac(@15,@10,@8) */
+  casadi_mtimes_dense_sparse(w15, 1, w10, casadi_s10, w08);
+  /* #122: @8 = @8' */
+  /* #123: @8 = (@8-@12) */
+  for (i=0, rr=w08, cs=w12; i<5; ++i) (*rr++) -= (*cs++);
+  /* #124: @12 = (@7<@8) */
+  for (i=0, rr=w12, cs=w08; i<5; ++i) (*rr++)  = (w07<(*cs++));
+  /* #125: @13 = (@13&&@12) */
+  for (i=0, rr=w13, cr=w13, cs=w12; i<5; ++i) (*rr++)  = (cr[i]&&cs[i]);
+  /* #126: @7 = 0 */
+  w07 = 0.;
+  /* #127: @12 = (@14<=@7) */
+  for (i=0, rr=w12, cr=w14; i<5; ++i) (*rr++)  = ((*cr++)<=w07);
+  /* #128: @14 = (@14+@12) */
+  for (i=0, rr=w14, cs=w12; i<5; ++i) (*rr++) += (*cs++);
+  /* #129: @8 = (@8/@14) */
+  for (i=0, rr=w08, cs=w14; i<5; ++i) (*rr++) /= (*cs++);
+  /* #130: @8 = sqrt(@8) */
+  for (i=0, rr=w08, cs=w08; i<5; ++i) *rr++ = sqrt( *cs++ );
+  /* #131: @8 = (@13?@8:0) */
+  for (i=0, rr=w08, cr=w13, cs=w08; i<5; ++i) (*rr++)  = ((*cr++)?cs[i]:0);
+  /* #132: @13 = (!@13) */
+  for (i=0, rr=w13, cs=w13; i<5; ++i) *rr++ = (! *cs++ );
+  /* #133: @7 = 1 */
+  w07 = 1.;
+  /* #134: @13 = (@13?@7:0) */
+  for (i=0, rr=w13, cr=w13; i<5; ++i) (*rr++)  = ((*cr++)?w07:0);
+  /* #135: @8 = (@8+@13) */
+  for (i=0, rr=w08, cs=w13; i<5; ++i) (*rr++) += (*cs++);
+  /* #136: @13 = (1./@8) */
+  for (i=0, rr=w13, cs=w08; i<5; ++i) *rr++ = (1./ *cs++ );
+  /* #137: @13 = @13' */
+  /* #138: @9 = mac(@8,@13,@9) */
+  casadi_mtimes_dense(w08, 5, 1, w13, 5, w09, 0);
+  /* #139: @11 = project(@9) */
+  casadi_sparsify(w09, w11, casadi_s10, 0);
+  /* #140: @10 = (@10*@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) (*rr++) *= (*cs++);
+  /* #141: @8 = ones(5x1) */
+  casadi_fill(w08, 5, 1.);
+  /* #142: @0 = mac(@10,@8,@0) */
+  casadi_mtimes(w10, casadi_s10, w08, casadi_s12, w00, casadi_s12, w, 0);
+  /* #143: @7 = max(@0) */
+  w07 = casadi_mmax(w00, 5, 1);
+  /* #144: @7 = (2.*@7) */
+  w07 = (2.* w07 );
+  /* #145: output[0][0] = @7 */
+  if (res[0]) res[0][0] = w07;
   return 0;
 }
 
@@ -2994,18 +2942,18 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3;
-  if (sz_res) *sz_res = 1;
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 167;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 167*sizeof(casadi_real);
   return 0;
 }
 

@@ -157,10 +157,10 @@ const casadi_int* pendulum_p_stiffness_sparsity_in(casadi_int i);
 const casadi_int* pendulum_p_stiffness_sparsity_out(casadi_int i);
 int pendulum_p_stiffness_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int pendulum_p_stiffness_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendulum_p_stiffness_SZ_ARG 3
-#define pendulum_p_stiffness_SZ_RES 1
+#define pendulum_p_stiffness_SZ_ARG 6
+#define pendulum_p_stiffness_SZ_RES 5
 #define pendulum_p_stiffness_SZ_IW 0
-#define pendulum_p_stiffness_SZ_W 0
+#define pendulum_p_stiffness_SZ_W 167
 void pendulum_funcs_casadi_version(int* major, int* minor, int* patch);
 int pendulum_funcs_casadi_int_size(void);
 int pendulum_funcs_casadi_real_size(void);

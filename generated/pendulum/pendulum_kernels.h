@@ -44,9 +44,9 @@ typedef struct {
   casadi_real K[PENDULUM_PU_LD * PENDULUM_PU_NP];       /* F R; the stiffness bound's |A_c| */
   casadi_real D[PENDULUM_PU_NP * PENDULUM_PU_NP], S[PENDULUM_PU_NP * PENDULUM_PU_NP], T[PENDULUM_PU_NP * PENDULUM_PU_NP]; /* RK4 */
   casadi_real y[PENDULUM_PU_NP], f[PENDULUM_PU_NP], fi[PENDULUM_PU_NP], rs[PENDULUM_PU_NP], cs[PENDULUM_PU_NP], dg[PENDULUM_PU_NP];
-  casadi_real cw[119];                        /* work of the CasADi functions phi, dphi */
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+  casadi_real cw[168];                        /* work of the CasADi functions phi, dphi */
+  const casadi_real* arg[6];
+  casadi_real* res[5];
   casadi_int iw[1];
   const casadi_real *x, *Xi;                     /* the held x - x_ref and model, from pendulum_pu_terms */
 } pendulum_pu_work;

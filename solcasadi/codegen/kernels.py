@@ -77,8 +77,9 @@ def _symmetric_rhs(problem: SOLProblem, name: str):
 
 def straight_functions(problem: SOLProblem, prefix: str) -> list:
     """The straight-line P update's CasADi functions (:data:`STRAIGHT_FUNCTIONS`), named ``PREFIX_<name>``:
-    one RK4 step of the symmetric right-hand side expanded to SX, the law, V and the stiffness bound
-    of :class:`~solcasadi.problem.SOLProblem` re-evaluated in SX."""
+    one RK4 step of the symmetric right-hand side expanded to SX, the law and V of
+    :class:`~solcasadi.problem.SOLProblem` re-evaluated in SX, and its stiffness bound as it is (MX).
+    Each rounds as SOLProblem's own functions do, so the compiled update gives their bits."""
     import casadi as ca
     n, p, K = problem.n, problem.p, problem.K
     rhs = _symmetric_rhs(problem, f"{prefix}_p_rhs")
@@ -94,8 +95,14 @@ def straight_functions(problem: SOLProblem, prefix: str) -> list:
     def sx(f, name):
         xin = f.sx_in()
         return ca.Function(name, xin, f.call(xin), f.name_in(), f.name_out())
+
+    def mx(f, name):
+        xin = f.mx_in()
+        return ca.Function(name, xin, f.call(xin), f.name_in(), f.name_out())
+    # the bound stays MX: re-evaluated in SX its matrix products sum in another order, and rho (which
+    # sets a capped update's P-time) moved in the last bits from SOLProblem.stiffness's
     return [rk4.expand(f"{prefix}_p_rk4"), sx(problem.control, f"{prefix}_control"),
-            sx(problem.value, f"{prefix}_value"), sx(problem.stiffness, f"{prefix}_p_stiffness")]
+            sx(problem.value, f"{prefix}_value"), mx(problem.stiffness, f"{prefix}_p_stiffness")]
 
 
 def kernel_functions(problem: SOLProblem, prefix: str) -> list:
