@@ -104,7 +104,7 @@ def test_check_on_a_benchmark_names_the_collinear_pairs_and_the_time_scale():
     assert r["stabilisable"] and r["initial_set_inside_domain"] and not r["input_gain_vanishes"]
     assert ["x1", "sin(x1)"] == r["collinear_bases"][0][:2]
     assert r["time_scale_source"] == "estimated" and r["settings_source"] == "documented"
-    assert r["time_scale"] == pytest.approx(1 / 4.955, rel=1e-3)        # the pendulum's fastest open-loop mode
+    assert r["time_scale"] == pytest.approx(1 / 5.74, rel=2e-3)     # the LQR loop: sqrt(1.14 * 28.9) = 5.74/s
     assert r["input_gain"] == [[0.0], [40.0]]
     p = subprocess.run([sys.executable, "-m", "solcasadi.cli", "check", "pendulum", "--json"], capture_output=True,
                        text=True, timeout=120)

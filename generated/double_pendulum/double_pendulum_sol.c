@@ -139,7 +139,7 @@ static const unsigned char CLASS_COLS[NK] = {
   0, 0, 0, 0, 0, 1, 1, 1, 1, 1}; /* controller.model_class_columns */
 #define FIT_COLUMNS CLASS_COLS
 #else
-#define FIT_COLUMNS 0
+#define FIT_COLUMNS ((const unsigned char*)0)
 #endif
 #if IDENT_LATER_MASK
 static const unsigned char LATER_COLS[NK] = {
@@ -147,7 +147,7 @@ static const unsigned char LATER_COLS[NK] = {
   1, 1, 1, 1, 0, 1, 1, 1, 1, 1}; /* controller.later_class_columns */
 #define LATER_COLUMNS LATER_COLS
 #else
-#define LATER_COLUMNS 0
+#define LATER_COLUMNS ((const unsigned char*)0)
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {

@@ -138,7 +138,7 @@ static const unsigned char CLASS_COLS[NK] = {
   0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.model_class_columns */
 #define FIT_COLUMNS CLASS_COLS
 #else
-#define FIT_COLUMNS 0
+#define FIT_COLUMNS ((const unsigned char*)0)
 #endif
 #if IDENT_LATER_MASK
 static const unsigned char LATER_COLS[NK] = {
@@ -146,7 +146,7 @@ static const unsigned char LATER_COLS[NK] = {
   0, 0, 0, 0, 0, 0, 0, 0, 0, 0}; /* controller.later_class_columns */
 #define LATER_COLUMNS LATER_COLS
 #else
-#define LATER_COLUMNS 0
+#define LATER_COLUMNS ((const unsigned char*)0)
 #endif
 #if EXPLORE_ON
 static const real EXPLORE_AMP[NU] = {
