@@ -19,7 +19,6 @@ import json
 from pathlib import Path
 
 from solcasadi.settings import parse_assignment
-from solcasadi.suggest import suggest_settings
 from solcasadi.systems import System, get_system, load_system
 from solcasadi import runs as runner
 
@@ -54,11 +53,11 @@ def suggested_benchmark(name: str, **overrides) -> System:
     kw = BENCHMARKS[name][2]
     base = get_system(name) if not kw else importlib.import_module(
         f"solcasadi.systems.{name}").system(**kw)
-    tau = base.estimated_time_scale() if base.time_scale is None else base.time_scale
-    s = suggest_settings(base.problem(), base.settings.h, time_scale=tau,
-                         episodes=int(BENCHMARKS[name][1] or base.episodes),
-                         initial_deviation=base.initial_deviation(), **overrides)
-    return dataclasses.replace(base, settings=s, h=s.h)
+    system = dataclasses.replace(base, settings=None, h=base.settings.h,
+                                 episodes=int(BENCHMARKS[name][1] or base.episodes))
+    if overrides:
+        system = dataclasses.replace(system, settings=system.settings.with_(**overrides))
+    return system
 
 
 def _brief(res: dict, system: System) -> dict:

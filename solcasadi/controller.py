@@ -66,10 +66,9 @@ def model_class_columns(problem: SOLProblem, settings: SOLSettings):
     states, so the model cannot put weight on a state the plant ignores.
     Shared by :class:`SOLController` and the generated C (:mod:`solcasadi.codegen`).
     """
-    mask = _class_columns(problem, settings)
-    if not problem.invariant_states:
+    mask, keep = _class_columns(problem, settings), later_class_columns(problem, settings)
+    if keep is None:
         return mask
-    keep = np.tile(~problem.invariant_bases(), 1 + problem.m)
     return keep if mask is None else mask & keep
 
 
