@@ -84,16 +84,59 @@ class OptimumResult:
                 "wall_time": self.wall_time}
 
 
-def _interval(plant, steps: int, name: str) -> ca.Function:
-    """``steps`` plant RK4 steps with u held: (x, u, t, h) -> (x_next, dJ)."""
+def _interval_sx(plant, steps: int, name: str) -> ca.Function:
+    """``steps`` plant RK4 steps with u held: (x, u, t, h) -> (x_next, dJ), expanded to SX (IPOPT's
+    exact Hessian over thousands of intervals is much faster in SX than in MX)."""
     x, u = ca.MX.sym("x", plant.n), ca.MX.sym("u", plant.m)
     t, h = ca.MX.sym("t"), ca.MX.sym("h")
     xa, J = x, 0
     for i in range(steps):
         xa, dJ = plant.step(xa, u, t + i * h, h)
         J = J + dJ
-    # expanded to SX: IPOPT's exact Hessian over thousands of intervals is much faster in SX than MX
     return ca.Function(name, [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"]).expand()
+
+
+def _interval(plant, steps: int, name: str, compile: bool = False) -> ca.Function:
+    """:func:`_interval_sx`, compiled with its derivatives if ``compile`` (:func:`_compiled`)."""
+    f = _interval_sx(plant, steps, name)
+    if not compile:
+        return f
+    ins = f.sx_in()
+    return ca.Function(name, ins, f.call(ins), ["x", "u", "t", "h"], ["x_next", "dJ"], _compiled())
+
+
+#: Shooting intervals of at most this many CasADi instructions are compiled (:func:`_compiled`); a
+#: longer hold is split into shorter shooting intervals that share its input.  The cartpole's hold of
+#: 2 samples (471) compiles in about 6 s and its swing-up's J* falls from 121 s to 28 s; the double
+#: pendulum's hold of 10 samples (5 660) took minutes to compile at -O1.
+COMPILE_MAX_INSTRUCTIONS = 1000
+
+
+def _compiled() -> dict:
+    """Options that compile a function and its first and second derivatives with the system's C
+    compiler (CasADi's JIT, ``-O1``).
+
+    IPOPT evaluates the intervals and their derivatives thousands of times an iteration; compiled,
+    they run 4–6× faster than in CasADi's virtual machine.  Only the interval is compiled, not the
+    whole NLP, whose code grows with the horizon.
+    """
+    from ..fastcall import _compiler
+    jit = {"jit": True, "compiler": "shell", "jit_options": {"compiler": _compiler(), "flags": ["-O1"],
+                                                             "verbose": False}}
+    return {**jit, "der_options": {**jit, "der_options": dict(jit)}}
+
+
+def _node_samples(plant, hold: int) -> tuple[int, bool]:
+    """(samples per shooting interval, compiled): the whole hold if it is small enough to compile (or
+    there is no C compiler), else its largest divisor that is."""
+    from ..fastcall import native_available
+    if not native_available():
+        return hold, False
+    if _interval_sx(plant, hold, "probe").n_instructions() <= COMPILE_MAX_INSTRUCTIONS:
+        return hold, True
+    one = _interval_sx(plant, 1, "probe").n_instructions()
+    fits = [d for d in range(1, hold) if hold % d == 0 and d * one <= COMPILE_MAX_INSTRUCTIONS]
+    return (max(fits), True) if fits else (hold, False)
 
 
 def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
@@ -101,37 +144,47 @@ def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
                      max_cpu_time: float | None = None):
     """The multiple-shooting NLP as a casadi.Opti, with its variables.
 
+    The input is held ``hold`` samples; the shooting nodes are at the hold boundaries, or, when a
+    hold is too long to compile (:data:`COMPILE_MAX_INSTRUCTIONS`), every ``node_steps`` samples
+    inside it (the same NLP: the extra nodes are fixed by the dynamics).
+
     Returns
     -------
     opti : casadi.Opti
-    X : MX, shape (n, N+1)
-        States at the hold boundaries t_k = k·hold·h (the last one at T).
+    X : MX, shape (n, number of shooting intervals + 1)
+        States at the shooting nodes (the first at t = 0, the last at T).
     U : MX, shape (m, N)
-        Inputs, one per interval.
+        Inputs, one per hold.
     J : MX
         The cost.
     steps : list of int
-        Samples per interval (``hold``, except a shorter last one when
-        T/h is not a multiple of ``hold``).
+        Samples per hold (``hold``, except a shorter last one when T/h is not a multiple of
+        ``hold``).
+    node_steps : list of int
+        Samples per shooting interval.
     """
     plant = system.plant()
     n, m = plant.n, plant.m
     n_samples = int(round(duration / h))
     full, rem = divmod(n_samples, hold)
     steps = [hold] * full + ([rem] if rem else [])
-    N = len(steps)
+    sub, compiled = _node_samples(plant, hold)
+    per = hold // sub                       # shooting intervals per hold
+    ns = full * per
+    node_steps = [sub] * ns + ([rem] if rem else [])
     opti = ca.Opti()
-    X = opti.variable(n, N + 1)
-    U = opti.variable(m, N)
-    t_start = np.cumsum([0] + steps[:-1]) * h
-    F = _interval(plant, hold, "hold_interval")
-    Xn, dJ = F.map(full)(X[:, :full], U[:, :full], ca.DM(t_start[:full]).T, h)
+    X = opti.variable(n, len(node_steps) + 1)
+    U = opti.variable(m, len(steps))
+    F = _interval(plant, sub, "shooting_interval", compiled)
+    t_start = np.arange(ns) * sub * h
+    Uk = U[:, np.repeat(np.arange(full), per).tolist()] if per > 1 else U[:, :full]
+    Xn, dJ = F.map(ns)(X[:, :ns], Uk, ca.DM(t_start).T, h)
     J = ca.sum2(dJ)
-    opti.subject_to(X[:, 1:full + 1] == Xn)
+    opti.subject_to(X[:, 1:ns + 1] == Xn)
     if rem:
         Fr = _interval(plant, rem, "last_interval")
-        xr, dJr = Fr(X[:, full], U[:, full], t_start[full], h)
-        opti.subject_to(X[:, N] == xr)
+        xr, dJr = Fr(X[:, ns], U[:, full], full * hold * h, h)
+        opti.subject_to(X[:, ns + 1] == xr)
         J = J + dJr
     opti.subject_to(X[:, 0] == np.asarray(x0, float))
     if bounds:
@@ -146,25 +199,38 @@ def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
     ipopt = {"print_level": 0, "tol": tol, "max_iter": int(max_iter)}
     if max_cpu_time is not None:
         ipopt["max_cpu_time"] = float(max_cpu_time)
-    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"}, ipopt)
-    return opti, X, U, J, steps
+    opti.solver("ipopt", _solver_options(), ipopt)
+    return opti, X, U, J, steps, node_steps
 
 
-def _guess(traj: Trajectory, steps: list[int], n: int, m: int):
-    """Initial X, U from a sampled trajectory; padded with its last state and zero input if it stopped early."""
-    idx = np.concatenate([[0], np.cumsum(steps)])
+def _solver_options() -> dict:
+    """CasADi's options of the J* solver.
+
+    ``detect_simple_bounds`` passes the input bounds to IPOPT as bounds of the variables, not as
+    general constraints (the cartpole's swing-up from its seed-0 SOL trial: 156 iterations against
+    826, the same J* to 10⁻¹³).  Without ``show_eval_warnings``: a trial step of IPOPT's line
+    search on which the plant overflows is rejected and retried, not an error to print.
+    """
+    return {"print_time": False, "ipopt.sb": "yes", "detect_simple_bounds": True, "show_eval_warnings": False}
+
+
+def _guess(traj: Trajectory, steps: list[int], node_steps: list[int], n: int, m: int):
+    """Initial X (at the shooting nodes), U (per hold) from a sampled trajectory; padded with its last
+    state and zero input if it stopped early."""
+    nodes = np.concatenate([[0], np.cumsum(node_steps)])
+    holds = np.concatenate([[0], np.cumsum(steps)])[:-1]
     xs = np.asarray(traj.x, float)
     us = np.asarray(traj.u, float).reshape(-1, m)
-    X0 = np.array([xs[min(k, len(xs) - 1)] for k in idx]).T
-    U0 = np.array([us[k] if k < len(us) else np.zeros(m) for k in idx[:-1]]).T
+    X0 = np.array([xs[min(k, len(xs) - 1)] for k in nodes]).T
+    U0 = np.array([us[k] if k < len(us) else np.zeros(m) for k in holds]).T
     bad = ~np.isfinite(X0)
     if bad.any():
         X0[bad] = 0.0
     return X0, np.nan_to_num(U0)
 
 
-def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
-    """The optimum at every sample: each interval stepped from its own shooting node.
+def _samples(system: System, X_nodes, u_int, steps, node_steps, h) -> Trajectory:
+    """The optimum at every sample: each shooting interval stepped from its own node.
 
     (Replaying the inputs open loop from x0 alone would not do: on an unstable
     plant the solver's 1e-10 residuals grow by e^{λT}.)
@@ -175,7 +241,7 @@ def _samples(system: System, X_nodes, u_int, steps, h) -> Trajectory:
     x = np.zeros((N + 1, plant.n)); J = np.zeros(N + 1)
     t = np.arange(N + 1) * h
     k = 0
-    for i, s in enumerate(steps):
+    for i, s in enumerate(node_steps):
         xk = np.asarray(X_nodes[:, i], float)
         x[k] = xk
         for _ in range(s):
@@ -253,14 +319,15 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
         N = int(round(T / h))
         starts["rest"] = Trajectory(t=np.arange(N + 1) * h, x=np.tile(x0, (N + 1, 1)), u=np.zeros((N, system.m)),
                                     J=np.zeros(N + 1))
-    opti, X, U, J, steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter, max_cpu_time)
+    opti, X, U, J, steps, node_steps = shooting_problem(system, x0, T, h, hold, bounds, tol, max_iter,
+                                                        max_cpu_time)
     best = None
     attempts = {}
     order = sorted(starts, key=lambda k: _start_cost(starts[k], len(steps) and sum(steps)))
     for name in order:
         if best is not None and not try_all and (not best[0][0] or attempts[best[1]]["status"] in _LIMITS):
             break   # solved, or out of budget: another start would not fit in it either
-        X0, U0 = _guess(starts[name], steps, system.n, system.m)
+        X0, U0 = _guess(starts[name], steps, node_steps, system.n, system.m)
         opti.set_initial(X, X0)
         opti.set_initial(U, U0)
         try:
@@ -277,7 +344,7 @@ def optimal_cost(system: System | str, x0, duration: float | None = None, h: flo
         if best is None or key < best[0]:
             best = (key, name, np.reshape(u, (system.m, -1)), np.reshape(xs, (system.n, -1)))
     _, name, u, xs = best
-    traj = _samples(system, xs, u, steps, h)
+    traj = _samples(system, xs, u, steps, node_steps, h)
     return OptimumResult(cost=attempts[name]["cost"], success=attempts[name]["success"],
                          status=attempts[name]["status"], iterations=attempts[name]["iterations"],
                          warm_start=name, trajectory=traj, hold=hold, h=h, duration=T, attempts=attempts,
