@@ -79,9 +79,8 @@ ANIMATED = ("cartpole", "double_pendulum")
 OPT_MAX_ITER = 1000
 #: IPOPT CPU seconds per J* solve, so heavy swing-ups cannot blow the time budget
 #: (a capped solve is reported as not converged, without ratios).  The cartpole's
-#: swing-up, warm-started from the SOL trial of seed 0, needs 790 iterations and
-#: about 3 min on a shared 2-core machine with its 30 N bound (104 iterations,
-#: 31 s at 50 N), so 90 s failed it.
+#: swing-up, warm-started from the SOL trial of seed 0, needs 156 iterations and
+#: about 30 s (:mod:`solcasadi.experiments.optimum`).
 OPT_CPU_TIME = 300.0
 
 
@@ -103,9 +102,7 @@ def _opt(system, x0, trajs, hold=None):
 
 
 def _job_benchmark(name, seed, figdir, gif_frames):
-    """Stage 1: learning trial, frozen rerun, LQR, the paper's figures and the GIF; J* follows as stage 2."""
-    from ..animate import animate
-    from ..plots import plot_run
+    """Stage 1: learning trial, frozen rerun and LQR; J* and the figures follow as two stage-2 jobs."""
     from ..runs import _check_x0, run_frozen, run_learning, trajectory_summary
     from ..simulate import simulate
     t0 = time.perf_counter()
@@ -115,20 +112,28 @@ def _job_benchmark(name, seed, figdir, gif_frames):
     learned, tr_learned = run_frozen(system, ctrl, x0)
     tr_lqr = simulate(system.plant(), system.lqr(), x0, system.duration, h=system.settings.h, domain=system.domain)
     lqr = trajectory_summary(system, tr_lqr)
+    out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "cost_comparable",
+                               "duration", "episodes_used", "peak_abs_u", "stop", "identified", "value_function",
+                               "wall_time")}
+    out.update({"learned": learned, "lqr": lqr, "job_wall_time": time.perf_counter() - t0})
+    lean = {k: replace(v, P=None, V=None, pred_error=None)       # only x, u, J travel to the J* job
+            for k, v in {"SOL (online)": traj, "SOL learned": tr_learned, "LQR": tr_lqr}.items()}
+    follow = [("optimum", (name, x0.tolist(), lean,
+                           {"SOL (online)": res["cost"] if res["cost_comparable"] else None,
+                            "LQR": lqr["cost"] if lqr["cost_comparable"] else None}, figdir)),
+              ("figures", (name, seed, x0.tolist(), traj, figdir, gif_frames))]
+    return "benchmark", name, out, follow
+
+
+def _job_figures(name, seed, x0, traj, figdir, gif_frames):
+    """Stage 2 of a benchmark: the paper's figures of its learning trial and, for some, a GIF."""
+    from ..animate import animate
+    from ..plots import plot_run
     figs = plot_run(traj, figdir, f"{name}", f"{name}: SOL, x0 = {np.round(x0, 2).tolist()}")
     if name in ANIMATED:
         figs.append(animate(name, traj, os.path.join(figdir, f"{name}.gif"), frames=gif_frames,
                             title=f"{name}: SOL, seed {seed}"))
-    out = {k: res[k] for k in ("system", "x0", "seed", "regulated", "time_to_regulate", "cost", "cost_comparable",
-                               "duration", "episodes_used", "peak_abs_u", "stop", "identified", "value_function",
-                               "wall_time")}
-    out.update({"learned": learned, "lqr": lqr, "figures": figs, "job_wall_time": time.perf_counter() - t0})
-    lean = {k: replace(v, P=None, V=None, pred_error=None)       # only x, u, J travel to stage 2
-            for k, v in {"SOL (online)": traj, "SOL learned": tr_learned, "LQR": tr_lqr}.items()}
-    follow = ("optimum", (name, x0.tolist(), lean,
-                          {"SOL (online)": res["cost"] if res["cost_comparable"] else None,
-                           "LQR": lqr["cost"] if lqr["cost_comparable"] else None}, figdir))
-    return "benchmark", name, out, follow
+    return "figures", name, {"figures": figs}, None
 
 
 def _job_optimum(name, x0, trajs, costs, figdir):
@@ -177,8 +182,8 @@ def _job_table1(name, derivative, seed):
 
 def _run(job):
     kind, args = job
-    return {"benchmark": _job_benchmark, "optimum": _job_optimum, "compare": _job_compare,
-            "table1": _job_table1}[kind](*args)
+    return {"benchmark": _job_benchmark, "optimum": _job_optimum, "figures": _job_figures,
+            "compare": _job_compare, "table1": _job_table1}[kind](*args)
 
 
 def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None, progress: bool = True,
@@ -228,7 +233,7 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
     t0 = time.perf_counter()
     results = []
     bar = None
-    n_follow = sum(1 for k, _ in jobs if k == "benchmark")
+    n_follow = 2 * sum(1 for k, _ in jobs if k == "benchmark")
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=len(jobs) + n_follow, desc="reproduce", unit="job")
@@ -238,31 +243,31 @@ def reproduce(out: str, systems=None, seed: int = 0, workers: int | None = None,
         if bar:
             bar.set_postfix_str(f"{r[0]} {r[1]}")
             bar.update(1)
-        return r[3]
+        return r[3] or []
 
+    # A job's follow-ups (a benchmark's J*, the longest jobs) go to the front of the queue: the
+    # longest chain then starts first and ends with the run.
+    queue = list(jobs)
     if workers == 1:
-        queue = list(jobs)
         while queue:
-            follow = done(_run(queue.pop(0)))
-            if follow:
-                queue.insert(0, follow)
+            queue[:0] = done(_run(queue.pop(0)))
     else:
         # one BLAS thread, set before the fork (as runs.sweep: inherited OpenBLAS threads spin)
         with threadpool_limits(limits=1), ProcessPoolExecutor(max_workers=workers) as ex:
-            pending = {ex.submit(_run, j) for j in jobs}
-            while pending:
+            pending = set()
+            while queue or pending:
+                while queue and len(pending) < workers:
+                    pending.add(ex.submit(_run, queue.pop(0)))
                 f = next(as_completed(pending))
                 pending.remove(f)
-                follow = done(f.result())
-                if follow:
-                    pending.add(ex.submit(_run, follow))
+                queue[:0] = done(f.result())
     if bar:
         bar.close()
     for k, n, r in results:
-        if k == "optimum":
-            b = next(rr for kk, nn, rr in results if kk == "benchmark" and nn == n)
-            b["optimum"] = r["optimum"]
-            b["figures"].append(r["figure"])
+        if k == "benchmark":
+            figs = next(rr for kk, nn, rr in results if kk == "figures" and nn == n)["figures"]
+            opt = next(rr for kk, nn, rr in results if kk == "optimum" and nn == n)
+            r.update({"optimum": opt["optimum"], "figures": figs + [opt["figure"]]})
     bench = {n: r for k, n, r in results if k == "benchmark"}
     compares = [r for k, _, r in results if k == "compare"]
     compares.sort(key=lambda r: (r["system"], r["x0"]))
