@@ -1,12 +1,14 @@
 """Success rate of the generated C closed loop from seeded starts, beside Python's.
 
-    PYTHONPATH=. python tools/c_sweep.py cartpole --seeds 20 --real float --python sweep.json
+    PYTHONPATH=. python benchmarks/c_sweep.py cartpole --seeds 20 --real float --python sweep.json
+    PYTHONPATH=. python benchmarks/c_sweep.py examples/systems/coupled_pendulums.py:system --seeds 10 --real double
 
 For each seed k the sources are generated with the exploration of seed k
-(``render_system(name, seed=k)``; only ``NAME_sol.*`` and ``main.c`` change, so
+(``render_system(system, seed=k)``; only ``NAME_sol.*`` and ``main.c`` change, so
 only they are recompiled) and the example runs ``-q --seed k --episodes E``: the
 x0 that ``System.sample_x0(k)`` draws, up to the system's E episodes, stopping
-at the first regulated one, as ``runner.run_learning``.  The build is portable
+at the first regulated one, as ``runs.run_learning``.  SYSTEM is a benchmark name or
+``FILE.py:NAME``, as on the command line.  The build is portable
 (``make REAL=... ARCH=``: no -march=native).  ``--python FILE`` reads a
 ``solcasadi sweep NAME --json`` output of the same seeds and sets its outcome
 per seed beside the C's.  Prints a table and, with ``--json``, one JSON object.
@@ -23,7 +25,7 @@ import tempfile
 import time
 
 from solcasadi.codegen import render_system
-from solcasadi.systems import get_system
+from solcasadi.systems import load_system
 
 
 def _write_changed(files: dict, d: str) -> None:
@@ -38,8 +40,9 @@ def _write_changed(files: dict, d: str) -> None:
             fh.write(text)
 
 
-def run_seed(name: str, seed: int, d: str, real: str, episodes: int) -> dict:
-    _write_changed(render_system(name, seed=seed), d)
+def run_seed(system, seed: int, d: str, real: str, episodes: int) -> dict:
+    name = system.name
+    _write_changed(render_system(system, seed=seed), d)
     subprocess.run(["make", "-s", "-C", d, f"REAL={real}", "ARCH=", f"{name}_example"], check=True,
                    capture_output=True, text=True)
     r = subprocess.run([os.path.join(d, f"{name}_example"), "-q", "--seed", str(seed), "--episodes", str(episodes)],
@@ -60,7 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--python", metavar="FILE", help="a `solcasadi sweep SYSTEM --json` output of the same seeds")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    sy = get_system(a.system)
+    sy = load_system(a.system)
     E = sy.episodes if a.episodes is None else a.episodes
     py = {}
     if a.python:
@@ -69,7 +72,7 @@ def main(argv=None) -> int:
     rows, t0 = [], time.time()
     with tempfile.TemporaryDirectory() as d:
         for k in range(a.first_seed, a.first_seed + a.seeds):
-            row = run_seed(a.system, k, d, a.real, E)
+            row = run_seed(sy, k, d, a.real, E)
             if k in py:
                 row["python_regulated"] = bool(py[k]["regulated"])
                 row["python_episodes_used"] = py[k]["episodes_used"]
