@@ -15,12 +15,16 @@ Peer dependencies (a venv of their own, not the package's dependencies)::
     pip install --no-deps -e .
 
 (pysindy 1.7.5 is the release of the peer's time; it fails on scikit-learn >= 1.6,
-whose estimator tags it predates.  gymnasium comes with the lock.)
+whose estimator tags it predates.  gymnasium comes with the lock.  Instead of the
+last line, ``PYTHONPATH=.`` in the checkout runs the script against its source.)
+No test imports this script: the peer and its dependencies are not CI's.
 
-Run::
+Run (from the checkout; a peer round on the double pendulum takes minutes)::
 
-    python benchmarks/peer_sindy_rl.py --peer /path/to/sindy-rl
-    python benchmarks/peer_sindy_rl.py --peer /path/to/sindy-rl --systems pendulum --rounds 5 --json out.json
+    python benchmarks/peer_sindy_rl.py --peer /path/to/sindy-rl --systems pendulum --rounds 3
+    python benchmarks/peer_sindy_rl.py --peer /path/to/sindy-rl --systems double_pendulum --rounds 2 --seeds 0
+    python benchmarks/peer_sindy_rl.py --peer /path/to/sindy-rl --systems double_pendulum --rounds 1 --seeds 0 \
+        --set p_update.max_substeps=4096 --json out.json
 
 What is compared, and how it is kept fair:
 
@@ -69,9 +73,10 @@ cart position) has no counterpart in the peer's affine library: its fit then run
 pysindy's STLSQ (with the unbiasing refit ``SINDy.fit`` uses) on the masked
 columns of the peer's library, and the coefficients go to ``set_weights_`` in the
 full layout.  The peer's ``solve_ivp`` integrates the whole interval asked, while
-solcasadi's default ``p_max_substeps`` caps the P-time of a stiff update: the
-replay gives the peer the P-time solcasadi covered; in the closed loop each
-integrates as it does by itself (``--set p_max_substeps=None`` lifts the cap).
+solcasadi's ``p_update.max_substeps`` (8 RK4 steps) caps the P-time of a stiff
+update: the replay gives the peer the P-time solcasadi covered; in the closed loop
+each integrates as it does by itself (``--set p_update.max_substeps=4096`` makes
+the cap too large to bind on these runs).
 """
 
 from __future__ import annotations
@@ -94,24 +99,26 @@ from threadpoolctl import threadpool_limits
 
 from solcasadi.codegen import generate_system
 from solcasadi.controller import model_class_columns
-from solcasadi.experiments.runner import run_episodes, trajectory_summary
-from solcasadi.settings import parse_assignment
+from solcasadi.runs import run_episodes, trajectory_summary
+from solcasadi.settings import RK4, FifoDatabase, Midpoint, parse_assignment
 from solcasadi.simulate import simulate
 from solcasadi.systems import get_system
-from solcasadi.systems import double_pendulum as _dp
 
 #: Per system: the settings both implementations run with and the default seeds of the closed loop.
 #: The pendulum runs its shipped settings.  The double pendulum's shipped settings use levers of
 #: solcasadi that the peer has no counterpart for; they are replaced by the paper's forms: the
-#: sampled-data law by the continuous P-ODE and law (the peer's method), the exponentially
-#: weighted normal equations by the FIFO database of the same length (the peer fits samples), no
-#: row weights and no ridge (pysindy's ridge acts on the raw columns, solcasadi's on the unit-norm
-#: ones).  The odd model class and the invariant cart position stay (the fit without them fails
-#: on the tuning seeds); the peer's fit gets the same column mask (module docstring).
+#: sampled-data law (``SampledData``) by the continuous P-ODE and law (``RK4``, the peer's method)
+#: with the same P-time speed and warm start, done in two updates of 2.5 s of P-time; the
+#: exponentially weighted normal equations (``DecayingDatabase``) by the FIFO database of the
+#: same length (the peer fits samples); no row weights and no ridge (pysindy's ridge acts on the
+#: raw columns, solcasadi's on the unit-norm ones).  The odd model class and the invariant cart
+#: position stay (the fit without them fails on the tuning seeds); the peer's fit gets the same
+#: column mask (module docstring).
 COMPARISONS = {
     "pendulum": {"changes": {}, "seeds": list(range(10))},
-    "double_pendulum": {"changes": {"law": "continuous", "decay_samples": 0, "ridge": 0.0, "weight_sigma": 0.0,
-                                    "weight_metric": "euclid"}, "seeds": [0, 1, 2, 3]},
+    "double_pendulum": {"changes": {"p_update": RK4(speed=10.0, warm_time=5.0, warm_step=2.5),
+                                    "database": FifoDatabase(capacity=5000), "identification.ridge": 0.0,
+                                    "identification.row_weight": None}, "seeds": [0, 1, 2, 3]},
 }
 
 
@@ -165,7 +172,7 @@ class Peer:
                              "affine_lib": self.affine_library(problem),
                              "P0": np.zeros((problem.p, problem.p)), "r": np.asarray(problem.r, float),
                              "Q": np.asarray(problem.Qbar, float), "gamma": problem.gamma,
-                             "dt": s.control_every * s.h * s.p_speed})
+                             "dt": s.control_every * s.h * s.p_update.speed})
         c.W = np.zeros((problem.n, problem.p))
         c.Wj = np.zeros((problem.m, problem.n, problem.p))
         _check_phi(c, problem)
@@ -173,10 +180,10 @@ class Peer:
 
     def fitter(self, problem, settings):
         """A function (X, U, Ẋ, controller) -> Ξ (solcasadi's layout) that refits the peer's model."""
-        ps, s = self.ps, settings
-        columns = model_class_columns(problem, s)
+        ps, s = self.ps, settings.identification
         lib = self.affine_library(problem)
         n, m, p = problem.n, problem.m, problem.p
+        columns = model_class_columns(problem, settings)
         if columns is None:
             model = ps.SINDy(feature_library=lib, optimizer=ps.STLSQ(threshold=s.threshold, alpha=s.ridge))
 
@@ -248,6 +255,10 @@ class PeerPUpdate:
         self.last_tau = dt
         return P_next, u, float(phi @ P_next @ phi), None
 
+    def control(self, xt, P, Xi):
+        self.c.P = np.array(P, dtype=float)
+        return np.atleast_1d(np.asarray(self.c.compute_action(np.asarray(xt, float), update_P=False), float))
+
     def warm_start(self, xt, P, Xi, total, step, stats=None):
         n = max(1, int(math.ceil(total / step)))
         for _ in range(n):
@@ -269,8 +280,9 @@ def peer_sol_controller(peer, system, settings, seed):
     ident = ctrl.identifier
     n = problem.n
 
-    def fit():
-        if not ident._dirty or ident.db.size < ident.min_samples:
+    def fit(start=True):
+        # the four benchmarks' fits are never spread over samples (identify.FIT_BUDGET): one call fits
+        if not start or not ident._dirty or ident.db.size < ident.min_samples:
             return False
         ident._dirty = False
         size = ident.db.size
@@ -292,11 +304,18 @@ def peer_sol_controller(peer, system, settings, seed):
 # --- the recorded run -------------------------------------------------------------------------
 def _check_settings(settings):
     """Refuse settings the comparison cannot give the peer: the replay reads the database as a FIFO of
-    (x, u) records with unweighted ẋ, the peer has only the continuous law, and pysindy's ridge is not
-    solcasadi's (raw columns against unit-norm ones)."""
-    plain = {"decay_samples": 0, "weight_sigma": 0.0, "forget_tol": 0.0, "law": "continuous",
-             "derivative": "midpoint", "ridge": 0.0}
-    bad = {k: getattr(settings, k) for k, v in plain.items() if getattr(settings, k) != v}
+    (x, u) records with unweighted ẋ, the peer has only the continuous law and one model class for the
+    whole run, and pysindy's ridge is not solcasadi's (raw columns against unit-norm ones)."""
+    s, ident = settings, settings.identification
+    plain = {"database": (s.database, isinstance(s.database, FifoDatabase)),
+             "derivative": (s.derivative, isinstance(s.derivative, Midpoint)),
+             "p_update": (s.p_update, isinstance(s.p_update, RK4)),
+             "identification.row_weight": (ident.row_weight, ident.row_weight is None),
+             "identification.forgetting": (ident.forgetting, ident.forgetting is None),
+             "identification.model_class_until": (ident.model_class_until, ident.model_class_until is None),
+             "identification.ridge": (ident.ridge, ident.ridge == 0.0),
+             "control.state_filter": (s.control.state_filter, s.control.state_filter == 1)}
+    bad = {k: v for k, (v, ok) in plain.items() if not ok}
     if bad:
         raise SystemExit(f"settings not supported by the replay: {bad}")
 
@@ -311,6 +330,7 @@ def learning_trial(system, ctrl, x0):
         return traj, trajectory_summary(system, traj)
     ep, traj, summ = run_episodes(system, ctrl, episode, system.episodes)
     summ["episodes_used"] = ep
+    summ["capped_updates"] = ctrl.stats.capped_updates
     return summ
 
 
@@ -327,8 +347,8 @@ def record_run(system, seed, x0):
         rec.x.append(np.array(x, float))
         return step(x, xdot)
 
-    def fit_():
-        changed = fit()
+    def fit_(start=True):
+        changed = fit(start)
         if changed:
             rec.fits.append((ctrl.stats.samples, db.total_added, db.size, ident.Xi.copy()))
         return changed
@@ -371,9 +391,9 @@ def replay_solcasadi(system, rec, native):
     clock = time.process_time
     spent = {"fit": 0.0, "p": 0.0}
 
-    def fit_():
+    def fit_(start=True):
         t = clock()
-        r = fit()
+        r = fit(start)
         spent["fit"] += clock() - t
         return r
 
@@ -565,13 +585,13 @@ def build_c(system, rec, out_dir):
     generate_system(system, out_dir, seed=rec.seed)
     pfx = system.name
     make = ["make", "-s", "-C", out_dir]
-    subprocess.run(make + [f"{pfx}_funcs.o", f"{pfx}_sol.o", f"{pfx}_plant.o"], check=True)
+    objects = [f"{pfx}_funcs.o", f"{pfx}_kernels.o", f"{pfx}_sol.o", f"{pfx}_plant.o"]
+    subprocess.run(make + objects, check=True)
     flags = subprocess.run(make + ["--eval", "peer-flags: ; @echo $(CPPFLAGS) $(CFLAGS) $(ARCH)", "peer-flags"],
                            check=True, capture_output=True, text=True).stdout.split()
     with open(os.path.join(out_dir, "replay.c"), "w") as fh:
         fh.write(_HARNESS.replace("@P@", pfx).replace("@U@", pfx.upper()))
-    subprocess.run(["cc", *flags, "replay.c", f"{pfx}_funcs.o", f"{pfx}_sol.o", f"{pfx}_plant.o", "-o", "replay",
-                    "-lm"], cwd=out_dir, check=True)
+    subprocess.run(["cc", *flags, "replay.c", *objects, "-o", "replay", "-lm"], cwd=out_dir, check=True)
     rec.x0.astype(np.float64).tofile(os.path.join(out_dir, "x0.bin"))
     starts = [0] + [k for k, _ in rec.resets] + [len(rec.x)]
     flags_P = [0] + [int(rp) for _, rp in rec.resets]
@@ -669,13 +689,13 @@ def closed_loop(peer, system, seeds):
         tb = time.perf_counter() - t
         both = a["cost_comparable"] and b["cost_comparable"]
         rows.append({"seed": seed, "x0": x0.tolist(),
-                     "sol": {k: a[k] for k in ("regulated", "episodes_used", "cost", "stop")},
+                     "sol": {k: a[k] for k in ("regulated", "episodes_used", "cost", "stop", "capped_updates")},
                      "peer": {k: b[k] for k in ("regulated", "episodes_used", "cost", "stop")},
                      "wall_s": [ta, tb],
                      "J_rel_diff": (b["cost"] - a["cost"]) / a["cost"] if both else None})
         print(f"  seed {seed}: solcasadi {_trial(a)} | peer {_trial(b)}"
               + (f" | J_peer/J_sol - 1 = {rows[-1]['J_rel_diff']:+.1e}" if both else "")
-              + f" | wall {ta:.0f} s / {tb:.0f} s", flush=True)
+              + f" | solcasadi's capped P updates {a['capped_updates']} | wall {ta:.0f} s / {tb:.0f} s", flush=True)
     return rows
 
 
@@ -738,7 +758,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="*", default=None,
                     help="closed-loop seeds (default: per system, see COMPARISONS; none: skip the closed loop)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="change a setting of every system's comparison settings (e.g. p_max_substeps=None)")
+                    help="change a setting of every system's comparison settings (e.g. p_update.max_substeps=4096)")
     ap.add_argument("--no-c", action="store_true", help="skip the generated C")
     ap.add_argument("--build", default=None, help="folder for the generated C (default: a temporary one)")
     ap.add_argument("--json", default=None, help="write every number to this file")
@@ -769,7 +789,9 @@ def main(argv=None) -> int:
                     print(f"  both regulated on {len(both)}/{len(rows)}; |J_peer/J_sol - 1| median "
                           f"{np.median(np.abs(both)):.1e}, max {np.max(np.abs(both)):.1e}; within 1%: "
                           f"{sum(abs(d) <= 0.01 for d in both)}/{len(both)}")
-            result[name] = {"settings_changes": changes, "timing": _lists(out),
+            result[name] = {"settings_changes": {k: v.as_dict() if hasattr(v, "as_dict") else v
+                                                 for k, v in changes.items()},
+                            "settings": rec.settings.as_dict(), "timing": _lists(out),
                             "agreement": _lists({k: v for k, v in agree.items() if k != "per_update"}),
                             "replay_checks": checks, "closed_loop": rows, "c_flags": flags,
                             "recorded": {"seed": rec.seed, "x0": rec.x0.tolist(), "samples": len(rec.x),
