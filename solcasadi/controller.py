@@ -44,6 +44,7 @@ class ControllerStats:
 #: In double it is ~1e-15·|x|/h, far under admit_tol·admit_floor; in the generated C's float
 #: build (eps 1.2e-7) it keeps the rounding noise of a plant at rest out of the database.
 _ROUNDING_FLOOR = 4.0
+_EPS = float(np.finfo(float).eps)       # looked up once: np.finfo costs microseconds a call
 
 
 def _basis_parity(problem: SOLProblem):
@@ -316,8 +317,6 @@ class SOLController:
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         noisy = s.identification.admit_noise > 0
         floor = self._noise_floor(xt) if noisy and self._prev_x is not None else 0.0
-        with np.errstate(over="ignore"):            # |x| near the double's limit: an infinite floor
-            floor = max(floor, _ROUNDING_FLOOR * np.finfo(float).eps * float(np.linalg.norm(x)) / s.h)
         L = s.control.state_filter
         if L > 1:
             self._law_buf.append(xt)
@@ -326,20 +325,21 @@ class SOLController:
         if self._prev_x is not None and self.learning:
             if xdot is None and kind == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
-            theta, yd, err = self._sample(self._prev_x, xt, self._u,
-                                          self._xdot_zero if xdot is None else xdot, self.identifier.Xi)
-            theta, yd, err = theta.ravel(), yd.ravel(), float(err[0, 0])
+            theta, yd, err, xs = self._sample(self._prev_x, xt, self._u,
+                                              self._xdot_zero if xdot is None else xdot, self.identifier.Xi)
+            theta, yd, err, xs = theta.ravel(), yd.ravel(), float(err[0, 0]), xs.ravel()   # xs: the paired state
+            with np.errstate(over="ignore"):        # |x| near the double's limit: an infinite floor
+                floor = max(floor, _ROUNDING_FLOOR * _EPS * float(np.linalg.norm(x)) / s.h)
             if self._smoother is not None:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
                 err = None                                   # of the smoothed pair: computed in observe
             if theta is not None:
                 w, record = 1.0, None
-                xs = derivative_sample(kind, self._prev_x, xt, s.h, xdot)[0]   # the paired state
                 if s.identification.row_weight is not None:  # row weight by closeness of the paired state
                     w = self._row_weight(xs)
                 if self._smoother is None:
-                    record = np.r_[xs, self._u]              # what the database keeps instead of Θ
+                    record = np.concatenate((xs, self._u))   # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
                 _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
                                                              record=record)
@@ -432,7 +432,7 @@ class SOLController:
         e = self.explore(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
-        self.exploring = bool(np.any(e))        # recorded by simulate, shaded in the figures
+        self.exploring = bool(e.any())        # recorded by simulate, shaded in the figures
         return e
 
     def _warm_start(self, xt: np.ndarray) -> None:

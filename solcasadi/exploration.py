@@ -48,7 +48,7 @@ class Multisine:
 
     def __call__(self, t: float) -> np.ndarray:
         """The exploration input at time t (zero after ``duration``)."""
-        if t >= self.duration or not np.any(self.amplitude):
+        if t >= self.duration or not self.amplitude.any():
             return np.zeros(len(self.amplitude))
         s = np.sin(2 * np.pi * self.freqs * t + self.phases).mean(axis=1)
         return self.amplitude * s

@@ -86,9 +86,10 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
 def sample_function(problem, method: str, h: float) -> ca.Function:
     """One sample's regression row as a casadi.Function (the hot path of the online loop).
 
-    ``id_sample(x_prev, x_now, u, xdot, Xi) -> (theta, y, err)``: the pairing of
+    ``id_sample(x_prev, x_now, u, xdot, Xi) -> (theta, y, err, xs)``: the pairing of
     :func:`derivative_sample` (``xdot`` is used only by 'exact'), Θ at the paired
-    state with the held input u, and the prediction error ‖y − ΞΘ‖.
+    state with the held input u, the prediction error ‖y − ΞΘ‖ and the paired state
+    xs itself (what the database keeps of the sample, with u).
     """
     if method not in DERIVATIVES:
         raise ParameterError(f"derivative must be one of {DERIVATIVES}, got {method!r}")
@@ -103,8 +104,8 @@ def sample_function(problem, method: str, h: float) -> ca.Function:
         xs, y = xn, xd
     theta = problem.theta(xs, u)
     err = ca.norm_2(y - ca.mtimes(Xi, theta))
-    return ca.Function("id_sample", [xp, xn, u, xd, Xi], [theta, y, err],
-                       ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err"])
+    return ca.Function("id_sample", [xp, xn, u, xd, Xi], [theta, y, err, xs],
+                       ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err", "xs"])
 
 
 def slope_weights(window: int, order: int = 2) -> np.ndarray:
@@ -525,7 +526,8 @@ class OnlineIdentifier:
         ``record``: what the database stores for this sample when it rebuilds rows
         (its ``row(record)`` must equal Θ·√weight).
         """
-        if not (np.all(np.abs(theta) < _SAMPLE_LIMIT) and np.all(np.abs(xdot) < _SAMPLE_LIMIT)):
+        # max, not all(<): one reduction each, and a NaN, which max propagates, fails the test too
+        if not (np.abs(theta).max() < _SAMPLE_LIMIT and np.abs(xdot).max() < _SAMPLE_LIMIT):
             self.rejected_samples += 1
             return False, float("inf")
         if err is None:

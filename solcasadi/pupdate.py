@@ -71,10 +71,9 @@ def plausible(P: np.ndarray, limit: float | None = None) -> bool:
     so a negative diagonal entry means RK4 overshot on a stiff step even when
     the result is finite and bounded (seen: 0 → 8000 → −1293 around P* = 2000).
     """
-    if not np.isfinite(P).all():
-        return False
-    big = np.abs(P).max(initial=0.0)
-    return big <= (P_LIMIT if limit is None else limit) and np.diag(P).min(initial=0.0) >= -1e-9 * max(1.0, big)
+    big = np.abs(P).max(initial=0.0)        # inf, or NaN (max propagates it), fails the limit below
+    return bool(big <= (P_LIMIT if limit is None else limit)
+                and P.diagonal().min(initial=0.0) >= -1e-9 * max(1.0, big))
 
 
 # --- matrix functions of the sampled-data law (CasADi MX, plain C) ---------------------------------
@@ -272,10 +271,11 @@ class PUpdate:
         if rho is None:
             rho = self.stiffness(xt, P, Xi)
         n, B = self.substeps, self.max_substeps
-        need = dt * rho / RK4_STABLE if np.isfinite(rho) else np.inf
+        finite = math.isfinite(rho)
+        need = dt * rho / RK4_STABLE if finite else np.inf
         while n < need and n < B:
             n = min(2 * n, B)
-        tau = dt if n >= need else (n * RK4_STABLE / rho if np.isfinite(rho) and rho > 0 else 0.0)
+        tau = dt if n >= need else (n * RK4_STABLE / rho if finite and rho > 0 else 0.0)
         if n > self.substeps:
             self._count(stats, "stiff_updates")
         if tau < dt:
