@@ -198,7 +198,7 @@ class SOLController:
         # One compiled call per sample (derivative pairing, Θ, prediction error); the P
         # update is one call per control update.
         self.native = native
-        self._sample = FastFunction(sample_function(problem, d.kind, s.h), native)
+        self._sample = FastFunction(sample_function(problem, d.kind, s.h), native, flat=True)
         if isinstance(s.p_update, SampledData):     # same calls as PUpdate, plus the law at a given P
             self._pupdate = SampledUpdate(problem, s.control_every * s.h, self.P0, native)
         else:
@@ -325,15 +325,15 @@ class SOLController:
         if self._prev_x is not None and self.learning:
             if xdot is None and kind == "exact":
                 derivative_sample("exact", self._prev_x, xt, s.h, None)   # raises the clear error
-            theta, yd, err, xs = self._sample(self._prev_x, xt, self._u,
-                                              self._xdot_zero if xdot is None else xdot, self.identifier.Xi)
-            theta, yd, err, xs = theta.ravel(), yd.ravel(), float(err[0, 0]), xs.ravel()   # xs: the paired state
-            with np.errstate(over="ignore"):        # |x| near the double's limit: an infinite floor
-                floor = max(floor, _ROUNDING_FLOOR * _EPS * float(np.linalg.norm(x)) / s.h)
+            theta, yd, err, xs, yd_norm, x_norm, in_limits = self._sample(   # xs: the paired state
+                self._prev_x, xt, self._u, self._xdot_zero if xdot is None else xdot, self.identifier.Xi, x)
+            err, yd_norm, in_limits = float(err[0]), float(yd_norm[0]), bool(in_limits[0])
+            # Python floats: |x| near the double's limit gives an infinite floor, without a warning
+            floor = max(floor, _ROUNDING_FLOOR * _EPS * float(x_norm[0]) / s.h)
             if self._smoother is not None:
                 pair = self._smoother.push(theta.copy(), yd.copy())
                 theta, yd = pair if pair is not None else (None, None)
-                err = None                                   # of the smoothed pair: computed in observe
+                err = yd_norm = in_limits = None             # of the smoothed pair: computed in observe
             if theta is not None:
                 w, record = 1.0, None
                 if s.identification.row_weight is not None:  # row weight by closeness of the paired state
@@ -341,7 +341,8 @@ class SOLController:
                 if self._smoother is None:
                     record = np.concatenate((xs, self._u))   # what the database keeps instead of Θ
                 forgets = self.identifier.forgets
-                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, min_error=floor,
+                _, self.last_error = self.identifier.observe(theta, yd, w, err=err, xdot_norm=yd_norm,
+                                                             in_limits=in_limits, min_error=floor,
                                                              record=record)
                 forget = s.identification.forgetting
                 if self.identifier.forgets > forgets and forget is not None and forget.explore_time > 0:

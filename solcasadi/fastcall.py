@@ -139,36 +139,41 @@ class FastFunction:
     native : bool
         Compile to native code first (falls back to CasADi's virtual machine if
         no compiler is found).
+    flat : bool
+        Return column-vector outputs (scalars included) as 1-D arrays, (n,) instead
+        of (n, 1), so that a caller on the hot path needs no ``ravel`` per call.
 
     Notes
     -----
     ``__call__`` returns the output arrays themselves: they are overwritten by
     the next call, so copy what you keep.  Every output is a (rows, cols) view of
-    column-major storage (a column vector is (n, 1): ravel it).
+    column-major storage (a column vector is (n, 1): ravel it), or 1-D with ``flat``.
     """
 
-    def __init__(self, f: ca.Function, native: bool = False):
+    def __init__(self, f: ca.Function, native: bool = False, flat: bool = False):
         f = _dense(f)
         self.native = False
         if native and native_available():
             f = compile_native(f)
             self.native = True
         self.function = f
-        self._buf, self._eval = f.buffer()
-        self._in, self._in_store = self._bind(f, True)
+        self.flat = flat
+        self._setup()
+
+    def _setup(self):
+        self._buf, self._eval = self.function.buffer()
+        self._in, self._in_store = self._bind(self.function, True)
         # column-vector inputs take 1-D arrays or floats directly (the common case)
         self._in = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(self._in_store, self._in)]
-        self.outputs, self._out_store = self._bind(f, False)
+        self.outputs, self._out_store = self._bind(self.function, False)
+        if self.flat:
+            self.outputs = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(self._out_store, self.outputs)]
 
     def copy(self) -> "FastFunction":
         """The same (already compiled) function with buffers of its own, for a second caller."""
         new = FastFunction.__new__(FastFunction)
-        new.native = self.native
-        new.function = self.function
-        new._buf, new._eval = self.function.buffer()
-        new._in, new._in_store = new._bind(self.function, True)
-        new._in = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(new._in_store, new._in)]
-        new.outputs, new._out_store = new._bind(self.function, False)
+        new.native, new.function, new.flat = self.native, self.function, self.flat
+        new._setup()
         return new
 
     def _bind(self, f, inputs):

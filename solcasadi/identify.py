@@ -86,16 +86,20 @@ def derivative_sample(method: str, x_prev: np.ndarray, x_now: np.ndarray, h: flo
 def sample_function(problem, method: str, h: float) -> ca.Function:
     """One sample's regression row as a casadi.Function (the hot path of the online loop).
 
-    ``id_sample(x_prev, x_now, u, xdot, Xi) -> (theta, y, err, xs)``: the pairing of
-    :func:`derivative_sample` (``xdot`` is used only by 'exact'), Θ at the paired
-    state with the held input u, the prediction error ‖y − ΞΘ‖ and the paired state
-    xs itself (what the database keeps of the sample, with u).
+    ``id_sample(x_prev, x_now, u, xdot, Xi, x) -> (theta, y, err, xs, y_norm, x_norm,
+    in_limits)``: the pairing of :func:`derivative_sample` (``xdot`` is used only by
+    'exact'), Θ at the paired state with the held input u, the prediction error ‖y − ΞΘ‖,
+    the paired state xs itself (what the database keeps of the sample, with u), the norms
+    ‖y‖ (of the admission rule) and ‖x‖ of the measurement ``x`` (of the rounding floor),
+    and whether every entry of Θ and y is below the sample limit (1 or 0; NaN fails the
+    comparison), so that a sample takes one call.  CasADi's norm_2 sums the squares in
+    order, as ``numpy.linalg.norm`` does for a vector: the same bits.
     """
     if method not in DERIVATIVES:
         raise ParameterError(f"derivative must be one of {DERIVATIVES}, got {method!r}")
     n, m, K = problem.n, problem.m, problem.K
     xp, xn, xd = ca.SX.sym("x_prev", n), ca.SX.sym("x_now", n), ca.SX.sym("xdot", n)
-    u, Xi = ca.SX.sym("u", m), ca.SX.sym("Xi", n, K)
+    u, Xi, x = ca.SX.sym("u", m), ca.SX.sym("Xi", n, K), ca.SX.sym("x", n)
     if method in ("midpoint", "smoothed"):        # 'smoothed' averages midpoint pairs afterwards
         xs, y = 0.5 * (xp + xn), (xn - xp) / h
     elif method == "backward":
@@ -104,8 +108,11 @@ def sample_function(problem, method: str, h: float) -> ca.Function:
         xs, y = xn, xd
     theta = problem.theta(xs, u)
     err = ca.norm_2(y - ca.mtimes(Xi, theta))
-    return ca.Function("id_sample", [xp, xn, u, xd, Xi], [theta, y, err, xs],
-                       ["x_prev", "x_now", "u", "xdot", "Xi"], ["theta", "y", "err", "xs"])
+    in_limits = ca.logic_all(ca.fabs(ca.vertcat(theta, y)) < _SAMPLE_LIMIT)
+    return ca.Function("id_sample", [xp, xn, u, xd, Xi, x],
+                       [theta, y, err, xs, ca.norm_2(y), ca.norm_2(x), in_limits],
+                       ["x_prev", "x_now", "u", "xdot", "Xi", "x"],
+                       ["theta", "y", "err", "xs", "y_norm", "x_norm", "in_limits"])
 
 
 def slope_weights(window: int, order: int = 2) -> np.ndarray:
@@ -510,11 +517,12 @@ class OnlineIdentifier:
         return self.fits > 0
 
     def observe(self, theta: np.ndarray, xdot: np.ndarray, weight: float = 1.0, *,
-                err: float | None = None, min_error: float = 0.0,
-                record: np.ndarray | None = None) -> tuple[bool, float]:
+                err: float | None = None, xdot_norm: float | None = None, in_limits: bool | None = None,
+                min_error: float = 0.0, record: np.ndarray | None = None) -> tuple[bool, float]:
         """Offer one sample; returns (admitted, prediction error ‖ẋ − ΞΘ‖).
 
-        ``err`` may be passed when already computed (the compiled sample function does).
+        ``err``, ``xdot_norm`` (‖ẋ‖) and ``in_limits`` (the sample-limit test below) may be
+        passed when already computed (the compiled sample function does).
         ``min_error``: once a model exists and ``min_samples`` are stored, a sample is
         admitted only if its error also exceeds this (the noise level of the sample,
         see ``Identification.admit_noise``; 0: the paper's rule only).
@@ -526,15 +534,18 @@ class OnlineIdentifier:
         ``record``: what the database stores for this sample when it rebuilds rows
         (its ``row(record)`` must equal Θ·√weight).
         """
-        # max, not all(<): one reduction each, and a NaN, which max propagates, fails the test too
-        if not (np.abs(theta).max() < _SAMPLE_LIMIT and np.abs(xdot).max() < _SAMPLE_LIMIT):
+        if in_limits is None:   # max, not all(<): one reduction each; a NaN, which max propagates, fails too
+            in_limits = np.abs(theta).max() < _SAMPLE_LIMIT and np.abs(xdot).max() < _SAMPLE_LIMIT
+        if not in_limits:
             self.rejected_samples += 1
             return False, float("inf")
         if err is None:
             with np.errstate(over="ignore", invalid="ignore"):
                 err = float(np.linalg.norm(xdot - self.Xi @ theta))    # inf for a wildly wrong Ξ: admitted
+        if xdot_norm is None:
+            xdot_norm = float(np.linalg.norm(xdot))
         if self.forget_tol > 0 and self.has_model and not self._refilling:
-            rel = err / max(float(np.linalg.norm(xdot)), self.admit_floor)
+            rel = err / max(xdot_norm, self.admit_floor)
             self._bad = self._bad + 1 if rel > self.forget_tol else 0
             if self._bad >= self.forget_after:
                 self.db.clear()
@@ -542,7 +553,7 @@ class OnlineIdentifier:
                 self._bad = 0
                 self._refilling = True      # no new forgetting until a model of the new data is fitted
         admit = (self.db.size < self.min_samples or not self.has_model
-                 or err > max(self.admit_tol * max(float(np.linalg.norm(xdot)), self.admit_floor), min_error))
+                 or err > max(self.admit_tol * max(xdot_norm, self.admit_floor), min_error))
         if admit:
             if weight != 1.0:
                 sw = float(np.sqrt(weight))
