@@ -222,13 +222,13 @@ class SOLController:
         s = self.settings
         if isinstance(s.derivative, Smoothed) or isinstance(s.database, DecayingDatabase):
             return {}
-        self._theta_row = FastFunction(self.problem.theta, native)
+        self._theta_row = FastFunction(self.problem.theta, native, flat=True)
         return {"row": self._rebuild_row, "width": self.problem.n + self.problem.m}
 
     def _rebuild_row(self, record: np.ndarray) -> np.ndarray:
         """Θ(x, u)·√w of a stored record (x, u): the bits the sample was admitted with."""
         n = self.problem.n
-        theta = self._theta_row(record[:n], record[n:])[0].ravel().copy()
+        theta = self._theta_row(record[:n], record[n:])[0].copy()
         if self.settings.identification.row_weight is not None:
             theta = theta * float(np.sqrt(self._row_weight(record[:n])))
         return theta

@@ -433,13 +433,23 @@ def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
     return Xi
 
 
+#: LAPACK's Cholesky factorisation and solve (double), the routines scipy.linalg.cho_factor and
+#: cho_solve call, here called without those functions' per-call checks and dispatch (tens of
+#: microseconds a solve, as much as the arithmetic at the benchmarks' K).
+_POTRF, _POTRS = sla.get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))
+
+
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     # Cholesky, as the generated C does: it also detects a Gram matrix that is not
-    # numerically positive definite, where LU would return huge coefficients.
-    try:
-        return sla.cho_solve(sla.cho_factor(A, check_finite=False), b, check_finite=False)
-    except (np.linalg.LinAlgError, ValueError):
-        return np.linalg.lstsq(A, b, rcond=None)[0]   # rank-deficient: minimum-norm solution
+    # numerically positive definite (info > 0), where LU would return huge coefficients.
+    # The arguments are cho_factor's and cho_solve's (upper factor, its other triangle not
+    # cleaned, inputs not overwritten): the same bits.
+    c, info = _POTRF(A, lower=False, overwrite_a=False, clean=False)
+    if info == 0:
+        x, info = _POTRS(c, b, lower=False, overwrite_b=False)
+        if info == 0:
+            return x
+    return np.linalg.lstsq(A, b, rcond=None)[0]   # rank-deficient: minimum-norm solution
 
 
 class OnlineIdentifier:

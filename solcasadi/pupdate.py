@@ -151,13 +151,13 @@ class PKernels:
         self.native = bool(native and native_available())
         if self.native:
             so = self._library()
-            f = {k: FastFunction(ca.external(f"sol_pu_x_{k}", so)) for k in ("update", "bound", "control")}
+            f = {k: FastFunction(ca.external(f"sol_pu_x_{k}", so), flat=True) for k in ("update", "bound", "control")}
             self._update, self._bound, self._control = f["update"], f["bound"], f["control"]
         else:
-            self._steppers = {int(k): FastFunction(problem.stepper(int(k))) for k in substeps}
-            self._bound = FastFunction(problem.stiffness)
-            self._control = FastFunction(problem.control)
-            self._value = FastFunction(problem.value)
+            self._steppers = {int(k): FastFunction(problem.stepper(int(k)), flat=True) for k in substeps}
+            self._bound = FastFunction(problem.stiffness, flat=True)
+            self._control = FastFunction(problem.control, flat=True)
+            self._value = FastFunction(problem.value, flat=True)
 
     def _library(self) -> str:
         from .codegen.functions import casadi_sources, work_sizes
@@ -174,23 +174,23 @@ class PKernels:
             Pn, u, V, rho = self._update(x, P, Xi, dt, nsub)
         else:
             Pn, u, V, rho = self._stepper(nsub)(x, P, Xi, dt)
-        return Pn, u.ravel(), float(V[0, 0]), float(rho[0, 0])
+        return Pn, u, float(V[0]), float(rho[0])
 
     def _stepper(self, nsub):
         if int(nsub) not in self._steppers:       # outside the ladder given: built now (tests, tools)
-            self._steppers[int(nsub)] = FastFunction(self.problem.stepper(int(nsub)))
+            self._steppers[int(nsub)] = FastFunction(self.problem.stepper(int(nsub)), flat=True)
         return self._steppers[int(nsub)]
 
     def bound(self, x, P, Xi) -> float:
         """The stiffness bound at P."""
-        return float(self._bound(x, P, Xi)[0][0, 0])
+        return float(self._bound(x, P, Xi)[0][0])
 
     def law(self, x, P, Xi):
         """u (unsaturated) and V at P."""
         if self.native:
             u, V = self._control(x, P, Xi)
-            return u.ravel(), float(V[0, 0])
-        return self._control(x, P, Xi)[0].ravel(), float(self._value(x, P)[0][0, 0])
+            return u, float(V[0])
+        return self._control(x, P, Xi)[0], float(self._value(x, P)[0][0])
 
 
 def substep_ladder(substeps: int, max_substeps: int) -> list[int]:
