@@ -391,14 +391,20 @@ def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
     if not normalize:
         d = np.where(usable, 1.0, 0.0)
     ds = np.where(usable, d, 1.0)
-    Gs = G / np.outer(ds, ds)
+    # Every active set is a subset of the usable columns, so only their block of G is
+    # normalised (a model class that keeps few of K columns then costs no O(K²) work);
+    # pos maps a column to its place in that block.
+    cols = np.flatnonzero(usable)
+    pos = np.cumsum(usable) - 1
+    Gs = G[np.ix_(cols, cols)] / np.outer(ds[cols], ds[cols])
     Bs = B / ds[:, None]
     if np.any(r > 0):
-        Gs = Gs + np.diag(np.broadcast_to(r, (K,)))
+        Gs = Gs + np.diag(np.broadcast_to(r, (K,))[cols])
     Xi = np.zeros((n, K))
 
     def solve(idx, outs):
-        A = Gs[idx[:, None], idx]
+        j = pos[idx]
+        A = Gs[j[:, None], j]
         b = Bs[idx[:, None], outs]
         return _solve(A, b) / ds[idx, None]
 
