@@ -195,8 +195,8 @@ class SOLController:
                                     f_min=s.exploration.f_min, f_max=s.exploration.f_max)
         self.explore = episode_exploration(problem.m, s, 0)
         self._episode = 0
-        # One compiled call per sample (derivative pairing, Θ, prediction error); the P
-        # update is one call per control update.
+        # One compiled call per sample (derivative pairing, Θ, prediction error, the norms and
+        # the sample-limit test of the admission rule); the P update is one call per control update.
         self.native = native
         self._sample = FastFunction(sample_function(problem, d.kind, s.h), native, flat=True)
         if isinstance(s.p_update, SampledData):     # same calls as PUpdate, plus the law at a given P
