@@ -112,26 +112,44 @@ int lorenz_pu_terms(work* w, const real* x, const real* Xi) {
   return 0;
 }
 
-/* w->F = [P G, P g] (rows p .. LD-1 stay 0), P g = (P G) v, and the rows -R^-1 (P g)' / 2 of w->R. */
+/* w->F = [P G, P g] (rows p .. LD-1 stay 0), P g = (P G) v, and the rows -R^-1 (P g)' / 2 of w->R.
+ * Each entry is summed in registers, blocks of 8 rows at a time, in the order of its terms. */
 static void factors(work* w, const real* P) {
-  int c, t, i, k, q;
+  int c, t, i, i0, q, k;
   for (c = 0; c < NX; ++c) { /* P G, column c: its nonzeros times the columns of P */
     real* o = w->F + LD * c;
-    for (i = 0; i < NP; ++i) o[i] = 0;
-    for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
-      const real a = w->G[t];
-      const real* p = P + NP * G_ROW[t];
-      for (i = 0; i < NP; ++i) o[i] += p[i] * a;
+    for (i0 = 0; i0 < NP; i0 += 8) {
+      const int nb = NP - i0 < 8 ? NP - i0 : 8;
+      real a[8];
+      for (i = 0; i < 8; ++i) a[i] = 0;
+      if (nb == 8) {
+        for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
+          const real g = w->G[t];
+          const real* p = P + NP * G_ROW[t] + i0;
+          for (i = 0; i < 8; ++i) a[i] += p[i] * g;
+        }
+      } else {
+        for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
+          const real g = w->G[t];
+          const real* p = P + NP * G_ROW[t] + i0;
+          for (i = 0; i < nb; ++i) a[i] += p[i] * g;
+        }
+      }
+      for (i = 0; i < nb; ++i) o[i0 + i] = a[i];
     }
   }
   for (q = 0; q < NU; ++q) { /* P g_q = (P G) v_q */
     real* o = w->F + LD * (NX + q);
     const real* vq = w->v + NX * q;
-    for (i = 0; i < NP; ++i) o[i] = 0;
-    for (c = 0; c < NX; ++c) {
-      const real a = vq[c];
-      const real* pg = w->F + LD * c;
-      for (i = 0; i < NP; ++i) o[i] += pg[i] * a;
+    for (i0 = 0; i0 < LD; i0 += 8) {
+      real a[8];
+      for (i = 0; i < 8; ++i) a[i] = 0;
+      for (c = 0; c < NX; ++c) {
+        const real b = vq[c];
+        const real* pg = w->F + LD * c + i0;
+        for (i = 0; i < 8; ++i) a[i] += pg[i] * b;
+      }
+      for (i = 0; i < 8; ++i) o[i0 + i] = a[i];
     }
   }
   for (q = 0; q < NU; ++q) {
@@ -141,13 +159,25 @@ static void factors(work* w, const real* P) {
   }
 }
 
-/* w->K = w->F w->R (LD x p), in blocks of 8 rows held in accumulators over the NL inner terms;
- * every entry is summed in the order l = 0, 1, ..., NL - 1. */
+/* w->K = w->F w->R (LD x p), in blocks of 16 rows (the last of 8 when LD is not a multiple of 16)
+ * held in accumulators over the NL inner terms: 16 independent sums keep the multiply-adds'
+ * pipelines full where 8 wait on each other's latency.  Every entry is summed in the order
+ * l = 0, 1, ..., NL - 1. */
 static void product(work* w) {
   int i0, i, k, l;
   for (k = 0; k < NP; ++k) {
     const real* r = w->R + NL * k;
-    for (i0 = 0; i0 < LD; i0 += 8) {
+    for (i0 = 0; i0 + 16 <= LD; i0 += 16) {
+      real a[16];
+      for (i = 0; i < 16; ++i) a[i] = 0;
+      for (l = 0; l < NL; ++l) {
+        const real* f = w->F + LD * l + i0;
+        const real b = r[l];
+        for (i = 0; i < 16; ++i) a[i] += f[i] * b;
+      }
+      for (i = 0; i < 16; ++i) w->K[i0 + i + LD * k] = a[i];
+    }
+    if (i0 < LD) {
       real a[8];
       for (i = 0; i < 8; ++i) a[i] = 0;
       for (l = 0; l < NL; ++l) {
