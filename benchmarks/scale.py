@@ -123,6 +123,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
     """Every number of the study for the n-state chain."""
     from solcasadi.codegen import MAKEFILE_CFLAGS, render
     from solcasadi.codegen.kernels import p_update_flops
+    from solcasadi.codegen.measure import state_size
     from solcasadi.codegen.renderer import fill
     sy = chain(n)
     pr, st, plant = sy.problem(), sy.settings, sy.plant()
@@ -132,6 +133,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
     files = render(pr, st, prefix=prefix, plant=plant, x0=x0, duration=sy.duration, domain=sy.domain)
     t_codegen = time.perf_counter() - t0
     c_bytes = sum(len(v.encode()) for k, v in files.items() if k.endswith(".c"))
+    float_state = state_size(files, "float")
     arch = ["-march=native"] if subprocess.run(["gcc", "-march=native", "-E", "-x", "c", os.devnull],
                                                capture_output=True).returncode == 0 else []
     flags = MAKEFILE_CFLAGS.split() + arch
@@ -164,6 +166,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
     c_pu, c_step, c_worst, c_steps = float(c[0]), float(c[1]), float(c[2]), int(c[3])
     return {"n": n, "p": pr.p, "m": pr.m, "K": pr.K, "codegen_s": t_codegen, "c_bytes": c_bytes,
             "host_object_bytes": obj, "host_compile_cpu_s": t_compile, "m4_text_bytes": m4,
+            "float_state_bytes": float_state, "database_capacity": st.database.capacity,
             "p_update_flops": fl, "c_p_update_us": c_pu * 1e6, "py_p_update_us": py_pu * 1e6,
             "c_step_median_us": c_step * 1e6, "c_step_worst_us": c_worst * 1e6,
             "py_step_median_us": py_step * 1e6, "py_step_worst_us": py_worst * 1e6, "steps": c_steps,
@@ -216,16 +219,17 @@ def print_scale(sc: dict) -> None:
     """The study as a table."""
     print(f"scale: the chain of examples/systems/coupled_pendulums.py; dense peak (numpy 1000^3, 1 thread) "
           f"{sc['peak_gflops']:.1f} GFLOP/s in this run")
-    print(f"{'n':>3}{'p':>5}{'K':>6}{'codegen s':>10}{'.c bytes':>10}{'obj B':>9}{'M4 text':>9}"
+    print(f"{'n':>3}{'p':>5}{'K':>6}{'codegen s':>10}{'.c bytes':>10}{'obj B':>9}{'M4 text':>9}{'state f':>10}"
           f"{'C PU us':>10}{'Py PU us':>10}{'C/Py':>6}{'% peak':>8}{'C step':>9}{'(worst)':>9}{'Py step':>9}{'(worst)':>9}")
     for r in sc["rows"]:
         m4 = "-" if r["m4_text_bytes"] is None else str(r["m4_text_bytes"])
         print(f"{r['n']:>3}{r['p']:>5}{r['K']:>6}{r['codegen_s']:>10.2f}{r['c_bytes']:>10}{r['host_object_bytes']:>9}"
-              f"{m4:>9}{r['c_p_update_us']:>10.2f}{r['py_p_update_us']:>10.2f}"
+              f"{m4:>9}{r['float_state_bytes']:>10}{r['c_p_update_us']:>10.2f}{r['py_p_update_us']:>10.2f}"
               f"{r['c_p_update_us'] / r['py_p_update_us']:>6.2f}{100 * r['c_fraction_of_peak']:>7.1f}%"
               f"{r['c_step_median_us']:>9.1f}{r['c_step_worst_us']:>9.0f}{r['py_step_median_us']:>9.1f}"
               f"{r['py_step_worst_us']:>9.0f}")
     print("growth exponents in p: " + ", ".join(f"{k} {v:.2f}" for k, v in sc["exponents_in_p"].items()))
-    print("PU: one P update (RK4 substeps, u, V, rho) on the same x, P, Xi; % peak: the C PU's factored right-hand "
+    print("state f: sizeof the controller's state in float (a Cortex-M4F's 128 KB of SRAM must hold it); "
+          "PU: one P update (RK4 substeps, u, V, rho) on the same x, P, Xi; % peak: the C PU's factored right-hand "
           "side flops per second over the dense peak; steps: Python's closed loop from the system's first "
           "initial state, and C's sol_step on the same states")
