@@ -25,6 +25,7 @@ best that IPOPT reports as solved.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -102,13 +103,17 @@ def _interval(plant, steps: int, name: str, compile: bool = False) -> ca.Functio
     if not compile:
         return f
     ins = f.sx_in()
-    return ca.Function(name, ins, f.call(ins), ["x", "u", "t", "h"], ["x_next", "dJ"], _compiled())
+    try:
+        return ca.Function(name, ins, f.call(ins), ["x", "u", "t", "h"], ["x_next", "dJ"], _compiled())
+    except RuntimeError:        # the compiler failed: the same function, uncompiled
+        return f
 
 
 #: Shooting intervals of at most this many CasADi instructions are compiled (:func:`_compiled`); a
 #: longer hold is split into shorter shooting intervals that share its input.  The cartpole's hold of
-#: 2 samples (471) compiles in about 6 s and its swing-up's J* falls from 121 s to 28 s; the double
-#: pendulum's hold of 10 samples (5 660) took minutes to compile at -O1.
+#: 2 samples (471) compiles in about 6 s and its swing-up's J* falls from 121 s to 28 s.  The double
+#: pendulum's hold of 10 samples (5 660) took minutes to compile at -O1, intervals of 2 samples
+#: (1 132) 50 s, of one sample (566) 27 s: its J* 38 s against 65 s uncompiled.
 COMPILE_MAX_INSTRUCTIONS = 1000
 
 
@@ -120,9 +125,11 @@ def _compiled() -> dict:
     they run 4–6× faster than in CasADi's virtual machine.  Only the interval is compiled, not the
     whole NLP, whose code grows with the horizon.
     """
+    import tempfile
     from ..fastcall import _compiler
-    jit = {"jit": True, "compiler": "shell", "jit_options": {"compiler": _compiler(), "flags": ["-O1"],
-                                                             "verbose": False}}
+    jit = {"jit": True, "compiler": "shell",     # its temporary files in the system's, not the working, folder
+           "jit_options": {"compiler": _compiler(), "flags": ["-O1"], "verbose": False,
+                           "directory": os.path.join(tempfile.gettempdir(), "")}}
     return {**jit, "der_options": {**jit, "der_options": dict(jit)}}
 
 
