@@ -97,19 +97,7 @@ def _interval_sx(plant, steps: int, name: str) -> ca.Function:
     return ca.Function(name, [x, u, t, h], [xa, J], ["x", "u", "t", "h"], ["x_next", "dJ"]).expand()
 
 
-def _interval(plant, steps: int, name: str, compile: bool = False) -> ca.Function:
-    """:func:`_interval_sx`, compiled with its derivatives if ``compile`` (:func:`_compiled`)."""
-    f = _interval_sx(plant, steps, name)
-    if not compile:
-        return f
-    ins = f.sx_in()
-    try:
-        return ca.Function(name, ins, f.call(ins), ["x", "u", "t", "h"], ["x_next", "dJ"], _compiled())
-    except RuntimeError:        # the compiler failed: the same function, uncompiled
-        return f
-
-
-#: Shooting intervals of at most this many CasADi instructions are compiled (:func:`_compiled`); a
+#: Shooting intervals of at most this many CasADi instructions are compiled (:func:`_compile`); a
 #: longer hold is split into shorter shooting intervals that share its input.  The cartpole's hold of
 #: 2 samples (471) compiles in about 6 s and its swing-up's J* falls from 121 s to 28 s.  The double
 #: pendulum's hold of 10 samples (5 660) took minutes to compile at -O1, intervals of 2 samples
@@ -117,9 +105,9 @@ def _interval(plant, steps: int, name: str, compile: bool = False) -> ca.Functio
 COMPILE_MAX_INSTRUCTIONS = 1000
 
 
-def _compiled() -> dict:
-    """Options that compile a function and its first and second derivatives with the system's C
-    compiler (CasADi's JIT, ``-O1``).
+def _compile(f: ca.Function) -> ca.Function:
+    """``f`` (SX) compiled with its first and second derivatives by the system's C compiler
+    (CasADi's JIT, ``-O1``); ``f`` itself if the compiler fails.
 
     IPOPT evaluates the intervals and their derivatives thousands of times an iteration; compiled,
     they run 4–6× faster than in CasADi's virtual machine.  Only the interval is compiled, not the
@@ -130,20 +118,31 @@ def _compiled() -> dict:
     jit = {"jit": True, "compiler": "shell",     # its temporary files in the system's, not the working, folder
            "jit_options": {"compiler": _compiler(), "flags": ["-O1"], "verbose": False,
                            "directory": os.path.join(tempfile.gettempdir(), "")}}
-    return {**jit, "der_options": {**jit, "der_options": dict(jit)}}
+    ins = f.sx_in()
+    try:
+        return ca.Function(f.name(), ins, f.call(ins), f.name_in(), f.name_out(),
+                           {**jit, "der_options": {**jit, "der_options": dict(jit)}})
+    except RuntimeError:
+        return f
 
 
-def _node_samples(plant, hold: int) -> tuple[int, bool]:
-    """(samples per shooting interval, compiled): the whole hold if it is small enough to compile (or
-    there is no C compiler), else its largest divisor that is."""
+def _shooting_interval(plant, hold: int) -> tuple[int, ca.Function]:
+    """(samples per shooting interval, its function): the whole hold, compiled if it is small
+    enough (:data:`COMPILE_MAX_INSTRUCTIONS`) and there is a C compiler; else the hold's largest
+    divisor that is, compiled; else the whole hold, uncompiled."""
     from ..fastcall import native_available
+    f = _interval_sx(plant, hold, "shooting_interval")
     if not native_available():
-        return hold, False
-    if _interval_sx(plant, hold, "probe").n_instructions() <= COMPILE_MAX_INSTRUCTIONS:
-        return hold, True
-    one = _interval_sx(plant, 1, "probe").n_instructions()
-    fits = [d for d in range(1, hold) if hold % d == 0 and d * one <= COMPILE_MAX_INSTRUCTIONS]
-    return (max(fits), True) if fits else (hold, False)
+        return hold, f
+    if f.n_instructions() > COMPILE_MAX_INSTRUCTIONS:
+        one = _interval_sx(plant, 1, "shooting_interval")
+        fits = [d for d in range(1, hold)
+                if hold % d == 0 and d * one.n_instructions() <= COMPILE_MAX_INSTRUCTIONS]
+        if not fits:
+            return hold, f
+        hold = max(fits)
+        f = one if hold == 1 else _interval_sx(plant, hold, "shooting_interval")
+    return hold, _compile(f)
 
 
 def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
@@ -175,21 +174,20 @@ def shooting_problem(system: System, x0, duration: float, h: float, hold: int,
     n_samples = int(round(duration / h))
     full, rem = divmod(n_samples, hold)
     steps = [hold] * full + ([rem] if rem else [])
-    sub, compiled = _node_samples(plant, hold)
+    sub, F = _shooting_interval(plant, hold)
     per = hold // sub                       # shooting intervals per hold
     ns = full * per
     node_steps = [sub] * ns + ([rem] if rem else [])
     opti = ca.Opti()
     X = opti.variable(n, len(node_steps) + 1)
     U = opti.variable(m, len(steps))
-    F = _interval(plant, sub, "shooting_interval", compiled)
     t_start = np.arange(ns) * sub * h
     Uk = U[:, np.repeat(np.arange(full), per).tolist()] if per > 1 else U[:, :full]
     Xn, dJ = F.map(ns)(X[:, :ns], Uk, ca.DM(t_start).T, h)
     J = ca.sum2(dJ)
     opti.subject_to(X[:, 1:ns + 1] == Xn)
     if rem:
-        Fr = _interval(plant, rem, "last_interval")
+        Fr = _interval_sx(plant, rem, "last_interval")
         xr, dJr = Fr(X[:, ns], U[:, full], full * hold * h, h)
         opti.subject_to(X[:, ns + 1] == xr)
         J = J + dJr
