@@ -12,7 +12,8 @@ bytes, text + data + bss) and for the Cortex-M4F (float, text bytes; skipped wit
 
 * the P update (``substeps`` RK4 steps of the P-ODE, then u, V and the stiffness bound):
   the generated C (``PREFIX_pu_update`` in a C loop, the Makefile's flags) and the Python
-  controller's (:class:`solcasadi.pupdate.PKernels`, native), on the same x, P and Ξ;
+  controller's (:class:`solcasadi.pupdate.PKernels`, native), on the same x, P and Ξ, in
+  :data:`ROUNDS` alternating rounds (the fastest round of each);
 * the full step, median and worst: Python's (:meth:`SOLController.step`) over a closed loop of
   ``steps`` samples from the system's first initial state (stopped if it leaves |x| <= 1000),
   and C's (``PREFIX_sol_step``) on the same states;
@@ -41,6 +42,8 @@ __all__ = ["chain", "measure_size", "scale_study", "print_scale", "dense_peak", 
 
 #: The state dimensions of the study (p = 1 + n + n(n+1)/2 bases).
 SIZES = (2, 4, 6, 8, 10, 12, 14, 16)
+#: Alternating rounds of the C and Python P-update timings (each keeps its fastest).
+ROUNDS = 3
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _M4 = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Dcasadi_real=float"]
 
@@ -96,16 +99,19 @@ def _m4_text(d: str, prefix: str) -> int | None:
     return sum(int(v.split()[0]) for v in out)
 
 
-def _python_times(problem, settings, plant, x, P, Xi, dt, nsub, steps, x0, h):
-    """(P update s, median step s, worst step s, the closed loop's states) of the Python controller."""
-    from solcasadi import SOLController
-    from solcasadi.pupdate import PKernels
-    k = PKernels(problem, (nsub,), native=True)
+def _python_pu(kernels, x, P, Xi, dt, nsub) -> float:
+    """Median time of 31 Python P updates (:class:`solcasadi.pupdate.PKernels`)."""
     ts = []
     for _ in range(31):
         t0 = time.perf_counter()
-        k.update(x, P, Xi, dt, nsub)
+        kernels.update(x, P, Xi, dt, nsub)
         ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _python_steps(problem, settings, plant, steps, x0, h):
+    """(median step s, worst step s, the closed loop's states) of the Python controller."""
+    from solcasadi import SOLController
     ctrl = SOLController(problem, settings, native=True)
     xs, st, visited = np.array(x0, float), [], []
     for i in range(steps):
@@ -116,7 +122,7 @@ def _python_times(problem, settings, plant, x, P, Xi, dt, nsub, steps, x0, h):
         xs = np.asarray(plant.step(xs, u, i * h, h)[0]).ravel()
         if not np.all(np.isfinite(xs)) or np.abs(xs).max() > 1e3:
             break
-    return float(np.median(ts)), float(np.median(st)), float(np.max(st)), np.array(visited)
+    return float(np.median(st)), float(np.max(st)), np.array(visited)
 
 
 def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
@@ -155,15 +161,23 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
         with open(os.path.join(d, "in.bin"), "wb") as fh:
             fh.write(np.asarray(x0, float).tobytes() + P.tobytes(order="F") + Xi.tobytes(order="F")
                      + np.float64(dt).tobytes())
-        py_pu, py_step, py_worst, xs = _python_times(pr, st, plant, np.asarray(x0, float), P, Xi, dt, nsub, steps,
-                                                     x0, st.h)
+        py_step, py_worst, xs = _python_steps(pr, st, plant, steps, x0, st.h)
         with open(os.path.join(d, "traj.bin"), "wb") as fh:
             fh.write(np.ascontiguousarray(xs).tobytes())
         fl = p_update_flops(pr, nsub)
         reps = max(1, int(2e-3 / (fl / 3e9)))
-        c = subprocess.run(["./harness", "in.bin", str(nsub), str(reps), "traj.bin"], cwd=d, check=True,
-                           capture_output=True, text=True).stdout.split()
-    c_pu, c_step, c_worst, c_steps = float(c[0]), float(c[1]), float(c[2]), int(c[3])
+        # C and Python P updates alternate over ROUNDS rounds and each keeps its fastest round, so a
+        # change of the machine's load between the two measurements does not enter their ratio
+        from solcasadi.pupdate import PKernels
+        kernels = PKernels(pr, (nsub,), native=True)
+        x = np.asarray(x0, float)
+        py_pu, cs = np.inf, []
+        for _ in range(ROUNDS):
+            py_pu = min(py_pu, _python_pu(kernels, x, P, Xi, dt, nsub))
+            cs.append(subprocess.run(["./harness", "in.bin", str(nsub), str(reps), "traj.bin"], cwd=d, check=True,
+                                     capture_output=True, text=True).stdout.split())
+    c = cs[0]
+    c_pu, c_step, c_worst, c_steps = min(float(r[0]) for r in cs), float(c[1]), float(c[2]), int(c[3])
     return {"n": n, "p": pr.p, "m": pr.m, "K": pr.K, "codegen_s": t_codegen, "c_bytes": c_bytes,
             "host_object_bytes": obj, "host_compile_cpu_s": t_compile, "m4_text_bytes": m4,
             "float_state_bytes": float_state, "database_capacity": st.database.capacity,

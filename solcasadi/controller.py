@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import validate
+from .validate import all_finite as _all_finite
 from .exceptions import ArgumentError, BasisError, DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
@@ -204,6 +205,9 @@ class SOLController:
         else:
             self._pupdate = PUpdate(problem, s.p_update, self.P0, native)
         self._xdot_zero = np.zeros(problem.n)
+        # per-sample shortcuts that give the same bits: x − 0 is x, and clipping to ±inf is the identity
+        self._zero_ref = not np.any(problem.x_ref)
+        self._unbounded = not (np.isfinite(problem.u_min).any() or np.isfinite(problem.u_max).any())
         self.exploring = False      # whether the input now held carries exploration
         self.learning = True        # identification on; False freezes the model
         self.adapt_P = True         # P-ODE on; False freezes P
@@ -312,7 +316,7 @@ class SOLController:
             self._refuse_if_never_acts()
         if xdot is not None:
             xdot = self._check_vector("xdot", xdot)
-        xt = x - pr.x_ref
+        xt = x if self._zero_ref else x - pr.x_ref        # x is a fresh copy (_check_vector)
         kind = s.derivative.kind
         u_held = self._u            # held over the interval that ends now (replaced, not mutated, below)
         noisy = s.identification.admit_noise > 0
@@ -339,7 +343,7 @@ class SOLController:
                 if s.identification.row_weight is not None:  # row weight by closeness of the paired state
                     w = self._row_weight(xs)
                 if self._smoother is None:
-                    record = np.concatenate((xs, self._u))   # what the database keeps instead of Θ
+                    record = (xs, self._u)      # what the database keeps instead of Θ (joined if admitted)
                 forgets = self.identifier.forgets
                 _, self.last_error = self.identifier.observe(theta, yd, w, err=err, xdot_norm=yd_norm,
                                                              in_limits=in_limits, min_error=floor,
@@ -408,7 +412,7 @@ class SOLController:
             V = float(pr.value(xt, P))
         self.P, self.V = P, V
         u = self._saturate(u + self._exploration())
-        if not np.isfinite(u).all():
+        if not _all_finite(u):
             self.stats.nonfinite_u += 1
             u = pr.saturate(np.zeros(pr.m))
         self._u = u
@@ -425,7 +429,9 @@ class SOLController:
     def _saturate(self, u: np.ndarray) -> np.ndarray:
         """The input bounds by the ``control.saturation`` law (clip or tanh)."""
         pr = self.problem
-        return pr.saturate_tanh(u) if self.settings.control.saturation == "tanh" else pr.saturate(u)
+        if self.settings.control.saturation == "tanh":
+            return pr.saturate_tanh(u)
+        return u if self._unbounded else pr.saturate(u)
 
     def _exploration(self) -> np.ndarray:
         s = self.settings
@@ -433,7 +439,7 @@ class SOLController:
         e = self.explore(t)
         if self._explore_from is not None:
             e = e + self._reexplore(self._t_total - self._explore_from)
-        self.exploring = bool(e.any())        # recorded by simulate, shaded in the figures
+        self.exploring = any(e.tolist())      # recorded by simulate, shaded in the figures
         return e
 
     def _warm_start(self, xt: np.ndarray) -> None:
@@ -459,7 +465,7 @@ class SOLController:
 
     def _check_vector(self, name, v):
         a = validate.vector(name, v, self.problem.n, finite=False)
-        if not np.isfinite(a).all():
+        if not _all_finite(a):
             raise ParameterError(f"{name} must be finite, got {a} (a sensor fault?); the controller state is unchanged")
         return a
 

@@ -165,6 +165,7 @@ class FastFunction:
         self._in, self._in_store = self._bind(self.function, True)
         # column-vector inputs take 1-D arrays or floats directly (the common case)
         self._in = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(self._in_store, self._in)]
+        self._one = [v.size == 1 for v in self._in]
         self.outputs, self._out_store = self._bind(self.function, False)
         if self.flat:
             self.outputs = [a.reshape(-1) if v.shape[1] == 1 else v for a, v in zip(self._out_store, self.outputs)]
@@ -188,7 +189,10 @@ class FastFunction:
         return views, store
 
     def __call__(self, *args):
-        for view, a in zip(self._in, args):
+        for view, one, a in zip(self._in, self._one, args):
+            if one and type(a) is float:          # a float into a 1-entry input: by index, several times faster
+                view[0] = a
+                continue
             try:
                 view[...] = a
             except ValueError:                    # e.g. a (1, 1) matrix for a length-1 vector

@@ -548,7 +548,8 @@ class OnlineIdentifier:
         ``weight`` (> 0) scales the sample's row in the regression (weighted
         least squares: the row is stored times √weight); the default 1 is unweighted.
         ``record``: what the database stores for this sample when it rebuilds rows
-        (its ``row(record)`` must equal Θ·√weight).
+        (its ``row(record)`` must equal Θ·√weight), or a tuple of arrays that are joined
+        into it only if the sample is admitted.
         """
         if in_limits is None:   # max, not all(<): one reduction each; a NaN, which max propagates, fails too
             in_limits = np.abs(theta).max() < _SAMPLE_LIMIT and np.abs(xdot).max() < _SAMPLE_LIMIT
@@ -571,6 +572,8 @@ class OnlineIdentifier:
         admit = (self.db.size < self.min_samples or not self.has_model
                  or err > max(self.admit_tol * max(xdot_norm, self.admit_floor), min_error))
         if admit:
+            if isinstance(record, tuple):
+                record = np.concatenate(record)
             if weight != 1.0:
                 sw = float(np.sqrt(weight))
                 theta, xdot = theta * sw, xdot * sw

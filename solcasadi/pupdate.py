@@ -64,6 +64,9 @@ MAX_DOUBLINGS = 60
 _LINSOL = "qr"
 
 
+_MAX, _MIN = np.maximum.reduce, np.minimum.reduce
+
+
 def plausible(P: np.ndarray, limit: float | None = None) -> bool:
     """Whether a P update can be trusted (``limit`` on max|P|, default :data:`P_LIMIT`).
 
@@ -71,9 +74,11 @@ def plausible(P: np.ndarray, limit: float | None = None) -> bool:
     so a negative diagonal entry means RK4 overshot on a stiff step even when
     the result is finite and bounded (seen: 0 → 8000 → −1293 around P* = 2000).
     """
-    big = np.abs(P).max(initial=0.0)        # inf, or NaN (max propagates it), fails the limit below
+    # the ufuncs' reduce directly: ndarray.max/min add microseconds of Python per call, the most of
+    # this test on a small P; max|P| is inf, or NaN (max propagates it), which fails the limit below
+    big = float(_MAX(np.abs(P), axis=None))
     return bool(big <= (P_LIMIT if limit is None else limit)
-                and P.diagonal().min(initial=0.0) >= -1e-9 * max(1.0, big))
+                and float(_MIN(P.diagonal())) >= -1e-9 * max(1.0, big))
 
 
 # --- matrix functions of the sampled-data law (CasADi MX, plain C) ---------------------------------
@@ -154,7 +159,7 @@ class PKernels:
             f = {k: FastFunction(ca.external(f"sol_pu_x_{k}", so), flat=True) for k in ("update", "bound", "control")}
             self._update, self._bound, self._control = f["update"], f["bound"], f["control"]
         else:
-            self._steppers = {int(k): FastFunction(problem.stepper(int(k)), flat=True) for k in substeps}
+            self._steppers = {int(k): FastFunction(self._stepper_function(int(k)), flat=True) for k in substeps}
             self._bound = FastFunction(problem.stiffness, flat=True)
             self._control = FastFunction(problem.control, flat=True)
             self._value = FastFunction(problem.value, flat=True)
@@ -176,9 +181,17 @@ class PKernels:
             Pn, u, V, rho = self._stepper(nsub)(x, P, Xi, dt)
         return Pn, u, float(V[0]), float(rho[0])
 
+    def _stepper_function(self, nsub):
+        """``problem.stepper(nsub)``; for few bases (the rule of the generated C,
+        :func:`solcasadi.codegen.kernels.straight`) expanded to scalar operations, which CasADi's
+        virtual machine runs faster than the matrix operations of so small a P."""
+        from .codegen.kernels import straight
+        f = self.problem.stepper(nsub)
+        return f.expand() if straight(self.problem) else f
+
     def _stepper(self, nsub):
         if int(nsub) not in self._steppers:       # outside the ladder given: built now (tests, tools)
-            self._steppers[int(nsub)] = FastFunction(self.problem.stepper(int(nsub)), flat=True)
+            self._steppers[int(nsub)] = FastFunction(self._stepper_function(int(nsub)), flat=True)
         return self._steppers[int(nsub)]
 
     def bound(self, x, P, Xi) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .exceptions import ArgumentError, DimensionError, ParameterError
 
-__all__ = ["vector", "matrix", "number", "integer", "inside_box"]
+__all__ = ["vector", "matrix", "number", "integer", "inside_box", "all_finite"]
 
 
 def _array(name, value):
@@ -26,13 +26,23 @@ def _array(name, value):
         raise ArgumentError(f"{name} must be numeric, got {value!r}") from None
 
 
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the float array ``a`` is finite.
+
+    For the few entries of a state or an input, Python's ``math.isfinite`` over the list is
+    several times faster than ``np.isfinite(a).all()`` (numpy's per-call overhead dominates).
+    """
+    return all(map(math.isfinite, a.ravel().tolist()))
+
+
 def vector(name: str, value, n: int, finite: bool = True) -> np.ndarray:
     """``value`` as a float vector of length ``n`` (a column (n, 1) is accepted)."""
     a = _array(name, value)
-    if a.shape not in ((n,), (n, 1)):
-        raise DimensionError(f"{name} must have {n} entries, got shape {a.shape}")
-    a = a.reshape(n)
-    if finite and not np.all(np.isfinite(a)):
+    if a.shape != (n,):
+        if a.shape != (n, 1):
+            raise DimensionError(f"{name} must have {n} entries, got shape {a.shape}")
+        a = a.reshape(n)
+    if finite and not all_finite(a):
         raise ParameterError(f"{name} must be finite, got {a}")
     return a
 
