@@ -24,7 +24,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.animation import PillowWriter  # noqa: E402
 
 from .exceptions import ParameterError  # noqa: E402
 from .simulate import Trajectory  # noqa: E402
@@ -98,10 +98,13 @@ def animate(system: str, traj: Trajectory, path: str, frames: int = 60, fps: int
         if cart is not None:
             cart.set_x(c - 0.125 * reach)
         label.set_text(f"t = {traj.t[idx[i]]:.2f} s")
-        return (links, label) + ((cart,) if cart is not None else ())
 
-    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=72)
+    # frame by frame into the writer: one draw per frame (FuncAnimation.save draws each twice)
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, path, dpi=72):
+        for i in range(len(idx)):
+            draw(i)
+            writer.grab_frame()
     plt.close(fig)
     return path
