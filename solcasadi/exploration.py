@@ -45,13 +45,11 @@ class Multisine:
         self.amplitude, self.duration = amp, float(duration)
         self.freqs = rng.uniform(f_min, f_max, size=(m, n_sines))
         self.phases = rng.uniform(0, 2 * np.pi, size=(m, n_sines))
-        self._on = bool(amp.any())
-        self._two_pi_f = 2 * np.pi * self.freqs
 
     def __call__(self, t: float) -> np.ndarray:
         """The exploration input at time t (zero after ``duration``)."""
-        if t >= self.duration or not self._on:
-            return np.zeros(self.freqs.shape[0])
+        if t >= self.duration or not self.amplitude.any():
+            return np.zeros(len(self.amplitude))
         # the mean as np.mean computes it (sum, then divide): the same bits, without its overhead
-        s = np.add.reduce(np.sin(self._two_pi_f * t + self.phases), axis=1) / self.freqs.shape[1]
+        s = np.add.reduce(np.sin(2 * np.pi * self.freqs * t + self.phases), axis=1) / self.freqs.shape[1]
         return self.amplitude * s
