@@ -216,6 +216,7 @@ class SOLController:
         self._rho = None            # stiffness bound of the P-ODE from the last update
         self._t_total = 0.0
         self._warm_pending = False
+        self._warm_progress = (0.0, 0)   # (P-time covered, updates) of the warm start under way
         self._model_changed = False  # a fit since the last control update (its P update recomputes ρ)
         self.reset_episode()
 
@@ -255,6 +256,7 @@ class SOLController:
             self.P = self.P0.copy()
             self._rho = None
             self._warm_pending = s.p_update.warm_time > 0 and self.identifier.has_model
+            self._warm_progress = (0.0, 0)
         if self._k_started():
             self._episode += 1
         if s.exploration.every_episode and self._episode > 0:    # drawn from the counter: also after io.load
@@ -446,12 +448,18 @@ class SOLController:
         """Integrate the P-ODE for ``p_update.warm_time`` at the current state, in ordinary updates.
 
         Each update is an ordinary P update (:meth:`solcasadi.pupdate.PUpdate.warm_start`:
-        the plausibility check, a reset to P₀ that stops the warm start).
+        the plausibility check, a reset to P₀ that stops the warm start).  A control update runs at
+        most :attr:`~solcasadi.pupdate.PUpdate.warm_chunk` of them; a longer warm start goes on at
+        the following control updates, at the state of each.
         """
         pu = self.settings.p_update
-        self._warm_pending = False
-        self.P, self._rho, stopped = self._pupdate.warm_start(xt, self.P, self.identifier.Xi, pu.warm_time,
-                                                              getattr(pu, "warm_step", None), self.stats)
+        self.P, self._rho, stopped, progress = self._pupdate.warm_start(
+            xt, self.P, self.identifier.Xi, pu.warm_time, getattr(pu, "warm_step", None), self.stats,
+            self._warm_progress, getattr(self._pupdate, "warm_chunk", None))
+        self._warm_pending = progress is not None
+        self._warm_progress = progress or (0.0, 0)
+        if self._warm_pending:
+            return
         if stopped:
             self.stats.extra["warm_start_stopped"] = self.stats.extra.get("warm_start_stopped", 0) + 1
         self.stats.extra["warm_starts"] = self.stats.extra.get("warm_starts", 0) + 1

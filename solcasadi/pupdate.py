@@ -41,7 +41,7 @@ import numpy as np
 from .fastcall import FastFunction, native_available
 
 __all__ = ["PUpdate", "PKernels", "plausible", "pade_exp", "scaling_exponent", "double_map", "apply_map", "RK4_STABLE",
-           "P_LIMIT", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR"]
+           "P_LIMIT", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR", "WARM_BUDGET", "warm_chunk"]
 
 RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 #: An update that makes max|P| exceed this is rejected as stiff (and redone, then reset).
@@ -51,6 +51,24 @@ P_LIMIT = 1e8
 #: 2 keeps the double pendulum's warm-start step within its 10 ms control period on a 168 MHz
 #: Cortex-M4F (8.5 ms; 4 took 16.3 ms for the same regulation rates on tuning seeds).
 WARM_UPDATES_FACTOR = 2
+#: Work (modeled flops of the right-hand sides, :func:`solcasadi.codegen.kernels.p_update_flops`) of
+#: the warm-start updates one control update runs: a warm start that needs more goes on at the
+#: following control updates (:attr:`PUpdate.warm_chunk` updates each), so that no step pays for all
+#: of it.  The four benchmarks' and the zoo's warm starts fit in one control update, up to the
+#: 4-state chain of examples/systems/coupled_pendulums.py; the 6-state chain's 50 updates take 2
+#: control updates, the 12-state chain's (2.8·10⁶ flops an update) 50.  There, 2²³ (2 updates a
+#: control update) made the warm start's steps the longest of the run, up to 6× the median step.
+WARM_BUDGET = 2 ** 22
+
+
+def warm_chunk(problem, substeps: int) -> int:
+    """Warm-start updates one control update runs: ``max(1, WARM_BUDGET // flops)``, flops those of
+    one update of ``substeps`` RK4 substeps (:func:`solcasadi.codegen.kernels.p_update_flops`);
+    the generated C has the same constant."""
+    from .codegen.kernels import p_update_flops
+    return max(1, WARM_BUDGET // p_update_flops(problem, substeps))
+
+
 #: The warm start has covered warm_time when it is within this relative distance of it
 #: (float sums of the covered P-time stop there too).
 WARM_COVERED_RTOL = 1e-6
@@ -239,6 +257,8 @@ class PUpdate:
         P-time the last update covered: dt, or less where ``max_substeps`` capped it.
     last_warm_time : float
         P-time the last :meth:`warm_start` that was not stopped covered.
+    warm_chunk : int
+        Updates of a warm start one control update runs (:func:`warm_chunk`).
     """
 
     def __init__(self, problem, settings, P0=None, native: bool = False):
@@ -251,6 +271,7 @@ class PUpdate:
         self.last_warm_time = 0.0
         self.kernels = PKernels(problem, substep_ladder(self.substeps, self.max_substeps), native)
         self.native = self.kernels.native
+        self.warm_chunk = warm_chunk(problem, self.substeps)
 
     @staticmethod
     def _count(stats, name):
@@ -311,27 +332,36 @@ class PUpdate:
         u, V = self.kernels.law(xt, P, Xi)
         return P, u.copy(), V, None
 
-    def warm_start(self, xt, P, Xi, total: float, step: float, stats=None):
-        """``total`` P-time at (x, Ξ) in ordinary updates of at most ``step``: returns (P, rho, stopped).
+    def warm_start(self, xt, P, Xi, total: float, step: float, stats=None, progress=(0.0, 0), limit=None):
+        """``total`` P-time at (x, Ξ) in ordinary updates of at most ``step``.
 
         The updates go on until they have covered ``total``: a bounded update on a
         stiff interval covers less P-time than it was asked (``last_tau``), and the
         warm start makes that up with further updates, at most
         :data:`WARM_UPDATES_FACTOR` times the ``ceil(total/step)`` it needs without
-        capping.  The first update recomputes the stiffness bound; a reset to P₀
-        stops the warm start (stopped True).
+        capping.  The first update of a call recomputes the stiffness bound; a reset to
+        P₀ stops the warm start.
+
+        ``progress`` is (P-time covered, updates made) of a warm start under way and
+        ``limit`` the updates this call may make (None: as many as it needs; the
+        controller passes :attr:`warm_chunk`).  Returns (P, rho, stopped, progress):
+        progress is None once the warm start has finished (covered ``total``, reached
+        its update limit or been stopped), else what to pass to the next call.
         """
         n_steps = max(1, int(np.ceil(total / step)))
         dt = total / n_steps
-        rho, done = None, 0.0
-        for _ in range(WARM_UPDATES_FACTOR * n_steps):
-            if done >= total * (1 - WARM_COVERED_RTOL):
+        rho, (done, k) = None, progress
+        for _ in range(WARM_UPDATES_FACTOR * n_steps if limit is None else int(limit)):
+            if done >= total * (1 - WARM_COVERED_RTOL) or k >= WARM_UPDATES_FACTOR * n_steps:
                 break
             # the nominal dt while it fits (an uncapped warm start is n_steps updates of dt exactly)
             h = dt if done + dt <= total * (1 + WARM_COVERED_RTOL) else total - done
             P, _, _, rho = self.advance(xt, P, Xi, h, rho, stats)
             if self.last_reset:
-                return P, rho, True
+                return P, rho, True, None
             done += self.last_tau
+            k += 1
+        if done < total * (1 - WARM_COVERED_RTOL) and k < WARM_UPDATES_FACTOR * n_steps:
+            return P, rho, False, (done, k)
         self.last_warm_time = done
-        return P, rho, False
+        return P, rho, False, None

@@ -365,8 +365,9 @@ class SampledUpdate:
         P, u, V = self._iterate(xt, P, Xi, k, stats)
         return P, u, V, None
 
-    def warm_start(self, xt, P, Xi, total: float, step: float = None, stats=None):
-        """round(total/T) iterations (at least one) at (x, Ξ): returns (P, None, stopped)."""
+    def warm_start(self, xt, P, Xi, total: float, step: float = None, stats=None, progress=(0.0, 0), limit=None):
+        """round(total/T) iterations (at least one) at (x, Ξ), at once (the doubling makes them one
+        update's work): returns (P, None, stopped, None), the signature of :meth:`PUpdate.warm_start`."""
         k = max(1, int(round(total / self.T)))
         P, _, _ = self._iterate(xt, P, Xi, k, stats)
-        return P, None, self.last_reset
+        return P, None, self.last_reset, None

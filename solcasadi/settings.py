@@ -380,7 +380,9 @@ class RK4(_Component):
     inputs of 10⁴–10⁵ (13/20 seeds left D); held, 20/20.  The suggested settings hold it."""
     warm_time: float = 0.0
     """P-time integrated at the current state when the first model appears and at an
-    episode start whose P was reset (0: no warm start)."""
+    episode start whose P was reset (0: no warm start).  A control update runs at most
+    :func:`solcasadi.pupdate.warm_chunk` of its updates; the rest follow at the next control
+    updates, so that no step pays for all of a large plant's warm start."""
     warm_step: float = 0.02
     """P-time of each update of that warm start (at most twice ceil(warm_time/warm_step)
     updates, to make up what a capped update did not cover)."""

@@ -894,7 +894,7 @@ def test_medium_size_lockstep_matches_python(tmp_path):
     """The six-state chain of examples/systems/coupled_pendulums.py (p = 28, m = 3, K = 112; the P
     update is the kernels and a fit can be spread over samples) with its suggested settings: C and
     SOLController on the same x every sample (the plant driven by Python's u) through the first
-    fit (224 samples) and 1.3 s of learning control; P to 1e-9 relative to max|P|, u to 1e-9
+    fit (224 samples), a warm start over two control updates, and 1.3 s of learning control; P to 1e-9 relative to max|P|, u to 1e-9
     relative to max(1, |u|) and the counters equal at every sample, and every fit adopted at the
     same sample with Xi to 1e-9 relative to max|Xi|.
 
@@ -908,10 +908,11 @@ def test_medium_size_lockstep_matches_python(tmp_path):
     lib.shim_fits.restype = ctypes.c_long
     ctrl = SOLController(pr, st, native=True)
     p, n, K, x, uc = pr.p, pr.n, pr.K, sy.sample_x0(3), np.zeros(pr.m)
-    worst = 0.0
+    worst, warm_samples = 0.0, 0
     for k in range(500):
         fits = ctrl.identifier.fits
         u = ctrl.step(x)
+        warm_samples += ctrl._warm_progress[1] > 0       # a warm start under way after this sample
         assert lib.mid_sol_step(state, x.ctypes.data_as(ctypes.c_void_p), uc.ctypes.data_as(ctypes.c_void_p)) == 0
         Pc = np.ctypeslib.as_array(lib.shim_p(state), shape=(p * p,)).reshape(p, p, order="F")
         dP = np.abs(Pc - ctrl.P).max() / max(np.abs(ctrl.P).max(), 1e-300)
@@ -930,4 +931,6 @@ def test_medium_size_lockstep_matches_python(tmp_path):
             Xc[:] = ctrl.Xi.ravel(order="F")
         x = np.asarray(plant.step(x, u, k * st.h, st.h)[0]).ravel()
     assert ctrl.identifier.fits >= 2 and np.abs(ctrl.P).max() > 0
+    # its 50 warm-start updates take two control updates (pupdate.warm_chunk: 27)
+    assert ctrl._pupdate.warm_chunk < 50 and warm_samples >= 1 and ctrl.stats.extra["warm_starts"] == 1
     print(f"medium-size lock step: worst relative difference {worst:.2g}")

@@ -199,6 +199,34 @@ def test_warm_start_converges_to_the_riccati_solution():
     assert c.stats.extra["warm_starts"] == 1
 
 
+def test_a_warm_start_longer_than_its_chunk_goes_on_at_the_next_control_updates():
+    """With warm_chunk updates a control update, the 1 500 updates of the warm start above take
+    ceil(1500 / chunk) control updates, each at most chunk updates, and end at the same P."""
+    A = np.array([[0.0, 1.0], [2.0, -0.5]])
+    b = np.array([0.0, 1.0])
+    pr = SOLProblem(B.constant(2) + B.linear(2), 1, np.diag([1.0, 0.5]), np.array([[2.0]]), 0.1)
+    Xi = np.zeros((2, 6))
+    Xi[:, 1:3], Xi[:, 3] = A, b
+    whole = SOLController(pr, flat_settings(p_warm_time=30.0, p_warm_step=0.02))
+    whole.identifier.Xi = Xi
+    whole._warm_start(np.array([0.3, -0.2]))
+    c = SOLController(pr, flat_settings(p_warm_time=30.0, p_warm_step=0.02))
+    c.identifier.Xi = Xi
+    c._pupdate.warm_chunk = 400
+    calls, made = 0, []
+    advance = c._pupdate.advance
+    c._pupdate.advance = lambda *a, **k: (made.append(1), advance(*a, **k))[1]
+    c._warm_pending = True
+    while c._warm_pending:
+        before = len(made)
+        c._warm_start(np.array([0.3, -0.2]))
+        calls += 1
+        assert len(made) - before <= 400
+        assert c.stats.extra.get("warm_starts", 0) == (0 if c._warm_pending else 1)
+    assert calls == 4 and len(made) == 1500
+    np.testing.assert_allclose(c.P, whole.P, rtol=1e-12, atol=1e-14)
+
+
 def test_the_cart_position_is_declared_invariant_and_the_plant_ignores_it():
     import casadi as ca
     s = dp.system()

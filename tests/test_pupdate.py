@@ -158,8 +158,8 @@ def test_warm_start_covers_its_p_time_where_updates_are_capped(seed):
     up = _up(pr, 2, 8)
     calls = _record_intervals(up)
     st = sc.controller.ControllerStats()
-    Pw, _, stopped = up.warm_start(x, P, Xi, T, T / 2, st)
-    assert not stopped and st.p_resets == 0
+    Pw, _, stopped, left = up.warm_start(x, P, Xi, T, T / 2, st)
+    assert not stopped and left is None and st.p_resets == 0
     assert len(calls) > 2 and st.capped_updates >= 1        # more than ceil(T / (T/2)) = 2 updates
     assert up.last_warm_time == pytest.approx(T, rel=1e-6)
     assert sum(calls) >= T and max(calls) <= T / 2 * (1 + 1e-12)
@@ -183,6 +183,38 @@ def test_warm_start_without_capping_is_the_nominal_updates():
     assert a.last_warm_time == pytest.approx(T, rel=1e-12)
 
 
+@pytest.mark.parametrize("limit", [1, 3])
+def test_warm_start_in_chunks_is_the_warm_start_in_one_call(limit):
+    """A warm start run ``limit`` updates a call (as the controller does with warm_chunk) passes its
+    progress on and ends where one call ends, also where updates are capped."""
+    pr, x, P, Xi = _case(2, 0.1)
+    rho = float(pr.stiffness(x, P, Xi))
+    T = 24 * 2.5 / rho
+    one = _up(pr, 2, 8)
+    updates = _record_intervals(one)
+    Pa, _, stopped, left = one.warm_start(x, P, Xi, T, T / 2)
+    assert not stopped and left is None and len(updates) > 2      # capped: more than the nominal 2
+    up, progress, Pb, calls = _up(pr, 2, 8), (0.0, 0), P, 0
+    while True:
+        Pb, _, stopped, progress = up.warm_start(x, Pb, Xi, T, T / 2, None, progress, limit)
+        calls += 1
+        assert not stopped
+        if progress is None:
+            break
+        assert progress[1] == calls * limit
+    assert calls == -(-len(updates) // limit)
+    np.testing.assert_allclose(Pb, Pa, rtol=1e-12, atol=1e-12 * np.abs(Pa).max())
+    assert up.last_warm_time == pytest.approx(one.last_warm_time, rel=1e-12)
+
+
+def test_the_warm_chunk_is_the_budget_over_an_updates_flops():
+    from solcasadi.codegen.kernels import p_update_flops
+    from solcasadi.pupdate import WARM_BUDGET, warm_chunk
+    pr = _case(0)[0]
+    assert _up(pr, 2, 8).warm_chunk == warm_chunk(pr, 2) == max(1, WARM_BUDGET // p_update_flops(pr, 2))
+    assert warm_chunk(pr, 4) <= warm_chunk(pr, 2)
+
+
 def test_warm_start_stops_at_its_update_limit():
     from solcasadi.pupdate import WARM_UPDATES_FACTOR
     pr, x, P, Xi = _case(1, 0.1)
@@ -190,6 +222,6 @@ def test_warm_start_stops_at_its_update_limit():
     T = 1000 * 2.5 / rho                                 # far more than the limit's updates can cover
     up = _up(pr, 2, 8)
     calls = _record_intervals(up)
-    _, _, stopped = up.warm_start(x, P, Xi, T, T / 2)
-    assert not stopped and len(calls) == 2 * WARM_UPDATES_FACTOR
+    _, _, stopped, left = up.warm_start(x, P, Xi, T, T / 2)
+    assert not stopped and left is None and len(calls) == 2 * WARM_UPDATES_FACTOR
     assert up.last_warm_time < T / 10

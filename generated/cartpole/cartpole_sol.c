@@ -63,6 +63,7 @@ typedef cartpole_sol_state state;
 #define PU_WARM_TIME 0.0
 #define PU_WARM_STEPS 1 /* max(1, ceil(warm_time / warm_step)) */
 #define PU_WARM_DT 0.0 /* warm_time / PU_WARM_STEPS */
+#define PU_WARM_CHUNK 83L /* warm-start updates a control update runs (PUpdate.warm_chunk) */
 #define PU_WARM_MAX 2 /* pupdate.WARM_UPDATES_FACTOR * PU_WARM_STEPS: updates at most */
 #define PU_WARM_RTOL 1e-06 /* pupdate.WARM_COVERED_RTOL */
 #define PU_SD_ITERS 1.0 /* sampled: Riccati iterations per control update, control_every h speed / T */
@@ -950,24 +951,32 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
 }
 
 /* PUpdate.warm_start: ordinary P updates of at most PU_WARM_DT at xt until they have covered
- * warm_time (a capped update covers less, s->tau), at most PU_WARM_MAX; a reset to P0 stops it. */
+ * warm_time (a capped update covers less, s->tau), at most PU_WARM_MAX; a reset to P0 stops it.
+ * A control update runs at most PU_WARM_CHUNK of them (pupdate.WARM_BUDGET): a longer warm start
+ * goes on at the following control updates (s->warm_done, s->warm_updates). */
 static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
-  real done = 0, h;
+  real h;
   int rc;
-  s->warm_pending = 0;
-  for (k = 0; k < PU_WARM_MAX && done < (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL); ++k) {
+  for (k = 0; k < PU_WARM_CHUNK; ++k) {
+    if (s->warm_done >= (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL) || s->warm_updates >= PU_WARM_MAX) break;
     /* the nominal PU_WARM_DT while it fits (uncapped: PU_WARM_STEPS updates of PU_WARM_DT exactly) */
-    h = done + (real)PU_WARM_DT <= (real)PU_WARM_TIME * (1 + (real)PU_WARM_RTOL) ? (real)PU_WARM_DT
-                                                                                 : (real)PU_WARM_TIME - done;
+    h = s->warm_done + (real)PU_WARM_DT <= (real)PU_WARM_TIME * (1 + (real)PU_WARM_RTOL)
+            ? (real)PU_WARM_DT : (real)PU_WARM_TIME - s->warm_done;
     rc = advance_P(s, xt, h, k == 0, s->ua);
     if (rc) return rc;
     if (s->p_resets > resets) {
       s->warm_start_stopped += 1;
+      s->warm_updates = PU_WARM_MAX;     /* finished */
       break;
     }
-    done += s->tau;
+    s->warm_done += s->tau;
+    s->warm_updates += 1;
   }
+  if (s->warm_done < (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL) && s->warm_updates < PU_WARM_MAX) return 0;
+  s->warm_pending = 0;
+  s->warm_done = 0;
+  s->warm_updates = 0;
   s->warm_starts += 1;
   return 0;
 }
@@ -1012,6 +1021,8 @@ void cartpole_sol_reset_episode(state* s, int reset_P) {
     memcpy(s->P, P_INIT, sizeof(real) * NP * NP);
     s->rho_valid = 0;
     s->warm_pending = PU_WARM && s->fits > 0;
+    s->warm_done = 0;
+    s->warm_updates = 0;
   }
   if (s->episode_samples > 0) s->episode += 1;   /* a reset before the first step is no new episode */
   s->episode_samples = 0;

@@ -101,6 +101,7 @@ typedef struct {
   cartpole_real rho;                      /* stiffness bound of the P-ODE from the last update (if rho_valid) */
   cartpole_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   cartpole_real t;                        /* controller time since init, s */
+  cartpole_real warm_done;                /* P-time the warm start under way has covered */
   cartpole_real prev_x[CARTPOLE_NX];          /* previous x - x_ref */
 #if CARTPOLE_DB_FIFO
   cartpole_real db_x[CARTPOLE_ND * CARTPOLE_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
@@ -142,6 +143,7 @@ typedef struct {
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
+  long warm_updates;                    /* updates of the warm start under way */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */
   casadi_int iw[CARTPOLE_SZ_IW];

@@ -100,6 +100,7 @@ typedef struct {
   double_pendulum_real rho;                      /* stiffness bound of the P-ODE from the last update (if rho_valid) */
   double_pendulum_real last_error;               /* |xdot - Xi Theta| of the last sample (NaN before any) */
   double_pendulum_real t;                        /* controller time since init, s */
+  double_pendulum_real warm_done;                /* P-time the warm start under way has covered */
   double_pendulum_real prev_x[DOUBLE_PENDULUM_NX];          /* previous x - x_ref */
 #if DOUBLE_PENDULUM_DB_FIFO
   double_pendulum_real db_x[DOUBLE_PENDULUM_ND * DOUBLE_PENDULUM_NX];    /* database: paired state xs = x - x_ref per sample (slot-major) */
@@ -141,6 +142,7 @@ typedef struct {
   long db_total_added, fits, rejected_fits, rejected_samples;
   long samples, control_updates, stiff_updates, capped_updates, stiff_retries, p_resets, nonfinite_u;
   long warm_starts, warm_start_stopped; /* P warm starts done, and stopped early by a reset to P0 */
+  long warm_updates;                    /* updates of the warm start under way */
   long episode, episode_samples;      /* episodes begun after the first, samples in this one */
   /* 4-byte members */
   casadi_int iw[DOUBLE_PENDULUM_SZ_IW];

@@ -164,6 +164,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "PU_WARM": _flag(pu.warm_time > 0), "PU_WARM_TIME": lit(pu.warm_time), "PU_WARM_STEPS": n_warm,
         "PU_WARM_DT": lit(pu.warm_time / n_warm if pu.warm_time > 0 else 0.0),
         "PU_WARM_MAX": WARM_UPDATES_FACTOR * n_warm, "PU_WARM_RTOL": lit(WARM_COVERED_RTOL),
+        "PU_WARM_CHUNK": pupdate.warm_chunk(problem, rk4.substeps),
         "PU_SD_ITERS": lit(dt / T), "PU_SD_WARM": max(1, int(round(pu.warm_time / T))),
         "PU_SD_STEPWISE": STEPWISE_MAX, "P_LIMIT": lit(pupdate.P_LIMIT),
         "X_REF": c_array(problem.x_ref), "P0": c_array(P0), **_bounds(problem),
