@@ -19,7 +19,9 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     ``forgets``, ``rejected_samples``), ``database`` (``size``, ``head``,
     ``total_added``, ``updates``), ``episode`` and ``episode_started`` (the
     episode counter that picks each episode's multisine with
-    ``exploration.every_episode``), ``noise_samples`` (with ``identification.admit_noise``).
+    ``exploration.every_episode``), ``noise_samples`` (with ``identification.admit_noise``),
+    ``warm_start`` (a P warm start under way: ``[P-time covered, updates made]``, or null; absent
+    in older files: none).
 ``Q``, ``R``, ``x_ref``, ``u_min``, ``u_max``
     Q (n×n), R (m, the diagonal), x_ref (n), the input bounds (m; ±inf when unbounded).
 ``Xi``, ``P``, ``P0``
@@ -116,6 +118,7 @@ def save(ctrl: SOLController, path: str) -> str:
         # episodes pick their own multisine (exploration.every_episode); an episode under way ends at load
         "episode": int(ctrl._episode), "episode_started": bool(ctrl._k > 0),
         "noise_samples": int(getattr(ctrl, "_d2_n", 0)),
+        "warm_start": [float(ctrl._warm_progress[0]), int(ctrl._warm_progress[1])] if ctrl._warm_pending else None,
         "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets,
                        "rejected_samples": idf.rejected_samples},
         "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
@@ -135,7 +138,7 @@ def save(ctrl: SOLController, path: str) -> str:
             np.savez(fh, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
                      u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
                      db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
-                     db_G2=idf.db._G2, db_B2=idf.db._B2,
+                     db_G2=idf.db.refresh_sums[0], db_B2=idf.db.refresh_sums[1],
                      **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
         os.replace(tmp, path)          # atomic: the previous file stays whole until this one is
     except BaseException:
@@ -216,7 +219,7 @@ def load(path: str, frozen: bool = False) -> SOLController:
     db.G, db.B = np.array(z["db_G"], dtype=float), np.array(z["db_B"], dtype=float)   # as accumulated: exact resume
     db._updates = int(header["database"]["updates"])
     if "db_G2" in z and z["db_G2"].shape == db._G2.shape:
-        db._G2, db._B2 = np.array(z["db_G2"], dtype=float), np.array(z["db_B2"], dtype=float)
+        db.set_refresh_sums(z["db_G2"], z["db_B2"])
     else:                                  # an older file: the refresh sums from the stored samples
         db.rebuild_refresh_sums()
     ctrl.P = np.array(z["P"], dtype=float)
@@ -229,6 +232,9 @@ def load(path: str, frozen: bool = False) -> SOLController:
     # an episode under way when saved ends at load: resume at the next one
     ctrl._episode = int(header.get("episode", 0)) + int(bool(header.get("episode_started", False)))
     ctrl.reset_episode()            # draws that episode's exploration from the counter
+    if header.get("warm_start") is not None:        # a warm start under way goes on
+        ctrl._warm_pending = True
+        ctrl._warm_progress = (float(header["warm_start"][0]), int(header["warm_start"][1]))
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])
     return ctrl

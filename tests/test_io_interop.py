@@ -57,6 +57,33 @@ def test_loaded_controller_resumes_learning_exactly(tmp_path):
     assert c1.identifier.db.total_added == c2.identifier.db.total_added
 
 
+def test_a_warm_start_under_way_goes_on_after_load(tmp_path):
+    """The six-state chain's warm start takes two control updates (pupdate.warm_chunk); saved
+    between them, the loaded controller finishes it as the saved one does."""
+    from solcasadi import SOLController
+    from solcasadi.systems import load_system
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sy = load_system(os.path.join(root, "examples", "systems", "coupled_pendulums.py") + ":system")
+    pr, st, plant = sy.problem(), sy.settings, sy.plant()
+    c1 = SOLController(pr, st)
+    x = np.array(sy.sample_x0(0), float)
+    for k in range(400):
+        u = c1.step(x)
+        x = np.asarray(plant.step(x, u, k * st.h, st.h)[0]).ravel()
+        if c1._warm_pending and c1._warm_progress[1] > 0:
+            break
+    assert c1._warm_pending and 0 < c1._warm_progress[1] < 50
+    c2 = sio.load(sio.save(c1, tmp_path / "warm.npz"))
+    assert c2._warm_pending and c2._warm_progress == c1._warm_progress
+    c1.reset_episode()
+    c2.reset_episode()
+    for k in range(6):
+        np.testing.assert_array_equal(c1.step(x), c2.step(x))
+    assert not c1._warm_pending and not c2._warm_pending
+    assert c1.stats.extra["warm_starts"] == c2.stats.extra["warm_starts"] == 1
+    np.testing.assert_array_equal(c1.P, c2.P)
+
+
 def test_resume_is_exact_with_noise_options_and_episode_exploration(tmp_path):
     """admit_noise's noise estimate and the episode counter (explore_episodes picks each episode's
     multisine by it) travel in the file, so a resumed controller continues as the original."""
