@@ -38,6 +38,11 @@ STLSQ_MAX_ITER = 20
 #: benchmarks' fits never reach it (the cartpole's bound, :func:`fit_cost_bound`, is 2.5·10⁶);
 #: the 12-state chain of examples/systems/coupled_pendulums.py (K = 637) needs 10⁸–10⁹ per fit.
 FIT_BUDGET = 2 ** 23
+#: Rows of a block of the database's ΘᵀΘ (:class:`Database`): an admission adds θθᵀ to the blocks on
+#: and above the diagonal only, about half of K² once K is well above it.  At K = 637 (the 12-state
+#: chain) an admission takes 0.70–0.73 of its time with the whole square (blocks of 64 or 256: up
+#: to 0.77); at the four benchmarks' K (at most 128) there is one block, the whole square.
+GRAM_BLOCK = 128
 
 
 def solve_cost(na: int, outputs: int) -> int:
@@ -232,14 +237,23 @@ class Database:
         self.decaying = self.memory is not None
         self._beta = 1.0 - 1.0 / self.memory if self.decaying else 1.0
         kept = 0 if self.decaying else self.capacity
-        self.records = np.zeros((kept, self.width))
-        self.xdot = np.zeros((kept, n))
-        self.G = np.zeros((K, K))
-        self.B = np.zeros((K, n))
-        self._tG = np.empty((K, K))
-        self._tB = np.empty((K, n))
-        self._G2 = np.zeros((0, 0) if self.decaying else (K, K))   # sums of the samples added since
-        self._B2 = np.zeros((0, 0) if self.decaying else (K, n))   # the last refresh (FIFO only)
+        # np.full writes its memory: the pages are mapped here, not at the first sample (np.zeros
+        # leaves that to the first write, 7 ms of page faults inside a step at K = 637)
+        self.records = np.full((kept, self.width), 0.0)
+        self.xdot = np.full((kept, n), 0.0)
+        # G and the refresh sums hold only their block upper triangle (the entries (i, j) with
+        # i // GRAM_BLOCK <= j // GRAM_BLOCK): θθᵀ is summed on rows r0:r1 from column r0 on, half
+        # of K² where K > GRAM_BLOCK, all of it below; :attr:`G` is the whole, symmetric matrix
+        self._rows = [(r0, min(r0 + GRAM_BLOCK, K)) for r0 in range(0, K, GRAM_BLOCK)]
+        self._G = np.full((K, K), 0.0)
+        self.B = np.full((K, n), 0.0)
+        self._tG = np.full(min(K, GRAM_BLOCK) * K, 0.0)
+        self._tB = np.full((K, n), 0.0)
+        self._G2 = np.full((0, 0) if self.decaying else (K, K), 0.0)   # sums of the samples added since
+        self._B2 = np.full((0, 0) if self.decaying else (K, n), 0.0)   # the last refresh (FIFO only)
+        # until the first refresh no sample has left and those sums are G and B themselves, bit for
+        # bit: they are not summed twice (a third of an admission's work at K = 637)
+        self._mirror = not self.decaying
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -256,9 +270,11 @@ class Database:
         forgets the oldest when full."""
         if self.decaying:                      # exponentially weighted: nothing stored
             theta = np.asarray(theta, dtype=float)
-            self.G *= self._beta
+            for r0, r1 in self._rows:
+                self._G[r0:r1, r0:] *= self._beta
             self.B *= self._beta
-            self.G += np.multiply.outer(theta, theta, out=self._tG)
+            for r0, r1, tt in self._outer(theta):
+                self._G[r0:r1, r0:] += tt
             self.B += np.multiply.outer(theta, np.asarray(xdot, dtype=float), out=self._tB)
             self.size = min(self.size + 1, self.capacity)
             self.total_added += 1
@@ -269,29 +285,77 @@ class Database:
         i = self._head
         if self.size == self.capacity:
             old_t, old_y = self.theta(i), self.xdot[i]
-            self.G -= np.multiply.outer(old_t, old_t, out=self._tG)
+            for r0, r1, tt in self._outer(old_t):
+                self._G[r0:r1, r0:] -= tt
             self.B -= np.multiply.outer(old_t, old_y, out=self._tB)
         else:
             self.size += 1
         self.records[i] = theta if self.row is None else record
         self.xdot[i] = xdot
         theta = np.asarray(theta, dtype=float)
-        tt = np.multiply.outer(theta, theta, out=self._tG)
-        self.G += tt
-        self._G2 += tt
+        for r0, r1, tt in self._outer(theta):
+            self._G[r0:r1, r0:] += tt
+            if not self._mirror:
+                self._G2[r0:r1, r0:] += tt
         ty = np.multiply.outer(theta, self.xdot[i], out=self._tB)
         self.B += ty
-        self._B2 += ty
+        if not self._mirror:
+            self._B2 += ty
         self._head = (i + 1) % self.capacity
         self.total_added += 1
         self._updates += 1
         if self._updates >= self.capacity:
             # the last `capacity` additions are exactly the stored samples: their sums, free of downdates
-            self.G, self._G2 = self._G2, self.G
-            self.B, self._B2 = self._B2, self.B
+            if not self._mirror:
+                self._G, self._G2 = self._G2, self._G
+                self.B, self._B2 = self._B2, self.B
+            self._mirror = False
             self._G2.fill(0.0)
             self._B2.fill(0.0)
             self._updates = 0
+
+    def _outer(self, theta: np.ndarray):
+        """(r0, r1, θ[r0:r1] θ[r0:]ᵀ) for each row block: the entries of θθᵀ that G holds."""
+        K = self.K
+        for r0, r1 in self._rows:
+            yield r0, r1, np.multiply.outer(theta[r0:r1], theta[r0:],
+                                            out=self._tG[:(r1 - r0) * (K - r0)].reshape(r1 - r0, K - r0))
+
+    def _whole(self, M: np.ndarray) -> np.ndarray:
+        """The symmetric matrix whose block upper triangle M holds (M itself for one block)."""
+        if len(self._rows) == 1:
+            return M
+        blk = np.arange(self.K) // GRAM_BLOCK
+        return np.where(blk[:, None] <= blk[None, :], M, M.T)
+
+    @property
+    def G(self) -> np.ndarray:
+        """ΘᵀΘ of the stored samples (exponentially weighted: of all, weighted), shape (K, K).
+
+        Where K > :data:`GRAM_BLOCK` this is a symmetric copy of what the database sums (its block
+        upper triangle); :func:`stlsq` reads the upper triangle of what it is given, so
+        :meth:`OnlineIdentifier.fit` passes the sums themselves (:attr:`gram_upper`)."""
+        return self._whole(self._G)
+
+    @G.setter
+    def G(self, value: np.ndarray) -> None:
+        self._G = np.array(value, dtype=float)
+
+    @property
+    def gram_upper(self) -> np.ndarray:
+        """The array G is summed in: its upper triangle is G's (not a copy; do not write to it)."""
+        return self._G
+
+    @property
+    def refresh_sums(self) -> tuple[np.ndarray, np.ndarray]:
+        """(G, B) summed over the samples added since the last refresh (FIFO), as :func:`solcasadi.io.save`
+        writes them."""
+        return (self.G, self.B) if self._mirror else (self._whole(self._G2), self._B2)
+
+    def set_refresh_sums(self, G2: np.ndarray, B2: np.ndarray) -> None:
+        """Restore the sums of :attr:`refresh_sums` (:func:`solcasadi.io.load`)."""
+        self._G2, self._B2 = np.array(G2, dtype=float), np.array(B2, dtype=float)
+        self._mirror = False
 
     def rebuild_refresh_sums(self) -> None:
         """Sum again, oldest first, the samples added since the last refresh (for a database
@@ -300,6 +364,7 @@ class Database:
             return
         self._G2 = np.zeros((self.K, self.K))
         self._B2 = np.zeros((self.K, self.n))
+        self._mirror = False
         for j in range(self._updates, 0, -1):
             i = (self._head - j) % self.capacity
             t = self.theta(i)
@@ -337,7 +402,7 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
     Parameters
     ----------
     G : ndarray, shape (K, K)
-        ΘᵀΘ.
+        ΘᵀΘ; only its upper triangle is read (as LAPACK's ``uplo='U'``).
     B : ndarray, shape (K, n)
         ΘᵀẊ.
     threshold : float
@@ -363,6 +428,9 @@ def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
             return done.value
 
 
+_NONFINITE = "stlsq got non-finite normal equations (ΘᵀΘ or ΘᵀẊ) in the columns it fits; a sample was inf or NaN"
+
+
 def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
                  max_iter: int = STLSQ_MAX_ITER, normalize: bool = True, columns: np.ndarray | None = None):
     """:func:`stlsq` one solve at a time: a generator yielding each solve's modeled cost
@@ -374,8 +442,6 @@ def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
     G, B = np.asarray(G, dtype=float), np.asarray(B, dtype=float)
     if G.ndim != 2 or G.shape[0] != G.shape[1] or B.ndim != 2 or B.shape[0] != G.shape[0]:
         raise DimensionError(f"stlsq needs G of shape (K, K) and B of shape (K, n), got {G.shape} and {B.shape}")
-    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(B))):
-        raise NumericalError("stlsq got non-finite normal equations (ΘᵀΘ or ΘᵀẊ); a sample was inf or NaN")
     if not (np.isfinite(threshold) and threshold >= 0):
         raise ParameterError(f"threshold must be finite and >= 0, got {threshold!r}")
     K, n = B.shape
@@ -384,58 +450,66 @@ def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
         raise DimensionError(f"stlsq ridge must be a number or have shape ({K},), got shape {r.shape}")
     if not (np.all(np.isfinite(r)) and np.all(r >= 0)):
         raise ParameterError(f"stlsq ridge must be finite and >= 0, got {ridge!r}")
-    d = np.sqrt(np.clip(np.diag(G), 0.0, None))
+    # what the fit reads must be finite: the diagonal (it scales every column) and below, the block
+    # of the usable columns (a Gram matrix with a non-finite entry has one on its diagonal too)
+    g = np.diag(G)
+    if not np.all(np.isfinite(g)):
+        raise NumericalError(_NONFINITE)
+    d = np.sqrt(np.clip(g, 0.0, None))
     usable = d > 1e-12 * max(1.0, d.max(initial=0.0))
     if columns is not None:
         usable = usable & np.asarray(columns, dtype=bool)
     if not normalize:
         d = np.where(usable, 1.0, 0.0)
     ds = np.where(usable, d, 1.0)
-    # Every active set is a subset of the usable columns, so only their block of G is
-    # normalised (a model class that keeps few of K columns then costs no O(K²) work);
-    # pos maps a column to its place in that block.
+    # Every active set is a subset of the usable columns, so the solves work in their block of G
+    # and B (a model class that keeps few of K columns then costs no O(K) work a solve): the
+    # active sets are masks over those columns, cols maps them back to Θ's columns.
     cols = np.flatnonzero(usable)
-    pos = np.cumsum(usable) - 1
-    Gs = G[np.ix_(cols, cols)] / np.outer(ds[cols], ds[cols])
-    Bs = B / ds[:, None]
+    dc = ds[cols]
+    Gs, Bs = G[np.ix_(cols, cols)], B[cols]
+    Gs = np.where(np.arange(cols.size)[:, None] <= np.arange(cols.size), Gs, Gs.T)   # its upper triangle
+    if not (np.all(np.isfinite(Gs)) and np.all(np.isfinite(Bs))):
+        raise NumericalError(_NONFINITE)
+    Gs = Gs / np.outer(dc, dc)
+    Bs = Bs / dc[:, None]
     if np.any(r > 0):
         Gs = Gs + np.diag(np.broadcast_to(r, (K,))[cols])
     Xi = np.zeros((n, K))
+    everything = list(range(n))
 
-    def solve(idx, outs):
-        j = pos[idx]
-        A = Gs[j[:, None], j]
-        b = Bs[idx[:, None], outs]
-        return _solve(A, b) / ds[idx, None]
+    def solve(loc, outs):
+        A = Gs[loc[:, None], loc]
+        b = Bs[loc] if outs == everything else Bs[loc[:, None], outs]
+        return _solve(A, b) / dc[loc, None]
 
-    # Each output iterates its own active set; outputs that share one are solved
-    # together (all start on the usable columns, so the first pass is one solve).
-    groups = [(usable, list(range(n)))]
+    # Each output iterates its own active set (the ascending positions of its columns in cols);
+    # outputs that share one are solved together (all start on the usable columns, so the first
+    # pass is one solve).
+    groups = [(np.arange(cols.size), everything)]
     for _ in range(max_iter):
         if not groups:
             break
         regroup: dict[bytes, tuple[np.ndarray, list[int]]] = {}
-        for active, outs in groups:
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
+        for loc, outs in groups:
+            if loc.size == 0:
                 continue                                  # nothing left: those outputs stay zero
-            C = solve(idx, outs)
+            C = solve(loc, outs)
             keep = np.abs(C) >= threshold
-            for col, i in enumerate(outs):
-                if keep[:, col].all():
+            idx = cols[loc]
+            for col, (i, done) in enumerate(zip(outs, keep.all(axis=0).tolist())):
+                if done:
                     Xi[i, idx] = C[:, col]                # converged for this output
                     continue
-                new_active = np.zeros(K, bool)
-                new_active[idx[keep[:, col]]] = True
-                regroup.setdefault(new_active.tobytes(), (new_active, []))[1].append(i)
-            yield solve_cost(idx.size, len(outs))
+                new = loc[keep[:, col]]
+                regroup.setdefault(new.tobytes(), (new, []))[1].append(i)
+            yield solve_cost(loc.size, len(outs))
         groups = list(regroup.values())
-    for active, outs in groups:                           # not converged within max_iter
-        idx = np.flatnonzero(active)
-        if idx.size:
-            C = solve(idx, outs)
-            Xi[np.ix_(outs, idx)] = np.where(np.abs(C) >= threshold, C, 0.0).T
-            yield solve_cost(idx.size, len(outs))
+    for loc, outs in groups:                              # not converged within max_iter
+        if loc.size:
+            C = solve(loc, outs)
+            Xi[np.ix_(outs, cols[loc])] = np.where(np.abs(C) >= threshold, C, 0.0).T
+            yield solve_cost(loc.size, len(outs))
     return Xi
 
 
@@ -604,7 +678,7 @@ class OnlineIdentifier:
                 return False
             self._dirty = False
             early = self.columns_until is None or self.db.total_added < self.columns_until
-            self._run = _FitRun(stlsq_solves(self.db.G, self.db.B, self.threshold, self.ridge,
+            self._run = _FitRun(stlsq_solves(self.db.gram_upper, self.db.B, self.threshold, self.ridge,
                                              normalize=self.normalize,
                                              columns=self.columns if early else self.later_columns))
         run = self._run

@@ -99,6 +99,69 @@ def test_database_fifo_and_normal_equations():
     assert db.size == 5 and db.total_added == 13
 
 
+@pytest.mark.parametrize("K", [4, 300])
+def test_normal_equations_are_the_sums_of_the_whole_squares_bit_for_bit(K):
+    """G (also where it is summed in blocks, K > GRAM_BLOCK), B and the sums a FIFO refreshes them
+    from (also while they are G and B themselves, before the first refresh) are, bit for bit, the
+    whole outer products summed in order: added, the oldest subtracted, and at each refresh the
+    samples since."""
+    rng = np.random.default_rng(1)
+    db = Database(K=K, n=2, capacity=5)
+    rows = [(rng.normal(size=K), rng.normal(size=2)) for _ in range(13)]
+    G, B = np.zeros((K, K)), np.zeros((K, 2))
+    for k, (t, y) in enumerate(rows):
+        db.add(t, y)
+        if k >= 5:
+            G -= np.multiply.outer(rows[k - 5][0], rows[k - 5][0])
+            B -= np.multiply.outer(rows[k - 5][0], rows[k - 5][1])
+        G += np.multiply.outer(t, t)
+        B += np.multiply.outer(t, y)
+        since = rows[k + 1 - (k + 1) % 5 if (k + 1) % 5 else k + 1:k + 1]
+        G2, B2 = np.zeros((K, K)), np.zeros((K, 2))
+        for tt, yy in since:
+            G2 += np.multiply.outer(tt, tt)
+            B2 += np.multiply.outer(tt, yy)
+        if (k + 1) % 5 == 0:                       # a refresh: G and B are the stored samples' sums
+            G, B = np.zeros((K, K)), np.zeros((K, 2))
+            for tt, yy in rows[k - 4:k + 1]:
+                G += np.multiply.outer(tt, tt)
+                B += np.multiply.outer(tt, yy)
+        np.testing.assert_array_equal(db.G, G)
+        np.testing.assert_array_equal(db.B, B)
+        np.testing.assert_array_equal(db.refresh_sums[0], G2)
+        np.testing.assert_array_equal(db.refresh_sums[1], B2)
+    Xi = stlsq(db.gram_upper, db.B, 0.05)          # the fit reads the upper triangle of the sums
+    np.testing.assert_array_equal(Xi, stlsq(G, B, 0.05))
+
+
+def test_exponentially_weighted_normal_equations_in_blocks_are_the_whole_squares():
+    rng = np.random.default_rng(3)
+    db = Database(K=300, n=2, capacity=50, memory=10)
+    G = np.zeros((300, 300))
+    for _ in range(12):
+        t = rng.normal(size=300)
+        db.add(t, rng.normal(size=2))
+        G *= db._beta
+        G += np.multiply.outer(t, t)
+    np.testing.assert_array_equal(db.G, G)
+
+
+def test_stlsq_refuses_non_finite_normal_equations_in_the_columns_it_fits():
+    rng = np.random.default_rng(2)
+    T = rng.normal(size=(30, 4))
+    G, Bm = T.T @ T, T.T @ rng.normal(size=(30, 2))
+    for bad in ("diagonal", "block", "B"):
+        g, b = G.copy(), Bm.copy()
+        if bad == "diagonal":
+            g[3, 3] = np.inf
+        elif bad == "block":
+            g[0, 2] = g[2, 0] = np.nan
+        else:
+            b[1, 0] = np.nan
+        with pytest.raises(sc.NumericalError, match="non-finite normal equations"):
+            stlsq(g, b, 0.01)
+
+
 def test_admission_keeps_only_surprising_samples():
     ident = OnlineIdentifier(n=1, K=2, identification=Identification(threshold=0.0, min_samples=5, admit_tol=0.01),
                              database=FifoDatabase(capacity=100))
