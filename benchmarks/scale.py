@@ -13,11 +13,14 @@ bytes, text + data + bss) and for the Cortex-M4F (float, text bytes; skipped wit
 * the P update (``substeps`` RK4 steps of the P-ODE, then u, V and the stiffness bound):
   the generated C (``PREFIX_pu_update`` in a C loop, the Makefile's flags) and the Python
   controller's (:class:`solcasadi.pupdate.PKernels`, native), on the same x, P and Ξ, in
-  :data:`ROUNDS` alternating rounds (the fastest round of each);
+  :data:`ROUNDS` alternating rounds, each the fastest of its batches of calls (the cost of the
+  update itself; a pause of the machine makes batches slower, never faster);
 * the full step, median and worst: Python's (:meth:`SOLController.step`) over a closed loop of
-  ``steps`` samples from the system's first initial state (stopped if it leaves |x| <= 1000),
-  and C's (``PREFIX_sol_step``) on the same states;
-* this machine's dense peak, a single-threaded numpy matmul of 1000 x 1000 matrices.
+  ``steps`` samples from the system's first initial state (stopped if it leaves |x| <= 1000;
+  each step's fastest of :data:`ROUNDS` runs of the same loop), and C's (``PREFIX_sol_step``)
+  on the same states;
+* this machine's dense peak, a single-threaded numpy matmul of 1000 x 1000 matrices, in each of
+  the rounds of the P updates: each size's fraction of peak is over the peak of its own rounds.
 
 The C harness is ``solcasadi/codegen/templates/scale_harness.c.in``.
 
@@ -58,7 +61,8 @@ def chain(n: int):
 
 
 def dense_peak(size: int = 1000, repeat: int = 5) -> float:
-    """GFLOP/s of a single-threaded numpy matmul of two size x size matrices (median of ``repeat``)."""
+    """GFLOP/s of a single-threaded numpy matmul of two size x size matrices (the fastest of
+    ``repeat``, the estimator of the P update times)."""
     from threadpoolctl import threadpool_limits
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(size, size)), rng.normal(size=(size, size))
@@ -68,7 +72,7 @@ def dense_peak(size: int = 1000, repeat: int = 5) -> float:
             t0 = time.perf_counter()
             a @ b
             ts.append(time.perf_counter() - t0)
-    return 2 * size ** 3 / float(np.median(ts)) / 1e9
+    return 2 * size ** 3 / float(min(ts)) / 1e9
 
 
 def _objects(d: str, prefix: str, cc: str, flags: list) -> tuple[int, float]:
@@ -99,29 +103,39 @@ def _m4_text(d: str, prefix: str) -> int | None:
     return sum(int(v.split()[0]) for v in out)
 
 
-def _python_pu(kernels, x, P, Xi, dt, nsub) -> float:
-    """Median time of 31 Python P updates (:class:`solcasadi.pupdate.PKernels`)."""
+def _python_pu(kernels, x, P, Xi, dt, nsub, reps) -> float:
+    """Time of one Python P update (:class:`solcasadi.pupdate.PKernels`): the fastest of 31 batches
+    of ``reps`` calls, the estimator of the C harness."""
     ts = []
     for _ in range(31):
         t0 = time.perf_counter()
-        kernels.update(x, P, Xi, dt, nsub)
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        for _ in range(reps):
+            kernels.update(x, P, Xi, dt, nsub)
+        ts.append((time.perf_counter() - t0) / reps)
+    return float(min(ts))
 
 
-def _python_steps(problem, settings, plant, steps, x0, h):
-    """(median step s, worst step s, the closed loop's states) of the Python controller."""
+def _python_steps(problem, settings, plant, steps, x0, h, rounds=ROUNDS):
+    """(median step s, worst step s, the closed loop's states) of the Python controller.
+
+    The closed loop is deterministic, so it is run ``rounds`` times and each step keeps its
+    fastest time: a step's own work, not a pause of this machine that happened to fall into it
+    (on a shared machine such pauses reach tens of milliseconds)."""
     from solcasadi import SOLController
-    ctrl = SOLController(problem, settings, native=True)
-    xs, st, visited = np.array(x0, float), [], []
-    for i in range(steps):
-        visited.append(xs.copy())
-        t0 = time.perf_counter()
-        u = ctrl.step(xs)
-        st.append(time.perf_counter() - t0)
-        xs = np.asarray(plant.step(xs, u, i * h, h)[0]).ravel()
-        if not np.all(np.isfinite(xs)) or np.abs(xs).max() > 1e3:
-            break
+    times = []
+    for _ in range(rounds):
+        ctrl = SOLController(problem, settings, native=True)
+        xs, st, visited = np.array(x0, float), [], []
+        for i in range(steps):
+            visited.append(xs.copy())
+            t0 = time.perf_counter()
+            u = ctrl.step(xs)
+            st.append(time.perf_counter() - t0)
+            xs = np.asarray(plant.step(xs, u, i * h, h)[0]).ravel()
+            if not np.all(np.isfinite(xs)) or np.abs(xs).max() > 1e3:
+                break
+        times.append(st)
+    st = np.min(np.array(times), axis=0)
     return float(np.median(st)), float(np.max(st)), np.array(visited)
 
 
@@ -171,9 +185,10 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
         from solcasadi.pupdate import PKernels
         kernels = PKernels(pr, (nsub,), native=True)
         x = np.asarray(x0, float)
-        py_pu, cs = np.inf, []
-        for _ in range(ROUNDS):
-            py_pu = min(py_pu, _python_pu(kernels, x, P, Xi, dt, nsub))
+        py_pu, cs, peak = np.inf, [], 0.0
+        for _ in range(ROUNDS):          # the peak too: the machine's speed of the same moments
+            peak = max(peak, dense_peak(repeat=3))
+            py_pu = min(py_pu, _python_pu(kernels, x, P, Xi, dt, nsub, reps))
             cs.append(subprocess.run(["./harness", "in.bin", str(nsub), str(reps), "traj.bin"], cwd=d, check=True,
                                      capture_output=True, text=True).stdout.split())
     c = cs[0]
@@ -184,7 +199,7 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
             "p_update_flops": fl, "c_p_update_us": c_pu * 1e6, "py_p_update_us": py_pu * 1e6,
             "c_step_median_us": c_step * 1e6, "c_step_worst_us": c_worst * 1e6,
             "py_step_median_us": py_step * 1e6, "py_step_worst_us": py_worst * 1e6, "steps": c_steps,
-            "c_p_update_gflops": fl / c_pu / 1e9}
+            "c_p_update_gflops": fl / c_pu / 1e9, "peak_gflops": peak, "c_fraction_of_peak": fl / c_pu / 1e9 / peak}
 
 
 def _slope(p, v) -> float:
@@ -193,17 +208,13 @@ def _slope(p, v) -> float:
 
 
 def scale_study(sizes=SIZES, steps: int = 400, plot: str | None = None) -> dict:
-    """:func:`measure_size` for every n of ``sizes``, the dense peak of this run, each C P update's
-    fraction of it, and the growth exponents in p of codegen time, C bytes and the P update times."""
+    """:func:`measure_size` for every n of ``sizes`` (each with its C P update's fraction of the peak
+    measured beside it), the highest peak of the run, and the growth exponents in p of codegen time, C bytes and the P update times."""
     from solcasadi.codegen import render
     warm = chain(2)                       # the first render pays for imports and caches: not timed
     render(warm.problem(), warm.settings, prefix="warm")
-    rows = []
-    peak = dense_peak()
-    for n in sizes:
-        r = measure_size(int(n), steps)
-        r["c_fraction_of_peak"] = r["c_p_update_gflops"] / peak
-        rows.append(r)
+    rows = [measure_size(int(n), steps) for n in sizes]
+    peak = max(r["peak_gflops"] for r in rows)
     ps = [r["p"] for r in rows]
     exps = {k: _slope(ps, [r[k] for r in rows]) for k in
             ("codegen_s", "c_bytes", "c_p_update_us", "py_p_update_us", "c_step_median_us", "py_step_median_us")}
@@ -232,7 +243,7 @@ def scale_study(sizes=SIZES, steps: int = 400, plot: str | None = None) -> dict:
 def print_scale(sc: dict) -> None:
     """The study as a table."""
     print(f"scale: the chain of examples/systems/coupled_pendulums.py; dense peak (numpy 1000^3, 1 thread) "
-          f"{sc['peak_gflops']:.1f} GFLOP/s in this run")
+          f"up to {sc['peak_gflops']:.1f} GFLOP/s in this run (each size's % peak is over its own rounds' peak)")
     print(f"{'n':>3}{'p':>5}{'K':>6}{'codegen s':>10}{'.c bytes':>10}{'obj B':>9}{'M4 text':>9}{'state f':>10}"
           f"{'C PU us':>10}{'Py PU us':>10}{'C/Py':>6}{'% peak':>8}{'C step':>9}{'(worst)':>9}{'Py step':>9}{'(worst)':>9}")
     for r in sc["rows"]:
@@ -245,5 +256,6 @@ def print_scale(sc: dict) -> None:
     print("growth exponents in p: " + ", ".join(f"{k} {v:.2f}" for k, v in sc["exponents_in_p"].items()))
     print("state f: sizeof the controller's state in float (a Cortex-M4F's 128 KB of SRAM must hold it); "
           "PU: one P update (RK4 substeps, u, V, rho) on the same x, P, Xi; % peak: the C PU's factored right-hand "
-          "side flops per second over the dense peak; steps: Python's closed loop from the system's first "
-          "initial state, and C's sol_step on the same states")
+          "side flops per second over the dense peak measured beside it; steps: Python's closed loop from the "
+          "system's first initial state (each step its fastest of the repeated loops), and C's sol_step on the "
+          "same states")
