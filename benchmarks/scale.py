@@ -11,18 +11,21 @@ bytes, text + data + bss) and for the Cortex-M4F (float, text bytes; skipped wit
 ``arm-none-eabi-gcc``), and times in the same run
 
 * the P update (``substeps`` RK4 steps of the P-ODE, then u, V and the stiffness bound):
-  the generated C (``PREFIX_pu_update`` in a C loop, the Makefile's flags) and the Python
-  controller's (:class:`solcasadi.pupdate.PKernels`, native), on the same x, P and Ξ, in
-  :data:`ROUNDS` alternating rounds, each the fastest of its batches of calls (the cost of the
-  update itself; a pause of the machine makes batches slower, never faster);
+  the generated C (``PREFIX_pu_update`` in a C loop, the Makefile's flags, loaded as a shared
+  library) and the Python controller's (:class:`solcasadi.pupdate.PKernels`, native), on the
+  same x, P and Ξ, batch for batch in one process (:func:`_p_updates`), each the fastest of its
+  batches (the cost of the update itself; a pause of the machine makes batches slower, never
+  faster);
 * the full step, median and worst: Python's (:meth:`SOLController.step`) over a closed loop of
   ``steps`` samples from the system's first initial state (stopped if it leaves |x| <= 1000;
   each step's fastest of :data:`ROUNDS` runs of the same loop), and C's (``PREFIX_sol_step``)
   on the same states;
-* this machine's dense peak, a single-threaded numpy matmul of 1000 x 1000 matrices, in each of
-  the rounds of the P updates: each size's fraction of peak is over the peak of its own rounds.
+* this machine's dense peak, a single-threaded numpy matmul of 1000 x 1000 matrices, and a
+  matmul of two p x p matrices (the dense kernel of the P update's size), in each of the rounds
+  of the P updates: each size's fractions are over the rates of its own rounds.
 
-The C harness is ``solcasadi/codegen/templates/scale_harness.c.in``.
+The C harnesses are ``solcasadi/codegen/templates/scale_harness.c.in`` (the closed loop) and
+``scale_pu_batch.c.in`` (the P updates).
 
 The C P update's rate counts the factored right-hand side's flops
 (:func:`solcasadi.codegen.kernels.p_update_flops`).  Growth exponents are least-squares slopes
@@ -62,16 +65,19 @@ def chain(n: int):
 
 def dense_peak(size: int = 1000, repeat: int = 5) -> float:
     """GFLOP/s of a single-threaded numpy matmul of two size x size matrices (the fastest of
-    ``repeat``, the estimator of the P update times)."""
+    ``repeat`` batches of calls that take at least a millisecond, the estimator of the P update
+    times)."""
     from threadpoolctl import threadpool_limits
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(size, size)), rng.normal(size=(size, size))
+    calls = max(1, int(1e-3 / (2 * size ** 3 / 5e9)))
     ts = []
     with threadpool_limits(limits=1):
         for _ in range(repeat):
             t0 = time.perf_counter()
-            a @ b
-            ts.append(time.perf_counter() - t0)
+            for _ in range(calls):
+                a @ b
+            ts.append((time.perf_counter() - t0) / calls)
     return 2 * size ** 3 / float(min(ts)) / 1e9
 
 
@@ -103,16 +109,46 @@ def _m4_text(d: str, prefix: str) -> int | None:
     return sum(int(v.split()[0]) for v in out)
 
 
-def _python_pu(kernels, x, P, Xi, dt, nsub, reps) -> float:
-    """Time of one Python P update (:class:`solcasadi.pupdate.PKernels`): the fastest of 31 batches
-    of ``reps`` calls, the estimator of the C harness."""
+def _python_pu(kernels, x, P, Xi, dt, nsub, reps, batches=31) -> float:
+    """Time of one Python P update (:class:`solcasadi.pupdate.PKernels`): the fastest of ``batches``
+    batches of ``reps`` calls."""
     ts = []
-    for _ in range(31):
+    for _ in range(batches):
         t0 = time.perf_counter()
         for _ in range(reps):
             kernels.update(x, P, Xi, dt, nsub)
         ts.append((time.perf_counter() - t0) / reps)
     return float(min(ts))
+
+
+def _p_updates(d, prefix, flags, problem, x, P, Xi, dt, nsub, reps):
+    """(C s, Python s, peak GFLOP/s, p x p matmul GFLOP/s) of one P update: the generated kernels built with the Makefile's
+    flags as a shared library (``scale_pu_batch.c.in``) and the Python controller's
+    (:class:`solcasadi.pupdate.PKernels`, native), batch for batch in one process, and between them
+    the dense peak and a numpy matmul of two p x p matrices; each the fastest of its batches (a pause of the machine makes a batch
+    slower, never faster)."""
+    import ctypes
+    from solcasadi.codegen.renderer import fill
+    from solcasadi.pupdate import PKernels
+    with open(os.path.join(d, "pu_batch.c"), "w") as fh:
+        fh.write(fill("scale_pu_batch.c.in", {"P": prefix, "UP": prefix.upper()}))
+    subprocess.run(["gcc", *flags, "-fPIC", "-shared", "-o", "libpu.so", "pu_batch.c", f"{prefix}_kernels.c",
+                    f"{prefix}_funcs.c", "-lm"], cwd=d, check=True, capture_output=True)
+    lib = ctypes.CDLL(os.path.join(d, "libpu.so"))
+    batch = getattr(lib, f"{prefix}_pu_batch")
+    batch.restype = ctypes.c_double
+    batch.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double, ctypes.c_long, ctypes.c_long]
+    args = [np.ascontiguousarray(x), np.asfortranarray(P), np.asfortranarray(Xi)]
+    ptrs = [a.ctypes.data for a in args]
+    kernels = PKernels(problem, (nsub,), native=True)
+    c_pu, py_pu, peak, same = np.inf, np.inf, 0.0, 0.0
+    for _ in range(ROUNDS):
+        peak = max(peak, dense_peak(repeat=3))
+        same = max(same, dense_peak(problem.p, repeat=3))
+        for _ in range(31):
+            c_pu = min(c_pu, batch(*ptrs, dt, nsub, reps))
+            py_pu = min(py_pu, _python_pu(kernels, x, P, Xi, dt, nsub, reps, batches=1))
+    return c_pu, py_pu, peak, same
 
 
 def _python_steps(problem, settings, plant, steps, x0, h, rounds=ROUNDS):
@@ -172,34 +208,22 @@ def measure_size(n: int, steps: int = 400, arm: bool = True) -> dict:
             fh.write(fill("scale_harness.c.in", {"P": prefix, "UP": prefix.upper()}))
         subprocess.run(["gcc", *flags, "-o", "harness", "harness.c", f"{prefix}_funcs.o", f"{prefix}_kernels.o",
                         f"{prefix}_sol.o", "-lm"], cwd=d, check=True, capture_output=True)
-        with open(os.path.join(d, "in.bin"), "wb") as fh:
-            fh.write(np.asarray(x0, float).tobytes() + P.tobytes(order="F") + Xi.tobytes(order="F")
-                     + np.float64(dt).tobytes())
         py_step, py_worst, xs = _python_steps(pr, st, plant, steps, x0, st.h)
         with open(os.path.join(d, "traj.bin"), "wb") as fh:
             fh.write(np.ascontiguousarray(xs).tobytes())
         fl = p_update_flops(pr, nsub)
         reps = max(1, int(2e-3 / (fl / 3e9)))
-        # C and Python P updates alternate over ROUNDS rounds and each keeps its fastest round, so a
-        # change of the machine's load between the two measurements does not enter their ratio
-        from solcasadi.pupdate import PKernels
-        kernels = PKernels(pr, (nsub,), native=True)
-        x = np.asarray(x0, float)
-        py_pu, cs, peak = np.inf, [], 0.0
-        for _ in range(ROUNDS):          # the peak too: the machine's speed of the same moments
-            peak = max(peak, dense_peak(repeat=3))
-            py_pu = min(py_pu, _python_pu(kernels, x, P, Xi, dt, nsub, reps))
-            cs.append(subprocess.run(["./harness", "in.bin", str(nsub), str(reps), "traj.bin"], cwd=d, check=True,
-                                     capture_output=True, text=True).stdout.split())
-    c = cs[0]
-    c_pu, c_step, c_worst, c_steps = min(float(r[0]) for r in cs), float(c[1]), float(c[2]), int(c[3])
+        c = subprocess.run(["./harness", "traj.bin"], cwd=d, check=True, capture_output=True, text=True).stdout.split()
+        c_step, c_worst, c_steps = float(c[0]), float(c[1]), int(c[2])
+        c_pu, py_pu, peak, same = _p_updates(d, prefix, flags, pr, np.asarray(x0, float), P, Xi, dt, nsub, reps)
     return {"n": n, "p": pr.p, "m": pr.m, "K": pr.K, "codegen_s": t_codegen, "c_bytes": c_bytes,
             "host_object_bytes": obj, "host_compile_cpu_s": t_compile, "m4_text_bytes": m4,
             "float_state_bytes": float_state, "database_capacity": st.database.capacity,
             "p_update_flops": fl, "c_p_update_us": c_pu * 1e6, "py_p_update_us": py_pu * 1e6,
             "c_step_median_us": c_step * 1e6, "c_step_worst_us": c_worst * 1e6,
             "py_step_median_us": py_step * 1e6, "py_step_worst_us": py_worst * 1e6, "steps": c_steps,
-            "c_p_update_gflops": fl / c_pu / 1e9, "peak_gflops": peak, "c_fraction_of_peak": fl / c_pu / 1e9 / peak}
+            "c_p_update_gflops": fl / c_pu / 1e9, "peak_gflops": peak, "c_fraction_of_peak": fl / c_pu / 1e9 / peak,
+            "matmul_p_gflops": same, "c_fraction_of_matmul_p": fl / c_pu / 1e9 / same}
 
 
 def _slope(p, v) -> float:
@@ -245,17 +269,19 @@ def print_scale(sc: dict) -> None:
     print(f"scale: the chain of examples/systems/coupled_pendulums.py; dense peak (numpy 1000^3, 1 thread) "
           f"up to {sc['peak_gflops']:.1f} GFLOP/s in this run (each size's % peak is over its own rounds' peak)")
     print(f"{'n':>3}{'p':>5}{'K':>6}{'codegen s':>10}{'.c bytes':>10}{'obj B':>9}{'M4 text':>9}{'state f':>10}"
-          f"{'C PU us':>10}{'Py PU us':>10}{'C/Py':>6}{'% peak':>8}{'C step':>9}{'(worst)':>9}{'Py step':>9}{'(worst)':>9}")
+          f"{'C PU us':>10}{'Py PU us':>10}{'C/Py':>6}{'% peak':>8}{'% pxp':>7}{'C step':>9}{'(worst)':>9}{'Py step':>9}{'(worst)':>9}")
     for r in sc["rows"]:
         m4 = "-" if r["m4_text_bytes"] is None else str(r["m4_text_bytes"])
         print(f"{r['n']:>3}{r['p']:>5}{r['K']:>6}{r['codegen_s']:>10.2f}{r['c_bytes']:>10}{r['host_object_bytes']:>9}"
               f"{m4:>9}{r['float_state_bytes']:>10}{r['c_p_update_us']:>10.2f}{r['py_p_update_us']:>10.2f}"
               f"{r['c_p_update_us'] / r['py_p_update_us']:>6.2f}{100 * r['c_fraction_of_peak']:>7.1f}%"
+              f"{100 * r['c_fraction_of_matmul_p']:>6.0f}%"
               f"{r['c_step_median_us']:>9.1f}{r['c_step_worst_us']:>9.0f}{r['py_step_median_us']:>9.1f}"
               f"{r['py_step_worst_us']:>9.0f}")
     print("growth exponents in p: " + ", ".join(f"{k} {v:.2f}" for k, v in sc["exponents_in_p"].items()))
     print("state f: sizeof the controller's state in float (a Cortex-M4F's 128 KB of SRAM must hold it); "
           "PU: one P update (RK4 substeps, u, V, rho) on the same x, P, Xi; % peak: the C PU's factored right-hand "
-          "side flops per second over the dense peak measured beside it; steps: Python's closed loop from the "
+          "side flops per second over the dense peak measured beside it (% pxp: over a numpy matmul of two p x p "
+          "matrices, the dense kernel of the same size); steps: Python's closed loop from the "
           "system's first initial state (each step its fastest of the repeated loops), and C's sol_step on the "
           "same states")
