@@ -251,9 +251,6 @@ class Database:
         self._tB = np.full((K, n), 0.0)
         self._G2 = np.full((0, 0) if self.decaying else (K, K), 0.0)   # sums of the samples added since
         self._B2 = np.full((0, 0) if self.decaying else (K, n), 0.0)   # the last refresh (FIFO only)
-        # until the first refresh no sample has left and those sums are G and B themselves, bit for
-        # bit: they are not summed twice (a third of an admission's work at K = 637)
-        self._mirror = not self.decaying
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -309,10 +306,16 @@ class Database:
             if not self._mirror:
                 self._G, self._G2 = self._G2, self._G
                 self.B, self._B2 = self._B2, self.B
-            self._mirror = False
             self._G2.fill(0.0)
             self._B2.fill(0.0)
             self._updates = 0
+
+    @property
+    def _mirror(self) -> bool:
+        """Whether no refresh has happened yet (every addition since the start is one since the last
+        refresh): no sample has left, and the refresh sums are G and B themselves, bit for bit, so
+        they are not summed twice (a third of an admission's work at K = 637)."""
+        return not self.decaying and self._updates == self.total_added
 
     def _outer(self, theta: np.ndarray):
         """(r0, r1, θ[r0:r1] θ[r0:]ᵀ) for each row block: the entries of θθᵀ that G holds."""
@@ -353,9 +356,8 @@ class Database:
         return (self.G, self.B) if self._mirror else (self._whole(self._G2), self._B2)
 
     def set_refresh_sums(self, G2: np.ndarray, B2: np.ndarray) -> None:
-        """Restore the sums of :attr:`refresh_sums` (:func:`solcasadi.io.load`)."""
+        """Restore the sums of :attr:`refresh_sums` (:func:`solcasadi.io.load`, after the counters)."""
         self._G2, self._B2 = np.array(G2, dtype=float), np.array(B2, dtype=float)
-        self._mirror = False
 
     def rebuild_refresh_sums(self) -> None:
         """Sum again, oldest first, the samples added since the last refresh (for a database
@@ -364,7 +366,6 @@ class Database:
             return
         self._G2 = np.zeros((self.K, self.K))
         self._B2 = np.zeros((self.K, self.n))
-        self._mirror = False
         for j in range(self._updates, 0, -1):
             i = (self._head - j) % self.capacity
             t = self.theta(i)
@@ -463,8 +464,8 @@ def stlsq_solves(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
         d = np.where(usable, 1.0, 0.0)
     ds = np.where(usable, d, 1.0)
     # Every active set is a subset of the usable columns, so the solves work in their block of G
-    # and B (a model class that keeps few of K columns then costs no O(K) work a solve): the
-    # active sets are masks over those columns, cols maps them back to Θ's columns.
+    # and B (a model class that keeps few of K columns then costs no O(K) work a solve): an
+    # active set is positions in those columns, cols maps them back to Θ's columns.
     cols = np.flatnonzero(usable)
     dc = ds[cols]
     Gs, Bs = G[np.ix_(cols, cols)], B[cols]

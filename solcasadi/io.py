@@ -124,6 +124,7 @@ def save(ctrl: SOLController, path: str) -> str:
         "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
                      "updates": idf.db._updates},
     }
+    G2, B2 = idf.db.refresh_sums
     path = os.fspath(path)
     if not path.endswith(".npz"):
         path += ".npz"
@@ -138,7 +139,7 @@ def save(ctrl: SOLController, path: str) -> str:
             np.savez(fh, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
                      u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
                      db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
-                     db_G2=idf.db.refresh_sums[0], db_B2=idf.db.refresh_sums[1],
+                     db_G2=G2, db_B2=B2,
                      **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
         os.replace(tmp, path)          # atomic: the previous file stays whole until this one is
     except BaseException:

@@ -349,10 +349,14 @@ class PUpdate:
         its update limit or been stopped), else what to pass to the next call.
         """
         n_steps = max(1, int(np.ceil(total / step)))
-        dt = total / n_steps
+        dt, most = total / n_steps, WARM_UPDATES_FACTOR * n_steps
         rho, (done, k) = None, progress
-        for _ in range(WARM_UPDATES_FACTOR * n_steps if limit is None else int(limit)):
-            if done >= total * (1 - WARM_COVERED_RTOL) or k >= WARM_UPDATES_FACTOR * n_steps:
+
+        def finished():
+            return done >= total * (1 - WARM_COVERED_RTOL) or k >= most
+
+        for _ in range(most if limit is None else int(limit)):
+            if finished():
                 break
             # the nominal dt while it fits (an uncapped warm start is n_steps updates of dt exactly)
             h = dt if done + dt <= total * (1 + WARM_COVERED_RTOL) else total - done
@@ -361,7 +365,7 @@ class PUpdate:
                 return P, rho, True, None
             done += self.last_tau
             k += 1
-        if done < total * (1 - WARM_COVERED_RTOL) and k < WARM_UPDATES_FACTOR * n_steps:
+        if not finished():
             return P, rho, False, (done, k)
         self.last_warm_time = done
         return P, rho, False, None

@@ -883,12 +883,15 @@ static int advance_P(state* s, const real* xt, real dt, int model_changed, real*
  * warm_time (a capped update covers less, s->tau), at most PU_WARM_MAX; a reset to P0 stops it.
  * A control update runs at most PU_WARM_CHUNK of them (pupdate.WARM_BUDGET): a longer warm start
  * goes on at the following control updates (s->warm_done, s->warm_updates). */
+static int warm_finished(const state* s) {
+  return s->warm_done >= (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL) || s->warm_updates >= PU_WARM_MAX;
+}
+
 static int warm_start(state* s, const real* xt) {
   long k, resets = s->p_resets;
   real h;
   int rc;
-  for (k = 0; k < PU_WARM_CHUNK; ++k) {
-    if (s->warm_done >= (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL) || s->warm_updates >= PU_WARM_MAX) break;
+  for (k = 0; k < PU_WARM_CHUNK && !warm_finished(s); ++k) {
     /* the nominal PU_WARM_DT while it fits (uncapped: PU_WARM_STEPS updates of PU_WARM_DT exactly) */
     h = s->warm_done + (real)PU_WARM_DT <= (real)PU_WARM_TIME * (1 + (real)PU_WARM_RTOL)
             ? (real)PU_WARM_DT : (real)PU_WARM_TIME - s->warm_done;
@@ -902,7 +905,7 @@ static int warm_start(state* s, const real* xt) {
     s->warm_done += s->tau;
     s->warm_updates += 1;
   }
-  if (s->warm_done < (real)PU_WARM_TIME * (1 - (real)PU_WARM_RTOL) && s->warm_updates < PU_WARM_MAX) return 0;
+  if (!warm_finished(s)) return 0;
   s->warm_pending = 0;
   s->warm_done = 0;
   s->warm_updates = 0;
