@@ -42,7 +42,9 @@ typedef struct {
   casadi_real F[CARTPOLE_PU_LD * CARTPOLE_PU_NL];       /* [P G, P g], rows past p zero */
   casadi_real R[CARTPOLE_PU_NL * CARTPOLE_PU_NP];       /* [W; -R^-1 (P g)' / 2] */
   casadi_real K[CARTPOLE_PU_LD * CARTPOLE_PU_NP];       /* F R; the stiffness bound's |A_c| */
-  casadi_real D[CARTPOLE_PU_NP * CARTPOLE_PU_NP], S[CARTPOLE_PU_NP * CARTPOLE_PU_NP], T[CARTPOLE_PU_NP * CARTPOLE_PU_NP]; /* RK4 */
+  casadi_real S[CARTPOLE_PU_NP * CARTPOLE_PU_NP], T[CARTPOLE_PU_NP * CARTPOLE_PU_NP]; /* RK4: the stages' sum, the next stage's P */
+  casadi_real lin[3 * CARTPOLE_PU_NX * CARTPOLE_PU_NX];  /* RK4: Pdot, S and P on the entries of Qbar */
+  casadi_real Gd[CARTPOLE_PU_LD * CARTPOLE_PU_NX];       /* the stiffness bound's dPhi/dx, dense */
   casadi_real y[CARTPOLE_PU_NP], f[CARTPOLE_PU_NP], fi[CARTPOLE_PU_NP], rs[CARTPOLE_PU_NP], cs[CARTPOLE_PU_NP], dg[CARTPOLE_PU_NP];
   casadi_real cw[5];                        /* work of the CasADi functions phi, dphi */
   const casadi_real* arg[1];

@@ -42,7 +42,9 @@ typedef struct {
   casadi_real F[DOUBLE_PENDULUM_PU_LD * DOUBLE_PENDULUM_PU_NL];       /* [P G, P g], rows past p zero */
   casadi_real R[DOUBLE_PENDULUM_PU_NL * DOUBLE_PENDULUM_PU_NP];       /* [W; -R^-1 (P g)' / 2] */
   casadi_real K[DOUBLE_PENDULUM_PU_LD * DOUBLE_PENDULUM_PU_NP];       /* F R; the stiffness bound's |A_c| */
-  casadi_real D[DOUBLE_PENDULUM_PU_NP * DOUBLE_PENDULUM_PU_NP], S[DOUBLE_PENDULUM_PU_NP * DOUBLE_PENDULUM_PU_NP], T[DOUBLE_PENDULUM_PU_NP * DOUBLE_PENDULUM_PU_NP]; /* RK4 */
+  casadi_real S[DOUBLE_PENDULUM_PU_NP * DOUBLE_PENDULUM_PU_NP], T[DOUBLE_PENDULUM_PU_NP * DOUBLE_PENDULUM_PU_NP]; /* RK4: the stages' sum, the next stage's P */
+  casadi_real lin[3 * DOUBLE_PENDULUM_PU_NX * DOUBLE_PENDULUM_PU_NX];  /* RK4: Pdot, S and P on the entries of Qbar */
+  casadi_real Gd[DOUBLE_PENDULUM_PU_LD * DOUBLE_PENDULUM_PU_NX];       /* the stiffness bound's dPhi/dx, dense */
   casadi_real y[DOUBLE_PENDULUM_PU_NP], f[DOUBLE_PENDULUM_PU_NP], fi[DOUBLE_PENDULUM_PU_NP], rs[DOUBLE_PENDULUM_PU_NP], cs[DOUBLE_PENDULUM_PU_NP], dg[DOUBLE_PENDULUM_PU_NP];
   casadi_real cw[6];                        /* work of the CasADi functions phi, dphi */
   const casadi_real* arg[1];

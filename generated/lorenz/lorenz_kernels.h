@@ -42,7 +42,9 @@ typedef struct {
   casadi_real F[LORENZ_PU_LD * LORENZ_PU_NL];       /* [P G, P g], rows past p zero */
   casadi_real R[LORENZ_PU_NL * LORENZ_PU_NP];       /* [W; -R^-1 (P g)' / 2] */
   casadi_real K[LORENZ_PU_LD * LORENZ_PU_NP];       /* F R; the stiffness bound's |A_c| */
-  casadi_real D[LORENZ_PU_NP * LORENZ_PU_NP], S[LORENZ_PU_NP * LORENZ_PU_NP], T[LORENZ_PU_NP * LORENZ_PU_NP]; /* RK4 */
+  casadi_real S[LORENZ_PU_NP * LORENZ_PU_NP], T[LORENZ_PU_NP * LORENZ_PU_NP]; /* RK4: the stages' sum, the next stage's P */
+  casadi_real lin[3 * LORENZ_PU_NX * LORENZ_PU_NX];  /* RK4: Pdot, S and P on the entries of Qbar */
+  casadi_real Gd[LORENZ_PU_LD * LORENZ_PU_NX];       /* the stiffness bound's dPhi/dx, dense */
   casadi_real y[LORENZ_PU_NP], f[LORENZ_PU_NP], fi[LORENZ_PU_NP], rs[LORENZ_PU_NP], cs[LORENZ_PU_NP], dg[LORENZ_PU_NP];
   casadi_real cw[6];                        /* work of the CasADi functions phi, dphi */
   const casadi_real* arg[1];

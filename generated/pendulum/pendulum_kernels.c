@@ -116,30 +116,51 @@ static void factors(work* w, const real* P) {
   int c, t, i, i0, q, k;
   for (c = 0; c < NX; ++c) { /* P G, column c: its nonzeros times the columns of P */
     real* o = w->F + LD * c;
-    for (i0 = 0; i0 < NP; i0 += 8) {
-      const int nb = NP - i0 < 8 ? NP - i0 : 8;
+    for (i0 = 0; i0 + 16 <= NP; i0 += 16) { /* 16 sums in flight hide the multiply-adds' latency */
+      real a[16];
+      for (i = 0; i < 16; ++i) a[i] = 0;
+      for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
+        const real g = w->G[t];
+        const real* p = P + NP * G_ROW[t] + i0;
+        for (i = 0; i < 16; ++i) a[i] += p[i] * g;
+      }
+      for (i = 0; i < 16; ++i) o[i0 + i] = a[i];
+    }
+    if (i0 + 8 <= NP) {
       real a[8];
       for (i = 0; i < 8; ++i) a[i] = 0;
-      if (nb == 8) {
-        for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
-          const real g = w->G[t];
-          const real* p = P + NP * G_ROW[t] + i0;
-          for (i = 0; i < 8; ++i) a[i] += p[i] * g;
-        }
-      } else {
-        for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
-          const real g = w->G[t];
-          const real* p = P + NP * G_ROW[t] + i0;
-          for (i = 0; i < nb; ++i) a[i] += p[i] * g;
-        }
+      for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
+        const real g = w->G[t];
+        const real* p = P + NP * G_ROW[t] + i0;
+        for (i = 0; i < 8; ++i) a[i] += p[i] * g;
       }
-      for (i = 0; i < nb; ++i) o[i0 + i] = a[i];
+      for (i = 0; i < 8; ++i) o[i0 + i] = a[i];
+    }
+    if (NP % 8) { /* the last p mod 8 rows, a constant count the sums stay in registers for */
+      real a[8];
+      for (i = 0; i < NP % 8; ++i) a[i] = 0;
+      for (t = G_COL[c]; t < G_COL[c + 1]; ++t) {
+        const real g = w->G[t];
+        const real* p = P + NP * G_ROW[t] + (NP - NP % 8);
+        for (i = 0; i < NP % 8; ++i) a[i] += p[i] * g;
+      }
+      for (i = 0; i < NP % 8; ++i) o[NP - NP % 8 + i] = a[i];
     }
   }
   for (q = 0; q < NU; ++q) { /* P g_q = (P G) v_q */
     real* o = w->F + LD * (NX + q);
     const real* vq = w->v + NX * q;
-    for (i0 = 0; i0 < LD; i0 += 8) {
+    for (i0 = 0; i0 + 16 <= LD; i0 += 16) {
+      real a[16];
+      for (i = 0; i < 16; ++i) a[i] = 0;
+      for (c = 0; c < NX; ++c) {
+        const real b = vq[c];
+        const real* pg = w->F + LD * c + i0;
+        for (i = 0; i < 16; ++i) a[i] += pg[i] * b;
+      }
+      for (i = 0; i < 16; ++i) o[i0 + i] = a[i];
+    }
+    if (i0 < LD) {
       real a[8];
       for (i = 0; i < 8; ++i) a[i] = 0;
       for (c = 0; c < NX; ++c) {
@@ -188,45 +209,101 @@ static void product(work* w) {
   }
 }
 
-/* D = Pdot at the symmetric P (after pendulum_pu_terms). */
-static void rhs(work* w, const real* P, real* D) {
+/* One RK4 stage at the stage's P, Ps (after pendulum_pu_terms): Pdot = Qbar + K + K' - gamma Ps with K
+ * from factors and product, taken entry by entry into the stage's sums without storing Pdot:
+ * kind 0, the first stage, S = Pdot and T = Pin + c Pdot; kind 1, S = S + 2 Pdot and
+ * T = Pin + c Pdot; kind 2, the last, Pn = Pin + c (S + Pdot), symmetrised, 0.5 (Pn + Pn').
+ * Pdot's sum s serves (i, j) and (j, i); S is kept in the upper triangle, where it equals its mirror
+ * (away from the n x n entries of Qbar, which are done apart, both triangles, from copies taken
+ * before: Pin may be Pn). */
+static inline void put(int kind, real c, real s, int u, int l, const real* Pin, real* S, real* T, real* Pn) {
+  if (kind == 0) {
+    S[u] = s;
+    T[u] = Pin[u] + c * s;
+    T[l] = Pin[l] + c * s;
+  } else if (kind == 1) {
+    S[u] = S[u] + 2 * s;
+    T[u] = Pin[u] + c * s;
+    T[l] = Pin[l] + c * s;
+  } else {
+    const real a = Pin[u] + c * (S[u] + s), b = Pin[l] + c * (S[u] + s);
+    const real v = u == l ? a : (real)0.5 * (a + b);
+    Pn[u] = v;
+    Pn[l] = v;
+  }
+}
+
+static inline void stage(work* w, const real* Ps, const real* Pin, real c, int kind, real* Pn) {
   const real* K = w->K;
+  real *S = w->S, *T = w->T, *dq = w->lin, *sq = w->lin + NX * NX, *pq = w->lin + 2 * NX * NX;
   int i, j, a, b;
-  factors(w, P);
+  factors(w, Ps);
   product(w);
-  for (j = 0; j < NP; ++j) {
-    for (i = 0; i <= j; ++i) {
-      const real s = (K[i + LD * j] + K[j + LD * i]) - (real)GAMMA * P[i + NP * j];
-      D[i + NP * j] = s;
-      D[j + NP * i] = s;
+  for (b = 0; b < NX; ++b) { /* the entries of Qbar: Pdot, S and Pin there */
+    for (a = 0; a < NX; ++a) {
+      const int r = LIN[a] < LIN[b] ? LIN[a] : LIN[b], q = LIN[a] < LIN[b] ? LIN[b] : LIN[a], e = a + NX * b;
+      const int u = LIN[a] + NP * LIN[b];
+      dq[e] = ((K[r + LD * q] + K[q + LD * r]) - (real)GAMMA * Ps[r + NP * q]) + QW[e];
+      sq[e] = S[u];
+      pq[e] = Pin[u];
     }
   }
-  for (b = 0; b < NX; ++b)
-    for (a = 0; a < NX; ++a) D[LIN[a] + NP * LIN[b]] += QW[a + NX * b];
+  for (j = 0; j + 2 <= NP; j += 2) { /* 2 x 2 tiles of the upper triangle */
+    for (i = 0; i + 2 <= j; i += 2) {
+      const real *ka = K + i + LD * j, *kb = K + j + LD * i, *p = Ps + i + NP * j;
+      const int u = i + NP * j, l = j + NP * i;
+      const real s00 = (ka[0] + kb[0]) - (real)GAMMA * p[0];
+      const real s10 = (ka[1] + kb[LD]) - (real)GAMMA * p[1];
+      const real s01 = (ka[LD] + kb[1]) - (real)GAMMA * p[NP];
+      const real s11 = (ka[LD + 1] + kb[LD + 1]) - (real)GAMMA * p[NP + 1];
+      put(kind, c, s00, u, l, Pin, S, T, Pn);
+      put(kind, c, s10, u + 1, l + NP, Pin, S, T, Pn);
+      put(kind, c, s01, u + NP, l + 1, Pin, S, T, Pn);
+      put(kind, c, s11, u + NP + 1, l + NP + 1, Pin, S, T, Pn);
+    }
+    {
+      const real *kd = K + j + LD * j, *p = Ps + j + NP * j;
+      const int u = j + NP * j;
+      const real s00 = (kd[0] + kd[0]) - (real)GAMMA * p[0];
+      const real s01 = (kd[LD] + kd[1]) - (real)GAMMA * p[NP];
+      const real s11 = (kd[LD + 1] + kd[LD + 1]) - (real)GAMMA * p[NP + 1];
+      put(kind, c, s00, u, u, Pin, S, T, Pn);
+      put(kind, c, s01, u + NP, u + 1, Pin, S, T, Pn);
+      put(kind, c, s11, u + NP + 1, u + NP + 1, Pin, S, T, Pn);
+    }
+  }
+  for (; j < NP; ++j) /* the last column of an odd p */
+    for (i = 0; i <= j; ++i)
+      put(kind, c, (K[i + LD * j] + K[j + LD * i]) - (real)GAMMA * Ps[i + NP * j], i + NP * j, j + NP * i, Pin, S, T, Pn);
+  for (b = 0; b < NX; ++b) {
+    for (a = 0; a < NX; ++a) {
+      const int e = a + NX * b, u = LIN[a] + NP * LIN[b];
+      if (kind == 0) {
+        S[u] = dq[e];
+        T[u] = pq[e] + c * dq[e];
+      } else if (kind == 1) {
+        S[u] = sq[e] + 2 * dq[e];
+        T[u] = pq[e] + c * dq[e];
+      } else {
+        sq[e] = pq[e] + c * (sq[e] + dq[e]); /* Pn before symmetrising */
+      }
+    }
+  }
+  if (kind == 2)
+    for (b = 0; b < NX; ++b)
+      for (a = 0; a < NX; ++a)
+        Pn[LIN[a] + NP * LIN[b]] = LIN[a] == LIN[b] ? sq[a + NX * b] : (real)0.5 * (sq[a + NX * b] + sq[b + NX * a]);
 }
 
 int pendulum_pu_rk4(work* w, const real* P, real dt, long nsub, real* Pn) {
   const real h = dt / (real)nsub, h2 = h / 2, h6 = h / 6;
-  real *D = w->D, *S = w->S, *T = w->T;
   const real* Pin = P;
   long n;
-  int e, i, j;
   for (n = 0; n < nsub; ++n) {
-    rhs(w, Pin, D); /* S: k1 + 2 k2 + 2 k3 + k4; T: the next stage's P */
-    for (e = 0; e < NP * NP; ++e) { S[e] = D[e]; T[e] = Pin[e] + h2 * D[e]; }
-    rhs(w, T, D);
-    for (e = 0; e < NP * NP; ++e) { S[e] = S[e] + 2 * D[e]; T[e] = Pin[e] + h2 * D[e]; }
-    rhs(w, T, D);
-    for (e = 0; e < NP * NP; ++e) { S[e] = S[e] + 2 * D[e]; T[e] = Pin[e] + h * D[e]; }
-    rhs(w, T, D);
-    for (e = 0; e < NP * NP; ++e) Pn[e] = Pin[e] + h6 * (S[e] + D[e]);
-    for (j = 0; j < NP; ++j) { /* symmetrised: 0.5 (Pn + Pn') */
-      for (i = 0; i < j; ++i) {
-        const real s = (real)0.5 * (Pn[i + NP * j] + Pn[j + NP * i]);
-        Pn[i + NP * j] = s;
-        Pn[j + NP * i] = s;
-      }
-    }
+    stage(w, Pin, Pin, h2, 0, Pn);
+    stage(w, w->T, Pin, h2, 1, Pn);
+    stage(w, w->T, Pin, h, 1, Pn);
+    stage(w, w->T, Pin, h6, 2, Pn);
     Pin = Pn;
   }
   if (nsub < 1) memmove(Pn, P, sizeof(real) * NP * NP);
@@ -252,46 +329,108 @@ int pendulum_pu_law(work* w, const real* P, real* u, real* V) {
   return 0;
 }
 
+/* Row sums rs_i = sum_k M_ik and column sums cs_k = sum_i M_ik of the p x p matrix M (leading
+ * dimension LD), each summed in the order of its index; the column sums 8 columns at a time, so
+ * that 8 independent sums are in flight. */
+static void row_sums(const real* M, real* rs) {
+  int i, k;
+  for (i = 0; i < NP; ++i) rs[i] = 0;
+  for (k = 0; k < NP; ++k)
+    for (i = 0; i < NP; ++i) rs[i] += M[i + LD * k];
+}
+
+static void column_sums(const real* M, real* cs) {
+  int i, k0, q;
+  for (k0 = 0; k0 + 8 <= NP; k0 += 8) {
+    real s[8];
+    for (q = 0; q < 8; ++q) s[q] = 0;
+    for (i = 0; i < NP; ++i)
+      for (q = 0; q < 8; ++q) s[q] += M[i + LD * (k0 + q)];
+    for (q = 0; q < 8; ++q) cs[k0 + q] = s[q];
+  }
+  for (; k0 < NP; ++k0) {
+    real s = 0;
+    for (i = 0; i < NP; ++i) s += M[i + LD * k0];
+    cs[k0] = s;
+  }
+}
+
+/* Rows i0 .. i0 + 7 (cnt = 8) or i0 .. p - 1 (cnt = p mod 8) of column k of A_c = G W - g R^-1 (P g)'
+ * (without its -gamma/2 I), b the column's R^-1 (P g)_k, into o as |.| (the diagonal entry k as it
+ * is): sums in registers over the n columns of dense G and then the m of g, in that order. */
+#define BOUND_ROWS(cnt)                                                   \
+  do {                                                                    \
+    real a_[8];                                                           \
+    int i_, c_, q_;                                                       \
+    for (i_ = 0; i_ < (cnt); ++i_) a_[i_] = 0;                            \
+    for (c_ = 0; c_ < NX; ++c_) {                                         \
+      const real x_ = xk[c_];                                             \
+      const real* gd_ = w->Gd + i0 + LD * c_;                             \
+      for (i_ = 0; i_ < (cnt); ++i_) a_[i_] += gd_[i_] * x_;              \
+    }                                                                     \
+    for (q_ = 0; q_ < NU; ++q_) {                                         \
+      const real bq_ = b[q_];                                             \
+      const real* gq_ = w->g + i0 + NP * q_;                              \
+      for (i_ = 0; i_ < (cnt); ++i_) a_[i_] -= gq_[i_] * bq_;             \
+    }                                                                     \
+    for (i_ = 0; i_ < (cnt); ++i_) o[i0 + i_] = FABS(a_[i_]);             \
+  } while (0)
+
 int pendulum_pu_stiffness(work* w, const real* P, real* rho) {
   const real* Xi = w->Xi;
   real* M = w->K; /* |A_c|, leading dimension LD */
   real best = 0;
   int c, t, i, k, q, it;
   factors(w, P); /* P g in w->F */
+  for (k = 0; k < LD * NX; ++k) w->Gd[k] = 0; /* dPhi/dx dense, rows past p zero */
+  for (c = 0; c < NX; ++c)
+    for (t = G_COL[c]; t < G_COL[c + 1]; ++t) w->Gd[G_ROW[t] + LD * c] = w->G[t];
   for (k = 0; k < NP; ++k) {
     real* o = M + LD * k;
-    for (i = 0; i < NP; ++i) o[i] = 0;
-    for (c = 0; c < NX; ++c) { /* G W */
-      const real a = Xi[c + NX * k];
-      for (t = G_COL[c]; t < G_COL[c + 1]; ++t) o[G_ROW[t]] += w->G[t] * a;
+    const real* xk = Xi + NX * k;
+    real b[NU];
+    int i0;
+    for (q = 0; q < NU; ++q) b[q] = RINV[q] * w->F[k + LD * (NX + q)];
+    for (i0 = 0; i0 + 8 <= NP; i0 += 8) BOUND_ROWS(8);
+    if (NP % 8) BOUND_ROWS(NP % 8);
+    { /* the diagonal entry again, as it is, for its -gamma/2 */
+      real akk = 0;
+      for (c = 0; c < NX; ++c) akk += w->Gd[k + LD * c] * xk[c];
+      for (q = 0; q < NU; ++q) akk -= w->g[k + NP * q] * b[q];
+      o[k] = FABS(akk - (real)(GAMMA / 2));
     }
-    for (q = 0; q < NU; ++q) { /* - g R^-1 (P g)' */
-      const real b = RINV[q] * w->F[k + LD * (NX + q)];
-      const real* gq = w->g + NP * q;
-      for (i = 0; i < NP; ++i) o[i] -= gq[i] * b;
-    }
-    o[k] -= (real)(GAMMA / 2);
-    for (i = 0; i < NP; ++i) o[i] = FABS(o[i]);
   }
   for (i = 0; i < NP; ++i) w->dg[i] = M[i + LD * i];
+  row_sums(M, w->rs);
+  column_sums(M, w->cs);
   for (it = 0; it < 4; ++it) { /* D = diag(f): row and column off-diagonal sums made equal */
-    for (i = 0; i < NP; ++i) w->rs[i] = 0;
-    for (k = 0; k < NP; ++k) {
-      real s = 0;
-      for (i = 0; i < NP; ++i) { w->rs[i] += M[i + LD * k]; s += M[i + LD * k]; }
-      w->cs[k] = s;
-    }
     for (i = 0; i < NP; ++i) {
       const real r = w->rs[i] - w->dg[i], cc = w->cs[i] - w->dg[i];
       w->f[i] = (r > 0 && cc > 0) ? SQRT(cc / r) : (real)1;
       w->fi[i] = 1 / w->f[i];
+      w->rs[i] = 0;
     }
-    for (k = 0; k < NP; ++k)
-      for (i = 0; i < NP; ++i) M[i + LD * k] = M[i + LD * k] * (w->f[i] * w->fi[k]);
+    for (k = 0; k + 2 <= NP; k += 2) { /* M = D M D^-1 and its row sums, two columns a pass */
+      const real b0 = w->fi[k], b1 = w->fi[k + 1];
+      real *m0 = M + LD * k, *m1 = m0 + LD;
+      for (i = 0; i < NP; ++i) {
+        const real e0 = m0[i] * (w->f[i] * b0), e1 = m1[i] * (w->f[i] * b1);
+        m0[i] = e0;
+        m1[i] = e1;
+        w->rs[i] = (w->rs[i] + e0) + e1;
+      }
+    }
+    if (NP % 2) {
+      const real b0 = w->fi[NP - 1];
+      real* m0 = M + LD * (NP - 1);
+      for (i = 0; i < NP; ++i) {
+        const real e0 = m0[i] * (w->f[i] * b0);
+        m0[i] = e0;
+        w->rs[i] += e0;
+      }
+    }
+    if (it + 1 < 4) column_sums(M, w->cs);
   }
-  for (i = 0; i < NP; ++i) w->rs[i] = 0;
-  for (k = 0; k < NP; ++k)
-    for (i = 0; i < NP; ++i) w->rs[i] += M[i + LD * k];
   for (i = 0; i < NP; ++i) if (w->rs[i] > best) best = w->rs[i];
   *rho = 2 * best;
   return 0;

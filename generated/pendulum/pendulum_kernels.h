@@ -42,7 +42,9 @@ typedef struct {
   casadi_real F[PENDULUM_PU_LD * PENDULUM_PU_NL];       /* [P G, P g], rows past p zero */
   casadi_real R[PENDULUM_PU_NL * PENDULUM_PU_NP];       /* [W; -R^-1 (P g)' / 2] */
   casadi_real K[PENDULUM_PU_LD * PENDULUM_PU_NP];       /* F R; the stiffness bound's |A_c| */
-  casadi_real D[PENDULUM_PU_NP * PENDULUM_PU_NP], S[PENDULUM_PU_NP * PENDULUM_PU_NP], T[PENDULUM_PU_NP * PENDULUM_PU_NP]; /* RK4 */
+  casadi_real S[PENDULUM_PU_NP * PENDULUM_PU_NP], T[PENDULUM_PU_NP * PENDULUM_PU_NP]; /* RK4: the stages' sum, the next stage's P */
+  casadi_real lin[3 * PENDULUM_PU_NX * PENDULUM_PU_NX];  /* RK4: Pdot, S and P on the entries of Qbar */
+  casadi_real Gd[PENDULUM_PU_LD * PENDULUM_PU_NX];       /* the stiffness bound's dPhi/dx, dense */
   casadi_real y[PENDULUM_PU_NP], f[PENDULUM_PU_NP], fi[PENDULUM_PU_NP], rs[PENDULUM_PU_NP], cs[PENDULUM_PU_NP], dg[PENDULUM_PU_NP];
   casadi_real cw[168];                        /* work of the CasADi functions phi, dphi */
   const casadi_real* arg[6];
