@@ -29,9 +29,7 @@ __all__ = ["FastFunction", "compile_native", "compile_library", "native_availabl
 _FLAGS = ("-O2", "-fPIC", "-shared")
 #: Flags of :func:`compile_library`: the generated Makefile's optimisation without FMA contraction
 #: (``-march=native`` is added when the compiler takes it, and the machine's CPU then enters the
-#: cache key).  Unfused, the straight-line P update rounds as the CasADi functions it replaces
-#: (:func:`compile_native`): the pendulum's closed loop is the same to the bit; fused, its costs
-#: moved in the last bit.
+#: cache key).  Unfused, every sum of the kernels rounds in the order it is written.
 LIBRARY_FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fPIC", "-shared")
 
 

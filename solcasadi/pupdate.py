@@ -41,7 +41,8 @@ import numpy as np
 from .fastcall import FastFunction, native_available
 
 __all__ = ["PUpdate", "PKernels", "plausible", "pade_exp", "scaling_exponent", "double_map", "apply_map", "RK4_STABLE",
-           "P_LIMIT", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR", "WARM_BUDGET", "warm_chunk"]
+           "P_LIMIT", "PADE_THETA", "MAX_DOUBLINGS", "WARM_UPDATES_FACTOR", "WARM_BUDGET", "warm_chunk",
+           "EXPAND_MAX_P"]
 
 RK4_STABLE = 2.5        # |λ dt| inside RK4's stability region (real axis −2.79, imaginary ±2.83)
 #: An update that makes max|P| exceed this is rejected as stiff (and redone, then reset).
@@ -59,6 +60,10 @@ WARM_UPDATES_FACTOR = 2
 #: control updates, the 12-state chain's (2.8·10⁶ flops an update) 50.  There, 2²³ (2 updates a
 #: control update) made the warm start's steps the longest of the run, up to 6× the median step.
 WARM_BUDGET = 2 ** 22
+#: Up to this many bases the Python P update without a C compiler (``native=False``) runs its RK4
+#: steps expanded to scalar operations: the fastest of 30 batches, matrix / scalar time, 2.1 at
+#: p = 3, 1.0–1.5 at 5 (the pendulum), 0.62–0.81 at 6, 0.63 at 7, 0.44 at 9, 0.25 at 13.
+EXPAND_MAX_P = 5
 
 
 def warm_chunk(problem, substeps: int) -> int:
@@ -200,12 +205,11 @@ class PKernels:
         return Pn, u, float(V[0]), float(rho[0])
 
     def _stepper_function(self, nsub):
-        """``problem.stepper(nsub)``; for few bases (the rule of the generated C,
-        :func:`solcasadi.codegen.kernels.straight`) expanded to scalar operations, which CasADi's
-        virtual machine runs faster than the matrix operations of so small a P."""
-        from .codegen.kernels import straight
+        """``problem.stepper(nsub)``; up to :data:`EXPAND_MAX_P` bases expanded to scalar
+        operations, which CasADi's virtual machine runs faster than the matrix operations of so
+        small a P."""
         f = self.problem.stepper(nsub)
-        return f.expand() if straight(self.problem) else f
+        return f.expand() if self.problem.p <= EXPAND_MAX_P else f
 
     def _stepper(self, nsub):
         if int(nsub) not in self._steppers:       # outside the ladder given: built now (tests, tools)

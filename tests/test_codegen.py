@@ -15,7 +15,6 @@ import pytest
 
 from solcasadi import SOLController, SOLProblem
 from solcasadi.codegen import FUNCTIONS, generate, render, render_system, state_size
-from solcasadi.codegen.kernels import STRAIGHT_FUNCTIONS, straight
 from solcasadi.exceptions import ParameterError
 from solcasadi.identify import OnlineIdentifier, stlsq
 from solcasadi.sampled import SampledUpdate
@@ -196,12 +195,9 @@ def _call(lib, name, inputs, n_out):
 
 
 def _check_functions(lib, prefix, pr, s, plant, trials=5):
-    """Every CasADi function of PREFIX_funcs.c equals its counterpart of SOLProblem (the straight-line
-    P update's too, when p is small enough to have one)."""
+    """Every CasADi function of PREFIX_funcs.c equals its counterpart of SOLProblem."""
     refs = {"phi": pr.bases.function(), "dphi": pr.dphi, "theta": pr.theta, "model": pr.model}
-    if straight(pr):
-        refs.update({"p_rk4": pr.rk4, "control": pr.control, "value": pr.value, "p_stiffness": pr.stiffness})
-    assert set(refs) == set(FUNCTIONS + (STRAIGHT_FUNCTIONS if straight(pr) else ()))
+    assert set(refs) == set(FUNCTIONS)
     rng = np.random.default_rng(0)
     for trial in range(trials):
         A = rng.normal(size=(pr.p, pr.p))
@@ -221,8 +217,8 @@ def _check_functions(lib, prefix, pr, s, plant, trials=5):
 
 @pytest.mark.parametrize("system", ["pendulum", "cartpole"])
 def test_functions_equal_casadi(pendulum_lib, tmp_path, system):
-    """The pendulum (p = 5, with the straight-line P update's functions) and the cartpole (p = 21,
-    whose P update is the kernels: only Φ, ∂Φ/∂x, Θ and the model come from CasADi)."""
+    """The pendulum (p = 5) and the cartpole (p = 21): only Φ, ∂Φ/∂x, Θ and the model come from
+    CasADi, the P update is the kernels."""
     sy = get_system(system)
     if system == "pendulum":
         lib = pendulum_lib
@@ -245,8 +241,8 @@ def _chain(n):
 def test_driver_p_step_equals_casadi(tmp_path, system):
     """The driver's P step PREFIX_sol_p_update (what sol_step runs) equals SOLProblem.stepper(nsub) on random
     symmetric P and random Xi, dense and 60 % zeros, for p_substeps and for 3 substeps (the stiff path):
-    the straight-line update (pendulum, p = 5; the user problem, p = 6) and the kernels (the double
-    pendulum, p = 13; the cartpole, p = 21; the chain of two pendulums, p = 15 with m = 2)."""
+    the pendulum, p = 5; the user problem, p = 6; the double pendulum, p = 13; the cartpole, p = 21;
+    the chain of two pendulums, p = 15 with m = 2."""
     if system == "user":
         pr, st, _ = _user_problem()                      # m = 2, a custom basis, x_ref != 0
     elif system == "chain4":

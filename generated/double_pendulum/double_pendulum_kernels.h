@@ -10,9 +10,7 @@
  *                     D a balancing of |A_c| (four sweeps)
  * and double_pendulum_pu_update does all of it (what one control update of sol_step computes).  Every size
  * is a constant; one double_pendulum_pu_work holds every array the kernels use (no malloc, no globals).
- * With p > 8 (here p = 13) they are dense kernels, loops over data; with p <= 8 they
- * call CasADi's straight-line code of the same functions (double_pendulum_p_rk4, double_pendulum_control, double_pendulum_value,
- * double_pendulum_p_stiffness), faster at those sizes (solcasadi.codegen.kernels.STRAIGHT_MAX_P).
+ * They are dense kernels, loops over data (here p = 13).
  * The functions return 0, or 1 if a CasADi function failed.
  */
 #ifndef DOUBLE_PENDULUM_KERNELS_H

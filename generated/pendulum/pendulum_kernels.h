@@ -10,9 +10,7 @@
  *                     D a balancing of |A_c| (four sweeps)
  * and pendulum_pu_update does all of it (what one control update of sol_step computes).  Every size
  * is a constant; one pendulum_pu_work holds every array the kernels use (no malloc, no globals).
- * With p > 8 (here p = 5) they are dense kernels, loops over data; with p <= 8 they
- * call CasADi's straight-line code of the same functions (pendulum_p_rk4, pendulum_control, pendulum_value,
- * pendulum_p_stiffness), faster at those sizes (solcasadi.codegen.kernels.STRAIGHT_MAX_P).
+ * They are dense kernels, loops over data (here p = 5).
  * The functions return 0, or 1 if a CasADi function failed.
  */
 #ifndef PENDULUM_KERNELS_H
@@ -46,9 +44,9 @@ typedef struct {
   casadi_real lin[3 * PENDULUM_PU_NX * PENDULUM_PU_NX];  /* RK4: Pdot, S and P on the entries of Qbar */
   casadi_real Gd[PENDULUM_PU_LD * PENDULUM_PU_NX];       /* the stiffness bound's dPhi/dx, dense */
   casadi_real y[PENDULUM_PU_NP], f[PENDULUM_PU_NP], fi[PENDULUM_PU_NP], rs[PENDULUM_PU_NP], cs[PENDULUM_PU_NP], dg[PENDULUM_PU_NP];
-  casadi_real cw[168];                        /* work of the CasADi functions phi, dphi */
-  const casadi_real* arg[6];
-  casadi_real* res[5];
+  casadi_real cw[2];                        /* work of the CasADi functions phi, dphi */
+  const casadi_real* arg[1];
+  casadi_real* res[1];
   casadi_int iw[1];
   const casadi_real *x, *Xi;                     /* the held x - x_ref and model, from pendulum_pu_terms */
 } pendulum_pu_work;

@@ -7,14 +7,11 @@ strings, written by :func:`generate`):
 ``PREFIX_funcs.c/.h``
     CasADi's code generator (``casadi.CodeGenerator``) on what is symbolic and sparse:
     Φ, ∂Φ/∂x (its nonzeros), Θ and the model prediction, each named ``PREFIX_<function>``
-    (acados style); with p ≤ :data:`~solcasadi.codegen.kernels.STRAIGHT_MAX_P` also the
-    straight-line P update (``p_rk4``, ``control``, ``value``, ``p_stiffness``), with
-    ``p_update=SampledData()`` the sampled-data law of :mod:`solcasadi.sampled`
+    (acados style); with ``p_update=SampledData()`` also the sampled-data law of :mod:`solcasadi.sampled`
     (``sd_base`` … ``sd_law``).
 ``PREFIX_kernels.c/.h``
     The P update and the law (:mod:`~solcasadi.codegen.kernels`): dense kernels, loops over
-    data with the sizes as constants, so the code does not grow with p (or, up to
-    ``STRAIGHT_MAX_P`` bases, calls of the straight-line functions, which are faster there).
+    data with the sizes as constants, so the code does not grow with p.
     The Python controller compiles and calls the same file (``native=True``).
 ``PREFIX_sol.h/.c``
     A C99 driver: ``PREFIX_sol_step`` does what
@@ -57,9 +54,8 @@ functions and CasADi's C), :mod:`~solcasadi.codegen.kernels` (the P update's C),
 from .build import generate, generate_system, render, render_system
 from .context import MAKEFILE_CFLAGS
 from .functions import FUNCTIONS, controller_functions
-from .kernels import STRAIGHT_MAX_P
 from .measure import state_size
 from .support import unsupported_settings
 
 __all__ = ["render", "render_system", "generate", "generate_system", "unsupported_settings",
-           "controller_functions", "state_size", "FUNCTIONS", "MAKEFILE_CFLAGS", "STRAIGHT_MAX_P"]
+           "controller_functions", "state_size", "FUNCTIONS", "MAKEFILE_CFLAGS"]

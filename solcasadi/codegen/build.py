@@ -13,7 +13,7 @@ from ..exceptions import ArgumentError, ParameterError
 from ..problem import SOLProblem
 from .context import driver_context, plant_context
 from .functions import casadi_sources, controller_functions, function_names, renamed_sx, work_sizes
-from .kernels import STRAIGHT_FUNCTIONS, kernel_files
+from .kernels import kernel_files
 from ..sampled import SAMPLED_FUNCTIONS
 from .renderer import fill
 from .support import check_supported
@@ -102,7 +102,7 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     fs = controller_functions(problem, prefix, s.control_every * s.h if sampled else None)
     names = function_names(problem, sampled)
     files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in names], avoid_stack)
-    files.update(kernel_files(problem, prefix, work_sizes([fs[k] for k in names if k in ("phi", "dphi") + STRAIGHT_FUNCTIONS])))
+    files.update(kernel_files(problem, prefix, work_sizes([fs["phi"], fs["dphi"]])))
     calls = _DRIVER_CALLS + tuple(k for k in names if k in SAMPLED_FUNCTIONS)
     vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)

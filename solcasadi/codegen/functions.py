@@ -1,9 +1,8 @@
 """The controller's CasADi functions and their C from ``casadi.CodeGenerator``.
 
 CasADi generates what is symbolic and sparse: Φ, ∂Φ/∂x (its nonzeros), Θ and the model
-prediction, each named ``PREFIX_<function>`` (acados style); with a straight-line P update
-(p ≤ :data:`~solcasadi.codegen.kernels.STRAIGHT_MAX_P`) also that update's functions, and
-with the sampled-data law its functions (:func:`solcasadi.sampled.sampled_functions`).  The
+prediction, each named ``PREFIX_<function>`` (acados style), and with the sampled-data law
+its functions (:func:`solcasadi.sampled.sampled_functions`).  The
 P update's dense kernels are a template (:mod:`~solcasadi.codegen.kernels`).
 :func:`casadi_sources` turns a list of functions into ``NAME.c``/``NAME.h``.
 """
@@ -18,7 +17,7 @@ import casadi as ca
 
 from ..problem import SOLProblem
 from ..sampled import SAMPLED_FUNCTIONS, sampled_functions
-from .kernels import STRAIGHT_FUNCTIONS, basis_functions, straight, straight_functions
+from .kernels import basis_functions
 
 __all__ = ["FUNCTIONS", "controller_functions", "renamed_sx", "casadi_sources", "work_sizes", "function_names"]
 
@@ -28,7 +27,7 @@ FUNCTIONS = ("phi", "dphi", "theta", "model")
 
 def function_names(problem: SOLProblem, sampled: bool = False) -> tuple[str, ...]:
     """The short names of the generated CasADi functions, in file order."""
-    return FUNCTIONS + (STRAIGHT_FUNCTIONS if straight(problem) else ()) + (SAMPLED_FUNCTIONS if sampled else ())
+    return FUNCTIONS + (SAMPLED_FUNCTIONS if sampled else ())
 
 
 def renamed_sx(f: ca.Function, name: str) -> ca.Function:
@@ -44,8 +43,6 @@ def controller_functions(problem: SOLProblem, prefix: str, hold: float | None = 
     fs = {f.name()[len(prefix) + 1:]: f for f in basis_functions(problem, prefix)}
     fs["theta"] = renamed_sx(problem.theta, f"{prefix}_theta")
     fs["model"] = renamed_sx(problem.model, f"{prefix}_model")
-    if straight(problem):
-        fs.update({f.name()[len(prefix) + 1:]: f for f in straight_functions(problem, prefix)})
     if hold is not None:
         fs.update(sampled_functions(problem, hold, f"{prefix}_"))
     return fs
