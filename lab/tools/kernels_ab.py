@@ -1,6 +1,7 @@
 """A/B of two kernels.c.in templates in one process: both rendered (prefixes a_ and b_), linked in one
 harness that alternates batches of P updates; fastest and median batch of each, and a bit check.
-usage: NEWFILE=PATH/kernels.c.in PYTHONPATH=. python lab/tools/kernels_ab.py N..."""
+usage: NEWFILE=PATH/kernels.c.in PYTHONPATH=. python lab/tools/kernels_ab.py N...
+(EXTRA=-ffp-contract=off for a bit check of the summation order; the largest P difference goes to stderr)"""
 import os, sys, subprocess, tempfile, numpy as np
 sys.path.insert(0, ".")
 from benchmarks.scale import chain
@@ -16,6 +17,7 @@ MAIN = r'''
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <math.h>
 #include "a_sol.h"
 #include "b_sol.h"
 static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
@@ -31,6 +33,8 @@ int main(int argc, char** argv) {
   a_pu_update(&wa, x, P, Xi, dt, nsub, Pa, ua, &Va, &ra);
   b_pu_update(&wb, x, P, Xi, dt, nsub, Pb, ub, &Vb, &rb);
   diff = memcmp(Pa, Pb, sizeof Pa) != 0 || memcmp(ua, ub, sizeof ua) != 0 || Va != Vb || ra != rb;
+  { double mx = 0; for (k = 0; k < A_NP * A_NP; ++k) if (fabs(Pa[k] - Pb[k]) > mx) mx = fabs(Pa[k] - Pb[k]);
+    fprintf(stderr, "P maxdiff %g u %d V %d rho %d %.17g %.17g\n", mx, memcmp(ua, ub, sizeof ua) != 0, Va != Vb, ra != rb, ra, rb); }
   for (r = 0; r < 301; ++r) {
     double t0 = now();
     for (k = 0; k < reps; ++k) a_pu_update(&wa, x, P, Xi, dt, nsub, Pa, ua, &Va, &ra);
@@ -64,6 +68,6 @@ for n in sys.argv[1:]:
     dt, nsub = st.control_every * st.h * st.p_update.speed, st.p_update.substeps
     open(os.path.join(d, "in.bin"), "wb").write(np.asarray(x0, float).tobytes() + P.tobytes(order="F") + Xi.tobytes(order="F") + np.float64(dt).tobytes())
     fl = p_update_flops(pr, nsub); reps = max(1, int(1e-3 / (fl / 4e9)))
-    o = subprocess.run(["./ab", "in.bin", str(nsub), str(reps)], cwd=d, check=True, capture_output=True, text=True).stdout.split()
+    o = subprocess.run(["./ab", "in.bin", str(nsub), str(reps)], cwd=d, check=True, stdout=subprocess.PIPE, text=True).stdout.split()
     a0, am, b0, bm, diff = float(o[0]), float(o[1]), float(o[2]), float(o[3]), int(o[4])
     print(f"n={n} p={pr.p}: a {a0*1e6:.1f}us (median {am*1e6:.1f}) {fl/a0/1e9:.2f}GF/s | b {b0*1e6:.1f}us (median {bm*1e6:.1f}) {fl/b0/1e9:.2f}GF/s | b/a fastest {b0/a0:.3f} median {bm/am:.3f} | outputs {'differ' if diff else 'bit-identical'}", flush=True)
