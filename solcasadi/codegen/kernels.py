@@ -27,6 +27,8 @@ __all__ = ["kernel_context", "kernel_files", "kernel_functions", "basis_function
 
 #: The work matrices' leading dimension is p rounded up to this (the product's row blocks).
 LD_MULTIPLE = 8
+
+
 def basis_functions(problem: SOLProblem, prefix: str) -> list:
     """``PREFIX_phi`` (x -> Φ) and ``PREFIX_dphi`` (x -> ∂Φ/∂x, its sparsity as the kernels read it)."""
     import casadi as ca
