@@ -21,7 +21,8 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     episode counter that picks each episode's multisine with
     ``exploration.every_episode``), ``noise_samples`` (with ``identification.admit_noise``),
     ``warm_start`` (a P warm start under way: ``[P-time covered, updates made]``, or null; absent
-    in older files: none).
+    in older files: none), ``native`` (whether the controller ran its functions as native code;
+    absent in older files: false).
 ``Q``, ``R``, ``x_ref``, ``u_min``, ``u_max``
     Q (n×n), R (m, the diagonal), x_ref (n), the input bounds (m; ±inf when unbounded).
 ``Xi``, ``P``, ``P0``
@@ -119,6 +120,7 @@ def save(ctrl: SOLController, path: str) -> str:
         "episode": int(ctrl._episode), "episode_started": bool(ctrl._k > 0),
         "noise_samples": int(getattr(ctrl, "_d2_n", 0)),
         "warm_start": [float(ctrl._warm_progress[0]), int(ctrl._warm_progress[1])] if ctrl._warm_pending else None,
+        "native": bool(ctrl.native),
         "identifier": {"fits": idf.fits, "rejected_fits": idf.rejected_fits, "forgets": idf.forgets,
                        "rejected_samples": idf.rejected_samples},
         "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
@@ -149,7 +151,7 @@ def save(ctrl: SOLController, path: str) -> str:
     return path
 
 
-def load(path: str, frozen: bool = False) -> SOLController:
+def load(path: str, frozen: bool = False, native: bool | None = None) -> SOLController:
     """Rebuild a controller written by :func:`save`.
 
     Parameters
@@ -159,6 +161,10 @@ def load(path: str, frozen: bool = False) -> SOLController:
     frozen : bool
         If True, model and P are frozen (run only); otherwise the saved
         ``learning``/``adapt_P`` flags are restored and learning resumes.
+    native : bool, optional
+        Run the functions as native code (:class:`SOLController`'s ``native``). Default: as
+        the saved controller did, so that a resumed run rounds as the original (native code
+        and CasADi's virtual machine differ in the last bits).
 
     Returns
     -------
@@ -200,7 +206,8 @@ def load(path: str, frozen: bool = False) -> SOLController:
         settings = SOLSettings.from_dict(header["settings"])
     except (ValueError, TypeError) as e:
         raise ParameterError(f"{path!r}: {e}") from None
-    ctrl = SOLController(pr, settings, P0=z["P0"])
+    ctrl = SOLController(pr, settings, P0=z["P0"],
+                         native=bool(header.get("native", False)) if native is None else bool(native))
     idf, db = ctrl.identifier, ctrl.identifier.db
     idf.Xi = np.array(z["Xi"], dtype=float)
     idf.fits = int(header["identifier"]["fits"])
