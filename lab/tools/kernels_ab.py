@@ -4,6 +4,7 @@ usage: NEWFILE=PATH/kernels.c.in PYTHONPATH=. python lab/tools/kernels_ab.py N..
 (EXTRA=-ffp-contract=off for a bit check of the summation order; the largest P difference goes to stderr)"""
 import os, sys, subprocess, tempfile, numpy as np
 sys.path.insert(0, ".")
+from solcasadi.systems import get_system
 from benchmarks.scale import chain
 from solcasadi.codegen import MAKEFILE_CFLAGS, render
 import solcasadi.codegen.renderer as R
@@ -49,7 +50,7 @@ int main(int argc, char** argv) {
 }
 '''
 for n in sys.argv[1:]:
-    sy = chain(int(n)); pr, st, plant = sy.problem(), sy.settings, sy.plant()
+    sy = chain(int(n)) if n.isdigit() else get_system(n); pr, st, plant = sy.problem(), sy.settings, sy.plant()
     x0 = sy.sample_x0(0)
     d = tempfile.mkdtemp()
     for pre, text in (("a", None), ("b", new)):
@@ -65,7 +66,7 @@ for n in sys.argv[1:]:
     rng = np.random.default_rng(0)
     A = rng.normal(size=(pr.p, pr.p)) / np.sqrt(pr.p); P = np.asfortranarray(A + A.T)
     Xi = np.asfortranarray(rng.normal(size=(pr.n, pr.K)) * 0.3)
-    dt, nsub = st.control_every * st.h * st.p_update.speed, st.p_update.substeps
+    dt, nsub = st.control_every * st.h * getattr(st.p_update, "speed", 1.0), getattr(st.p_update, "substeps", 2)
     open(os.path.join(d, "in.bin"), "wb").write(np.asarray(x0, float).tobytes() + P.tobytes(order="F") + Xi.tobytes(order="F") + np.float64(dt).tobytes())
     fl = p_update_flops(pr, nsub); reps = max(1, int(1e-3 / (fl / 4e9)))
     o = subprocess.run(["./ab", "in.bin", str(nsub), str(reps)], cwd=d, check=True, stdout=subprocess.PIPE, text=True).stdout.split()
