@@ -1,6 +1,6 @@
 """A/B of two kernels.c.in templates in one process: both rendered (prefixes a_ and b_), linked in one
 harness that alternates batches of P updates; fastest and median batch of each, and a bit check.
-usage: NEWFILE=PATH/kernels.c.in PYTHONPATH=. python lab/tools/kernels_ab.py N...
+usage: NEWFILE=PATH/kernels.c.in PYTHONPATH=. python lab/tools/kernels_ab.py NAME... (the size names of case())
 (EXTRA=-ffp-contract=off for a bit check of the summation order; the largest P difference goes to stderr)"""
 import os, sys, subprocess, tempfile, numpy as np
 sys.path.insert(0, ".")
@@ -10,7 +10,6 @@ from solcasadi.codegen import MAKEFILE_CFLAGS, render
 import solcasadi.codegen.renderer as R
 from solcasadi.codegen.kernels import p_update_flops
 flags = MAKEFILE_CFLAGS.split() + ["-march=native"] + os.environ.get("EXTRA", "").split()
-new = open(os.environ["NEWFILE"]).read()
 real = R.template_text.__wrapped__
 MAIN = r'''
 #define _POSIX_C_SOURCE 199309L
@@ -49,17 +48,37 @@ int main(int argc, char** argv) {
   return 0;
 }
 '''
-for n in sys.argv[1:]:
-    sy = chain(int(n)) if n.isdigit() else get_system(n); pr, st, plant = sy.problem(), sy.settings, sy.plant()
+
+
+def case(name):
+    """(system, problem, settings, plant) of a size name: an even number, the chain; lin or kD, a
+    two-state problem with bases 1, x (and x^2 .. x^D) on the pendulum's settings; else a benchmark."""
+    from solcasadi import bases as B, SOLProblem
+    if name == "lin" or (name.startswith("k") and name[1:].isdigit()):
+        b = B.constant(2) + B.linear(2)
+        for dd in range(2, (int(name[1:]) if name != "lin" else 1) + 1):
+            b = b + B.power(2, dd)
+        sy = get_system("pendulum")
+        return sy, SOLProblem(b, 1, np.eye(2), 1.0, 0.1), sy.settings, sy.plant()
+    sy = chain(int(name)) if name.isdigit() else get_system(name)
+    return sy, sy.problem(), sy.settings, sy.plant()
+
+
+def compare(name, setup):
+    """Render the case twice (prefixes a_ and b_, ``setup(prefix)`` before each render), link both
+    in one harness, and print the fastest and median batch of each and whether the outputs agree."""
+    sy, pr, st, plant = case(name)
     x0 = sy.sample_x0(0)
     d = tempfile.mkdtemp()
-    for pre, text in (("a", None), ("b", new)):
-        R.template_text = (lambda nm, _t=text: _t if (nm == "kernels.c.in" and _t is not None) else real(nm))
-        files = render(pr, st, prefix=pre, plant=plant, x0=x0, duration=sy.duration, domain=sy.domain)
+    for pre in ("a", "b"):
+        setup(pre)
+        try:
+            files = render(pr, st, prefix=pre, plant=plant, x0=x0, duration=sy.duration, domain=sy.domain)
+        finally:
+            R.template_text = real
         for k, v in files.items():
             if k.startswith(pre + "_") and (k.endswith(".c") or k.endswith(".h")) and "main" not in k and "plant" not in k:
                 open(os.path.join(d, k), "w").write(v)
-    R.template_text = real
     open(os.path.join(d, "ab.c"), "w").write(MAIN)
     srcs = [f for f in os.listdir(d) if f.endswith(".c") and f != "ab.c"]
     subprocess.run(["gcc", *flags, "-o", "ab", "ab.c", *srcs, "-lm"], cwd=d, check=True)
@@ -71,4 +90,15 @@ for n in sys.argv[1:]:
     fl = p_update_flops(pr, nsub); reps = max(1, int(1e-3 / (fl / 4e9)))
     o = subprocess.run(["./ab", "in.bin", str(nsub), str(reps)], cwd=d, check=True, stdout=subprocess.PIPE, text=True).stdout.split()
     a0, am, b0, bm, diff = float(o[0]), float(o[1]), float(o[2]), float(o[3]), int(o[4])
-    print(f"n={n} p={pr.p}: a {a0*1e6:.1f}us (median {am*1e6:.1f}) {fl/a0/1e9:.2f}GF/s | b {b0*1e6:.1f}us (median {bm*1e6:.1f}) {fl/b0/1e9:.2f}GF/s | b/a fastest {b0/a0:.3f} median {bm/am:.3f} | outputs {'differ' if diff else 'bit-identical'}", flush=True)
+    print(f"n={name} p={pr.p}: a {a0*1e6:.1f}us (median {am*1e6:.1f}) {fl/a0/1e9:.2f}GF/s | b {b0*1e6:.1f}us (median {bm*1e6:.1f}) {fl/b0/1e9:.2f}GF/s | b/a fastest {b0/a0:.3f} median {bm/am:.3f} | outputs {'differ' if diff else 'bit-identical'}", flush=True)
+
+
+if __name__ == "__main__":
+    new = open(os.environ["NEWFILE"]).read()
+
+    def candidate(pre):
+        if pre == "b":
+            R.template_text = lambda nm: new if nm == "kernels.c.in" else real(nm)
+
+    for n in sys.argv[1:]:
+        compare(n, candidate)
