@@ -128,6 +128,20 @@ def _add_seeds(p, default: int = 20) -> None:
     p.add_argument("--first-seed", type=_seed, default=0, help="first seed (default 0)")
 
 
+def _spread(s: str) -> float:
+    v = _finite_float(s)
+    if not 0 <= v < 1:
+        raise argparse.ArgumentTypeError(f"a prior spread must be in [0, 1), got {s!r}")
+    return v
+
+
+def _add_prior_spread(p, sweep: bool = False) -> None:
+    p.add_argument("--prior-spread", type=_spread, metavar="S",
+                   help="give the controller a wrong prior: the system's physics with every parameter scaled by "
+                        "its own factor in [1-S, 1+S], drawn with " + ("each seed" if sweep else "--seed")
+                        + (" (and run LQR on the prior and SOL without it beside)" if sweep else ""))
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``solcasadi`` argument parser (every subcommand and option)."""
     p = _Parser(prog="solcasadi", description="Structured Online Learning control with CasADi.")
@@ -143,6 +157,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--exact-derivative", action="store_true", help="identify from the exact ẋ, not differences")
     r.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_prior_spread(r)
     _add_set(r)
 
     c = sub.add_parser("compare-lqr", help="SOL and LQR from the same x0 (the paper's Fig. pend/pend1)")
@@ -153,6 +168,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--duration", type=_positive_float, help="seconds of each run (default: the system's)")
     c.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     c.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_prior_spread(c)
     _add_set(c)
 
     s = sub.add_parser("sweep", help="success rate over seeded starts")
@@ -167,6 +183,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a dask.distributed cluster at ADDRESS (needs the dask extra)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_prior_spread(s, sweep=True)
     _add_set(s)
 
     g = sub.add_parser("codegen", help="embedded C of the whole online SOL step, plant and example")
@@ -281,6 +298,9 @@ def _print_run(res: dict) -> None:
           f"wall {res['wall_time']:.2f} s for {res['steps']} samples")
     if res.get("diagnosis"):
         print(f"  why: {res['diagnosis']}")
+    if res.get("prior_used"):
+        print(f"  prior: projected onto Φ with relative residual {res['prior_residual']:.3g}; its weight in the "
+              f"last fit {res['prior_weight']:.3g} samples")
     print("  identified model:")
     for eq in res["identified"]:
         print(f"    {eq}")
@@ -350,6 +370,17 @@ def _load(spec, changes=(), system_changes=()):
     return system
 
 
+def _with_prior(system, seed: int, spread):
+    """The system with the wrong prior of ``--prior-spread`` drawn with ``seed`` (unchanged without it)."""
+    if spread is None:
+        return system
+    if not system.parameters:
+        raise SolcasadiError(f"--prior-spread: system {system.name!r} has no parameters to scale; give its System "
+                             "parameters={...} and a dynamics(x, u, params)")
+    from .runs import with_wrong_prior
+    return with_wrong_prior(system, seed, spread)
+
+
 def _benchmark(name: str):
     """The module ``benchmarks/NAME.py`` of the source tree (the benchmarks are not installed)."""
     root = Path(__file__).resolve().parents[1]
@@ -365,7 +396,7 @@ def _benchmark(name: str):
 def _cmd_run(a) -> int:
     from .runs import run_learning
     plot = _check_out(a.plot, "--plot") if a.plot else None
-    system = _load(a.system, a.set, a.system_set)
+    system = _with_prior(_load(a.system, a.set, a.system_set), a.seed, a.prior_spread)
     res, ctrl, traj = run_learning(system, a.x0, a.seed, a.episodes, a.duration, a.exact_derivative,
                                    progress=not a.json)
     if plot:
@@ -387,8 +418,8 @@ def _cmd_run(a) -> int:
 def _cmd_compare(a) -> int:
     from .runs import compare_lqr
     plot = _check_out(a.plot, "--plot") if a.plot else None
-    res, trajs = compare_lqr(_load(a.system, a.set, a.system_set), a.x0, a.seed, a.duration, progress=not a.json,
-                             episodes=a.episodes)
+    res, trajs = compare_lqr(_with_prior(_load(a.system, a.set, a.system_set), a.seed, a.prior_spread), a.x0,
+                             a.seed, a.duration, progress=not a.json, episodes=a.episodes)
     if plot:
         from .plots import plot_comparison, plot_learning
         tag = "_".join(f"{v:g}" for v in res["x0"])
@@ -430,7 +461,8 @@ def _cmd_compare(a) -> int:
 def _cmd_sweep(a) -> int:
     from .runs import sweep
     res = sweep(_load(a.system, a.set, a.system_set), a.seeds, a.first_seed, a.episodes, a.duration, a.workers,
-                with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler, frozen=a.frozen)
+                with_lqr=not a.no_lqr, progress=not a.json, scheduler=a.scheduler, frozen=a.frozen,
+                prior_spread=a.prior_spread)
     if a.set:
         res["set"] = dict(a.set)        # the settings changed from the system's (also named in the text)
     if a.json:
@@ -452,11 +484,28 @@ def _cmd_sweep(a) -> int:
                  if res.get("median_frozen_cost_ratio_vs_lqr") is not None else ""))
     print(f"  peak |u| {_num(res['peak_abs_u'])}; median episodes used {res['median_episodes_used']:g}; "
           f"wall {res['wall_time']:.1f} s on {res['workers']} workers")
+    if "prior_spread" in res:
+        _print_prior_table(res)
     if res["failed_seeds"]:
         print(f"  not regulated: seeds {res['failed_seeds']}")
         for r in [r for r in res["runs"] if not r["regulated"]][:5]:
             print(f"    seed {r['seed']}: {r['diagnosis']}")
     return 0
+
+
+def _print_prior_table(res: dict) -> None:
+    """The wrong-prior comparison of a sweep: SOL with and without the prior, LQR on the prior and on the truth."""
+    N = res["seeds"]
+    print(f"  wrong priors (every parameter × its own U[{1 - res['prior_spread']:g}, {1 + res['prior_spread']:g}]), "
+          f"median projection residual {_ratio(res['median_prior_residual'])}:")
+    print(f"    {'controller':<24} {'first episode':>14} {'all episodes':>13}")
+    lines = [("SOL with the prior", res["first_episode_regulated"], res["regulated"]),
+             ("SOL without the prior", res["no_prior_first_episode_regulated"], res["no_prior_regulated"]),
+             ("LQR on the prior", res["lqr_prior_regulated"], None)]
+    if res.get("lqr_regulated") is not None:
+        lines.append(("LQR on the truth", res["lqr_regulated"], None))
+    for label, first, total in lines:
+        print(f"    {label:<24} {f'{first}/{N}':>14} {(f'{total}/{N}' if total is not None else '-'):>13}")
 
 
 def _cmd_codegen(a) -> int:
@@ -465,6 +514,9 @@ def _cmd_codegen(a) -> int:
     out = _check_out(a.out or os.path.join("generated", system.name), "--out")
     for path in generate_system(system, out, seed=a.seed):
         print(f"wrote {path}")
+    if system.prior is not None:
+        print(f"the controller starts on {system.name}'s prior model and draws each fit towards it "
+              "(its projection onto Φ is baked into the C)")
     return 0
 
 

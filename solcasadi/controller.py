@@ -16,6 +16,7 @@ from .validate import all_finite as _all_finite
 from .exceptions import ArgumentError, BasisError, DimensionError, ParameterError
 from .exploration import Multisine
 from .fastcall import FastFunction
+from .prior import as_projection
 from .identify import OnlineIdentifier, SmoothedDifference, derivative_sample, sample_function
 from .problem import SOLProblem
 from .pupdate import PUpdate
@@ -139,6 +140,19 @@ class SOLController:
         Compile the per-sample and per-update functions to native code (needs a C
         compiler; cached on disk, see :mod:`solcasadi.fastcall`).  Same results,
         several times faster; default False.
+    prior : callable or ProjectedPrior, optional
+        A nominal model of the plant, possibly wrong: ``prior(x, u) -> ẋ`` in
+        CasADi (the signature of ``System.dynamics``), projected onto the model
+        class over ``prior_box`` (:func:`solcasadi.prior.project_prior`), or a
+        projection made beforehand.  The controller then acts on it from the
+        first sample: Ξ starts at its Ξ₀, P integrates from t = 0 (and the warm
+        start ``p_update.warm_time`` is taken there), and every fit is drawn
+        towards Ξ₀ (:meth:`solcasadi.identify.OnlineIdentifier.fit`).  None (the
+        default): the method without a prior.
+    prior_box : (low, high), optional
+        The box of states a callable ``prior`` is projected over (absolute x;
+        default x_ref ± 1).  :class:`~solcasadi.System` passes its own
+        (:func:`solcasadi.prior.prior_box`).
 
     Examples
     --------
@@ -150,7 +164,7 @@ class SOLController:
     """
 
     def __init__(self, problem: SOLProblem, settings: SOLSettings | None = None, P0=None,
-                 native: bool = False):
+                 native: bool = False, prior=None, prior_box=None):
         if not isinstance(problem, SOLProblem):
             raise ArgumentError(f"problem must be a SOLProblem, got {type(problem).__name__}")
         if settings is not None and not isinstance(settings, SOLSettings):
@@ -170,10 +184,12 @@ class SOLController:
             if not np.all(np.isfinite(self.P0)):
                 raise ParameterError("P0 must be finite")
         ident = s.identification
+        columns = model_class_columns(problem, s)
+        self.prior = as_projection(problem, prior, prior_box, columns)
         self.identifier = OnlineIdentifier(problem.n, problem.K, ident, s.database,
-                                           columns=model_class_columns(problem, s),
+                                           columns=columns,
                                            later_columns=later_class_columns(problem, s),
-                                           **self._record_layout(native))
+                                           prior=self.prior, **self._record_layout(native))
         if problem.input_gain_vanishes():
             raise BasisError(f"bases: every basis is 0 at the reference (Φ(x_ref) = 0, bases "
                              f"[{', '.join(problem.bases.names)}]), so the learned input gain W_jΦ(x) "
@@ -215,10 +231,15 @@ class SOLController:
         self.P = self.P0.copy()
         self._rho = None            # stiffness bound of the P-ODE from the last update
         self._t_total = 0.0
-        self._warm_pending = False
+        self._warm_pending = self.prior is not None and s.p_update.warm_time > 0   # on the prior, at t = 0
         self._warm_progress = (0.0, 0)   # (P-time covered, updates) of the warm start under way
         self._model_changed = False  # a fit since the last control update (its P update recomputes ρ)
         self.reset_episode()
+
+    @property
+    def has_model(self) -> bool:
+        """Whether the law acts on a model: a prior's projection, or a first fit accepted."""
+        return self.prior is not None or self.identifier.has_model
 
     def _record_layout(self, native: bool) -> dict:
         """The database keeps (x, u, ẋ) per sample and rebuilds Θ·√w from (x, u) when needed
@@ -255,7 +276,7 @@ class SOLController:
         if reset_P:
             self.P = self.P0.copy()
             self._rho = None
-            self._warm_pending = s.p_update.warm_time > 0 and self.identifier.has_model
+            self._warm_pending = s.p_update.warm_time > 0 and self.has_model
             self._warm_progress = (0.0, 0)
         if self._k_started():
             self._episode += 1
@@ -406,7 +427,7 @@ class SOLController:
         pr, s = self.problem, self.settings
         dt = s.control_every * s.h * s.p_update.speed
         Xi = self.identifier.Xi
-        if self.adapt_P and not (s.p_update.hold_until_model and not self.identifier.has_model):
+        if self.adapt_P and not (s.p_update.hold_until_model and not self.has_model):
             P, u, V = self._advance_P(xt, Xi, dt, model_changed)
         else:
             P = self.P

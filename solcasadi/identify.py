@@ -251,6 +251,8 @@ class Database:
         self._tB = np.full((K, n), 0.0)
         self._G2 = np.full((0, 0) if self.decaying else (K, K), 0.0)   # sums of the samples added since
         self._B2 = np.full((0, 0) if self.decaying else (K, n), 0.0)   # the last refresh (FIFO only)
+        self.yy = np.full(n, 0.0)                                        # Σ ẋ_i², per state
+        self._yy2 = np.full(0 if self.decaying else n, 0.0)
         self.size = 0
         self._head = 0          # next slot to write
         self._updates = 0
@@ -273,6 +275,8 @@ class Database:
             for r0, r1, tt in self._outer(theta):
                 self._G[r0:r1, r0:] += tt
             self.B += np.multiply.outer(theta, np.asarray(xdot, dtype=float), out=self._tB)
+            self.yy *= self._beta
+            self.yy += np.square(xdot)
             self.size = min(self.size + 1, self.capacity)
             self.total_added += 1
             return
@@ -285,6 +289,7 @@ class Database:
             for r0, r1, tt in self._outer(old_t):
                 self._G[r0:r1, r0:] -= tt
             self.B -= np.multiply.outer(old_t, old_y, out=self._tB)
+            self.yy -= np.square(old_y)
         else:
             self.size += 1
         self.records[i] = theta if self.row is None else record
@@ -296,8 +301,11 @@ class Database:
                 self._G2[r0:r1, r0:] += tt
         ty = np.multiply.outer(theta, self.xdot[i], out=self._tB)
         self.B += ty
+        yy = np.square(self.xdot[i])
+        self.yy += yy
         if not self._mirror:
             self._B2 += ty
+            self._yy2 += yy
         self._head = (i + 1) % self.capacity
         self.total_added += 1
         self._updates += 1
@@ -306,8 +314,10 @@ class Database:
             if not self._mirror:
                 self._G, self._G2 = self._G2, self._G
                 self.B, self._B2 = self._B2, self.B
+                self.yy, self._yy2 = self._yy2, self.yy
             self._G2.fill(0.0)
             self._B2.fill(0.0)
+            self._yy2.fill(0.0)
             self._updates = 0
 
     @property
@@ -350,14 +360,20 @@ class Database:
         return self._G
 
     @property
-    def refresh_sums(self) -> tuple[np.ndarray, np.ndarray]:
-        """(G, B) summed over the samples added since the last refresh (FIFO), as :func:`solcasadi.io.save`
-        writes them."""
-        return (self.G, self.B) if self._mirror else (self._whole(self._G2), self._B2)
+    def refresh_sums(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(G, B, yy) summed over the samples added since the last refresh (FIFO), as
+        :func:`solcasadi.io.save` writes them."""
+        return (self.G, self.B, self.yy) if self._mirror else (self._whole(self._G2), self._B2, self._yy2)
 
-    def set_refresh_sums(self, G2: np.ndarray, B2: np.ndarray) -> None:
-        """Restore the sums of :attr:`refresh_sums` (:func:`solcasadi.io.load`, after the counters)."""
+    def set_refresh_sums(self, G2: np.ndarray, B2: np.ndarray, yy2: np.ndarray | None = None) -> None:
+        """Restore the sums of :attr:`refresh_sums` (:func:`solcasadi.io.load`, after the counters);
+        ``yy2`` None: summed again from the stored samples."""
         self._G2, self._B2 = np.array(G2, dtype=float), np.array(B2, dtype=float)
+        if yy2 is not None:
+            self._yy2 = np.array(yy2, dtype=float)
+        elif not self.decaying:
+            self._yy2 = sum((np.square(self.xdot[(self._head - j) % self.capacity])
+                             for j in range(self._updates, 0, -1)), np.zeros(self.n))
 
     def rebuild_refresh_sums(self) -> None:
         """Sum again, oldest first, the samples added since the last refresh (for a database
@@ -366,11 +382,19 @@ class Database:
             return
         self._G2 = np.zeros((self.K, self.K))
         self._B2 = np.zeros((self.K, self.n))
+        self._yy2 = np.zeros(self.n)
         for j in range(self._updates, 0, -1):
             i = (self._head - j) % self.capacity
             t = self.theta(i)
             self._G2 += np.multiply.outer(t, t)
             self._B2 += np.multiply.outer(t, self.xdot[i])
+            self._yy2 += np.square(self.xdot[i])
+
+    def residual(self, Xi: np.ndarray) -> float:
+        """Σ‖ẋ − ΞΘ‖² over the stored samples (weighted as they are), from G, B and Σẋ²; >= 0."""
+        Xi = np.asarray(Xi, dtype=float)
+        r = float(np.sum(self.yy) - 2.0 * np.sum(Xi * self.B.T) + np.sum((Xi @ self.G) * Xi))
+        return max(r, 0.0)
 
     def _theta_rows(self, slots: np.ndarray) -> np.ndarray:
         if self.row is None:
@@ -561,11 +585,14 @@ class OnlineIdentifier:
         :meth:`observe` then needs the record.
     normalize : bool
         Solve in unit-norm columns (:func:`stlsq`).
+    prior : solcasadi.prior.ProjectedPrior, optional
+        A prior model's projection: Ξ starts at its Ξ₀, and every fit is drawn
+        towards it (:meth:`fit`).  None (the default): the method without a prior.
     """
 
     def __init__(self, n: int, K: int, identification=None, database=None, columns: np.ndarray | None = None,
                  later_columns: np.ndarray | None = None,
-                 row=None, width: int | None = None, normalize: bool = True):
+                 row=None, width: int | None = None, normalize: bool = True, prior=None):
         from .settings import DecayingDatabase, FifoDatabase, Identification
         ident = Identification() if identification is None else identification
         db = FifoDatabase() if database is None else database
@@ -590,7 +617,14 @@ class OnlineIdentifier:
             if mask is not None and mask.shape != (K,):
                 raise DimensionError(f"{name} must be a boolean mask of length K={K}, got shape {mask.shape}")
         self.columns_until = ident.model_class_until
-        self.Xi = np.zeros((n, K))
+        self.prior = prior
+        self.prior_weight = 0.0     # the prior's weight in the last fit, in samples
+        if prior is not None:
+            if prior.Xi.shape != (n, K) or prior.gram.shape != (K, K):
+                raise DimensionError(f"prior: Xi must have shape ({n}, {K}) and gram ({K}, {K}), got "
+                                     f"{prior.Xi.shape} and {prior.gram.shape}")
+            self._prior_B = prior.gram @ prior.Xi.T      # Ĝ₀Ξ₀ᵀ, the prior's ΘᵀẊ per sample
+        self.Xi = np.zeros((n, K)) if prior is None else np.array(prior.Xi, dtype=float)
         self.fits = 0
         self.rejected_fits = 0
         self._dirty = False
@@ -656,6 +690,24 @@ class OnlineIdentifier:
             self._dirty = True
         return admit, err
 
+    def weight_of_prior(self) -> float:
+        """w = N₀ · min(1, r(Ξ)/r(Ξ₀)): the prior's weight in samples at the next fit.
+
+        N₀ is the prior's ``weight`` (:class:`solcasadi.prior.ProjectedPrior`), r(·) the residual Σ‖ẋ − ·Θ‖² on the
+        database, Ξ the model in use.  Each of the prior's w pseudo-samples carries the
+        prior's error variance r(Ξ₀)/N, each datum the model's r(Ξ)/N, so their relative
+        weight is r(Ξ)/r(Ξ₀) (an empirical-Bayes estimate of the two noise levels),
+        capped at one sample each.  The pull fades as the data grow (w stays at most
+        N₀ while ΘᵀΘ grows with N) and as the model explains the data better than the
+        prior; on data the prior explains as well as the model, the prior counts N₀.
+        """
+        if self.prior is None:
+            return 0.0
+        r0 = self.db.residual(self.prior.Xi)
+        if r0 <= 0.0:
+            return float(self.prior.weight)
+        return float(self.prior.weight) * min(1.0, self.db.residual(self.Xi) / r0)
+
     @property
     def fitting(self) -> bool:
         """Whether a fit spread over samples is in progress (:meth:`fit`)."""
@@ -679,7 +731,11 @@ class OnlineIdentifier:
                 return False
             self._dirty = False
             early = self.columns_until is None or self.db.total_added < self.columns_until
-            self._run = _FitRun(stlsq_solves(self.db.gram_upper, self.db.B, self.threshold, self.ridge,
+            G, B = self.db.gram_upper, self.db.B
+            if self.prior is not None:
+                w = self.prior_weight = self.weight_of_prior()
+                G, B = G + w * self.prior.gram, B + w * self._prior_B
+            self._run = _FitRun(stlsq_solves(G, B, self.threshold, self.ridge,
                                              normalize=self.normalize,
                                              columns=self.columns if early else self.later_columns))
         run = self._run

@@ -31,9 +31,14 @@ A NumPy ``.npz`` archive (``numpy.load`` reads it; no pickle anywhere) with:
     The database ring buffer as stored (rows beyond ``size`` are zero): per
     sample the paired state x − x_ref and the held input, from which the
     controller rebuilds the Θ row (the Θ row itself with a smoothed derivative).
-``db_G``, ``db_B``
-    Its normal equations ΘᵀΘ and ΘᵀẊ as accumulated (so a resumed run is
-    bit-identical to an uninterrupted one).
+``db_G``, ``db_B``, ``db_yy``
+    Its normal equations ΘᵀΘ and ΘᵀẊ and the sums of ẋ_i² as accumulated (so a
+    resumed run is bit-identical to an uninterrupted one; ``db_yy`` absent in
+    older files: summed again from the stored samples).
+``prior_Xi``, ``prior_gram``, ``prior_low``, ``prior_high`` (only with a prior model)
+    The prior's projection Ξ₀ (n × p(1+m)), its Gram matrix Ĝ₀ (K × K) and the box
+    it was projected over; the header's ``prior`` holds its ``residual``,
+    ``row_residuals``, ``samples`` and ``weight`` (:class:`solcasadi.prior.ProjectedPrior`).
 ``noise_d2`` (capacity × n, only with ``identification.admit_noise``)
     The ring buffer of second differences behind the noise estimate.
 
@@ -91,6 +96,7 @@ from .codegen.renderer import fill
 from .controller import SOLController
 from .settings import SOLSettings
 from .exceptions import ArgumentError, ParameterError
+from .prior import ProjectedPrior
 from .problem import SOLProblem
 
 __all__ = ["save", "load", "export_c_header", "FORMAT", "VERSION"]
@@ -126,7 +132,13 @@ def save(ctrl: SOLController, path: str) -> str:
         "database": {"size": idf.db.size, "head": idf.db._head, "total_added": idf.db.total_added,
                      "updates": idf.db._updates},
     }
-    G2, B2 = idf.db.refresh_sums
+    G2, B2, yy2 = idf.db.refresh_sums
+    prior = {}
+    if ctrl.prior is not None:
+        pp = ctrl.prior
+        header["prior"] = {"residual": pp.residual, "row_residuals": pp.row_residuals.tolist(),
+                           "samples": pp.samples, "weight": pp.weight}
+        prior = {"prior_Xi": pp.Xi, "prior_gram": pp.gram, "prior_low": pp.low, "prior_high": pp.high}
     path = os.fspath(path)
     if not path.endswith(".npz"):
         path += ".npz"
@@ -141,7 +153,7 @@ def save(ctrl: SOLController, path: str) -> str:
             np.savez(fh, header=np.array(json.dumps(header)), Q=pr.Q, R=pr.r, x_ref=pr.x_ref,
                      u_min=pr.u_min, u_max=pr.u_max, Xi=idf.Xi, P=ctrl.P, P0=ctrl.P0,
                      db_records=idf.db.records, db_xdot=idf.db.xdot, db_G=idf.db.G, db_B=idf.db.B,
-                     db_G2=G2, db_B2=B2,
+                     db_G2=G2, db_B2=B2, db_yy=idf.db.yy, db_yy2=yy2, **prior,
                      **({"noise_d2": ctrl._d2} if getattr(ctrl, "_d2", None) is not None else {}))
         os.replace(tmp, path)          # atomic: the previous file stays whole until this one is
     except BaseException:
@@ -206,8 +218,15 @@ def load(path: str, frozen: bool = False, native: bool | None = None) -> SOLCont
         settings = SOLSettings.from_dict(header["settings"])
     except (ValueError, TypeError) as e:
         raise ParameterError(f"{path!r}: {e}") from None
+    prior = None
+    if "prior_Xi" in z:
+        hp = header["prior"]
+        prior = ProjectedPrior(np.array(z["prior_Xi"], dtype=float), float(hp["residual"]),
+                               np.array(hp["row_residuals"], dtype=float), np.array(z["prior_gram"], dtype=float),
+                               np.array(z["prior_low"], dtype=float), np.array(z["prior_high"], dtype=float),
+                               int(hp["samples"]), float(hp["weight"]))
     ctrl = SOLController(pr, settings, P0=z["P0"],
-                         native=bool(header.get("native", False)) if native is None else bool(native))
+                         native=bool(header.get("native", False)) if native is None else bool(native), prior=prior)
     idf, db = ctrl.identifier, ctrl.identifier.db
     idf.Xi = np.array(z["Xi"], dtype=float)
     idf.fits = int(header["identifier"]["fits"])
@@ -227,9 +246,13 @@ def load(path: str, frozen: bool = False, native: bool | None = None) -> SOLCont
     db.G, db.B = np.array(z["db_G"], dtype=float), np.array(z["db_B"], dtype=float)   # as accumulated: exact resume
     db._updates = int(header["database"]["updates"])
     if "db_G2" in z and z["db_G2"].shape == db._G2.shape:
-        db.set_refresh_sums(z["db_G2"], z["db_B2"])
+        db.set_refresh_sums(z["db_G2"], z["db_B2"], z["db_yy2"] if "db_yy2" in z else None)
     else:                                  # an older file: the refresh sums from the stored samples
         db.rebuild_refresh_sums()
+    if "db_yy" in z:
+        db.yy = np.array(z["db_yy"], dtype=float)
+    elif not db.decaying:                  # an older file: summed from the stored samples
+        db.yy = np.sum(np.square(db.xdot[:db.size]), axis=0)
     ctrl.P = np.array(z["P"], dtype=float)
     ctrl._t_total = float(header["t_total"])
     for k, v in header["stats"].items():
@@ -240,8 +263,8 @@ def load(path: str, frozen: bool = False, native: bool | None = None) -> SOLCont
     # an episode under way when saved ends at load: resume at the next one
     ctrl._episode = int(header.get("episode", 0)) + int(bool(header.get("episode_started", False)))
     ctrl.reset_episode()            # draws that episode's exploration from the counter
-    if header.get("warm_start") is not None:        # a warm start under way goes on
-        ctrl._warm_pending = True
+    ctrl._warm_pending = header.get("warm_start") is not None    # a warm start under way goes on
+    if ctrl._warm_pending:
         ctrl._warm_progress = (float(header["warm_start"][0]), int(header["warm_start"][1]))
     ctrl.learning = False if frozen else bool(header["learning"])
     ctrl.adapt_P = False if frozen else bool(header["adapt_P"])

@@ -36,7 +36,8 @@ from .simulate import Trajectory, regulation, simulate
 from .systems import System, load_system
 
 __all__ = ["run_learning", "run_frozen", "run_closed_loop", "compare_lqr", "sweep", "summarize_sweep",
-           "trajectory_summary", "run_episodes", "cost_ratio", "LearningRun", "FrozenRun", "LQRComparison"]
+           "trajectory_summary", "run_episodes", "cost_ratio", "with_wrong_prior", "LearningRun", "FrozenRun",
+           "LQRComparison"]
 
 
 class LearningRun(NamedTuple):
@@ -157,6 +158,30 @@ def _simulate(system, ctrl, x0, duration, h, exact, progress, desc):
             bar.close()
 
 
+def with_wrong_prior(system: System | str, seed: int, spread: float) -> System:
+    """A copy of ``system`` whose prior is its own physics with every parameter wrong.
+
+    Each of ``system.parameters`` is scaled by its own factor, uniform in
+    [1 − ``spread``, 1 + ``spread``], drawn with the seed sequence ``[seed, 1]``
+    (:func:`solcasadi.prior.scaled_prior`): independent of the x₀ and the
+    exploration the same seed draws.  The copy shares the system's cached
+    problem and plant (a sweep's).
+    """
+    from .prior import scaled_prior
+    system = load_system(system)
+    out = copy.copy(system)
+    out.prior, _ = scaled_prior(system, seed, spread)
+    return out
+
+
+def _prior_fields(ctrl: SOLController) -> dict:
+    """``prior_used`` and ``prior_residual`` (None without a prior) of a run's report."""
+    pp = getattr(ctrl, "prior", None)
+    if pp is None:
+        return {"prior_used": False, "prior_residual": None}
+    return {"prior_used": True, **pp.summary(), "prior_weight": ctrl.identifier.prior_weight}
+
+
 def run_episodes(system: System, ctrl: SOLController, episode, episodes: int):
     """The episode rule: up to ``episodes`` runs of ``episode(ep) -> (trajectory, summary)``.
 
@@ -200,8 +225,10 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
         ``(result, controller, trajectory)``.  ``result`` has the JSON
         contract's fields (system, x0, seed, regulated, time_to_regulate, cost,
         cost_comparable, duration, steps, wall_time, episodes_used, identified,
-        value_function, final_state) plus ``stop``, ``peak_abs_u``,
-        ``derivative``, ``controller`` counters and ``settings``; ``controller``
+        value_function, final_state, prior_used, prior_residual) plus ``stop``,
+        ``peak_abs_u``, ``derivative``, ``controller`` counters and ``settings``
+        (with a prior also ``prior_row_residuals`` and ``prior_weight``, the
+        prior's weight in samples at the last fit); ``controller``
         is the controller as learned; ``trajectory`` the last episode.
     """
     system = load_system(system)
@@ -231,6 +258,7 @@ def run_learning(system: System | str, x0=None, seed: int = 0, episodes: int | N
         "identified": ctrl.equations(),
         "value_function": ctrl.value_function(),
         "collinear_bases": [list(c) for c in collinear_bases(ctrl.problem.bases)],
+        **_prior_fields(ctrl),
         "derivative": s.derivative.kind,
         "controller": ctrl.summary(),
         "settings": s.as_dict(),
@@ -372,15 +400,27 @@ _P_COUNTERS = ("stiff_updates", "capped_updates", "stiff_retries", "p_resets")
 
 
 def _sweep_one(args):
-    spec, seed, episodes, duration, with_lqr, frozen = args
+    spec, seed, episodes, duration, with_lqr, frozen, spread = args
     _, system = _sweep_system(spec)
+    truth = system
+    if spread is not None:
+        system = with_wrong_prior(system, seed, spread)
     res, ctrl, _ = run_learning(system, None, seed, episodes, duration)
     row = {k: res[k] for k in ("seed", "x0", "regulated", "time_to_regulate", "cost", "cost_comparable",
-                                "episodes_used", "peak_abs_u", "stop", "wall_time", "diagnosis")}
+                                "episodes_used", "peak_abs_u", "stop", "wall_time", "diagnosis",
+                                "prior_used", "prior_residual")}
     row["p_updates"] = {k: res["controller"][k] for k in _P_COUNTERS}
+    T = duration or system.duration
+    if spread is not None:       # the baselines an engineer with this prior would try, from the same x0
+        tr = simulate(system.plant(), system.lqr(system.prior), res["x0"], T, h=system.settings.h,
+                      domain=system.domain)
+        lp = trajectory_summary(system, tr)
+        row["lqr_prior_regulated"], row["lqr_prior_cost"] = lp["regulated"], lp["cost"]
+        bare, _, _ = run_learning(truth, None, seed, episodes, duration)
+        row["no_prior_regulated"], row["no_prior_episodes_used"] = bare["regulated"], bare["episodes_used"]
+        row["no_prior_cost"] = bare["cost"]
     if with_lqr:
-        tr = simulate(system.plant(), system.lqr(), res["x0"], duration or system.duration,
-                      h=system.settings.h, domain=system.domain)
+        tr = simulate(system.plant(), system.lqr(), res["x0"], T, h=system.settings.h, domain=system.domain)
         lq = trajectory_summary(system, tr)
         row["lqr_cost"], row["lqr_regulated"] = lq["cost"], lq["regulated"]
         row["lqr_cost_comparable"] = lq["cost_comparable"]
@@ -395,7 +435,7 @@ def _sweep_one(args):
 
 def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: int | None = None,
           duration: float | None = None, workers: int | None = None, with_lqr: bool = True,
-          progress=False, scheduler=None, frozen: bool = False) -> dict:
+          progress=False, scheduler=None, frozen: bool = False, prior_spread: float | None = None) -> dict:
     """Success rate over seeded x0 drawn from the system's initial set.
 
     Seeds ``first_seed .. first_seed+seeds-1``; each seed draws x0 and drives the
@@ -415,6 +455,15 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         frozen (:func:`run_frozen`): the rows get ``frozen_cost``,
         ``frozen_regulated`` and ``frozen_cost_ratio_vs_lqr``, the report
         ``frozen_regulated`` and ``median_frozen_cost_ratio_vs_lqr``.
+    prior_spread : float, optional
+        Run each seed with a wrong prior (:func:`with_wrong_prior`: every physical
+        parameter scaled by its own factor in [1 − s, 1 + s]; the system needs
+        ``parameters``), beside the baselines from the same x₀: LQR designed on
+        the prior's linearisation and SOL without the prior.  The rows get
+        ``lqr_prior_regulated``, ``lqr_prior_cost``, ``no_prior_regulated``,
+        ``no_prior_episodes_used``, ``no_prior_cost``, the report
+        ``prior_spread``, ``lqr_prior_regulated`` and ``no_prior_regulated``
+        (with ``first_episode_regulated`` for each, see :func:`summarize_sweep`).
 
     Returns
     -------
@@ -429,9 +478,15 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
     key, prepared = _sweep_system(system)  # validate early, and build the problem once before any fork
     if seeds < 1:
         raise ParameterError(f"seeds must be >= 1, got {seeds}")
+    if prior_spread is not None:
+        if not (0 <= prior_spread < 1):
+            raise ParameterError(f"prior_spread must be in [0, 1), got {prior_spread!r}")
+        if not prepared.parameters:
+            raise ParameterError(f"system {prepared.name!r} has no parameters, so no wrong prior can be drawn: "
+                                 "give its System parameters={...} and dynamics(x, u, params)")
     # a System object travels to forked workers by its key, to a dask cluster as itself
     spec = system if (scheduler is not None and isinstance(system, System)) else key
-    jobs = [(spec, s, episodes, duration, with_lqr, frozen) for s in range(first_seed, first_seed + seeds)]
+    jobs = [(spec, s, episodes, duration, with_lqr, frozen, prior_spread) for s in range(first_seed, first_seed + seeds)]
     workers = workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     rows = []
@@ -463,7 +518,10 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
         bar.close()
     if isinstance(system, System):      # the workers are done with it: do not keep the caller's object alive
         _SWEEP_SYSTEMS.pop(key, None)
-    return summarize_sweep(prepared.name, rows, time.perf_counter() - t0, workers)
+    out = summarize_sweep(prepared.name, rows, time.perf_counter() - t0, workers)
+    if prior_spread is not None:
+        out["prior_spread"] = float(prior_spread)
+    return out
 
 
 def _fork_context(key: str):
@@ -515,7 +573,10 @@ def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) ->
 
     The median J_SOL/J_LQR is over the seeds whose two costs are both
     comparable (``cost_ratio_vs_lqr`` of the row not None); the others are
-    counted out, never averaged in.
+    counted out, never averaged in.  ``first_episode_regulated`` counts the
+    seeds regulated in their first episode, ``lqr_regulated`` those the LQR
+    baseline regulated; a sweep with a wrong prior adds the counts of its two
+    baselines and ``median_prior_residual``.
     """
     ok = [r for r in rows if r["regulated"]]
     ratios = [r["cost_ratio_vs_lqr"] for r in rows if r.get("cost_ratio_vs_lqr") is not None]
@@ -534,6 +595,16 @@ def summarize_sweep(system: str, rows: list[dict], wall: float, workers: int) ->
         "failed_seeds": [r["seed"] for r in rows if not r["regulated"]],
         "runs": rows,
     }
+    out["first_episode_regulated"] = sum(bool(r["regulated"]) and r["episodes_used"] == 1 for r in rows)
+    if "lqr_prior_regulated" in rows[0]:
+        out["lqr_prior_regulated"] = sum(bool(r["lqr_prior_regulated"]) for r in rows)
+        out["no_prior_regulated"] = sum(bool(r["no_prior_regulated"]) for r in rows)
+        out["no_prior_first_episode_regulated"] = sum(bool(r["no_prior_regulated"]) and r["no_prior_episodes_used"] == 1
+                                                      for r in rows)
+        res = [r["prior_residual"] for r in rows if r.get("prior_residual") is not None]
+        out["median_prior_residual"] = float(np.median(res)) if res else None
+    if "lqr_regulated" in rows[0]:
+        out["lqr_regulated"] = sum(bool(r["lqr_regulated"]) for r in rows)
     if "frozen_cost" in rows[0]:
         fr = [r["frozen_cost_ratio_vs_lqr"] for r in rows if r.get("frozen_cost_ratio_vs_lqr") is not None]
         out["frozen_regulated"] = sum(bool(r["frozen_regulated"]) for r in rows)

@@ -25,6 +25,7 @@ from .. import validate
 from ..exceptions import ArgumentError, DimensionError, ParameterError, SystemFileError
 from ..fastcall import native_available
 from ..lqr import LQRController, linearize, lqr_gain
+from ..prior import prior_box
 from ..problem import SOLProblem
 from ..simulate import Plant
 
@@ -88,6 +89,15 @@ class System:
         States the dynamics do not depend on, passed to :class:`SOLProblem`
         (the identification leaves out the columns of bases that depend on them;
         default none).
+    prior : callable (x: SX, u: SX) -> SX, optional
+        A nominal model of the plant, possibly wrong, with the signature of
+        ``dynamics``: the controller acts on its projection onto Φ from the first
+        sample and corrects it with data (``SOLController(prior=...)``, projected
+        over :meth:`prior_box`).  None (the default): the method without a prior.
+    parameters : dict, optional
+        The physical parameters of ``dynamics`` when it takes them as
+        ``dynamics(x, u, params)`` (every benchmark does): what
+        :func:`solcasadi.prior.scaled_prior` scales to draw a wrong prior.
     """
 
     name: str
@@ -119,6 +129,8 @@ class System:
     h: float | None = None
     time_scale: float | None = None
     invariant_states: tuple = ()
+    prior: Callable[[ca.SX, ca.SX], ca.SX] | None = None
+    parameters: dict | None = None
 
     def labels(self) -> tuple[list[str], list[str]]:
         """Axis labels of the states and inputs, e.g. ``θ [rad]`` (names and units where given)."""
@@ -134,6 +146,12 @@ class System:
 
     def __post_init__(self):
         self._check_sets()
+        if self.prior is not None and not callable(self.prior):
+            raise ArgumentError(f"prior of system {self.name!r} must be a callable prior(x, u) -> xdot (the "
+                                f"signature of dynamics) or None, got {type(self.prior).__name__}")
+        if self.parameters is not None and not isinstance(self.parameters, dict):
+            raise ArgumentError(f"parameters of system {self.name!r} must be a dict of the dynamics' "
+                                f"parameters or None, got {type(self.parameters).__name__}")
         self._suggested = self.settings is None
         if self.settings is None:
             from ..suggest import suggest_settings
@@ -226,11 +244,25 @@ class System:
         """
         s = (settings or self.settings).with_(seed=seed)
         return SOLController(problem or self.problem(), s, P0=P0,
-                             native=native_available() if native is None else native)
+                             native=native_available() if native is None else native,
+                             prior=self.prior, prior_box=None if self.prior is None else self.prior_box())
 
-    def lqr(self) -> LQRController:
-        """The LQR baseline on the true linearisation at x_ref (python-control)."""
-        A, B = linearize(self.f(), self.x_ref)
+    def prior_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box of states the prior is projected over (:func:`solcasadi.prior.prior_box`)."""
+        return prior_box(self)
+
+    def lqr(self, model: Callable[[ca.SX, ca.SX], ca.SX] | None = None) -> LQRController:
+        """The LQR baseline on the true linearisation at x_ref (python-control), or on ``model``'s.
+
+        ``model`` (e.g. a wrong prior) has the signature of ``dynamics``; the gain
+        designed on it is applied to whatever plant the controller runs on.
+        """
+        if model is None:
+            f = self.f()
+        else:
+            x, u = ca.SX.sym("x", self.n), ca.SX.sym("u", self.m)
+            f = ca.Function("model", [x, u], [ca.SX(model(x, u))])
+        A, B = linearize(f, self.x_ref)
         K = lqr_gain(A, B, self.Q, np.diag(self.R), self.gamma)
         return LQRController(K, self.x_ref, self.u_min, self.u_max)
 

@@ -53,15 +53,20 @@ from .base import System
 MP, MC, L, G = 0.1, 1.0, 0.8, 9.8   # pole mass m, cart mass M, length, gravity
 
 
-def dynamics(x, u):
-    """The true cartpole, paper eq. (cartpole)."""
+#: The physical parameters of :func:`dynamics`: pole mass m, cart mass M, length L, gravity g.
+PARAMETERS = {"m": MP, "M": MC, "L": L, "g": G}
+
+
+def dynamics(x, u, params=PARAMETERS):
+    """The cartpole, paper eq. (cartpole); ``params`` (default :data:`PARAMETERS`) gives m, M, L, g."""
+    mp, mc, ln, g = params["m"], params["M"], params["L"], params["g"]
     s, c = ca.sin(x[0]), ca.cos(x[0])
-    d = MC + MP * s ** 2
+    d = mc + mp * s ** 2
     return ca.vertcat(
         x[1],
-        (-u[0] * c - MP * L * x[1] ** 2 * s * c + (MC + MP) * G * s) / (L * d),
+        (-u[0] * c - mp * ln * x[1] ** 2 * s * c + (mc + mp) * g * s) / (ln * d),
         x[3],
-        (u[0] + MP * s * (L * x[1] ** 2 - G * c)) / d,
+        (u[0] + mp * s * (ln * x[1] ** 2 - g * c)) / d,
     )
 
 
@@ -99,5 +104,5 @@ def system() -> System:
         u_min=np.array([-30.0]), u_max=np.array([30.0]), reset_P=True,
         state_names=(r"$\theta$", r"$\dot\theta$", r"$x$", r"$\dot x$"), state_units=("rad", "rad/s", "m", "m/s"),
         input_names=("force",), input_units=("N",),
-        notes=__doc__, paper_x0=[], invariant_states=(2,),
+        notes=__doc__, paper_x0=[], invariant_states=(2,), parameters=PARAMETERS,
     )

@@ -76,33 +76,41 @@ SETTINGS = SOLSettings(h=0.001, control_every=10,
                        p_update=SampledData(speed=10.0, warm_time=5.0))
 
 
-def mass_matrix(y):
+#: The physical parameters of :func:`dynamics`: the cart's and links' masses m, m₁, m₂, the link
+#: lengths l₁, l₂, the damping d₁ (cart), d₂, d₃ (joints) and gravity g.
+PARAMETERS = {"m": M_CART, "m1": M1, "m2": M2, "l1": L1, "l2": L2, "d1": D1, "d2": D2, "d3": D3, "g": G}
+
+
+def mass_matrix(y, params=PARAMETERS):
     """M(y) of the paper, y = [q, θ₁, θ₂] (CasADi)."""
+    m, m1, m2, l1, l2 = params["m"], params["m1"], params["m2"], params["l1"], params["l2"]
     _, t1, t2 = y[0], y[1], y[2]
     c1, c2, c12 = ca.cos(t1), ca.cos(t2), ca.cos(t1 - t2)
     return ca.vertcat(
-        ca.horzcat(M_CART + M1 + M2, L1 * (M1 + M2) * c1, M2 * L2 * c2),
-        ca.horzcat(L1 * (M1 + M2) * c1, L1 ** 2 * (M1 + M2), L1 * L2 * M2 * c12),
-        ca.horzcat(M2 * L2 * c2, L1 * L2 * M2 * c12, L2 ** 2 * M2),
+        ca.horzcat(m + m1 + m2, l1 * (m1 + m2) * c1, m2 * l2 * c2),
+        ca.horzcat(l1 * (m1 + m2) * c1, l1 ** 2 * (m1 + m2), l1 * l2 * m2 * c12),
+        ca.horzcat(m2 * l2 * c2, l1 * l2 * m2 * c12, l2 ** 2 * m2),
     )
 
 
-def forces(y, yd, u):
+def forces(y, yd, u, params=PARAMETERS):
     """f(y, ẏ) of the paper, with the damping on the angular velocities (CasADi)."""
+    m1, m2, l1, l2, g = params["m1"], params["m2"], params["l1"], params["l2"], params["g"]
+    d1, d2, d3 = params["d1"], params["d2"], params["d3"]
     _, t1, t2 = y[0], y[1], y[2]
     qd, t1d, t2d = yd[0], yd[1], yd[2]
     s1, s2, s12 = ca.sin(t1), ca.sin(t2), ca.sin(t1 - t2)
     return ca.vertcat(
-        L1 * (M1 + M2) * t1d ** 2 * s1 + M2 * L2 * t2d ** 2 * s2 - D1 * qd + u,
-        -L1 * L2 * M2 * t2d ** 2 * s12 + G * (M1 + M2) * L1 * s1 - D2 * t1d,
-        L1 * L2 * M2 * t1d ** 2 * s12 + G * L2 * M2 * s2 - D3 * t2d,
+        l1 * (m1 + m2) * t1d ** 2 * s1 + m2 * l2 * t2d ** 2 * s2 - d1 * qd + u,
+        -l1 * l2 * m2 * t2d ** 2 * s12 + g * (m1 + m2) * l1 * s1 - d2 * t1d,
+        l1 * l2 * m2 * t1d ** 2 * s12 + g * l2 * m2 * s2 - d3 * t2d,
     )
 
 
-def dynamics(x, u):
-    """ẋ = [ẏ; M(y)⁻¹ f(y, ẏ)], the paper's eq. (double_pend)."""
+def dynamics(x, u, params=PARAMETERS):
+    """ẋ = [ẏ; M(y)⁻¹ f(y, ẏ)], the paper's eq. (double_pend); ``params`` (default :data:`PARAMETERS`)."""
     y, yd = x[0:3], x[3:6]
-    return ca.vertcat(yd, ca.solve(mass_matrix(y), forces(y, yd, u[0])))
+    return ca.vertcat(yd, ca.solve(mass_matrix(y, params), forces(y, yd, u[0], params)))
 
 
 def make_bases():
@@ -129,7 +137,7 @@ def system(angle_range: float = 0.1, settings: SOLSettings | None = None) -> Sys
         initial_low=lo, initial_high=hi, domain_low=-dom, domain_high=dom,
         tolerance=0.05, duration=20.0, episodes=10,
         settings=settings or SETTINGS, u_min=np.array([-300.0]), u_max=np.array([300.0]),
-        reset_P=True, notes=__doc__, invariant_states=(0,),
+        reset_P=True, notes=__doc__, invariant_states=(0,), parameters=PARAMETERS,
         state_names=(r"$q$", r"$\theta_1$", r"$\theta_2$", r"$\dot q$", r"$\dot\theta_1$",
                      r"$\dot\theta_2$"), state_units=("m", "rad", "rad", "m/s", "rad/s", "rad/s"),
         input_names=("force",), input_units=("N",),

@@ -39,11 +39,16 @@ SIGMA, RHO, BETA = 10.0, 28.0, 8.0 / 3.0
 X_REF = np.array([-np.sqrt(72.0), -np.sqrt(72.0), 27.0])
 
 
-def dynamics(x, u):
-    """The true Lorenz system with u on ẋ₁, paper eq. (lorenz)."""
-    return ca.vertcat(SIGMA * (x[1] - x[0]) + u[0],
-                      -x[1] + x[0] * (RHO - x[2]),
-                      x[0] * x[1] - BETA * x[2])
+#: The physical parameters of :func:`dynamics`: σ, ρ, β.
+PARAMETERS = {"sigma": SIGMA, "rho": RHO, "beta": BETA}
+
+
+def dynamics(x, u, params=PARAMETERS):
+    """The Lorenz system with u on ẋ₁, paper eq. (lorenz); ``params`` (default :data:`PARAMETERS`) gives σ, ρ, β."""
+    sigma, rho, beta = params["sigma"], params["rho"], params["beta"]
+    return ca.vertcat(sigma * (x[1] - x[0]) + u[0],
+                      -x[1] + x[0] * (rho - x[2]),
+                      x[0] * x[1] - beta * x[2])
 
 
 def make_bases():
@@ -64,6 +69,6 @@ def system() -> System:
         initial_low=np.full(3, -40.0), initial_high=np.full(3, 40.0),
         domain_low=np.array([-150.0, -150.0, -100.0]), domain_high=np.array([150.0, 150.0, 200.0]),
         tolerance=0.5, duration=10.0, episodes=1, settings=SETTINGS, reset_P=False,
-        notes=__doc__, paper_x0=[],
+        notes=__doc__, paper_x0=[], parameters=PARAMETERS,
         state_names=(r"$x$", r"$y$", r"$z$"),
     )

@@ -23,10 +23,14 @@ from .base import System
 
 M, L, KF, G = 0.1, 0.5, 0.1, 9.8
 
+#: The physical parameters of :func:`dynamics`: mass m, length l, friction k, gravity g.
+PARAMETERS = {"m": M, "l": L, "k": KF, "g": G}
 
-def dynamics(x, u):
-    """The true pendulum, paper eq. (pend)."""
-    return ca.vertcat(-x[1], -G / L * ca.sin(x[0]) - KF / M * x[1] + u[0] / (M * L ** 2))
+
+def dynamics(x, u, params=PARAMETERS):
+    """The pendulum, paper eq. (pend); ``params`` (default :data:`PARAMETERS`) gives m, l, k, g."""
+    m, ln, k, g = params["m"], params["l"], params["k"], params["g"]
+    return ca.vertcat(-x[1], -g / ln * ca.sin(x[0]) - k / m * x[1] + u[0] / (m * ln ** 2))
 
 
 def make_bases():
@@ -49,6 +53,6 @@ def system() -> System:
         domain_low=np.array([-4 * np.pi, -30.0]), domain_high=np.array([4 * np.pi, 30.0]),
         tolerance=0.05, duration=10.0, episodes=1,
         settings=SETTINGS,
-        notes=__doc__, paper_x0=[[-0.51, -1.18], [3.27, 1.92]],
+        notes=__doc__, paper_x0=[[-0.51, -1.18], [3.27, 1.92]], parameters=PARAMETERS,
         state_names=(r"$\theta$", r"$-\dot\theta$"), state_units=("rad", "rad/s"), input_names=("torque",), input_units=("N·m",),
     )
