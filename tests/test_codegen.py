@@ -85,9 +85,9 @@ def _summary(line):
     return {k: v for k, v in re.findall(r"(\w+)=(\S+)", line)}
 
 
-def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=10.0, u_relative=False):
+def _compare_closed_loop(exe, system, problem, settings, x0, tol=1e-6, duration=10.0, u_relative=False, ctrl=None):
     d = _run_example(exe, x0, duration)
-    ctrl = SOLController(problem, settings)
+    ctrl = SOLController(problem, settings) if ctrl is None else ctrl
     tr = simulate(system.plant(), ctrl, x0, duration, h=settings.h, domain=system.domain,
                   exact_derivative=settings.derivative.kind == "exact")
     X = np.column_stack([d[f"x{i + 1}"] for i in range(system.n)])
@@ -661,6 +661,27 @@ def test_double_pendulum_lockstep_with_episode_restart(tmp_path):
     assert restart_at is not None, "the first episode was expected to leave D (x0 of seed 1 falls at ~0.64 s)"
     assert ctrl.stats.extra["warm_starts"] == 2 and isinstance(ctrl._pupdate, SampledUpdate)
     assert worst > 0      # not bit-identical (the ill-conditioned fits), and the check would see it
+
+
+@pytest.mark.parametrize("name, duration", [("pendulum", 10.0), ("double_pendulum", 1.0)])
+def test_closed_loop_with_a_wrong_prior_matches_python(tmp_path, name, duration):
+    """A 30 %-wrong prior baked into the C (Ξ₀, Ĝ₀, the weight rule; a FIFO database for the pendulum,
+    the decaying one and the sampled-data law for the double pendulum): the C acts on it from the
+    first sample and its closed loop equals Python's (states to 1e-6, the same fits, admissions and
+    warm starts); the float build compiles with the strict flags."""
+    from solcasadi.runs import with_wrong_prior
+    sy = with_wrong_prior(get_system(name), 3, 0.3)
+    generate_files(render_system(sy), tmp_path)
+    _make(tmp_path, f"{name}_example")
+    x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
+    ctrl = sy.controller(0, native=False)
+    tr, ctrl, dx = _compare_closed_loop(tmp_path / f"{name}_example", sy, sy.problem(), sy.settings, x0,
+                                        duration=duration, u_relative=True, ctrl=ctrl)
+    assert ctrl.prior is not None and ctrl.identifier.fits > 0
+    assert np.any(tr.u[:ctrl.settings.identification.min_samples] != 0)     # acting before the first fit
+    (tmp_path / "float").mkdir()
+    generate_files(render_system(sy), tmp_path / "float")
+    _make(tmp_path / "float", f"{name}_example", real="float")
 
 
 def test_unsupported_settings_are_refused_by_name():

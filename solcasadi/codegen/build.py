@@ -8,6 +8,8 @@ from numbers import Integral
 
 import numpy as np
 
+from ..controller import model_class_columns
+from ..prior import as_projection
 from ..settings import Measured, SampledData, SOLSettings
 from ..exceptions import ArgumentError, ParameterError
 from ..problem import SOLProblem
@@ -39,7 +41,8 @@ def _check_prefix(prefix):
 
 def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str = "sol", plant=None,
            x0=None, duration: float = 10.0, domain=None, P0=None, avoid_stack: bool = False, episodes: int = 16,
-           tolerance: float | None = None, initial_set=None, reset_P: bool = True) -> dict[str, str]:
+           tolerance: float | None = None, initial_set=None, reset_P: bool = True, prior=None,
+           prior_box=None) -> dict[str, str]:
     """The C sources of the online SOL controller for ``problem``, as {file name: text}.
 
     Parameters
@@ -77,6 +80,12 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
         The box the example's ``--seed k`` draws x0 from, as ``System.sample_x0(k)``.
     reset_P : bool
         Whether the example's later episodes (``--episodes``) restart P from P0.
+    prior, prior_box : optional
+        A prior model, as :class:`~solcasadi.controller.SOLController` takes it (a
+        callable projected over ``prior_box``, or a
+        :class:`~solcasadi.prior.ProjectedPrior`): its projection Ξ₀, Ĝ₀ and
+        weight are baked in, the controller starts on Ξ₀ and each fit is drawn
+        towards it, as in Python.  Without it the sources are the prior-free ones.
 
     Returns
     -------
@@ -104,7 +113,8 @@ def render(problem: SOLProblem, settings: SOLSettings | None = None, prefix: str
     files = casadi_sources(f"{prefix}_funcs", [fs[k] for k in names], avoid_stack)
     files.update(kernel_files(problem, prefix, work_sizes([fs["phi"], fs["dphi"]])))
     calls = _DRIVER_CALLS + tuple(k for k in names if k in SAMPLED_FUNCTIONS)
-    vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes)
+    projected = as_projection(problem, prior, prior_box, model_class_columns(problem, s))
+    vals = driver_context(problem, s, prefix, work_sizes([fs[k] for k in calls]), P0, episodes, projected)
     files[f"{prefix}_sol.h"] = fill("sol.h.in", vals)
     files[f"{prefix}_sol.c"] = fill("sol.c.in", vals)
 
@@ -143,7 +153,8 @@ def render_system(system, seed: int = 0, avoid_stack: bool = False) -> dict[str,
     x0 = sy.paper_x0[0] if sy.paper_x0 else sy.sample_x0(0)
     return render(sy.problem(), sy.settings.with_(seed=int(seed)), prefix=sy.name, plant=sy.plant(),
                   x0=x0, duration=sy.duration, domain=sy.domain, avoid_stack=avoid_stack, episodes=sy.episodes,
-                  tolerance=sy.tolerance, initial_set=(sy.initial_low, sy.initial_high), reset_P=sy.reset_P)
+                  tolerance=sy.tolerance, initial_set=(sy.initial_low, sy.initial_high), reset_P=sy.reset_P,
+                  prior=sy.prior, prior_box=None if sy.prior is None else sy.prior_box())
 
 
 def _write(files: dict[str, str], out_dir: str) -> list[str]:

@@ -23,6 +23,7 @@ from ..identify import FIT_BUDGET, fit_can_spread
 from ..problem import SOLProblem
 from ..pupdate import WARM_COVERED_RTOL, WARM_UPDATES_FACTOR
 from ..sampled import STEPWISE_MAX
+from .renderer import fill
 from ..settings import COMPONENTS, DecayingDatabase, FifoDatabase, RK4, SampledData, SOLSettings
 
 __all__ = ["driver_context", "plant_context", "settings_doc", "c_literal", "c_array", "c_int_array",
@@ -96,12 +97,30 @@ def _bounds(problem: SOLProblem) -> dict:
 
 
 # --- the driver ------------------------------------------------------------------------------
+def prior_context(vals: dict, prior) -> dict:
+    """The placeholders the prior model fills (``prior.c.in``, ``prior_state.h.in`` and the driver's
+    switches); without a prior each is the prior-free text, so those sources are unchanged."""
+    if prior is None:
+        return {"PRIOR_STATE": "", "PRIOR_FUNCS": "", "PRIOR_AUGMENT": "", "PRIOR_INIT": "", "PRIOR_DECAY_YY": "",
+                "FIT_G": "s->G", "FIT_B": "s->B", "NO_MODEL": "s->fits == 0", "HAS_MODEL": "s->fits > 0"}
+    own = dict(vals, PRIOR_XI=c_array(prior.Xi.ravel(order="F")), PRIOR_G=c_array(prior.gram.ravel(order="F")),
+               PRIOR_B=c_array((prior.gram @ prior.Xi.T).ravel(order="F")), PRIOR_WEIGHT=c_literal(prior.weight))
+    return {"PRIOR_STATE": fill("prior_state.h.in", own), "PRIOR_FUNCS": fill("prior.c.in", own),
+            "PRIOR_AUGMENT": "prior_augment(s);\n    ",
+            # the controller acts on the prior from the first sample (SOLController.has_model), and the
+            # warm start is taken there
+            "PRIOR_INIT": "  memcpy(s->Xi, PRIOR_XI, sizeof(real) * NX * NK);\n  s->warm_pending = PU_WARM;\n",
+            "PRIOR_DECAY_YY": ("  for (i = 0; i < NX; ++i) s->yy[i] = s->yy[i] * (real)DB_BETA + xdot[i] * xdot[i];\n"),
+            "FIT_G": "s->Gp", "FIT_B": "s->Bp", "NO_MODEL": "0", "HAS_MODEL": "1"}
+
+
 def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work: dict, P0: np.ndarray,
-                   episodes: int) -> dict:
+                   episodes: int, prior=None) -> dict:
     """The placeholders of ``sol.h.in``, ``sol.c.in`` and ``Makefile.in``.
 
     ``work`` are the work sizes of the CasADi functions the driver calls
-    (:func:`~solcasadi.codegen.functions.work_sizes`).
+    (:func:`~solcasadi.codegen.functions.work_sizes`); ``prior`` a
+    :class:`~solcasadi.prior.ProjectedPrior` or None (:func:`prior_context`).
     """
     st = settings
     n, m, p, K = problem.n, problem.m, problem.p, problem.K
@@ -123,7 +142,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
     T = st.control_every * st.h                                      # as SOLController's SampledUpdate
     dt = st.control_every * st.h * pu.speed
     sigma = ident.row_weight
-    return {
+    vals = {
         "P": prefix, "UP": prefix.upper(), "VERSION": VERSION, "NX": n, "NU": m, "NP": p, "NK": K, "ND": Nd,
         **{f"{k}_PAD": f"{v:<6}" for k, v in (("NX", n), ("NU", m), ("NP", p), ("NK", K), ("ND", Nd))},
         "BASES": ", ".join(problem.bases.names).replace("*/", "* /"),   # stays inside the comment
@@ -172,6 +191,7 @@ def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work
         "PSTEP": "sol_p_sampled" if sampled else "sol_p_update", "SD_K": int(np.floor(dt / T + 1e-9)),
         "CFLAGS": MAKEFILE_CFLAGS, "HAS_PLANT": 0,
     }
+    return {**vals, **prior_context(vals, prior)}
 
 
 # --- the example and the benchmark with a plant ------------------------------------------------
@@ -183,7 +203,6 @@ def plant_context(vals: dict, pstep, pxdot, x0: np.ndarray, duration: float, dom
     ``tolerance`` (regulation test), ``initial_set`` ((low, high), the box ``--seed`` draws x0
     from) and ``reset_P`` (P at a later episode) are the example's, as
     :class:`~solcasadi.systems.base.System` has them."""
-    from .renderer import fill
     n = len(x0)
     if domain is not None:
         lo, hi = (np.asarray(d, float).reshape(n) for d in domain)
