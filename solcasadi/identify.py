@@ -391,10 +391,8 @@ class Database:
             self._yy2 += np.square(self.xdot[i])
 
     def residual(self, Xi: np.ndarray) -> float:
-        """Σ‖ẋ − ΞΘ‖² over the stored samples (weighted as they are), from G, B and Σẋ²; >= 0."""
-        Xi = np.asarray(Xi, dtype=float)
-        r = float(np.sum(self.yy) - 2.0 * np.sum(Xi * self.B.T) + np.sum((Xi @ self.G) * Xi))
-        return max(r, 0.0)
+        """Σ‖ẋ − ΞΘ‖² over the stored samples (weighted as they are), from G, B and Σẋ² (:func:`residual`)."""
+        return residual(self.G, self.B, self.yy, Xi)
 
     def _theta_rows(self, slots: np.ndarray) -> np.ndarray:
         if self.row is None:
@@ -418,6 +416,14 @@ class Database:
         """Forget every sample."""
         self.__init__(self.K, self.n, self.capacity, self.row, None if self.row is None else self.width,
                       self.memory)
+
+
+def residual(G: np.ndarray, B: np.ndarray, yy: np.ndarray, Xi: np.ndarray) -> float:
+    """Σ‖ẋ − ΞΘ‖² of the samples whose normal equations are G = ΘᵀΘ (whole, symmetric), B = ΘᵀẊ and
+    yy = Σẋᵢ² per state, without the samples: Σyy − 2 tr(ΞB) + tr(ΞGΞᵀ), clipped at 0 (rounding)."""
+    Xi = np.asarray(Xi, dtype=float)
+    r = float(np.sum(yy) - 2.0 * np.sum(Xi * B.T) + np.sum((Xi @ G) * Xi))
+    return max(r, 0.0)
 
 
 def stlsq(G: np.ndarray, B: np.ndarray, threshold: float, ridge=0.0,
@@ -690,23 +696,33 @@ class OnlineIdentifier:
             self._dirty = True
         return admit, err
 
-    def weight_of_prior(self) -> float:
-        """w = N₀ · min(1, r(Ξ)/r(Ξ₀)): the prior's weight in samples at the next fit.
+    def _fit_towards_prior(self, columns):
+        """The fit with a prior, one solve at a time like :func:`stlsq_solves`: the data alone, then
+        the data with :meth:`weight_of_prior` pseudo-samples of the prior, both on the normal
+        equations as the fit started."""
+        db = self.db
+        G, B, yy = db.G.copy(), db.B.copy(), db.yy.copy()
+        alone = yield from stlsq_solves(G, B, self.threshold, self.ridge, normalize=self.normalize, columns=columns)
+        w = self.prior_weight = self.weight_of_prior(alone, G, B, yy)
+        return (yield from stlsq_solves(G + w * self.prior.gram, B + w * self._prior_B, self.threshold, self.ridge,
+                                        normalize=self.normalize, columns=columns))
 
-        N₀ is the prior's ``weight`` (:class:`solcasadi.prior.ProjectedPrior`), r(·) the residual Σ‖ẋ − ·Θ‖² on the
-        database, Ξ the model in use.  Each of the prior's w pseudo-samples carries the
-        prior's error variance r(Ξ₀)/N, each datum the model's r(Ξ)/N, so their relative
-        weight is r(Ξ)/r(Ξ₀) (an empirical-Bayes estimate of the two noise levels),
-        capped at one sample each.  The pull fades as the data grow (w stays at most
-        N₀ while ΘᵀΘ grows with N) and as the model explains the data better than the
-        prior; on data the prior explains as well as the model, the prior counts N₀.
+    def weight_of_prior(self, alone: np.ndarray, G: np.ndarray, B: np.ndarray, yy: np.ndarray) -> float:
+        """w = N₀ · min(1, r(Ξ_d)/r(Ξ₀)): the prior's weight in samples in a fit.
+
+        N₀ is the prior's ``weight`` (:class:`solcasadi.prior.ProjectedPrior`); r(·) the
+        residual Σ‖ẋ − ·Θ‖² on the normal equations ``G``, ``B``, ``yy`` (:func:`residual`);
+        Ξ_d (``alone``) the fit of the data alone.  Each of the prior's w pseudo-samples
+        carries the prior's error variance on these data, r(Ξ₀)/N, each datum the noise the
+        data show, r(Ξ_d)/N, so their relative weight is r(Ξ_d)/r(Ξ₀) (an empirical-Bayes
+        estimate of the two variances), capped at one sample each.  Exact data that Φ holds
+        (r(Ξ_d) = 0) overrule the prior at once; data the bases cannot hold keep it in
+        proportion; where the data are silent (columns they do not excite) the prior holds.
         """
-        if self.prior is None:
-            return 0.0
-        r0 = self.db.residual(self.prior.Xi)
+        r0 = residual(G, B, yy, self.prior.Xi)
         if r0 <= 0.0:
             return float(self.prior.weight)
-        return float(self.prior.weight) * min(1.0, self.db.residual(self.Xi) / r0)
+        return float(self.prior.weight) * min(1.0, residual(G, B, yy, alone) / r0)
 
     @property
     def fitting(self) -> bool:
@@ -731,13 +747,13 @@ class OnlineIdentifier:
                 return False
             self._dirty = False
             early = self.columns_until is None or self.db.total_added < self.columns_until
-            G, B = self.db.gram_upper, self.db.B
-            if self.prior is not None:
-                w = self.prior_weight = self.weight_of_prior()
-                G, B = G + w * self.prior.gram, B + w * self._prior_B
-            self._run = _FitRun(stlsq_solves(G, B, self.threshold, self.ridge,
-                                             normalize=self.normalize,
-                                             columns=self.columns if early else self.later_columns))
+            columns = self.columns if early else self.later_columns
+            if self.prior is None:
+                steps = stlsq_solves(self.db.gram_upper, self.db.B, self.threshold, self.ridge,
+                                     normalize=self.normalize, columns=columns)
+            else:
+                steps = self._fit_towards_prior(columns)
+            self._run = _FitRun(steps)
         run = self._run
         done = run.advance(FIT_BUDGET * (run.samples + 1))
         run.samples += 1

@@ -101,17 +101,20 @@ def prior_context(vals: dict, prior) -> dict:
     """The placeholders the prior model fills (``prior.c.in``, ``prior_state.h.in`` and the driver's
     switches); without a prior each is the prior-free text, so those sources are unchanged."""
     if prior is None:
-        return {"PRIOR_STATE": "", "PRIOR_FUNCS": "", "PRIOR_AUGMENT": "", "PRIOR_INIT": "", "PRIOR_DECAY_YY": "",
-                "FIT_G": "s->G", "FIT_B": "s->B", "NO_MODEL": "s->fits == 0", "HAS_MODEL": "s->fits > 0"}
+        return {"PRIOR_STATE": "", "PRIOR_FUNCS": "", "PRIOR_INIT": "", "PRIOR_DECAY_YY": "", "PRIOR_SECOND": "",
+                "FIT_BEGIN": "fit_begin", "NO_MODEL": "s->fits == 0", "HAS_MODEL": "s->fits > 0"}
     own = dict(vals, PRIOR_XI=c_array(prior.Xi.ravel(order="F")), PRIOR_G=c_array(prior.gram.ravel(order="F")),
                PRIOR_B=c_array((prior.gram @ prior.Xi.T).ravel(order="F")), PRIOR_WEIGHT=c_literal(prior.weight))
     return {"PRIOR_STATE": fill("prior_state.h.in", own), "PRIOR_FUNCS": fill("prior.c.in", own),
-            "PRIOR_AUGMENT": "prior_augment(s);\n    ",
+            # a fit is the data alone, then the data with the prior's pseudo-samples
+            "FIT_BEGIN": "prior_begin",
+            "PRIOR_SECOND": ("  if (prior_second(s))\n    while (s->fit_stage != FIT_DONE && s->fit_cost <= FIT_BUDGET * "
+                             "(s->fit_samples + 1)) fit_piece(s, &s->fit_cost);\n"),
             # the controller acts on the prior from the first sample (SOLController.has_model), and the
             # warm start is taken there
             "PRIOR_INIT": "  memcpy(s->Xi, PRIOR_XI, sizeof(real) * NX * NK);\n  s->warm_pending = PU_WARM;\n",
-            "PRIOR_DECAY_YY": ("  for (i = 0; i < NX; ++i) s->yy[i] = s->yy[i] * (real)DB_BETA + xdot[i] * xdot[i];\n"),
-            "FIT_G": "s->Gp", "FIT_B": "s->Bp", "NO_MODEL": "0", "HAS_MODEL": "1"}
+            "PRIOR_DECAY_YY": "  for (i = 0; i < NX; ++i) s->yy[i] = s->yy[i] * (real)DB_BETA + xdot[i] * xdot[i];\n",
+            "NO_MODEL": "0", "HAS_MODEL": "1"}
 
 
 def driver_context(problem: SOLProblem, settings: SOLSettings, prefix: str, work: dict, P0: np.ndarray,
