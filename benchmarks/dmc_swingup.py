@@ -185,13 +185,16 @@ def main(argv=None) -> None:
     ap.add_argument("--R", type=float, default=SOL_R, help="SOL's input weight on the action")
     ap.add_argument("--no-invariant", action="store_true", help="do not declare the cart position invariant")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="change one SOL setting (a number, or a word)")
+                    help="change one SOL setting (a number, true or false, or a word)")
     ap.add_argument("--json", help="write the raw results here")
     a = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     changes = {}
     for kv in a.set:
         k, v = kv.split("=", 1)
+        if v.lower() in ("true", "false"):
+            changes[k] = v.lower() == "true"
+            continue
         try:
             changes[k] = int(v) if v.lstrip("-").isdigit() else float(v)
         except ValueError:
