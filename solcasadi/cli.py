@@ -374,9 +374,6 @@ def _with_prior(system, seed: int, spread):
     """The system with the wrong prior of ``--prior-spread`` drawn with ``seed`` (unchanged without it)."""
     if spread is None:
         return system
-    if not system.parameters:
-        raise SolcasadiError(f"--prior-spread: system {system.name!r} has no parameters to scale; give its System "
-                             "parameters={...} and a dynamics(x, u, params)")
     from .runs import with_wrong_prior
     return with_wrong_prior(system, seed, spread)
 

@@ -629,7 +629,7 @@ class OnlineIdentifier:
             if prior.Xi.shape != (n, K) or prior.gram.shape != (K, K):
                 raise DimensionError(f"prior: Xi must have shape ({n}, {K}) and gram ({K}, {K}), got "
                                      f"{prior.Xi.shape} and {prior.gram.shape}")
-            self._prior_B = prior.gram @ prior.Xi.T      # Ĝ₀Ξ₀ᵀ, the prior's ΘᵀẊ per sample
+            self._prior_B = prior.gram_xi                # fixed for the run: once, not per fit
         self.Xi = np.zeros((n, K)) if prior is None else np.array(prior.Xi, dtype=float)
         self.fits = 0
         self.rejected_fits = 0

@@ -76,6 +76,11 @@ class ProjectedPrior:
     samples: int
     weight: float = PRIOR_WEIGHT
 
+    @property
+    def gram_xi(self) -> np.ndarray:
+        """Ĝ₀Ξ₀ᵀ, shape (K, n): the ΘᵀẊ of one sample of the prior, beside :attr:`gram` in a fit."""
+        return self.gram @ self.Xi.T
+
     def report(self) -> str:
         """One line: the relative residual overall and per state."""
         rows = ", ".join(f"{r:.3g}" for r in self.row_residuals)

@@ -28,6 +28,7 @@ from threadpoolctl import threadpool_limits
 
 from .controller import SOLController
 from .diagnosis import diagnose
+from .prior import scaled_prior
 from .problem import collinear_bases
 from .settings import SOLSettings
 from . import validate
@@ -167,7 +168,6 @@ def with_wrong_prior(system: System | str, seed: int, spread: float) -> System:
     exploration the same seed draws.  The copy shares the system's cached
     problem and plant (a sweep's).
     """
-    from .prior import scaled_prior
     system = load_system(system)
     out = copy.copy(system)
     out.prior, _ = scaled_prior(system, seed, spread)
@@ -176,7 +176,7 @@ def with_wrong_prior(system: System | str, seed: int, spread: float) -> System:
 
 def _prior_fields(ctrl: SOLController) -> dict:
     """``prior_used`` and ``prior_residual`` (None without a prior) of a run's report."""
-    pp = getattr(ctrl, "prior", None)
+    pp = ctrl.prior
     if pp is None:
         return {"prior_used": False, "prior_residual": None}
     return {"prior_used": True, **pp.summary(), "prior_weight": ctrl.identifier.prior_weight}
@@ -481,9 +481,7 @@ def sweep(system: System | str, seeds: int = 20, first_seed: int = 0, episodes: 
     if prior_spread is not None:
         if not (0 <= prior_spread < 1):
             raise ParameterError(f"prior_spread must be in [0, 1), got {prior_spread!r}")
-        if not prepared.parameters:
-            raise ParameterError(f"system {prepared.name!r} has no parameters, so no wrong prior can be drawn: "
-                                 "give its System parameters={...} and dynamics(x, u, params)")
+        scaled_prior(prepared, first_seed, prior_spread)     # a system without parameters fails here, not per seed
     # a System object travels to forked workers by its key, to a dask cluster as itself
     spec = system if (scheduler is not None and isinstance(system, System)) else key
     jobs = [(spec, s, episodes, duration, with_lqr, frozen, prior_spread) for s in range(first_seed, first_seed + seeds)]

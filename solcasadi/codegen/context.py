@@ -104,7 +104,7 @@ def prior_context(vals: dict, prior) -> dict:
         return {"PRIOR_STATE": "", "PRIOR_FUNCS": "", "PRIOR_INIT": "", "PRIOR_DECAY_YY": "", "PRIOR_SECOND": "",
                 "FIT_BEGIN": "fit_begin", "NO_MODEL": "s->fits == 0", "HAS_MODEL": "s->fits > 0"}
     own = dict(vals, PRIOR_XI=c_array(prior.Xi.ravel(order="F")), PRIOR_G=c_array(prior.gram.ravel(order="F")),
-               PRIOR_B=c_array((prior.gram @ prior.Xi.T).ravel(order="F")), PRIOR_WEIGHT=c_literal(prior.weight))
+               PRIOR_B=c_array(prior.gram_xi.ravel(order="F")), PRIOR_WEIGHT=c_literal(prior.weight))
     return {"PRIOR_STATE": fill("prior_state.h.in", own), "PRIOR_FUNCS": fill("prior.c.in", own),
             # a fit is the data alone, then the data with the prior's pseudo-samples
             "FIT_BEGIN": "prior_begin",
