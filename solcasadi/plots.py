@@ -1,4 +1,5 @@
-"""The paper's figures: states and control; V(t), the components of P(t), the prediction error.
+"""The paper's figures: states and control; V(t), the components of P(t), the prediction error;
+and the regulated shares of sweeps with a wrong prior (:func:`plot_prior_sweeps`).
 
 Every function saves a PNG and returns its path; matplotlib runs headless (Agg).
 What every figure shows, so that it reads without the code:
@@ -25,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from .simulate import Trajectory  # noqa: E402
 
-__all__ = ["plot_states_control", "plot_comparison", "plot_learning", "plot_run"]
+__all__ = ["plot_states_control", "plot_comparison", "plot_learning", "plot_run", "plot_prior_sweeps"]
 
 #: The P components drawn in colour with a legend (the largest by peak |P_ij|); the rest are grey.
 P_LABELLED = 6
@@ -176,6 +177,61 @@ def plot_run(traj: Trajectory, outdir: str, name: str, title: str = "", state_na
         paths.append(plot_learning(traj, os.path.join(outdir, f"{name}_vpe.png"),
                                    f"{title}: V, P, prediction error" if title else ""))
     return paths
+
+
+#: The bars of :func:`plot_prior_sweeps`: (label, field of a sweep's report, colour).
+_PRIOR_BARS = (("SOL + prior, first episode", "first_episode_regulated", "tab:blue"),
+               ("SOL + prior, all episodes", "regulated", "tab:cyan"),
+               ("SOL without the prior", "no_prior_regulated", "tab:gray"),
+               ("LQR on the prior", "lqr_prior_regulated", "tab:orange"),
+               ("LQR on the truth", "lqr_regulated", "tab:green"))
+
+
+def plot_prior_sweeps(cases: list[tuple[str, dict]], path: str, title: str = "") -> str:
+    """Regulated share per controller for sweeps with a wrong prior, one group of bars per case.
+
+    Parameters
+    ----------
+    cases : list of (label, report)
+        ``report`` a :func:`solcasadi.runs.sweep` result with ``prior_spread``
+        (``solcasadi sweep SYSTEM --prior-spread S --json``).  A single-episode
+        sweep (every run used one episode) draws no "all episodes" bar: it
+        equals the first episode's.
+    path : str
+        Where the PNG goes.
+    """
+    for label, rep in cases:
+        if "lqr_prior_regulated" not in rep:
+            raise ValueError(f"case {label!r}: not a sweep with a wrong prior (no lqr_prior_regulated); "
+                             "run it with --prior-spread")
+    fig, ax = plt.subplots(figsize=(10.0, 1.0 + 0.9 * len(cases)))
+    width = 0.8 / len(_PRIOR_BARS)
+    for b, (name, key, colour) in enumerate(_PRIOR_BARS):
+        for c, (label, rep) in enumerate(cases):
+            if rep.get(key) is None or (key == "regulated" and _single_episode(rep)):
+                continue
+            y = c + (b - (len(_PRIOR_BARS) - 1) / 2) * width
+            share = rep[key] / rep["seeds"]
+            ax.barh(y, share, height=width, color=colour, label=name)
+            ax.text(share + 0.01, y, f"{rep[key]}/{rep['seeds']}", va="center", fontsize=7)
+    ax.set_yticks(range(len(cases)), [textwrap.fill(label, 22) for label, _ in cases])
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1.12)
+    ax.set_xlabel("share of seeds regulated")
+    handles, labels = ax.get_legend_handles_labels()
+    seen = dict(zip(labels, handles))
+    ax.legend([seen[n] for n, _, _ in _PRIOR_BARS if n in seen], [n for n, _, _ in _PRIOR_BARS if n in seen],
+              loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    if title:
+        ax.set_title(_title(title))
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _single_episode(rep: dict) -> bool:
+    """Whether every run of a sweep used one episode."""
+    return all(r.get("episodes_used", 1) <= 1 for r in rep.get("runs", []))
 
 
 def _save(fig, path: str) -> str:

@@ -65,3 +65,25 @@ def test_a_run_that_left_the_domain_says_so_and_its_cost_is_not_comparable(captu
     (fig,) = captured
     title = fig.axes[0].get_title()
     assert "left the domain" in title and "n/c" in title
+
+
+def _prior_report(first, regulated, episodes):
+    runs = [{"episodes_used": episodes}] * 4
+    return {"seeds": 4, "runs": runs, "first_episode_regulated": first, "regulated": regulated,
+            "no_prior_regulated": 1, "lqr_prior_regulated": 2, "lqr_regulated": 4, "prior_spread": 0.3}
+
+
+def test_the_prior_figure_draws_one_bar_per_controller_and_case(captured):
+    plots.plot_prior_sweeps([("five episodes", _prior_report(2, 3, 5)), ("one episode", _prior_report(3, 3, 1))],
+                            "unused.png")
+    ax = captured[0].axes[0]
+    widths = [round(b.get_width(), 6) for b in ax.patches]
+    # per controller, one bar per case; the single-episode case has no "all episodes" bar
+    assert widths == [0.5, 0.75, 0.75, 0.25, 0.25, 0.5, 0.5, 1.0, 1.0]
+    assert [t.get_text() for t in ax.get_legend().get_texts()][:2] == ["SOL + prior, first episode",
+                                                                       "SOL + prior, all episodes"]
+
+
+def test_the_prior_figure_refuses_a_sweep_without_a_prior():
+    with pytest.raises(ValueError, match="--prior-spread"):
+        plots.plot_prior_sweeps([("bare", {"seeds": 4, "runs": [], "regulated": 4})], "unused.png")

@@ -3,12 +3,13 @@
 import dataclasses
 import json
 import math
+import pathlib
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from solcasadi import io, readable
+from solcasadi import io, load_system, readable
 from solcasadi.cli import main
 from solcasadi.controller import SOLController, model_class_columns
 from solcasadi.exceptions import ArgumentError, DimensionError, ParameterError
@@ -42,6 +43,32 @@ def test_parameterised_dynamics_are_the_paper_equations(module, fixed):
     f = ca.Function("f", [x, u], [module.dynamics(x, u) - fixed(x, u)])
     for z in np.random.default_rng(0).uniform(-2, 2, (5, x.numel() + 1)):
         assert np.all(np.asarray(f(z[:-1], z[-1:])) == 0.0)
+
+
+ZOO = sorted((pathlib.Path(__file__).resolve().parents[1] / "examples" / "systems").glob("*.py"))
+ZOO = [f for f in ZOO if f.stem != "coupled_pendulums"]           # the scaling chain, not a zoo plant
+
+
+@pytest.mark.parametrize("path", ZOO, ids=[f.stem for f in ZOO])
+def test_every_parameter_of_a_zoo_plant_enters_its_dynamics(path):
+    # a wrong prior scales each parameter: one the dynamics ignore would make the prior less wrong than stated
+    system = load_system(f"{path}:system")
+    assert system.parameters
+    rng = np.random.default_rng(0)
+    X = rng.uniform(system.initial_low, system.initial_high, (8, system.n)) + 1e-3 * rng.standard_normal((8, system.n))
+    U = rng.uniform(-0.1, 0.1, (8, system.m))
+    x, u = ca.SX.sym("x", system.n), ca.SX.sym("u", system.m)
+
+    def values(params):
+        f = ca.Function("f", [x, u], [system.dynamics(x, u, params)])
+        return np.array([np.asarray(f(a, b)).ravel() for a, b in zip(X, U)])
+
+    base = values(system.parameters)
+    f0 = ca.Function("f", [x, u], [system.dynamics(x, u)])
+    assert np.array_equal(base, np.array([np.asarray(f0(a, b)).ravel() for a, b in zip(X, U)]))
+    for name in system.parameters:
+        changed = values({**system.parameters, name: 1.1 * system.parameters[name]})
+        assert np.max(np.abs(changed - base)) > 1e-9 * max(1.0, np.max(np.abs(base))), name
 
 
 def test_a_prior_in_the_span_of_phi_is_projected_exactly():

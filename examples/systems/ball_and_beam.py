@@ -17,10 +17,11 @@ from solcasadi import bases as B
 from solcasadi.systems import System
 
 G = 9.81
+PARAMETERS = {"g": G}     # what a wrong prior scales (solcasadi.prior.scaled_prior)
 
 
-def dynamics(x, u):
-    return ca.vertcat(x[1], 5.0 / 7.0 * (x[0] * x[3] ** 2 - G * ca.sin(x[2])), x[3], u[0])
+def dynamics(x, u, params=PARAMETERS):
+    return ca.vertcat(x[1], 5.0 / 7.0 * (x[0] * x[3] ** 2 - params["g"] * ca.sin(x[2])), x[3], u[0])
 
 
 def make_bases():
@@ -32,5 +33,5 @@ system = System(
     Q=np.diag([10.0, 1.0, 1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(4),
     initial_low=np.array([-0.3, 0.0, 0.0, 0.0]), initial_high=np.array([0.3, 0.0, 0.0, 0.0]),
     domain_low=np.array([-2.0, -5.0, -1.0, -10.0]), domain_high=np.array([2.0, 5.0, 1.0, 10.0]),
-    tolerance=0.05, duration=15.0,
+    tolerance=0.05, duration=15.0, parameters=PARAMETERS,
 )

@@ -20,13 +20,15 @@ from solcasadi import bases as B
 from solcasadi.systems import System
 
 MC, MP, L, G = 0.5, 0.2, 0.3, 9.81
+PARAMETERS = {"mc": MC, "mp": MP, "l": L, "g": G}     # what a wrong prior scales
 
 
-def dynamics(x, u):
+def dynamics(x, u, params=PARAMETERS):
+    mc, mp, l, g = params["mc"], params["mp"], params["l"], params["g"]
     s, c = ca.sin(x[1]), ca.cos(x[1])
-    d = MC + MP * s ** 2
-    pdd = (u[0] + MP * s * (L * x[3] ** 2 - G * c)) / d
-    tdd = (G * s - pdd * c) / L
+    d = mc + mp * s ** 2
+    pdd = (u[0] + mp * s * (l * x[3] ** 2 - g * c)) / d
+    tdd = (g * s - pdd * c) / l
     return ca.vertcat(x[2], x[3], pdd, tdd)
 
 
@@ -40,4 +42,5 @@ system = System(
     initial_low=np.array([-0.2, -0.2, 0.0, 0.0]), initial_high=np.array([0.2, 0.2, 0.0, 0.0]),
     domain_low=np.array([-3.0, -1.0, -10.0, -20.0]), domain_high=np.array([3.0, 1.0, 10.0, 20.0]),
     tolerance=0.05, duration=10.0, u_min=np.array([-10.0]), u_max=np.array([10.0]),
+    parameters=PARAMETERS,
 )

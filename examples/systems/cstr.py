@@ -25,16 +25,19 @@ from solcasadi.systems import System
 
 DA, GAMMA, BH, BETA, THETA = 0.072, 20.0, 8.0, 0.3, 60.0
 X0 = np.array([0.44715890772611, 2.75174712446837])     # the middle steady state at u = 0
+#: What a wrong prior scales; the operating point X0 is measured, so it stays.
+PARAMETERS = {"Da": DA, "gamma": GAMMA, "B": BH, "beta": BETA, "theta": THETA}
 
 
-def rate(c, T):
-    return (1 - c) * ca.exp(T / (1 + T / GAMMA))
+def rate(c, T, gamma=GAMMA):
+    return (1 - c) * ca.exp(T / (1 + T / gamma))
 
 
-def dynamics(x, u):
+def dynamics(x, u, params=PARAMETERS):
+    p = params
     c, T = X0[0] + x[0], X0[1] + x[1]
-    r = DA * rate(c, T)
-    return ca.vertcat(-c + r, -T + BH * r - BETA * (T - u[0])) / THETA
+    r = p["Da"] * rate(c, T, p["gamma"])
+    return ca.vertcat(-c + r, -T + p["B"] * r - p["beta"] * (T - u[0])) / p["theta"]
 
 
 def make_bases():
@@ -48,4 +51,5 @@ system = System(
     initial_low=np.array([-0.05, -0.3]), initial_high=np.array([0.05, 0.3]),
     domain_low=np.array([-0.4, -2.0]), domain_high=np.array([0.5, 2.0]),
     tolerance=0.01, duration=1800.0, u_min=np.array([-2.0]), u_max=np.array([2.0]),
+    parameters=PARAMETERS,
 )

@@ -25,11 +25,15 @@ R_A, L_A, K_M, J, B_F, C_F = 1.0, 1e-3, 0.05, 2.5e-5, 1e-5, 5e-6
 W0 = 100.0
 I0 = (B_F * W0 + C_F * W0 ** 2) / K_M
 V0 = R_A * I0 + K_M * W0
+#: What a wrong prior scales; the operating point (W0, I0, V0) is measured, so it stays.
+PARAMETERS = {"R": R_A, "L": L_A, "K": K_M, "J": J, "b": B_F, "c": C_F}
 
 
-def dynamics(x, u):
+def dynamics(x, u, params=PARAMETERS):
+    p = params
     w, i = W0 + x[0], I0 + x[1]
-    return ca.vertcat((K_M * i - B_F * w - C_F * w ** 2) / J, (V0 + u[0] - R_A * i - K_M * w) / L_A)
+    return ca.vertcat((p["K"] * i - p["b"] * w - p["c"] * w ** 2) / p["J"],
+                      (V0 + u[0] - p["R"] * i - p["K"] * w) / p["L"])
 
 
 def make_bases():
@@ -42,4 +46,5 @@ system = System(
     initial_low=np.array([-50.0, 0.0]), initial_high=np.array([50.0, 0.0]),
     domain_low=np.array([-100.0, -20.0]), domain_high=np.array([100.0, 20.0]),
     tolerance=0.5, duration=1.2, u_min=np.array([-V0]), u_max=np.array([12.0 - V0]),
+    parameters=PARAMETERS,
 )

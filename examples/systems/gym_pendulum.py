@@ -16,10 +16,12 @@ from solcasadi import bases as B
 from solcasadi.systems import System
 
 G, M, L = 10.0, 1.0, 1.0
+PARAMETERS = {"g": G, "m": M, "l": L}     # what a wrong prior scales
 
 
-def dynamics(x, u):
-    return ca.vertcat(x[1], 3 * G / (2 * L) * ca.sin(x[0]) + 3.0 / (M * L ** 2) * u[0])
+def dynamics(x, u, params=PARAMETERS):
+    g, m, l = params["g"], params["m"], params["l"]
+    return ca.vertcat(x[1], 3 * g / (2 * l) * ca.sin(x[0]) + 3.0 / (m * l ** 2) * u[0])
 
 
 def make_bases():
@@ -32,5 +34,5 @@ system = System(
     initial_low=np.array([-0.3, 0.0]), initial_high=np.array([0.3, 0.0]),
     domain_low=np.array([-np.pi, -8.0]), domain_high=np.array([np.pi, 8.0]),
     tolerance=0.05, duration=10.0, episodes=3, h=0.05,
-    u_min=np.array([-2.0]), u_max=np.array([2.0]),
+    u_min=np.array([-2.0]), u_max=np.array([2.0]), parameters=PARAMETERS,
 )

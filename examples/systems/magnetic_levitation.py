@@ -23,10 +23,13 @@ from solcasadi.systems import System
 
 M, Z0, I0, G = 0.05, 0.01, 1.0, 9.81
 K = M * G * Z0 ** 2 / I0 ** 2
+#: What a wrong prior scales; the operating point (z₀, i₀) is measured, so it stays.
+PARAMETERS = {"m": M, "k": K, "g": G}
 
 
-def dynamics(x, u):
-    return ca.vertcat(x[1], G - K * (I0 ** 2 + 2 * I0 * u[0]) / (M * (Z0 + x[0]) ** 2))
+def dynamics(x, u, params=PARAMETERS):
+    m, k, g = params["m"], params["k"], params["g"]
+    return ca.vertcat(x[1], g - k * (I0 ** 2 + 2 * I0 * u[0]) / (m * (Z0 + x[0]) ** 2))
 
 
 def make_bases():
@@ -40,4 +43,5 @@ system = System(
     initial_low=np.array([-0.002, 0.0]), initial_high=np.array([0.002, 0.0]),
     domain_low=np.array([-0.008, -1.0]), domain_high=np.array([0.008, 1.0]),
     tolerance=2e-4, duration=1.5, u_min=np.array([-1.0]), u_max=np.array([1.0]),
+    parameters=PARAMETERS,
 )

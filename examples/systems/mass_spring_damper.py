@@ -15,10 +15,12 @@ from solcasadi import bases as B
 from solcasadi.systems import System
 
 M, K, K3, C = 1.0, 2.0, 1.0, 0.1
+PARAMETERS = {"m": M, "k": K, "k3": K3, "c": C}     # what a wrong prior scales
 
 
-def dynamics(x, u):
-    return ca.vertcat(x[1], (-K * x[0] - K3 * x[0] ** 3 - C * x[1] + u[0]) / M)
+def dynamics(x, u, params=PARAMETERS):
+    p = params
+    return ca.vertcat(x[1], (-p["k"] * x[0] - p["k3"] * x[0] ** 3 - p["c"] * x[1] + u[0]) / p["m"])
 
 
 def make_bases():
@@ -30,5 +32,5 @@ system = System(
     Q=np.diag([1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(2),
     initial_low=np.array([-1.0, -1.0]), initial_high=np.array([1.0, 1.0]),
     domain_low=np.array([-5.0, -10.0]), domain_high=np.array([5.0, 10.0]),
-    tolerance=0.05, duration=10.0,
+    tolerance=0.05, duration=10.0, parameters=PARAMETERS,
 )

@@ -19,14 +19,17 @@ from solcasadi.systems import System
 
 M, R_ARM, I, G = 0.486, 0.25, 0.00383, 9.81
 HOVER = M * G / 2
+#: What a wrong prior scales; the hover thrust the rotors add to u is the plant's, so it stays.
+PARAMETERS = {"m": M, "r": R_ARM, "I": I, "g": G}
 
 
-def dynamics(x, u):
-    thrust = M * G + u[0] + u[1]
+def dynamics(x, u, params=PARAMETERS):
+    m, r, inertia, g = params["m"], params["r"], params["I"], params["g"]
+    thrust = 2 * HOVER + u[0] + u[1]
     return ca.vertcat(x[3], x[4], x[5],
-                      -thrust * ca.sin(x[2]) / M,
-                      thrust * ca.cos(x[2]) / M - G,
-                      R_ARM * (u[1] - u[0]) / I)
+                      -thrust * ca.sin(x[2]) / m,
+                      thrust * ca.cos(x[2]) / m - g,
+                      r * (u[1] - u[0]) / inertia)
 
 
 def make_bases():
@@ -40,4 +43,5 @@ system = System(
     domain_low=np.array([-5.0, -5.0, -1.2, -10.0, -10.0, -30.0]),
     domain_high=np.array([5.0, 5.0, 1.2, 10.0, 10.0, 30.0]),
     tolerance=0.05, duration=10.0, u_min=np.array([-HOVER, -HOVER]), u_max=np.array([HOVER, HOVER]),
+    parameters=PARAMETERS,
 )

@@ -35,14 +35,22 @@ _q[:2] += _q[2:]
 H0 = (_q / HOLE) ** 2 / (2 * G)
 
 
-def dynamics(x, u):
+#: What a wrong prior scales, one factor each; the operating point (H0, V0) is measured, so it stays.
+PARAMETERS = {**{f"A{i + 1}": float(AREA[i]) for i in range(4)}, **{f"a{i + 1}": float(HOLE[i]) for i in range(4)},
+              "k1": float(KP[0]), "k2": float(KP[1]), "gamma1": float(GAM[0]), "gamma2": float(GAM[1]), "g": G}
+
+
+def dynamics(x, u, params=PARAMETERS):
+    p = params
+    area, hole = [p[f"A{i + 1}"] for i in range(4)], [p[f"a{i + 1}"] for i in range(4)]
+    k, gam = (p["k1"], p["k2"]), (p["gamma1"], p["gamma2"])
     h = [H0[i] + x[i] for i in range(4)]
     v = [V0[j] + u[j] for j in range(2)]
-    out = [HOLE[i] * ca.sqrt(2 * G * h[i]) for i in range(4)]
-    return ca.vertcat((-out[0] + out[2] + GAM[0] * KP[0] * v[0]) / AREA[0],
-                      (-out[1] + out[3] + GAM[1] * KP[1] * v[1]) / AREA[1],
-                      (-out[2] + (1 - GAM[1]) * KP[1] * v[1]) / AREA[2],
-                      (-out[3] + (1 - GAM[0]) * KP[0] * v[0]) / AREA[3])
+    out = [hole[i] * ca.sqrt(2 * p["g"] * h[i]) for i in range(4)]
+    return ca.vertcat((-out[0] + out[2] + gam[0] * k[0] * v[0]) / area[0],
+                      (-out[1] + out[3] + gam[1] * k[1] * v[1]) / area[1],
+                      (-out[2] + (1 - gam[1]) * k[1] * v[1]) / area[2],
+                      (-out[3] + (1 - gam[0]) * k[0] * v[0]) / area[3])
 
 
 def make_bases():
@@ -56,5 +64,5 @@ system = System(
     Q=np.eye(4), R=np.array([1.0, 1.0]), gamma=0.001, x_ref=np.zeros(4),
     initial_low=np.array([-3.0, -3.0, -1.0, -1.0]), initial_high=np.array([3.0, 3.0, 1.0, 1.0]),
     domain_low=-0.9 * H0, domain_high=20.0 - H0,
-    tolerance=0.1, duration=1200.0, u_min=-V0, u_max=10.0 - V0,
+    tolerance=0.1, duration=1200.0, u_min=-V0, u_max=10.0 - V0, parameters=PARAMETERS,
 )

@@ -17,10 +17,11 @@ from solcasadi import bases as B
 from solcasadi.systems import System
 
 MU = 1.0
+PARAMETERS = {"mu": MU}     # what a wrong prior scales
 
 
-def dynamics(x, u):
-    return ca.vertcat(x[1], MU * (1 - x[0] ** 2) * x[1] - x[0] + u[0])
+def dynamics(x, u, params=PARAMETERS):
+    return ca.vertcat(x[1], params["mu"] * (1 - x[0] ** 2) * x[1] - x[0] + u[0])
 
 
 def make_bases():
@@ -32,5 +33,5 @@ system = System(
     Q=np.diag([1.0, 1.0]), R=np.array([1.0]), gamma=0.1, x_ref=np.zeros(2),
     initial_low=np.array([-1.5, -1.5]), initial_high=np.array([1.5, 1.5]),
     domain_low=np.array([-5.0, -10.0]), domain_high=np.array([5.0, 10.0]),
-    tolerance=0.05, duration=20.0,
+    tolerance=0.05, duration=20.0, parameters=PARAMETERS,
 )
