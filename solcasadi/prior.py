@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .exceptions import ArgumentError, DimensionError, ParameterError
+from .fastcall import FastFunction
 
 __all__ = ["ProjectedPrior", "project_prior", "as_projection", "prior_function", "prior_box", "scaled_parameters",
            "scaled_prior", "PRIOR_STREAM", "PRIOR_WEIGHT"]
@@ -114,6 +115,30 @@ def _input_box(problem):
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
+#: Samples per call of a mapped function in :func:`_on_samples`.
+_CHUNK = 1024
+
+
+def _on_samples(f: ca.Function, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """f(x, u) on the rows of X and U, one row of the result per sample.
+
+    In chunks of a mapped function through bound numpy buffers: a map over all samples
+    takes time to build in proportion to its length, and a DM of them converts to numpy
+    element by element; each sample's value is the same either way."""
+    n = len(X)
+    c = min(_CHUNK, n)
+    F = FastFunction(f.map(c))
+    out = np.empty((n, f.size1_out(0)))
+    for a in range(0, n, c):
+        b = min(a + c, n)
+        xs, us = X[a:b], U[a:b]
+        if b - a < c:                                # the last chunk, padded with its first sample
+            xs = np.vstack([xs, np.repeat(xs[:1], c - (b - a), axis=0)])
+            us = np.vstack([us, np.repeat(us[:1], c - (b - a), axis=0)])
+        out[a:b] = F(xs.T, us.T)[0].T[:b - a]
+    return out
+
+
 def project_prior(problem, prior, low, high, columns=None, samples: int | None = None,
                   seed: int = 0, weight: float = PRIOR_WEIGHT) -> ProjectedPrior:
     """Least-squares projection of ``prior`` onto ẋ = ΞΘ(x̃, u), exact at the reference to first order.
@@ -170,8 +195,8 @@ def project_prior(problem, prior, low, high, columns=None, samples: int | None =
     c, r = _input_box(problem)
     V = rng.uniform(0.0, 1.0, (N, m))
     Xs, Us = np.vstack([X, X]), np.vstack([c + r * V, c - r * V])
-    T = np.asarray(problem.theta.map(2 * N)(Xs.T, Us.T), dtype=float).T           # 2N × K
-    Y = np.asarray(f.map(2 * N)(Xs.T, Us.T), dtype=float).T                       # 2N × n
+    T = _on_samples(problem.theta, Xs, Us)                                         # 2N × K
+    Y = _on_samples(f, Xs, Us)                                                     # 2N × n
     ok = np.all(np.isfinite(T), axis=1) & np.all(np.isfinite(Y), axis=1)
     if ok.sum() < 2:
         raise ParameterError("the prior (or Θ) is not finite on the samples of its box; give a box where it is")

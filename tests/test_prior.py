@@ -89,6 +89,16 @@ def test_the_projection_keeps_the_prior_linearisation_at_the_reference():
     assert np.allclose(A, A0, atol=1e-9) and np.allclose(B, B0, atol=1e-12)
 
 
+def test_samples_are_evaluated_in_chunks_with_the_values_of_one_map(monkeypatch):
+    import solcasadi.prior as prior_module
+    pr = get_system("double_pendulum").problem()
+    rng = np.random.default_rng(1)
+    X, U = rng.uniform(-1, 1, (23, pr.n)), rng.uniform(-1, 1, (23, pr.m))
+    monkeypatch.setattr(prior_module, "_CHUNK", 5)              # four full chunks and a padded one
+    got = prior_module._on_samples(pr.theta, X, U)
+    assert np.array_equal(got, np.asarray(pr.theta.map(23)(X.T, U.T), dtype=float).T)
+
+
 def test_projection_errors_name_the_argument():
     s = get_system("pendulum")
     pr = s.problem()
