@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .exceptions import ParameterError  # noqa: E402
 from .simulate import Trajectory  # noqa: E402
 
 __all__ = ["plot_states_control", "plot_comparison", "plot_learning", "plot_run", "plot_prior_sweeps"]
@@ -202,8 +203,8 @@ def plot_prior_sweeps(cases: list[tuple[str, dict]], path: str, title: str = "")
     """
     for label, rep in cases:
         if "lqr_prior_regulated" not in rep:
-            raise ValueError(f"case {label!r}: not a sweep with a wrong prior (no lqr_prior_regulated); "
-                             "run it with --prior-spread")
+            raise ParameterError(f"cases: {label!r} is not a sweep with a wrong prior (its report has no "
+                                 "lqr_prior_regulated); run it with --prior-spread")
     fig, ax = plt.subplots(figsize=(10.0, 1.0 + 0.9 * len(cases)))
     width = 0.8 / len(_PRIOR_BARS)
     for b, (name, key, colour) in enumerate(_PRIOR_BARS):

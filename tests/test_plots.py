@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import solcasadi.plots as plots
+from solcasadi.exceptions import ParameterError
 from solcasadi.runs import compare_lqr, run_learning
 
 
@@ -85,5 +86,5 @@ def test_the_prior_figure_draws_one_bar_per_controller_and_case(captured):
 
 
 def test_the_prior_figure_refuses_a_sweep_without_a_prior():
-    with pytest.raises(ValueError, match="--prior-spread"):
+    with pytest.raises(ParameterError, match="'bare' is not a sweep with a wrong prior.*--prior-spread"):
         plots.plot_prior_sweeps([("bare", {"seeds": 4, "runs": [], "regulated": 4})], "unused.png")

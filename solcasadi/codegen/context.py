@@ -106,8 +106,9 @@ def prior_context(vals: dict, prior) -> dict:
     # Ĝ₀ is zero outside the model class's columns: only that block is written, so a plant whose
     # first fits use a small class (the suggested settings' linear one) gets k² literals, not K²
     live = np.flatnonzero(np.any(prior.gram != 0, axis=0))
-    own = dict(vals, PRIOR_XI=c_array(prior.Xi.ravel(order="F")), PRIOR_NG=str(len(live)),
-               PRIOR_IDX_LEN=str(max(1, len(live))), PRIOR_G_LEN=str(max(1, len(live) ** 2)), PRIOR_IDX=c_int_array(live), PRIOR_G=c_array(prior.gram[np.ix_(live, live)]),
+    own = dict(vals, PRIOR_XI=c_array(prior.Xi.ravel(order="F")),
+               PRIOR_NG=str(len(live)), PRIOR_IDX_LEN=str(max(1, len(live))), PRIOR_IDX=c_int_array(live),
+               PRIOR_G_LEN=str(max(1, len(live) ** 2)), PRIOR_G=c_array(prior.gram[np.ix_(live, live)]),
                PRIOR_B=c_array(prior.gram_xi.ravel(order="F")), PRIOR_WEIGHT=c_literal(prior.weight))
     return {"PRIOR_STATE": fill("prior_state.h.in", own), "PRIOR_FUNCS": fill("prior.c.in", own),
             # a fit is the data alone, then the data with the prior's pseudo-samples
