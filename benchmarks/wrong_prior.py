@@ -2,7 +2,7 @@
 
 ::
 
-    python benchmarks/wrong_prior.py --out out/prior              # runs every case (about 1.5 h on 1 core)
+    python benchmarks/wrong_prior.py --out out/prior              # runs every case (about an hour of CPU)
     python benchmarks/wrong_prior.py --out out/prior --cases dp03_s03 lorenz_s03
     python benchmarks/wrong_prior.py --from out/prior             # the table and figure from saved reports
 
