@@ -52,8 +52,7 @@ def case_system(name: str, half: float | None):
 def linearised(system):
     """The true dynamics' linearisation at x_ref, as a callable model."""
     from solcasadi.lqr import linearize
-    x, u = ca.SX.sym("x", system.n), ca.SX.sym("u", system.m)
-    A, B = linearize(ca.Function("f", [x, u], [system.dynamics(x, u)]), np.asarray(system.x_ref, float))
+    A, B = linearize(system.f(), np.asarray(system.x_ref, float))
     xr = ca.DM(system.x_ref)
     return lambda x, u: ca.mtimes(ca.DM(A), x - xr) + ca.mtimes(ca.DM(B), u)
 
@@ -61,23 +60,20 @@ def linearised(system):
 def one_seed(system, seed: int, spread: float) -> dict:
     """Whether each of :data:`COLUMNS` regulates from the seed's x₀ (one episode)."""
     from solcasadi.prior import scaled_prior
-    from solcasadi.runs import trajectory_summary
-    from solcasadi.simulate import simulate
+    from solcasadi.runs import run_closed_loop, trajectory_summary
     prior, _ = scaled_prior(system, seed, spread)
     x0 = system.sample_x0(seed)
     truth = system.dynamics
     quiet = system.settings.with_(**{"exploration.amplitude": 0.0})
     runs = {COLUMNS[0]: (truth, False, None), COLUMNS[1]: (linearised(system), False, None),
             COLUMNS[2]: (truth, True, None), COLUMNS[3]: (prior, False, None), COLUMNS[4]: (prior, False, quiet)}
-    out = {}
+    controllers = {}
     for col, (model, learn, settings) in runs.items():
-        ctrl = dataclasses.replace(system, prior=model).controller(seed, settings=settings)
-        ctrl.learning = learn
-        tr = simulate(system.plant(), ctrl, x0, system.duration, h=system.settings.h, domain=system.domain)
-        out[col] = bool(trajectory_summary(system, tr)["regulated"])
-    tr = simulate(system.plant(), system.lqr(), x0, system.duration, h=system.settings.h, domain=system.domain)
-    out[COLUMNS[5]] = bool(trajectory_summary(system, tr)["regulated"])
-    return out
+        controllers[col] = dataclasses.replace(system, prior=model).controller(seed, settings=settings)
+        controllers[col].learning = learn
+    controllers[COLUMNS[5]] = system.lqr()
+    return {col: bool(trajectory_summary(system, run_closed_loop(system, ctrl, x0))["regulated"])
+            for col, ctrl in controllers.items()}
 
 
 def main(argv=None) -> int:

@@ -59,11 +59,12 @@ def run_case(key: str, args: list[str], out: str, first_seed: int, workers: int 
 
 def table(cases: list[tuple[str, str, dict]]) -> str:
     """The Markdown table of docs/results.md from (key, label, report) triples."""
+    from solcasadi.plots import _single_episode      # the figure's test of a one-episode sweep
     lines = ["| case | SOL + prior, first episode | SOL + prior, all episodes | SOL without prior (first) "
              "| LQR on the prior | LQR on the truth |", "|---|---|---|---|---|---|"]
     for _, label, r in cases:
         n = r["seeds"]
-        many = any(run.get("episodes_used", 1) > 1 for run in r["runs"])
+        many = not _single_episode(r)
         allep = f"{r['regulated']}/{n}" if many else "–"
         bare = f"{r['no_prior_regulated']}/{n}" + (f" ({r['no_prior_first_episode_regulated']})" if many else "")
         lines.append(f"| {label} | {r['first_episode_regulated']}/{n} | {allep} | {bare} | "

@@ -1,17 +1,14 @@
 """The law's linear gain at x = 0 and along a failing start: SOL on the truth's odd projection vs its linearisation vs LQR."""
-import dataclasses, sys, warnings
-import numpy as np, casadi as ca
+import dataclasses, os, sys, warnings
+import numpy as np
 warnings.simplefilter("ignore")
-from solcasadi.systems import get_system
 from solcasadi.simulate import simulate
-from solcasadi.lqr import linearize
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+from benchmarks.prior_ceiling import case_system, linearised  # noqa: E402  (the repository root's benchmarks/)
 seed = int(sys.argv[1])
-s = get_system("double_pendulum")
-s = dataclasses.replace(s, initial_low=np.array([0, -0.3, -0.3, 0, 0, 0.]), initial_high=np.array([0, 0.3, 0.3, 0, 0, 0.]))
-xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 1)
-truth = lambda x, u: s.dynamics(x, u)
-A, B = linearize(ca.Function("p", [xs, us], [truth(xs, us)]), np.zeros(6))
-tlin = lambda x, u: ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u)
+s = case_system("double_pendulum", 0.3)
+truth = s.dynamics
+tlin = linearised(s)
 x0 = s.sample_x0(seed)
 lqr = s.lqr()
 print("LQR K", np.round(np.asarray(lqr.K).ravel(), 1))

@@ -1,22 +1,19 @@
 """Why SOL's law on the true model (odd class, learning off) holds fewer ±0.3 rad starts than on its linearisation.
 argv: first_seed count variant...   variants: ship, lin, speed30, speed100, wide, warm20"""
-import dataclasses, sys, warnings
-import numpy as np, casadi as ca
+import dataclasses, os, sys, warnings
+import numpy as np
 warnings.simplefilter("ignore")
-from solcasadi.systems import get_system
 from solcasadi.simulate import simulate
 from solcasadi.runs import trajectory_summary
-from solcasadi.lqr import linearize
 from solcasadi.prior import project_prior, prior_box
 from solcasadi.controller import model_class_columns
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+from benchmarks.prior_ceiling import case_system, linearised  # noqa: E402  (the repository root's benchmarks/)
 
 first, count, variants = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
-s = get_system("double_pendulum")
-s = dataclasses.replace(s, initial_low=np.array([0, -0.3, -0.3, 0, 0, 0.]), initial_high=np.array([0, 0.3, 0.3, 0, 0, 0.]))
-xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 1)
-truth = lambda x, u: s.dynamics(x, u)
-A, B = linearize(ca.Function("p", [xs, us], [truth(xs, us)]), np.zeros(6))
-tlin = lambda x, u: ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u)
+s = case_system("double_pendulum", 0.3)
+truth = s.dynamics
+tlin = linearised(s)
 pr = s.problem()
 lo, hi = prior_box(s)
 print("box", np.round(lo, 2), np.round(hi, 2))
